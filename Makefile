@@ -1,0 +1,32 @@
+# Set-up is part of every target: a fresh machine needs only Python 3.11, gcc and cmake.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+FMUS    := plant_fmu/dist/brachiator_plant.fmu plant_fmu/dist/brachiator_plant_fmi2.fmu
+OUT     ?= runs/swing
+
+.PHONY: run test fmu setup benchmarks clean
+
+run: setup fmu
+	$(BIN)/bench plant swing --theta1 30 --duration 10 --out $(OUT)
+
+test: setup fmu
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip==25.3
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+fmu: setup
+	$(BIN)/python -m plant_fmu.build
+
+benchmarks: setup fmu
+	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf build plant_fmu/dist $(VENV)
