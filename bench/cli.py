@@ -14,6 +14,8 @@ from bench import __version__
 
 COMMAND_MODULES = [
     "bench.plant_cli",
+    "bench.sensors.cli",
+    "bench.sysid.cli",
 ]
 
 

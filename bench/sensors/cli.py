@@ -1,0 +1,112 @@
+"""`bench sensors ...`: the sensor scales (counts <-> SI) and a scenario's sensor/fault check."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+from bench.cli import UserError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sensors", help="sensor models: scales and scenario checks",
+        description="The bench's sensor models (docs/sensors.md) and fault tables (docs/faults.md).")
+    sub = p.add_subparsers(dest="sensors_command", metavar="ACTION")
+    sub.required = True
+
+    scales = sub.add_parser(
+        "scales", help="list every sensor signal's raw-count scale",
+        description="List each sensor-frame signal: SI unit, SI per count, the count at the SI "
+                    "zero, the register range and the SI range it covers (after the scenario's "
+                    "[sensors] overrides, if given).")
+    scales.add_argument("--scenario", type=Path, metavar="TOML",
+                        help="apply this scenario's [sensors] table first")
+    scales.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    scales.set_defaults(func=cmd_scales)
+
+    check = sub.add_parser(
+        "check", help="validate a scenario's [sensors] table and [[faults]] tables",
+        description="Read a scenario (TOML), apply its [sensors] overrides and validate its "
+                    "[[faults]]; print what it declares. Exit 2 with the table and field on "
+                    "any mistake.")
+    check.add_argument("scenario", type=Path, metavar="TOML")
+    check.add_argument("--json", action="store_true", help="print the parsed faults as JSON")
+    check.set_defaults(func=cmd_check)
+
+
+def _read(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read scenario: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML: {exc}") from None
+
+
+def _params(path: Path | None):
+    from bench.sensors.suite import SuiteParams, override
+
+    params = SuiteParams()
+    if path is not None:
+        try:
+            override(params, _read(path).get("sensors", {}))
+        except ValueError as exc:
+            raise UserError(f"{path}: {exc}") from None
+    return params
+
+
+def _suite(params, path):
+    from bench.sensors.suite import SensorSuite
+
+    try:
+        return SensorSuite(params=params)
+    except ValueError as exc:
+        raise UserError(f"{path}: [sensors]: {exc}") from None
+
+
+def cmd_scales(args) -> int:
+    suite = _suite(_params(args.scenario), args.scenario)
+    rows = []
+    for name, sc in suite.scales.items():
+        lo, hi = sc.si_range
+        rows.append({"signal": name, "unit": sc.unit, "lsb": sc.lsb, "zero_counts": sc.zero,
+                     "si_at_zero": sc.si_zero, "counts_min": sc.lo, "counts_max": sc.hi,
+                     "si_min": lo, "si_max": hi, "wraps": sc.wrap})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"{'signal':<18} {'unit':<6} {'SI per count':>13} {'zero':>6} {'counts':>24} "
+          f"{'SI range':>26}")
+    for r in rows:
+        print(f"{r['signal']:<18} {r['unit']:<6} {r['lsb']:>13.6g} {r['zero_counts']:>6} "
+              f"{'[' + str(r['counts_min']) + ', ' + str(r['counts_max']) + ']':>24} "
+              f"{'[%.5g, %.5g]' % (r['si_min'], r['si_max']):>26}{' wraps' if r['wraps'] else ''}")
+    return 0
+
+
+def cmd_check(args) -> int:
+    from bench.faults import parse_faults
+
+    data = _read(args.scenario)
+    _suite(_params(args.scenario), args.scenario)
+    try:
+        faults = parse_faults(data.get("faults"))
+    except UserError as exc:
+        raise UserError(f"{args.scenario}: {exc}") from None
+    if args.json:
+        print(json.dumps([{"index": f.index, "kind": f.kind, "target": f.target,
+                           "start": f.start, "duration": None if math.isinf(f.duration)
+                           else f.duration, **f.params} for f in faults], indent=2))
+        return 0
+    overrides = data.get("sensors", {})
+    print(f"{args.scenario}: [sensors] overrides {len(overrides)} group(s); "
+          f"{len(faults)} fault(s)")
+    for f in faults:
+        end = "end" if math.isinf(f.end) else f"{f.end:g} s"
+        extra = ", ".join(f"{k}={v}" for k, v in f.params.items())
+        print(f"  [{f.index}] {f.layer:<9} {f.kind:<17} {f.target:<12} "
+              f"{f.start:g} s .. {end}  {extra}")
+    return 0

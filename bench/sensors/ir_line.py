@@ -1,0 +1,79 @@
+"""IR line sensor on the free gripper (ROBOT.md §7; thesis §5.2, §4.1).
+
+An IR LED on one jaw arm and a phototransistor on the other: the beam crosses the jaw opening,
+perpendicular to the line, `beam_height` above the jaw centre (the seat on the half-pulleys),
+i.e. nearer the opening, where the thesis finally mounted it. The conductor (a disc of diameter
+38.6 mm in the beam's cross-section) blocks the part of the beam's aperture it overlaps, and the
+ADC level falls from `v_clear` towards `v_blocked`. When the jaws close past `align_full_below`
+the arms' faces turn away from each other and the light is lost by `align_lost_at` (assumed).
+The beam is taken along the same axis as line_dist (gripper tilt ignored).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bench.sensors.base import Plant, SensorModel, plant_value, spawn_generators
+from bench.sensors.scale import Scale
+from bench.sensors.signals import IR
+
+
+@dataclass
+class IrParams:
+    beam_height: float = 0.030  # m above the jaw centre (towards the line when approaching)
+    beam_width: float = 0.004  # m, effective aperture of LED + phototransistor
+    conductor_diameter: float = 0.0386  # Bull conductor (ROBOT.md §1)
+    v_clear: float = 2.8  # V at the ADC with the beam clear
+    v_blocked: float = 0.3  # V with the beam fully blocked (dark current + ambient)
+    # The jaws closed on the conductor stop at gripper_pos = 1 - d_line/jaw_opening ≈ 0.64 (plant).
+    align_full_below: float = 0.3  # gripper_pos up to which the pair is aligned
+    align_lost_at: float = 0.6  # gripper_pos at which no LED light reaches the phototransistor
+    noise_v: float = 0.012  # σ of the ambient/electrical noise, V (assumed)
+    flicker_v: float = 0.0  # amplitude of ambient-light flicker (e.g. lamps at 100 Hz), V
+    flicker_hz: float = 100.0
+    adc_vref: float = 3.3
+    adc_bits: int = 12
+
+
+def blocked_fraction(p: IrParams, line_dist) -> np.ndarray:
+    """Fraction of the beam's aperture covered by the conductor (0 clear .. 1 blocked)."""
+    d = np.asarray(line_dist, float) - p.beam_height  # conductor centre relative to the beam axis
+    r, w = p.conductor_diameter / 2, p.beam_width / 2
+    overlap = np.minimum(d + r, w) - np.maximum(d - r, -w)
+    return np.clip(overlap / (2 * w), 0.0, 1.0)
+
+
+def alignment(p: IrParams, gripper_pos) -> np.ndarray:
+    g = np.asarray(gripper_pos, float)
+    return np.clip((p.align_lost_at - g) / (p.align_lost_at - p.align_full_below), 0.0, 1.0)
+
+
+class IrLineSensor(SensorModel):
+    def __init__(self, params: IrParams | None = None, seed=0):
+        self.p = params or IrParams()
+        if not self.p.align_full_below < self.p.align_lost_at:
+            raise ValueError("ir align_full_below must be below align_lost_at")
+        self.scales = {IR: Scale.unsigned(self.p.adc_bits, self.p.adc_vref / (1 << self.p.adc_bits),
+                                          "V")}
+        (self._rng,) = spawn_generators(seed, 1)
+
+    def transmission(self, plant: Plant, t: np.ndarray) -> np.ndarray:
+        n = len(t)
+        dist = plant_value(plant, "line_dist", n)
+        grip = plant_value(plant, "gripper_pos", n)
+        return (1.0 - blocked_fraction(self.p, dist)) * alignment(self.p, grip)
+
+    def clean(self, plant: Plant, t: np.ndarray) -> dict[str, np.ndarray]:
+        p = self.p
+        v = p.v_blocked + (p.v_clear - p.v_blocked) * self.transmission(plant, t)
+        return {IR: v + p.flicker_v * np.sin(2 * np.pi * p.flicker_hz * t)}
+
+    def noise(self, t: np.ndarray) -> dict[str, np.ndarray]:
+        return {IR: self._rng.standard_normal(len(t)) * self.p.noise_v}
+
+    @property
+    def blocked_counts(self) -> int:
+        """The reading with the beam fully blocked (the level IR false positives drop to)."""
+        return int(self.scales[IR].to_counts(self.p.v_blocked)[()])

@@ -1,0 +1,263 @@
+"""SensorSuite: every sensor of the robot, from one plant sample (or a batch) to a sensor frame.
+
+    suite = SensorSuite(seed=1, faults=load_faults("scenario.toml"))
+    frame = suite.sample(plant_outputs, t)          # dict signal name -> int (raw counts)
+    frames = suite.measure(plant_arrays, t_array)   # dict signal name -> int64 ndarray
+    si = suite.to_si(frame)                          # counts -> SI, through the same scales
+
+Sensor-level faults (bench.faults) are applied here, each only inside its window: noise scaling
+and SI bias before quantisation, then count bias, spikes, IR false positives, stuck-at and
+drop-outs on the counts. Each sensor and each fault draws from its own Generator spawned from the
+seed, so a frame does not depend on how samples are batched or which other faults exist.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, is_dataclass
+from functools import lru_cache
+
+import numpy as np
+
+import bench.faults as _faults  # module import: bench.faults imports bench.sensors.signals
+from bench.sensors.base import as_time, spawn_generators
+from bench.sensors.current_monitor import CurrentMonitor, CurrentMonitorParams
+from bench.sensors.encoder import Encoder, EncoderParams
+from bench.sensors.imu import Imu, ImuParams
+from bench.sensors.ir_line import IrLineSensor, IrParams
+from bench.sensors.potentiometer import Potentiometer, PotParams
+from bench.sensors.scale import Scale, ScaleSet
+from bench.sensors.signals import IR
+from bench.sensors.vibration import ServoVibrationParams
+
+
+@dataclass
+class SuiteParams:
+    imu1: ImuParams = field(default_factory=lambda: ImuParams(link=1))
+    imu2: ImuParams = field(default_factory=lambda: ImuParams(link=2))
+    vibration: ServoVibrationParams = field(default_factory=ServoVibrationParams)
+    encoder: EncoderParams = field(default_factory=EncoderParams)
+    pot: PotParams = field(default_factory=PotParams)
+    ir: IrParams = field(default_factory=IrParams)
+    current: CurrentMonitorParams = field(default_factory=CurrentMonitorParams)
+
+
+def override(params, values: Mapping, where: str = "sensors"):
+    """Apply a nested mapping (e.g. a scenario's [sensors] table) to a params dataclass in place."""
+    if not isinstance(values, Mapping):
+        raise ValueError(f"{where}: must be a table, got {values!r}")
+    known = {f.name: f for f in fields(params)}
+    for key, value in values.items():
+        if key not in known:
+            raise ValueError(f"{where}.{key}: unknown sensor parameter; expected one of "
+                             + ", ".join(known))
+        current = getattr(params, key)
+        if is_dataclass(current):
+            override(current, value, f"{where}.{key}")
+            continue
+        if isinstance(current, tuple):
+            value = _as_tuple(value, current, f"{where}.{key}")
+        elif isinstance(current, bool):
+            if not isinstance(value, bool):
+                raise ValueError(f"{where}.{key}: must be true or false, got {value!r}")
+        elif current is None:
+            pass
+        elif isinstance(current, (int, float)) and (isinstance(value, bool)
+                                                    or not isinstance(value, (int, float))):
+            raise ValueError(f"{where}.{key}: must be a number, got {value!r}")
+        setattr(params, key, value)
+    return params
+
+
+def _as_tuple(value, like: tuple, where: str):
+    if not isinstance(value, (list, tuple)) or len(value) != len(like):
+        raise ValueError(f"{where}: must be a list of {len(like)}, got {value!r}")
+    return tuple(_as_tuple(v, l, where) if isinstance(l, tuple) else float(v)
+                 for v, l in zip(value, like))
+
+
+# Plant outputs the suite reads (gripper_pos also gates the servo vibration).
+PLANT_OUTPUTS = ("theta1", "theta2", "imu1_fx", "imu1_fy", "imu1_wz", "imu2_fx", "imu2_fy",
+                 "imu2_wz", "motor_current", "line_dist", "gripper_pos")
+
+
+class _FaultState:
+    """Per-fault state: its Generator and, for `stuck` without a value, the latched counts."""
+
+    def __init__(self, fault: "_faults.Fault", rng: np.random.Generator):
+        self.fault, self.rng, self.latched = fault, rng, {}
+
+
+class SensorSuite:
+    def __init__(self, params: SuiteParams | None = None, seed=0, faults=()):
+        self.params = params or SuiteParams()
+        p = self.params
+        ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        model_ss, fault_ss = ss.spawn(2)
+        s = model_ss.spawn(6)
+        self.imu1 = Imu("imu1", p.imu1, p.vibration, s[0])
+        self.imu2 = Imu("imu2", p.imu2, p.vibration, s[1])
+        self.encoder = Encoder(p.encoder, s[2])
+        self.pot = Potentiometer(p.pot, s[3])
+        self.ir = IrLineSensor(p.ir, s[4])
+        self.current = CurrentMonitor(p.current, s[5])
+        self.models = (self.imu1, self.imu2, self.encoder, self.pot, self.ir, self.current)
+        self.scales: dict[str, Scale] = {n: sc for m in self.models for n, sc in m.scales.items()}
+        self._scaleset = ScaleSet(self.scales)
+        faults = list(faults)
+        if faults and isinstance(faults[0], Mapping):
+            faults = _faults.parse_faults(faults)
+        self.faults = _faults.sensor_faults(faults)
+        gens = spawn_generators(fault_ss, max(len(self.faults), 1))
+        self._fstate = [_FaultState(f, g) for f, g in zip(self.faults, gens)]
+        self._names = tuple(self.scales)
+        self._index = {n: i for i, n in enumerate(self._names)}
+        self._last: dict[str, int] = {}
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        return tuple(self.scales)
+
+    def reset(self) -> None:
+        for m in self.models:
+            m.reset()
+        for st in self._fstate:
+            st.latched.clear()
+        self._last.clear()
+
+    def to_si(self, counts: Mapping[str, object]) -> dict[str, object]:
+        return {n: self.scales[n].to_si(c) for n, c in counts.items() if n in self.scales}
+
+    def sample(self, plant: Mapping[str, float], t: float) -> dict[str, int]:
+        """One sensor frame (raw counts as Python ints) from one plant sample at time t."""
+        return dict(zip(self._names, self._measure(plant, t)[0].tolist()))
+
+    def measure(self, plant: Mapping[str, object], t) -> dict[str, np.ndarray]:
+        """Sensor frames for plant samples at times t (ascending), faults applied."""
+        mat = self._measure(plant, t)
+        return {n: mat[:, i] for i, n in enumerate(self._names)}
+
+    def _measure(self, plant: Mapping[str, object], t) -> np.ndarray:
+        t = as_time(t)
+        missing = [k for k in PLANT_OUTPUTS if k not in plant]
+        if missing:
+            raise KeyError(f"plant sample lacks {', '.join(missing)} (the sensor models read "
+                           f"{', '.join(PLANT_OUTPUTS)})")
+        if len(t) > 1 and np.any(np.diff(t) < 0):
+            raise ValueError("measure(): times must be ascending (faults hold state in time)")
+        x = np.concatenate([m.clean_matrix(plant, t) for m in self.models], axis=1)
+        noise = np.concatenate([m.noise_matrix(t) for m in self.models], axis=1)
+        if not self._fstate:
+            return self._scaleset.quantise(x + noise)
+        masks = {id(st): (t >= st.fault.start) & (t < st.fault.end) for st in self._fstate}
+        for st in self._fstate:
+            f, cols = st.fault, self._cols(st.fault.signals)
+            if f.kind == "noise_scale":
+                noise[:, cols] *= np.where(masks[id(st)], f["factor"], 1.0)[:, None]
+        x = x + noise
+        for st in self._fstate:
+            f = st.fault
+            if f.kind == "bias" and "value" in f.params:
+                x[:, self._cols(f.signals)] += (masks[id(st)] * f["value"])[:, None]
+        mat = self._scaleset.quantise(x)
+        counts = {n: mat[:, i] for i, n in enumerate(self._names)}
+        self._count_faults(counts, masks, ("bias", "spike", "ir_false_positive"))
+        self._count_faults(counts, masks, ("stuck",))
+        self._count_faults(counts, masks, ("dropout",))
+        mat = np.stack([counts[n] for n in self._names], axis=1)
+        self._last = dict(zip(self._names, mat[-1].tolist()))
+        return mat
+
+    def _cols(self, names) -> list[int]:
+        return [self._index[n] for n in names]
+
+    def _count_faults(self, counts: dict, masks, kinds: tuple[str, ...]) -> None:
+        for st in self._fstate:
+            f = st.fault
+            if f.kind not in kinds:
+                continue
+            mask = masks[id(st)]
+            if not mask.any():
+                continue
+            names = (IR,) if f.kind == "ir_false_positive" else f.signals
+            if f.kind in ("spike", "dropout", "ir_false_positive"):
+                # One draw (a row: hit, sign) per in-window sample, shared by the fault's
+                # signals; rows keep the stream independent of how samples are batched.
+                u = st.rng.random((int(mask.sum()), 2))
+                hit = np.zeros_like(mask)
+                hit[mask] = u[:, 0] < f["probability"]
+                if f.kind == "spike":
+                    sign = {"positive": 1, "negative": -1}.get(f["sign"])
+                    spike_sign = np.zeros(len(mask), dtype=np.int64)
+                    spike_sign[mask] = np.where(u[:, 1] < 0.5, -1, 1) if sign is None else sign
+            for name in names:
+                sc = self.scales[name]
+                c = counts[name]
+                if f.kind == "bias" and "counts" in f.params:
+                    c = sc.limit(c + mask * f["counts"])
+                elif f.kind == "spike":
+                    step = f["counts"] if "counts" in f.params else _si_delta_counts(sc, f["magnitude"])
+                    c = sc.limit(c + hit * spike_sign * step)
+                elif f.kind == "ir_false_positive":
+                    level = f["counts"] if "counts" in f.params else self.ir.blocked_counts
+                    c = np.where(hit, sc.limit(level), c)
+                elif f.kind == "stuck":
+                    c = np.where(mask, self._stuck_value(st, name, sc, c, mask), c)
+                elif f.kind == "dropout":
+                    c = self._dropout(name, c, hit, f["mode"])
+                counts[name] = c
+
+    @staticmethod
+    def _stuck_value(st: _FaultState, name: str, sc: Scale, c: np.ndarray, mask) -> int:
+        f = st.fault
+        if "counts" in f.params:
+            return int(sc.limit(f["counts"]))
+        if "value" in f.params:
+            return int(sc.to_counts(f["value"], name))
+        if name not in st.latched:  # stuck at whatever the sensor read when the fault began
+            st.latched[name] = int(c[np.argmax(mask)])
+        return st.latched[name]
+
+    def _dropout(self, name: str, c: np.ndarray, hit: np.ndarray, mode: str) -> np.ndarray:
+        if mode == "zero":
+            return np.where(hit, 0, c)
+        # Hold: a dropped sample repeats the last delivered value (forward fill across calls).
+        prev = self._last.get(name)
+        vals = np.concatenate([[c[0] if prev is None else prev], c])
+        keep = np.concatenate([[True], ~hit])
+        idx = np.maximum.accumulate(np.where(keep, np.arange(len(keep)), 0))
+        return vals[idx][1:]
+
+
+def _si_delta_counts(sc: Scale, delta: float) -> int:
+    """An SI step as a whole number of counts (at least one, at most the register's span)."""
+    span = sc.hi - sc.lo + 1
+    n = int(np.clip(np.round(delta / sc.lsb), 1 - span, span - 1))
+    return n if n != 0 else (1 if delta / sc.lsb > 0 else -1)
+
+
+@lru_cache(maxsize=1)
+def _default_units() -> tuple:
+    return tuple((n, sc.unit) for n, sc in SensorSuite().scales.items())
+
+
+def signal_units() -> dict[str, str]:
+    """SI unit of each signal's converted value (for fault validation and docs)."""
+    return dict(_default_units())
+
+
+def protocol_mismatches(scales: Mapping[str, Scale]) -> list[str]:
+    """Where the sensor registers do not fit the wire: names missing from the protocol's sensor
+    frame, or register limits outside its raw range (protocols/brachiator.dbc is the source)."""
+    from protocols import codec
+
+    wire = set(codec.signals("sensors")) - {"bench_time_us", "seq"}
+    problems = [f"{n}: not in the protocol's sensor frame" for n in scales if n not in wire]
+    problems += [f"{n}: in the protocol's sensor frame, not produced by the sensors"
+                 for n in sorted(wire - set(scales))]
+    for n, sc in scales.items():
+        if n in wire:
+            lo, hi = codec.signal_range("sensors", n)
+            if sc.lo < lo or sc.hi > hi:
+                problems.append(f"{n}: register [{sc.lo}, {sc.hi}] exceeds the wire's [{lo}, {hi}]")
+    return problems

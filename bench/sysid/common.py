@@ -1,0 +1,129 @@
+"""Pieces the experiments share: aligning simulations to logs, release detection, result blocks."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from bench.sysid.errors import SysidError
+from bench.sysid.estimator import FitResult, nrmse_fit_percent, rms
+
+
+def on_log_times(sim: dict, t_log: np.ndarray, names: list[str]) -> dict[str, np.ndarray]:
+    """Simulated outputs interpolated onto the log's time stamps (both start at 0)."""
+    ts = sim["t"]
+    if ts[-1] < t_log[-1] - 1e-9:
+        raise SysidError(f"simulation ended at {ts[-1]:.3f} s, before the log ({t_log[-1]:.3f} s)")
+    return {n: np.interp(t_log, ts, sim[n]) for n in names}
+
+
+def detect_release(t: np.ndarray, theta: np.ndarray, sigma: float, *, min_move: float = math.radians(0.25),
+                   lead_samples: int = 2) -> int:
+    """Index of the release: a couple of samples before the angle first leaves its initial value.
+
+    A log that starts with the link held still (``theta`` flat to within the noise) is trimmed
+    there, so the fit starts from (almost) rest; a log already swinging at its first sample
+    starts at 0.
+    """
+    head = theta[: max(3, min(10, len(theta) // 20))]
+    rest = float(np.median(head))
+    threshold = max(6.0 * sigma, min_move)
+    moving = np.flatnonzero(np.abs(theta - rest) > threshold)
+    if moving.size == 0:
+        raise SysidError(f"the link never moves more than {math.degrees(threshold):.2f}° from "
+                         f"its initial angle: no release in this log")
+    return max(0, int(moving[0]) - lead_samples)
+
+
+def fit_block(result: FitResult, measured: dict[str, np.ndarray], simulated: dict[str, np.ndarray],
+              names: dict[str, str], angle_channels: tuple[str, ...] = ("theta1", "theta2")) -> dict:
+    """Estimates + standard errors (under the short names in ``names``) and per-channel metrics."""
+    out: dict = {}
+    for full, short in names.items():
+        out[short] = result.values[full]
+        out[f"{short}_stderr"] = result.sigmas[full]
+    metrics = {}
+    for ch in measured:
+        err = simulated[ch] - measured[ch]
+        m = {"fit_percent": nrmse_fit_percent(measured[ch], simulated[ch])}
+        if ch in angle_channels:
+            m["rms_deg"] = math.degrees(rms(err))
+        else:
+            m["rms"] = rms(err)
+        metrics[ch] = m
+    out["metrics"] = metrics
+    angle_errs = [simulated[c] - measured[c] for c in measured if c in angle_channels]
+    if angle_errs:
+        out["rms_deg"] = math.degrees(rms(np.concatenate(angle_errs)))
+    first = next(iter(measured))
+    out["fit_percent"] = metrics[first]["fit_percent"]
+    out["fit"] = result.to_json()
+    return out
+
+
+def json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def write_json(path: str | Path, data: dict) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2, default=json_default, allow_nan=True) + "\n")
+    return path
+
+
+def read_truth(path: str | Path) -> dict:
+    return json.loads(Path(path).read_text())
+
+
+class TrajectoryProblem:
+    """Residuals of a plant simulation against logged channels, each over its noise level.
+
+    ``free`` names the FMU parameters x holds; everything else comes from ``base``. The
+    simulation starts at the log's t = 0 with ``inputs`` (a dict applied once, or a callable).
+    """
+
+    def __init__(self, sim, base: dict, t: np.ndarray, measured: dict[str, np.ndarray],
+                 sigma: dict[str, float], free: list[str], inputs=None):
+        self.sim, self.base, self.t = sim, dict(base), t
+        self.measured, self.sigma, self.free, self.inputs = measured, sigma, free, inputs
+        self.channels = list(measured)
+
+    def params(self, x: np.ndarray) -> dict:
+        p = dict(self.base)
+        p.update(zip(self.free, map(float, x)))
+        return p
+
+    def simulate(self, x: np.ndarray, t: np.ndarray | None = None,
+                 extra: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+        t = self.t if t is None else t
+        names = list(dict.fromkeys([*self.channels, *extra]))
+        out = self.sim.run(self.params(x), float(t[-1]) + 1e-9, names, inputs=self.inputs)
+        return on_log_times(out, t, names)
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        s = self.simulate(x)
+        return np.concatenate([(s[c] - self.measured[c]) / self.sigma[c] for c in self.channels])
+
+
+def parse_assignments(items: list[str] | None, what: str = "--set") -> dict[str, float]:
+    """NAME=VALUE strings (from the command line) as a dict of floats."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise SysidError(f"{what} {item!r}: expected NAME=VALUE")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise SysidError(f"{what} {item!r}: {value!r} is not a number")
+    return out

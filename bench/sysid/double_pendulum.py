@@ -1,0 +1,140 @@
+"""Double-pendulum release (ROBOT.md §10.2, thesis §6.2, Table 6.2).
+
+The whole robot hangs from the pivot, is released from a pose with the motor disabled
+(freewheeling: no current, no torque) and swings to rest; θ1 from the potentiometer, θ2 from the
+elbow encoder. The four friction coefficients Fc1, fv1, Fc2, fv2 are fitted by simulating the plant
+FMU, together with the initial state (θ1, θ2 within ±2° of the first samples, ω1, ω2 free within
+±2 rad/s) as nuisance parameters. No stiction in the fitted model (Fs1 = Fs2 = 0): a real robot's
+stiction shows as late-swing residuals (thesis §6.3).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from bench.sysid import logs, sensing
+from bench.sysid.common import TrajectoryProblem, detect_release, fit_block, write_json
+from bench.sysid.errors import SysidError
+from bench.sysid.estimator import FreeParam, fit
+from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
+
+NAME = "double-pendulum-release"
+FRICTION = ("Fc1", "fv1", "Fc2", "fv2")
+CHANNELS = [logs.THETA1, logs.THETA2]
+BOUNDS = {"Fc1": (0.0, 5.0), "fv1": (0.0, 5.0), "Fc2": (0.0, 5.0), "fv2": (0.0, 5.0)}
+
+
+def robot_parameters(overrides: dict | None = None) -> dict:
+    p = plant_defaults()
+    p.update(elbow_locked=False, Fs1=0.0, Fs2=0.0)
+    if overrides:
+        unknown = set(overrides) - set(p)
+        if unknown:
+            raise SysidError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}")
+        p.update(overrides)
+    return p
+
+
+def read(path: str | Path) -> logs.Log:
+    return logs.read_log(path, CHANNELS, min_duration=2.0, min_samples=100)
+
+
+def _omega(t: np.ndarray, y: np.ndarray, n: int = 6) -> float:
+    return float(np.polyfit(t[:n] - t[0], y[:n], 2)[1])
+
+
+def simulate(out_dir: str | Path, *, seed: int = 1, theta1_deg: float = 25.0, theta2_deg: float = 40.0,
+             duration: float = 10.0, hold: float = 0.5, rate: float = 100.0, truth: dict | None = None,
+             overrides: dict | None = None, name: str = "double_release") -> dict:
+    out_dir = Path(out_dir)
+    params = robot_parameters(overrides)
+    params.update(truth or {})
+    params.update(theta1_0=math.radians(theta1_deg), theta2_0=math.radians(theta2_deg),
+                  omega1_0=0.0, omega2_0=0.0)
+    with PlantSimulator(step=1.0 / rate) as sim:
+        res = sim.run(params, duration, ["theta1", "theta2", "detached"],
+                      inputs={"motor_enable": False, "motor_duty": 0.0})
+    if np.any(res["detached"] > 0.5):
+        raise SysidError("the simulated release pulled the robot off the line; start from a "
+                         "smaller pose")
+    n_hold = int(round(hold * rate))
+    th1 = np.concatenate([np.full(n_hold, params["theta1_0"]), res["theta1"]])
+    th2 = np.concatenate([np.full(n_hold, params["theta2_0"]), res["theta2"]])
+    t = np.arange(len(th1)) / rate
+    pot = sensing.measure_pot(th1, seed, rate)
+    enc = sensing.measure_encoder(th2, rate)
+    csv_path = logs.write_csv(out_dir / f"{name}.csv", t,
+                              {sensing.POT_COLUMN: pot, sensing.ENC_COLUMN: enc},
+                              comment=f"bench sysid {NAME} simulate, seed {seed}")
+    doc = {"experiment": NAME, "seed": seed, "release_time": hold, "rate_hz": rate,
+           "truth": {k: params[k] for k in FRICTION},
+           "initial": {k: params[k] for k in ("theta1_0", "theta2_0", "omega1_0", "omega2_0")},
+           "log": str(csv_path)}
+    truth_path = write_json(out_dir / "truth.json", doc)
+    return {**doc, "log": csv_path, "truth_file": truth_path}
+
+
+def estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3, seed: int = 0,
+             out_dir: str | Path | None = None, progress: Callable[[str], None] | None = None,
+             sim=None) -> dict:
+    say = progress or (lambda _m: None)
+    base = robot_parameters(overrides)
+    s1, s2 = sensing.pot_sigma_rad(), sensing.enc_sigma_rad()
+    i1 = detect_release(log.t, log["theta1"], s1)
+    i2 = detect_release(log.t, log["theta2"], s2) if np.ptp(log["theta2"]) > 0 else i1
+    i0 = min(i1, i2)
+    t = log.t[i0:] - log.t[i0]
+    meas = {"theta1": log["theta1"][i0:], "theta2": log["theta2"][i0:]}
+    if t[-1] < 2.0:
+        raise SysidError(f"{log.source}: only {t[-1]:.2f} s after the release; need at least 2 s")
+    th1, th2 = float(meas["theta1"][0]), float(meas["theta2"][0])
+    d2 = math.radians(2)
+    free = [FreeParam(k, base[k], *BOUNDS[k]) for k in FRICTION] + [
+        FreeParam("theta1_0", th1, th1 - d2, th1 + d2, "rad"),
+        FreeParam("theta2_0", th2, th2 - d2, th2 + d2, "rad"),
+        FreeParam("omega1_0", float(np.clip(_omega(t, meas["theta1"]), -1.9, 1.9)), -2.0, 2.0, "rad/s"),
+        FreeParam("omega2_0", float(np.clip(_omega(t, meas["theta2"]), -1.9, 1.9)), -2.0, 2.0, "rad/s"),
+    ]
+    own = sim is None
+    sim = sim or PlantSimulator(step=fit_step(log.dt), h_internal=FIT_H_INTERNAL)
+    try:
+        prob = TrajectoryProblem(sim, base, t, meas, {"theta1": s1, "theta2": s2},
+                                 [p.name for p in free],
+                                 inputs={"motor_enable": False, "motor_duty": 0.0})
+        say(f"{NAME}: fitting Fc1, fv1, Fc2, fv2 and the initial state ({len(t)} samples)")
+        result = fit(prob.residuals, free, n_starts=n_starts, seed=seed, progress=progress)
+        simd = prob.simulate(result.x)
+    finally:
+        if own:
+            sim.close()
+    names = {k: k for k in result.names}
+    block = fit_block(result, meas, simd, names)
+    doc = {"experiment": NAME, "log": log.source, "samples": int(len(t)), "sample_period": log.dt,
+           "release_time": float(log.t[i0]), "duration_fitted": float(t[-1]),
+           "simulator": sim.name, "fit": block,
+           "estimates": {k: {"value": block[k], "stderr": block[f"{k}_stderr"]} for k in FRICTION},
+           "rms_deg": block["rms_deg"],
+           "parameters": {k: block[k] for k in FRICTION},
+           "uncertainty": {k: block[f"{k}_stderr"] for k in FRICTION}}
+    if out_dir is not None:
+        from bench.sysid import report
+        table = ["| parameter | estimate | thesis Table 6.2 |", "|---|---|---|"]
+        thesis = {"Fc1": 0.255, "fv1": 0.15, "Fc2": 0.3, "fv2": 0.25}
+        for k in FRICTION:
+            table.append(f"| {k} | {block[k]:.4g} ± {block[k + '_stderr']:.2g} | {thesis[k]} |")
+        table += ["", f"RMS θ1 {block['metrics']['theta1']['rms_deg']:.3f}°, θ2 "
+                  f"{block['metrics']['theta2']['rms_deg']:.3f}°; fit θ1 "
+                  f"{block['metrics']['theta1']['fit_percent']:.1f} %, θ2 "
+                  f"{block['metrics']['theta2']['fit_percent']:.1f} %."]
+        report.generic_fit_outputs(Path(out_dir), doc, "Double-pendulum release: joint friction",
+                                   "double_release_fit.png", t,
+                                   [("theta1", "θ1", meas["theta1"]), ("theta2", "θ2", meas["theta2"])],
+                                   [simd["theta1"], simd["theta2"]],
+                                   {"theta1": 180 / math.pi, "theta2": 180 / math.pi},
+                                   {"theta1": "deg", "theta2": "deg"}, table,
+                                   source=f"bench sysid {NAME}")
+    return doc

@@ -1,0 +1,244 @@
+"""Motor step on the hanging robot (ROBOT.md §10.3, thesis §6.3).
+
+The robot hangs at rest, the motor is enabled and its voltage stepped 0 → 5 V (duty 5/48). From
+θ1 (pot), θ2 (encoder) and the controller's current the fit recovers the motor and gearbox
+parameters k_m, R_m and eta_gear (so k_m·eta, the torque per amp at the joint over N, eq 6.1) over
+the 0–1.25 s transient (later the real robot is locked by static friction, thesis Fig 6.7), with
+the hanging angles as nuisance parameters. The controller's current limits are estimated first
+from the whole current log (bench.sysid.current_limits) and held fixed in the fit.
+
+Step time: the first sample that shows current (the plant's motor has no inductance, so its current
+jumps with the step; the plant reports the stepped current at the step's own instant). The fit
+starts there, from rest. In a real log the step fell somewhere in the sample period before; the
+first few samples then carry that timing error.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from bench.sysid import current_limits, logs, sensing
+from bench.sysid.common import TrajectoryProblem, fit_block, on_log_times, write_json
+from bench.sysid.errors import SysidError
+from bench.sysid.estimator import FreeParam, fit, rms
+from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
+
+NAME = "motor-step"
+MOTOR = ("k_m", "R_m", "eta_gear")
+BOUNDS = {"k_m": (0.002, 0.5), "R_m": (0.02, 20.0), "eta_gear": (0.05, 1.0)}
+CHANNELS = [logs.THETA1, logs.THETA2, logs.CURRENT]
+WINDOW = 1.25
+
+
+def robot_parameters(overrides: dict | None = None) -> dict:
+    p = plant_defaults()
+    p.update(elbow_locked=False, Fs1=0.0, Fs2=0.0)
+    if overrides:
+        unknown = set(overrides) - set(p)
+        if unknown:
+            raise SysidError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}")
+        p.update(overrides)
+    return p
+
+
+def read(path: str | Path) -> logs.Log:
+    return logs.read_log(path, CHANNELS, min_duration=1.0, min_samples=60)
+
+
+def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 5.0, duration: float = 3.0,
+             pre: float = 0.5, rate: float = 100.0, truth: dict | None = None,
+             overrides: dict | None = None) -> dict:
+    """The step on the bench: robot hanging at rest, motor enabled, duty volts/V_supply from
+    t = pre; pot, encoder and current monitor models. Writes step.csv and truth.json."""
+    out_dir = Path(out_dir)
+    params = robot_parameters(overrides)
+    params.update(truth or {})
+    params.update(theta1_0=0.0, theta2_0=0.0, omega1_0=0.0, omega2_0=0.0)
+    duty = volts / params["V_supply"]
+    with PlantSimulator(step=1.0 / rate) as sim:
+        res = sim.run(params, duration, ["theta1", "theta2", "motor_current"],
+                      inputs={"motor_enable": True, "motor_duty": duty})
+    n_pre = int(round(pre * rate))
+    # at rest before the step (zero duty: no current, no torque); row 0 of the run is the
+    # instant of the step, whose current the plant already reports (no inductance)
+    th1 = np.concatenate([np.zeros(n_pre), res["theta1"]])
+    th2 = np.concatenate([np.zeros(n_pre), res["theta2"]])
+    cur = np.concatenate([np.zeros(n_pre), res["motor_current"]])
+    t = np.arange(len(th1)) / rate
+    cols = {sensing.POT_COLUMN: sensing.measure_pot(th1, seed, rate),
+            sensing.ENC_COLUMN: sensing.measure_encoder(th2, rate),
+            "motor_current": sensing.current_counts_to_amps(
+                sensing.measure_current(cur, seed + 1000, rate))}
+    path = logs.write_csv(out_dir / "step.csv", t, cols,
+                          comment=f"bench sysid {NAME} simulate ({volts} V step at {pre} s), seed {seed}")
+    doc = {"experiment": NAME, "seed": seed, "volts": volts, "duty": duty,
+           "step_time": n_pre / rate,
+           "truth": {k: params[k] for k in (*MOTOR, "I_peak", "I_cont", "t_peak")},
+           "fixed": {k: params[k] for k in ("N_gear", "V_supply", "Fc1", "fv1", "Fc2", "fv2")},
+           "log": str(path)}
+    truth_path = write_json(out_dir / "truth.json", doc)
+    return {**doc, "log": path, "truth_file": truth_path}
+
+
+def step_index(current: np.ndarray) -> int:
+    """The first sample whose current stands above the noise: the instant of the step."""
+    thr = max(10 * sensing.current_sigma_a(), 0.3)
+    on = np.flatnonzero(np.abs(current) > thr)
+    if on.size == 0:
+        raise SysidError(f"the current never exceeds {thr:.2f} A: no motor step in this log")
+    return int(on[0])
+
+
+def _linear_guess(t: np.ndarray, meas: dict, volts: float, base: dict) -> tuple[float, float]:
+    """Starting R_m and k_m from the armature law I = (V u − k_m N ω2) / R, a straight line in
+    the measured elbow speed (unlimited samples only); datasheet values if the line is useless."""
+    w2 = savgol_filter(meas["theta2"], 9, 2, deriv=1, delta=float(np.median(np.diff(t))))
+    cur = meas["motor_current"]
+    ok = np.zeros(len(t), bool)
+    ok[4:-4] = True
+    ok &= np.abs(cur) < 0.98 * base["I_peak"]
+    R, km = base["R_m"], base["k_m"]
+    if ok.sum() >= 10 and np.ptp(w2[ok]) > 0.2:
+        slope, icpt = np.polyfit(w2[ok], cur[ok], 1)
+        if icpt * volts > 0 and slope * volts < 0:
+            R = volts / icpt
+            km = -slope * R / base["N_gear"]
+    return (float(np.clip(R, *BOUNDS["R_m"])) * (1 - 1e-9),
+            float(np.clip(km, *BOUNDS["k_m"])) * (1 - 1e-9))
+
+
+def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
+             overrides: dict | None = None, n_starts: int = 3, seed: int = 0,
+             out_dir: str | Path | None = None, progress: Callable[[str], None] | None = None,
+             sim=None) -> dict:
+    say = progress or (lambda _m: None)
+    base = robot_parameters(overrides)
+    duty = volts / base["V_supply"]
+    if not 0 < abs(duty) <= 1:
+        raise SysidError(f"--volts {volts} is outside ±V_supply ({base['V_supply']} V)")
+    i0 = step_index(log["motor_current"])
+    t_all = log.t[i0:] - log.t[i0]
+    if t_all[-1] < min(window, 0.5):
+        raise SysidError(f"{log.source}: only {t_all[-1]:.2f} s after the step at t={log.t[i0]:.2f} s")
+    pre = slice(0, max(i0, 1))
+    if i0 >= 5 and np.ptp(log["theta2"][pre]) > math.radians(1.0):
+        raise SysidError(f"{log.source}: the elbow moves by {math.degrees(np.ptp(log['theta2'][pre])):.1f}° "
+                         "before the step: the robot must hang at rest")
+
+    # the limits first, from the whole current log
+    limits = current_limits.estimate(log.t, log["motor_current"], I_peak_nominal=base["I_peak"],
+                                     source=log.source)
+    lim_params = current_limits.parameters_from(limits)
+    base.update(lim_params)
+
+    n_win = int(np.searchsorted(t_all, window + 1e-9))
+    t = t_all[:n_win]
+    meas = {"theta1": log["theta1"][i0:i0 + n_win], "theta2": log["theta2"][i0:i0 + n_win],
+            "motor_current": log["motor_current"][i0:i0 + n_win]}
+    sig = {"theta1": sensing.pot_sigma_rad(), "theta2": sensing.enc_sigma_rad(),
+           "motor_current": sensing.current_sigma_a()}
+    R_guess, km_guess = _linear_guess(t, meas, duty * base["V_supply"], base)
+    d2 = math.radians(2)
+    th1, th2 = float(np.median(log["theta1"][pre])), float(np.median(log["theta2"][pre]))
+    free = [FreeParam("k_m", km_guess, *BOUNDS["k_m"]),
+            FreeParam("R_m", R_guess, *BOUNDS["R_m"]),
+            FreeParam("eta_gear", base["eta_gear"], *BOUNDS["eta_gear"]),
+            FreeParam("theta1_0", th1, th1 - d2, th1 + d2, "rad"),
+            FreeParam("theta2_0", th2, th2 - d2, th2 + d2, "rad")]
+    base.update(omega1_0=0.0, omega2_0=0.0)
+    inputs = {"motor_enable": True, "motor_duty": duty}
+    own = sim is None
+    sim = sim or PlantSimulator(step=fit_step(log.dt), h_internal=FIT_H_INTERNAL)
+    try:
+        prob = TrajectoryProblem(sim, base, t, meas, sig, [p.name for p in free], inputs=inputs)
+        say(f"{NAME}: fitting k_m, R_m, eta_gear on the first {t[-1]:.2f} s after the step")
+        result = fit(prob.residuals, free, n_starts=n_starts, seed=seed, progress=progress)
+        simd = prob.simulate(result.x, extra=("motor_torque", "omega2"))
+        full = TrajectoryProblem(sim, base, t_all, {k: log[k][i0:] for k in meas}, sig,
+                                 prob.free, inputs=inputs).simulate(result.x)
+    finally:
+        if own:
+            sim.close()
+    block = fit_block(result, meas, {k: simd[k] for k in meas}, {k: k for k in result.names})
+    v = result.values
+    N = base["N_gear"]
+    # eq 6.1: joint torque from the logged current, against the model's torque (own speed) and the
+    # motor law driven by the measured elbow speed (thesis Fig 6.6)
+    tau_meas = v["k_m"] * v["eta_gear"] * N * meas["motor_current"]
+    # elbow speed from the encoder: a Savitzky-Golay derivative (a plain difference of 0.18° counts
+    # at 100 Hz is ±0.3 rad/s of noise, ±1.5 A through the back-EMF)
+    w2_meas = savgol_filter(meas["theta2"], 9, 2, deriv=1, delta=float(np.median(np.diff(t))))
+    i_lim = base["I_peak"]
+    i_ms = np.clip((duty * base["V_supply"] - v["k_m"] * N * w2_meas) / v["R_m"], -i_lim, i_lim)
+    tau_ms = v["eta_gear"] * N * v["k_m"] * i_ms
+    # k_m*eta's standard error through the covariance of the two
+    names = result.names
+    ik, ie = names.index("k_m"), names.index("eta_gear")
+    cov = np.outer(result.stderr, result.stderr) * result.corr
+    g = np.zeros(len(names))
+    g[ik], g[ie] = v["eta_gear"], v["k_m"]
+    kme_se = float(math.sqrt(max(g @ cov @ g, 0.0)))
+    doc = {"experiment": NAME, "log": log.source, "volts": volts, "duty": duty,
+           "step_time": float(log.t[i0]), "window_s": float(t[-1]), "samples": int(len(t)),
+           "simulator": sim.name, "fit": block,
+           "estimates": {k: {"value": v[k], "stderr": result.sigmas[k]} for k in MOTOR},
+           "k_m_eta": {"value": v["k_m"] * v["eta_gear"], "stderr": kme_se},
+           "stall_torque": {"value": v["eta_gear"] * N * v["k_m"] * base["V_supply"] / v["R_m"],
+                            "meaning": "eta N k_m V / R at full duty, unlimited (sigma of eq 2.30)"},
+           "torque": {"rms_model_vs_current_Nm": rms(simd["motor_torque"] - tau_meas),
+                      "rms_measured_speed_vs_current_Nm": rms(tau_ms - tau_meas),
+                      "peak_from_current_Nm": float(np.max(np.abs(tau_meas)))},
+           "after_window": {"rms_deg_theta1": math.degrees(rms(full["theta1"] - log["theta1"][i0:])),
+                            "rms_deg_theta2": math.degrees(rms(full["theta2"] - log["theta2"][i0:]))},
+           "current_limits": limits,
+           "parameters": {**{k: v[k] for k in MOTOR}, **lim_params},
+           "uncertainty": {k: result.sigmas[k] for k in MOTOR}}
+    if out_dir is not None:
+        _outputs(Path(out_dir), doc, t, meas, simd, tau_meas, tau_ms, t_all, log, i0, full)
+    return doc
+
+
+def _outputs(out: Path, doc, t, meas, simd, tau_meas, tau_ms, t_all, log, i0, full) -> None:
+    from bench.sysid import plots, report
+    deg = 180 / math.pi
+    est = doc["estimates"]
+    table = ["| parameter | estimate | datasheet (Table 3.5) |", "|---|---|---|",
+             f"| k_m [N m/A] | {est['k_m']['value']:.4g} ± {est['k_m']['stderr']:.2g} | 0.0277 |",
+             f"| R_m [Ω] | {est['R_m']['value']:.4g} ± {est['R_m']['stderr']:.2g} | 0.39 |",
+             f"| eta_gear | {est['eta_gear']['value']:.4g} ± {est['eta_gear']['stderr']:.2g} | ~0.72 |",
+             f"| k_m·eta [N m/A] | {doc['k_m_eta']['value']:.4g} ± {doc['k_m_eta']['stderr']:.2g} | 0.0199 |",
+             "", f"Fitted window: 0–{doc['window_s']:.2f} s after the step at {doc['step_time']:.2f} s.",
+             f"Torque (eq 6.1) RMS: model vs current {doc['torque']['rms_model_vs_current_Nm']:.3f} N m, "
+             f"measured-speed model vs current {doc['torque']['rms_measured_speed_vs_current_Nm']:.3f} N m."]
+    lim = doc["current_limits"]
+    extra = ["## Controller current limits", ""]
+    if lim.get("limited"):
+        pk = lim["I_peak"]
+        extra += [f"- continuous: {lim['I_cont']['value']:.3f} ± {lim['I_cont']['stderr']:.2g} A",
+                  f"- peak: {pk['value']:.3f} A" + ("" if pk.get("observed") else
+                                                     f" (not reached: nominal; the log peaks at {pk['lower_bound']:.2f} A)"),
+                  f"- t_peak (I²t budget): {lim['t_peak']['value']:.3f} s; drop at t = {lim['drop_time']:.2f} s"]
+    else:
+        extra.append(f"- no limit reached ({lim.get('reason')})")
+    extra += ["", "![torque](torque_eq6_1.png)", "", "![full log](step_full.png)"]
+    report.generic_fit_outputs(out, doc, "Motor step: motor and gearbox", "step_transient.png", t,
+                               [("theta1", "θ1", meas["theta1"]), ("theta2", "θ2", meas["theta2"]),
+                                ("motor_current", "I", meas["motor_current"])],
+                               [simd["theta1"], simd["theta2"], simd["motor_current"]],
+                               {"theta1": deg, "theta2": deg}, {"theta1": "deg", "theta2": "deg",
+                                                                "motor_current": "A"},
+                               table, extra, source=f"bench sysid {NAME}")
+    plots.lines(out / "torque_eq6_1.png",
+                [("from current (eq 6.1)", t, tau_meas), ("model (own speed)", t, simd["motor_torque"]),
+                 ("model (measured speed)", t, tau_ms)],
+                "Elbow torque: from the logged current vs the motor model", "torque [N m]")
+    plots.lines(out / "step_full.png",
+                [("θ2 measured", t_all, log["theta2"][i0:] * deg), ("θ2 fitted model", t_all, full["theta2"] * deg),
+                 ("θ1 measured", t_all, log["theta1"][i0:] * deg), ("θ1 fitted model", t_all, full["theta1"] * deg)],
+                "Motor step, whole log (fitted on the shaded window)", "angle [deg]",
+                vspan=(0.0, doc["window_s"]))

@@ -1,0 +1,275 @@
+"""Single-pendulum release (ROBOT.md §10.1, thesis §6.1, Table 6.1).
+
+One link hangs from the replacement gripper, is released from an angle and swings to rest; θ1 is
+read from the pivot potentiometer. The pivot friction is fitted twice, Coulomb + viscous and
+viscous only, by simulating the plant FMU itself with the elbow locked and m2 = I2 = 0 (a single
+rigid link with link-1 parameters).
+
+Initial state: the log is trimmed at the release (see common.detect_release); θ(0) and ω(0) are
+then fitted as nuisance parameters, θ(0) within ±2° of the first sample and ω(0) within ±1 rad/s
+(a release from rest fits ω(0) ≈ 0), so neither a noisy first sample nor a trim a sample late
+biases the friction.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from bench.sysid import logs, sensing
+from bench.sysid.common import detect_release, fit_block, on_log_times, write_json
+from bench.sysid.errors import SysidError
+from bench.sysid.estimator import FreeParam, fit
+from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
+
+NAME = "pendulum-release"
+TABLE_6_1 = {"Fc1": 0.105, "fv1": 0.05}          # Coulomb+viscous fit of the thesis (truth default)
+LINK_KEYS = ("m1", "lc1", "I1", "l1", "g")
+CHANNELS = [logs.THETA1]
+
+
+def single_link_parameters(link: dict | None = None) -> dict:
+    """FMU parameters for one rigid link on the pivot: elbow locked, m2 = I2 = 0, no stiction."""
+    p = plant_defaults()
+    p.update(elbow_locked=True, m2=0.0, I2=0.0, theta2_0=0.0, omega2_0=0.0, Fs1=0.0, Fs2=0.0)
+    p.update(TABLE_6_1)
+    if link:
+        unknown = set(link) - set(p)
+        if unknown:
+            raise SysidError(f"unknown link parameter(s): {', '.join(sorted(unknown))}")
+        p.update(link)
+    return p
+
+
+def read(path: str | Path) -> logs.Log:
+    return logs.read_log(path, CHANNELS, min_duration=2.0, min_samples=100)
+
+
+# --- simulate -----------------------------------------------------------------------------------
+
+def simulate(out_dir: str | Path, *, seed: int = 1, theta0_deg: float = 30.0, duration: float = 20.0,
+             hold: float = 0.5, rate: float = 100.0, truth: dict | None = None, link: dict | None = None,
+             name: str = "release", sim=None) -> dict:
+    """A release on the bench: plant + pot model (quantisation, noise), seeded; writes
+    ``<name>.csv`` (t, theta1) and ``<name>_truth.json`` (``truth.json`` for the default name)."""
+    out_dir = Path(out_dir)
+    params = single_link_parameters(link)
+    params.update(truth or {})
+    params.update(theta1_0=math.radians(theta0_deg), omega1_0=0.0)
+    own = sim is None
+    sim = sim or PlantSimulator(step=1.0 / rate)
+    try:
+        res = sim.run(params, duration, ["theta1"])
+    finally:
+        if own:
+            sim.close()
+    n_hold = int(round(hold * rate))
+    theta_true = np.concatenate([np.full(n_hold, params["theta1_0"]), res["theta1"]])
+    t = np.arange(len(theta_true)) / rate
+    counts = sensing.measure_pot(theta_true, seed, rate)
+    theta_meas = sensing.pot_counts_to_rad(counts)
+    csv_path = logs.write_csv(out_dir / f"{name}.csv", t, {"theta1": theta_meas},
+                              comment=f"bench sysid {NAME} simulate, seed {seed}")
+    truth_doc = {
+        "experiment": NAME, "seed": seed, "release_time": hold, "rate_hz": rate,
+        "truth": {k: params[k] for k in ("Fc1", "fv1")},
+        "initial": {"theta1_0": params["theta1_0"], "omega1_0": 0.0},
+        "link": {k: params[k] for k in LINK_KEYS},
+        "fixed": {"omega_th": params["omega_th"], "Fs1": params["Fs1"]},
+        "sensor": {"pot_rad_per_count": sensing.POT_RAD_PER_COUNT,
+                   "pot_noise_counts": sensing.POT_NOISE_COUNTS},
+        "log": str(csv_path),
+    }
+    truth_path = write_json(out_dir / ("truth.json" if name == "release" else f"{name}_truth.json"),
+                            truth_doc)
+    return {**truth_doc, "log": csv_path, "truth_file": truth_path}
+
+
+# --- estimate -------------------------------------------------------------------------------------
+
+MODELS = {
+    "coulomb_viscous": {"Fc1": ("Fc", 0.1, 0.0, 5.0), "fv1": ("fv", 0.05, 0.0, 5.0)},
+    "viscous_only": {"fv1": ("fv", 0.1, 0.0, 5.0)},
+}
+
+
+class _Problem:
+    """Residuals of one model on one (trimmed) log: θ(t) simulated minus measured, over σ_pot."""
+
+    def __init__(self, sim, base: dict, t: np.ndarray, theta: np.ndarray, free: list[str],
+                 fixed: dict | None = None):
+        self.sim, self.base, self.t, self.theta, self.free = sim, dict(base), t, theta, free
+        self.base.update(fixed or {})
+        self.sigma = sensing.pot_sigma_rad()
+        self.duration = float(t[-1]) + 1e-9
+
+    def params(self, x: np.ndarray) -> dict:
+        p = dict(self.base)
+        p.update(zip(self.free, map(float, x)))
+        return p
+
+    def simulate(self, x: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+        t = self.t if t is None else t
+        out = self.sim.run(self.params(x), float(t[-1]) + 1e-9, ["theta1"])
+        return on_log_times(out, t, ["theta1"])["theta1"]
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        return (self.simulate(x) - self.theta) / self.sigma
+
+
+def _trimmed(log: logs.Log) -> tuple[np.ndarray, np.ndarray, float]:
+    i0 = detect_release(log.t, log["theta1"], sensing.pot_sigma_rad())
+    t = log.t[i0:] - log.t[i0]
+    return t, log["theta1"][i0:], float(log.t[i0])
+
+
+def initial_rate(t: np.ndarray, theta: np.ndarray, n: int = 6) -> float:
+    """d(theta)/dt at the first sample, from a quadratic through the first few samples."""
+    c = np.polyfit(t[:n] - t[0], theta[:n], 2)
+    return float(c[1])
+
+
+def _initial_params(t: np.ndarray, theta: np.ndarray, guess: dict | None = None) -> list[FreeParam]:
+    th0 = float(theta[0])
+    guess = guess or {}
+    w0 = float(np.clip(guess.get("omega1_0", initial_rate(t, theta)), -0.99, 0.99))
+    return [FreeParam("theta1_0", guess.get("theta1_0", th0), th0 - math.radians(2),
+                      th0 + math.radians(2), "rad"),
+            FreeParam("omega1_0", w0, -1.0, 1.0, "rad/s")]
+
+
+def extrema(theta: np.ndarray, sigma: float) -> np.ndarray:
+    """Indices of the turning points of a swing (sign changes of the smoothed slope)."""
+    k = 5
+    smooth = np.convolve(theta, np.ones(k) / k, mode="same")
+    d = np.diff(smooth)
+    idx = np.flatnonzero(np.sign(d[1:]) != np.sign(d[:-1])) + 1
+    idx = idx[(idx > k) & (idx < len(theta) - k)]
+    keep, last = [], None      # drop wiggles of the noise: successive extrema must alternate sides
+    for i in idx:
+        if last is None or abs(theta[i] - theta[last]) > 6 * sigma:
+            keep.append(i)
+            last = i
+    return np.array(keep, dtype=int)
+
+
+def decay_guess(t: np.ndarray, theta: np.ndarray, base: dict) -> dict:
+    """Starting friction from the amplitude decay: per half swing the amplitude drops by
+    2 Fc / (m g lc) (Coulomb) plus pi zeta A (viscous, zeta = fv / (2 J w_n)); a line through
+    (A, dA) gives both. Small-angle theory, only a starting point for the fit."""
+    J = base["I1"] + base["m1"] * base["lc1"] ** 2
+    mgl = base["m1"] * base["g"] * base["lc1"]
+    wn = math.sqrt(mgl / J)
+    ext = extrema(theta, sensing.pot_sigma_rad())
+    amps = np.abs(theta[ext])
+    guess = {"Fc1": 0.1, "fv1": 0.05, "fv1_only": 0.1}
+    if len(amps) >= 4:
+        dA = amps[:-1] - amps[1:]
+        Am = 0.5 * (amps[:-1] + amps[1:])
+        ok = amps[1:] > math.radians(0.5)
+        if ok.sum() >= 3:
+            c1, c0 = np.polyfit(Am[ok], dA[ok], 1)
+            guess["Fc1"] = float(np.clip(c0 * mgl / 2, 1e-3, 4.0))
+            guess["fv1"] = float(np.clip(c1 * 2 * J * wn / math.pi, 1e-3, 4.0))
+            c_only = float(np.sum(Am[ok] * dA[ok]) / np.sum(Am[ok] ** 2))
+            guess["fv1_only"] = float(np.clip(c_only * 2 * J * wn / math.pi, 1e-3, 4.0))
+    return guess
+
+
+def fit_model(sim, base: dict, t: np.ndarray, theta: np.ndarray, model: str, *, n_starts: int,
+              seed: int, progress: Callable[[str], None] | None = None,
+              guess: dict | None = None):
+    spec = MODELS[model]
+    fixed = {} if model == "coulomb_viscous" else {"Fc1": 0.0}
+    if guess is None:
+        g = decay_guess(t, theta, base)
+        guess = {"Fc1": g["Fc1"], "fv1": g["fv1"] if model == "coulomb_viscous" else g["fv1_only"]}
+    free = [FreeParam(k, guess.get(k, g), lo, hi) for k, (_, g, lo, hi) in spec.items()]
+    free += _initial_params(t, theta, guess)
+    prob = _Problem(sim, base, t, theta, [p.name for p in free], fixed)
+    result = fit(prob.residuals, free, n_starts=n_starts, seed=seed, progress=progress)
+    return prob, result
+
+
+def estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int = 3, seed: int = 0,
+             validate: logs.Log | None = None, out_dir: str | Path | None = None,
+             progress: Callable[[str], None] | None = None) -> dict:
+    """Fit both friction models to a release log; returns the result document (see docs/sysid.md)."""
+    say = progress or (lambda _m: None)
+    base = single_link_parameters(link)
+    t, theta, t_release = _trimmed(log)
+    if t[-1] < 2.0:
+        raise SysidError(f"{log.source}: only {t[-1]:.2f} s of data after the release at "
+                         f"t={t_release:.2f} s; need at least 2 s")
+    own = sim is None
+    sim = sim or PlantSimulator(step=fit_step(log.dt), h_internal=FIT_H_INTERNAL)
+    doc: dict = {
+        "experiment": NAME, "log": log.source, "samples": int(len(t)), "sample_period": log.dt,
+        "release_time": t_release, "duration_fitted": float(t[-1]),
+        "simulator": getattr(sim, "name", type(sim).__name__),
+        "link": {k: base[k] for k in LINK_KEYS}, "omega_th": base["omega_th"],
+    }
+    fitted: dict[str, np.ndarray] = {}
+    try:
+        for model in MODELS:
+            say(f"{NAME}: fitting {model.replace('_', ' ')} friction")
+            prob, result = fit_model(sim, base, t, theta, model, n_starts=n_starts, seed=seed,
+                                     progress=progress)
+            names = {k: short for k, (short, *_r) in MODELS[model].items()}
+            names.update(theta1_0="theta1_0", omega1_0="omega1_0")
+            sim_theta = prob.simulate(result.x)
+            fitted[model] = sim_theta
+            block = fit_block(result, {"theta1": theta}, {"theta1": sim_theta}, names)
+            block["theta1_0_deg"] = math.degrees(block["theta1_0"])
+            block["residual_std_deg"] = float(np.degrees(np.std(sim_theta - theta)))
+            block["validation"] = _validate(sim, base, model, result, log.source, t, theta,
+                                            validate, progress)
+            doc[model] = block
+    finally:
+        if own:
+            sim.close()
+    cv, vo = doc["coulomb_viscous"], doc["viscous_only"]
+    doc["rms_ratio_viscous_over_coulomb"] = vo["rms_deg"] / max(cv["rms_deg"], 1e-12)
+    doc["parameters"] = {"Fc1": cv["Fc"], "fv1": cv["fv"]}
+    doc["uncertainty"] = {"Fc1": cv["Fc_stderr"], "fv1": cv["fv_stderr"]}
+    if out_dir is not None:
+        from bench.sysid import report
+        report.pendulum_release_outputs(Path(out_dir), doc, t, theta, fitted)
+    return doc
+
+
+def _validate(sim, base: dict, model: str, result, source: str, t: np.ndarray, theta: np.ndarray,
+              validate: logs.Log | None, progress) -> dict:
+    """Held-out check: friction from the fit, only the initial state refitted on the other data.
+
+    With a second release log: that log. Without: fit the first half of this log, predict the
+    second half from the state the fit reaches there (an honest out-of-sample prediction).
+    """
+    friction = {k: result.values[k] for k in MODELS[model]}
+    if model == "viscous_only":
+        friction["Fc1"] = 0.0
+    if validate is not None:
+        t2, theta2, _ = _trimmed(validate)
+        free = _initial_params(t2, theta2)
+        prob = _Problem(sim, base, t2, theta2, [p.name for p in free], friction)
+        res2 = fit(prob.residuals, free, n_starts=1)
+        err = prob.simulate(res2.x) - theta2
+        return {"kind": "second log", "log": validate.source,
+                "rms_deg": math.degrees(float(np.sqrt(np.mean(err ** 2)))),
+                "samples": int(len(t2))}
+    half = len(t) // 2
+    if half < 50:
+        return {"kind": "none", "reason": "log too short to split"}
+    guess = dict(result.values)
+    prob_h, res_h = fit_model(sim, base, t[:half], theta[:half], model, n_starts=1, seed=0,
+                              guess=guess)
+    pred = prob_h.simulate(res_h.x, t)
+    err = pred[half:] - theta[half:]
+    fr = {k: res_h.values[k] for k in MODELS[model]}
+    return {"kind": "second half", "fitted_on_s": [0.0, float(t[half - 1])],
+            "predicted_s": [float(t[half]), float(t[-1])],
+            "rms_deg": math.degrees(float(np.sqrt(np.mean(err ** 2)))),
+            "friction_first_half": fr}

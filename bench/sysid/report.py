@@ -1,0 +1,76 @@
+"""The files an estimate leaves in its output folder: estimates.json, plots, report.md, params.toml."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from bench.sysid import params as params_file
+from bench.sysid import plots
+from bench.sysid.common import write_json
+
+
+def _fmt(v: float, s: float | None = None, digits: int = 4) -> str:
+    if s is None or not math.isfinite(s):
+        return f"{v:.{digits}g}"
+    return f"{v:.{digits}g} ± {s:.2g}"
+
+
+def _corr_table(fit_json: dict) -> list[str]:
+    names = fit_json["correlation"]["names"]
+    m = fit_json["correlation"]["matrix"]
+    out = ["| | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for n, row in zip(names, m):
+        out.append(f"| {n} | " + " | ".join(f"{c:+.2f}" for c in row) + " |")
+    return out
+
+
+def _write_common(out: Path, doc: dict, title: str, body: list[str], meta_source: str) -> None:
+    write_json(out / "estimates.json", doc)
+    params_file.save(out / "params.toml", doc["parameters"], uncertainty=doc.get("uncertainty"),
+                     meta={"source": meta_source, "log": doc.get("log", "")})
+    text = [f"# {title}", "", f"Log: `{doc.get('log', '')}`", ""] + body + [
+        "", "Files: `estimates.json` (all numbers), `params.toml` (load into the plant: "
+        "`--params params.toml`, see docs/sysid.md), PNG plots.", ""]
+    (out / "report.md").write_text("\n".join(text))
+
+
+def pendulum_release_outputs(out: Path, doc: dict, t: np.ndarray, theta: np.ndarray,
+                             fitted: dict[str, np.ndarray]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    labels = {"coulomb_viscous": "Coulomb + viscous", "viscous_only": "viscous only"}
+    plots.measured_vs_fitted(out / "release_fit.png", t, [("theta1", "θ1", theta)],
+                             {labels[k]: [v] for k, v in fitted.items()},
+                             "Single-pendulum release: measured vs fitted", {"theta1": 180 / math.pi},
+                             {"theta1": "deg"})
+    cv, vo = doc["coulomb_viscous"], doc["viscous_only"]
+    body = [
+        f"Release at t = {doc['release_time']:.2f} s; {doc['samples']} samples fitted "
+        f"({doc['duration_fitted']:.1f} s), simulator: {doc['simulator']}.", "",
+        "| model | Fc [N m] | fv [N m s/rad] | RMS [deg] | fit [%] | validation RMS [deg] |",
+        "|---|---|---|---|---|---|",
+        f"| Coulomb + viscous | {_fmt(cv['Fc'], cv['Fc_stderr'])} | {_fmt(cv['fv'], cv['fv_stderr'])} | "
+        f"{cv['rms_deg']:.3f} | {cv['fit_percent']:.2f} | {cv['validation'].get('rms_deg', float('nan')):.3f} |",
+        f"| viscous only | – | {_fmt(vo['fv'], vo['fv_stderr'])} | {vo['rms_deg']:.3f} | "
+        f"{vo['fit_percent']:.2f} | {vo['validation'].get('rms_deg', float('nan')):.3f} |",
+        "", f"RMS ratio viscous-only / Coulomb+viscous: {doc['rms_ratio_viscous_over_coulomb']:.2f} "
+        "(thesis Table 6.1: 13.6° / 3.5° = 3.9).", "",
+        f"Validation: {cv['validation'].get('kind')} (friction fixed from the fit, initial state "
+        "refitted or carried over).", "",
+        "Correlations (Coulomb + viscous):", "", *_corr_table(cv["fit"]),
+        "", "![fit](release_fit.png)",
+    ]
+    _write_common(out, doc, "Pendulum release: pivot friction", body, "bench sysid pendulum-release")
+
+
+def generic_fit_outputs(out: Path, doc: dict, title: str, png: str, t: np.ndarray,
+                        channels: list[tuple[str, str, np.ndarray]], fitted: list[np.ndarray],
+                        scale: dict, units: dict, table: list[str], extra: list[str] = (),
+                        source: str = "") -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    plots.measured_vs_fitted(out / png, t, channels, {"fitted": fitted}, title, scale, units)
+    body = [*table, "", "Correlations:", "", *_corr_table(doc["fit"]["fit"]), "", *extra, "",
+            f"![fit]({png})"]
+    _write_common(out, doc, title, body, source)

@@ -1,0 +1,130 @@
+"""The models the fits simulate: the plant FMU itself, and a naive solve_ivp model (benchmark baseline).
+
+Both take a full FMU parameter dict and return the named outputs sampled on a uniform grid
+``t = 0, step, 2 step, ...``; the experiments interpolate onto the log's own time stamps.
+``PlantSimulator`` keeps one FMU instance and resets it between candidates, so a fit costs one
+instantiation however many simulations it runs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from bench.sysid.errors import SysidError
+
+Inputs = Callable[[float, dict], dict] | dict | None
+
+# Fits run the FMU with a coarser internal RK4 step than its default: at 2 ms the single-link
+# release differs from the 0.25 ms solution by < 1e-5 rad (100x below the pot's noise), and each
+# candidate simulates faster.
+FIT_H_INTERNAL = 2e-3
+
+
+def fit_step(log_dt: float) -> float:
+    """Communication step for fitting a log sampled every log_dt (outputs interpolated onto it)."""
+    return float(min(max(log_dt, 0.002), 0.02))
+
+
+def plant_defaults() -> dict[str, float]:
+    """The FMU's own parameter defaults (plant_fmu/variables.py), the single source of truth."""
+    try:
+        from plant_fmu.variables import VARIABLES
+    except ImportError:        # installed without the source tree: ROBOT.md §3 values
+        return dict(m1=4.071, m2=2.188, l1=0.798, l2=1.0, lc1=0.379, lc2=0.634, I1=0.1085,
+                    I2=0.1829, g=9.81, Fc1=0.255, Fc2=0.3, fv1=0.15, fv2=0.25, Fs1=0.0, Fs2=0.0,
+                    k_m=0.0277, R_m=0.39, N_gear=74.0, eta_gear=0.72, V_supply=48.0, I_peak=15.0,
+                    I_cont=3.7, t_peak=0.75, omega_th=0.01)
+    return {name: (float(start) if isinstance(start, (int, float)) else start)
+            for name, typ, caus, start, *_ in VARIABLES if caus == "parameter"}
+
+
+class PlantSimulator:
+    """Simulates through bench.plant.Plant (the FMU), one instance reused across candidates."""
+
+    name = "plant FMU"
+
+    def __init__(self, step: float = 0.01, fmu: str | None = None, fmi: int = 3,
+                 h_internal: float | None = None):
+        try:
+            from bench.plant import Plant, PlantError, default_fmu_path
+        except ImportError as exc:
+            raise SysidError(f"the plant wrapper bench.plant is not available ({exc})")
+        try:
+            self._plant = Plant(fmu or default_fmu_path(fmi=fmi), step=step)
+        except FileNotFoundError as exc:
+            raise SysidError(str(exc))
+        except PlantError as exc:
+            raise SysidError(f"cannot start the plant FMU: {exc}")
+        self.step = step
+        self.h_internal = h_internal
+        self.runs = 0
+
+    def run(self, params: dict, duration: float, outputs: list[str], inputs: Inputs = None) -> dict:
+        if self.h_internal is not None:
+            params = {**params, "h_internal": self.h_internal}
+        self._plant.set_parameters(params)
+        self._plant.reset()
+        self.runs += 1
+        out = self._plant.simulate(duration, inputs=inputs, outputs=outputs)
+        return {k: np.asarray(v, dtype=float) for k, v in out.items()}
+
+    def close(self) -> None:
+        self._plant.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def friction(omega, Fc: float, fv: float, omega_th: float):
+    """The plant's friction law (ROBOT.md §4): Coulomb ramped through zero below omega_th, + viscous."""
+    return Fc * np.clip(omega / omega_th, -1.0, 1.0) + fv * omega
+
+
+class NaiveSingleLinkSimulator:
+    """The single-link release as a Python ODE under scipy solve_ivp: the benchmark's baseline.
+
+    Same equations as the FMU with elbow_locked, m2 = I2 = 0 and no stiction (Fs1 = 0). Only
+    theta1/omega1 outputs.
+    """
+
+    name = "solve_ivp (Python RHS)"
+
+    def __init__(self, step: float = 0.01, rtol: float = 1e-8, atol: float = 1e-10):
+        self.step, self.rtol, self.atol = step, rtol, atol
+        self.runs = 0
+
+    def run(self, params: dict, duration: float, outputs: list[str], inputs: Inputs = None) -> dict:
+        if params.get("Fs1", 0.0) > 0:
+            raise SysidError("the naive simulator has no stiction (Fs1 must be 0)")
+        m, lc, I, g = params["m1"], params["lc1"], params["I1"], params["g"]
+        Fc, fv, wth = params["Fc1"], params["fv1"], params["omega_th"]
+        J = I + m * lc * lc
+        mgl = m * g * lc
+
+        def rhs(_t, y):
+            th, w = y
+            return (w, (-mgl * math.sin(th) - Fc * min(max(w / wth, -1.0), 1.0) - fv * w) / J)
+
+        n = int(round(duration / self.step)) + 1
+        t = np.arange(n) * self.step
+        sol = solve_ivp(rhs, (0.0, t[-1]), [params["theta1_0"], params["omega1_0"]], t_eval=t,
+                        method="RK45", rtol=self.rtol, atol=self.atol)
+        self.runs += 1
+        res = {"t": t, "theta1": sol.y[0], "omega1": sol.y[1]}
+        return {k: res[k] for k in ["t", *outputs]}
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,90 @@
+"""CAN transport (python-can): each protocol message is one CAN frame on the bus.
+
+Any python-can interface by name (``interface="virtual" | "socketcan" | "slcan" | "pcan" …`` with
+its ``channel``); the receiver regroups frames into whole protocol frames with
+``protocols.frames.FrameAssembler``. Extra keyword options go to ``can.Bus`` unchanged (for slcan:
+``tty_baudrate``, ``sleep_after_open``; see docs/transports.md).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any, Optional
+
+import can
+
+from bench.transports.base import Frame, Msg, Transport, TransportError
+from protocols.frames import FrameAssembler
+
+DEFAULT_INTERFACE = "virtual"
+DEFAULT_CHANNEL = "brachiator"
+
+
+class CanTransport(Transport):
+    name = "can"
+
+    def __init__(self, role: str, interface: str = DEFAULT_INTERFACE,
+                 channel: Optional[str] = DEFAULT_CHANNEL, bitrate: Optional[int] = None,
+                 **bus_options: Any) -> None:
+        super().__init__(role)
+        if interface not in can.VALID_INTERFACES:
+            raise TransportError(f"can: unknown python-can interface {interface!r}; known: "
+                                 f"{', '.join(sorted(can.VALID_INTERFACES))}")
+        kwargs = dict(bus_options)
+        if bitrate is not None:
+            kwargs["bitrate"] = int(bitrate)
+        try:
+            self._bus = can.Bus(interface=interface, channel=channel, **kwargs)
+        except (can.CanError, OSError, ValueError, ImportError) as exc:
+            raise TransportError(f"can: cannot open {interface} channel {channel!r}: {exc}") \
+                from None
+        self.interface, self.channel = interface, channel
+        self._assembler = FrameAssembler()
+        self._read_lock = threading.Lock()
+
+    def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
+        for can_id, data in msgs:
+            message = can.Message(arbitration_id=can_id, data=data,
+                                  is_extended_id=can_id > 0x7FF)
+            try:
+                self._bus.send(message)
+            except can.CanError as exc:
+                raise TransportError(f"can: send on {self.interface} {self.channel!r} failed: "
+                                     f"{exc}") from None
+            self._count("bytes_sent", len(data))
+        self._count("can_frames_sent", len(msgs))
+
+    def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._read_lock:
+            while True:
+                wait = None if deadline is None else max(0.0, deadline - time.monotonic())
+                try:
+                    message = self._bus.recv(wait)
+                except can.CanError as exc:
+                    raise TransportError(f"can: receive on {self.interface} {self.channel!r} "
+                                         f"failed: {exc}") from None
+                if message is None:
+                    return None
+                if message.is_error_frame or message.is_remote_frame:
+                    continue
+                self._count("can_frames_received")
+                self._count("bytes_received", len(message.data))
+                try:
+                    done = self._assembler.push((message.arbitration_id, bytes(message.data)))
+                except Exception:  # a frame the protocol does not know: count it, keep going
+                    self._count("frames_rejected")
+                    continue
+                if done is not None:
+                    return done[0], list(done[1])
+
+    def _close(self) -> None:
+        try:
+            self._bus.shutdown()
+        except (can.CanError, OSError):
+            pass
+
+    def _extra_stats(self) -> dict:
+        return {"interface": self.interface, "channel": self.channel,
+                "assembler_errors": dict(self._assembler.errors)}

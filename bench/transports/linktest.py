@@ -1,0 +1,349 @@
+"""The link check behind `bench link test`: numbered sensor frames to an echo peer and back.
+
+``run_link_test(transport, n)`` needs only an open transport whose far end echoes (a board with
+an echo firmware, or bench.transports.echo); ``EchoPeer`` starts such a peer over a medium it sets
+up itself (a linked pty pair for serial and slcan, a loopback Zenoh endpoint, a thread for the
+in-process transports). Result keys are documented in docs/transports.md.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from typing import Callable, Optional
+
+import numpy as np
+
+from bench.transports import Transport, TransportError, open_transport
+from bench.transports.pty import LinkedPty
+from protocols import codec, frames
+
+PROBE_SEQ0 = 0xFFFF0000  # probes are numbered far above the test frames, so never mistaken
+RESULT_KEYS = ("transport", "peer", "frames", "rate_hz", "frame_bytes", "sent", "received",
+               "lost", "reordered", "duplicated", "corrupt", "loss_ratio", "rtt_min_ms",
+               "rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "rtt_mean_ms", "duration_s",
+               "frames_per_s", "faults", "ok", "error", "transport_stats")
+
+
+class LinkBroken(Exception):
+    """The peer never answered, or stopped answering altogether."""
+
+
+def sensor_frame(seq: int, rng: random.Random) -> list[tuple[int, bytes]]:
+    """A real encoded sensor frame: random in-range register values, sequence number ``seq``."""
+    values = {}
+    for name in codec.signals("sensors"):
+        lo, hi = codec.signal_range("sensors", name)
+        values[name] = rng.randint(int(lo), int(hi))
+    values["seq"] = seq
+    values["bench_time_us"] = (seq * 1000) & 0xFFFFFFFF
+    return codec.encode("sensors", values)
+
+
+def _key(msgs) -> tuple:
+    return tuple((cid, bytes(data)) for cid, data in msgs)
+
+
+def _damage_count(stats: dict) -> int:
+    """Frames the transport itself saw arrive damaged (before any content check)."""
+    n = stats.get("frames_rejected", 0)
+    n += sum(stats.get("decoder_errors", {}).values())
+    n += stats.get("assembler_errors", {}).get("incomplete", 0)
+    return n
+
+
+def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: int = 0,
+                  connect_timeout: float = 10.0, drain_timeout: float = 1.0,
+                  progress: Optional[Callable[[str], None]] = None) -> dict:
+    """Send ``n`` sensor frames over ``t`` to an echo peer; count what comes back.
+
+    Raises LinkBroken if no probe is answered within ``connect_timeout`` s. Frames are sent as
+    fast as the link takes them, or paced at ``rate_hz``; the run ends when all are back or
+    none has arrived for ``drain_timeout`` s after the last was sent.
+    """
+    say = progress or (lambda msg: None)
+    rng = random.Random(seed)
+    test_frames = [sensor_frame(i, rng) for i in range(n)]
+    index = {_key(m): i for i, m in enumerate(test_frames)}
+    frame_bytes = len(frames.pack(test_frames[0])) if n else 0
+
+    # -- handshake: probe until the peer answers -------------------------------------------------
+    say(f"waiting up to {connect_timeout:g} s for the echo peer")
+    probes = set()
+    t_end = time.monotonic() + connect_timeout
+    answered = False
+    k = 0
+    while time.monotonic() < t_end and not answered:
+        probe = sensor_frame(PROBE_SEQ0 + k, rng)
+        probes.add(_key(probe))
+        k += 1
+        t.send("sensors", probe)
+        t_probe = time.monotonic() + 0.1
+        while time.monotonic() < min(t_probe, t_end):
+            got = t.recv(max(0.0, min(t_probe, t_end) - time.monotonic()))
+            if got is not None and _key(got[1]) in probes:
+                answered = True
+                break
+    if not answered:
+        raise LinkBroken(f"no answer from the echo peer within {connect_timeout:g} s "
+                         f"({k} probe frames sent over {t.name})")
+    while t.recv(0.05) is not None:  # late answers to earlier probes
+        pass
+
+    # -- the test --------------------------------------------------------------------------------
+    base = t.stats
+    sent_at = np.full(n, np.nan)
+    rtt = np.full(n, np.nan)
+    sent = [0]
+    send_error: list[BaseException] = []
+
+    def sender() -> None:
+        t0 = time.monotonic()
+        try:
+            for i, msgs in enumerate(test_frames):
+                if rate_hz:
+                    delay = t0 + i / rate_hz - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                sent_at[i] = time.monotonic()
+                t.send("sensors", msgs)
+                sent[0] = i + 1
+        except Exception as exc:  # reported by the main thread
+            send_error.append(exc)
+
+    received = reordered = duplicated = mismatched = 0
+    highest = -1
+    th = threading.Thread(target=sender, name="link-test-sender", daemon=True)
+    t_start = time.monotonic()
+    th.start()
+    last_rx = time.monotonic()
+    next_report = t_start + 1.0
+    while True:
+        got = t.recv(0.05)
+        now = time.monotonic()
+        if got is not None:
+            last_rx = now
+            i = index.get(_key(got[1]))
+            if i is None:
+                if _key(got[1]) not in probes:
+                    mismatched += 1
+            elif not np.isnan(rtt[i]):
+                duplicated += 1
+            else:
+                rtt[i] = now - sent_at[i]
+                received += 1
+                if i < highest:
+                    reordered += 1
+                highest = max(highest, i)
+        if now >= next_report:
+            say(f"{sent[0]}/{n} sent, {received} back")
+            next_report = now + 1.0
+        if received == n or send_error:
+            break
+        if not th.is_alive() and now - max(last_rx, sent_at[n - 1] if n else t_start) \
+                > drain_timeout:
+            break
+    th.join(timeout=5)
+    duration = time.monotonic() - t_start
+    if send_error:
+        raise TransportError(f"sending failed after {sent[0]} frames: {send_error[0]}")
+    stats = t.stats
+    corrupt = mismatched + _damage_count(stats) - _damage_count(base)
+    rtts = rtt[~np.isnan(rtt)] * 1e3
+
+    def ms(x) -> Optional[float]:
+        return round(float(x), 4) if rtts.size else None
+
+    result = {
+        "transport": t.name, "frames": n, "rate_hz": rate_hz, "frame_bytes": frame_bytes,
+        "sent": sent[0], "received": received, "lost": sent[0] - received,
+        "reordered": reordered, "duplicated": duplicated, "corrupt": corrupt,
+        "loss_ratio": round((sent[0] - received) / sent[0], 6) if sent[0] else None,
+        "rtt_min_ms": ms(rtts.min()) if rtts.size else None,
+        "rtt_p50_ms": ms(np.percentile(rtts, 50)) if rtts.size else None,
+        "rtt_p99_ms": ms(np.percentile(rtts, 99)) if rtts.size else None,
+        "rtt_max_ms": ms(rtts.max()) if rtts.size else None,
+        "rtt_mean_ms": ms(rtts.mean()) if rtts.size else None,
+        "duration_s": round(duration, 4),
+        "frames_per_s": round(received / duration, 1) if duration > 0 else None,
+        "transport_stats": stats,
+    }
+    say(f"{result['sent']} sent, {received} back, {result['lost']} lost, {reordered} reordered, "
+        f"{corrupt} corrupt, rtt p50 {result['rtt_p50_ms']} ms p99 {result['rtt_p99_ms']} ms")
+    if n and received == 0:
+        raise LinkBrokenWith(result)
+    return result
+
+
+class LinkBrokenWith(LinkBroken):
+    """Probes were answered, then no test frame came back; ``result`` holds the counts."""
+
+    def __init__(self, result: dict) -> None:
+        super().__init__(f"the echo peer answered the probes, then none of {result['sent']} "
+                         "frames came back")
+        self.result = result
+
+
+# -- peers ---------------------------------------------------------------------------------------
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def echo_command(transport: str, options: dict, bare: bool = False) -> list[str]:
+    """The command line of a bench.transports.echo process for firmware-side ``options``."""
+    cmd = [sys.executable, "-m", "bench.transports.echo", "--transport", transport]
+    extra = dict(options)
+    for key, flag in (("port", "--port"), ("baud", "--baud"), ("endpoint", "--endpoint"),
+                      ("mode", "--zenoh-mode"), ("bench_id", "--bench-id"),
+                      ("interface", "--interface"), ("channel", "--channel"),
+                      ("bitrate", "--bitrate"), ("tty_baudrate", "--baud")):
+        if key in extra:
+            value = extra.pop(key)
+            if value is not None and not (flag == "--baud" and flag in cmd):
+                cmd += [flag, str(value)]
+    for key, value in extra.items():
+        cmd += ["--can-option", f"{key}={value}"]
+    if bare:
+        cmd.append("--bare")
+    return cmd
+
+
+class EchoProcess:
+    """A bench.transports.echo child process; its stderr is kept for error messages."""
+
+    def __init__(self, cmd: list[str]) -> None:
+        self.cmd = cmd
+        self._err = tempfile.TemporaryFile()
+        # the child imports bench and protocols from where this process did, installed or not
+        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                     stderr=self._err, env=env)
+
+    def stderr(self) -> str:
+        self._err.seek(0)
+        return self._err.read().decode(errors="replace").strip()
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, kill: bool = False) -> None:
+        if self.proc.poll() is None:
+            if kill:
+                self.proc.kill()
+            else:
+                self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._err.close()
+
+
+class _EchoThread:
+    """An echo peer inside this process (inproc, and python-can's in-process virtual bus)."""
+
+    def __init__(self, transport: str, options: dict) -> None:
+        self._stop = threading.Event()
+        self._t = open_transport(transport, role="firmware", **options)
+        self._th = threading.Thread(target=self._run, daemon=True, name="echo")
+        self._th.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            frame = self._t.recv(0.05)
+            if frame is not None:
+                self._t.send(*frame)
+
+    def alive(self) -> bool:
+        return self._th.is_alive()
+
+    def stderr(self) -> str:
+        return ""
+
+    def stop(self, kill: bool = False) -> None:
+        self._stop.set()
+        self._th.join(timeout=2)
+        self._t.close()
+
+
+class EchoPeer:
+    """Sets up a medium and an echo peer on its far end; ``bench_options`` opens our end.
+
+    serial: a linked pty pair; can (slcan): a linked pty pair acting as two adapters on one bus;
+    can (virtual) and inproc: an echo thread; can (other interfaces): a peer on the same channel;
+    zenoh: our end listens on a free loopback port (or ``endpoint``), the peer connects.
+    """
+
+    def __init__(self, transport: str, options: dict, bare: bool = False) -> None:
+        self.transport = transport
+        self.pty: Optional[LinkedPty] = None
+        self.peer = None
+        opts = dict(options)
+        peer_opts = dict(options)
+        if transport == "serial":
+            self.pty = LinkedPty("raw")
+            opts["port"], peer_opts["port"] = self.pty.a_path, self.pty.b_path
+        elif transport == "zenoh":
+            endpoint = opts.get("endpoint") or f"tcp/127.0.0.1:{free_tcp_port()}"
+            mode = opts.get("mode", "listen")
+            opts.update(endpoint=endpoint, mode=mode)
+            peer_opts.update(endpoint=endpoint, mode="connect" if mode == "listen" else "listen")
+        elif transport == "can":
+            interface = opts.get("interface", "slcan")
+            if interface == "slcan" and not opts.get("channel"):
+                self.pty = LinkedPty("slcan")
+                opts["channel"], peer_opts["channel"] = self.pty.a_path, self.pty.b_path
+                for o in (opts, peer_opts):
+                    o.setdefault("sleep_after_open", 0)  # a pty needs no settling time
+            elif interface == "virtual":
+                channel = opts.get("channel") or f"link-test-{os.getpid()}-{time.monotonic_ns()}"
+                opts["channel"] = peer_opts["channel"] = channel
+        elif transport == "inproc":
+            channel = f"link-test-{time.monotonic_ns()}"
+            opts["channel"] = peer_opts["channel"] = channel
+        else:
+            raise TransportError(f"no echo peer for transport {transport!r}")
+        self.bench_options = opts
+        self.peer_options = peer_opts
+        self.bare = bare
+        self.start()
+
+    def start(self) -> None:
+        in_process = self.transport == "inproc" or (
+            self.transport == "can" and self.peer_options.get("interface") == "virtual")
+        if in_process:
+            self.peer = _EchoThread(self.transport, self.peer_options)
+        else:
+            self.peer = EchoProcess(echo_command(self.transport, self.peer_options, self.bare))
+
+    def stop_peer(self, kill: bool = False) -> None:
+        if self.peer is not None:
+            self.peer.stop(kill=kill)
+
+    def describe_failure(self) -> str:
+        if self.peer is None or self.peer.alive():
+            return ""
+        err = self.peer.stderr()
+        return f"; the echo peer exited: {err.splitlines()[-1] if err else 'no message'}"
+
+    def close(self) -> None:
+        self.stop_peer()
+        if self.pty is not None:
+            self.pty.close()
+
+    def __enter__(self) -> "EchoPeer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,81 @@
+/* The brachiating robot plant (ROBOT.md): physics only, no FMI types.
+ *
+ * Generalised coordinates q = (x, y, theta1, theta2): (x, y) the pivot gripper's position, fixed
+ * at the origin while it holds the line. Holding the line, a stuck joint, elbow_locked and the
+ * caught closed chain are all "locked coordinates": their accelerations are zero and the
+ * constraint forces solved with the dynamics give the line's reaction and the stiction torques.
+ */
+#ifndef PLANT_MODEL_H
+#define PLANT_MODEL_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "plant_vars.h"
+
+typedef enum {
+    MODE_HANG = 0,   /* hanging from one gripper (the double pendulum of ROBOT.md §2) */
+    MODE_CAUGHT,     /* hanging from both grippers: closed chain, both links fixed */
+    MODE_FLIGHT,     /* no gripper holds: planar free body of two links and the elbow joint */
+    MODE_FROZEN      /* state held after a numerical failure; outputs stay finite */
+} PlantMode;
+
+enum { GRIP_A = 0, GRIP_B = 1 };  /* A: end of link 1 (the pivot at start); B: end of link 2 */
+
+/* The chain as seen from its root gripper: link 1 is the link at the root. Rooted at A it is the
+ * robot's own parameters; rooted at B (after a hand-over) links 1 and 2 swap. */
+typedef struct { double m1, m2, l1, l2, lc1, lc2, I1, I2; double sgn; } PlantGeo;
+
+/* What one evaluation of the dynamics yields besides the accelerations (rooted coordinates). */
+typedef struct {
+    double acc[4];     /* d2q/dt2 */
+    double lamR[2];    /* force of the line on the root gripper (x, y) */
+    double lamE[2];    /* force of the line on the end gripper (x, y), caught only */
+    double hold[2];    /* torque a stuck joint's stiction must supply (generalised force) */
+    double current;    /* motor current, A */
+    double torque;     /* motor torque at the elbow, physical sign (increases theta2), N m */
+    double power;      /* electrical power drawn, W */
+    bool ok;           /* false: singular mass matrix */
+} PlantEval;
+
+typedef struct {
+    double q[4], v[4]; /* rooted coordinates (x, y) of the root gripper, theta1', theta2' */
+    double E_elec;     /* integral of electrical power, J */
+    double i2t;        /* controller I2t accumulator, A^2 s, in [0, i2t_max] */
+    double grip[2];    /* gripper positions 0 open .. 1 closed (A, B) */
+    bool hold[2];      /* gripper holds the line (A, B) */
+    bool leaving[2];   /* let go and still at the line: not a collision until clear of it */
+    int root;          /* GRIP_A or GRIP_B: the gripper the chain hangs from */
+    double th_offset;  /* rooted at B: physical theta1 = theta1' + theta2' - pi + th_offset */
+    PlantGeo geo;
+    double time;
+    PlantMode mode;
+    bool stuck[2];     /* line joint of the root gripper, elbow */
+    bool detached, collided;
+    double i_limit;    /* current limit for the present sub-step */
+} PlantState;
+
+typedef void (*PlantEventLogger)(void *ctx, const char *message);
+
+typedef struct {
+    PlantValues v;     /* parameters, inputs, outputs (generated from variables.py) */
+    PlantState s;
+    PlantEventLogger log_event;  /* may be NULL */
+    void *log_ctx;
+} Plant;
+
+/* Cross-variable parameter rules; per-variable bounds are checked on set from PLANT_VARS.
+ * Returns true if fine, else writes a message naming the variable(s) and value(s). */
+bool plant_check_parameters(const PlantParams *p, char *msg, size_t n);
+
+/* Initial state from the parameters, outputs computed. */
+void plant_initialize(Plant *m, double start_time);
+
+/* Advance by h (> 0) in equal sub-steps no longer than h_internal. Returns false (state restored
+ * to the start of the failing sub-step, mode frozen, msg written) on a numerical failure. */
+bool plant_advance(Plant *m, double h, char *msg, size_t n);
+
+/* Recompute the outputs from the present state and inputs. */
+void plant_update_outputs(Plant *m);
+
+#endif

@@ -1,0 +1,164 @@
+"""The plant FMU's variables: the single source of truth.
+
+`python -m plant_fmu.build` generates from this table both modelDescription.xml files (FMI 3.0 and
+FMI 2.0) and the C header `plant_vars.h` (value references, the parameter/input/output structs, the
+value-reference lookup table and the per-variable bounds the FMI glue checks on every set).
+
+Each row: (name, type, causality, start, unit, bounds, description)
+  type       "Float64" | "Boolean"
+  causality  "parameter" | "input" | "output"   (parameters are fixed: set before initialisation)
+  start      default (parameters, inputs); None for outputs
+  bounds     for Float64 parameters/inputs: (lo, hi, flags) with flags a string of
+             "l" = lo exclusive, "h" = hi exclusive; None = any finite value.
+             NaN and Inf are always refused. Cross-variable rules (lc1 <= l1, ...) live in
+             plant_fmu/c/model.c (plant_check_parameters).
+Value references are the row numbers (starting at 1; 0 is `time` in FMI 3.0), so appending rows
+keeps existing references stable.
+"""
+
+from __future__ import annotations
+
+import math
+
+POS = (0.0, math.inf, "lh")          # > 0
+NONNEG = (0.0, math.inf, "h")        # >= 0
+ANY = None
+
+VARIABLES: list[tuple] = [
+    # --- ROBOT.md §3 link parameters (Table 3.4) -------------------------------------------
+    ("m1", "Float64", "parameter", 4.071, "kg", POS, "mass of link 1 (pivot link)"),
+    ("m2", "Float64", "parameter", 2.188, "kg", NONNEG, "mass of link 2 (0 allowed with elbow_locked)"),
+    ("l1", "Float64", "parameter", 0.798, "m", POS, "length of link 1, pivot to elbow"),
+    ("l2", "Float64", "parameter", 1.0, "m", POS, "length of link 2, elbow to gripper B jaw centre"),
+    ("lc1", "Float64", "parameter", 0.379, "m", POS, "pivot to COM of link 1, in (0, l1]"),
+    ("lc2", "Float64", "parameter", 0.634, "m", POS, "elbow to COM of link 2, in (0, l2]"),
+    ("I1", "Float64", "parameter", 0.1085, "kg.m2", NONNEG, "inertia of link 1 about its COM"),
+    ("I2", "Float64", "parameter", 0.1829, "kg.m2", NONNEG, "inertia of link 2 about its COM"),
+    ("g", "Float64", "parameter", 9.81, "m/s2", NONNEG, "gravitational acceleration"),
+    # --- §4 friction (Table 6.2) ---------------------------------------------------------------
+    ("Fc1", "Float64", "parameter", 0.255, "N.m", NONNEG, "pivot Coulomb friction torque"),
+    ("Fc2", "Float64", "parameter", 0.3, "N.m", NONNEG, "elbow Coulomb friction torque"),
+    ("fv1", "Float64", "parameter", 0.15, "N.m.s/rad", NONNEG, "pivot viscous friction"),
+    ("fv2", "Float64", "parameter", 0.25, "N.m.s/rad", NONNEG, "elbow viscous friction"),
+    ("Fs1", "Float64", "parameter", 0.0, "N.m", NONNEG, "pivot static (stiction) torque; 0 = no stiction"),
+    ("Fs2", "Float64", "parameter", 0.0, "N.m", NONNEG, "elbow static (stiction) torque; 0 = no stiction"),
+    # --- §5 actuator (Table 3.5, §6.3) ----------------------------------------------------------
+    ("k_m", "Float64", "parameter", 0.0277, "N.m/A", POS, "motor torque constant"),
+    ("R_m", "Float64", "parameter", 0.39, "Ohm", POS, "motor terminal resistance"),
+    ("N_gear", "Float64", "parameter", 74.0, "1", POS, "gearbox ratio"),
+    ("eta_gear", "Float64", "parameter", 0.72, "1", (0.0, 1.0, "l"), "gearbox efficiency, in (0, 1]"),
+    ("V_supply", "Float64", "parameter", 48.0, "V", POS, "supply voltage"),
+    ("I_peak", "Float64", "parameter", 15.0, "A", POS, "controller peak current"),
+    ("I_cont", "Float64", "parameter", 3.7, "A", POS, "controller continuous current (<= I_peak)"),
+    # --- initial state ----------------------------------------------------------------------------
+    ("theta1_0", "Float64", "parameter", 0.0, "rad", ANY, "initial theta1 (from the downward vertical)"),
+    ("theta2_0", "Float64", "parameter", 0.0, "rad", ANY, "initial theta2 (elbow, relative)"),
+    ("omega1_0", "Float64", "parameter", 0.0, "rad/s", ANY, "initial d(theta1)/dt"),
+    ("omega2_0", "Float64", "parameter", 0.0, "rad/s", ANY, "initial d(theta2)/dt (ignored with elbow_locked)"),
+    # --- line and grippers --------------------------------------------------------------------
+    ("line_y", "Float64", "parameter", 0.05, "m", ANY, "height of the line axis above the pivot"),
+    ("F_hold_max", "Float64", "parameter", 180.0, "N", POS, "hold capacity of a gripper (orthogonal force)"),
+    # --- extensions (docs/CONTRACTS.md) --------------------------------------------------------
+    ("omega_th", "Float64", "parameter", 0.01, "rad/s", POS, "friction ramp threshold speed"),
+    ("line_slope", "Float64", "parameter", 0.0, "rad", (-math.pi / 2, math.pi / 2, "lh"), "line slope"),
+    ("t_close", "Float64", "parameter", 0.133, "s", POS, "gripper servo full-stroke closing (and opening) time, both grippers"),
+    ("jaw_opening", "Float64", "parameter", 0.108, "m", POS, "gripper maximum jaw opening, both grippers"),
+    ("obstacle_x", "Float64", "parameter", 0.9, "m", ANY, "obstacle centre, along the line from the pivot"),
+    ("obstacle_length", "Float64", "parameter", 0.673, "m", NONNEG, "obstacle length along the line (0 = none)"),
+    ("obstacle_height", "Float64", "parameter", 0.099, "m", NONNEG, "obstacle height below the line axis"),
+    ("elbow_locked", "Boolean", "parameter", False, None, None, "hold theta2 at theta2_0 (one rigid body)"),
+    ("T_ambient", "Float64", "parameter", 293.15, "K", POS, "ambient temperature (for sensor models; unused by the physics)"),
+    ("d_line", "Float64", "parameter", 0.0386, "m", POS, "conductor diameter (< jaw_opening)"),
+    ("t_peak", "Float64", "parameter", 0.75, "s", POS, "time the controller sustains I_peak from cold (I2t budget)"),
+    ("h_internal", "Float64", "parameter", 0.25e-3, "s", (0.0, 0.1, "l"), "internal RK4 sub-step (upper bound)"),
+    # --- inputs -----------------------------------------------------------------------------------
+    ("motor_duty", "Float64", "input", 0.0, "1", (-math.inf, math.inf, "lh"), "PWM duty cycle u, clamped to [-1, 1]"),
+    ("motor_enable", "Boolean", "input", False, None, None, "motor controller enabled (false = freewheel)"),
+    ("gripper_cmd", "Boolean", "input", False, None, None, "gripper B (end of link 2, the free gripper at start) command: true = close"),
+    # --- outputs (contract) -----------------------------------------------------------------------
+    ("theta1", "Float64", "output", None, "rad", None, "absolute angle of link 1 from the downward vertical"),
+    ("theta2", "Float64", "output", None, "rad", None, "elbow angle of link 2 relative to link 1"),
+    ("omega1", "Float64", "output", None, "rad/s", None, "d(theta1)/dt"),
+    ("omega2", "Float64", "output", None, "rad/s", None, "d(theta2)/dt"),
+    ("alpha1", "Float64", "output", None, "rad/s2", None, "d(omega1)/dt"),
+    ("alpha2", "Float64", "output", None, "rad/s2", None, "d(omega2)/dt"),
+    ("motor_current", "Float64", "output", None, "A", None, "motor current (after the controller's limit)"),
+    ("motor_torque", "Float64", "output", None, "N.m", None, "motor torque at the elbow joint (after the gearbox)"),
+    ("F_parallel", "Float64", "output", None, "N", None, "force of the line on gripper A (the pivot at start), along the line"),
+    ("F_orthogonal", "Float64", "output", None, "N", None, "force of the line on gripper A, normal (up +)"),
+    ("ee_x", "Float64", "output", None, "m", None, "gripper B x, pivot frame"),
+    ("ee_y", "Float64", "output", None, "m", None, "gripper B y, pivot frame (up +)"),
+    ("caught", "Boolean", "output", None, None, None, "both grippers hold the line (closed chain)"),
+    ("detached", "Boolean", "output", None, None, None, "the robot has lost the line: free flight (latched)"),
+    ("collided", "Boolean", "output", None, None, None, "a link or the gripper hit the line or obstacle (latched)"),
+    ("E_kin", "Float64", "output", None, "J", None, "kinetic energy"),
+    ("E_pot", "Float64", "output", None, "J", None, "potential energy (zero at the pivot height)"),
+    ("E_elec", "Float64", "output", None, "J", None, "electrical energy drawn by the motor (integral of power)"),
+    ("imu1_fx", "Float64", "output", None, "m/s2", None, "specific force at link 1 COM, along link 1"),
+    ("imu1_fy", "Float64", "output", None, "m/s2", None, "specific force at link 1 COM, normal (z x x)"),
+    ("imu1_wz", "Float64", "output", None, "rad/s", None, "absolute angular rate of link 1"),
+    ("imu2_fx", "Float64", "output", None, "m/s2", None, "specific force at link 2 COM, along link 2"),
+    ("imu2_fy", "Float64", "output", None, "m/s2", None, "specific force at link 2 COM, normal (z x x)"),
+    ("imu2_wz", "Float64", "output", None, "rad/s", None, "absolute angular rate of link 2"),
+    ("gripper_pos", "Float64", "output", None, "1", None, "gripper B position, 0 open .. 1 closed"),
+    ("line_dist", "Float64", "output", None, "m", None, "gripper B jaw centre distance from the line axis (below +)"),
+    ("line_along", "Float64", "output", None, "m", None, "gripper B jaw centre position along the line"),
+    # --- outputs (extra) ------------------------------------------------------------------------
+    ("stuck1", "Boolean", "output", None, None, None, "line joint of the holding gripper held by stiction"),
+    ("stuck2", "Boolean", "output", None, None, None, "elbow joint held by stiction (or elbow_locked)"),
+    ("F_x", "Float64", "output", None, "N", None, "force of the line on gripper A, x"),
+    ("F_y", "Float64", "output", None, "N", None, "force of the line on gripper A, y"),
+    ("I_limit", "Float64", "output", None, "A", None, "present current limit of the controller (I2t)"),
+    ("P_elec", "Float64", "output", None, "W", None, "electrical power drawn by the motor"),
+    ("gripperA_x", "Float64", "output", None, "m", None, "gripper A (end of link 1, the pivot at start) x"),
+    ("gripperA_y", "Float64", "output", None, "m", None, "gripper A y (up +)"),
+    ("elbow_x", "Float64", "output", None, "m", None, "elbow x, pivot frame"),
+    ("elbow_y", "Float64", "output", None, "m", None, "elbow y, pivot frame"),
+    ("FB_x", "Float64", "output", None, "N", None, "force of the line on gripper B, x"),
+    ("FB_y", "Float64", "output", None, "N", None, "force of the line on gripper B, y"),
+    ("gripperA_cmd", "Boolean", "input", True, None, None, "gripper A command: true = close (holds at start), false = open"),
+    ("holding_a", "Boolean", "output", None, None, None, "gripper A holds the line"),
+    ("holding_b", "Boolean", "output", None, None, None, "gripper B holds the line"),
+    ("FB_parallel", "Float64", "output", None, "N", None, "force of the line on gripper B, along the line"),
+    ("FB_orthogonal", "Float64", "output", None, "N", None, "force of the line on gripper B, normal (up +)"),
+    ("gripperA_pos", "Float64", "output", None, "1", None, "gripper A position, 0 open .. 1 closed"),
+    ("gripperA_line_dist", "Float64", "output", None, "m", None, "gripper A jaw centre distance from the line axis (below +)"),
+    ("gripperA_line_along", "Float64", "output", None, "m", None, "gripper A jaw centre position along the line"),
+]
+
+UNITS = {
+    # name: SI base-unit exponents
+    "kg": {"kg": 1}, "m": {"m": 1}, "kg.m2": {"kg": 1, "m": 2}, "m/s2": {"m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1}, "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1}, "A": {"A": 1}, "s": {"s": 1}, "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2},
+    "J": {"kg": 1, "m": 2, "s": -2}, "W": {"kg": 1, "m": 2, "s": -3}, "K": {"K": 1}, "1": {},
+}
+
+LOG_CATEGORIES = [
+    ("logEvents", "stick/slip, catch, release, detach and collision events"),
+    ("logStatusWarning", "warnings (e.g. duty clamped)"),
+    ("logStatusError", "errors (refused values, bad calls)"),
+]
+
+MODEL_NAME = "brachiator_plant"
+MODEL_IDENTIFIER = {3: "brachiator_plant", 2: "brachiator_plant_fmi2"}
+DESCRIPTION = "Two-link brachiating power-line inspection robot (ROBOT.md): plant for the HIL bench"
+VERSION = "0.1.0"
+DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 1e-3}
+
+
+def rows() -> list[dict]:
+    """The table as dicts with their value references (1-based row numbers)."""
+    seen = set()
+    out = []
+    for i, (name, typ, caus, start, unit, bounds, desc) in enumerate(VARIABLES, start=1):
+        if name in seen:
+            raise ValueError(f"duplicate variable {name!r} in plant_fmu/variables.py")
+        seen.add(name)
+        if unit is not None and unit not in UNITS:
+            raise ValueError(f"variable {name!r}: unit {unit!r} missing from UNITS")
+        out.append(dict(name=name, type=typ, causality=caus, start=start, unit=unit,
+                        bounds=bounds, description=desc, vr=i))
+    return out

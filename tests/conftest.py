@@ -1,0 +1,65 @@
+"""Shared fixtures: the plant FMUs (built on demand) and plants that are always closed."""
+
+from __future__ import annotations
+
+import fcntl
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+DIST = REPO / "plant_fmu" / "dist"
+FMU3 = DIST / "brachiator_plant.fmu"
+FMU2 = DIST / "brachiator_plant_fmi2.fmu"
+
+
+def _build_fmus() -> None:
+    """Run the FMU build once, serialised across concurrent pytest sessions by a file lock."""
+    lock_dir = REPO / "build"
+    lock_dir.mkdir(exist_ok=True)
+    with open(lock_dir / ".plant_fmu_build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if FMU3.is_file() and FMU2.is_file():
+            return
+        proc = subprocess.run([sys.executable, "-m", "plant_fmu.build"], cwd=REPO,
+                              capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0 or not (FMU3.is_file() and FMU2.is_file()):
+            pytest.fail("building the plant FMUs failed (python -m plant_fmu.build, exit "
+                        f"{proc.returncode}):\n{proc.stdout}\n{proc.stderr}", pytrace=False)
+
+
+@pytest.fixture(scope="session")
+def fmu_paths() -> dict[int, Path]:
+    """{3: FMI 3.0 FMU, 2: FMI 2.0 FMU}, built if missing."""
+    if not (FMU3.is_file() and FMU2.is_file()):
+        _build_fmus()
+    return {3: FMU3, 2: FMU2}
+
+
+@pytest.fixture(scope="session")
+def fmu3_path(fmu_paths) -> Path:
+    return fmu_paths[3]
+
+
+@pytest.fixture(scope="session")
+def fmu2_path(fmu_paths) -> Path:
+    return fmu_paths[2]
+
+
+@pytest.fixture
+def make_plant(fmu_paths):
+    """Factory: make_plant(fmi=3, **Plant kwargs) -> bench.plant.Plant, closed after the test."""
+    from bench.plant import Plant
+
+    made = []
+
+    def make(fmi: int = 3, **kwargs):
+        plant = Plant(fmu_paths[fmi], **kwargs)
+        made.append(plant)
+        return plant
+
+    yield make
+    for plant in made:
+        plant.close()

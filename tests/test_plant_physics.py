@@ -1,0 +1,330 @@
+"""The plant FMU's physics against ROBOT.md's formulas (each test can fail)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import fsolve
+
+from tests.reference_model import ROBOT_DEFAULTS, Model
+
+FRICTIONLESS = {"Fc1": 0.0, "Fc2": 0.0, "fv1": 0.0, "fv2": 0.0, "Fs1": 0.0, "Fs2": 0.0}
+
+
+def model_of(plant) -> Model:
+    """The reference model with exactly the FMU's parameter values."""
+    return Model({k: v for k, v in plant.parameters.items()})
+
+
+def peaks(t, x):
+    """Times and values of the local extrema of x, refined by a parabola through 3 samples."""
+    d = np.diff(x)
+    idx = np.where(np.sign(d[:-1]) * np.sign(d[1:]) < 0)[0] + 1
+    out_t, out_x = [], []
+    for i in idx:
+        y0, y1, y2 = x[i - 1], x[i], x[i + 1]
+        denom = y0 - 2 * y1 + y2
+        off = 0.5 * (y0 - y2) / denom if denom != 0 else 0.0
+        h = t[i + 1] - t[i]
+        out_t.append(t[i] + off * h)
+        out_x.append(y1 - 0.25 * (y0 - y2) * off)
+    return np.array(out_t), np.array(out_x)
+
+
+def upward_zero_crossings(t, x):
+    i = np.where((x[:-1] < 0) & (x[1:] >= 0))[0]
+    return t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
+
+
+# --- defaults --------------------------------------------------------------------------------
+
+def test_defaults_are_robot_md(make_plant):
+    p = make_plant()
+    params = p.parameters
+    for name, value in ROBOT_DEFAULTS.items():
+        assert params[name] == pytest.approx(value, rel=1e-12), name
+
+
+# --- energy ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("pose", [(60.0, 30.0), (-120.0, 90.0)])
+def test_frictionless_free_swing_conserves_energy(make_plant, pose):
+    th1, th2 = map(math.radians, pose)
+    p = make_plant(parameters=dict(FRICTIONLESS, theta1_0=th1, theta2_0=th2, omega1_0=0.5))
+    run = p.simulate(10.0, outputs=["E_kin", "E_pot", "theta2", "omega2"])
+    e = run["E_kin"] + run["E_pot"]
+    m = model_of(p)
+    e_rest = m.energies(np.zeros(4))[1]  # the lowest energy: hanging at rest
+    drift = np.max(np.abs(e - e[0])) / (e[0] - e_rest)
+    assert drift < 1e-4
+    assert np.ptp(run["theta2"]) > 0.5  # it really swung (chaotically), not stood still
+    # and the FMU's energy outputs are the textbook expressions of its own state
+    k, pot = m.energies(np.array([th1, th2, 0.5, 0.0]))
+    assert run["E_kin"][0] == pytest.approx(k, rel=1e-12)
+    assert run["E_pot"][0] == pytest.approx(pot, rel=1e-12)
+
+
+# --- linearised periods ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_small_oscillation_periods_match_the_linearised_model(make_plant, mode):
+    p = make_plant(parameters=FRICTIONLESS)
+    m = model_of(p)
+    omegas, shapes = m.linear_modes()
+    shape = shapes[:, mode] / np.max(np.abs(shapes[:, mode]))
+    amp = math.radians(0.5)
+    p.set_parameters({"theta1_0": amp * shape[0], "theta2_0": amp * shape[1]})
+    p.reset()
+    period = 2 * math.pi / omegas[mode]
+    run = p.simulate(4.2 * period, outputs=["theta1", "theta2"])
+    for name in ("theta1", "theta2"):
+        crossings = upward_zero_crossings(run["t"], run[name])
+        assert len(crossings) >= 3
+        measured = np.mean(np.diff(crossings))
+        assert measured == pytest.approx(period, rel=2e-4), name
+    other = 1 - mode  # the other mode stays unexcited: a pure mode keeps its shape
+    ratio = run["theta2"] / np.where(np.abs(run["theta1"]) > 1e-4, run["theta1"], np.nan)
+    assert np.nanmax(np.abs(ratio - shape[1] / shape[0])) < 0.02 * abs(shape[1] / shape[0]) + 1e-3
+    assert omegas[other] != pytest.approx(omegas[mode], rel=0.1)
+
+
+# --- friction ----------------------------------------------------------------------------------
+
+def _pendulum_decay(make_plant, **friction):
+    params = dict(FRICTIONLESS, elbow_locked=True, theta1_0=math.radians(10.0))
+    params.update(friction)
+    p = make_plant(parameters=params)
+    run = p.simulate(15.0, outputs=["theta1", "theta2"], every=1)
+    assert np.ptp(run["theta2"]) == 0.0  # elbow_locked holds theta2
+    t_pk, x_pk = peaks(run["t"], run["theta1"])
+    m = model_of(p)
+    inertia = m.mass_matrix(m.theta2_0)[0, 0]
+    k = m.g * (m.m1 * m.lc1 + m.m2 * (m.l1 + m.lc2))
+    return t_pk, np.abs(x_pk), inertia, k
+
+
+def _fit_rms(t, y):
+    coef = np.polyfit(t, y, 1)
+    return coef, math.sqrt(np.mean((np.polyval(coef, t) - y) ** 2))
+
+
+def test_coulomb_friction_gives_linear_decay(make_plant):
+    fc = 0.255
+    t_pk, a_pk, inertia, k = _pendulum_decay(make_plant, Fc1=fc)
+    a_pk, t_pk = a_pk[a_pk > math.radians(0.5)], t_pk[a_pk > math.radians(0.5)]
+    assert len(a_pk) >= 8
+    (slope, _), lin_rms = _fit_rms(t_pk, a_pk)
+    _, log_rms = _fit_rms(t_pk, np.log(a_pk))
+    # linear in time: tiny residual; the exponential fit is visibly worse
+    assert lin_rms < 0.005 * a_pk[0]
+    assert log_rms > 5 * lin_rms / np.mean(a_pk)
+    # loss per half cycle 2 Fc / k, so per full cycle 4 Fc / k
+    loss_half = -np.mean(np.diff(a_pk))
+    assert loss_half == pytest.approx(2 * fc / k, rel=0.03)
+    half_period = math.pi * math.sqrt(inertia / k)
+    assert -slope * half_period == pytest.approx(2 * fc / k, rel=0.03)
+
+
+def test_viscous_friction_gives_exponential_decay(make_plant):
+    fv = 0.5
+    t_pk, a_pk, inertia, _ = _pendulum_decay(make_plant, fv1=fv)
+    assert len(a_pk) >= 10
+    (log_slope, _), log_rms = _fit_rms(t_pk, np.log(a_pk))
+    _, lin_rms = _fit_rms(t_pk, a_pk)
+    assert log_rms < 2e-3
+    assert lin_rms / np.mean(a_pk) > 5 * log_rms
+    assert -log_slope == pytest.approx(fv / (2 * inertia), rel=0.02)
+
+
+def test_viscous_only_keeps_oscillating_where_coulomb_stops(make_plant):
+    # ROBOT.md §6.1: the viscous-only model keeps swinging after the Coulomb one has stopped
+    last = {}
+    for name, friction in (("coulomb", {"Fc1": 0.255, "fv1": 0.05}), ("viscous", {"fv1": 0.1})):
+        p = make_plant(parameters=dict(FRICTIONLESS, elbow_locked=True,
+                                       theta1_0=math.radians(10.0), **friction))
+        run = p.simulate(25.0, outputs=["theta1"], every=10)
+        last[name] = np.ptp(run["theta1"][run["t"] > 22.0])
+    assert last["coulomb"] < math.radians(0.1)
+    assert last["viscous"] > math.radians(10.0)
+
+
+def test_stiction_locks_the_elbow_only_below_its_breakaway_torque(make_plant):
+    base = {"theta1_0": 0.0, "theta2_0": math.radians(30.0)}
+    # gravity alone needs about m2 lc2 g sin 30 deg = 6.8 N m to hold the elbow
+    held = make_plant(parameters=dict(base, Fs2=20.0, Fc2=0.3))
+    run = held.simulate(1.0, outputs=["theta1", "theta2", "stuck2"])
+    assert np.ptp(run["theta2"]) < 1e-9 and np.ptp(run["theta1"]) > 0.01
+    assert run["stuck2"][-1] == 1.0
+    slips = make_plant(parameters=dict(base, Fs2=2.0, Fc2=0.3))
+    run = slips.simulate(1.0, outputs=["theta2"])
+    assert np.ptp(run["theta2"]) > 0.05
+
+
+# --- reaction force ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("slope_deg", [0.0, 30.0, -45.0])
+def test_reaction_at_rest_is_the_weight(make_plant, slope_deg):
+    phi = math.radians(slope_deg)
+    p = make_plant(parameters={"line_slope": phi})
+    weight = (p.parameters["m1"] + p.parameters["m2"]) * p.parameters["g"]
+    for _ in range(2):
+        out = p.get(["F_parallel", "F_orthogonal", "theta1", "theta2"])
+        assert out["F_orthogonal"] == pytest.approx(weight * math.cos(phi), rel=1e-9)
+        assert out["F_parallel"] == pytest.approx(weight * math.sin(phi), rel=1e-9, abs=1e-9)
+        assert out["theta1"] == 0.0 and out["theta2"] == 0.0
+        p.step(n=500)
+
+
+def test_reaction_while_swinging_is_mass_times_com_acceleration(make_plant):
+    p = make_plant(parameters={"theta1_0": 0.8, "theta2_0": -0.5, "line_slope": 0.2})
+    names = ["theta1", "theta2", "omega1", "omega2", "alpha1", "alpha2", "F_parallel",
+             "F_orthogonal"]
+    m = model_of(p)
+    for _ in range(5):
+        p.step(n=97)
+        o = p.get(names)
+        x = np.array([o["theta1"], o["theta2"], o["omega1"], o["omega2"]])
+        _, _, par, orth = m.reaction(x, (o["alpha1"], o["alpha2"]))
+        assert o["F_parallel"] == pytest.approx(par, rel=1e-9, abs=1e-9)
+        assert o["F_orthogonal"] == pytest.approx(orth, rel=1e-9)
+
+
+def test_pivot_detaches_beyond_its_hold_capacity(make_plant):
+    weak = make_plant(parameters={"F_hold_max": 50.0})  # less than the weight (61 N)
+    weak.step(n=5)
+    assert weak.get("detached")["detached"] is True
+    strong = make_plant(parameters={"theta1_0": 0.5})
+    run = strong.simulate(2.0, outputs=["detached", "F_orthogonal"])
+    assert np.max(run["F_orthogonal"]) < 180.0 and not np.any(run["detached"])
+
+
+# --- actuator -----------------------------------------------------------------------------------
+
+def test_stall_torque_and_current(make_plant):
+    u = 0.02  # small enough to stay below the continuous current limit
+    p = make_plant(parameters={"elbow_locked": True})
+    p.set_inputs({"motor_enable": True, "motor_duty": u})
+    p.step(n=20)
+    m = model_of(p)
+    out = p.get(["motor_current", "motor_torque", "omega2"])
+    assert out["omega2"] == 0.0
+    assert out["motor_current"] == pytest.approx(m.V_supply * u / m.R_m, rel=1e-12)
+    assert out["motor_torque"] == pytest.approx(m.eta_gear * m.sigma() * u, rel=1e-12)
+    p.set_inputs({"motor_duty": -u})
+    p.step()
+    assert p.get("motor_torque")["motor_torque"] == pytest.approx(-m.eta_gear * m.sigma() * u,
+                                                                  rel=1e-12)
+
+
+def test_disabled_motor_freewheels(make_plant):
+    p = make_plant(parameters={"theta2_0": 0.5})
+    p.set_inputs({"motor_enable": False, "motor_duty": 1.0})
+    run = p.simulate(0.5, outputs=["motor_current", "motor_torque", "omega2", "E_elec"])
+    assert np.max(np.abs(run["omega2"])) > 0.1  # the elbow moves, yet ...
+    assert not np.any(run["motor_current"]) and not np.any(run["motor_torque"])
+    assert run["E_elec"][-1] == 0.0
+
+
+def test_torque_speed_line_and_no_load_speed(make_plant):
+    u = 0.02
+    p = make_plant(parameters=dict(FRICTIONLESS, g=0.0))
+    p.set_inputs({"motor_enable": True, "motor_duty": u})
+    run = p.simulate(3.0, outputs=["omega2", "motor_torque", "motor_current"])
+    m = model_of(p)
+    # tau = eta (sigma u - psi omega) at every sample, current within the limits here
+    # (including t = 0: outputs follow inputs set at a communication point, direct feedthrough)
+    np.testing.assert_allclose(run["motor_torque"],
+                               m.eta_gear * (m.sigma() * u - m.psi() * run["omega2"]),
+                               rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs(run["motor_current"])) < m.I_cont
+    no_load = m.sigma() * u / m.psi()
+    assert no_load == pytest.approx(u * m.V_supply / (m.k_m * m.N_gear), rel=1e-12)
+    assert run["omega2"][-1] == pytest.approx(no_load, rel=0.02)
+
+
+def test_current_limit_peak_for_a_limited_time_then_continuous(make_plant):
+    p = make_plant(parameters={"elbow_locked": True})
+    m = model_of(p)
+    p.set_inputs({"motor_enable": True, "motor_duty": 1.0})  # asks for V/R = 123 A
+    run = p.simulate(3.0, outputs=["motor_current", "motor_torque"])
+    t, i = run["t"], run["motor_current"]
+    assert m.V_supply / m.R_m > 5 * m.I_peak
+    early, late = (t > 0.01) & (t < m.t_peak - 0.01), t > m.t_peak + 0.01
+    np.testing.assert_allclose(i[early], m.I_peak, rtol=1e-12)
+    np.testing.assert_allclose(i[late], m.I_cont, rtol=1e-12)
+    # the peak lasts t_peak from cold: the I2t budget (I_peak^2 - I_cont^2) t_peak
+    t_drop = t[np.argmax((t > 0.001) & (i < m.I_peak - 1e-9))]
+    assert t_drop == pytest.approx(m.t_peak, abs=2e-3)
+    np.testing.assert_allclose(run["motor_torque"][late],
+                               m.eta_gear * m.N_gear * m.k_m * m.I_cont, rtol=1e-12)
+
+
+# --- gripper ------------------------------------------------------------------------------------
+
+def _pose_for_jaw_at(m: Model, x: float, y: float) -> tuple[float, float]:
+    """(theta1, theta2) placing the free gripper at (x, y), elbow below the line."""
+    def err(q):
+        ex, ey = m.end_effector(np.array([q[0], q[1], 0.0, 0.0]))
+        return [ex - x, ey - y]
+
+    guess = [math.copysign(1.2, x), math.copysign(1.7, x)]
+    q = fsolve(err, guess, xtol=1e-13)
+    assert np.allclose(err(q), 0.0, atol=1e-10)
+    return float(q[0]), float(q[1])
+
+
+# the line is "in the jaw" when |line_dist| <= (jaw_opening - d_line) / 2 = 34.7 mm
+@pytest.mark.parametrize("below_line, should_catch", [
+    (0.0, True), (0.03, True), (0.04, False), (0.2, False)])
+def test_gripper_closes_in_its_closing_time_and_catches_only_the_line_in_the_jaw(
+        make_plant, below_line, should_catch):
+    probe = make_plant()
+    m = model_of(probe)
+    th1, th2 = _pose_for_jaw_at(m, -1.2, m.line_y - below_line)
+    # no gravity: the robot stays where it is put while the gripper closes
+    p = make_plant(parameters={"g": 0.0, "theta1_0": th1, "theta2_0": th2,
+                               "obstacle_length": 0.0})
+    start = p.get(["line_dist", "gripper_pos", "caught", "collided"])
+    assert start["line_dist"] == pytest.approx(below_line, abs=1e-9)
+    assert start["gripper_pos"] == 0.0 and not start["caught"] and not start["collided"]
+    p.step(n=10)
+    t0 = p.time
+    p.set_inputs({"gripper_cmd": True})
+    run = p.simulate(0.3, outputs=["gripper_pos", "caught"])
+    t, pos = run["t"] - t0, run["gripper_pos"]
+    assert np.all(np.diff(pos) >= 0)
+    # a steady stroke of 1 / t_close per second while it moves
+    moving = np.diff(pos) > 0
+    np.testing.assert_allclose(np.diff(pos)[moving][1:-1], 1e-3 / m.t_close, rtol=1e-9)
+    if should_catch:
+        # the jaw closes onto the conductor and holds it there
+        on_conductor = 1.0 - p.parameters["d_line"] / m.jaw_opening
+        assert pos[-1] == pytest.approx(on_conductor, abs=1e-12)
+        t_caught = t[np.argmax(run["caught"] > 0.5)]
+        assert np.any(run["caught"])
+        assert t_caught == pytest.approx(on_conductor * m.t_close, abs=1.5e-3)
+        assert not np.any(run["caught"][t < t_caught - 1e-9])
+    else:
+        assert pos[-1] == 1.0 and not np.any(run["caught"])
+        t_closed = t[np.argmax(pos >= 1.0)]
+        assert t_closed == pytest.approx(m.t_close, abs=1.5e-3)
+
+
+def test_caught_robot_hangs_from_both_grippers(make_plant):
+    probe = make_plant()
+    m = model_of(probe)
+    th1, th2 = _pose_for_jaw_at(m, -1.2, m.line_y)
+    p = make_plant(parameters={"g": 0.0, "theta1_0": th1, "theta2_0": th2,
+                               "obstacle_length": 0.0})
+    p.set_inputs({"gripper_cmd": True})
+    p.step(n=200)
+    assert p.get("caught")["caught"]
+    q = p.get(["theta1", "theta2"])
+    p.set_inputs({"motor_enable": True, "motor_duty": 0.02})
+    p.step(n=500)
+    after = p.get(["theta1", "theta2", "caught"])
+    assert after["caught"]
+    assert after["theta1"] == pytest.approx(q["theta1"], abs=1e-6)
+    assert after["theta2"] == pytest.approx(q["theta2"], abs=1e-6)

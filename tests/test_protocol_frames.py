@@ -1,0 +1,98 @@
+"""protocols.frames: payload pack/unpack and regrouping a CAN stream (FrameAssembler)."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from protocols import codec, frames
+from protocols.errors import FrameError
+
+msg_st = st.tuples(st.integers(0, 0x7FF), st.binary(max_size=8))
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.lists(msg_st, max_size=40))
+def test_pack_unpack_round_trip(msgs):
+    payload = frames.pack(msgs)
+    assert payload[0] == frames.PROTOCOL_VERSION and payload[1] == len(msgs)
+    assert len(payload) == 2 + sum(2 + len(d) for _, d in msgs)
+    assert frames.unpack(payload) == msgs
+
+
+def test_pack_rejects_what_classic_can_cannot_carry():
+    with pytest.raises(FrameError, match="at most 8 bytes"):
+        frames.pack([(0x200, bytes(9))])
+    with pytest.raises(FrameError, match="id must be 0..0x7ff"):
+        frames.pack([(0x800, b"")])
+    with pytest.raises(FrameError, match="at most 255"):
+        frames.pack([(1, b"")] * 256)
+
+
+def test_unpack_errors_have_kinds():
+    good = frames.pack([(0x201, b"\x01\x02"), (0x20F, b"\x03")])
+    cases = [(b"", "truncated"), (bytes([9]) + good[1:], "version"), (good[:-1], "truncated"),
+             (good + b"\x00", "length"), (good[:2] + b"\x29\x20", "length")]
+    for payload, kind in cases:
+        with pytest.raises(FrameError) as exc:
+            frames.unpack(payload)
+        assert exc.value.kind == kind, payload
+
+
+def sensor_frame(seq: int):
+    values = {n: 0 for n in codec.signals("sensors")}
+    values["seq"] = seq
+    return codec.encode("sensors", values)
+
+
+def test_assembler_regroups_interleaved_kinds():
+    asm = frames.FrameAssembler()
+    sensors = sensor_frame(1)
+    act = codec.encode("actuators", {"motor_duty": 0.1, "drive_cmd": 0, "gripper_cmd": 1,
+                                     "motor_enable": 1, "seq": 1})
+    hello = codec.encode("control", {"message": "HELLO", "protocol_version": 1, "role": 1})
+    stream = [sensors[0], act[0], sensors[1], hello[0], *sensors[2:-1], act[1], sensors[-1]]
+    out = [r for m in stream if (r := asm.push(m)) is not None]
+    assert [k for k, _ in out] == ["control", "actuators", "sensors"]
+    assert codec.decode(out[2][1]) == codec.decode(sensors)
+    assert codec.decode(out[1][1])[1]["motor_duty"] == pytest.approx(0.1)
+    assert asm.errors == {"incomplete": 0, "unknown_id": 0} and asm.frames == 3
+
+
+def test_assembler_drops_and_counts_incomplete_groups():
+    rng = random.Random(5)
+    asm = frames.FrameAssembler()
+    got, lost_mid, lost_close = [], 0, 0
+    last_close_lost = False
+    for seq in range(200):
+        msgs = sensor_frame(seq)
+        r = rng.random()
+        last_close_lost = False
+        if r < 0.1:
+            del msgs[rng.randrange(len(msgs) - 1)]  # a middle message lost
+            lost_mid += 1
+        elif r < 0.2:
+            del msgs[-1]  # the closing message lost: noticed when the next frame starts
+            lost_close += 1
+            last_close_lost = True
+        for m in msgs:
+            res = asm.push(m)
+            if res is not None:
+                got.append(codec.decode(res[1])[1]["seq"])
+    assert lost_mid and lost_close
+    assert len(got) == 200 - lost_mid - lost_close  # never a mixed-up frame
+    assert asm.errors["incomplete"] == lost_mid + lost_close - last_close_lost
+    assert got == sorted(got)
+    asm.push((0x7F0, b""))
+    assert asm.errors["unknown_id"] == 1
+
+
+def test_kind_of_and_closing():
+    assert frames.kind_of(0x200) == "sensors"
+    assert frames.kind_of(0x100) == "actuators"
+    assert frames.kind_of(0x300) == "telemetry"
+    assert frames.kind_of(0x010) == "control"
+    assert frames.is_closing(0x20F) and not frames.is_closing(0x200)

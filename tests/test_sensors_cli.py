@@ -1,0 +1,59 @@
+"""`bench sensors scales|check`: user-facing output and clear errors (exit 2, no traceback)."""
+
+import json
+
+from bench.cli import main
+
+
+def write(tmp_path, text):
+    p = tmp_path / "scenario.toml"
+    p.write_text(text)
+    return p
+
+
+def test_scales_lists_every_signal_and_applies_overrides(tmp_path, capsys):
+    assert main(["sensors", "scales", "--json"]) == 0
+    rows = {r["signal"]: r for r in json.loads(capsys.readouterr().out)}
+    assert rows["pot_adc"]["zero_counts"] == 2048 and rows["enc_counts"]["wraps"]
+    path = write(tmp_path, "[sensors.imu1.gyro]\nfull_scale_dps = 500\n")
+    assert main(["sensors", "scales", "--json", "--scenario", str(path)]) == 0
+    rows2 = {r["signal"]: r for r in json.loads(capsys.readouterr().out)}
+    assert rows2["imu1_gx"]["lsb"] == rows["imu1_gx"]["lsb"] / 4
+    assert rows2["imu2_gx"]["lsb"] == rows["imu2_gx"]["lsb"]
+
+
+def test_check_prints_the_faults(tmp_path, capsys):
+    path = write(tmp_path, '[[faults]]\nkind = "bias"\ntarget = "pot"\ncounts = 4\nstart = 1\n'
+                           '[[faults]]\nkind = "jitter"\ntarget = "serial"\nstd = 0.001\n')
+    assert main(["sensors", "check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "2 fault(s)" in out and "bias" in out and "jitter" in out
+    assert main(["sensors", "check", "--json", str(path)]) == 0
+    parsed = json.loads(capsys.readouterr().out)
+    assert parsed[0]["counts"] == 4 and parsed[0]["duration"] is None
+
+
+def test_check_reports_mistakes_with_exit_2(tmp_path, capsys):
+    path = write(tmp_path, '[[faults]]\nkind = "bias"\ntarget = "pot"\n')
+    assert main(["sensors", "check", str(path)]) == 2
+    assert "faults[0]: a bias fault needs exactly one" in capsys.readouterr().err
+    path = write(tmp_path, "[sensors.imu1.gyro]\nfull_scale_dps = 300\n")
+    assert main(["sensors", "check", str(path)]) == 2
+    assert "full_scale_dps must be one of" in capsys.readouterr().err
+    path = write(tmp_path, "[sensors.vibration]\nlevel_is_rms = 1\n")
+    assert main(["sensors", "check", str(path)]) == 2
+    assert "sensors.vibration.level_is_rms: must be true or false" in capsys.readouterr().err
+    assert main(["sensors", "check", str(tmp_path / "nope.toml")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+
+
+def test_the_sensors_md_override_example_is_valid(tmp_path, capsys):
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "sensors.md").read_text()
+    (block,) = re.findall(r"```toml\n(.*?)```", doc, re.S)
+    path = write(tmp_path, block)
+    assert main(["sensors", "scales", "--json", "--scenario", str(path)]) == 0
+    rows = {r["signal"]: r for r in json.loads(capsys.readouterr().out)}
+    assert abs(rows["imu1_gx"]["lsb"] - 0.035 * 3.141592653589793 / 180) < 1e-12

@@ -1,0 +1,138 @@
+"""The SensorSuite: a full sensor frame, seeded and batch-independent; IR, current, protocol fit."""
+
+import numpy as np
+import pytest
+
+from bench.sensors import (CurrentMonitor, CurrentMonitorParams, IrLineSensor, IrParams, SensorSuite, SuiteParams,
+                           override)
+from bench.sensors.ir_line import blocked_fraction
+from bench.sensors.suite import protocol_mismatches
+from bench.sensors.synthetic import swing
+
+T = np.arange(500) * 0.01
+
+
+def plant(t=T, **extra):
+    return swing(t, motor_current=2.0 * np.sin(t), line_dist=0.2 - 0.05 * t, **extra)
+
+
+def test_frame_has_every_wire_signal_as_ints_in_their_registers():
+    suite = SensorSuite(seed=1)
+    p = {k: float(v[10]) for k, v in plant().items()}
+    frame = suite.sample(p, T[10])
+    assert set(frame) == set(suite.signals)
+    for name, value in frame.items():
+        sc = suite.scales[name]
+        assert isinstance(value, int) and sc.lo <= value <= sc.hi, name
+
+
+def test_sensor_signals_match_the_protocol():
+    assert protocol_mismatches(SensorSuite().scales) == []
+
+
+def test_seeded_determinism_and_batch_independence():
+    faults = [{"kind": "spike", "target": "imu1.gyro", "counts": 100, "probability": 0.2,
+               "start": 1.0, "duration": 1.0},
+              {"kind": "dropout", "target": "pot", "probability": 0.5, "start": 2.0},
+              {"kind": "stuck", "target": "imu2_ax", "start": 3.0, "duration": 0.5}]
+    a = SensorSuite(seed=42, faults=faults).measure(plant(), T)
+    b = SensorSuite(seed=42, faults=faults).measure(plant(), T)
+    c = SensorSuite(seed=43, faults=faults).measure(plant(), T)
+    assert all(np.array_equal(a[n], b[n]) for n in a)
+    assert not np.array_equal(a["imu1_gx"], c["imu1_gx"])
+    assert not np.array_equal(a["pot_adc"], c["pot_adc"])
+    # One sample at a time, or in uneven chunks, gives the very same frames.
+    stream = SensorSuite(seed=42, faults=faults)
+    p = plant()
+    rows = [stream.sample({k: v[i] for k, v in p.items()}, T[i]) for i in range(len(T))]
+    assert all(np.array_equal(a[n], [r[n] for r in rows]) for n in a)
+    chunked = SensorSuite(seed=42, faults=faults)
+    parts = [chunked.measure({k: v[i:j] for k, v in p.items()}, T[i:j])
+             for i, j in ((0, 7), (7, 250), (250, 500))]
+    assert all(np.array_equal(a[n], np.concatenate([q[n] for q in parts])) for n in a)
+
+
+def test_reset_replays_the_state_but_not_the_noise():
+    suite = SensorSuite(seed=5, params=SuiteParams())
+    suite.params.encoder.zero_angle = None
+    suite.encoder.reset()
+    first = suite.measure(plant(), T)
+    suite.reset()
+    again = suite.measure(plant(), T)
+    assert first["enc_counts"][0] == again["enc_counts"][0] == 0
+    assert np.array_equal(first["enc_counts"], again["enc_counts"])
+
+
+def test_to_si_inverts_the_scales_within_half_a_count():
+    quiet = SuiteParams()
+    quiet.pot.noise_lsb = 0.0
+    quiet.current.noise_lsb = 0.0
+    suite = SensorSuite(params=quiet, seed=0)
+    p = plant()
+    si = suite.to_si(suite.measure(p, T))
+    assert np.max(np.abs(si["pot_adc"] - p["theta1"])) <= abs(suite.scales["pot_adc"].lsb) / 2
+    assert np.max(np.abs(si["enc_counts"] - p["theta2"])) <= suite.scales["enc_counts"].lsb / 2
+    lsb_i = suite.scales["motor_current_adc"].lsb
+    assert np.max(np.abs(si["motor_current_adc"] - p["motor_current"])) <= lsb_i / 2 + 1e-12
+
+
+def test_current_monitor_scale_mid_scale_and_saturation():
+    quiet = CurrentMonitor(CurrentMonitorParams(noise_lsb=0.0), seed=0)
+    sc = quiet.scales["motor_current_adc"]
+    assert sc.zero == 2048
+    assert sc.lsb == pytest.approx(15.0 / 2048, rel=1e-9)  # ±15 A over ±4 V over 0..3.3 V
+    amps = np.array([0.0, 1.0, 14.0, 20.0, -20.0])
+    c = quiet.measure({"motor_current": amps}, np.zeros(5))["motor_current_adc"]
+    assert list(c) == [2048, 2048 + round(1.0 / sc.lsb), 2048 + round(14.0 / sc.lsb), 4095, 0]
+    # With the ADC's noise the saturated ESCON output still reads at the ends.
+    noisy = CurrentMonitor(seed=4).measure({"motor_current": np.repeat([20.0, -20.0], 500)},
+                                           np.zeros(1000))["motor_current_adc"]
+    assert np.all(noisy[:500] >= 4090) and np.all(noisy[500:] <= 5)
+
+
+def ir_reading(line_dist, gripper_pos=0.0, **params):
+    ir = IrLineSensor(IrParams(**params), seed=2)
+    n = len(np.atleast_1d(line_dist))
+    c = ir.measure({"line_dist": line_dist, "gripper_pos": gripper_pos}, np.zeros(n))["ir_adc"]
+    return ir, c
+
+
+def test_ir_level_falls_sharply_when_the_conductor_is_in_the_beam():
+    p = IrParams()
+    r = p.conductor_diameter / 2
+    d = np.linspace(0.15, -0.05, 4001)  # the line approaches from above, then is held
+    ir, c = ir_reading(d)
+    clear = ir.scales["ir_adc"].to_counts(p.v_clear)
+    inside = np.abs(d - p.beam_height) < r - p.beam_width / 2
+    outside = np.abs(d - p.beam_height) > r + p.beam_width / 2
+    assert np.all(np.abs(c[outside] - clear) < 60)
+    assert np.all(np.abs(c[inside] - ir.blocked_counts) < 60)
+    # Sharp: the whole transition is one beam width (4 mm) of travel at each edge.
+    edge = (np.abs(np.abs(d - p.beam_height) - r) <= p.beam_width / 2)
+    assert np.ptp(d[edge & (d > p.beam_height)]) <= p.beam_width + 1e-4
+    assert blocked_fraction(p, p.beam_height + r) == pytest.approx(0.5)
+
+
+def test_ir_beam_is_lost_when_the_jaws_close():
+    _, open_ = ir_reading(np.full(10, 0.5), gripper_pos=0.0)
+    ir, closed = ir_reading(np.full(10, 0.5), gripper_pos=1.0)
+    assert np.all(open_ > 3000) and np.all(np.abs(closed - ir.blocked_counts) < 60)
+
+
+def test_override_applies_a_scenario_table_and_rejects_typos():
+    p = override(SuiteParams(), {"pot": {"noise_lsb": 3.0}, "imu1": {"mount_damping": 1.0,
+                                 "gyro": {"bias_0c_dps": [0.1, 0.2, 0.3]}}})
+    assert p.pot.noise_lsb == 3.0 and p.imu1.mount_damping == 1.0
+    assert p.imu1.gyro.bias_0c_dps == (0.1, 0.2, 0.3)
+    with pytest.raises(ValueError, match=r"sensors\.pot\.nosie_lsb: unknown"):
+        override(SuiteParams(), {"pot": {"nosie_lsb": 3.0}})
+    with pytest.raises(ValueError, match=r"sensors\.imu1\.gyro\.bias_0c_dps: must be a list of 3"):
+        override(SuiteParams(), {"imu1": {"gyro": {"bias_0c_dps": [1, 2]}}})
+    with pytest.raises(ValueError, match="must be a number"):
+        override(SuiteParams(), {"pot": {"noise_lsb": "high"}})
+
+
+def test_missing_plant_output_is_a_clear_error():
+    sample = {k: float(v[0]) for k, v in plant().items() if k not in ("line_dist", "theta2")}
+    with pytest.raises(KeyError, match="lacks theta2, line_dist"):
+        SensorSuite().sample(sample, 0.0)

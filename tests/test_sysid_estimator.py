@@ -1,0 +1,62 @@
+"""The estimator's uncertainty is the textbook one: on a problem with a closed-form answer its
+standard errors and correlations equal the linear-regression formulas, and over many noise draws
+the 3-sigma intervals cover the truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.sysid.errors import SysidError
+from bench.sysid.estimator import FreeParam, fit, nrmse_fit_percent
+
+
+def line_problem(seed: int, sigma: float = 0.1):
+    rng = np.random.default_rng(seed)
+    x = np.linspace(0, 5, 200)
+    y = 1.5 + 0.7 * x + rng.normal(0, sigma, x.size)
+    return x, y
+
+
+def test_standard_errors_match_linear_regression():
+    x, y = line_problem(1)
+    params = [FreeParam("a", 0.0, -10, 10), FreeParam("b", 0.0, -10, 10)]
+    res = fit(lambda p: p[0] + p[1] * x - y, params, n_starts=2, seed=3)
+    X = np.c_[np.ones_like(x), x]
+    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    s2 = np.sum((X @ beta - y) ** 2) / (len(x) - 2)
+    cov = s2 * np.linalg.inv(X.T @ X)
+    np.testing.assert_allclose(res.x, beta, rtol=1e-6)
+    np.testing.assert_allclose(res.stderr, np.sqrt(np.diag(cov)), rtol=1e-4)
+    assert res.corr[0, 1] == pytest.approx(cov[0, 1] / np.sqrt(cov[0, 0] * cov[1, 1]), rel=1e-4)
+
+
+def test_three_sigma_coverage_of_a_nonlinear_fit():
+    t = np.linspace(0, 4, 150)
+    misses = 0
+    for seed in range(40):
+        rng = np.random.default_rng(100 + seed)
+        y = 2.0 * np.exp(-0.8 * t) + rng.normal(0, 0.05, t.size)
+        res = fit(lambda p: p[0] * np.exp(-p[1] * t) - y,
+                  [FreeParam("A", 1.0, 0, 10), FreeParam("k", 0.3, 0, 5)], n_starts=1)
+        misses += int(np.any(np.abs(res.x - [2.0, 0.8]) > 3 * res.stderr))
+    assert misses <= 2          # 3 sigma: ~0.5 % per parameter expected
+
+
+def test_multistart_escapes_a_local_minimum():
+    t = np.linspace(0, 10, 400)
+    y = np.sin(2.3 * t)
+    params = [FreeParam("w", 0.8, 0.1, 4.0)]
+    one = fit(lambda p: np.sin(p[0] * t) - y, params, n_starts=1)
+    many = fit(lambda p: np.sin(p[0] * t) - y, params, n_starts=12, seed=5)
+    assert abs(one.x[0] - 2.3) > 0.1            # the plain start is trapped
+    assert many.x[0] == pytest.approx(2.3, abs=1e-6)
+    assert len(many.starts) == 12
+
+
+def test_fit_metric_and_empty_problem():
+    y = np.sin(np.linspace(0, 6, 100))
+    assert nrmse_fit_percent(y, y) == pytest.approx(100.0)
+    assert nrmse_fit_percent(y, np.full_like(y, y.mean())) == pytest.approx(0.0)
+    with pytest.raises(SysidError):
+        fit(lambda p: p, [])

@@ -1,0 +1,185 @@
+"""Log reading and validation for sysid: every kind of bad log gets a clear error naming the problem,
+and the CLI turns it into exit code 2 with that message (no traceback)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bench.cli import main
+from bench.sysid import logs, sensing
+from bench.sysid import params as params_file
+from bench.sysid.errors import SysidError
+from bench.sysid.pendulum_release import read as read_release
+
+
+def swing(n: int = 500, dt: float = 0.01, amp: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(n) * dt
+    return t, amp * np.cos(4.67 * t) * np.exp(-0.05 * t)
+
+
+def write(path, header: str, rows) -> str:
+    with open(path, "w") as fh:
+        fh.write(header + "\n")
+        for r in rows:
+            fh.write(",".join(str(v) for v in r) + "\n")
+    return str(path)
+
+
+def good_rows():
+    t, th = swing()
+    return [(f"{a:.3f}", f"{b:.6f}") for a, b in zip(t, th)]
+
+
+def test_good_log_reads_in_si(tmp_path):
+    log = read_release(write(tmp_path / "ok.csv", "t,theta1", good_rows()))
+    assert len(log) == 500
+    assert log.columns_used == {"theta1": "theta1"}
+    assert log.dt == pytest.approx(0.01)
+    t, th = swing()
+    np.testing.assert_allclose(log["theta1"], np.round(th, 6))
+
+
+def test_degrees_column_and_raw_counts_convert_to_radians(tmp_path):
+    t, th = swing()
+    deg = read_release(write(tmp_path / "deg.csv", "t,theta1_deg",
+                             [(f"{a:.3f}", f"{math.degrees(b):.6f}") for a, b in zip(t, th)]))
+    np.testing.assert_allclose(deg["theta1"], th, atol=1e-7)
+    counts = sensing.measure_pot(th, seed=3)
+    raw = read_release(write(tmp_path / "raw.csv", "t,pot_adc",
+                             [(f"{a:.3f}", int(c)) for a, c in zip(t, counts)]))
+    # within the pot's noise (1.5 LSB) plus half a count, at 5 sigma
+    assert np.max(np.abs(raw["theta1"] - th)) < 5 * sensing.pot_sigma_rad() + sensing.POT_RAD_PER_COUNT
+
+
+@pytest.mark.parametrize("case, expect", [
+    ("nan", "NaN"),
+    ("gap", "gap of"),
+    ("backwards", "not increasing"),
+    ("degrees", "looks like degrees"),
+    ("missing", "missing column for theta1"),
+    ("no_t", "no time column 't'"),
+    ("short", "too short"),
+    ("short_time", "too short"),
+    ("text", "is not a number"),
+    ("ragged", "fields"),
+    ("empty_cell", "is empty"),
+    ("millis", "milliseconds"),
+    ("duplicate", "given twice"),
+])
+def test_bad_logs_name_the_problem(tmp_path, case, expect):
+    rows = good_rows()
+    header = "t,theta1"
+    if case == "nan":
+        rows[123] = (rows[123][0], "nan")
+    elif case == "gap":
+        rows = rows[:200] + rows[260:]
+    elif case == "backwards":
+        rows[300], rows[301] = rows[301], rows[300]
+    elif case == "degrees":
+        t, th = swing()
+        rows = [(f"{a:.3f}", f"{math.degrees(b):.4f}") for a, b in zip(t, th)]
+    elif case == "missing":
+        header = "t,angle"
+    elif case == "no_t":
+        header = "time,theta1"
+    elif case == "short":
+        rows = rows[:40]
+    elif case == "short_time":
+        t, th = swing(n=150, dt=0.01)
+        rows = [(f"{a:.3f}", f"{b:.6f}") for a, b in zip(t, th)]
+    elif case == "text":
+        rows[10] = (rows[10][0], "abc")
+    elif case == "ragged":
+        rows[10] = (rows[10][0], rows[10][1], "7")
+    elif case == "empty_cell":
+        rows[10] = (rows[10][0], "")
+    elif case == "millis":
+        rows = [(f"{i * 10}", v) for i, (_, v) in enumerate(rows)]
+    elif case == "duplicate":
+        header = "t,theta1,theta1_deg"
+        rows = [(a, b, "0") for a, b in rows]
+    path = write(tmp_path / f"{case}.csv", header, rows)
+    with pytest.raises(SysidError, match=expect):
+        read_release(path)
+
+
+def test_error_names_the_line(tmp_path):
+    rows = good_rows()
+    rows[123] = (rows[123][0], "nan")
+    path = write(tmp_path / "nan.csv", "t,theta1", rows)
+    with pytest.raises(SysidError, match=r"line 125"):      # header is line 1
+        read_release(path)
+
+
+def test_missing_file_and_unknown_format(tmp_path):
+    with pytest.raises(SysidError, match="no such log file"):
+        read_release(tmp_path / "nope.csv")
+    p = tmp_path / "log.parquet"
+    p.write_text("x")
+    with pytest.raises(SysidError, match="unknown log format"):
+        read_release(p)
+    e = tmp_path / "empty.csv"
+    e.write_text("")
+    with pytest.raises(SysidError, match="empty"):
+        read_release(e)
+
+
+@pytest.mark.parametrize("case, expect", [("gap", "gap of"), ("degrees", "looks like degrees"),
+                                          ("missing", "missing column")])
+def test_cli_exit_2_with_message(tmp_path, capsys, case, expect):
+    rows = good_rows()
+    header = "t,theta1"
+    if case == "gap":
+        rows = rows[:100] + rows[150:]
+    elif case == "degrees":
+        rows = [(a, f"{float(b) * 57.3:.4f}") for a, b in rows]
+    else:
+        header = "t,theta"
+    path = write(tmp_path / "bad.csv", header, rows)
+    code = main(["sysid", "pendulum-release", "--log", path, "--json", str(tmp_path / "o.json")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert expect in err and "bad.csv" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "o.json").exists()
+
+
+def test_cli_usage_errors_exit_2(tmp_path, capsys):
+    assert main(["sysid", "pendulum-release"]) == 2
+    assert "needs --log" in capsys.readouterr().err
+    assert main(["sysid", "motor-step", "simulate"]) == 2
+    assert "needs --out" in capsys.readouterr().err
+    assert main(["sysid", "pendulum-release", "simulate", "--out", str(tmp_path),
+                 "--param", "m9=3"]) == 2
+    assert "m9" in capsys.readouterr().err
+
+
+def test_parameter_file_round_trip_and_checks(tmp_path):
+    for suffix in (".toml", ".json"):
+        p = params_file.save(tmp_path / f"p{suffix}", {"Fc1": 0.1, "fv1": 0.05},
+                             uncertainty={"Fc1": 0.001}, meta={"source": "test"})
+        full = params_file.load_full(p)
+        assert full["parameters"] == {"Fc1": 0.1, "fv1": 0.05}
+        assert full["uncertainty"] == {"Fc1": 0.001}
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[parameters]\nFcl = 0.1\n")
+    with pytest.raises(SysidError, match="unknown plant parameter.*Fcl"):
+        params_file.load(bad)
+    flat = tmp_path / "flat.json"
+    flat.write_text('{"fv2": 0.2}')
+    assert params_file.load(flat) == {"fv2": 0.2}
+    nan = tmp_path / "nan.json"
+    nan.write_text('{"parameters": {"fv2": "x"}}')
+    with pytest.raises(SysidError, match="not a finite number"):
+        params_file.load(nan)
+
+
+def test_write_csv_reads_back(tmp_path):
+    t, th = swing()
+    p = logs.write_csv(tmp_path / "w.csv", t, {"theta1": th}, comment="made by a test")
+    assert p.read_text().startswith("# made by a test\nt,theta1\n")
+    log = read_release(p)
+    np.testing.assert_allclose(log["theta1"], th, rtol=1e-8, atol=1e-12)

@@ -1,0 +1,115 @@
+"""Pendulum release: simulated on the plant with the pot model (quantisation + noise, fixed seeds),
+the friction estimates recover the truth within their reported uncertainty, and the model choice
+shows in the fit the way it does in the thesis (Table 6.1)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from bench.cli import main
+from bench.sysid import params as params_file
+from bench.sysid import pendulum_release as pr
+from bench.sysid import sensing
+
+
+@pytest.fixture(scope="module")
+def coulomb_release(tmp_path_factory, fmu_paths):
+    out = tmp_path_factory.mktemp("release_cv")
+    truth = {"Fc1": 0.14, "fv1": 0.035}          # not the defaults the fit could lean on
+    info = pr.simulate(out, seed=11, theta0_deg=35.0, duration=10.0, truth=truth)
+    log = pr.read(info["log"])
+    doc = pr.estimate(log, n_starts=2, seed=0, out_dir=out / "est")
+    return truth, info, doc, out
+
+
+def test_coulomb_viscous_recovers_truth_within_uncertainty(coulomb_release):
+    truth, _, doc, _ = coulomb_release
+    cv = doc["coulomb_viscous"]
+    for short, name in (("Fc", "Fc1"), ("fv", "fv1")):
+        est, se = cv[short], cv[f"{short}_stderr"]
+        assert se > 0
+        assert abs(est - truth[name]) < 3 * se, (short, est, se, truth[name])
+        assert se < 0.05 * truth[name], (short, se)
+    assert doc["simulator"] == "plant FMU"
+
+
+def test_residuals_are_at_the_sensor_noise(coulomb_release):
+    _, _, doc, _ = coulomb_release
+    cv = doc["coulomb_viscous"]
+    noise_deg = math.degrees(sensing.pot_sigma_rad())
+    assert cv["rms_deg"] < 1.3 * noise_deg
+    assert cv["fit"]["residual_std"] == pytest.approx(1.0, abs=0.2)   # residuals in units of σ
+    assert cv["fit_percent"] > 99.0
+    assert cv["validation"]["kind"] == "second half"
+    assert cv["validation"]["rms_deg"] < 2 * noise_deg
+
+
+def test_coulomb_viscous_beats_viscous_only_like_the_thesis(coulomb_release):
+    _, _, doc, _ = coulomb_release
+    cv, vo = doc["coulomb_viscous"], doc["viscous_only"]
+    assert doc["rms_ratio_viscous_over_coulomb"] >= 2.0
+    assert vo["rms_deg"] / cv["rms_deg"] == pytest.approx(doc["rms_ratio_viscous_over_coulomb"])
+    # the viscous-only model cannot predict the held-out half either
+    assert vo["validation"]["rms_deg"] > 2 * cv["validation"]["rms_deg"]
+
+
+def test_outputs_written_and_parameters_flow_back(coulomb_release, make_plant):
+    _, info, doc, out = coulomb_release
+    est = out / "est"
+    for f in ("estimates.json", "report.md", "params.toml", "release_fit.png"):
+        assert (est / f).stat().st_size > 0, f
+    loaded = params_file.load(est / "params.toml")
+    assert loaded == pytest.approx({"Fc1": doc["coulomb_viscous"]["Fc"],
+                                    "fv1": doc["coulomb_viscous"]["fv"]})
+    # the file is what the plant takes: the identified single link decays like the truth
+    base = pr.single_link_parameters()
+    base.update(theta1_0=math.radians(35.0), omega1_0=0.0)
+    runs = {}
+    for label, fric in (("identified", loaded), ("truth", info["truth"]), ("default", {})):
+        plant = make_plant(step=0.01, parameters={**base, **fric})
+        runs[label] = plant.simulate(10.0, outputs=["theta1"])["theta1"]
+    assert np.max(np.abs(runs["identified"] - runs["truth"])) < math.radians(0.1)
+    # (Table 6.1 friction, the experiment's default, is off by much more)
+    assert np.max(np.abs(runs["default"] - runs["truth"])) > math.radians(0.5)
+
+
+def test_viscous_truth_gives_no_coulomb_and_no_margin(tmp_path, fmu_paths):
+    """The ratio is earned, not built in: with purely viscous truth the two fits tie."""
+    info = pr.simulate(tmp_path, seed=12, theta0_deg=30.0, duration=8.0,
+                       truth={"Fc1": 0.0, "fv1": 0.1})
+    doc = pr.estimate(pr.read(info["log"]), n_starts=1)
+    cv, vo = doc["coulomb_viscous"], doc["viscous_only"]
+    assert abs(cv["Fc"]) < max(3 * cv["Fc_stderr"], 2e-3)
+    assert abs(vo["fv"] - 0.1) < 3 * vo["fv_stderr"]
+    assert doc["rms_ratio_viscous_over_coulomb"] < 1.2
+
+
+def test_cli_on_a_plain_t_theta1_csv(tmp_path, fmu_paths, capsys):
+    """`bench sysid pendulum-release --log FILE.csv --json OUT.json` on just t,theta1 at 100 Hz,
+    validated against a second release."""
+    assert main(["sysid", "pendulum-release", "simulate", "--out", str(tmp_path), "--seed", "21",
+                 "--duration", "8", "--hold", "0", "--truth", "Fc1=0.09", "--truth", "fv1=0.06"]) == 0
+    pr.simulate(tmp_path, seed=22, theta0_deg=20.0, duration=6.0, name="second",
+                truth={"Fc1": 0.09, "fv1": 0.06})
+    header = (tmp_path / "release.csv").read_text().splitlines()
+    plain = tmp_path / "plain.csv"
+    plain.write_text("\n".join(line for line in header if not line.startswith("#")) + "\n")
+    assert plain.read_text().startswith("t,theta1\n")
+    out_json = tmp_path / "OUT.json"
+    code = main(["sysid", "pendulum-release", "--log", str(plain), "--json", str(out_json),
+                 "--validate", str(tmp_path / "second.csv"), "--starts", "1", "--quiet"])
+    assert code == 0
+    doc = json.loads(out_json.read_text())
+    cv, vo = doc["coulomb_viscous"], doc["viscous_only"]
+    assert {"Fc", "fv", "rms_deg", "Fc_stderr", "fv_stderr", "fit_percent"} <= set(cv)
+    assert {"fv", "rms_deg", "fv_stderr", "fit_percent"} <= set(vo)
+    assert abs(cv["Fc"] - 0.09) < 3 * cv["Fc_stderr"]
+    assert abs(cv["fv"] - 0.06) < 3 * cv["fv_stderr"]
+    assert cv["validation"]["kind"] == "second log"
+    assert cv["validation"]["rms_deg"] < 2 * math.degrees(sensing.pot_sigma_rad())
+    printed = capsys.readouterr().out
+    assert "Coulomb + viscous" in printed and "viscous only" in printed
