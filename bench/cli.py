@@ -16,6 +16,7 @@ COMMAND_MODULES = [
     "bench.plant_cli",
     "bench.sensors.cli",
     "bench.sysid.cli",
+    "bench.link_cli",
 ]
 
 

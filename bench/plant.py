@@ -21,13 +21,16 @@ API summary
 - ``set_parameters(dict)``: stored overrides (``None`` drops one back to the FMU default), applied
   by the next ``reset()``. Unknown or non-parameter names raise :class:`UnknownVariableError`.
 - ``set_inputs(dict)``: applied immediately, held (zero-order) over the following steps.
+- ``inputs=`` / ``set_initial_inputs(dict)``: inputs set during initialisation (from the next
+  reset), for initial states that depend on them (``gripper_cmd`` true: start gripped).
 - ``step(n=1, dt=None, at=None)``: ``n`` communication steps of ``dt`` (default ``step``); ``at``
   overrides the claimed communication point (only for testing the FMU's own checks).
 - ``get(names)`` -> dict; ``values(names)`` -> numpy array (a view reused by the next call with the
   same names: copy it to keep it). Value-reference arrays and ctypes buffers are cached per name
   list, so a batch of Float64 outputs is one ``getFloat64`` call and no per-step allocation.
 - ``input_writer(names)`` / ``output_reader(names)``: the cached fast paths themselves.
-- ``reset()``: back to the start time, parameters re-applied, inputs back to their start values.
+- ``reset()``: back to the start time, parameters and initial inputs re-applied, every other
+  input back to its start value.
 - ``simulate(duration, inputs=None, outputs=None, every=1, progress=None)``: steps from the current
   state; ``inputs`` is a dict (applied once) or ``callable(t, outputs_dict) -> dict`` called before
   every step; returns dict name -> np.ndarray plus ``"t"``, sampled every ``every`` steps from the
@@ -446,7 +449,7 @@ class Plant:
 
     def __init__(self, fmu: str | Path, step: float = 1e-3,
                  parameters: Mapping[str, object] | None = None, start_time: float = 0.0,
-                 instance_name: str = "plant"):
+                 instance_name: str = "plant", inputs: Mapping[str, object] | None = None):
         self._closed = True  # until fully constructed, close() has nothing to undo
         self._backend = None
         self._tmpdir: Path | None = None
@@ -470,12 +473,15 @@ class Plant:
         self._log_mark = 0  # messages before this index were already reported
         self._log_count = 0
         self._overrides: dict[str, object] = {}
+        self._initial_inputs: dict[str, object] = {}
         self._readers: dict[tuple, OutputReader] = {}
         self._writers: dict[tuple, InputWriter] = {}
         self.time = self.start_time
         self._state = "new"  # new | stepping | error | terminated | closed
         if parameters:
             self.set_parameters(parameters)
+        if inputs:
+            self.set_initial_inputs(inputs)
 
         if fmu.is_dir():
             unzipdir = fmu
@@ -527,7 +533,7 @@ class Plant:
         if var is None or (causality is not None and var.causality != causality):
             pool = (self.variables if causality is None else
                     [n for n, v in self.variables.items() if v.causality == causality])
-            close = difflib.get_close_matches(str(name), list(pool), n=5, cutoff=0.5)
+            close = difflib.get_close_matches(str(name), list(pool), n=5, cutoff=0.6)
             kind = causality or "variable"
             if var is not None:
                 msg = f"{name!r} is a {var.causality}, not a {kind}"
@@ -549,6 +555,22 @@ class Plant:
                 self._overrides.pop(name, None)
             else:
                 self._overrides[name] = value
+
+    def set_initial_inputs(self, values: Mapping[str, object]) -> None:
+        """Inputs to set during initialisation (None drops one), from the next reset() on.
+
+        For states that depend on an input at t = 0, e.g. ``gripper_cmd`` true at
+        initialisation starts the free gripper closed (caught if the line is in its jaw).
+        """
+        checked = {}
+        for name, value in values.items():
+            var = self._lookup(name, "input")
+            checked[name] = None if value is None else var.convert(value)
+        for name, value in checked.items():
+            if value is None:
+                self._initial_inputs.pop(name, None)
+            else:
+                self._initial_inputs[name] = value
 
     @property
     def parameters(self) -> dict[str, object]:
@@ -613,11 +635,16 @@ class Plant:
                 InputWriter(self, names, [self.variables[n] for n in names]).write(
                     tuple(self._overrides.values()))
             backend.enter_init(self.start_time)
+            if self._initial_inputs:
+                names = tuple(self._initial_inputs)
+                InputWriter(self, names, [self.variables[n] for n in names]).write(
+                    tuple(self._initial_inputs.values()))
             backend.exit_init()
         except FMICallException as exc:
             self._state = "error"
+            given = {**self._overrides, **self._initial_inputs}
             raise backend.fail(exc, "initialising with " + (
-                ", ".join(f"{k}={v!r}" for k, v in self._overrides.items()) or "defaults")) from None
+                ", ".join(f"{k}={v!r}" for k, v in given.items()) or "defaults")) from None
         except FmuStatusError:
             self._state = "error"
             raise

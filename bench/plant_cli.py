@@ -126,7 +126,7 @@ def _check_args(args) -> None:
 # --- swing ------------------------------------------------------------------------------------
 
 def cmd_swing(args) -> int:
-    from bench.plant import Plant, PlantError
+    from bench.plant import FmuStatusError, Plant, PlantError
 
     _check_args(args)
     params = parse_params(args.param)
@@ -142,7 +142,10 @@ def cmd_swing(args) -> int:
     fmu = _fmu_path(args.fmi)
     try:
         plant = Plant(fmu, step=args.step, parameters=params)
-    except PlantError as exc:  # unknown name, bad value, or the FMU refused a parameter
+    except FmuStatusError as exc:  # the FMU refused a value: its own words name the variable
+        said = "; ".join(line.split(": ", 1)[-1] for line in exc.log) or str(exc)
+        raise UserError(f"the plant FMU refused the parameters: {said}") from None
+    except PlantError as exc:  # unknown name or a value of the wrong type
         raise UserError(f"plant parameters: {exc}") from None
     n_steps = int(round(args.duration / args.step))
     t0 = time.monotonic()

@@ -3,7 +3,8 @@
 The bench's grey-box fit (the plant FMU as the model, one instance reset between candidates,
 10 ms communication step, 2 ms internal RK4) against the naive way: the same equations as a
 Python right-hand side under scipy's solve_ivp (RK45, rtol 1e-8) inside the same least-squares
-loop, on the same data, in the same process. Prints times, their ratio and both estimates.
+loop, on the same data, in the same process (2 interleaved rounds, best of each). Prints times, their ratio and both
+estimates.
 
     .venv/bin/python benchmarks/bench_sysid.py
 """
@@ -23,6 +24,7 @@ from bench.sysid.simulators import (FIT_H_INTERNAL, NaiveSingleLinkSimulator,  #
                                     PlantSimulator)
 
 TRUTH = {"Fc1": 0.105, "fv1": 0.05}
+ROUNDS = 2
 
 
 def timed_fit(sim, t, theta, base):
@@ -38,13 +40,19 @@ def main() -> int:
         log = pr.read(info["log"])
     t, theta, _ = pr._trimmed(log)
     base = pr.single_link_parameters()
-    rows = []
-    for label, sim in (("plant FMU (bench)", PlantSimulator(step=0.01, h_internal=FIT_H_INTERNAL)),
-                       ("solve_ivp in the loop (naive)", NaiveSingleLinkSimulator(step=0.01))):
-        print(f"fitting with {label} ...", flush=True)
-        secs, res = timed_fit(sim, t, theta, base)
-        rows.append((label, secs, sim.runs, res))
-        sim.close()
+    makers = (("plant FMU (bench)", lambda: PlantSimulator(step=0.01, h_internal=FIT_H_INTERNAL)),
+              ("solve_ivp in the loop (naive)", lambda: NaiveSingleLinkSimulator(step=0.01)))
+    best: dict = {}
+    # interleaved rounds, best of each: the machine is shared, a round can be slowed by others
+    for rnd in range(ROUNDS):
+        for label, make in makers:
+            print(f"round {rnd + 1}/{ROUNDS}: fitting with {label} ...", flush=True)
+            sim = make()
+            secs, res = timed_fit(sim, t, theta, base)
+            sim.close()
+            if label not in best or secs < best[label][0]:
+                best[label] = (secs, sim.runs, res)
+    rows = [(label, *best[label]) for label, _ in makers]
     print()
     print(f"{'model':<32} {'time [s]':>9} {'sims':>6} {'ms/sim':>8} {'Fc1':>18} {'fv1':>18} "
           f"{'RMS [deg]':>10}")

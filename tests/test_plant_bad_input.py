@@ -41,6 +41,13 @@ def test_non_physical_parameter_is_refused_naming_it(make_plant, fmi, name, valu
     err = info.value
     assert err.status >= 2  # discard, error or fatal: not OK or warning
     assert any(name in line for line in err.log), err.log
+    # the refused value was never stored: whatever can still be read is finite
+    try:
+        values = p.values(OUTS + [name])
+    except FmuStatusError:
+        pass
+    else:
+        assert np.all(np.isfinite(values)), dict(zip(OUTS + [name], values))
     _assert_usable_after(p)
 
 

@@ -31,8 +31,7 @@ def test_start_caught_then_hand_over_to_b_is_the_mirrored_pendulum(make_plant):
     th1, th2 = _pose_for_b_at(base, -1.2, base.line_y)
     params = dict(FRICTIONLESS, theta1_0=th1, theta2_0=th2, obstacle_length=0.0,
                   F_hold_max=1e6)
-    p = make_plant(parameters=params)
-    p.set_inputs({"gripper_cmd": True})
+    p = make_plant(parameters=params, inputs={"gripper_cmd": True})  # closed at t = 0
     p.step(n=100)
     held = p.get(NAMES)
     assert held["caught"] and held["holding_a"] and held["holding_b"]
@@ -71,8 +70,8 @@ def test_caught_robot_opening_b_hangs_from_a_again(make_plant):
     probe = make_plant()
     base = Model(dict(probe.parameters))
     th1, th2 = _pose_for_b_at(base, -1.2, base.line_y)
-    p = make_plant(parameters={"theta1_0": th1, "theta2_0": th2, "obstacle_length": 0.0})
-    p.set_inputs({"gripper_cmd": True})
+    p = make_plant(parameters={"theta1_0": th1, "theta2_0": th2, "obstacle_length": 0.0},
+                   inputs={"gripper_cmd": True})
     p.step(n=50)
     assert p.get("caught")["caught"]
     p.set_inputs({"gripper_cmd": False})

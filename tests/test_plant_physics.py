@@ -156,7 +156,7 @@ def test_stiction_locks_the_elbow_only_below_its_breakaway_torque(make_plant):
     held = make_plant(parameters=dict(base, Fs2=20.0, Fc2=0.3))
     run = held.simulate(1.0, outputs=["theta1", "theta2", "stuck2"])
     assert np.ptp(run["theta2"]) < 1e-9 and np.ptp(run["theta1"]) > 0.01
-    assert run["stuck2"][-1] == 1.0
+    assert np.all(run["stuck2"] == 1.0)  # stuck from t = 0: it starts at rest below Fs2
     slips = make_plant(parameters=dict(base, Fs2=2.0, Fc2=0.3))
     run = slips.simulate(1.0, outputs=["theta2"])
     assert np.ptp(run["theta2"]) > 0.05
@@ -206,8 +206,10 @@ def test_stall_torque_and_current(make_plant):
     u = 0.02  # small enough to stay below the continuous current limit
     p = make_plant(parameters={"elbow_locked": True})
     p.set_inputs({"motor_enable": True, "motor_duty": u})
-    p.step(n=20)
     m = model_of(p)
+    now = p.get(["motor_current", "motor_torque"])  # direct feedthrough, before any step
+    assert now["motor_torque"] == pytest.approx(m.eta_gear * m.sigma() * u, rel=1e-12)
+    p.step(n=20)
     out = p.get(["motor_current", "motor_torque", "omega2"])
     assert out["omega2"] == 0.0
     assert out["motor_current"] == pytest.approx(m.V_supply * u / m.R_m, rel=1e-12)

@@ -202,3 +202,18 @@ def test_fmu_errors_carry_the_log_and_need_reset(make_plant):
     p.reset()
     p.step(n=10)
     assert all(math.isfinite(v) for v in p.values(SOME_OUTPUTS))
+
+
+def test_initial_inputs_apply_at_every_initialisation(make_plant):
+    p = make_plant(inputs={"motor_enable": True, "motor_duty": 0.05},
+                   parameters={"elbow_locked": True})
+    assert p.get(["motor_enable", "motor_duty"]) == {"motor_enable": True, "motor_duty": 0.05}
+    assert p.get("motor_current")["motor_current"] > 0  # outputs at t = 0 already follow them
+    p.set_inputs({"motor_duty": -0.3})
+    p.reset()
+    assert p.get("motor_duty")["motor_duty"] == 0.05
+    p.set_initial_inputs({"motor_duty": None})
+    p.reset()
+    assert p.get(["motor_enable", "motor_duty"]) == {"motor_enable": True, "motor_duty": 0.0}
+    with pytest.raises(UnknownVariableError):
+        p.set_initial_inputs({"theta1": 0.1})

@@ -57,3 +57,22 @@ def test_the_sensors_md_override_example_is_valid(tmp_path, capsys):
     assert main(["sensors", "scales", "--json", "--scenario", str(path)]) == 0
     rows = {r["signal"]: r for r in json.loads(capsys.readouterr().out)}
     assert abs(rows["imu1_gx"]["lsb"] - 0.035 * 3.141592653589793 / 180) < 1e-12
+
+
+def test_calibrate_writes_what_the_firmware_needs(tmp_path, capsys):
+    import numpy as np
+
+    out = tmp_path / "cal" / "imu.json"
+    assert main(["sensors", "calibrate", "--accel-seconds", "20", "--gyro-seconds", "300",
+                 "--seed", "2", "--out", str(out)]) == 0
+    cal = json.loads(out.read_text())
+    for imu in ("imu1", "imu2"):
+        c, truth = cal[imu], cal[imu]["truth"]
+        np.testing.assert_allclose(c["accel"]["matrix"], truth["accel_matrix"], atol=1e-3)
+        np.testing.assert_allclose(c["accel"]["bias"], truth["accel_bias"], atol=5e-3)
+        np.testing.assert_allclose(np.array(c["accel"]["correction"]) @ c["accel"]["matrix"],
+                                   np.eye(3), atol=1e-9)
+        np.testing.assert_allclose(c["gyro"]["slope"], truth["gyro_slope"], rtol=0.05)
+        np.testing.assert_allclose(c["gyro"]["bias_0c"], truth["gyro_bias_0c"], atol=3e-4)
+    assert main(["sensors", "calibrate", "--gyro-seconds", "0"]) == 2
+    assert "must be > 0" in capsys.readouterr().err

@@ -136,3 +136,36 @@ def test_missing_plant_output_is_a_clear_error():
     sample = {k: float(v[0]) for k, v in plant().items() if k not in ("line_dist", "theta2")}
     with pytest.raises(KeyError, match="lacks theta2, line_dist"):
         SensorSuite().sample(sample, 0.0)
+
+
+def test_from_scenario_takes_sensors_faults_and_the_plant_ambient():
+    import tomllib
+
+    scenario = tomllib.loads('[sensors.pot]\nnoise_lsb = 0.0\n'
+                             '[[faults]]\nkind = "stuck"\ntarget = "pot"\ncounts = 99\nstart = 2.0\n')
+    suite = SensorSuite.from_scenario(scenario, seed=3, plant_parameters={
+        "T_ambient": 303.15, "obstacle_x": 0.9, "obstacle_length": 0.673, "Fc1": 0.2})
+    assert suite.params.pot.noise_lsb == 0.0 and suite.params.imu2.temp.ambient_c == pytest.approx(30)
+    assert suite.params.ir.obstacle_length == 0.673
+    out = suite.measure(plant(), T)
+    assert np.all(out["pot_adc"][T >= 2.0] == 99) and np.all(out["pot_adc"][T < 2.0] != 99)
+    from bench.faults import FaultSpecError
+
+    with pytest.raises(FaultSpecError, match=r"faults\[0\]\.target"):
+        SensorSuite.from_scenario({"faults": [{"kind": "stuck", "target": "knee"}]})
+
+
+def test_ir_beam_is_blocked_by_an_obstacle_under_the_line():
+    # A Stockbridge damper (ROBOT.md §1): up to 673 mm long, 99 mm below the line axis.
+    p = dict(obstacle_x=0.9, obstacle_length=0.673, obstacle_height=0.099)
+    ir = IrLineSensor(IrParams(noise_v=0.0, **p), seed=0)
+    along = np.array([0.0, 0.9, 0.9, 0.9, 1.3])
+    dist = np.array([0.1, 0.1, 0.2, 0.13, 0.1])  # beam 70 mm, 170 mm, 100 mm below the line
+    c = ir.measure({"line_dist": dist, "line_along": along, "gripper_pos": 0.0},
+                   np.zeros(5))["ir_adc"]
+    assert c[0] > 3400 and c[4] > 3400  # beside the damper: clear
+    assert c[1] == ir.blocked_counts  # in the damper's shadow
+    assert c[2] > 3400  # below it
+    assert ir.blocked_counts < c[3] < 3400  # the beam's aperture half across its lower edge
+    with pytest.raises(KeyError, match="line_along"):
+        ir.measure({"line_dist": dist, "gripper_pos": 0.0}, np.zeros(5))

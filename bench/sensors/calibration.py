@@ -89,3 +89,39 @@ def fit_gyro_temperature(temp_c, rates) -> GyroTempCalibration:
         raise ValueError("the temperature must vary to fit a slope (heat the sensor, thesis §5.1.1)")
     coef = np.polyfit(temp_c, rates, 1)  # rows: slope, intercept
     return GyroTempCalibration(bias_0c=coef[1].copy(), slope=coef[0].copy())
+
+
+def simulate_calibration(imu, accel_seconds: float = 60.0, gyro_seconds: float = 600.0,
+                         rate_hz: float = 100.0, heat_c: float = 25.0, t0: float = 0.0) -> dict:
+    """Run the thesis's two procedures on a simulated IMU (bench.sensors.Imu), through its counts.
+
+    Six static poses of `accel_seconds` each, then `gyro_seconds` at rest while a heat gun warms
+    the sensor by up to `heat_c` above ambient and it cools again. Returns what the firmware needs
+    (SI): accel matrix M, bias b and correction M⁻¹; gyro bias_0c and slope per axis.
+    """
+    acc = imu.names["accel"]
+    gyro = imu.names["gyro"]
+    temp_name = imu.names["temp"][0]
+    n = int(round(accel_seconds * rate_hz))
+    ambient = imu.p.temp.ambient_c
+    readings = {}
+    t = t0
+    for pose, f in SIX_POSES.items():
+        times = t + np.arange(n) / rate_hz
+        counts = imu.measure_sensor_frame(np.tile(f, (n, 1)), np.zeros((n, 3)), np.zeros((n, 3)),
+                                          ambient, times)
+        readings[pose] = np.stack([imu.scales[s].to_si(counts[s]) for s in acc], axis=1)
+        t = times[-1] + 1 / rate_hz
+    accel = six_pose_calibration(readings)
+    m = int(round(gyro_seconds * rate_hz))
+    times = t + np.arange(m) / rate_hz
+    temp = ambient + heat_c * 0.5 * (1 - np.cos(2 * np.pi * (times - t) / gyro_seconds))
+    counts = imu.measure_sensor_frame(np.tile(SIX_POSES["+z"], (m, 1)), np.zeros((m, 3)),
+                                      np.zeros((m, 3)), temp, times)
+    rates = np.stack([imu.scales[s].to_si(counts[s]) for s in gyro], axis=1)
+    gyro_cal = fit_gyro_temperature(imu.scales[temp_name].to_si(counts[temp_name]), rates)
+    return {
+        "accel": {"matrix": accel.matrix.tolist(), "bias": accel.bias.tolist(),
+                  "correction": accel.correction.tolist()},
+        "gyro": {"bias_0c": gyro_cal.bias_0c.tolist(), "slope": gyro_cal.slope.tolist()},
+    }

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
+import sys
 import tomllib
 from pathlib import Path
 
@@ -26,6 +28,24 @@ def register(subparsers) -> None:
                         help="apply this scenario's [sensors] table first")
     scales.add_argument("--json", action="store_true", help="print JSON instead of a table")
     scales.set_defaults(func=cmd_scales)
+
+    cal = sub.add_parser(
+        "calibrate", help="run the thesis's IMU calibrations on the simulated IMUs",
+        description="Six-pose accelerometer calibration (12 parameters) and the gyro "
+                    "bias-vs-temperature fit (thesis §5.1.1), run on the bench's IMU models "
+                    "through their raw counts; writes the parameters the firmware applies "
+                    "(SI: accel M, bias, correction M^-1; gyro bias at 0 °C and slope per °C) "
+                    "and, for checking, the models' true values.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    cal.add_argument("--scenario", type=Path, metavar="TOML",
+                     help="apply this scenario's [sensors] table first")
+    cal.add_argument("--seed", type=int, default=0, help="noise seed")
+    cal.add_argument("--accel-seconds", type=float, default=60.0, metavar="S",
+                     help="logging time per static pose")
+    cal.add_argument("--gyro-seconds", type=float, default=600.0, metavar="S",
+                     help="logging time of the heating run")
+    cal.add_argument("--out", type=Path, metavar="JSON", help="write here (default: stdout)")
+    cal.set_defaults(func=cmd_calibrate)
 
     check = sub.add_parser(
         "check", help="validate a scenario's [sensors] table and [[faults]] tables",
@@ -109,4 +129,40 @@ def cmd_check(args) -> int:
         extra = ", ".join(f"{k}={v}" for k, v in f.params.items())
         print(f"  [{f.index}] {f.layer:<9} {f.kind:<17} {f.target:<12} "
               f"{f.start:g} s .. {end}  {extra}")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from bench.sensors.calibration import simulate_calibration
+
+    if not (args.accel_seconds > 0 and args.gyro_seconds > 0):
+        raise UserError("--accel-seconds and --gyro-seconds must be > 0")
+    from bench.sensors.imu import Imu
+
+    params = _params(args.scenario)
+    _suite(params, args.scenario)  # validates the whole [sensors] table
+    out = {"units": {"accel": "m/s^2", "gyro_bias_0c": "rad/s", "gyro_slope": "rad/s/degC"},
+           "seed": args.seed}
+    for k, name in enumerate(("imu1", "imu2")):
+        print(f"calibrating {name} ...", file=sys.stderr)
+        imu = Imu(name, getattr(params, name), params.vibration,
+                  seed=np.random.SeedSequence([args.seed, k]))
+        cal = simulate_calibration(imu, args.accel_seconds, args.gyro_seconds)
+        cal["truth"] = {"accel_matrix": np.asarray(imu.p.accel.matrix).tolist(),
+                        "accel_bias": list(imu.p.accel.bias),
+                        "gyro_bias_0c": np.radians(imu.p.gyro.bias_0c_dps).tolist(),
+                        "gyro_slope": np.radians(imu.p.gyro.bias_slope_dps_per_c).tolist()}
+        out[imu.name] = cal
+    text = json.dumps(out, indent=2)
+    if args.out is None:
+        print(text)
+    else:
+        try:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(text + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise UserError(f"{args.out}: cannot write: {exc.strerror}") from None
+        print(f"wrote {args.out}", file=sys.stderr)
     return 0

@@ -174,7 +174,6 @@ class Imu(SensorModel):
         }
         (self._rng,) = spawn_generators(seed, 1)
         # One draw of 10 normals per sample (a row), scaled per channel: batch-independent.
-        self._noise_names = g + a + m + tp
         self._sigma = np.array([self.p.gyro.sigma] * 3 + [self.p.accel.sigma] * 3
                                + [self.p.mag.noise_ut * 1e-6] * 3 + [self.p.temp.noise_c])
         self._field_world = self.p.mag.field_world()
@@ -189,6 +188,8 @@ class Imu(SensorModel):
         ex, ey, ez = np.eye(3)
         f_link = np.outer(fx, ex) + np.outer(fy, ey) + np.outer(vib, self._vib_axis)
         w_link = np.outer(wz, ez)
+        # The field in the link frame: link x (proximal -> distal) = (sin phi, -cos phi, 0) and
+        # y = z × x = (cos phi, sin phi, 0) in the plant frame, phi from the downward vertical.
         bw = self._field_world
         b_link = np.stack([s * bw[0] - c * bw[1], c * bw[0] + s * bw[1],
                            np.full_like(s, bw[2])], axis=1)
@@ -241,16 +242,3 @@ class Imu(SensorModel):
 
     def noise_matrix(self, t: np.ndarray) -> np.ndarray:
         return self._rng.standard_normal((len(t), len(self._sigma))) * self._sigma
-
-
-def _world_to_link(v_world: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """A plant-frame vector in the frame of a link at absolute angle phi from the downward vertical.
-
-    Link x (proximal -> distal) = (sin phi, -cos phi, 0), y = z × x = (cos phi, sin phi, 0).
-    """
-    s, c = np.sin(phi), np.cos(phi)
-    out = np.empty((len(phi), 3))
-    out[:, 0] = s * v_world[0] - c * v_world[1]
-    out[:, 1] = c * v_world[0] + s * v_world[1]
-    out[:, 2] = v_world[2]
-    return out

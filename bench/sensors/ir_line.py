@@ -6,7 +6,8 @@ i.e. nearer the opening, where the thesis finally mounted it. The conductor (a d
 38.6 mm in the beam's cross-section) blocks the part of the beam's aperture it overlaps, and the
 ADC level falls from `v_clear` towards `v_blocked`. When the jaws close past `align_full_below`
 the arms' faces turn away from each other and the light is lost by `align_lost_at` (assumed).
-The beam is taken along the same axis as line_dist (gripper tilt ignored).
+The beam is taken along the same axis as line_dist (gripper tilt ignored). An obstacle hanging
+under the line (a vibration damper) blocks the beam as well, if its geometry is given.
 """
 
 from __future__ import annotations
@@ -35,6 +36,12 @@ class IrParams:
     flicker_hz: float = 100.0
     adc_vref: float = 3.3
     adc_bits: int = 12
+    # An obstacle hanging under the line (e.g. a Stockbridge damper) blocks the beam too: from the
+    # line axis down to obstacle_height, over obstacle_length centred at obstacle_x along the line
+    # (the plant's obstacle_* parameters; obstacle_length 0 = none). Needs the plant's line_along.
+    obstacle_x: float = 0.0
+    obstacle_length: float = 0.0
+    obstacle_height: float = 0.0
 
 
 def blocked_fraction(p: IrParams, line_dist) -> np.ndarray:
@@ -43,6 +50,15 @@ def blocked_fraction(p: IrParams, line_dist) -> np.ndarray:
     r, w = p.conductor_diameter / 2, p.beam_width / 2
     overlap = np.minimum(d + r, w) - np.maximum(d - r, -w)
     return np.clip(overlap / (2 * w), 0.0, 1.0)
+
+
+def obstacle_fraction(p: IrParams, line_dist, line_along) -> np.ndarray:
+    """Fraction of the beam's aperture covered by the obstacle (0 where there is none)."""
+    depth = np.asarray(line_dist, float) - p.beam_height  # beam axis below the line axis
+    w = p.beam_width / 2
+    overlap = np.minimum(depth + w, p.obstacle_height) - np.maximum(depth - w, 0.0)
+    beside = np.abs(np.asarray(line_along, float) - p.obstacle_x) <= p.obstacle_length / 2
+    return np.clip(overlap / (2 * w), 0.0, 1.0) * beside
 
 
 def alignment(p: IrParams, gripper_pos) -> np.ndarray:
@@ -63,7 +79,11 @@ class IrLineSensor(SensorModel):
         n = len(t)
         dist = plant_value(plant, "line_dist", n)
         grip = plant_value(plant, "gripper_pos", n)
-        return (1.0 - blocked_fraction(self.p, dist)) * alignment(self.p, grip)
+        clear = 1.0 - blocked_fraction(self.p, dist)
+        if self.p.obstacle_length > 0:
+            along = plant_value(plant, "line_along", n)
+            clear = clear * (1.0 - obstacle_fraction(self.p, dist, along))
+        return clear * alignment(self.p, grip)
 
     def clean(self, plant: Plant, t: np.ndarray) -> dict[str, np.ndarray]:
         p = self.p

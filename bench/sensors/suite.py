@@ -114,6 +114,25 @@ class SensorSuite:
         self._index = {n: i for i, n in enumerate(self._names)}
         self._last: dict[str, int] = {}
 
+    @classmethod
+    def from_scenario(cls, scenario: Mapping, seed=0, plant_parameters: Mapping | None = None):
+        """A suite from a parsed scenario (tomllib dict): its [sensors] overrides and [[faults]].
+
+        `plant_parameters` (the plant's values by name) supply the facts the plant owns: T_ambient
+        (K) for both IMUs' ambient temperature, obstacle_x/_length/_height for the IR beam; the
+        scenario's [sensors] table still wins. Errors: ValueError naming the parameter path, or
+        bench.faults.FaultSpecError naming the fault table and field.
+        """
+        params = SuiteParams()
+        plant = plant_parameters or {}
+        if "T_ambient" in plant:
+            params.imu1.temp.ambient_c = params.imu2.temp.ambient_c = plant["T_ambient"] - 273.15
+        for key in ("obstacle_x", "obstacle_length", "obstacle_height"):
+            if key in plant:
+                setattr(params.ir, key, float(plant[key]))
+        override(params, scenario.get("sensors", {}))
+        return cls(params=params, seed=seed, faults=_faults.parse_faults(scenario.get("faults")))
+
     @property
     def signals(self) -> tuple[str, ...]:
         return tuple(self.scales)

@@ -26,7 +26,7 @@ from protocols import codec, frames
 
 PROBE_SEQ0 = 0xFFFF0000  # probes are numbered far above the test frames, so never mistaken
 RESULT_KEYS = ("transport", "peer", "frames", "rate_hz", "frame_bytes", "sent", "received",
-               "lost", "reordered", "duplicated", "corrupt", "loss_ratio", "rtt_min_ms",
+               "lost", "reordered", "duplicated", "corrupt", "corrupt_undetected", "loss_ratio", "rtt_min_ms",
                "rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "rtt_mean_ms", "duration_s",
                "frames_per_s", "faults", "ok", "error", "transport_stats")
 
@@ -164,6 +164,7 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
         "transport": t.name, "frames": n, "rate_hz": rate_hz, "frame_bytes": frame_bytes,
         "sent": sent[0], "received": received, "lost": sent[0] - received,
         "reordered": reordered, "duplicated": duplicated, "corrupt": corrupt,
+        "corrupt_undetected": mismatched,
         "loss_ratio": round((sent[0] - received) / sent[0], 6) if sent[0] else None,
         "rtt_min_ms": ms(rtts.min()) if rtts.size else None,
         "rtt_p50_ms": ms(np.percentile(rtts, 50)) if rtts.size else None,
@@ -300,7 +301,8 @@ class EchoPeer:
             opts.update(endpoint=endpoint, mode=mode)
             peer_opts.update(endpoint=endpoint, mode="connect" if mode == "listen" else "listen")
         elif transport == "can":
-            interface = opts.get("interface", "slcan")
+            interface = opts.get("interface") or "slcan"
+            opts["interface"] = peer_opts["interface"] = interface
             if interface == "slcan" and not opts.get("channel"):
                 self.pty = LinkedPty("slcan")
                 opts["channel"], peer_opts["channel"] = self.pty.a_path, self.pty.b_path
