@@ -58,6 +58,20 @@ def _nonzero(v):
     return None if v != 0 else "must not be 0"
 
 
+def _within(limit: float, what: str = ""):
+    """|v| <= limit: keeps absurd values from overflowing the models mid-run."""
+    def check(v):
+        return None if abs(v) <= limit else f"must be within ±{limit:g}{what}, got {v!r}"
+    return check
+
+
+def _seconds(v):
+    return _nonneg(v) or (None if v < 3600 else f"must be under 3600 s, got {v!r}")
+
+
+_SI = _within(1e9, " (SI units)")
+
+
 def _int_counts(v):
     if not (math.isfinite(v) and float(v).is_integer()):
         return f"must be a whole number of counts, got {v!r}"
@@ -72,19 +86,19 @@ _COMMON = {
 }
 
 _KIND_FIELDS: dict[str, dict[str, _Field]] = {
-    "noise_scale": {"factor": _Field(_NUM, _REQUIRED, _nonneg)},
-    "bias": {"value": _Field(_NUM), "counts": _Field(_NUM, None, _int_counts)},
+    "noise_scale": {"factor": _Field(_NUM, _REQUIRED, lambda v: _nonneg(v) or _within(1e6)(v))},
+    "bias": {"value": _Field(_NUM, None, _SI), "counts": _Field(_NUM, None, _int_counts)},
     "dropout": {"probability": _Field(_NUM, 1.0, _prob),
                 "mode": _Field((str,), "hold", choices=("hold", "zero"))},
-    "stuck": {"value": _Field(_NUM), "counts": _Field(_NUM, None, _int_counts)},
-    "spike": {"magnitude": _Field(_NUM, None, _nonzero),
+    "stuck": {"value": _Field(_NUM, None, _SI), "counts": _Field(_NUM, None, _int_counts)},
+    "spike": {"magnitude": _Field(_NUM, None, lambda v: _nonzero(v) or _SI(v)),
               "counts": _Field(_NUM, None, lambda v: _nonzero(v) or _int_counts(v)),
               "probability": _Field(_NUM, 0.01, _prob),
               "sign": _Field((str,), "both", choices=("both", "positive", "negative"))},
     "ir_false_positive": {"probability": _Field(_NUM, 1.0, _prob),
                           "counts": _Field(_NUM, None, _int_counts)},
-    "latency": {"delay": _Field(_NUM, _REQUIRED, _nonneg)},
-    "jitter": {"std": _Field(_NUM, _REQUIRED, _nonneg)},
+    "latency": {"delay": _Field(_NUM, _REQUIRED, _seconds)},
+    "jitter": {"std": _Field(_NUM, _REQUIRED, _seconds)},
     "corrupt_bytes": {"probability": _Field(_NUM, _REQUIRED, _prob)},
     "drop_bytes": {"probability": _Field(_NUM, _REQUIRED, _prob)},
     "drop_messages": {"probability": _Field(_NUM, _REQUIRED, _prob)},
@@ -140,11 +154,12 @@ def _check_field(index: int, name: str, spec: _Field, value):
     if spec.choices is not None and value not in spec.choices:
         raise FaultSpecError(f"{where}: unknown {name} {value!r}; expected one of "
                              + ", ".join(spec.choices))
+    numeric = spec.types == _NUM
+    if numeric and name != "duration" and math.isinf(value):
+        raise FaultSpecError(f"{where}: must be finite, got {value!r}")
     if spec.check is not None and (msg := spec.check(value)):
         raise FaultSpecError(f"{where}: {msg}")
-    if name not in ("kind", "target", "mode", "sign", "direction") and spec.types == _NUM:
-        if name != "duration" and math.isinf(value):
-            raise FaultSpecError(f"{where}: must be finite, got {value!r}")
+    if numeric:
         return int(value) if name == "counts" else float(value)
     return value
 

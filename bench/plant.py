@@ -130,12 +130,7 @@ class Variable:
     def convert(self, value) -> float | bool | int:
         """``value`` as this variable's Python type; raises PlantError for an unusable value."""
         what = f"{self.causality} {self.name!r} ({self.type})"
-        if self.kind == "real":
-            if isinstance(value, str):
-                try:
-                    return float(value)
-                except ValueError:
-                    raise PlantError(f"{what}: {value!r} is not a number") from None
+        if self.kind == "real":  # NaN/Inf pass: refusing them is the FMU's job (and tested)
             try:
                 return float(value)
             except (TypeError, ValueError):
@@ -728,9 +723,9 @@ class Plant:
                     progress(k / n_steps)
         except FMICallException as exc:
             self._state = "error"
-            self.time = t
             raise backend.fail(exc, f"step at t = {t:.9g} s") from None
-        self.time = t
+        finally:
+            self.time = t
         result = {"t": times[:row].copy()}
         for i, name in enumerate(names):
             result[name] = data[:row, i].copy()

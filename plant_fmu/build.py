@@ -240,12 +240,21 @@ def gen_model_description(version: int, rows: list[dict]) -> str:
     body.append("  </ModelVariables>")
     outs = [r for r in rows if r["causality"] == "output"]
     body.append("  <ModelStructure>")
+    vr_of = {r["name"]: r["vr"] for r in rows}
+
+    def deps(r: dict, key) -> str:
+        if r["name"] in V.FEEDTHROUGH_OUTPUTS:
+            return " ".join(str(key[n]) for n in V.FEEDTHROUGH_INPUTS)
+        return ""
+
     if version == 3:
-        body += [f'    <Output valueReference="{r["vr"]}"/>' for r in outs]
+        body += [f'    <Output valueReference="{r["vr"]}" dependencies="{deps(r, vr_of)}"/>'
+                 for r in outs]
         body += [f'    <InitialUnknown valueReference="{r["vr"]}"/>' for r in outs]
     else:
         body.append("    <Outputs>")
-        body += [f'      <Unknown index="{index[r["name"]]}"/>' for r in outs]
+        body += [f'      <Unknown index="{index[r["name"]]}" dependencies="{deps(r, index)}"/>'
+                 for r in outs]
         body.append("    </Outputs>")
         body.append("    <InitialUnknowns>")
         body += [f'      <Unknown index="{index[r["name"]]}"/>' for r in outs]
@@ -371,8 +380,14 @@ def build(build_dir: Path, clean: bool = False, update_docs: bool = False,
         if not lib.is_file():
             raise BuildError(f"expected library {lib} was not produced")
         target = dist / FMU_FILES[v].name
-        zip_fmu(target, gen / f"fmi{v}" / "modelDescription.xml", lib, v)
-        progress(f"wrote {target} (FMI {v}.0)")
+        md = gen / f"fmi{v}" / "modelDescription.xml"
+        inputs = [md, lib] + ([DOC] if DOC.is_file() else [])
+        if (not clean and target.is_file()
+                and target.stat().st_mtime >= max(f.stat().st_mtime for f in inputs)):
+            progress(f"{target} is up to date (FMI {v}.0)")
+        else:
+            zip_fmu(target, md, lib, v)
+            progress(f"wrote {target} (FMI {v}.0)")
         result[v] = target
     return result
 
@@ -381,7 +396,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m plant_fmu.build", description=__doc__.split("\n")[0])
     ap.add_argument("--build-dir", type=Path, default=REPO / "build" / "plant_fmu",
                     help="out-of-tree build directory (default build/plant_fmu)")
-    ap.add_argument("--clean", action="store_true", help="remove the build directory first")
+    ap.add_argument("--clean", action="store_true",
+                    help="remove the build directory first and rewrite the .fmu files")
     ap.add_argument("--dist", type=Path, default=DIST,
                     help="where to write the .fmu files (default plant_fmu/dist)")
     ap.add_argument("--update-docs", action="store_true",

@@ -126,6 +126,15 @@ VARIABLES: list[tuple] = [
     ("gripperA_line_along", "Float64", "output", None, "m", None, "gripper A jaw centre position along the line"),
 ]
 
+# Direct feedthrough: outputs that change at once when these inputs change (through the motor
+# torque); every other output depends on the state only. Declared in both ModelStructures.
+FEEDTHROUGH_INPUTS = ("motor_duty", "motor_enable")
+FEEDTHROUGH_OUTPUTS = frozenset({
+    "motor_current", "motor_torque", "P_elec", "alpha1", "alpha2",
+    "F_parallel", "F_orthogonal", "F_x", "F_y", "FB_x", "FB_y", "FB_parallel", "FB_orthogonal",
+    "imu1_fx", "imu1_fy", "imu2_fx", "imu2_fy",
+})
+
 UNITS = {
     # name: SI base-unit exponents
     "kg": {"kg": 1}, "m": {"m": 1}, "kg.m2": {"kg": 1, "m": 2}, "m/s2": {"m": 1, "s": -2},
@@ -153,6 +162,10 @@ def rows() -> list[dict]:
     """The table as dicts with their value references (1-based row numbers)."""
     seen = set()
     out = []
+    names = {v[0] for v in VARIABLES}
+    for n in (*FEEDTHROUGH_INPUTS, *FEEDTHROUGH_OUTPUTS):
+        if n not in names:
+            raise ValueError(f"feedthrough variable {n!r} is not in VARIABLES")
     for i, (name, typ, caus, start, unit, bounds, desc) in enumerate(VARIABLES, start=1):
         if name in seen:
             raise ValueError(f"duplicate variable {name!r} in plant_fmu/variables.py")

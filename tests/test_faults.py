@@ -178,6 +178,9 @@ BAD = [
     ({"kind": "bias", "target": "pot", "value": math.nan}, r"faults\[0\]\.value: must not be nan"),
     ({"kind": "bias", "target": "pot", "value": math.inf}, r"faults\[0\]\.value: must be finite"),
     ("stuck", r"faults\[0\]: must be a table"),
+    ({"kind": "noise_scale", "target": "pot", "factor": 1e300}, r"faults\[0\]\.factor: must be within"),
+    ({"kind": "bias", "target": "pot", "value": 1e300}, r"faults\[0\]\.value: must be within"),
+    ({"kind": "latency", "target": "link", "delay": 7200}, r"faults\[0\]\.delay: must be under 3600"),
 ]
 
 

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import fsolve
 
 from tests.reference_model import ROBOT_DEFAULTS, Model
 
@@ -266,15 +265,16 @@ def test_current_limit_peak_for_a_limited_time_then_continuous(make_plant):
 # --- gripper ------------------------------------------------------------------------------------
 
 def _pose_for_jaw_at(m: Model, x: float, y: float) -> tuple[float, float]:
-    """(theta1, theta2) placing the free gripper at (x, y), elbow below the line."""
-    def err(q):
-        ex, ey = m.end_effector(np.array([q[0], q[1], 0.0, 0.0]))
-        return [ex - x, ey - y]
-
-    guess = [math.copysign(1.2, x), math.copysign(1.7, x)]
-    q = fsolve(err, guess, xtol=1e-13)
-    assert np.allclose(err(q), 0.0, atol=1e-10)
-    return float(q[0]), float(q[1])
+    """(theta1, theta2) placing the free gripper at (x, y), the elbow the lower of the two."""
+    c2 = (x * x + y * y - m.l1**2 - m.l2**2) / (2 * m.l1 * m.l2)
+    assert abs(c2) <= 1, "out of reach"
+    poses = []
+    for th2 in (math.acos(c2), -math.acos(c2)):
+        th1 = math.atan2(x, -y) - math.atan2(m.l2 * math.sin(th2), m.l1 + m.l2 * math.cos(th2))
+        poses.append((-m.l1 * math.cos(th1), th1, th2))  # (elbow height, pose)
+    _, th1, th2 = min(poses)
+    assert np.allclose(m.end_effector(np.array([th1, th2, 0, 0])), (x, y), atol=1e-12)
+    return th1, th2
 
 
 # the line is "in the jaw" when |line_dist| <= (jaw_opening - d_line) / 2 = 34.7 mm
@@ -330,3 +330,48 @@ def test_caught_robot_hangs_from_both_grippers(make_plant):
     assert after["caught"]
     assert after["theta1"] == pytest.approx(q["theta1"], abs=1e-6)
     assert after["theta2"] == pytest.approx(q["theta2"], abs=1e-6)
+
+
+# --- obstacle, line, free flight -------------------------------------------------------------------
+
+@pytest.mark.parametrize("jaw_at, obstacle_length, hits", [
+    ((0.9, 0.0), 0.673, True),     # jaw inside the damper (0.05 m below the line, mid-length)
+    ((0.9, 0.0), 0.0, False),      # same place, no damper
+    ((1.35, 0.0), 0.673, False),   # beyond the damper's end (0.9 + 0.3365)
+    ((0.3, -0.6), 0.673, False),   # well below
+])
+def test_collision_with_the_obstacle(make_plant, jaw_at, obstacle_length, hits):
+    probe = make_plant()
+    th1, th2 = _pose_for_jaw_at(model_of(probe), *jaw_at)
+    p = make_plant(parameters={"g": 0.0, "theta1_0": th1, "theta2_0": th2,
+                               "obstacle_length": obstacle_length})
+    p.step(n=5)
+    out = p.get(["collided", "ee_x", "ee_y"])
+    assert (out["ee_x"], out["ee_y"]) == pytest.approx(jaw_at, abs=1e-9)
+    assert out["collided"] is hits
+
+
+def test_link_through_the_line_is_a_collision_and_latches(make_plant):
+    # link 1 swung up over the pivot: the elbow passes above the line
+    p = make_plant(parameters={"theta1_0": math.radians(150.0), "obstacle_length": 0.0,
+                               "F_hold_max": 1e6})
+    run = p.simulate(1.5, outputs=["collided", "elbow_y"])
+    assert run["elbow_y"][0] > p.parameters["line_y"] and run["collided"][1] == 1.0
+    assert np.all(run["collided"][1:] == 1.0)  # latched, even after it falls back
+    assert np.min(run["elbow_y"]) < p.parameters["line_y"] - 0.2  # it did fall back below
+    p.set_parameters({"theta1_0": 0.3})
+    p.reset()  # a reset clears the latch
+    p.step(n=10)
+    assert p.get("collided")["collided"] is False
+
+
+def test_free_flight_after_detaching_conserves_energy(make_plant):
+    p = make_plant(parameters=dict(FRICTIONLESS, F_hold_max=1.0, theta1_0=0.4, theta2_0=0.5,
+                                   omega1_0=1.0))
+    run = p.simulate(1.0, outputs=["detached", "E_kin", "E_pot", "F_parallel", "F_orthogonal",
+                                   "theta2"])
+    assert np.all(run["detached"][1:] == 1.0)
+    assert not np.any(run["F_parallel"][1:]) and not np.any(run["F_orthogonal"][1:])
+    e = (run["E_kin"] + run["E_pot"])[1:]
+    assert np.max(np.abs(e - e[0])) < 1e-6 * np.max(run["E_kin"])
+    assert np.max(run["E_kin"]) > 40.0  # it fell (about g^2 t^2 / 2 per kg after 1 s)

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tests.reference_model import Model, RK4Plant, simulate_ivp
 
@@ -132,3 +134,34 @@ def test_reference_model_sanity():
     for _ in range(1000):
         sim.step()
     assert abs(sum(mf.energies(sim.x)) - e0) < 1e-8
+
+
+PERTURBED = ["m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "Fc1", "Fc2", "fv1", "fv2"]
+
+
+@settings(max_examples=12, deadline=None, derandomize=True, database=None)
+@given(factors=st.lists(st.floats(0.7, 1.3), min_size=len(PERTURBED), max_size=len(PERTURBED)),
+       pose=st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0),
+                      st.floats(-2.0, 2.0)),
+       u=st.floats(-0.3, 0.3))
+def test_fmu_matches_reference_across_parameters(fmu3_path, factors, pose, u):
+    """The thesis's robustness ranges and beyond (Table 7.1: +-15 % geometry, +-30 % friction)."""
+    from bench.plant import Plant
+
+    with Plant(fmu3_path) as probe:
+        defaults = dict(probe.parameters)
+    params = {n: defaults[n] * f for n, f in zip(PERTURBED, factors)}
+    params.update(NO_LIMIT, F_hold_max=1e6, theta1_0=pose[0], theta2_0=pose[1],
+                  omega1_0=pose[2], omega2_0=pose[3])
+    with Plant(fmu3_path, parameters=params, inputs={"motor_enable": True, "motor_duty": u}) as p:
+        ref = RK4Plant(Model(dict(p.parameters)), step=1e-3)
+        ref.enable, ref.u = True, u
+        for _ in range(300):
+            p.step()
+            ref.step()
+        got = p.get(STATE + ["F_orthogonal", "motor_torque"])
+    want = ref.outputs()
+    for name in STATE:
+        assert got[name] == pytest.approx(want[name], abs=1e-8), name
+    for name in ("F_orthogonal", "motor_torque"):
+        assert got[name] == pytest.approx(want[name], rel=1e-7, abs=1e-7), name

@@ -31,7 +31,7 @@ def test_encoder_resolution_is_0_18_degrees_per_count():
 def test_encoder_is_relative_to_its_zero_and_noise_free():
     _, c = enc_counts(np.full(1000, 10 * DEG), zero_angle=4 * DEG)
     assert np.all(c == round(6 / 0.18))  # 6° from the zero, no noise at all
-    enc = Encoder(EncoderParams(zero_angle=None))
+    enc = Encoder(EncoderParams(zero_at_first=True))
     first = enc.measure({"theta2": 1.0}, 0.0)[ENCODER]
     later = enc.measure({"theta2": 1.0 + 0.9 * DEG}, 0.01)[ENCODER]
     assert first[0] == 0 and later[0] == 5

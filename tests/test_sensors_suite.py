@@ -2,12 +2,15 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from bench.sensors import (CurrentMonitor, CurrentMonitorParams, IrLineSensor, IrParams, SensorSuite, SuiteParams,
                            override)
 from bench.sensors.ir_line import blocked_fraction
-from bench.sensors.suite import protocol_mismatches
+from bench.sensors.suite import PLANT_OUTPUTS, protocol_mismatches
 from bench.sensors.synthetic import swing
+from protocols import codec
 
 T = np.arange(500) * 0.01
 
@@ -54,7 +57,7 @@ def test_seeded_determinism_and_batch_independence():
 
 def test_reset_replays_the_state_but_not_the_noise():
     suite = SensorSuite(seed=5, params=SuiteParams())
-    suite.params.encoder.zero_angle = None
+    suite.params.encoder.zero_at_first = True
     suite.encoder.reset()
     first = suite.measure(plant(), T)
     suite.reset()
@@ -107,9 +110,13 @@ def test_ir_level_falls_sharply_when_the_conductor_is_in_the_beam():
     outside = np.abs(d - p.beam_height) > r + p.beam_width / 2
     assert np.all(np.abs(c[outside] - clear) < 60)
     assert np.all(np.abs(c[inside] - ir.blocked_counts) < 60)
-    # Sharp: the whole transition is one beam width (4 mm) of travel at each edge.
-    edge = (np.abs(np.abs(d - p.beam_height) - r) <= p.beam_width / 2)
-    assert np.ptp(d[edge & (d > p.beam_height)]) <= p.beam_width + 1e-4
+    # Sharp: from 90 % to 10 % of the swing within one beam width (4 mm) of travel, and the
+    # fall starts where the conductor's edge reaches the beam.
+    hi_level = ir.blocked_counts + 0.9 * (clear - ir.blocked_counts)
+    lo_level = ir.blocked_counts + 0.1 * (clear - ir.blocked_counts)
+    d_start, d_end = d[np.argmax(c < hi_level)], d[np.argmax(c < lo_level)]
+    assert 0 < d_start - d_end <= p.beam_width
+    assert d_start == pytest.approx(p.beam_height + r, abs=p.beam_width / 2)
     assert blocked_fraction(p, p.beam_height + r) == pytest.approx(0.5)
 
 
@@ -169,3 +176,16 @@ def test_ir_beam_is_blocked_by_an_obstacle_under_the_line():
     assert ir.blocked_counts < c[3] < 3400  # the beam's aperture half across its lower edge
     with pytest.raises(KeyError, match="line_along"):
         ir.measure({"line_dist": dist, "gripper_pos": 0.0}, np.zeros(5))
+
+
+_plant_value = st.floats(min_value=-1e4, max_value=1e4, allow_nan=False)
+
+
+@settings(max_examples=150, deadline=None)
+@given(values=st.fixed_dictionaries({k: _plant_value for k in PLANT_OUTPUTS}),
+       t=st.floats(min_value=0, max_value=1e5, allow_nan=False), seed=st.integers(0, 2**32))
+def test_any_plant_sample_gives_a_frame_the_codec_accepts(values, t, seed):
+    frame = SensorSuite(seed=seed).sample(values, t)
+    msgs = codec.encode("sensors", {**frame, "bench_time_us": 0, "seq": 0})
+    kind, back = codec.decode(msgs)
+    assert kind == "sensors" and all(back[n] == v for n, v in frame.items())

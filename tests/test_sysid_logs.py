@@ -59,6 +59,7 @@ def test_degrees_column_and_raw_counts_convert_to_radians(tmp_path):
     ("gap", "gap of"),
     ("backwards", "not increasing"),
     ("degrees", "looks like degrees"),
+    ("degrees_small", "looks like degrees"),
     ("missing", "missing column for theta1"),
     ("no_t", "no time column 't'"),
     ("short", "too short"),
@@ -80,6 +81,9 @@ def test_bad_logs_name_the_problem(tmp_path, case, expect):
         rows[300], rows[301] = rows[301], rows[300]
     elif case == "degrees":
         t, th = swing()
+        rows = [(f"{a:.3f}", f"{math.degrees(b):.4f}") for a, b in zip(t, th)]
+    elif case == "degrees_small":      # a 5° release in degrees: beyond the pot's ±133° range
+        t, th = swing(amp=math.radians(5.0))
         rows = [(f"{a:.3f}", f"{math.degrees(b):.4f}") for a, b in zip(t, th)]
     elif case == "missing":
         header = "t,angle"

@@ -113,3 +113,17 @@ def test_cli_on_a_plain_t_theta1_csv(tmp_path, fmu_paths, capsys):
     assert cv["validation"]["rms_deg"] < 2 * math.degrees(sensing.pot_sigma_rad())
     printed = capsys.readouterr().out
     assert "Coulomb + viscous" in printed and "viscous only" in printed
+
+
+def test_pot_zero_offset_is_fitted_not_absorbed_by_friction(tmp_path, fmu_paths):
+    """A pot whose zero is 2° off (a real calibration error) still gives the true friction."""
+    info = pr.simulate(tmp_path, seed=13, theta0_deg=30.0, duration=8.0,
+                       truth={"Fc1": 0.12, "fv1": 0.04})
+    log = pr.read(info["log"])
+    log.channels["theta1"] = log["theta1"] + math.radians(2.0)
+    doc = pr.estimate(log, n_starts=1)
+    cv = doc["coulomb_viscous"]
+    assert abs(cv["theta1_offset_deg"] - 2.0) < 3 * math.degrees(cv["theta1_offset_stderr"])
+    assert abs(cv["Fc"] - 0.12) < 3 * cv["Fc_stderr"]
+    assert abs(cv["fv"] - 0.04) < 3 * cv["fv_stderr"]
+    assert cv["rms_deg"] < 1.3 * math.degrees(sensing.pot_sigma_rad())

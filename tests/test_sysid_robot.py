@@ -35,8 +35,11 @@ def test_double_pendulum_recovers_four_frictions(tmp_path, fmu_paths):
     assert doc["fit"]["metrics"]["theta1"]["rms_deg"] < 0.15
     assert doc["fit"]["metrics"]["theta2"]["rms_deg"] < 0.1
     assert params_file.load(tmp_path / "est" / "params.toml") == pytest.approx(doc["parameters"])
+    v = doc["validation"]
+    assert v["kind"] == "second half"
+    assert v["rms_deg"]["theta1"] < 0.2 and v["rms_deg"]["theta2"] < 0.15
     corr = np.array(doc["fit"]["fit"]["correlation"]["matrix"])
-    assert corr.shape == (8, 8) and np.allclose(np.diag(corr), 1.0)
+    assert corr.shape == (10, 10) and np.allclose(np.diag(corr), 1.0)   # 4 friction + 4 state + 2 offsets
 
 
 def test_double_pendulum_with_wrong_link_parameters_fits_worse(tmp_path, fmu_paths):

@@ -2,7 +2,7 @@
 
 from bench.sensors.calibration import (AccelCalibration, GyroTempCalibration,
                                        calibrate_accelerometer, fit_gyro_temperature,
-                                       six_pose_calibration, SIX_POSES)
+                                       simulate_calibration, six_pose_calibration, SIX_POSES)
 from bench.sensors.current_monitor import CurrentMonitor, CurrentMonitorParams
 from bench.sensors.encoder import Encoder, EncoderParams
 from bench.sensors.imu import AccelParams, GyroParams, Imu, ImuParams, MagParams, TempParams
@@ -18,6 +18,6 @@ __all__ = [
     "CurrentMonitorParams", "Encoder", "EncoderParams", "fit_gyro_temperature", "GyroParams",
     "GyroTempCalibration", "Imu", "ImuParams", "IrLineSensor", "IrParams", "MagParams",
     "override", "Potentiometer", "PotParams", "Scale", "SensorSuite", "ServoVibrationParams",
-    "signal_units", "SIX_POSES", "six_pose_calibration", "SuiteParams", "TARGET_GROUPS",
+    "signal_units", "simulate_calibration", "SIX_POSES", "six_pose_calibration", "SuiteParams", "TARGET_GROUPS",
     "TempParams",
 ]

@@ -66,12 +66,16 @@ class SensorModel:
 
     def clean_matrix(self, plant: Plant, t: np.ndarray) -> np.ndarray:
         d = self.clean(plant, t)
+        if len(d) == 1:  # the common single-signal sensor: no stacking
+            return next(iter(d.values()))[:, None]
         return np.stack([d[n] for n in self.scales], axis=1)
 
     def noise_matrix(self, t: np.ndarray) -> np.ndarray:
         if type(self).noise is SensorModel.noise:  # neither pair overridden: noise-free
             return np.zeros((len(t), len(self.scales)))
         d = self.noise(t)
+        if len(self.scales) == 1 and len(d) == 1:
+            return next(iter(d.values()))[:, None]
         zero = np.zeros(len(t))
         return np.stack([d.get(n, zero) for n in self.scales], axis=1)
 

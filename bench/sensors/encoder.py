@@ -22,9 +22,10 @@ class EncoderParams:
     decoding: int = 4  # edges counted per line (4 = both edges of both channels)
     gear_ratio: float = 1.0  # encoder revolutions per joint revolution (0.18° is at the joint)
     sign: int = 1
-    # θ2 (rad) at which the count is 0: the incremental count starts at power-up. None latches the
-    # first sample's θ2 (count 0 at the first measure() after construction or reset()).
-    zero_angle: float | None = 0.0
+    zero_angle: float = 0.0  # θ2 (rad) at which the count is 0
+    # The incremental count starts at power-up: True latches the first sample's θ2 as the zero
+    # (count 0 at the first measure() after construction or reset()), ignoring zero_angle.
+    zero_at_first: bool = False
     bits: int = 32
 
     @property
@@ -46,7 +47,7 @@ class Encoder(SensorModel):
         self.reset()
 
     def reset(self) -> None:
-        self._zero = self.p.zero_angle
+        self._zero = None if self.p.zero_at_first else self.p.zero_angle
 
     def clean(self, plant: Plant, t: np.ndarray) -> dict[str, np.ndarray]:
         theta2 = plant_value(plant, "theta2", len(t))

@@ -103,7 +103,7 @@ class AccelParams:
 @dataclass
 class MagParams:
     full_scale_gauss: int = 4  # LIS3MDL FS setting
-    # Earth field at Cape Town (thesis's site; IGRF ~2016): ~25.8 µT, inclination ~ -65°.
+    # Earth field at Cape Town (the thesis's site, inferred; IGRF ~2016): ~25.8 µT, incl. ~ -65°.
     field_ut: float = 25.8
     inclination_deg: float = -65.0  # positive = field points down (northern hemisphere)
     line_azimuth_deg: float = 0.0  # azimuth of the plant's +x (along the line) from magnetic north

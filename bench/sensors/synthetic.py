@@ -43,7 +43,7 @@ def swing(t, theta1_amp=0.4, theta2_amp=0.3, omega=3.5, theta1_0=0.0, theta2_0=0
         "imu2_fx": np.sum(f2 * _unit(phi2), axis=1), "imu2_fy": np.sum(f2 * _perp(phi2), axis=1),
         "imu2_wz": wphi2,
         "motor_current": np.zeros_like(t), "gripper_pos": np.zeros_like(t),
-        "line_dist": np.full_like(t, 0.5),
+        "line_dist": np.full_like(t, 0.5), "line_along": np.zeros_like(t),
     }
     for k, v in extra.items():
         out[k] = np.broadcast_to(np.asarray(v, float), t.shape).copy()

@@ -24,6 +24,15 @@ EXPERIMENTS = {
 }
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a default only where there is one worth showing."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, [], False) or "default:" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def register(subparsers) -> None:
     sysid = subparsers.add_parser(
         "sysid", help="system identification: estimate plant parameters from logs",
@@ -35,7 +44,7 @@ def register(subparsers) -> None:
     for name, help_text in EXPERIMENTS.items():
         p = sub.add_parser(name, help=help_text, description=help_text + ". ACTION is `estimate` "
                            "(default: fit --log) or `simulate` (write a log and its truth to --out).",
-                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                           formatter_class=_HelpFormatter)
         p.add_argument("action", nargs="?", choices=("estimate", "simulate"), default="estimate",
                        help="what to do")
         g = p.add_argument_group("estimate")
@@ -48,7 +57,7 @@ def register(subparsers) -> None:
         c = p.add_argument_group("both")
         c.add_argument("--out", type=Path, metavar="DIR",
                        help="output folder: estimate writes estimates.json, report.md, PNGs and "
-                            "params.toml; simulate writes the log and truth.json (required)")
+                            "params.toml; simulate writes the log and truth.json (required there)")
         c.add_argument("--seed", type=int, default=None, metavar="N",
                        help="random seed (simulate: sensor noise, default 1; estimate: "
                             "multi-start points, default 0)")
@@ -70,6 +79,8 @@ def _experiment_options(name, p, g, s) -> None:
         s.add_argument("--duration", type=float, default=20.0, metavar="S", help="swing time logged")
         s.add_argument("--hold", type=float, default=0.5, metavar="S", help="held still before release")
     elif name == "double-pendulum-release":
+        g.add_argument("--validate", type=Path, metavar="FILE",
+                       help="a second release log to validate on (default: the second half)")
         s.add_argument("--theta1", type=float, default=25.0, metavar="DEG", help="initial θ1")
         s.add_argument("--theta2", type=float, default=40.0, metavar="DEG", help="initial θ2")
         s.add_argument("--duration", type=float, default=10.0, metavar="S", help="swing time logged")
@@ -204,9 +215,14 @@ def _estimate(args, overrides: dict) -> dict:
     elif exp == "double-pendulum-release":
         from bench.sysid import double_pendulum as m
         log = m.read(args.log)
+        val = m.read(args.validate) if args.validate else None
         doc = m.estimate(log, overrides=overrides, n_starts=args.starts, seed=seed,
-                         out_dir=args.out, progress=say)
+                         validate=val, out_dir=args.out, progress=say)
         _print_estimates(doc["estimates"], doc["rms_deg"])
+        v = doc["validation"]
+        if "rms_deg" in v:
+            print(f"validation ({v['kind']}): RMS " + ", ".join(f"{c} {r:.3f}°"
+                                                             for c, r in v["rms_deg"].items()))
     elif exp == "motor-step":
         from bench.sysid import motor_step as m
         log = m.read(args.log)

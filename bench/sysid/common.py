@@ -105,10 +105,17 @@ class TrajectoryProblem:
 
     def simulate(self, x: np.ndarray, t: np.ndarray | None = None,
                  extra: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+        """The channels as the sensors would read them: ``<channel>_offset`` entries (sensor zero
+        offsets, not FMU parameters) are added to their channel."""
         t = self.t if t is None else t
         names = list(dict.fromkeys([*self.channels, *extra]))
-        out = self.sim.run(self.params(x), float(t[-1]) + 1e-9, names, inputs=self.inputs)
-        return on_log_times(out, t, names)
+        p = self.params(x)
+        offsets = {c: p.pop(f"{c}_offset") for c in self.channels if f"{c}_offset" in p}
+        out = on_log_times(self.sim.run(p, float(t[-1]) + 1e-9, names, inputs=self.inputs),
+                           t, names)
+        for c, off in offsets.items():
+            out[c] = out[c] + off
+        return out
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         s = self.simulate(x)

@@ -4,7 +4,7 @@ The whole robot hangs from the pivot, is released from a pose with the motor dis
 (freewheeling: no current, no torque) and swings to rest; θ1 from the potentiometer, θ2 from the
 elbow encoder. The four friction coefficients Fc1, fv1, Fc2, fv2 are fitted by simulating the plant
 FMU, together with the initial state (θ1, θ2 within ±2° of the first samples, ω1, ω2 free within
-±2 rad/s) as nuisance parameters. No stiction in the fitted model (Fs1 = Fs2 = 0): a real robot's
+±2 rad/s) and the two sensors' zero offsets (±5°) as nuisance parameters. No stiction in the fitted model (Fs1 = Fs2 = 0): a real robot's
 stiction shows as late-swing residuals (thesis §6.3).
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 from bench.sysid import logs, sensing
 from bench.sysid.common import TrajectoryProblem, detect_release, fit_block, write_json
 from bench.sysid.errors import SysidError
-from bench.sysid.estimator import FreeParam, fit
+from bench.sysid.estimator import FreeParam, fit, rms
 from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
 
 NAME = "double-pendulum-release"
@@ -78,43 +78,102 @@ def simulate(out_dir: str | Path, *, seed: int = 1, theta1_deg: float = 25.0, th
     return {**doc, "log": csv_path, "truth_file": truth_path}
 
 
-def estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3, seed: int = 0,
-             out_dir: str | Path | None = None, progress: Callable[[str], None] | None = None,
-             sim=None) -> dict:
-    say = progress or (lambda _m: None)
-    base = robot_parameters(overrides)
-    s1, s2 = sensing.pot_sigma_rad(), sensing.enc_sigma_rad()
-    i1 = detect_release(log.t, log["theta1"], s1)
-    i2 = detect_release(log.t, log["theta2"], s2) if np.ptp(log["theta2"]) > 0 else i1
+# Sensor zero offsets (pot calibration, encoder zero) fitted as nuisance parameters within this.
+OFFSET_LIMIT_DEG = 5.0
+SIGMA = {"theta1": sensing.pot_sigma_rad(), "theta2": sensing.enc_sigma_rad()}
+MOTOR_OFF = {"motor_enable": False, "motor_duty": 0.0}
+
+
+def _trimmed(log: logs.Log) -> tuple[np.ndarray, dict, float]:
+    i1 = detect_release(log.t, log["theta1"], SIGMA["theta1"])
+    i2 = detect_release(log.t, log["theta2"], SIGMA["theta2"]) if np.ptp(log["theta2"]) > 0 else i1
     i0 = min(i1, i2)
     t = log.t[i0:] - log.t[i0]
-    meas = {"theta1": log["theta1"][i0:], "theta2": log["theta2"][i0:]}
     if t[-1] < 2.0:
         raise SysidError(f"{log.source}: only {t[-1]:.2f} s after the release; need at least 2 s")
-    th1, th2 = float(meas["theta1"][0]), float(meas["theta2"][0])
+    return t, {"theta1": log["theta1"][i0:], "theta2": log["theta2"][i0:]}, float(log.t[i0])
+
+
+def _state_params(t: np.ndarray, meas: dict, guess: dict | None = None,
+                  offsets: dict | None = None) -> list[FreeParam]:
+    """Initial state and (unless ``offsets`` fixes them) the sensors' zero offsets."""
+    guess = guess or {}
+    off = offsets or {c: guess.get(f"{c}_offset", 0.0) for c in ("theta1", "theta2")}
+    th1 = float(meas["theta1"][0]) - off["theta1"]
+    th2 = float(meas["theta2"][0]) - off["theta2"]
     d2 = math.radians(2)
-    free = [FreeParam(k, base[k], *BOUNDS[k]) for k in FRICTION] + [
-        FreeParam("theta1_0", th1, th1 - d2, th1 + d2, "rad"),
-        FreeParam("theta2_0", th2, th2 - d2, th2 + d2, "rad"),
-        FreeParam("omega1_0", float(np.clip(_omega(t, meas["theta1"]), -1.9, 1.9)), -2.0, 2.0, "rad/s"),
-        FreeParam("omega2_0", float(np.clip(_omega(t, meas["theta2"]), -1.9, 1.9)), -2.0, 2.0, "rad/s"),
-    ]
+    w1 = guess.get("omega1_0", _omega(t, meas["theta1"]))
+    w2 = guess.get("omega2_0", _omega(t, meas["theta2"]))
+    free = [FreeParam("theta1_0", guess.get("theta1_0", th1), th1 - d2, th1 + d2, "rad"),
+            FreeParam("theta2_0", guess.get("theta2_0", th2), th2 - d2, th2 + d2, "rad"),
+            FreeParam("omega1_0", float(np.clip(w1, -1.9, 1.9)), -2.0, 2.0, "rad/s"),
+            FreeParam("omega2_0", float(np.clip(w2, -1.9, 1.9)), -2.0, 2.0, "rad/s")]
+    if offsets is None:
+        lim = math.radians(OFFSET_LIMIT_DEG)
+        free += [FreeParam(f"{c}_offset", float(np.clip(off[c], -0.99 * lim, 0.99 * lim)),
+                           -lim, lim, "rad") for c in ("theta1", "theta2")]
+    return free
+
+
+def _fit(sim, base: dict, t: np.ndarray, meas: dict, free: list[FreeParam], **kw):
+    prob = TrajectoryProblem(sim, base, t, meas, SIGMA, [p.name for p in free], inputs=MOTOR_OFF)
+    return prob, fit(prob.residuals, free, **kw)
+
+
+def _rms_deg(sim_out: dict, meas: dict, sl: slice = slice(None)) -> dict:
+    return {c: math.degrees(rms(sim_out[c][sl] - meas[c][sl])) for c in meas}
+
+
+def _validate(sim, base: dict, result, t, meas, validate: logs.Log | None) -> dict:
+    """Held-out check, as for the single pendulum: a second release with the friction fixed and
+    only its initial state fitted, or a fit of the first half that predicts the second."""
+    if validate is not None:
+        t2, meas2, _ = _trimmed(validate)
+        offsets = {c: result.values[f"{c}_offset"] for c in ("theta1", "theta2")}
+        fixed = {**base, **{k: result.values[k] for k in FRICTION},
+                 **{f"{c}_offset": v for c, v in offsets.items()}}
+        prob, res = _fit(sim, fixed, t2, meas2, _state_params(t2, meas2, offsets=offsets),
+                         n_starts=1)
+        return {"kind": "second log", "log": validate.source,
+                "rms_deg": _rms_deg(prob.simulate(res.x), meas2)}
+    half = len(t) // 2
+    if half < 50:
+        return {"kind": "none", "reason": "log too short to split"}
+    first = {c: v[:half] for c, v in meas.items()}
+    free = [FreeParam(k, result.values[k], *BOUNDS[k]) for k in FRICTION]
+    free += _state_params(t[:half], first, result.values)
+    prob, res = _fit(sim, base, t[:half], first, free, n_starts=1)
+    pred = prob.simulate(res.x, t)
+    return {"kind": "second half", "fitted_on_s": [0.0, float(t[half - 1])],
+            "predicted_s": [float(t[half]), float(t[-1])],
+            "rms_deg": _rms_deg(pred, meas, slice(half, None)),
+            "friction_first_half": {k: res.values[k] for k in FRICTION}}
+
+
+def estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3, seed: int = 0,
+             validate: logs.Log | None = None, out_dir: str | Path | None = None,
+             progress: Callable[[str], None] | None = None, sim=None) -> dict:
+    say = progress or (lambda _m: None)
+    base = robot_parameters(overrides)
+    t, meas, t_release = _trimmed(log)
+    free = [FreeParam(k, base[k], *BOUNDS[k]) for k in FRICTION] + _state_params(t, meas)
     own = sim is None
     sim = sim or PlantSimulator(step=fit_step(log.dt), h_internal=FIT_H_INTERNAL)
     try:
-        prob = TrajectoryProblem(sim, base, t, meas, {"theta1": s1, "theta2": s2},
-                                 [p.name for p in free],
-                                 inputs={"motor_enable": False, "motor_duty": 0.0})
         say(f"{NAME}: fitting Fc1, fv1, Fc2, fv2 and the initial state ({len(t)} samples)")
-        result = fit(prob.residuals, free, n_starts=n_starts, seed=seed, progress=progress)
+        prob, result = _fit(sim, base, t, meas, free, n_starts=n_starts, seed=seed,
+                            progress=progress)
         simd = prob.simulate(result.x)
+        say(f"{NAME}: validating ({'second log' if validate is not None else 'second half'})")
+        validation = _validate(sim, base, result, t, meas, validate)
     finally:
         if own:
             sim.close()
     names = {k: k for k in result.names}
     block = fit_block(result, meas, simd, names)
     doc = {"experiment": NAME, "log": log.source, "samples": int(len(t)), "sample_period": log.dt,
-           "release_time": float(log.t[i0]), "duration_fitted": float(t[-1]),
+           "release_time": t_release, "duration_fitted": float(t[-1]),
+           "validation": validation,
            "simulator": sim.name, "fit": block,
            "estimates": {k: {"value": block[k], "stderr": block[f"{k}_stderr"]} for k in FRICTION},
            "rms_deg": block["rms_deg"],
@@ -129,7 +188,9 @@ def estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3,
         table += ["", f"RMS θ1 {block['metrics']['theta1']['rms_deg']:.3f}°, θ2 "
                   f"{block['metrics']['theta2']['rms_deg']:.3f}°; fit θ1 "
                   f"{block['metrics']['theta1']['fit_percent']:.1f} %, θ2 "
-                  f"{block['metrics']['theta2']['fit_percent']:.1f} %."]
+                  f"{block['metrics']['theta2']['fit_percent']:.1f} %.",
+                  f"Validation ({validation['kind']}): RMS " + ", ".join(
+                      f"{c} {v:.3f}°" for c, v in validation.get("rms_deg", {}).items())]
         report.generic_fit_outputs(Path(out_dir), doc, "Double-pendulum release: joint friction",
                                    "double_release_fit.png", t,
                                    [("theta1", "θ1", meas["theta1"]), ("theta2", "θ2", meas["theta2"])],

@@ -40,15 +40,17 @@ class Channel:
     columns: tuple[Column, ...]
     is_angle: bool = False
     required: bool = True
+    max_abs_rad: float = 2 * math.pi     # beyond this a radian column must be degrees
 
 
 def angle_channel(name: str, counts_column: str | None = None,
                   counts_to_rad: Callable[[np.ndarray], np.ndarray] | None = None,
-                  required: bool = True) -> Channel:
+                  required: bool = True, max_abs_rad: float = 2 * math.pi) -> Channel:
     cols = [Column(name, "rad"), Column(f"{name}_deg", "deg", np.deg2rad)]
     if counts_column:
         cols.append(Column(counts_column, "counts", counts_to_rad))
-    return Channel(name, "rad", tuple(cols), is_angle=True, required=required)
+    return Channel(name, "rad", tuple(cols), is_angle=True, required=required,
+                   max_abs_rad=max_abs_rad)
 
 
 def si_channel(name: str, unit: str, *aliases: str, required: bool = True) -> Channel:
@@ -56,8 +58,12 @@ def si_channel(name: str, unit: str, *aliases: str, required: bool = True) -> Ch
 
 
 # The channels the experiments read, in one place so docs/sysid.md can list them.
-THETA1 = angle_channel("theta1", sensing.POT_COLUMN, sensing.pot_counts_to_rad)
-THETA2 = angle_channel("theta2", sensing.ENC_COLUMN, sensing.enc_counts_to_rad)
+# θ1 comes from the pot, which cannot read beyond its electrical range (±133°); θ2 is a relative
+# encoder angle that may wind past a turn (a motor step can swing link 2 over the top), so 2 turns.
+THETA1 = angle_channel("theta1", sensing.POT_COLUMN, sensing.pot_counts_to_rad,
+                       max_abs_rad=sensing.POT_RANGE_RAD + 1e-3)
+THETA2 = angle_channel("theta2", sensing.ENC_COLUMN, sensing.enc_counts_to_rad,
+                       max_abs_rad=4 * math.pi)
 CURRENT = Channel("motor_current", "A", (Column("motor_current", "A"), Column("current", "A"),
                                          Column(sensing.CURRENT_COLUMN, "counts",
                                                 sensing.current_counts_to_amps)))
@@ -220,10 +226,11 @@ def table_to_log(source: str, header: list[str], values: np.ndarray, lines: list
         raw = values[:, index[col.name]]
         if ch.is_angle and col.unit == "rad":
             peak = float(np.max(np.abs(raw)))
-            if peak > 2 * math.pi:
-                raise SysidError(f"{source}: column {col.name!r} reaches {peak:.4g}, more than a full "
-                                 f"turn in radians: looks like degrees (give it as {ch.name}_deg, or "
-                                 f"convert to radians)")
+            if peak > ch.max_abs_rad:
+                raise SysidError(f"{source}: column {col.name!r} reaches {peak:.4g}, beyond "
+                                 f"{ch.max_abs_rad:.3g} rad ({math.degrees(ch.max_abs_rad):.0f}°) "
+                                 f"that {ch.name} can take in radians: looks like degrees (give it "
+                                 f"as {ch.name}_deg, or convert to radians)")
         out[name] = np.asarray(col.to_si(raw), dtype=float)
         used[name] = col.name
     return Log(t.copy(), out, source, used)

@@ -4,7 +4,8 @@ The robot hangs at rest, the motor is enabled and its voltage stepped 0 → 5 V 
 θ1 (pot), θ2 (encoder) and the controller's current the fit recovers the motor and gearbox
 parameters k_m, R_m and eta_gear (so k_m·eta, the torque per amp at the joint over N, eq 6.1) over
 the 0–1.25 s transient (later the real robot is locked by static friction, thesis Fig 6.7), with
-the hanging angles as nuisance parameters. The controller's current limits are estimated first
+the sensors' zero offsets (their readings while the robot hangs straight down at rest) as nuisance
+parameters. The controller's current limits are estimated first
 from the whole current log (bench.sysid.current_limits) and held fixed in the fit.
 
 Step time: the first sample that shows current (the plant's motor has no inductance, so its current
@@ -23,7 +24,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from bench.sysid import current_limits, logs, sensing
-from bench.sysid.common import TrajectoryProblem, fit_block, on_log_times, write_json
+from bench.sysid.common import TrajectoryProblem, fit_block, write_json
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
 from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
@@ -33,6 +34,7 @@ MOTOR = ("k_m", "R_m", "eta_gear")
 BOUNDS = {"k_m": (0.002, 0.5), "R_m": (0.02, 20.0), "eta_gear": (0.05, 1.0)}
 CHANNELS = [logs.THETA1, logs.THETA2, logs.CURRENT]
 WINDOW = 1.25
+OFFSET_LIMIT_DEG = 5.0
 
 
 def robot_parameters(overrides: dict | None = None) -> dict:
@@ -143,14 +145,20 @@ def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
     sig = {"theta1": sensing.pot_sigma_rad(), "theta2": sensing.enc_sigma_rad(),
            "motor_current": sensing.current_sigma_a()}
     R_guess, km_guess = _linear_guess(t, meas, duty * base["V_supply"], base)
-    d2 = math.radians(2)
+    # hanging at rest = θ1 = θ2 = 0; what the sensors read there is their zero offset
+    lim = math.radians(OFFSET_LIMIT_DEG)
     th1, th2 = float(np.median(log["theta1"][pre])), float(np.median(log["theta2"][pre]))
+    for name, v in (("θ1", th1), ("θ2", th2)):
+        if abs(v) > 0.99 * lim:
+            raise SysidError(f"{log.source}: {name} reads {math.degrees(v):.1f}° before the step; "
+                             f"the robot must hang straight down (sensor zero within "
+                             f"±{OFFSET_LIMIT_DEG:g}°)")
     free = [FreeParam("k_m", km_guess, *BOUNDS["k_m"]),
             FreeParam("R_m", R_guess, *BOUNDS["R_m"]),
             FreeParam("eta_gear", base["eta_gear"], *BOUNDS["eta_gear"]),
-            FreeParam("theta1_0", th1, th1 - d2, th1 + d2, "rad"),
-            FreeParam("theta2_0", th2, th2 - d2, th2 + d2, "rad")]
-    base.update(omega1_0=0.0, omega2_0=0.0)
+            FreeParam("theta1_offset", th1, -lim, lim, "rad"),
+            FreeParam("theta2_offset", th2, -lim, lim, "rad")]
+    base.update(theta1_0=0.0, theta2_0=0.0, omega1_0=0.0, omega2_0=0.0)
     inputs = {"motor_enable": True, "motor_duty": duty}
     own = sim is None
     sim = sim or PlantSimulator(step=fit_step(log.dt), h_internal=FIT_H_INTERNAL)

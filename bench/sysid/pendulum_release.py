@@ -28,6 +28,10 @@ from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, pla
 NAME = "pendulum-release"
 TABLE_6_1 = {"Fc1": 0.105, "fv1": 0.05}          # Coulomb+viscous fit of the thesis (truth default)
 LINK_KEYS = ("m1", "lc1", "I1", "l1", "g")
+# The pot's zero is a calibration, not a certainty: its offset (reading at the true hanging
+# position) is fitted with the initial state, within ±OFFSET_LIMIT_DEG. Not an FMU parameter.
+OFFSET = "theta1_offset"
+OFFSET_LIMIT_DEG = 5.0
 CHANNELS = [logs.THETA1]
 
 
@@ -112,9 +116,12 @@ class _Problem:
         return p
 
     def simulate(self, x: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+        """θ1 as the pot would read it: the plant's angle plus the pot's zero offset."""
         t = self.t if t is None else t
-        out = self.sim.run(self.params(x), float(t[-1]) + 1e-9, ["theta1"])
-        return on_log_times(out, t, ["theta1"])["theta1"]
+        p = self.params(x)
+        offset = p.pop(OFFSET, 0.0)
+        out = self.sim.run(p, float(t[-1]) + 1e-9, ["theta1"])
+        return on_log_times(out, t, ["theta1"])["theta1"] + offset
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         return (self.simulate(x) - self.theta) / self.sigma
@@ -132,13 +139,29 @@ def initial_rate(t: np.ndarray, theta: np.ndarray, n: int = 6) -> float:
     return float(c[1])
 
 
-def _initial_params(t: np.ndarray, theta: np.ndarray, guess: dict | None = None) -> list[FreeParam]:
-    th0 = float(theta[0])
+def _initial_params(t: np.ndarray, theta: np.ndarray, guess: dict | None = None,
+                    offset: float | None = None) -> list[FreeParam]:
+    """θ(0), ω(0) and (unless ``offset`` fixes it) the pot's zero offset, as free parameters."""
     guess = guess or {}
+    off0 = offset if offset is not None else guess.get(OFFSET, swing_centre(theta))
+    th0 = float(theta[0]) - off0
     w0 = float(np.clip(guess.get("omega1_0", initial_rate(t, theta)), -0.99, 0.99))
-    return [FreeParam("theta1_0", guess.get("theta1_0", th0), th0 - math.radians(2),
+    free = [FreeParam("theta1_0", guess.get("theta1_0", th0), th0 - math.radians(2),
                       th0 + math.radians(2), "rad"),
             FreeParam("omega1_0", w0, -1.0, 1.0, "rad/s")]
+    if offset is None:
+        lim = math.radians(OFFSET_LIMIT_DEG)
+        free.append(FreeParam(OFFSET, float(np.clip(off0, -0.99 * lim, 0.99 * lim)), -lim, lim, "rad"))
+    return free
+
+
+def swing_centre(theta: np.ndarray) -> float:
+    """Where the swing oscillates about: the pot's reading of the hanging position."""
+    ext = extrema(theta, sensing.pot_sigma_rad())
+    if len(ext) < 3:
+        return 0.0
+    mids = 0.5 * (theta[ext[:-1]] + theta[ext[1:]])
+    return float(np.median(mids))
 
 
 def extrema(theta: np.ndarray, sigma: float) -> np.ndarray:
@@ -164,7 +187,7 @@ def decay_guess(t: np.ndarray, theta: np.ndarray, base: dict) -> dict:
     mgl = base["m1"] * base["g"] * base["lc1"]
     wn = math.sqrt(mgl / J)
     ext = extrema(theta, sensing.pot_sigma_rad())
-    amps = np.abs(theta[ext])
+    amps = np.abs(theta[ext] - swing_centre(theta))
     guess = {"Fc1": 0.1, "fv1": 0.05, "fv1_only": 0.1}
     if len(amps) >= 4:
         dA = amps[:-1] - amps[1:]
@@ -219,11 +242,12 @@ def estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int
             prob, result = fit_model(sim, base, t, theta, model, n_starts=n_starts, seed=seed,
                                      progress=progress)
             names = {k: short for k, (short, *_r) in MODELS[model].items()}
-            names.update(theta1_0="theta1_0", omega1_0="omega1_0")
+            names.update(theta1_0="theta1_0", omega1_0="omega1_0", theta1_offset="theta1_offset")
             sim_theta = prob.simulate(result.x)
             fitted[model] = sim_theta
             block = fit_block(result, {"theta1": theta}, {"theta1": sim_theta}, names)
             block["theta1_0_deg"] = math.degrees(block["theta1_0"])
+            block["theta1_offset_deg"] = math.degrees(block["theta1_offset"])
             block["residual_std_deg"] = float(np.degrees(np.std(sim_theta - theta)))
             block["validation"] = _validate(sim, base, model, result, log.source, t, theta,
                                             validate, progress)
@@ -253,7 +277,9 @@ def _validate(sim, base: dict, model: str, result, source: str, t: np.ndarray, t
         friction["Fc1"] = 0.0
     if validate is not None:
         t2, theta2, _ = _trimmed(validate)
-        free = _initial_params(t2, theta2)
+        # the same pot: its offset carries over, only the release's own state is refitted
+        friction[OFFSET] = result.values[OFFSET]
+        free = _initial_params(t2, theta2, offset=result.values[OFFSET])
         prob = _Problem(sim, base, t2, theta2, [p.name for p in free], friction)
         res2 = fit(prob.residuals, free, n_starts=1)
         err = prob.simulate(res2.x) - theta2

@@ -37,7 +37,7 @@ def measured_vs_fitted(path: str | Path, t: np.ndarray, channels: list[tuple[str
         for flabel, sims in fits.items():
             rax.plot(t, (sims[i] - meas) * k, lw=0.8, label=flabel)
         rax.axhline(0, color="black", lw=0.5)
-        rax.set_ylabel(f"residual {label}")
+        rax.set_ylabel(f"residual {label} [{units.get(name, '')}]")
         rax.grid(alpha=0.3)
     axes[0].set_title(title)
     axes[-1].set_xlabel("t [s]")

@@ -23,6 +23,7 @@ POT_RAD_PER_COUNT = abs(_POT.scales[POT].lsb)
 ENC_RAD_PER_COUNT = abs(_ENC.scales[ENCODER].lsb)
 CURRENT_A_PER_COUNT = abs(_CUR.scales[CURRENT].lsb)
 POT_NOISE_COUNTS = _POT.p.noise_lsb
+POT_RANGE_RAD = max(abs(v) for v in _POT.scales[POT].si_range)   # electrical range, ±133°
 
 
 def pot_counts_to_rad(counts: np.ndarray) -> np.ndarray:

@@ -66,10 +66,15 @@ class PlantSimulator:
     def run(self, params: dict, duration: float, outputs: list[str], inputs: Inputs = None) -> dict:
         if self.h_internal is not None:
             params = {**params, "h_internal": self.h_internal}
-        self._plant.set_parameters(params)
-        self._plant.reset()
-        self.runs += 1
-        out = self._plant.simulate(duration, inputs=inputs, outputs=outputs)
+        from bench.plant import PlantError
+        try:
+            self._plant.set_parameters(params)
+            self._plant.reset()
+            self.runs += 1
+            out = self._plant.simulate(duration, inputs=inputs, outputs=outputs)
+        except PlantError as exc:
+            why = "; ".join(getattr(exc, "log", None) or [str(exc)])
+            raise SysidError(f"the plant refused the simulation: {why}") from None
         return {k: np.asarray(v, dtype=float) for k, v in out.items()}
 
     def close(self) -> None:

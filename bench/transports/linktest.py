@@ -60,12 +60,14 @@ def _damage_count(stats: dict) -> int:
 
 def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: int = 0,
                   connect_timeout: float = 10.0, drain_timeout: float = 1.0,
-                  progress: Optional[Callable[[str], None]] = None) -> dict:
+                  progress: Optional[Callable[[str], None]] = None,
+                  rtt_sink: Optional[list] = None) -> dict:
     """Send ``n`` sensor frames over ``t`` to an echo peer; count what comes back.
 
     Raises LinkBroken if no probe is answered within ``connect_timeout`` s. Frames are sent as
     fast as the link takes them, or paced at ``rate_hz``; the run ends when all are back or
-    none has arrived for ``drain_timeout`` s after the last was sent.
+    none has arrived for ``drain_timeout`` s after the last was sent. ``rtt_sink``, if given,
+    receives every round-trip time (ms) in send order.
     """
     say = progress or (lambda msg: None)
     rng = random.Random(seed)
@@ -156,6 +158,8 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
     stats = t.stats
     corrupt = mismatched + _damage_count(stats) - _damage_count(base)
     rtts = rtt[~np.isnan(rtt)] * 1e3
+    if rtt_sink is not None:
+        rtt_sink.extend(rtts.tolist())
 
     def ms(x) -> Optional[float]:
         return round(float(x), 4) if rtts.size else None

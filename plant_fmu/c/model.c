@@ -1,272 +1,14 @@
-/* Physics of the brachiating robot plant. See docs/plant_fmu.md for the equations and laws. */
+/* The plant: modes, events (stiction, catch, hand-over, detachment, collisions), stepping and
+ * outputs. The dynamics are in dynamics.c, the geometry in geometry.c; docs/plant_fmu.md. */
 #include "model.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
-#define NQ 4
-enum { QX = 0, QY = 1, QT1 = 2, QT2 = 3 };
-static const double PI = 3.14159265358979323846;
+#include "dynamics.h"
+#include "geometry.h"
 
-/* ------------------------------------------------------------------------------------------ */
-/* Small fixed-size linear algebra (no allocation).                                            */
-
-/* Cholesky solve of the n x n SPD system A x = b (A row-major, n <= 4). */
-static bool chol_solve(int n, const double A[NQ][NQ], const double b[NQ], double x[NQ]) {
-    double L[NQ][NQ] = {{0}};
-    double scale = 0.0;
-    for (int i = 0; i < n; i++) scale = fmax(scale, fabs(A[i][i]));
-    if (!(scale > 0.0)) return false;
-    for (int i = 0; i < n; i++) {
-        for (int j = 0; j <= i; j++) {
-            double s = A[i][j];
-            for (int k = 0; k < j; k++) s -= L[i][k] * L[j][k];
-            if (i == j) {
-                if (!(s > 1e-12 * scale)) return false;
-                L[i][i] = sqrt(s);
-            } else {
-                L[i][j] = s / L[j][j];
-            }
-        }
-    }
-    double y[NQ];
-    for (int i = 0; i < n; i++) {
-        double s = b[i];
-        for (int k = 0; k < i; k++) s -= L[i][k] * y[k];
-        y[i] = s / L[i][i];
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double s = y[i];
-        for (int k = i + 1; k < n; k++) s -= L[k][i] * x[k];
-        x[i] = s / L[i][i];
-    }
-    return true;
-}
-
-/* ------------------------------------------------------------------------------------------ */
-/* The chain seen from its root gripper                                                        */
-
-static void geo_for_root(const PlantParams *p, int root, PlantGeo *g) {
-    if (root == GRIP_A) {
-        *g = (PlantGeo){p->m1, p->m2, p->l1, p->l2, p->lc1, p->lc2, p->I1, p->I2, 1.0};
-    } else {  /* hanging from B: B's link (2) is the root link, COMs measured from the far ends */
-        *g = (PlantGeo){p->m2, p->m1, p->l2, p->l1, p->l2 - p->lc2, p->l1 - p->lc1, p->I2, p->I1,
-                        -1.0};
-    }
-}
-
-/* Physical link angles/rates/accelerations (ROBOT.md's theta1, theta2) from rooted ones. */
-static void to_physical(const PlantState *s, const double r[2], double out[2], bool angles) {
-    if (s->root == GRIP_A) {
-        out[0] = r[0];
-        out[1] = r[1];
-    } else {
-        out[0] = r[0] + r[1] + (angles ? s->th_offset - PI : 0.0);
-        out[1] = -r[1];
-    }
-}
-
-/* ------------------------------------------------------------------------------------------ */
-/* Kinematics                                                                                   */
-
-typedef struct {
-    double s1, c1, s12, c12;
-    double J1[2][NQ], J2[2][NQ];  /* Jacobians of the link COM positions */
-    double a1q[2], a2q[2];        /* velocity-product part of the COM accelerations */
-} Kin;
-
-static void kinematics(const PlantGeo *p, const double q[NQ], const double v[NQ], Kin *k) {
-    const double t1 = q[QT1], t12 = q[QT1] + q[QT2];
-    const double w1 = v[QT1], w12 = v[QT1] + v[QT2];
-    k->s1 = sin(t1); k->c1 = cos(t1); k->s12 = sin(t12); k->c12 = cos(t12);
-    /* COM1 = P + lc1 (s1, -c1);  COM2 = P + l1 (s1, -c1) + lc2 (s12, -c12) */
-    double J1[2][NQ] = {{1, 0, p->lc1 * k->c1, 0}, {0, 1, p->lc1 * k->s1, 0}};
-    double J2[2][NQ] = {{1, 0, p->l1 * k->c1 + p->lc2 * k->c12, p->lc2 * k->c12},
-                        {0, 1, p->l1 * k->s1 + p->lc2 * k->s12, p->lc2 * k->s12}};
-    memcpy(k->J1, J1, sizeof J1);
-    memcpy(k->J2, J2, sizeof J2);
-    k->a1q[0] = -p->lc1 * w1 * w1 * k->s1;
-    k->a1q[1] = p->lc1 * w1 * w1 * k->c1;
-    k->a2q[0] = -p->l1 * w1 * w1 * k->s1 - p->lc2 * w12 * w12 * k->s12;
-    k->a2q[1] = p->l1 * w1 * w1 * k->c1 + p->lc2 * w12 * w12 * k->c12;
-}
-
-static void mass_matrix(const PlantGeo *p, const Kin *k, double M[NQ][NQ]) {
-    for (int i = 0; i < NQ; i++)
-        for (int j = 0; j < NQ; j++) {
-            double s = 0.0;
-            for (int r = 0; r < 2; r++)
-                s += p->m1 * k->J1[r][i] * k->J1[r][j] + p->m2 * k->J2[r][i] * k->J2[r][j];
-            M[i][j] = s;
-        }
-    /* rotational inertia: link 1 turns with theta1, link 2 with theta1 + theta2 */
-    M[QT1][QT1] += p->I1 + p->I2;
-    M[QT1][QT2] += p->I2;
-    M[QT2][QT1] += p->I2;
-    M[QT2][QT2] += p->I2;
-}
-
-/* Coulomb + viscous friction, Coulomb part on a linear ramp inside |w| < omega_th (ROBOT.md §4). */
-static double friction(double Fc, double fv, double w_th, double w) {
-    const double ramp = fabs(w) < w_th ? w / w_th : (w > 0 ? 1.0 : -1.0);
-    return Fc * ramp + fv * w;
-}
-
-/* Motor and controller (ROBOT.md §5): quasi-static armature, current clamped to the limit.
- * w2 is the physical elbow rate; tau the physical elbow torque. */
-static void motor(const Plant *m, double w2, double i_limit, double *I, double *tau, double *P) {
-    const PlantParams *p = &m->v.p;
-    if (!m->v.u.motor_enable) { *I = *tau = *P = 0.0; return; }
-    double u = m->v.u.motor_duty;
-    u = u > 1.0 ? 1.0 : (u < -1.0 ? -1.0 : u);
-    const double emf = p->k_m * p->N_gear * w2;            /* back-EMF at the motor, V */
-    double i = (u * p->V_supply - emf) / p->R_m;
-    i = i > i_limit ? i_limit : (i < -i_limit ? -i_limit : i);
-    *I = i;
-    *tau = p->eta_gear * p->N_gear * p->k_m * i;            /* = eta (sigma u - psi w) unlimited */
-    *P = (p->R_m * i + emf) * i;                            /* terminal voltage x current */
-}
-
-static bool coord_locked(const Plant *m, PlantMode mode, const bool stuck[2], int i) {
-    switch (mode) {
-    case MODE_HANG:
-        if (i == QX || i == QY) return true;
-        if (i == QT1) return stuck[0];
-        return stuck[1] || m->v.p.elbow_locked;
-    case MODE_FLIGHT:
-        if (i == QT2) return stuck[1] || m->v.p.elbow_locked;
-        return false;
-    default:
-        return true;
-    }
-}
-
-/* The dynamics M qdd = Q + lambda with lambda the constraint forces of the locked coordinates. */
-static void evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double q[NQ],
-                     const double v[NQ], double i_limit, PlantEval *e) {
-    const PlantParams *p = &m->v.p;
-    const PlantGeo *G = &m->s.geo;
-    Kin k;
-    double M[NQ][NQ], Q[NQ];
-    kinematics(G, q, v, &k);
-    mass_matrix(G, &k, M);
-    memset(e, 0, sizeof *e);
-    e->ok = true;
-    motor(m, G->sgn * v[QT2], i_limit, &e->current, &e->torque, &e->power);
-
-    const double gv[2] = {0.0, -p->g};
-    for (int i = 0; i < NQ; i++) {
-        double s = 0.0;
-        for (int r = 0; r < 2; r++)
-            s += G->m1 * k.J1[r][i] * (gv[r] - k.a1q[r]) + G->m2 * k.J2[r][i] * (gv[r] - k.a2q[r]);
-        Q[i] = s;
-    }
-    if (mode == MODE_HANG && !stuck[0]) Q[QT1] -= friction(p->Fc1, p->fv1, p->omega_th, v[QT1]);
-    Q[QT2] += G->sgn * e->torque;
-    if (!(stuck[1] || p->elbow_locked)) Q[QT2] -= friction(p->Fc2, p->fv2, p->omega_th, v[QT2]);
-
-    if (mode == MODE_FROZEN) return;
-    if (mode == MODE_CAUGHT) {
-        /* Static three-hinge arch: pins at both grippers and the elbow, velocities zero.
-         * Rows theta1, theta2 of Q + JE^T lamE = 0 give lamE; rows x, y then give lamR.
-         * Regularised so that collinear links (indeterminate axial force) stay finite. */
-        const double bx1 = G->l1 * k.c1 + G->l2 * k.c12, by1 = G->l1 * k.s1 + G->l2 * k.s12;
-        const double bx2 = G->l2 * k.c12, by2 = G->l2 * k.s12;
-        const double A00 = bx1 * bx1 + bx2 * bx2, A01 = bx1 * by1 + bx2 * by2;
-        const double A11 = by1 * by1 + by2 * by2;
-        const double eps = 1e-9 * (A00 + A11);
-        const double r0 = -(bx1 * Q[QT1] + bx2 * Q[QT2]), r1 = -(by1 * Q[QT1] + by2 * Q[QT2]);
-        const double det = (A00 + eps) * (A11 + eps) - A01 * A01;
-        e->lamE[0] = ((A11 + eps) * r0 - A01 * r1) / det;
-        e->lamE[1] = ((A00 + eps) * r1 - A01 * r0) / det;
-        e->lamR[0] = -Q[QX] - e->lamE[0];
-        e->lamR[1] = -Q[QY] - e->lamE[1];
-        return;
-    }
-    int fi[NQ], nf = 0;
-    for (int i = 0; i < NQ; i++)
-        if (!coord_locked(m, mode, stuck, i)) fi[nf++] = i;
-    double Mf[NQ][NQ], bf[NQ], af[NQ] = {0};
-    for (int a = 0; a < nf; a++) {
-        bf[a] = Q[fi[a]];
-        for (int b = 0; b < nf; b++) Mf[a][b] = M[fi[a]][fi[b]];
-    }
-    if (nf > 0 && !chol_solve(nf, (const double (*)[NQ])Mf, bf, af)) { e->ok = false; return; }
-    for (int a = 0; a < nf; a++) e->acc[fi[a]] = af[a];
-    double lam[NQ];
-    for (int i = 0; i < NQ; i++) {
-        double s = -Q[i];
-        for (int j = 0; j < NQ; j++) s += M[i][j] * e->acc[j];
-        lam[i] = coord_locked(m, mode, stuck, i) ? s : 0.0;
-    }
-    e->lamR[0] = lam[QX];
-    e->lamR[1] = lam[QY];
-    e->hold[0] = lam[QT1];
-    e->hold[1] = lam[QT2];
-}
-
-/* ------------------------------------------------------------------------------------------ */
-/* Geometry of the line, the grippers and the obstacle                                         */
-
-/* Gripper joints A, B (chain ends), elbow, and the jaw centres: B's jaw is at the end of link 2;
- * A's sits line_y above its joint (across the line), where the line is when A holds at the start. */
-typedef struct { double x[2], y[2]; double ex, ey; double jx[2], jy[2]; } Points;
-
-static void jaws(const PlantParams *p, Points *pt) {
-    const double off = p->line_y * cos(p->line_slope);
-    pt->jx[GRIP_A] = pt->x[GRIP_A] - off * sin(p->line_slope);
-    pt->jy[GRIP_A] = pt->y[GRIP_A] + off * cos(p->line_slope);
-    pt->jx[GRIP_B] = pt->x[GRIP_B];
-    pt->jy[GRIP_B] = pt->y[GRIP_B];
-}
-
-static void points(const PlantParams *p, const PlantState *s, const double q[NQ], Points *pt) {
-    const PlantGeo *G = &s->geo;
-    const double rx = q[QX], ry = q[QY];
-    pt->ex = rx + G->l1 * sin(q[QT1]);
-    pt->ey = ry - G->l1 * cos(q[QT1]);
-    const double tx = pt->ex + G->l2 * sin(q[QT1] + q[QT2]);
-    const double ty = pt->ey - G->l2 * cos(q[QT1] + q[QT2]);
-    const int r = s->root;
-    pt->x[r] = rx; pt->y[r] = ry;
-    pt->x[1 - r] = tx; pt->y[1 - r] = ty;
-    jaws(p, pt);
-}
-
-/* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
-static void to_line(const PlantParams *p, double x, double y, double *along, double *dist) {
-    const double ct = cos(p->line_slope), st = sin(p->line_slope);
-    const double dx = x, dy = y - p->line_y;
-    *along = dx * ct + dy * st;
-    *dist = dx * st - dy * ct;
-}
-
-static double orthogonal(const PlantParams *p, const double f[2]) {
-    return -f[0] * sin(p->line_slope) + f[1] * cos(p->line_slope);
-}
-
-/* Does the segment a->b (line frame) meet the rectangle [a0,a1] x [d0,d1]? (Liang-Barsky) */
-static bool segment_hits_box(double a_a, double d_a, double a_b, double d_b, double a0, double a1,
-                             double d0, double d1) {
-    double t0 = 0.0, t1 = 1.0;
-    const double da = a_b - a_a, dd = d_b - d_a;
-    const double pp[4] = {-da, da, -dd, dd};
-    const double qq[4] = {a_a - a0, a1 - a_a, d_a - d0, d1 - d_a};
-    for (int i = 0; i < 4; i++) {
-        if (pp[i] == 0.0) {
-            if (qq[i] < 0.0) return false;
-        } else {
-            const double r = qq[i] / pp[i];
-            if (pp[i] < 0.0) { if (r > t1) return false; if (r > t0) t0 = r; }
-            else { if (r < t0) return false; if (r < t1) t1 = r; }
-        }
-    }
-    return true;
-}
-
-static double contact_pos(const PlantParams *p) { return 1.0 - p->d_line / p->jaw_opening; }
-static double capture_radius(const PlantParams *p) { return 0.5 * (p->jaw_opening - p->d_line); }
 static bool grip_cmd(const Plant *m, int g) {
     return g == GRIP_A ? m->v.u.gripperA_cmd : m->v.u.gripper_cmd;
 }
@@ -288,48 +30,10 @@ static void log_text(Plant *m, const char *what, const char *who) {
     m->log_event(m->log_ctx, buf);
 }
 
-/* A gripper's jaw may touch the line when it can take it in (or holds it). */
-static bool jaw_hits_line(const PlantParams *p, PlantState *s, int g, double d) {
-    if (s->hold[g]) return false;
-    if (s->leaving[g]) {
-        if (fabs(d) <= capture_radius(p) + 0.5 * p->d_line) return false;
-        s->leaving[g] = false;
-    }
-    const double gap = p->jaw_opening * (1.0 - s->grip[g]);
-    return (gap < p->d_line && d < 0.5 * p->d_line) || d < -0.5 * p->jaw_opening;
-}
-
 static void check_collisions(Plant *m) {
-    const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     if (s->collided || s->mode == MODE_FROZEN) return;
-    Points pt;
-    points(p, s, s->q, &pt);
-    double aa[2], ad[2], ea, ed, ja, jd_jaw[2];
-    for (int g = 0; g < 2; g++) {
-        to_line(p, pt.x[g], pt.y[g], &aa[g], &ad[g]);
-        to_line(p, pt.jx[g], pt.jy[g], &ja, &jd_jaw[g]);
-    }
-    to_line(p, pt.ex, pt.ey, &ea, &ed);
-    const double r = 0.5 * p->d_line;
-    const char *what = NULL;
-    /* the line against each link up to its jaw (the last jaw_opening/2 at the gripper end) */
-    const double len[2] = {p->l1, p->l2};
-    for (int g = 0; g < 2 && !what; g++) {
-        const double f = fmax(len[g] - 0.5 * p->jaw_opening, 0.0) / len[g];
-        const double jd = ed + f * (ad[g] - ed);
-        if (fmin(ed, jd) < r) what = g == GRIP_A ? "link 1 hit the line" : "link 2 hit the line";
-        else if (jaw_hits_line(p, s, g, jd_jaw[g]))
-            what = g == GRIP_A ? "gripper A hit the line" : "gripper B hit the line";
-    }
-    if (!what && p->obstacle_length > 0.0 && p->obstacle_height > 0.0) {
-        const double a0 = p->obstacle_x - 0.5 * p->obstacle_length;
-        const double a1 = p->obstacle_x + 0.5 * p->obstacle_length;
-        if (segment_hits_box(aa[GRIP_A], ad[GRIP_A], ea, ed, a0, a1, 0.0, p->obstacle_height))
-            what = "link 1 or gripper A hit the obstacle";
-        else if (segment_hits_box(ea, ed, aa[GRIP_B], ad[GRIP_B], a0, a1, 0.0, p->obstacle_height))
-            what = "link 2 or gripper B hit the obstacle";
-    }
+    const char *what = find_collision(&m->v.p, s);
     if (what) {
         s->collided = true;
         log_text(m, what, "collision: ");
@@ -491,12 +195,12 @@ static void set_root(Plant *m, int root) {
         s->v[QT1] = w[0]; s->v[QT2] = w[1];
         s->th_offset = 0.0;
     } else {
-        const double t = th[0] + th[1] + PI;
-        s->q[QT1] = t - 2.0 * PI * floor((t + PI) / (2.0 * PI));  /* wrapped to [-pi, pi) */
+        const double t = th[0] + th[1] + PLANT_PI;
+        s->q[QT1] = t - 2.0 * PLANT_PI * floor((t + PLANT_PI) / (2.0 * PLANT_PI));  /* wrapped to [-pi, pi) */
         s->q[QT2] = -th[1];
         s->v[QT1] = w[0] + w[1];
         s->v[QT2] = -w[1];
-        s->th_offset = th[0] - (s->q[QT1] + s->q[QT2] - PI);
+        s->th_offset = th[0] - (s->q[QT1] + s->q[QT2] - PLANT_PI);
     }
     s->stuck[0] = false;
 }
@@ -578,30 +282,6 @@ static bool derivative(const Plant *m, const double y[NY], double dy[NY], PlantE
     }
     dy[8] = e->power;
     dy[9] = e->current * e->current - p->I_cont * p->I_cont;
-    return true;
-}
-
-/* Impulsive locking of coordinate j: the velocity change that zeroes v_j with an impulse on
- * coordinate j alone, i.e. the momenta of the other free coordinates are conserved. */
-static bool lock_velocity(const Plant *m, int j, double v[NQ]) {
-    Kin k;
-    double M[NQ][NQ];
-    kinematics(&m->s.geo, m->s.q, v, &k);
-    mass_matrix(&m->s.geo, &k, M);
-    int fi[NQ], nf = 0, jj = -1;
-    for (int i = 0; i < NQ; i++)
-        if (!coord_locked(m, m->s.mode, m->s.stuck, i) || i == j) {
-            if (i == j) jj = nf;
-            fi[nf++] = i;
-        }
-    double Mf[NQ][NQ], b[NQ] = {0}, w[NQ] = {0};
-    for (int a = 0; a < nf; a++)
-        for (int c = 0; c < nf; c++) Mf[a][c] = M[fi[a]][fi[c]];
-    b[jj] = 1.0;
-    if (!chol_solve(nf, (const double (*)[NQ])Mf, b, w)) return false;
-    const double scale = -v[j] / w[jj];
-    for (int a = 0; a < nf; a++) v[fi[a]] += scale * w[a];
-    v[j] = 0.0;
     return true;
 }
 

@@ -1,0 +1,224 @@
+/* Dynamics of the chain seen from its root gripper (ROBOT.md §2, §4, §5): kinematics, mass
+ * matrix, friction, motor, and the constrained solve for accelerations and constraint forces. */
+#include "dynamics.h"
+
+#include <math.h>
+#include <string.h>
+
+/* ------------------------------------------------------------------------------------------ */
+/* Small fixed-size linear algebra (no allocation).                                            */
+
+/* Cholesky solve of the n x n SPD system A x = b (A row-major, n <= 4). */
+static bool chol_solve(int n, const double A[NQ][NQ], const double b[NQ], double x[NQ]) {
+    double L[NQ][NQ] = {{0}};
+    double scale = 0.0;
+    for (int i = 0; i < n; i++) scale = fmax(scale, fabs(A[i][i]));
+    if (!(scale > 0.0)) return false;
+    for (int i = 0; i < n; i++) {
+        for (int j = 0; j <= i; j++) {
+            double s = A[i][j];
+            for (int k = 0; k < j; k++) s -= L[i][k] * L[j][k];
+            if (i == j) {
+                if (!(s > 1e-12 * scale)) return false;
+                L[i][i] = sqrt(s);
+            } else {
+                L[i][j] = s / L[j][j];
+            }
+        }
+    }
+    double y[NQ];
+    for (int i = 0; i < n; i++) {
+        double s = b[i];
+        for (int k = 0; k < i; k++) s -= L[i][k] * y[k];
+        y[i] = s / L[i][i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = y[i];
+        for (int k = i + 1; k < n; k++) s -= L[k][i] * x[k];
+        x[i] = s / L[i][i];
+    }
+    return true;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* The chain seen from its root gripper                                                        */
+
+void geo_for_root(const PlantParams *p, int root, PlantGeo *g) {
+    if (root == GRIP_A) {
+        *g = (PlantGeo){p->m1, p->m2, p->l1, p->l2, p->lc1, p->lc2, p->I1, p->I2, 1.0};
+    } else {  /* hanging from B: B's link (2) is the root link, COMs measured from the far ends */
+        *g = (PlantGeo){p->m2, p->m1, p->l2, p->l1, p->l2 - p->lc2, p->l1 - p->lc1, p->I2, p->I1,
+                        -1.0};
+    }
+}
+
+/* Physical link angles/rates/accelerations (ROBOT.md's theta1, theta2) from rooted ones. */
+void to_physical(const PlantState *s, const double r[2], double out[2], bool angles) {
+    if (s->root == GRIP_A) {
+        out[0] = r[0];
+        out[1] = r[1];
+    } else {
+        out[0] = r[0] + r[1] + (angles ? s->th_offset - PLANT_PI : 0.0);
+        out[1] = -r[1];
+    }
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Kinematics                                                                                   */
+
+
+
+void kinematics(const PlantGeo *p, const double q[NQ], const double v[NQ], Kin *k) {
+    const double t1 = q[QT1], t12 = q[QT1] + q[QT2];
+    const double w1 = v[QT1], w12 = v[QT1] + v[QT2];
+    k->s1 = sin(t1); k->c1 = cos(t1); k->s12 = sin(t12); k->c12 = cos(t12);
+    /* COM1 = P + lc1 (s1, -c1);  COM2 = P + l1 (s1, -c1) + lc2 (s12, -c12) */
+    double J1[2][NQ] = {{1, 0, p->lc1 * k->c1, 0}, {0, 1, p->lc1 * k->s1, 0}};
+    double J2[2][NQ] = {{1, 0, p->l1 * k->c1 + p->lc2 * k->c12, p->lc2 * k->c12},
+                        {0, 1, p->l1 * k->s1 + p->lc2 * k->s12, p->lc2 * k->s12}};
+    memcpy(k->J1, J1, sizeof J1);
+    memcpy(k->J2, J2, sizeof J2);
+    k->a1q[0] = -p->lc1 * w1 * w1 * k->s1;
+    k->a1q[1] = p->lc1 * w1 * w1 * k->c1;
+    k->a2q[0] = -p->l1 * w1 * w1 * k->s1 - p->lc2 * w12 * w12 * k->s12;
+    k->a2q[1] = p->l1 * w1 * w1 * k->c1 + p->lc2 * w12 * w12 * k->c12;
+}
+
+void mass_matrix(const PlantGeo *p, const Kin *k, double M[NQ][NQ]) {
+    for (int i = 0; i < NQ; i++)
+        for (int j = 0; j < NQ; j++) {
+            double s = 0.0;
+            for (int r = 0; r < 2; r++)
+                s += p->m1 * k->J1[r][i] * k->J1[r][j] + p->m2 * k->J2[r][i] * k->J2[r][j];
+            M[i][j] = s;
+        }
+    /* rotational inertia: link 1 turns with theta1, link 2 with theta1 + theta2 */
+    M[QT1][QT1] += p->I1 + p->I2;
+    M[QT1][QT2] += p->I2;
+    M[QT2][QT1] += p->I2;
+    M[QT2][QT2] += p->I2;
+}
+
+/* Coulomb + viscous friction, Coulomb part on a linear ramp inside |w| < omega_th (ROBOT.md §4). */
+static double friction(double Fc, double fv, double w_th, double w) {
+    const double ramp = fabs(w) < w_th ? w / w_th : (w > 0 ? 1.0 : -1.0);
+    return Fc * ramp + fv * w;
+}
+
+/* Motor and controller (ROBOT.md §5): quasi-static armature, current clamped to the limit.
+ * w2 is the physical elbow rate; tau the physical elbow torque. */
+static void motor(const Plant *m, double w2, double i_limit, double *I, double *tau, double *P) {
+    const PlantParams *p = &m->v.p;
+    if (!m->v.u.motor_enable) { *I = *tau = *P = 0.0; return; }
+    double u = m->v.u.motor_duty;
+    u = u > 1.0 ? 1.0 : (u < -1.0 ? -1.0 : u);
+    const double emf = p->k_m * p->N_gear * w2;            /* back-EMF at the motor, V */
+    double i = (u * p->V_supply - emf) / p->R_m;
+    i = i > i_limit ? i_limit : (i < -i_limit ? -i_limit : i);
+    *I = i;
+    *tau = p->eta_gear * p->N_gear * p->k_m * i;            /* = eta (sigma u - psi w) unlimited */
+    *P = (p->R_m * i + emf) * i;                            /* terminal voltage x current */
+}
+
+bool coord_locked(const Plant *m, PlantMode mode, const bool stuck[2], int i) {
+    switch (mode) {
+    case MODE_HANG:
+        if (i == QX || i == QY) return true;
+        if (i == QT1) return stuck[0];
+        return stuck[1] || m->v.p.elbow_locked;
+    case MODE_FLIGHT:
+        if (i == QT2) return stuck[1] || m->v.p.elbow_locked;
+        return false;
+    default:
+        return true;
+    }
+}
+
+/* The dynamics M qdd = Q + lambda with lambda the constraint forces of the locked coordinates. */
+void evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double q[NQ],
+                     const double v[NQ], double i_limit, PlantEval *e) {
+    const PlantParams *p = &m->v.p;
+    const PlantGeo *G = &m->s.geo;
+    Kin k;
+    double M[NQ][NQ], Q[NQ];
+    kinematics(G, q, v, &k);
+    mass_matrix(G, &k, M);
+    memset(e, 0, sizeof *e);
+    e->ok = true;
+    motor(m, G->sgn * v[QT2], i_limit, &e->current, &e->torque, &e->power);
+
+    const double gv[2] = {0.0, -p->g};
+    for (int i = 0; i < NQ; i++) {
+        double s = 0.0;
+        for (int r = 0; r < 2; r++)
+            s += G->m1 * k.J1[r][i] * (gv[r] - k.a1q[r]) + G->m2 * k.J2[r][i] * (gv[r] - k.a2q[r]);
+        Q[i] = s;
+    }
+    if (mode == MODE_HANG && !stuck[0]) Q[QT1] -= friction(p->Fc1, p->fv1, p->omega_th, v[QT1]);
+    Q[QT2] += G->sgn * e->torque;
+    if (!(stuck[1] || p->elbow_locked)) Q[QT2] -= friction(p->Fc2, p->fv2, p->omega_th, v[QT2]);
+
+    if (mode == MODE_FROZEN) return;
+    if (mode == MODE_CAUGHT) {
+        /* Static three-hinge arch: pins at both grippers and the elbow, velocities zero.
+         * Rows theta1, theta2 of Q + JE^T lamE = 0 give lamE; rows x, y then give lamR.
+         * Regularised so that collinear links (indeterminate axial force) stay finite. */
+        const double bx1 = G->l1 * k.c1 + G->l2 * k.c12, by1 = G->l1 * k.s1 + G->l2 * k.s12;
+        const double bx2 = G->l2 * k.c12, by2 = G->l2 * k.s12;
+        const double A00 = bx1 * bx1 + bx2 * bx2, A01 = bx1 * by1 + bx2 * by2;
+        const double A11 = by1 * by1 + by2 * by2;
+        const double eps = 1e-9 * (A00 + A11);
+        const double r0 = -(bx1 * Q[QT1] + bx2 * Q[QT2]), r1 = -(by1 * Q[QT1] + by2 * Q[QT2]);
+        const double det = (A00 + eps) * (A11 + eps) - A01 * A01;
+        e->lamE[0] = ((A11 + eps) * r0 - A01 * r1) / det;
+        e->lamE[1] = ((A00 + eps) * r1 - A01 * r0) / det;
+        e->lamR[0] = -Q[QX] - e->lamE[0];
+        e->lamR[1] = -Q[QY] - e->lamE[1];
+        return;
+    }
+    int fi[NQ], nf = 0;
+    for (int i = 0; i < NQ; i++)
+        if (!coord_locked(m, mode, stuck, i)) fi[nf++] = i;
+    double Mf[NQ][NQ], bf[NQ], af[NQ] = {0};
+    for (int a = 0; a < nf; a++) {
+        bf[a] = Q[fi[a]];
+        for (int b = 0; b < nf; b++) Mf[a][b] = M[fi[a]][fi[b]];
+    }
+    if (nf > 0 && !chol_solve(nf, (const double (*)[NQ])Mf, bf, af)) { e->ok = false; return; }
+    for (int a = 0; a < nf; a++) e->acc[fi[a]] = af[a];
+    double lam[NQ];
+    for (int i = 0; i < NQ; i++) {
+        double s = -Q[i];
+        for (int j = 0; j < NQ; j++) s += M[i][j] * e->acc[j];
+        lam[i] = coord_locked(m, mode, stuck, i) ? s : 0.0;
+    }
+    e->lamR[0] = lam[QX];
+    e->lamR[1] = lam[QY];
+    e->hold[0] = lam[QT1];
+    e->hold[1] = lam[QT2];
+}
+
+
+/* Impulsive locking of coordinate j: the velocity change that zeroes v_j with an impulse on
+ * coordinate j alone, i.e. the momenta of the other free coordinates are conserved. */
+bool lock_velocity(const Plant *m, int j, double v[NQ]) {
+    Kin k;
+    double M[NQ][NQ];
+    kinematics(&m->s.geo, m->s.q, v, &k);
+    mass_matrix(&m->s.geo, &k, M);
+    int fi[NQ], nf = 0, jj = -1;
+    for (int i = 0; i < NQ; i++)
+        if (!coord_locked(m, m->s.mode, m->s.stuck, i) || i == j) {
+            if (i == j) jj = nf;
+            fi[nf++] = i;
+        }
+    double Mf[NQ][NQ], b[NQ] = {0}, w[NQ] = {0};
+    for (int a = 0; a < nf; a++)
+        for (int c = 0; c < nf; c++) Mf[a][c] = M[fi[a]][fi[c]];
+    b[jj] = 1.0;
+    if (!chol_solve(nf, (const double (*)[NQ])Mf, b, w)) return false;
+    const double scale = -v[j] / w[jj];
+    for (int a = 0; a < nf; a++) v[fi[a]] += scale * w[a];
+    v[j] = 0.0;
+    return true;
+}

@@ -1,0 +1,105 @@
+/* Geometry of the line, the grippers and the obstacle: positions, line frame, collisions. */
+#include "geometry.h"
+
+#include <math.h>
+
+#include "dynamics.h"
+
+/* Jaw centres: B's is at the end of link 2; A's sits line_y above its joint (across the line),
+ * where the line is when A holds at the start. */
+static void jaws(const PlantParams *p, Points *pt) {
+    const double off = p->line_y * cos(p->line_slope);
+    pt->jx[GRIP_A] = pt->x[GRIP_A] - off * sin(p->line_slope);
+    pt->jy[GRIP_A] = pt->y[GRIP_A] + off * cos(p->line_slope);
+    pt->jx[GRIP_B] = pt->x[GRIP_B];
+    pt->jy[GRIP_B] = pt->y[GRIP_B];
+}
+
+void points(const PlantParams *p, const PlantState *s, const double q[NQ], Points *pt) {
+    const PlantGeo *G = &s->geo;
+    const double rx = q[QX], ry = q[QY];
+    pt->ex = rx + G->l1 * sin(q[QT1]);
+    pt->ey = ry - G->l1 * cos(q[QT1]);
+    const double tx = pt->ex + G->l2 * sin(q[QT1] + q[QT2]);
+    const double ty = pt->ey - G->l2 * cos(q[QT1] + q[QT2]);
+    const int r = s->root;
+    pt->x[r] = rx; pt->y[r] = ry;
+    pt->x[1 - r] = tx; pt->y[1 - r] = ty;
+    jaws(p, pt);
+}
+
+/* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
+void to_line(const PlantParams *p, double x, double y, double *along, double *dist) {
+    const double ct = cos(p->line_slope), st = sin(p->line_slope);
+    const double dx = x, dy = y - p->line_y;
+    *along = dx * ct + dy * st;
+    *dist = dx * st - dy * ct;
+}
+
+double orthogonal(const PlantParams *p, const double f[2]) {
+    return -f[0] * sin(p->line_slope) + f[1] * cos(p->line_slope);
+}
+
+/* Does the segment a->b (line frame) meet the rectangle [a0,a1] x [d0,d1]? (Liang-Barsky) */
+static bool segment_hits_box(double a_a, double d_a, double a_b, double d_b, double a0, double a1,
+                             double d0, double d1) {
+    double t0 = 0.0, t1 = 1.0;
+    const double da = a_b - a_a, dd = d_b - d_a;
+    const double pp[4] = {-da, da, -dd, dd};
+    const double qq[4] = {a_a - a0, a1 - a_a, d_a - d0, d1 - d_a};
+    for (int i = 0; i < 4; i++) {
+        if (pp[i] == 0.0) {
+            if (qq[i] < 0.0) return false;
+        } else {
+            const double r = qq[i] / pp[i];
+            if (pp[i] < 0.0) { if (r > t1) return false; if (r > t0) t0 = r; }
+            else { if (r < t0) return false; if (r < t1) t1 = r; }
+        }
+    }
+    return true;
+}
+
+double contact_pos(const PlantParams *p) { return 1.0 - p->d_line / p->jaw_opening; }
+double capture_radius(const PlantParams *p) { return 0.5 * (p->jaw_opening - p->d_line); }
+
+/* A gripper's jaw may touch the line when it can take it in (or holds it). */
+static bool jaw_hits_line(const PlantParams *p, PlantState *s, int g, double d) {
+    if (s->hold[g]) return false;
+    if (s->leaving[g]) {
+        if (fabs(d) <= capture_radius(p) + 0.5 * p->d_line) return false;
+        s->leaving[g] = false;
+    }
+    const double gap = p->jaw_opening * (1.0 - s->grip[g]);
+    return (gap < p->d_line && d < 0.5 * p->d_line) || d < -0.5 * p->jaw_opening;
+}
+
+const char *find_collision(const PlantParams *p, PlantState *s) {
+    Points pt;
+    points(p, s, s->q, &pt);
+    double aa[2], ad[2], ea, ed, ja, jd_jaw[2];
+    for (int g = 0; g < 2; g++) {
+        to_line(p, pt.x[g], pt.y[g], &aa[g], &ad[g]);
+        to_line(p, pt.jx[g], pt.jy[g], &ja, &jd_jaw[g]);
+    }
+    to_line(p, pt.ex, pt.ey, &ea, &ed);
+    const double r = 0.5 * p->d_line;
+    const char *what = NULL;
+    /* the line against each link up to its jaw (the last jaw_opening/2 at the gripper end) */
+    const double len[2] = {p->l1, p->l2};
+    for (int g = 0; g < 2 && !what; g++) {
+        const double f = fmax(len[g] - 0.5 * p->jaw_opening, 0.0) / len[g];
+        const double jd = ed + f * (ad[g] - ed);
+        if (fmin(ed, jd) < r) what = g == GRIP_A ? "link 1 hit the line" : "link 2 hit the line";
+        else if (jaw_hits_line(p, s, g, jd_jaw[g]))
+            what = g == GRIP_A ? "gripper A hit the line" : "gripper B hit the line";
+    }
+    if (!what && p->obstacle_length > 0.0 && p->obstacle_height > 0.0) {
+        const double a0 = p->obstacle_x - 0.5 * p->obstacle_length;
+        const double a1 = p->obstacle_x + 0.5 * p->obstacle_length;
+        if (segment_hits_box(aa[GRIP_A], ad[GRIP_A], ea, ed, a0, a1, 0.0, p->obstacle_height))
+            what = "link 1 or gripper A hit the obstacle";
+        else if (segment_hits_box(ea, ed, aa[GRIP_B], ad[GRIP_B], a0, a1, 0.0, p->obstacle_height))
+            what = "link 2 or gripper B hit the obstacle";
+    }
+    return what;
+}

@@ -1,0 +1,84 @@
+"""`bench link test` end to end: a real echo peer in another process, JSON with every key."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench.transports.linktest import RESULT_KEYS
+from bench.transports.pty import LinkedPty
+
+pytestmark = pytest.mark.timeout(120)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def bench(*args, timeout=90):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "bench", "link", "test", *args], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("transport", ["serial", "zenoh", "can", "inproc"])
+def test_writes_every_key(tmp_path, transport):
+    out = tmp_path / "sub" / f"{transport}.json"
+    r = bench("--transport", transport, "--frames", "200", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    data = json.loads(out.read_text())
+    assert set(RESULT_KEYS) <= set(data)
+    assert data["ok"] is True and data["error"] is None and data["peer"] == "started"
+    assert data["sent"] == data["received"] == 200
+    assert data["lost"] == data["reordered"] == data["corrupt"] == 0
+    assert 0 < data["rtt_p50_ms"] <= data["rtt_p99_ms"] <= data["rtt_max_ms"]
+    assert data["frame_bytes"] <= 100
+    assert "back" in r.stderr  # progress goes to stderr
+
+
+def test_reports_injected_loss_and_fails_max_loss(tmp_path):
+    out = tmp_path / "lossy.json"
+    r = bench("--transport", "serial", "--frames", "500", "--json", str(out),
+              "--fault", "drop_messages=0.3@sensors", "--fault", "corrupt_bytes=0.002@actuators",
+              "--max-loss", "0.1", "--drain-timeout", "0.5")
+    assert r.returncode == 3, r.stderr
+    assert "link degraded" in r.stderr
+    data = json.loads(out.read_text())
+    assert data["lost"] > 100 and data["corrupt"] > 0
+    assert data["faults"]["sensors"]["drop_messages"] == 0.3
+    assert data["faults"]["actuators"]["corrupt_bytes"] == 0.002
+
+
+def test_broken_link_exits_non_zero_with_a_clear_message(tmp_path):
+    out = tmp_path / "broken.json"
+    with LinkedPty() as link:  # a "board" that never answers
+        r = bench("--transport", "serial", "--port", link.a_path, "--frames", "10",
+                  "--json", str(out), "--connect-timeout", "1")
+    assert r.returncode == 1
+    assert "no answer from the echo peer" in r.stderr
+    assert "Traceback" not in r.stderr
+    data = json.loads(out.read_text())
+    assert data["ok"] is False and data["received"] == 0 and data["peer"] == "external"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--transport", "serial", "--fault", "smoke=1"], "smoke"),
+    (["--transport", "serial", "--fault", "drop_messages=2"], "probability"),
+    (["--transport", "serial", "--frames", "0"], "--frames"),
+    (["--transport", "serial", "--port", "/dev/no-such-board"], "/dev/no-such-board"),
+    (["--transport", "can", "--interface", "no-such-bus"], "no-such-bus"),
+    (["--transport", "can", "--interface", "virtual", "--fault", "drop_bytes=0.1"],
+     "drop_messages"),
+])
+def test_bad_input_is_a_user_error(tmp_path, args, message):
+    r = bench(*args, "--json", str(tmp_path / "x.json"), "--connect-timeout", "1")
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_help():
+    r = bench("--help")
+    assert r.returncode == 0
+    for word in ("--transport", "--frames", "--json", "--rate", "--port", "--fault"):
+        assert word in r.stdout

@@ -1,0 +1,135 @@
+"""CAN transport: virtual bus in-process, slcan across processes over a linked pty pair."""
+
+import math
+import random
+
+import can
+import pytest
+import serial
+
+from bench.transports import TransportError, open_transport
+from bench.transports.faults import FaultyTransport
+from bench.transports.linktest import EchoPeer, run_link_test, sensor_frame
+from bench.transports.pty import LinkedPty
+from protocols import codec
+
+pytestmark = pytest.mark.timeout(180)
+
+SENSOR_CAN_FRAMES = len(codec.KIND_MESSAGES["sensors"])
+
+
+def _lines(port, n):
+    out = b""
+    for _ in range(50):
+        out += port.read(256)
+        if out.count(b"\r") >= n:
+            break
+    return out
+
+
+def test_slcan_relay_answers_commands_and_forwards_frames_only_between_open_channels():
+    with LinkedPty("slcan") as link:
+        a = serial.Serial(link.a_path, timeout=0.05)
+        b = serial.Serial(link.b_path, timeout=0.05)
+        try:
+            a.write(b"C\rS6\r\rO\r")  # what python-can's slcan sends when it opens a bus
+            assert _lines(a, 4) == b"\r\r\r\r"  # an adapter's OK to each
+            a.write(b"t1232AABB\r")
+            assert b.read(64) == b""  # b's channel is closed: nothing on its side of the bus
+            b.write(b"O\r")
+            assert _lines(b, 1) == b"\r"
+            a.write(b"t1232AABB\rT0000012A1FF\r")
+            assert _lines(b, 2) == b"t1232AABB\rT0000012A1FF\r"
+            assert a.read(64) == b""  # a sender does not hear its own frames
+            b.write(b"V\r")
+            assert _lines(b, 1).startswith(b"V")
+        finally:
+            a.close()
+            b.close()
+
+
+def test_python_can_slcan_ends_see_each_others_frames():
+    with LinkedPty("slcan") as link:
+        a = can.Bus(interface="slcan", channel=link.a_path, sleep_after_open=0, bitrate=500000)
+        b = can.Bus(interface="slcan", channel=link.b_path, sleep_after_open=0, bitrate=500000)
+        try:
+            a.send(can.Message(arbitration_id=0x206, data=b"\x01\x02\x03", is_extended_id=False))
+            got = b.recv(2.0)
+            assert got.arbitration_id == 0x206 and bytes(got.data) == b"\x01\x02\x03"
+            b.send(can.Message(arbitration_id=0x101, data=b"", is_extended_id=False))
+            back = a.recv(2.0)
+            assert back.arbitration_id == 0x101 and back.dlc == 0
+        finally:
+            a.shutdown()
+            b.shutdown()
+
+
+def test_virtual_bus_regroups_frames():
+    rng = random.Random(1)
+    bench = open_transport("can", role="bench", interface="virtual", channel="regroup-test")
+    fw = open_transport("can", role="firmware", interface="virtual", channel="regroup-test")
+    try:
+        msgs = sensor_frame(12, rng)
+        bench.send("sensors", msgs)
+        kind, got = fw.recv(1.0)
+        assert kind == "sensors" and sorted(got) == sorted(msgs)
+        assert codec.decode(got)[1]["seq"] == 12
+        assert fw.stats["can_frames_received"] == SENSOR_CAN_FRAMES
+        assert bench.recv(0.05) is None  # no echo of our own frames
+    finally:
+        bench.close()
+        fw.close()
+
+
+# 10 000 CAN frames each way = 1 112 sensor frames of 9 CAN frames. (python-can's slcan reads a
+# byte at a time and its virtual bus copies every message: ~2 000 CAN frames/s here.)
+N_SENSOR_FRAMES = math.ceil(10_000 / SENSOR_CAN_FRAMES)
+
+
+def test_ten_thousand_can_frames_each_way_on_the_virtual_bus():
+    n = N_SENSOR_FRAMES
+    with EchoPeer("can", {"interface": "virtual"}) as peer:
+        t = open_transport("can", role="bench", **peer.bench_options)
+        try:
+            r = run_link_test(t, n)
+        finally:
+            t.close()
+    assert r["sent"] == r["received"] == n
+    assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
+    assert r["transport_stats"]["can_frames_received"] >= 10_000
+
+
+def test_ten_thousand_can_frames_each_way_between_processes_over_slcan():
+    n = N_SENSOR_FRAMES
+    with EchoPeer("can", {"interface": "slcan", "bitrate": 1_000_000}) as peer:
+        t = open_transport("can", role="bench", **peer.bench_options)
+        try:
+            r = run_link_test(t, n, drain_timeout=3.0)
+        finally:
+            t.close()
+    assert r["sent"] == r["received"] == n
+    assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
+    assert r["transport_stats"]["can_frames_received"] >= 10_000
+    assert r["transport_stats"]["interface"] == "slcan"
+
+
+def test_dropped_messages_are_counted_as_lost():
+    n, p = 2000, 0.05
+    with EchoPeer("can", {"interface": "virtual"}) as peer:
+        t = FaultyTransport(open_transport("can", role="bench", **peer.bench_options),
+                            recv={"drop_messages": p}, seed=9)
+        try:
+            r = run_link_test(t, n, drain_timeout=0.5)
+        finally:
+            t.close()
+    assert r["lost"] == r["transport_stats"]["faults"]["dropped_messages"]
+    assert abs(r["lost"] - n * p) < 5 * math.sqrt(n * p * (1 - p))
+
+
+def test_byte_faults_are_refused_on_can():
+    t = open_transport("can", role="bench", interface="virtual", channel="no-bytes")
+    try:
+        with pytest.raises(TransportError, match="drop_messages"):
+            FaultyTransport(t, send={"corrupt_bytes": 0.01})
+    finally:
+        t.close()

@@ -1,0 +1,117 @@
+"""Zenoh transport: loopback only, scouting off, 10 000 frames each way, peer restarts."""
+
+import json
+import math
+
+import pytest
+
+from bench.transports import TransportError, open_transport
+from bench.transports.faults import FaultyTransport
+from bench.transports.linktest import EchoPeer, LinkBroken, free_tcp_port, run_link_test
+from bench.transports.zenohlink import key_for, make_config
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def test_config_is_loopback_with_scouting_and_gossip_off():
+    conf = make_config([], ["tcp/127.0.0.1:7447"])
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(conf.get_json("scouting/gossip/enabled")) is False
+    assert json.loads(conf.get_json("listen/endpoints")) == []  # the connecting end listens nowhere
+    assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(make_config(["tcp/127.0.0.1:7447"], []).get_json("listen/endpoints")) \
+        == ["tcp/127.0.0.1:7447"]
+
+
+@pytest.mark.parametrize("endpoint", ["tcp/0.0.0.0:7447", "tcp/[::]:7447"])
+def test_refuses_all_interfaces(endpoint):
+    with pytest.raises(TransportError, match="all interfaces"):
+        open_transport("zenoh", role="bench", endpoint=endpoint)
+
+
+def test_key_space():
+    assert key_for("rig1", "sensors", "bench") == "brachiator/rig1/sensors/bench"
+    with pytest.raises(TransportError, match="bench_id"):
+        open_transport("zenoh", role="bench", bench_id="a/b")
+
+
+def test_in_process_pair_does_not_hear_itself():
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    bench = open_transport("zenoh", role="bench", endpoint=endpoint)
+    fw = open_transport("zenoh", role="firmware", endpoint=endpoint)
+    try:
+        msgs = [(0x14, bytes([0, 9, 0, 0, 0]))]
+        got = None
+        for _ in range(100):  # until the two sessions have met
+            fw.send("control", msgs)
+            got = bench.recv(0.05)
+            if got:
+                break
+        assert got == ("control", msgs)
+        while bench.recv(0.1):
+            pass
+        bench.send("control", msgs)
+        assert fw.recv(1.0) == ("control", msgs)
+        assert bench.recv(0.2) is None  # its own publication never comes back to it
+    finally:
+        bench.close()
+        fw.close()
+
+
+def _link(peer):
+    return open_transport("zenoh", role="bench", **peer.bench_options)
+
+
+def test_ten_thousand_frames_each_way_between_processes():
+    with EchoPeer("zenoh", {}) as peer:
+        t = _link(peer)
+        try:
+            r = run_link_test(t, 10_000)
+        finally:
+            t.close()
+    assert r["sent"] == r["received"] == 10_000
+    assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
+
+
+@pytest.mark.parametrize("bench_mode", ["listen", "connect"])
+def test_traffic_resumes_after_the_peer_is_killed_and_restarted(bench_mode):
+    with EchoPeer("zenoh", {"mode": bench_mode}) as peer:
+        t = _link(peer)
+        try:
+            before = run_link_test(t, 500)
+            assert before["received"] == 500
+            peer.stop_peer(kill=True)  # SIGKILL: no goodbye on the wire
+            with pytest.raises(LinkBroken, match="no answer"):
+                run_link_test(t, 10, connect_timeout=0.5)  # sends go nowhere, but never fail
+            peer.start()
+            after = run_link_test(t, 500, connect_timeout=15)
+            assert after["received"] == 500
+            assert after["lost"] == after["reordered"] == after["corrupt"] == 0
+        finally:
+            t.close()
+
+
+def test_dropped_messages_are_counted_as_lost():
+    n, p = 3000, 0.05
+    with EchoPeer("zenoh", {}) as peer:
+        t = FaultyTransport(_link(peer), send={"drop_messages": p}, seed=2)
+        try:
+            r = run_link_test(t, n, drain_timeout=0.5)
+        finally:
+            t.close()
+    assert r["lost"] == r["transport_stats"]["faults"]["dropped_messages"]
+    assert abs(r["lost"] - n * p) < 5 * math.sqrt(n * p * (1 - p))
+
+
+def test_corrupted_payloads_are_counted_as_corrupt():
+    n = 2000
+    with EchoPeer("zenoh", {}) as peer:
+        t = FaultyTransport(_link(peer), recv={"corrupt_bytes": 0.01}, seed=4)
+        try:
+            r = run_link_test(t, n, drain_timeout=0.5)
+        finally:
+            t.close()
+    # no CRC on a zenoh payload: damage shows as a bad frame or as content that does not match
+    assert r["corrupt"] > 0
+    assert r["corrupt"] == r["lost"]
+    assert r["transport_stats"]["faults"]["corrupted_bytes"] > 0
