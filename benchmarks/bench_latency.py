@@ -11,7 +11,7 @@ For each medium, in the same run:
     (zenoh: a plain put/subscribe echo on its own keys), with no protocol layer at either end.
 The ratio protocol / bare is the cost of our layers over the medium's own. The two alternate in
 --rounds rounds so that load from other processes hits both alike; the table gives percentiles of
-all rounds pooled. Prints a markdown table (the figures in docs/PERFORMANCE.md).
+all rounds pooled, and the ratios as the median over rounds of (protocol round / bare round). Prints a markdown table (the figures in docs/PERFORMANCE.md).
 """
 
 from __future__ import annotations
@@ -156,11 +156,15 @@ def protocol_zenoh(n: int, rate: float) -> np.ndarray:
 
 
 def row(name: str, proto: list, bare: list, n: int) -> str:
+    # ratio of each round's protocol run to the bare run just before it, median over rounds:
+    # load from other processes changes between rounds more than within one
+    r50 = np.median([np.percentile(p, 50) / np.percentile(b, 50) for p, b in zip(proto, bare)])
+    r99 = np.median([np.percentile(p, 99) / np.percentile(b, 99) for p, b in zip(proto, bare)])
     proto, bare = np.concatenate(proto), np.concatenate(bare)
     p50, p99 = np.percentile(proto, [50, 99])
     b50, b99 = np.percentile(bare, [50, 99])
-    return (f"| {name} | {p50:.3f} | {p99:.3f} | {b50:.3f} | {b99:.3f} | {p50 / b50:.2f} | "
-            f"{p99 / b99:.2f} | {n - proto.size} / {n - bare.size} |")
+    return (f"| {name} | {p50:.3f} | {p99:.3f} | {b50:.3f} | {b99:.3f} | {r50:.2f} | "
+            f"{r99:.2f} | {n - proto.size} / {n - bare.size} |")
 
 
 def main() -> int:
@@ -174,7 +178,7 @@ def main() -> int:
     packet_size = len(encode_packet(pack(frame)))
     payload_size = len(pack(frame))
     rows = []
-    with LinkedPty() as link:
+    with LinkedPty(relay="process") as link:  # relay off our GIL, as a UART driver would be
         bare, proto = [], []
         for _ in range(args.rounds):
             bare.append(bare_serial(link, n, args.rate, packet_size))
@@ -186,7 +190,7 @@ def main() -> int:
         proto.append(protocol_zenoh(n, args.rate))
     rows.append(row(f"Zenoh tcp loopback ({payload_size} B payloads)", proto, bare, total))
     print(f"Round trip at {args.rate:g} Hz, {total} messages per case ({args.rounds} rounds of "
-          f"{n}), echo in another process (ms; ratio = protocol / bare)\n")
+          f"{n}), echo in another process (ms; ratio = median over rounds of protocol / bare)\n")
     print("| medium | protocol p50 | protocol p99 | bare p50 | bare p99 | ratio p50 | ratio p99 "
           "| lost (protocol / bare) |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")

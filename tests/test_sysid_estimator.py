@@ -60,3 +60,17 @@ def test_fit_metric_and_empty_problem():
     assert nrmse_fit_percent(y, np.full_like(y, y.mean())) == pytest.approx(0.0)
     with pytest.raises(SysidError):
         fit(lambda p: p, [])
+
+
+def test_coloured_residuals_widen_the_ar1_standard_errors():
+    rng = np.random.default_rng(7)
+    x = np.linspace(0, 5, 400)
+    white = rng.normal(0, 0.1, x.size)
+    coloured = np.convolve(white, np.ones(8) / np.sqrt(8), mode="same")   # low-passed noise
+    params = [FreeParam("a", 0.0, -10, 10), FreeParam("b", 0.0, -10, 10)]
+    res_w = fit(lambda p: p[0] + p[1] * x - (1 + x + white), params, n_starts=1)
+    res_c = fit(lambda p: p[0] + p[1] * x - (1 + x + coloured), params, n_starts=1)
+    assert abs(res_w.lag1_autocorrelation) < 0.15
+    assert res_c.lag1_autocorrelation > 0.7
+    np.testing.assert_allclose(res_w.stderr_ar1, res_w.stderr, rtol=0.2)
+    assert np.all(res_c.stderr_ar1 > 2 * res_c.stderr)

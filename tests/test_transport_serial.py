@@ -43,6 +43,21 @@ def test_linked_pty_carries_bytes_both_ways_and_survives_a_reopen():
         b.close()
 
 
+def test_linked_pty_relay_in_a_child_process():
+    link = LinkedPty(relay="process")
+    try:
+        a = serial.Serial(link.a_path, timeout=0.1)
+        b = serial.Serial(link.b_path, timeout=0.1)
+        a.write(b"to b")
+        b.write(b"to a")
+        assert _read(b, 4) == b"to b" and _read(a, 4) == b"to a"
+        a.close()
+        b.close()
+    finally:
+        link.close()
+    assert link._proc.returncode == 0  # the relay process ended with the link
+
+
 def test_serial_frames_and_decoder_resynchronises():
     rng = random.Random(3)
     with LinkedPty() as link:

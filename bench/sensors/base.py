@@ -2,8 +2,9 @@
 
 A model turns plant outputs into raw counts in three steps, kept apart so that the SensorSuite
 can inject faults in the right domain: `clean()` (the SI reading with the sensor's deterministic
-errors), `noise()` (white noise, SI, one numpy Generator per noise source so that results do not
-depend on how samples are batched), and `scales[name].to_counts()` (quantise and saturate).
+errors), `noise()` (white noise, SI; one numpy Generator per sensor drawing one row per sample, so
+that results do not depend on how samples are batched), and `scales[name].to_counts()` (quantise
+and saturate).
 """
 
 from __future__ import annotations

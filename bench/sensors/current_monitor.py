@@ -1,5 +1,6 @@
 """Motor current monitor: the ESCON 50/5's analog output read by the MCU's ADC (ROBOT.md §5).
 
+ESCON Module 50/5 Hardware Reference §2.1: analog outputs 12-bit, -4..+4 V; 5 A / 15 A.
 Chain (assumed configuration, documented in docs/sensors.md): ESCON analog output 1 set to
 "actual current averaged", ±4 V (the module's output range) for ±15 A (its peak current);
 a level shifter maps ±4 V onto the 0..3.3 V ADC input (mid-scale 1.65 V, gain 1.65/4);

@@ -179,18 +179,17 @@ class SensorSuite:
             if f.kind == "bias" and "value" in f.params:
                 x[:, self._cols(f.signals)] += (masks[id(st)] * f["value"])[:, None]
         mat = self._scaleset.quantise(x)
-        counts = {n: mat[:, i] for i, n in enumerate(self._names)}
-        self._count_faults(counts, masks, ("bias", "spike", "ir_false_positive"))
-        self._count_faults(counts, masks, ("stuck",))
-        self._count_faults(counts, masks, ("dropout",))
-        mat = np.stack([counts[n] for n in self._names], axis=1)
+        self._count_faults(mat, masks, ("bias", "spike", "ir_false_positive"))
+        self._count_faults(mat, masks, ("stuck",))
+        self._count_faults(mat, masks, ("dropout",))
         self._last = dict(zip(self._names, mat[-1].tolist()))
         return mat
 
     def _cols(self, names) -> list[int]:
         return [self._index[n] for n in names]
 
-    def _count_faults(self, counts: dict, masks, kinds: tuple[str, ...]) -> None:
+    def _count_faults(self, mat: np.ndarray, masks, kinds: tuple[str, ...]) -> None:
+        """Apply the count-level faults of `kinds` to the counts matrix, column by column."""
         for st in self._fstate:
             f = st.fault
             if f.kind not in kinds:
@@ -210,8 +209,8 @@ class SensorSuite:
                     spike_sign = np.zeros(len(mask), dtype=np.int64)
                     spike_sign[mask] = np.where(u[:, 1] < 0.5, -1, 1) if sign is None else sign
             for name in names:
-                sc = self.scales[name]
-                c = counts[name]
+                sc, col = self.scales[name], self._index[name]
+                c = mat[:, col]
                 if f.kind == "bias" and "counts" in f.params:
                     c = sc.limit(c + mask * f["counts"])
                 elif f.kind == "spike":
@@ -224,7 +223,7 @@ class SensorSuite:
                     c = np.where(mask, self._stuck_value(st, name, sc, c, mask), c)
                 elif f.kind == "dropout":
                     c = self._dropout(name, c, hit, f["mode"])
-                counts[name] = c
+                mat[:, col] = c
 
     @staticmethod
     def _stuck_value(st: _FaultState, name: str, sc: Scale, c: np.ndarray, mask) -> int:

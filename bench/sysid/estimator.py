@@ -3,7 +3,9 @@
 The experiments supply a residual function r(x) (already divided by each channel's noise level,
 so the residuals are roughly unit-variance when the model is right) and the free parameters.
 Uncertainty comes from the Jacobian at the optimum, cov = s² (JᵀJ)⁻¹ with the residual variance
-s² = |r|² / (n − p): the usual asymptotic estimate, right when the residuals are white.
+s² = |r|² / (n − p): the usual asymptotic estimate, right when the residuals are white. For
+coloured residuals (a filtered sensor, unmodelled stiction) the result also carries the residuals'
+lag-1 autocorrelation ρ and standard errors widened by √((1+ρ)/(1−ρ)) (``stderr_ar1``).
 """
 
 from __future__ import annotations
@@ -58,6 +60,19 @@ class FitResult:
         return {n: float(s) for n, s in zip(self.names, self.stderr)}
 
     @property
+    def lag1_autocorrelation(self) -> float:
+        r = self.residuals - np.mean(self.residuals)
+        den = float(np.dot(r, r))
+        return float(np.dot(r[:-1], r[1:]) / den) if den > 0 else 0.0
+
+    @property
+    def stderr_ar1(self) -> np.ndarray:
+        """Standard errors widened for AR(1)-correlated residuals, √((1+ρ)/(1−ρ)): what a
+        filtered sensor or unmodelled dynamics (coloured residuals) leave of the information."""
+        rho = min(max(self.lag1_autocorrelation, 0.0), 0.999)
+        return self.stderr * math.sqrt((1 + rho) / (1 - rho))
+
+    @property
     def residual_std(self) -> float:
         dof = max(self.n_obs - len(self.names), 1)
         return math.sqrt(float(np.sum(self.residuals ** 2)) / dof)
@@ -70,6 +85,8 @@ class FitResult:
                             "matrix": [[round(float(c), 6) for c in row] for row in self.corr]},
             "n_obs": self.n_obs,
             "residual_std": self.residual_std,
+            "residual_lag1_autocorrelation": self.lag1_autocorrelation,
+            "stderr_ar1": {n: float(v) for n, v in zip(self.names, self.stderr_ar1)},
             "nfev": self.nfev,
             "success": self.success,
             "message": self.message,

@@ -27,6 +27,16 @@ def _corr_table(fit_json: dict) -> list[str]:
     return out
 
 
+def whiteness_note(fit_json: dict) -> str:
+    """How far to trust the ± values: they assume white residuals."""
+    rho = fit_json["residual_lag1_autocorrelation"]
+    wide = ", ".join(f"{k} ± {v:.2g}" for k, v in fit_json["stderr_ar1"].items()
+                     if not k.endswith(("_0", "_offset")))
+    return (f"Standard errors assume white residuals; the residuals' lag-1 autocorrelation is "
+            f"{rho:.2f} ({'white enough' if abs(rho) < 0.3 else 'coloured: model error or a filtered sensor'}). "
+            f"Widened for AR(1) residuals: {wide}.")
+
+
 def _write_common(out: Path, doc: dict, title: str, body: list[str], meta_source: str) -> None:
     write_json(out / "estimates.json", doc)
     params_file.save(out / "params.toml", doc["parameters"], uncertainty=doc.get("uncertainty"),
@@ -59,6 +69,7 @@ def pendulum_release_outputs(out: Path, doc: dict, t: np.ndarray, theta: np.ndar
         "(thesis Table 6.1: 13.6° / 3.5° = 3.9).", "",
         f"Validation: {cv['validation'].get('kind')} (friction fixed from the fit, initial state "
         "refitted or carried over).", "",
+        whiteness_note(cv["fit"]), "",
         "Correlations (Coulomb + viscous):", "", *_corr_table(cv["fit"]),
         "", "![fit](release_fit.png)",
     ]
@@ -71,6 +82,7 @@ def generic_fit_outputs(out: Path, doc: dict, title: str, png: str, t: np.ndarra
                         source: str = "") -> None:
     out.mkdir(parents=True, exist_ok=True)
     plots.measured_vs_fitted(out / png, t, channels, {"fitted": fitted}, title, scale, units)
-    body = [*table, "", "Correlations:", "", *_corr_table(doc["fit"]["fit"]), "", *extra, "",
+    body = [*table, "", whiteness_note(doc["fit"]["fit"]), "", "Correlations:", "",
+            *_corr_table(doc["fit"]["fit"]), "", *extra, "",
             f"![fit]({png})"]
     _write_common(out, doc, title, body, source)

@@ -29,17 +29,23 @@ def fit_step(log_dt: float) -> float:
     return float(min(max(log_dt, 0.002), 0.02))
 
 
+_DEFAULTS: dict | None = None
+
+
 def plant_defaults() -> dict[str, float]:
-    """The FMU's own parameter defaults (plant_fmu/variables.py), the single source of truth."""
-    try:
-        from plant_fmu.variables import VARIABLES
-    except ImportError:        # installed without the source tree: ROBOT.md §3 values
-        return dict(m1=4.071, m2=2.188, l1=0.798, l2=1.0, lc1=0.379, lc2=0.634, I1=0.1085,
-                    I2=0.1829, g=9.81, Fc1=0.255, Fc2=0.3, fv1=0.15, fv2=0.25, Fs1=0.0, Fs2=0.0,
-                    k_m=0.0277, R_m=0.39, N_gear=74.0, eta_gear=0.72, V_supply=48.0, I_peak=15.0,
-                    I_cont=3.7, t_peak=0.75, omega_th=0.01)
-    return {name: (float(start) if isinstance(start, (int, float)) else start)
-            for name, typ, caus, start, *_ in VARIABLES if caus == "parameter"}
+    """The plant's parameter defaults: the built FMU's start values (the single source of truth,
+    generated from plant_fmu/variables.py), else that table itself."""
+    global _DEFAULTS
+    if _DEFAULTS is None:
+        try:
+            from bench.plant import default_fmu_path, read_variables
+            found = {n: v.default() for n, v in read_variables(default_fmu_path()).items()
+                     if v.causality == "parameter"}
+        except Exception:        # no FMU built yet
+            from plant_fmu.variables import VARIABLES
+            found = {name: start for name, typ, caus, start, *_ in VARIABLES if caus == "parameter"}
+        _DEFAULTS = {k: (v if isinstance(v, bool) else float(v)) for k, v in found.items()}
+    return dict(_DEFAULTS)
 
 
 class PlantSimulator:

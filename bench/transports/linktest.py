@@ -307,7 +307,11 @@ class EchoPeer:
         elif transport == "can":
             interface = opts.get("interface") or "slcan"
             opts["interface"] = peer_opts["interface"] = interface
-            if interface == "slcan" and not opts.get("channel"):
+            if interface == "slcan" and opts.get("channel"):
+                raise TransportError(
+                    f"can: slcan channel {opts['channel']!r} is an adapter on a real bus; its "
+                    "echo peer is a board on that bus (use --port / --external-peer)")
+            if interface == "slcan":
                 self.pty = LinkedPty("slcan")
                 opts["channel"], peer_opts["channel"] = self.pty.a_path, self.pty.b_path
                 for o in (opts, peer_opts):

@@ -1,9 +1,14 @@
 """A linked pair of pseudo-terminals: what one side writes, the other side reads.
 
-Two ``openpty()`` pairs and a relay thread per direction between their masters. The slave paths
-(``a_path``, ``b_path``) behave like the two ends of a null-modem cable, so two processes can each
-open one with pyserial. The slaves stay open here too, so either process may close and re-open its
-end without the other end seeing an error.
+Two ``openpty()`` pairs and a relay between their masters. The slave paths (``a_path``,
+``b_path``) behave like the two ends of a null-modem cable, so two processes can each open one
+with pyserial. The slaves stay open here too, so either process may close and re-open its end
+without the other end seeing an error.
+
+``relay="thread"`` (default) relays in two threads of this process; ``relay="process"`` in a child
+process (``python -m bench.transports.pty``), which keeps the relay's work off this process's GIL,
+as a kernel driver would be for a real port; the child exits when this process closes the link or
+dies.
 
 ``mode="slcan"`` makes the relay act as two slcan (Lawicel) CAN adapters on one bus: each side's
 frame lines (``t…``, ``T…``, ``r…``, ``R…``, ``d…``, ``b…``) become the other side's received frames,
@@ -17,70 +22,48 @@ from __future__ import annotations
 import errno
 import os
 import select
+import subprocess
+import sys
 import threading
 import tty
 
 _FRAME_LINES = b"tTrRdDbBx"
 _CHUNK = 65536
+MODES = ("raw", "slcan")
 
 
-class LinkedPty:
-    def __init__(self, mode: str = "raw") -> None:
-        if mode not in ("raw", "slcan"):
-            raise ValueError(f"LinkedPty mode must be 'raw' or 'slcan', got {mode!r}")
-        self.mode = mode
-        self._fds: list[int] = []
-        self._masters: list[int] = []
-        self._slaves: list[int] = []
-        paths = []
-        for _ in range(2):
-            master, slave = os.openpty()
-            tty.setraw(slave)  # no echo, no CR/LF translation before a client configures it
-            os.set_blocking(master, False)
-            self._masters.append(master)
-            self._slaves.append(slave)
-            self._fds += [master, slave]
-            paths.append(os.ttyname(slave))
-        self.a_path, self.b_path = paths
-        self._stop_r, self._stop_w = os.pipe()
+class _Relay:
+    """Copies master a <-> master b until ``stop_fd`` is readable (a byte, or EOF)."""
+
+    def __init__(self, masters: list[int], mode: str, stop_fd: int) -> None:
+        self.masters, self.mode, self.stop_fd = masters, mode, stop_fd
         self._open = [mode == "raw", mode == "raw"]  # slcan: channel state per side
         self._partial = [bytearray(), bytearray()]
-        self._threads = [threading.Thread(target=self._relay, args=(src,), daemon=True,
-                                          name=f"pty-relay-{'ab'[src]}") for src in (0, 1)]
-        for th in self._threads:
-            th.start()
+        for fd in masters:
+            os.set_blocking(fd, False)
+        self.threads = [threading.Thread(target=self._run, args=(src,), daemon=True,
+                                         name=f"pty-relay-{'ab'[src]}") for src in (0, 1)]
 
-    def __enter__(self) -> "LinkedPty":
+    def start(self) -> "_Relay":
+        for th in self.threads:
+            th.start()
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def join(self, timeout=None) -> None:
+        for th in self.threads:
+            th.join(timeout)
 
-    def close(self) -> None:
-        if self._stop_w < 0:
-            return
-        os.write(self._stop_w, b"x")
-        for th in self._threads:
-            th.join(timeout=2)
-        for fd in self._fds + [self._stop_r, self._stop_w]:
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-        self._stop_w = -1
-
-    # -- relay ----------------------------------------------------------------------------------
-    def _relay(self, src: int) -> None:
-        src_fd, dst_fd = self._masters[src], self._masters[1 - src]
+    def _run(self, src: int) -> None:
+        src_fd, dst_fd = self.masters[src], self.masters[1 - src]
         while True:
-            ready, _, _ = select.select([src_fd, self._stop_r], [], [])
-            if self._stop_r in ready:
+            ready, _, _ = select.select([src_fd, self.stop_fd], [], [])
+            if self.stop_fd in ready:
                 return
             try:
                 data = os.read(src_fd, _CHUNK)
             except BlockingIOError:
                 continue
-            except OSError as exc:  # EIO: no slave open (cannot happen while we hold them)
+            except OSError as exc:  # EIO: no slave open (cannot happen while the parent holds them)
                 if exc.errno == errno.EIO:
                     continue
                 return
@@ -127,9 +110,77 @@ class LinkedPty:
                 n = os.write(fd, view)
                 view = view[n:]
             except BlockingIOError:
-                ready, _, _ = select.select([self._stop_r], [fd], [])
-                if self._stop_r in ready:
+                ready, _, _ = select.select([self.stop_fd], [fd], [])
+                if self.stop_fd in ready:
                     return False
             except OSError:
                 return False
         return True
+
+
+class LinkedPty:
+    def __init__(self, mode: str = "raw", relay: str = "thread") -> None:
+        if mode not in MODES:
+            raise ValueError(f"LinkedPty mode must be 'raw' or 'slcan', got {mode!r}")
+        if relay not in ("thread", "process"):
+            raise ValueError(f"LinkedPty relay must be 'thread' or 'process', got {relay!r}")
+        self.mode = mode
+        self._fds: list[int] = []
+        masters, paths = [], []
+        for _ in range(2):
+            master, slave = os.openpty()
+            tty.setraw(slave)  # no echo, no CR/LF translation before a client configures it
+            masters.append(master)
+            self._fds += [master, slave]
+            paths.append(os.ttyname(slave))
+        self.a_path, self.b_path = paths
+        self._stop_r, self._stop_w = os.pipe()
+        self._relay = None
+        self._proc = None
+        if relay == "thread":
+            self._relay = _Relay(masters, mode, self._stop_r).start()
+        else:
+            root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+            env = dict(os.environ)
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "bench.transports.pty", mode, str(masters[0]),
+                 str(masters[1]), str(self._stop_r)],
+                pass_fds=(*masters, self._stop_r), stdin=subprocess.DEVNULL, env=env)
+
+    def __enter__(self) -> "LinkedPty":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._stop_w < 0:
+            return
+        os.write(self._stop_w, b"x")
+        if self._relay is not None:
+            self._relay.join(timeout=2)
+        if self._proc is not None:
+            try:
+                self._proc.wait(timeout=2)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+        for fd in self._fds + [self._stop_r, self._stop_w]:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._stop_w = -1
+
+
+def _main(argv: list[str]) -> int:
+    """Child-process relay: ``MODE MASTER_A MASTER_B STOP_FD`` (inherited descriptors)."""
+    mode, a, b, stop = argv[0], int(argv[1]), int(argv[2]), int(argv[3])
+    relay = _Relay([a, b], mode, stop).start()
+    relay.join()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))
