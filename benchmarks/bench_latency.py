@@ -1,27 +1,32 @@
 """Round-trip latency over pty serial and Zenoh at 1 kHz, against a bare echo on the same medium.
 
-    python benchmarks/bench_latency.py [--frames 2000] [--rate 1000]
+    python benchmarks/bench_latency.py [--frames 500] [--rounds 4] [--rate 1000]
 
 For each medium, in the same run:
   * protocol: `bench link test`'s loop (bench.transports.linktest): real sensor frames, codec +
     framing (COBS/CRC on serial) on both ends, the echo peer a separate process
-    (bench.transports.echo) decoding and re-encoding every frame;
+    (bench.transports.echo) unpacking and re-packing every frame;
   * bare: the same number of same-sized messages at the same rate, echoed as raw bytes
     (serial: `echo --bare` writes back what it reads, over the same pty pair) or as raw samples
     (zenoh: a plain put/subscribe echo on its own keys), with no protocol layer at either end.
 The ratio protocol / bare is the cost of our layers over the medium's own. The two alternate in
 --rounds rounds so that load from other processes hits both alike; the table gives percentiles of
-all rounds pooled, and the ratios as the median over rounds of (protocol round / bare round). Prints a markdown table (the figures in docs/PERFORMANCE.md).
+all rounds pooled, and the ratios as the median over rounds of (protocol round / bare round).
+CPU per round trip (user + system time of each process over the paced run, divided by the
+messages) is the load-independent part of the comparison. Prints markdown tables (the figures in
+docs/PERFORMANCE.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import struct
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,13 +46,27 @@ from protocols.frames import pack  # noqa: E402
 from protocols.serial_framing import encode_packet  # noqa: E402
 
 _SEQ = struct.Struct("<I")
+_TICK = os.sysconf("SC_CLK_TCK")
 
 
-def paced_round_trips(send, n: int, rate: float, received: dict, done: threading.Event,
-                      warmup: float = 0.3) -> np.ndarray:
+@dataclass
+class Run:
+    rtt_ms: np.ndarray
+    bench_cpu_us: float  # per message, this process (all threads)
+    echo_cpu_us: float  # per message, the echo process
+
+
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of another process, from /proc."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / _TICK
+
+
+def paced_round_trips(send, n: int, rate: float, received: dict) -> np.ndarray:
     """Send n numbered messages at `rate`; `received[i]` is filled by a receiver. RTTs in ms."""
     sent_at = np.full(n, np.nan)
-    t0 = time.monotonic() + warmup
+    t0 = time.monotonic() + 0.05
     for i in range(n):
         delay = t0 + i / rate - time.monotonic()
         if delay > 0:
@@ -57,9 +76,14 @@ def paced_round_trips(send, n: int, rate: float, received: dict, done: threading
     deadline = time.monotonic() + 2.0
     while len(received) < n and time.monotonic() < deadline:
         time.sleep(0.01)
-    done.set()
-    rtt = np.array([received[i] - sent_at[i] for i in range(n) if i in received]) * 1e3
-    return rtt
+    return np.array([received[i] - sent_at[i] for i in range(n) if i in received]) * 1e3
+
+
+def measured(echo: EchoProcess, n: int, work) -> Run:
+    cpu0, echo0 = time.process_time(), process_cpu_s(echo.proc.pid)
+    rtt = work()
+    cpu, echo_cpu = time.process_time() - cpu0, process_cpu_s(echo.proc.pid) - echo0
+    return Run(rtt, cpu / n * 1e6, echo_cpu / n * 1e6)
 
 
 def wait_for_echo(send, received: dict, what: str, timeout: float = 10.0) -> None:
@@ -69,7 +93,6 @@ def wait_for_echo(send, received: dict, what: str, timeout: float = 10.0) -> Non
         t = time.monotonic() + 0.1
         while time.monotonic() < t:
             if 0xFFFFFFFF in received:
-                received.clear()
                 time.sleep(0.1)
                 received.clear()
                 return
@@ -77,7 +100,7 @@ def wait_for_echo(send, received: dict, what: str, timeout: float = 10.0) -> Non
     raise SystemExit(f"bench_latency: the bare {what} echo never answered")
 
 
-def bare_serial(link: LinkedPty, n: int, rate: float, size: int) -> np.ndarray:
+def bare_serial(link: LinkedPty, n: int, rate: float, size: int) -> Run:
     echo = EchoProcess(echo_command("serial", {"port": link.b_path}, bare=True))
     port = serial.serial_for_url(link.a_path, baudrate=1_000_000, timeout=0.01)
     filler = bytes(range(1, size - _SEQ.size + 1))
@@ -97,7 +120,7 @@ def bare_serial(link: LinkedPty, n: int, rate: float, size: int) -> np.ndarray:
     send = lambda i: port.write(_SEQ.pack(i) + filler)
     try:
         wait_for_echo(send, received, "serial")
-        return paced_round_trips(send, n, rate, received, done)
+        return measured(echo, n, lambda: paced_round_trips(send, n, rate, received))
     finally:
         done.set()
         th.join()
@@ -105,25 +128,32 @@ def bare_serial(link: LinkedPty, n: int, rate: float, size: int) -> np.ndarray:
         echo.stop()
 
 
-def protocol_serial(link: LinkedPty, n: int, rate: float) -> np.ndarray:
+def protocol_run(t, echo: EchoProcess, n: int, rate: float) -> Run:
+    run_link_test(t, 1)  # the echo is up and answering before we count its CPU
+    rtts: list = []
+    echo0 = process_cpu_s(echo.proc.pid)
+    result = run_link_test(t, n, rate_hz=rate, rtt_sink=rtts)
+    echo_cpu = process_cpu_s(echo.proc.pid) - echo0
+    # the bench's CPU over the paced run only, not while it made the frames
+    return Run(np.array(rtts), result["bench_cpu_s"] / n * 1e6, echo_cpu / n * 1e6)
+
+
+def protocol_serial(link: LinkedPty, n: int, rate: float) -> Run:
     echo = EchoProcess(echo_command("serial", {"port": link.b_path}))
     t = open_transport("serial", role="bench", port=link.a_path)
     try:
-        rtts: list = []
-        run_link_test(t, n, rate_hz=rate, rtt_sink=rtts)
-        return np.array(rtts)
+        return protocol_run(t, echo, n, rate)
     finally:
         t.close()
         echo.stop()
 
 
-def bare_zenoh(n: int, rate: float, size: int) -> np.ndarray:
+def bare_zenoh(n: int, rate: float, size: int) -> Run:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     session = zenoh.open(make_config([endpoint], []))
     echo = EchoProcess(echo_command("zenoh", {"endpoint": endpoint, "mode": "connect"},
                                     bare=True))
     received: dict = {}
-    done = threading.Event()
     pub = session.declare_publisher(BARE_ZENOH_KEYS[0],
                                     congestion_control=zenoh.CongestionControl.BLOCK, express=True)
     sub = session.declare_subscriber(
@@ -134,7 +164,7 @@ def bare_zenoh(n: int, rate: float, size: int) -> np.ndarray:
     send = lambda i: pub.put(_SEQ.pack(i) + filler)
     try:
         wait_for_echo(send, received, "zenoh")
-        return paced_round_trips(send, n, rate, received, done)
+        return measured(echo, n, lambda: paced_round_trips(send, n, rate, received))
     finally:
         sub.undeclare()
         pub.undeclare()
@@ -142,29 +172,37 @@ def bare_zenoh(n: int, rate: float, size: int) -> np.ndarray:
         echo.stop()
 
 
-def protocol_zenoh(n: int, rate: float) -> np.ndarray:
+def protocol_zenoh(n: int, rate: float) -> Run:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     t = open_transport("zenoh", role="bench", endpoint=endpoint, mode="listen")
     echo = EchoProcess(echo_command("zenoh", {"endpoint": endpoint, "mode": "connect"}))
     try:
-        rtts: list = []
-        run_link_test(t, n, rate_hz=rate, rtt_sink=rtts)
-        return np.array(rtts)
+        return protocol_run(t, echo, n, rate)
     finally:
         t.close()
         echo.stop()
 
 
-def row(name: str, proto: list, bare: list, n: int) -> str:
-    # ratio of each round's protocol run to the bare run just before it, median over rounds:
-    # load from other processes changes between rounds more than within one
-    r50 = np.median([np.percentile(p, 50) / np.percentile(b, 50) for p, b in zip(proto, bare)])
-    r99 = np.median([np.percentile(p, 99) / np.percentile(b, 99) for p, b in zip(proto, bare)])
-    proto, bare = np.concatenate(proto), np.concatenate(bare)
-    p50, p99 = np.percentile(proto, [50, 99])
-    b50, b99 = np.percentile(bare, [50, 99])
-    return (f"| {name} | {p50:.3f} | {p99:.3f} | {b50:.3f} | {b99:.3f} | {r50:.2f} | "
-            f"{r99:.2f} | {n - proto.size} / {n - bare.size} |")
+def rows(name: str, proto: list[Run], bare: list[Run], n: int) -> tuple[str, str]:
+    # each round's protocol run against the bare run just before it, median over rounds: load
+    # from other processes changes between rounds more than within one
+    def ratio(q):
+        return np.median([np.percentile(p.rtt_ms, q) / np.percentile(b.rtt_ms, q)
+                          for p, b in zip(proto, bare)])
+
+    p_all = np.concatenate([r.rtt_ms for r in proto])
+    b_all = np.concatenate([r.rtt_ms for r in bare])
+    p50, p99 = np.percentile(p_all, [50, 99])
+    b50, b99 = np.percentile(b_all, [50, 99])
+    latency = (f"| {name} | {p50:.3f} | {p99:.3f} | {b50:.3f} | {b99:.3f} | {ratio(50):.2f} | "
+               f"{ratio(99):.2f} | {n - p_all.size} / {n - b_all.size} |")
+    pb = np.median([r.bench_cpu_us for r in proto])
+    pe = np.median([r.echo_cpu_us for r in proto])
+    bb = np.median([r.bench_cpu_us for r in bare])
+    be = np.median([r.echo_cpu_us for r in bare])
+    cpu = (f"| {name} | {pb:.0f} | {pe:.0f} | {bb:.0f} | {be:.0f} | "
+           f"{(pb + pe) / (bb + be):.2f} |")
+    return latency, cpu
 
 
 def main() -> int:
@@ -177,25 +215,31 @@ def main() -> int:
     frame = sensor_frame(0, random.Random(0))
     packet_size = len(encode_packet(pack(frame)))
     payload_size = len(pack(frame))
-    rows = []
+    out = []
     with LinkedPty(relay="process") as link:  # relay off our GIL, as a UART driver would be
         bare, proto = [], []
         for _ in range(args.rounds):
             bare.append(bare_serial(link, n, args.rate, packet_size))
             proto.append(protocol_serial(link, n, args.rate))
-        rows.append(row(f"pty serial ({packet_size} B packets)", proto, bare, total))
+        out.append(rows(f"pty serial ({packet_size} B packets)", proto, bare, total))
     bare, proto = [], []
     for _ in range(args.rounds):
         bare.append(bare_zenoh(n, args.rate, payload_size))
         proto.append(protocol_zenoh(n, args.rate))
-    rows.append(row(f"Zenoh tcp loopback ({payload_size} B payloads)", proto, bare, total))
+    out.append(rows(f"Zenoh tcp loopback ({payload_size} B payloads)", proto, bare, total))
     print(f"Round trip at {args.rate:g} Hz, {total} messages per case ({args.rounds} rounds of "
-          f"{n}), echo in another process (ms; ratio = median over rounds of protocol / bare)\n")
-    print("| medium | protocol p50 | protocol p99 | bare p50 | bare p99 | ratio p50 | ratio p99 "
-          "| lost (protocol / bare) |")
+          f"{n}), echo in another process; load average {os.getloadavg()[0]:.1f}\n")
+    print("| medium | protocol p50 ms | protocol p99 ms | bare p50 ms | bare p99 ms "
+          "| ratio p50 | ratio p99 | lost (protocol / bare) |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        print(r)
+    for latency, _ in out:
+        print(latency)
+    print("\nCPU per round trip, µs (median over rounds)\n")
+    print("| medium | protocol: bench | protocol: echo | bare: bench | bare: echo "
+          "| ratio (both ends) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for _, cpu in out:
+        print(cpu)
     return 0
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from bench.cli import main
 from bench.transports.linktest import RESULT_KEYS
 from bench.transports.pty import LinkedPty
 
@@ -69,16 +70,21 @@ def test_broken_link_exits_non_zero_with_a_clear_message(tmp_path):
     (["--transport", "can", "--interface", "no-such-bus"], "no-such-bus"),
     (["--transport", "can", "--interface", "virtual", "--fault", "drop_bytes=0.1"],
      "drop_messages"),
+    (["--transport", "can", "--channel", "/dev/ttyACM0"], "--external-peer"),
 ])
-def test_bad_input_is_a_user_error(tmp_path, args, message):
-    r = bench(*args, "--json", str(tmp_path / "x.json"), "--connect-timeout", "1")
-    assert r.returncode == 2, r.stderr
-    assert message in r.stderr
-    assert "Traceback" not in r.stderr
+def test_bad_input_is_a_user_error(tmp_path, capsys, args, message):
+    code = main(["link", "test", *args, "--json", str(tmp_path / "x.json"),
+                 "--connect-timeout", "1"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert message in err
+    assert "Traceback" not in err
 
 
-def test_help():
-    r = bench("--help")
-    assert r.returncode == 0
+def test_help(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["link", "test", "--help"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
     for word in ("--transport", "--frames", "--json", "--rate", "--port", "--fault"):
-        assert word in r.stdout
+        assert word in out

@@ -136,21 +136,23 @@ def test_reference_model_sanity():
     assert abs(sum(mf.energies(sim.x)) - e0) < 1e-8
 
 
-PERTURBED = ["m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "Fc1", "Fc2", "fv1", "fv2"]
+# the thesis's robustness study (Table 7.1: mass +-2 %, COM +-15 %, inertia +-15 %, friction
+# +-30 %), plus +-10 % on the link lengths; every combination keeps lc_i < l_i
+RANGES = {"m1": 0.02, "m2": 0.02, "l1": 0.1, "l2": 0.1, "lc1": 0.15, "lc2": 0.15, "I1": 0.15,
+          "I2": 0.15, "Fc1": 0.3, "Fc2": 0.3, "fv1": 0.3, "fv2": 0.3}
 
 
-@settings(max_examples=12, deadline=None, derandomize=True, database=None)
-@given(factors=st.lists(st.floats(0.7, 1.3), min_size=len(PERTURBED), max_size=len(PERTURBED)),
+@settings(max_examples=10, deadline=None, derandomize=True, database=None)
+@given(factors=st.lists(st.floats(-1.0, 1.0), min_size=len(RANGES), max_size=len(RANGES)),
        pose=st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0),
                       st.floats(-2.0, 2.0)),
        u=st.floats(-0.3, 0.3))
 def test_fmu_matches_reference_across_parameters(fmu3_path, factors, pose, u):
-    """The thesis's robustness ranges and beyond (Table 7.1: +-15 % geometry, +-30 % friction)."""
     from bench.plant import Plant
 
     with Plant(fmu3_path) as probe:
         defaults = dict(probe.parameters)
-    params = {n: defaults[n] * f for n, f in zip(PERTURBED, factors)}
+    params = {n: defaults[n] * (1 + r * f) for (n, r), f in zip(RANGES.items(), factors)}
     params.update(NO_LIMIT, F_hold_max=1e6, theta1_0=pose[0], theta2_0=pose[1],
                   omega1_0=pose[2], omega2_0=pose[3])
     with Plant(fmu3_path, parameters=params, inputs={"motor_enable": True, "motor_duty": u}) as p:

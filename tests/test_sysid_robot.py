@@ -57,12 +57,16 @@ def step_run(tmp_path_factory, fmu_paths):
     truth = {"k_m": 0.030, "R_m": 0.43, "eta_gear": 0.66, "I_cont": 3.4, "t_peak": 0.6}
     info = motor_step.simulate(out, seed=41, volts=5.0, duration=5.0, truth=truth)
     doc = motor_step.estimate(motor_step.read(info["log"]), n_starts=1, out_dir=out / "est")
+    truth["step_lead"] = info["truth"]["step_lead"]     # the step fell between two samples
     return truth, doc, out
 
 
 def test_motor_step_recovers_motor_and_gearbox(step_run):
     truth, doc, _ = step_run
     within(doc["estimates"], truth, motor_step.MOTOR)
+    lead = doc["step_lead"]
+    assert 0 < truth["step_lead"] < 0.01
+    assert abs(lead["value"] - truth["step_lead"]) < max(3 * lead["stderr"], 1e-5)
     kme = doc["k_m_eta"]
     assert abs(kme["value"] - truth["k_m"] * truth["eta_gear"]) < 3 * kme["stderr"]
     assert doc["window_s"] == pytest.approx(1.25, abs=0.011)

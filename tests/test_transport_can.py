@@ -27,22 +27,19 @@ def _lines(port, n):
     return out
 
 
-def test_slcan_relay_answers_commands_and_forwards_frames_only_between_open_channels():
+def test_slcan_relay_answers_commands_and_forwards_only_frames():
     with LinkedPty("slcan") as link:
         a = serial.Serial(link.a_path, timeout=0.05)
         b = serial.Serial(link.b_path, timeout=0.05)
         try:
             a.write(b"C\rS6\r\rO\r")  # what python-can's slcan sends when it opens a bus
             assert _lines(a, 4) == b"\r\r\r\r"  # an adapter's OK to each
-            a.write(b"t1232AABB\r")
-            assert b.read(64) == b""  # b's channel is closed: nothing on its side of the bus
-            b.write(b"O\r")
-            assert _lines(b, 1) == b"\r"
             a.write(b"t1232AABB\rT0000012A1FF\r")
-            assert _lines(b, 2) == b"t1232AABB\rT0000012A1FF\r"
+            assert _lines(b, 2) == b"t1232AABB\rT0000012A1FF\r"  # no command reaches b
             assert a.read(64) == b""  # a sender does not hear its own frames
-            b.write(b"V\r")
+            b.write(b"V\rt0010\r")
             assert _lines(b, 1).startswith(b"V")
+            assert _lines(a, 1) == b"t0010\r"
         finally:
             a.close()
             b.close()

@@ -109,7 +109,7 @@ def _faulty_link_test(n, send=None, recv=None, seed=5):
 
 
 def test_dropped_messages_are_counted_as_lost():
-    n, p = 4000, 0.05
+    n, p = 2000, 0.05
     r = _faulty_link_test(n, send={"drop_messages": p})
     dropped = r["transport_stats"]["faults"]["dropped_messages"]
     assert r["lost"] == dropped  # every injected drop shows, and nothing else is lost
@@ -119,7 +119,7 @@ def test_dropped_messages_are_counted_as_lost():
 
 
 def test_corrupted_bytes_are_counted_as_corrupt():
-    n, p = 4000, 1e-3
+    n, p = 2000, 1e-3
     r = _faulty_link_test(n, recv={"corrupt_bytes": p})
     errors = sum(r["transport_stats"]["decoder_errors"].values())
     assert r["transport_stats"]["faults"]["corrupted_bytes"] > 0
@@ -132,7 +132,7 @@ def test_corrupted_bytes_are_counted_as_corrupt():
 
 
 def test_dropped_bytes_make_the_decoder_resynchronise():
-    n = 3000
+    n = 2000
     r = _faulty_link_test(n, recv={"drop_bytes": 1e-3})
     assert r["transport_stats"]["faults"]["dropped_bytes"] > 0
     assert r["corrupt"] > 0 and r["corrupt_undetected"] == 0

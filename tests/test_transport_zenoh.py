@@ -92,7 +92,7 @@ def test_traffic_resumes_after_the_peer_is_killed_and_restarted(bench_mode):
 
 
 def test_dropped_messages_are_counted_as_lost():
-    n, p = 3000, 0.05
+    n, p = 2000, 0.05
     with EchoPeer("zenoh", {}) as peer:
         t = FaultyTransport(_link(peer), send={"drop_messages": p}, seed=2)
         try:

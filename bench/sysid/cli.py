@@ -88,6 +88,9 @@ def _experiment_options(name, p, g, s) -> None:
     elif name == "motor-step":
         p.add_argument("--volts", type=float, default=5.0, metavar="V",
                        help="step voltage (duty = V / V_supply)")
+        g.add_argument("--current-log", type=Path, metavar="FILE",
+                       help="the current in its own CSV (t, motor_current; e.g. ESCON Studio's "
+                            "15.7 ms log on the same clock) instead of a column of --log")
         g.add_argument("--window", type=float, default=1.25, metavar="S",
                        help="transient fitted after the step (thesis: 0–1.25 s)")
         s.add_argument("--duration", type=float, default=3.0, metavar="S", help="logged after the step")
@@ -164,9 +167,23 @@ def _run(args) -> int:
     return 0
 
 
+# What `simulate --truth NAME=VALUE` may set: the parameters each experiment estimates.
+TRUTH_NAMES = {
+    "pendulum-release": ("Fc1", "fv1"),
+    "double-pendulum-release": ("Fc1", "fv1", "Fc2", "fv2"),
+    "motor-step": ("k_m", "R_m", "eta_gear", "I_peak", "I_cont", "t_peak"),
+    "current-limits": ("I_peak", "I_cont", "t_peak"),
+    "gripper-load": ("F_hold_max",),
+}
+
+
 def _simulate(args, truth: dict, overrides: dict) -> dict:
     seed = 1 if args.seed is None else args.seed
     exp = args.experiment
+    unknown = sorted(set(truth) - set(TRUTH_NAMES[exp]))
+    if unknown:
+        raise UserError(f"--truth {', '.join(unknown)}: not estimated by {exp} (estimated: "
+                        f"{', '.join(TRUTH_NAMES[exp])}; other plant parameters go in --param)")
     if exp == "pendulum-release":
         from bench.sysid import pendulum_release as m
         info = m.simulate(args.out, seed=seed, theta0_deg=args.theta1, duration=args.duration,
@@ -185,20 +202,9 @@ def _simulate(args, truth: dict, overrides: dict) -> dict:
                           truth={**overrides, **truth})
     else:
         from bench.sysid import gripper_load as m
-        cap = truth.pop("F_hold_max", args.capacity)
-        if truth:
-            raise UserError(f"gripper-load simulate knows only --truth F_hold_max, not "
-                            f"{', '.join(truth)}")
-        info = m.simulate(args.out, seed=seed, capacity=cap, noise=args.noise)
-    _check_truth_names(truth, info)
+        info = m.simulate(args.out, seed=seed, capacity=truth.get("F_hold_max", args.capacity),
+                          noise=args.noise)
     return info
-
-
-def _check_truth_names(truth: dict, info: dict) -> None:
-    unknown = set(truth) - set(info["truth"])
-    if unknown:
-        raise UserError(f"--truth {', '.join(sorted(unknown))}: not estimated by this experiment "
-                        f"(estimated: {', '.join(info['truth'])})")
 
 
 def _estimate(args, overrides: dict) -> dict:
@@ -225,7 +231,7 @@ def _estimate(args, overrides: dict) -> dict:
                                                              for c, r in v["rms_deg"].items()))
     elif exp == "motor-step":
         from bench.sysid import motor_step as m
-        log = m.read(args.log)
+        log = m.read(args.log, args.current_log)
         doc = m.estimate(log, volts=args.volts, window=args.window, overrides=overrides,
                          n_starts=args.starts, seed=seed, out_dir=args.out, progress=say)
         _print_estimates({**doc["estimates"], "k_m*eta": doc["k_m_eta"]}, doc["fit"]["rms_deg"])

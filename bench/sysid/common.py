@@ -85,18 +85,26 @@ def read_truth(path: str | Path) -> dict:
     return json.loads(Path(path).read_text())
 
 
+# Time from an input step to the log's first sample (a nuisance parameter, not an FMU parameter).
+LEAD = "step_lead"
+
+
 class TrajectoryProblem:
     """Residuals of a plant simulation against logged channels, each over its noise level.
 
     ``free`` names the FMU parameters x holds; everything else comes from ``base``. The
-    simulation starts at the log's t = 0 with ``inputs`` (a dict applied once, or a callable).
+    simulation starts at the log's t = 0 with ``inputs`` (a dict applied once, or a callable);
+    ``<channel>_offset`` and ``step_lead`` entries are sensor/timing nuisances handled here.
     """
 
     def __init__(self, sim, base: dict, t: np.ndarray, measured: dict[str, np.ndarray],
-                 sigma: dict[str, float], free: list[str], inputs=None):
+                 sigma: dict[str, float], free: list[str], inputs=None,
+                 times: dict[str, np.ndarray] | None = None):
         self.sim, self.base, self.t = sim, dict(base), t
         self.measured, self.sigma, self.free, self.inputs = measured, sigma, free, inputs
         self.channels = list(measured)
+        # a channel logged on its own clock (e.g. a separate current log) has its own times
+        self.times = {c: (times or {}).get(c, t) for c in self.channels}
 
     def params(self, x: np.ndarray) -> dict:
         p = dict(self.base)
@@ -105,14 +113,21 @@ class TrajectoryProblem:
 
     def simulate(self, x: np.ndarray, t: np.ndarray | None = None,
                  extra: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
-        """The channels as the sensors would read them: ``<channel>_offset`` entries (sensor zero
-        offsets, not FMU parameters) are added to their channel."""
-        t = self.t if t is None else t
+        """The channels as the sensors would read them, each on its own times (or all on ``t``);
+        ``<channel>_offset`` entries (sensor zero offsets, not FMU parameters) are added to
+        their channel; ``extra`` outputs come on ``t`` (default the main times)."""
         names = list(dict.fromkeys([*self.channels, *extra]))
         p = self.params(x)
         offsets = {c: p.pop(f"{c}_offset") for c in self.channels if f"{c}_offset" in p}
-        out = on_log_times(self.sim.run(p, float(t[-1]) + 1e-9, names, inputs=self.inputs),
-                           t, names)
+        lead = p.pop(LEAD, 0.0)
+        kw = {"lead": lead} if lead > 0 else {}
+        if t is not None:
+            where = {n: t for n in names}
+        else:
+            where = {n: self.times.get(n, self.t) for n in names}
+        end = max(float(v[-1]) for v in where.values())
+        run = self.sim.run(p, end + 1e-9, names, inputs=self.inputs, **kw)
+        out = {n: on_log_times(run, where[n], [n])[n] for n in names}
         for c, off in offsets.items():
             out[c] = out[c] + off
         return out

@@ -76,6 +76,7 @@ class Log:
     channels: dict[str, np.ndarray]
     source: str
     columns_used: dict[str, str] = field(default_factory=dict)
+    current_log: "Log | None" = None      # a separate current log merged in (motor-step)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.channels[name]

@@ -8,10 +8,10 @@ the sensors' zero offsets (their readings while the robot hangs straight down at
 parameters. The controller's current limits are estimated first
 from the whole current log (bench.sysid.current_limits) and held fixed in the fit.
 
-Step time: the first sample that shows current (the plant's motor has no inductance, so its current
-jumps with the step; the plant reports the stepped current at the step's own instant). The fit
-starts there, from rest. In a real log the step fell somewhere in the sample period before; the
-first few samples then carry that timing error.
+Step time: the step fell between the last sample without current and the first with it (the
+plant's motor has no inductance, so its current jumps with the step). The fit starts at that first
+sample and fits ``step_lead``, the time since the step (within one sample period), with the robot
+at rest at the step: the current's fast initial fall (back-EMF) pins it down.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from bench.sysid import current_limits, logs, sensing
-from bench.sysid.common import TrajectoryProblem, fit_block, write_json
+from bench.sysid.common import LEAD, TrajectoryProblem, fit_block, write_json
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
 from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
@@ -48,26 +48,46 @@ def robot_parameters(overrides: dict | None = None) -> dict:
     return p
 
 
-def read(path: str | Path) -> logs.Log:
-    return logs.read_log(path, CHANNELS, min_duration=1.0, min_samples=60)
+def read(path: str | Path, current_log: str | Path | None = None) -> logs.Log:
+    """The step log; with ``current_log`` the current comes from that separate log (e.g. ESCON
+    Studio's, 15.7 ms a sample, on the same clock), kept on its own time stamps as
+    ``log.current_log``."""
+    if current_log is None:
+        return logs.read_log(path, CHANNELS, min_duration=1.0, min_samples=60)
+    log = logs.read_log(path, CHANNELS[:2], min_duration=1.0, min_samples=60)
+    cur = current_limits.read(current_log)
+    overlap = min(log.t[-1], cur.t[-1]) - max(log.t[0], cur.t[0])
+    if overlap < 1.0:
+        raise SysidError(f"{current_log}: covers t = {cur.t[0]:g}..{cur.t[-1]:g} s, {path} covers "
+                         f"t = {log.t[0]:g}..{log.t[-1]:g} s: they overlap by less than 1 s (the "
+                         "two logs must share a clock)")
+    log.current_log = cur
+    log.source = f"{log.source} + {cur.source}"
+    return log
 
 
 def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 5.0, duration: float = 3.0,
              pre: float = 0.5, rate: float = 100.0, truth: dict | None = None,
-             overrides: dict | None = None) -> dict:
+             overrides: dict | None = None, lead: float | None = None) -> dict:
     """The step on the bench: robot hanging at rest, motor enabled, duty volts/V_supply from
-    t = pre; pot, encoder and current monitor models. Writes step.csv and truth.json."""
+    between two samples (``lead`` before the first sample after ``pre``; default a seeded draw
+    within the sample period, as on a real logger); pot, encoder and current monitor models.
+    Writes step.csv and truth.json."""
     out_dir = Path(out_dir)
     params = robot_parameters(overrides)
     params.update(truth or {})
     params.update(theta1_0=0.0, theta2_0=0.0, omega1_0=0.0, omega2_0=0.0)
     duty = volts / params["V_supply"]
+    if lead is None:
+        lead = float(np.random.default_rng(seed + 2000).uniform(0.05, 0.95)) / rate
+    if not 0 <= lead < 1.0 / rate:
+        raise SysidError(f"lead {lead} must be within one sample period [0, {1 / rate:g}) s")
     with PlantSimulator(step=1.0 / rate) as sim:
         res = sim.run(params, duration, ["theta1", "theta2", "motor_current"],
-                      inputs={"motor_enable": True, "motor_duty": duty})
+                      inputs={"motor_enable": True, "motor_duty": duty}, lead=lead)
     n_pre = int(round(pre * rate))
-    # at rest before the step (zero duty: no current, no torque); row 0 of the run is the
-    # instant of the step, whose current the plant already reports (no inductance)
+    # at rest before the step (zero duty: no current, no torque); row 0 of the run is the first
+    # sample after the step, ``lead`` after it
     th1 = np.concatenate([np.zeros(n_pre), res["theta1"]])
     th2 = np.concatenate([np.zeros(n_pre), res["theta2"]])
     cur = np.concatenate([np.zeros(n_pre), res["motor_current"]])
@@ -79,8 +99,9 @@ def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 5.0, duration
     path = logs.write_csv(out_dir / "step.csv", t, cols,
                           comment=f"bench sysid {NAME} simulate ({volts} V step at {pre} s), seed {seed}")
     doc = {"experiment": NAME, "seed": seed, "volts": volts, "duty": duty,
-           "step_time": n_pre / rate,
-           "truth": {k: params[k] for k in (*MOTOR, "I_peak", "I_cont", "t_peak")},
+           "step_time": n_pre / rate - lead,
+           "truth": {**{k: params[k] for k in (*MOTOR, "I_peak", "I_cont", "t_peak")},
+                     "step_lead": lead},
            "fixed": {k: params[k] for k in ("N_gear", "V_supply", "Fc1", "fv1", "Fc2", "fv2")},
            "log": str(path)}
     truth_path = write_json(out_dir / "truth.json", doc)
@@ -96,12 +117,16 @@ def step_index(current: np.ndarray) -> int:
     return int(on[0])
 
 
-def _linear_guess(t: np.ndarray, meas: dict, volts: float, base: dict) -> tuple[float, float]:
+def _elbow_speed(t: np.ndarray, theta2: np.ndarray) -> np.ndarray:
+    """Elbow speed from the encoder: a Savitzky-Golay derivative (a plain difference of 0.18°
+    counts at 100 Hz is ±0.3 rad/s of noise, ±1.5 A through the back-EMF)."""
+    return savgol_filter(theta2, 9, 2, deriv=1, delta=float(np.median(np.diff(t))))
+
+
+def _linear_guess(w2: np.ndarray, cur: np.ndarray, volts: float, base: dict) -> tuple[float, float]:
     """Starting R_m and k_m from the armature law I = (V u − k_m N ω2) / R, a straight line in
     the measured elbow speed (unlimited samples only); datasheet values if the line is useless."""
-    w2 = savgol_filter(meas["theta2"], 9, 2, deriv=1, delta=float(np.median(np.diff(t))))
-    cur = meas["motor_current"]
-    ok = np.zeros(len(t), bool)
+    ok = np.zeros(len(cur), bool)
     ok[4:-4] = True
     ok &= np.abs(cur) < 0.98 * base["I_peak"]
     R, km = base["R_m"], base["k_m"]
@@ -123,28 +148,41 @@ def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
     duty = volts / base["V_supply"]
     if not 0 < abs(duty) <= 1:
         raise SysidError(f"--volts {volts} is outside ±V_supply ({base['V_supply']} V)")
-    i0 = step_index(log["motor_current"])
-    t_all = log.t[i0:] - log.t[i0]
-    if t_all[-1] < min(window, 0.5):
-        raise SysidError(f"{log.source}: only {t_all[-1]:.2f} s after the step at t={log.t[i0]:.2f} s")
-    pre = slice(0, max(i0, 1))
-    if i0 >= 5 and np.ptp(log["theta2"][pre]) > math.radians(1.0):
+    # the current may come on its own clock (a separate log): the step is found in it
+    cur_log = log.current_log
+    t_cur = cur_log.t if cur_log is not None else log.t
+    i_cur = cur_log["motor_current"] if cur_log is not None else log["motor_current"]
+    dt_cur = float(np.median(np.diff(t_cur)))
+    ic = step_index(i_cur)
+    t0 = float(t_cur[ic])                      # first current sample after the step
+    ia = int(np.searchsorted(log.t, t0 - 1e-9))  # first angle sample at or after it
+    ta_all = log.t[ia:] - t0
+    tc_all = t_cur[ic:] - t0
+    if min(ta_all[-1], tc_all[-1]) < min(window, 0.5):
+        raise SysidError(f"{log.source}: only {min(ta_all[-1], tc_all[-1]):.2f} s after the step "
+                         f"at t={t0:.2f} s")
+    pre = slice(0, max(int(np.searchsorted(log.t, t0 - dt_cur - 1e-9)), 1))
+    if pre.stop >= 5 and np.ptp(log["theta2"][pre]) > math.radians(1.0):
         raise SysidError(f"{log.source}: the elbow moves by {math.degrees(np.ptp(log['theta2'][pre])):.1f}° "
                          "before the step: the robot must hang at rest")
 
     # the limits first, from the whole current log
-    limits = current_limits.estimate(log.t, log["motor_current"], I_peak_nominal=base["I_peak"],
-                                     source=log.source)
+    limits = current_limits.estimate(t_cur, i_cur, I_peak_nominal=base["I_peak"],
+                                     source=cur_log.source if cur_log is not None else log.source)
     lim_params = current_limits.parameters_from(limits)
     base.update(lim_params)
 
-    n_win = int(np.searchsorted(t_all, window + 1e-9))
-    t = t_all[:n_win]
-    meas = {"theta1": log["theta1"][i0:i0 + n_win], "theta2": log["theta2"][i0:i0 + n_win],
-            "motor_current": log["motor_current"][i0:i0 + n_win]}
+    na = int(np.searchsorted(ta_all, window + 1e-9))
+    nc = int(np.searchsorted(tc_all, window + 1e-9))
+    t, tc = ta_all[:na], tc_all[:nc]
+    meas = {"theta1": log["theta1"][ia:ia + na], "theta2": log["theta2"][ia:ia + na],
+            "motor_current": i_cur[ic:ic + nc]}
+    times = {"theta1": t, "theta2": t, "motor_current": tc}
     sig = {"theta1": sensing.pot_sigma_rad(), "theta2": sensing.enc_sigma_rad(),
            "motor_current": sensing.current_sigma_a()}
-    R_guess, km_guess = _linear_guess(t, meas, duty * base["V_supply"], base)
+    w2_meas = _elbow_speed(t, meas["theta2"])
+    R_guess, km_guess = _linear_guess(np.interp(tc, t, w2_meas), meas["motor_current"],
+                                      duty * base["V_supply"], base)
     # hanging at rest = θ1 = θ2 = 0; what the sensors read there is their zero offset
     lim = math.radians(OFFSET_LIMIT_DEG)
     th1, th2 = float(np.median(log["theta1"][pre])), float(np.median(log["theta2"][pre]))
@@ -157,18 +195,24 @@ def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
             FreeParam("R_m", R_guess, *BOUNDS["R_m"]),
             FreeParam("eta_gear", base["eta_gear"], *BOUNDS["eta_gear"]),
             FreeParam("theta1_offset", th1, -lim, lim, "rad"),
-            FreeParam("theta2_offset", th2, -lim, lim, "rad")]
+            FreeParam("theta2_offset", th2, -lim, lim, "rad"),
+            # the step fell between the last quiet current sample and the first with current
+            FreeParam(LEAD, 0.5 * dt_cur, 0.0, dt_cur, "s")]
     base.update(theta1_0=0.0, theta2_0=0.0, omega1_0=0.0, omega2_0=0.0)
     inputs = {"motor_enable": True, "motor_duty": duty}
+    # a current on its own clock is compared between simulation samples: simulate finer
+    step = fit_step(log.dt) if cur_log is None else min(fit_step(min(log.dt, dt_cur)) / 5, 0.002)
     own = sim is None
-    sim = sim or PlantSimulator(step=fit_step(log.dt), h_internal=FIT_H_INTERNAL)
+    sim = sim or PlantSimulator(step=step, h_internal=FIT_H_INTERNAL)
     try:
-        prob = TrajectoryProblem(sim, base, t, meas, sig, [p.name for p in free], inputs=inputs)
+        prob = TrajectoryProblem(sim, base, t, meas, sig, [p.name for p in free], inputs=inputs,
+                                 times=times)
         say(f"{NAME}: fitting k_m, R_m, eta_gear on the first {t[-1]:.2f} s after the step")
         result = fit(prob.residuals, free, n_starts=n_starts, seed=seed, progress=progress)
         simd = prob.simulate(result.x, extra=("motor_torque", "omega2"))
-        full = TrajectoryProblem(sim, base, t_all, {k: log[k][i0:] for k in meas}, sig,
-                                 prob.free, inputs=inputs).simulate(result.x)
+        sim_tau_c = prob.simulate(result.x, t=tc, extra=("motor_torque",))["motor_torque"]
+        full = TrajectoryProblem(sim, base, ta_all, {k: log[k][ia:] for k in ("theta1", "theta2")},
+                                 sig, prob.free, inputs=inputs).simulate(result.x)
     finally:
         if own:
             sim.close()
@@ -178,11 +222,9 @@ def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
     # eq 6.1: joint torque from the logged current, against the model's torque (own speed) and the
     # motor law driven by the measured elbow speed (thesis Fig 6.6)
     tau_meas = v["k_m"] * v["eta_gear"] * N * meas["motor_current"]
-    # elbow speed from the encoder: a Savitzky-Golay derivative (a plain difference of 0.18° counts
-    # at 100 Hz is ±0.3 rad/s of noise, ±1.5 A through the back-EMF)
-    w2_meas = savgol_filter(meas["theta2"], 9, 2, deriv=1, delta=float(np.median(np.diff(t))))
     i_lim = base["I_peak"]
-    i_ms = np.clip((duty * base["V_supply"] - v["k_m"] * N * w2_meas) / v["R_m"], -i_lim, i_lim)
+    i_ms = np.clip((duty * base["V_supply"] - v["k_m"] * N * np.interp(tc, t, w2_meas)) / v["R_m"],
+                   -i_lim, i_lim)
     tau_ms = v["eta_gear"] * N * v["k_m"] * i_ms
     # k_m*eta's standard error through the covariance of the two
     names = result.names
@@ -192,26 +234,30 @@ def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
     g[ik], g[ie] = v["eta_gear"], v["k_m"]
     kme_se = float(math.sqrt(max(g @ cov @ g, 0.0)))
     doc = {"experiment": NAME, "log": log.source, "volts": volts, "duty": duty,
-           "step_time": float(log.t[i0]), "window_s": float(t[-1]), "samples": int(len(t)),
+           "step_time": t0 - v[LEAD], "step_lead": {"value": v[LEAD],
+                                                                 "stderr": result.sigmas[LEAD]},
+           "window_s": float(t[-1]), "samples": int(len(t)),
            "simulator": sim.name, "fit": block,
            "estimates": {k: {"value": v[k], "stderr": result.sigmas[k]} for k in MOTOR},
            "k_m_eta": {"value": v["k_m"] * v["eta_gear"], "stderr": kme_se},
            "stall_torque": {"value": v["eta_gear"] * N * v["k_m"] * base["V_supply"] / v["R_m"],
                             "meaning": "eta N k_m V / R at full duty, unlimited (sigma of eq 2.30)"},
-           "torque": {"rms_model_vs_current_Nm": rms(simd["motor_torque"] - tau_meas),
+           "torque": {"rms_model_vs_current_Nm": rms(sim_tau_c - tau_meas),
                       "rms_measured_speed_vs_current_Nm": rms(tau_ms - tau_meas),
                       "peak_from_current_Nm": float(np.max(np.abs(tau_meas)))},
-           "after_window": {"rms_deg_theta1": math.degrees(rms(full["theta1"] - log["theta1"][i0:])),
-                            "rms_deg_theta2": math.degrees(rms(full["theta2"] - log["theta2"][i0:]))},
+           "after_window": {"rms_deg_theta1": math.degrees(rms(full["theta1"] - log["theta1"][ia:])),
+                            "rms_deg_theta2": math.degrees(rms(full["theta2"] - log["theta2"][ia:]))},
            "current_limits": limits,
            "parameters": {**{k: v[k] for k in MOTOR}, **lim_params},
            "uncertainty": {k: result.sigmas[k] for k in MOTOR}}
     if out_dir is not None:
-        _outputs(Path(out_dir), doc, t, meas, simd, tau_meas, tau_ms, t_all, log, i0, full)
+        _outputs(Path(out_dir), doc, t, tc, meas, simd, sim_tau_c, tau_meas, tau_ms, ta_all,
+                 log, ia, full)
     return doc
 
 
-def _outputs(out: Path, doc, t, meas, simd, tau_meas, tau_ms, t_all, log, i0, full) -> None:
+def _outputs(out: Path, doc, t, tc, meas, simd, sim_tau_c, tau_meas, tau_ms, t_all, log, i0,
+             full) -> None:
     from bench.sysid import plots, report
     deg = 180 / math.pi
     est = doc["estimates"]
@@ -236,14 +282,14 @@ def _outputs(out: Path, doc, t, meas, simd, tau_meas, tau_ms, t_all, log, i0, fu
     extra += ["", "![torque](torque_eq6_1.png)", "", "![full log](step_full.png)"]
     report.generic_fit_outputs(out, doc, "Motor step: motor and gearbox", "step_transient.png", t,
                                [("theta1", "θ1", meas["theta1"]), ("theta2", "θ2", meas["theta2"]),
-                                ("motor_current", "I", meas["motor_current"])],
+                                ("motor_current", "I", meas["motor_current"], tc)],
                                [simd["theta1"], simd["theta2"], simd["motor_current"]],
                                {"theta1": deg, "theta2": deg}, {"theta1": "deg", "theta2": "deg",
                                                                 "motor_current": "A"},
                                table, extra, source=f"bench sysid {NAME}")
     plots.lines(out / "torque_eq6_1.png",
-                [("from current (eq 6.1)", t, tau_meas), ("model (own speed)", t, simd["motor_torque"]),
-                 ("model (measured speed)", t, tau_ms)],
+                [("from current (eq 6.1)", tc, tau_meas), ("model (own speed)", tc, sim_tau_c),
+                 ("model (measured speed)", tc, tau_ms)],
                 "Elbow torque: from the logged current vs the motor model", "torque [N m]")
     plots.lines(out / "step_full.png",
                 [("θ2 measured", t_all, log["theta2"][i0:] * deg), ("θ2 fitted model", t_all, full["theta2"] * deg),

@@ -16,7 +16,7 @@ def measured_vs_fitted(path: str | Path, t: np.ndarray, channels: list[tuple[str
                        units: dict[str, str] | None = None) -> Path:
     """One row per channel (measured and each fit), then one row of residuals per channel.
 
-    channels: (name, label, measured); fits: fit label -> one simulated array per channel.
+    channels: (name, label, measured[, own times]); fits: fit label -> one array per channel.
     """
     scale = scale or {}
     units = units or {}
@@ -24,18 +24,19 @@ def measured_vs_fitted(path: str | Path, t: np.ndarray, channels: list[tuple[str
     fig, axes = plt.subplots(2 * n, 1, figsize=(10, 3.2 * n + 2.4 * n), sharex=True,
                              gridspec_kw={"height_ratios": [3] * n + [2] * n})
     axes = np.atleast_1d(axes)
-    for i, (name, label, meas) in enumerate(channels):
+    for i, (name, label, meas, *own_t) in enumerate(channels):
+        tt = own_t[0] if own_t else t          # a channel may have its own time stamps
         k = scale.get(name, 1.0)
         ax = axes[i]
-        ax.plot(t, meas * k, color="black", lw=1.0, label="measured")
+        ax.plot(tt, meas * k, color="black", lw=1.0, label="measured")
         for flabel, sims in fits.items():
-            ax.plot(t, sims[i] * k, lw=1.0, label=flabel)
+            ax.plot(tt, sims[i] * k, lw=1.0, label=flabel)
         ax.set_ylabel(f"{label} [{units.get(name, '')}]")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
         rax = axes[n + i]
         for flabel, sims in fits.items():
-            rax.plot(t, (sims[i] - meas) * k, lw=0.8, label=flabel)
+            rax.plot(tt, (sims[i] - meas) * k, lw=0.8, label=flabel)
         rax.axhline(0, color="black", lw=0.5)
         rax.set_ylabel(f"residual {label} [{units.get(name, '')}]")
         rax.grid(alpha=0.3)

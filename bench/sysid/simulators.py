@@ -69,7 +69,11 @@ class PlantSimulator:
         self.h_internal = h_internal
         self.runs = 0
 
-    def run(self, params: dict, duration: float, outputs: list[str], inputs: Inputs = None) -> dict:
+    def run(self, params: dict, duration: float, outputs: list[str], inputs: Inputs = None,
+            lead: float = 0.0) -> dict:
+        """Outputs every step on t = 0, step, ...; ``lead`` > 0 first advances the plant by that
+        much (one short step) with the inputs already applied, so t = 0 is ``lead`` after the
+        start: a step input that happened ``lead`` before the first sample."""
         if self.h_internal is not None:
             params = {**params, "h_internal": self.h_internal}
         from bench.plant import PlantError
@@ -77,11 +81,21 @@ class PlantSimulator:
             self._plant.set_parameters(params)
             self._plant.reset()
             self.runs += 1
-            out = self._plant.simulate(duration, inputs=inputs, outputs=outputs)
+            if lead > 0:
+                if callable(inputs):
+                    raise SysidError("a lead needs constant inputs")
+                if inputs:
+                    self._plant.set_inputs(inputs)
+                self._plant.step(dt=lead)
+            # whole steps covering the duration (the last sample at or after it)
+            n = max(1, math.ceil(duration / self.step - 1e-6))
+            out = self._plant.simulate(n * self.step, inputs=inputs, outputs=outputs)
         except PlantError as exc:
             why = "; ".join(getattr(exc, "log", None) or [str(exc)])
             raise SysidError(f"the plant refused the simulation: {why}") from None
-        return {k: np.asarray(v, dtype=float) for k, v in out.items()}
+        res = {k: np.asarray(v, dtype=float) for k, v in out.items()}
+        res["t"] = res["t"] - res["t"][0]
+        return res
 
     def close(self) -> None:
         self._plant.close()

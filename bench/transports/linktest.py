@@ -28,19 +28,22 @@ PROBE_SEQ0 = 0xFFFF0000  # probes are numbered far above the test frames, so nev
 RESULT_KEYS = ("transport", "peer", "frames", "rate_hz", "frame_bytes", "sent", "received",
                "lost", "reordered", "duplicated", "corrupt", "corrupt_undetected", "loss_ratio", "rtt_min_ms",
                "rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "rtt_mean_ms", "duration_s",
-               "frames_per_s", "faults", "ok", "error", "transport_stats")
+               "frames_per_s", "bench_cpu_s", "faults", "ok", "error", "transport_stats")
 
 
 class LinkBroken(Exception):
     """The peer never answered, or stopped answering altogether."""
 
 
+_SENSOR_RANGES: list[tuple[str, int, int]] = []
+
+
 def sensor_frame(seq: int, rng: random.Random) -> list[tuple[int, bytes]]:
     """A real encoded sensor frame: random in-range register values, sequence number ``seq``."""
-    values = {}
-    for name in codec.signals("sensors"):
-        lo, hi = codec.signal_range("sensors", name)
-        values[name] = rng.randint(int(lo), int(hi))
+    if not _SENSOR_RANGES:
+        _SENSOR_RANGES.extend((name, int(lo), int(hi)) for name in codec.signals("sensors")
+                              for lo, hi in [codec.signal_range("sensors", name)])
+    values = {name: rng.randint(lo, hi) for name, lo, hi in _SENSOR_RANGES}
     values["seq"] = seq
     values["bench_time_us"] = (seq * 1000) & 0xFFFFFFFF
     return codec.encode("sensors", values)
@@ -122,6 +125,7 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
     received = reordered = duplicated = mismatched = 0
     highest = -1
     th = threading.Thread(target=sender, name="link-test-sender", daemon=True)
+    cpu_start = time.process_time()
     t_start = time.monotonic()
     th.start()
     last_rx = time.monotonic()
@@ -153,6 +157,7 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
             break
     th.join(timeout=5)
     duration = time.monotonic() - t_start
+    cpu = time.process_time() - cpu_start
     if send_error:
         raise TransportError(f"sending failed after {sent[0]} frames: {send_error[0]}")
     stats = t.stats
@@ -177,6 +182,7 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
         "rtt_mean_ms": ms(rtts.mean()) if rtts.size else None,
         "duration_s": round(duration, 4),
         "frames_per_s": round(received / duration, 1) if duration > 0 else None,
+        "bench_cpu_s": round(cpu, 4),
         "transport_stats": stats,
     }
     say(f"{result['sent']} sent, {received} back, {result['lost']} lost, {reordered} reordered, "
@@ -307,6 +313,11 @@ class EchoPeer:
         elif transport == "can":
             interface = opts.get("interface") or "slcan"
             opts["interface"] = peer_opts["interface"] = interface
+            import can
+
+            if interface not in can.VALID_INTERFACES:  # before starting a peer that would fail
+                raise TransportError(f"can: unknown python-can interface {interface!r}; known: "
+                                     f"{', '.join(sorted(can.VALID_INTERFACES))}")
             if interface == "slcan" and opts.get("channel"):
                 raise TransportError(
                     f"can: slcan channel {opts['channel']!r} is an adapter on a real bus; its "

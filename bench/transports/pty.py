@@ -13,8 +13,10 @@ dies.
 ``mode="slcan"`` makes the relay act as two slcan (Lawicel) CAN adapters on one bus: each side's
 frame lines (``t…``, ``T…``, ``r…``, ``R…``, ``d…``, ``b…``) become the other side's received frames,
 while adapter commands (``O`` open, ``C`` close, ``S6`` bitrate, ``L`` listen-only, ``V`` version …)
-are answered like an adapter would and not forwarded. As on a real bus, frames reach a side only
-while its channel is open (python-can's slcan sends ``O`` when the bus is created, ``C`` on shutdown).
+are answered like an adapter would (``\r`` OK) and not forwarded. Frames are forwarded whatever
+the receiving side's channel state: gating them on its ``O`` would race with the relay thread of
+the other direction, and pyserial flushes a port's input when it opens it anyway, so frames sent
+before the far end opened its port are lost, as on a bus with the far adapter unplugged.
 """
 
 from __future__ import annotations
@@ -37,7 +39,6 @@ class _Relay:
 
     def __init__(self, masters: list[int], mode: str, stop_fd: int) -> None:
         self.masters, self.mode, self.stop_fd = masters, mode, stop_fd
-        self._open = [mode == "raw", mode == "raw"]  # slcan: channel state per side
         self._partial = [bytearray(), bytearray()]
         for fd in masters:
             os.set_blocking(fd, False)
@@ -87,14 +88,9 @@ class _Relay:
             line = bytes(buf[:end])
             del buf[:end + 1]
             if line[:1] and line[0] in _FRAME_LINES:
-                if self._open[src] and self._open[1 - src]:
-                    out += line + b"\r"
+                out += line + b"\r"
                 continue
             cmd = line[:1]
-            if cmd in (b"O", b"L"):
-                self._open[src] = True
-            elif cmd == b"C":
-                self._open[src] = False
             if cmd == b"V":
                 reply += b"V0101\r"
             elif cmd == b"N":
