@@ -100,10 +100,18 @@ def wait_for_echo(send, received: dict, what: str, timeout: float = 10.0) -> Non
     raise SystemExit(f"bench_latency: the bare {what} echo never answered")
 
 
-def bare_serial(link: LinkedPty, n: int, rate: float, size: int) -> Run:
+def bare_serial(link: LinkedPty, n: int, rate: float, size: int) -> tuple[Run, Run]:
     echo = EchoProcess(echo_command("serial", {"port": link.b_path}, bare=True))
     port = serial.serial_for_url(link.a_path, baudrate=1_000_000, timeout=0.01)
     filler = bytes(range(1, size - _SEQ.size + 1))
+    send = lambda i: port.write(_SEQ.pack(i) + filler)
+
+    def read_one(timeout: float):
+        buf, t_end = b"", time.monotonic() + timeout
+        while len(buf) < size and time.monotonic() < t_end:
+            buf += port.read(size - len(buf))
+        return _SEQ.unpack_from(buf)[0] if len(buf) == size else None
+
     received: dict = {}
     done = threading.Event()
 
@@ -116,29 +124,73 @@ def bare_serial(link: LinkedPty, n: int, rate: float, size: int) -> Run:
                 del buf[:size]
 
     th = threading.Thread(target=reader, daemon=True)
-    th.start()
-    send = lambda i: port.write(_SEQ.pack(i) + filler)
     try:
-        wait_for_echo(send, received, "serial")
-        return measured(echo, n, lambda: paced_round_trips(send, n, rate, received))
+        for _ in range(100):  # until the echo is up
+            send(0xFFFFFFFF)
+            if read_one(0.1) == 0xFFFFFFFF:
+                break
+        else:
+            raise SystemExit("bench_latency: the bare serial echo never answered")
+        port.reset_input_buffer()
+
+        def pings():
+            rtt, t0 = [], time.monotonic()
+            for i in range(n):
+                sleep_until(t0 + i / rate)
+                t1 = time.monotonic()
+                send(i)
+                if read_one(1.0) == i:
+                    rtt.append(time.monotonic() - t1)
+            return np.array(rtt) * 1e3
+
+        ping = measured(echo, n, pings)
+        th.start()
+        stream = measured(echo, n, lambda: paced_round_trips(send, n, rate, received))
+        return stream, ping
     finally:
         done.set()
-        th.join()
+        if th.is_alive():
+            th.join()
         port.close()
         echo.stop()
 
 
-def protocol_run(t, echo: EchoProcess, n: int, rate: float) -> Run:
+def sleep_until(t: float) -> None:
+    delay = t - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+
+
+def protocol_ping_pong(t, n: int, rate: float) -> np.ndarray:
+    """One frame in flight at a time, one every 1/rate s: the round trip without queueing."""
+    rng = random.Random(1)
+    frames = [sensor_frame(i, rng) for i in range(n)]
+    rtt, t0 = [], time.monotonic()
+    for i, msgs in enumerate(frames):
+        sleep_until(t0 + i / rate)
+        t1 = time.monotonic()
+        t.send("sensors", msgs)
+        t_end = t1 + 1.0
+        while (left := t_end - time.monotonic()) > 0:
+            got = t.recv(left)
+            if got is not None and got[1] == msgs:
+                rtt.append(time.monotonic() - t1)
+                break
+    return np.array(rtt) * 1e3
+
+
+def protocol_run(t, echo: EchoProcess, n: int, rate: float) -> tuple[Run, Run]:
     run_link_test(t, 1)  # the echo is up and answering before we count its CPU
+    ping = measured(echo, n, lambda: protocol_ping_pong(t, n, rate))
     rtts: list = []
     echo0 = process_cpu_s(echo.proc.pid)
     result = run_link_test(t, n, rate_hz=rate, rtt_sink=rtts)
     echo_cpu = process_cpu_s(echo.proc.pid) - echo0
     # the bench's CPU over the paced run only, not while it made the frames
-    return Run(np.array(rtts), result["bench_cpu_s"] / n * 1e6, echo_cpu / n * 1e6)
+    return Run(np.array(rtts), result["bench_cpu_s"] / n * 1e6, echo_cpu / n * 1e6), ping
 
 
-def protocol_serial(link: LinkedPty, n: int, rate: float) -> Run:
+def protocol_serial(link: LinkedPty, n: int, rate: float) -> tuple[Run, Run]:
     echo = EchoProcess(echo_command("serial", {"port": link.b_path}))
     t = open_transport("serial", role="bench", port=link.a_path)
     try:
@@ -148,23 +200,44 @@ def protocol_serial(link: LinkedPty, n: int, rate: float) -> Run:
         echo.stop()
 
 
-def bare_zenoh(n: int, rate: float, size: int) -> Run:
+def bare_zenoh(n: int, rate: float, size: int) -> tuple[Run, Run]:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     session = zenoh.open(make_config([endpoint], []))
     echo = EchoProcess(echo_command("zenoh", {"endpoint": endpoint, "mode": "connect"},
                                     bare=True))
     received: dict = {}
+    arrived = threading.Event()
+
+    def on_sample(sample):
+        received[_SEQ.unpack_from(sample.payload.to_bytes())[0]] = time.monotonic()
+        arrived.set()
+
     pub = session.declare_publisher(BARE_ZENOH_KEYS[0],
                                     congestion_control=zenoh.CongestionControl.BLOCK, express=True)
-    sub = session.declare_subscriber(
-        BARE_ZENOH_KEYS[1],
-        lambda s: received.__setitem__(_SEQ.unpack_from(s.payload.to_bytes())[0],
-                                       time.monotonic()))
+    sub = session.declare_subscriber(BARE_ZENOH_KEYS[1], on_sample)
     filler = bytes(size - _SEQ.size)
     send = lambda i: pub.put(_SEQ.pack(i) + filler)
+
+    def pings():
+        rtt, t0 = [], time.monotonic()
+        for i in range(n):
+            sleep_until(t0 + i / rate)
+            arrived.clear()
+            t1 = time.monotonic()
+            send(i)
+            t_end = t1 + 1.0
+            while i not in received and (left := t_end - time.monotonic()) > 0:
+                arrived.wait(left)
+                arrived.clear()
+            if i in received:
+                rtt.append(received[i] - t1)
+        received.clear()
+        return np.array(rtt) * 1e3
+
     try:
         wait_for_echo(send, received, "zenoh")
-        return measured(echo, n, lambda: paced_round_trips(send, n, rate, received))
+        ping = measured(echo, n, pings)
+        return measured(echo, n, lambda: paced_round_trips(send, n, rate, received)), ping
     finally:
         sub.undeclare()
         pub.undeclare()
@@ -172,7 +245,7 @@ def bare_zenoh(n: int, rate: float, size: int) -> Run:
         echo.stop()
 
 
-def protocol_zenoh(n: int, rate: float) -> Run:
+def protocol_zenoh(n: int, rate: float) -> tuple[Run, Run]:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     t = open_transport("zenoh", role="bench", endpoint=endpoint, mode="listen")
     echo = EchoProcess(echo_command("zenoh", {"endpoint": endpoint, "mode": "connect"}))
@@ -183,7 +256,7 @@ def protocol_zenoh(n: int, rate: float) -> Run:
         echo.stop()
 
 
-def rows(name: str, proto: list[Run], bare: list[Run], n: int) -> tuple[str, str]:
+def latency_row(name: str, proto: list[Run], bare: list[Run], n: int) -> str:
     # each round's protocol run against the bare run just before it, median over rounds: load
     # from other processes changes between rounds more than within one
     def ratio(q):
@@ -194,15 +267,15 @@ def rows(name: str, proto: list[Run], bare: list[Run], n: int) -> tuple[str, str
     b_all = np.concatenate([r.rtt_ms for r in bare])
     p50, p99 = np.percentile(p_all, [50, 99])
     b50, b99 = np.percentile(b_all, [50, 99])
-    latency = (f"| {name} | {p50:.3f} | {p99:.3f} | {b50:.3f} | {b99:.3f} | {ratio(50):.2f} | "
-               f"{ratio(99):.2f} | {n - p_all.size} / {n - b_all.size} |")
-    pb = np.median([r.bench_cpu_us for r in proto])
-    pe = np.median([r.echo_cpu_us for r in proto])
-    bb = np.median([r.bench_cpu_us for r in bare])
-    be = np.median([r.echo_cpu_us for r in bare])
-    cpu = (f"| {name} | {pb:.0f} | {pe:.0f} | {bb:.0f} | {be:.0f} | "
-           f"{(pb + pe) / (bb + be):.2f} |")
-    return latency, cpu
+    return (f"| {name} | {p50:.3f} | {p99:.3f} | {b50:.3f} | {b99:.3f} | {ratio(50):.2f} | "
+            f"{ratio(99):.2f} | {n - p_all.size} / {n - b_all.size} |")
+
+
+def cpu_row(name: str, proto: list[Run], bare: list[Run]) -> str:
+    pb, pe, bb, be = (np.median([getattr(r, a) for r in runs]) for runs, a in
+                      ((proto, "bench_cpu_us"), (proto, "echo_cpu_us"), (bare, "bench_cpu_us"),
+                       (bare, "echo_cpu_us")))
+    return f"| {name} | {pb:.0f} | {pe:.0f} | {bb:.0f} | {be:.0f} | {(pb + pe) / (bb + be):.2f} |"
 
 
 def main() -> int:
@@ -215,31 +288,40 @@ def main() -> int:
     frame = sensor_frame(0, random.Random(0))
     packet_size = len(encode_packet(pack(frame)))
     payload_size = len(pack(frame))
-    out = []
+    media = [(f"pty serial ({packet_size} B packets)", None),
+             (f"Zenoh tcp loopback ({payload_size} B payloads)", None)]
+    runs = {m: {"bare": [], "proto": [], "bare_ping": [], "proto_ping": []} for m, _ in media}
     with LinkedPty(relay="process") as link:  # relay off our GIL, as a UART driver would be
-        bare, proto = [], []
+        r = runs[media[0][0]]
         for _ in range(args.rounds):
-            bare.append(bare_serial(link, n, args.rate, packet_size))
-            proto.append(protocol_serial(link, n, args.rate))
-        out.append(rows(f"pty serial ({packet_size} B packets)", proto, bare, total))
-    bare, proto = [], []
+            for key, (stream, ping) in (("bare", bare_serial(link, n, args.rate, packet_size)),
+                                        ("proto", protocol_serial(link, n, args.rate))):
+                r[key].append(stream)
+                r[key + "_ping"].append(ping)
+    r = runs[media[1][0]]
     for _ in range(args.rounds):
-        bare.append(bare_zenoh(n, args.rate, payload_size))
-        proto.append(protocol_zenoh(n, args.rate))
-    out.append(rows(f"Zenoh tcp loopback ({payload_size} B payloads)", proto, bare, total))
-    print(f"Round trip at {args.rate:g} Hz, {total} messages per case ({args.rounds} rounds of "
-          f"{n}), echo in another process; load average {os.getloadavg()[0]:.1f}\n")
-    print("| medium | protocol p50 ms | protocol p99 ms | bare p50 ms | bare p99 ms "
-          "| ratio p50 | ratio p99 | lost (protocol / bare) |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for latency, _ in out:
-        print(latency)
-    print("\nCPU per round trip, µs (median over rounds)\n")
+        for key, (stream, ping) in (("bare", bare_zenoh(n, args.rate, payload_size)),
+                                    ("proto", protocol_zenoh(n, args.rate))):
+            r[key].append(stream)
+            r[key + "_ping"].append(ping)
+    print(f"Round trips at {args.rate:g} Hz, {total} messages per case ({args.rounds} rounds of "
+          f"{n}), echo in another process; load average {os.getloadavg()[0]:.1f}")
+    head = ("| medium | protocol p50 ms | protocol p99 ms | bare p50 ms | bare p99 ms "
+            "| ratio p50 | ratio p99 | lost (protocol / bare) |\n|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("\nPing-pong: one message in flight, one sent every 1/rate s\n")
+    print(head)
+    for m, r in runs.items():
+        print(latency_row(m, r["proto_ping"], r["bare_ping"], total))
+    print("\nStream: sent every 1/rate s whatever is in flight (`bench link test --rate`)\n")
+    print(head)
+    for m, r in runs.items():
+        print(latency_row(m, r["proto"], r["bare"], total))
+    print("\nCPU per round trip in the stream, µs (median over rounds)\n")
     print("| medium | protocol: bench | protocol: echo | bare: bench | bare: echo "
           "| ratio (both ends) |")
     print("|---|---:|---:|---:|---:|---:|")
-    for _, cpu in out:
-        print(cpu)
+    for m, r in runs.items():
+        print(cpu_row(m, r["proto"], r["bare"]))
     return 0
 
 

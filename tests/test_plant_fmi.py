@@ -46,7 +46,6 @@ def test_fmi2_and_fmi3_give_identical_results(fmu_paths):
 
 
 def test_libcosimpy_runs_the_fmi2_fmu_to_fmpys_results(fmu2_path):
-    from libcosimpy.CosimEnums import CosimExecutionState  # noqa: F401  (import check)
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver

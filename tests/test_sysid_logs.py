@@ -187,3 +187,31 @@ def test_write_csv_reads_back(tmp_path):
     assert p.read_text().startswith("# made by a test\nt,theta1\n")
     log = read_release(p)
     np.testing.assert_allclose(log["theta1"], th, rtol=1e-8, atol=1e-12)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_cell = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
+                  st.integers(-10 ** 6, 10 ** 6).map(str),
+                  st.sampled_from(["", "abc", "1e999", "-", " ", "0x10", "nan", "1,5"]))
+
+
+@settings(max_examples=150, deadline=None)
+@given(header=st.lists(st.sampled_from(["t", "theta1", "theta1_deg", "pot_adc", "x", "", "t "]),
+                       min_size=0, max_size=4),
+       rows=st.lists(st.lists(_cell, min_size=0, max_size=5), min_size=0, max_size=120),
+       tail=st.booleans())
+def test_arbitrary_csv_gives_a_log_or_a_sysid_error(tmp_path_factory, header, rows, tail):
+    """Whatever the file holds, the reader returns a valid log or raises SysidError: never an
+    uncaught exception (which the CLI would show as a traceback)."""
+    path = tmp_path_factory.mktemp("fuzz") / "f.csv"
+    lines = [",".join(header)] + [",".join(r) for r in rows]
+    if tail:      # a good block after the noise, so that valid logs are reached sometimes
+        lines += [f"{i * 0.01:.2f},{0.3 * math.cos(i * 0.05):.5f}" for i in range(300)]
+    path.write_text("\n".join(lines) + "\n")
+    try:
+        log = read_release(path)
+    except SysidError as exc:
+        assert str(exc).startswith(str(path))
+        return
+    assert np.all(np.diff(log.t) > 0) and np.all(np.isfinite(log["theta1"]))

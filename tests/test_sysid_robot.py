@@ -86,6 +86,18 @@ def test_motor_step_finds_the_continuous_limit_in_its_current_log(step_run):
     assert set(p) == {"k_m", "R_m", "eta_gear", "I_cont", "t_peak"}
 
 
+def test_motor_step_with_the_current_on_its_own_clock(tmp_path, fmu_paths):
+    """The thesis logged the current with ESCON Studio, one sample per 15.7 ms, apart from the
+    100 Hz angles: the fit compares each channel on its own time stamps."""
+    truth = {"k_m": 0.026, "R_m": 0.36, "eta_gear": 0.75}
+    info = motor_step.simulate(tmp_path, seed=42, duration=2.0, truth=truth, current_period=0.0157)
+    log = motor_step.read(info["log"], info["current_log"])
+    assert "motor_current" not in log.channels and log.current_log.dt == pytest.approx(0.0157)
+    doc = motor_step.estimate(log, n_starts=1)
+    within(doc["estimates"], truth, motor_step.MOTOR)
+    assert abs(doc["step_time"] - info["step_time"]) < 3 * doc["step_lead"]["stderr"] + 1e-5
+
+
 def test_stall_test_recovers_peak_duration_and_continuous(tmp_path, fmu_paths):
     truth = {"I_peak": 13.5, "I_cont": 3.2, "t_peak": 0.55}
     info = current_limits.simulate(tmp_path, seed=51, volts=12.0, truth=truth)

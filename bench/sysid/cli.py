@@ -95,6 +95,9 @@ def _experiment_options(name, p, g, s) -> None:
                        help="transient fitted after the step (thesis: 0–1.25 s)")
         s.add_argument("--duration", type=float, default=3.0, metavar="S", help="logged after the step")
         s.add_argument("--pre", type=float, default=0.5, metavar="S", help="logged before the step")
+        s.add_argument("--current-period", type=float, default=None, metavar="S",
+                       help="write the current to its own current.csv every S seconds (ESCON "
+                            "Studio: 0.0157) instead of a step.csv column")
     elif name == "current-limits":
         g.add_argument("--i-peak", type=float, default=None, metavar="A",
                        help="nominal peak limit used when the log never reaches it (default: the "
@@ -148,7 +151,8 @@ def _run(args) -> int:
             raise UserError("simulate writes a log; --log is for estimate")
         truth = parse_assignments(args.truth, "--truth")
         info = _simulate(args, truth, _overrides(args))
-        print(f"wrote {info['log']} and {info['truth_file']}")
+        extra = f", {info['current_log']}" if info.get("current_log") else ""
+        print(f"wrote {info['log']}{extra} and {info['truth_file']}")
         print("truth: " + ", ".join(f"{k} = {v:.6g}" for k, v in info["truth"].items()))
         return 0
     if args.log is None:
@@ -195,7 +199,8 @@ def _simulate(args, truth: dict, overrides: dict) -> dict:
     elif exp == "motor-step":
         from bench.sysid import motor_step as m
         info = m.simulate(args.out, seed=seed, volts=args.volts, duration=args.duration,
-                          pre=args.pre, truth=truth, overrides=overrides)
+                          pre=args.pre, truth=truth, overrides=overrides,
+                          current_period=args.current_period)
     elif exp == "current-limits":
         from bench.sysid import current_limits as m
         info = m.simulate(args.out, seed=seed, volts=args.volts, duration=args.duration,

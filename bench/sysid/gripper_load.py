@@ -130,7 +130,7 @@ def _outputs(out: Path, doc: dict, log: logs.Log) -> None:
     params_file.save(out / "params.toml", doc["parameters"], uncertainty=doc["uncertainty"],
                      meta={"source": f"bench sysid {NAME}", "log": doc["log"]})
     plots.lines(out / "pull_test.png", [("force", log.t, log["force"])], "Gripper pull test",
-                "force [N]", hlines=[(f"capacity {doc['capacity_N']:.0f} N", doc["capacity_N"])]
+                "force [N]", hlines=[(f"capacity {doc['capacity_N']:.0f} N", doc["capacity_N"], "red")]
                 + [(m["name"].split(" (")[0], m["peak_N"]) for m in doc["margins"]])
     md = ["# Gripper load: capacity and margins", "", f"Log: `{doc['log']}`", "",
           "| load case | peak [N] | margin [N] | safety factor | holds |", "|---|---|---|---|---|"]

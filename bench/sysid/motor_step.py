@@ -68,11 +68,13 @@ def read(path: str | Path, current_log: str | Path | None = None) -> logs.Log:
 
 def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 5.0, duration: float = 3.0,
              pre: float = 0.5, rate: float = 100.0, truth: dict | None = None,
-             overrides: dict | None = None, lead: float | None = None) -> dict:
+             overrides: dict | None = None, lead: float | None = None,
+             current_period: float | None = None) -> dict:
     """The step on the bench: robot hanging at rest, motor enabled, duty volts/V_supply from
     between two samples (``lead`` before the first sample after ``pre``; default a seeded draw
     within the sample period, as on a real logger); pot, encoder and current monitor models.
-    Writes step.csv and truth.json."""
+    Writes step.csv and truth.json; with ``current_period`` (ESCON Studio: 0.0157 s) the current
+    goes to its own current.csv on that period (same clock) instead of a step.csv column."""
     out_dir = Path(out_dir)
     params = robot_parameters(overrides)
     params.update(truth or {})
@@ -82,28 +84,51 @@ def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 5.0, duration
         lead = float(np.random.default_rng(seed + 2000).uniform(0.05, 0.95)) / rate
     if not 0 <= lead < 1.0 / rate:
         raise SysidError(f"lead {lead} must be within one sample period [0, {1 / rate:g}) s")
-    with PlantSimulator(step=1.0 / rate) as sim:
-        res = sim.run(params, duration, ["theta1", "theta2", "motor_current"],
-                      inputs={"motor_enable": True, "motor_duty": duty}, lead=lead)
     n_pre = int(round(pre * rate))
-    # at rest before the step (zero duty: no current, no torque); row 0 of the run is the first
-    # sample after the step, ``lead`` after it
-    th1 = np.concatenate([np.zeros(n_pre), res["theta1"]])
-    th2 = np.concatenate([np.zeros(n_pre), res["theta2"]])
-    cur = np.concatenate([np.zeros(n_pre), res["motor_current"]])
+    t_step = n_pre / rate - lead
+    names = ["theta1", "theta2", "motor_current"]
+    inputs = {"motor_enable": True, "motor_duty": duty}
+    if current_period is None:
+        with PlantSimulator(step=1.0 / rate) as sim:
+            res = sim.run(params, duration, names, inputs=inputs, lead=lead)
+        # at rest before the step (zero duty: no current, no torque); row 0 of the run is the
+        # first sample after the step, ``lead`` after it
+        th1, th2, cur = (np.concatenate([np.zeros(n_pre), res[n]]) for n in names)
+    else:
+        # two clocks: simulate finely from the step, sample the angles at the log's rate and the
+        # current at the ESCON's period
+        fine = 1.0 / (rate * 40)
+        with PlantSimulator(step=fine) as sim:
+            res = sim.run(params, duration + 2 / rate, names, inputs=inputs)
+        n_after = int(round(duration * rate))
+        t_ang = (n_pre + np.arange(n_after)) / rate
+        th1, th2 = (np.concatenate([np.zeros(n_pre), np.interp(t_ang - t_step, res["t"], res[n])])
+                    for n in ("theta1", "theta2"))
+        t_cur = np.arange(0.0, (n_pre + n_after) / rate, current_period)
+        cur_c = np.where(t_cur >= t_step,
+                         np.interp(t_cur - t_step, res["t"], res["motor_current"]), 0.0)
     t = np.arange(len(th1)) / rate
     cols = {sensing.POT_COLUMN: sensing.measure_pot(th1, seed, rate),
-            sensing.ENC_COLUMN: sensing.measure_encoder(th2, rate),
-            "motor_current": sensing.current_counts_to_amps(
-                sensing.measure_current(cur, seed + 1000, rate))}
+            sensing.ENC_COLUMN: sensing.measure_encoder(th2, rate)}
+    if current_period is None:
+        cols["motor_current"] = sensing.current_counts_to_amps(
+            sensing.measure_current(cur, seed + 1000, rate))
+    else:
+        amps = sensing.current_counts_to_amps(
+            sensing.measure_current(cur_c, seed + 1000, 1.0 / current_period))
+        cur_path = logs.write_csv(out_dir / "current.csv", t_cur, {"motor_current": amps},
+                                  comment=f"bench sysid {NAME} simulate: current every "
+                                          f"{current_period * 1e3:g} ms, seed {seed}")
     path = logs.write_csv(out_dir / "step.csv", t, cols,
                           comment=f"bench sysid {NAME} simulate ({volts} V step at {pre} s), seed {seed}")
     doc = {"experiment": NAME, "seed": seed, "volts": volts, "duty": duty,
-           "step_time": n_pre / rate - lead,
+           "step_time": t_step,
            "truth": {**{k: params[k] for k in (*MOTOR, "I_peak", "I_cont", "t_peak")},
-                     "step_lead": lead},
+                     **({"step_lead": lead} if current_period is None else {})},
            "fixed": {k: params[k] for k in ("N_gear", "V_supply", "Fc1", "fv1", "Fc2", "fv2")},
            "log": str(path)}
+    if current_period is not None:
+        doc["current_log"] = str(cur_path)
     truth_path = write_json(out_dir / "truth.json", doc)
     return {**doc, "log": path, "truth_file": truth_path}
 

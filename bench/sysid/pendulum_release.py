@@ -8,7 +8,7 @@ rigid link with link-1 parameters).
 Initial state: the log is trimmed at the release (see common.detect_release); θ(0) and ω(0) are
 then fitted as nuisance parameters, θ(0) within ±2° of the first sample and ω(0) within ±1 rad/s
 (a release from rest fits ω(0) ≈ 0), so neither a noisy first sample nor a trim a sample late
-biases the friction.
+biases the friction. The pot's zero offset is fitted alongside (the swing's centre shows it).
 """
 
 from __future__ import annotations

@@ -55,9 +55,11 @@ def lines(path: str | Path, t_series: list[tuple[str, np.ndarray, np.ndarray]], 
     fig, ax = plt.subplots(figsize=(10, 4))
     for label, t, y in t_series:
         ax.plot(t, y, lw=1.0, label=label)
-    for label, y in hlines:
-        ax.axhline(y, ls="--", lw=0.8, color="gray")
-        ax.annotate(label, (ax.get_xlim()[0], y), fontsize=8, va="bottom")
+    for k, (label, y, *color) in enumerate(hlines):
+        ax.axhline(y, ls="--", lw=0.8, color=color[0] if color else "gray")
+        # alternate the label sides so that close lines stay readable
+        x = ax.get_xlim()[k % 2]
+        ax.annotate(label, (x, y), fontsize=8, va="bottom", ha="left" if k % 2 == 0 else "right")
     if vspan:
         ax.axvspan(*vspan, color="yellow", alpha=0.15)
     ax.set_title(title)

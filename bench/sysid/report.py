@@ -65,6 +65,8 @@ def pendulum_release_outputs(out: Path, doc: dict, t: np.ndarray, theta: np.ndar
         f"{cv['rms_deg']:.3f} | {cv['fit_percent']:.2f} | {cv['validation'].get('rms_deg', float('nan')):.3f} |",
         f"| viscous only | – | {_fmt(vo['fv'], vo['fv_stderr'])} | {vo['rms_deg']:.3f} | "
         f"{vo['fit_percent']:.2f} | {vo['validation'].get('rms_deg', float('nan')):.3f} |",
+        "| *thesis Table 6.1: Coulomb + viscous* | *0.105* | *0.05* | *3.5* | | |",
+        "| *thesis Table 6.1: viscous only* | – | *0.1* | *13.6* | | |",
         "", f"RMS ratio viscous-only / Coulomb+viscous: {doc['rms_ratio_viscous_over_coulomb']:.2f} "
         "(thesis Table 6.1: 13.6° / 3.5° = 3.9).", "",
         f"Validation: {cv['validation'].get('kind')} (friction fixed from the fit, initial state "

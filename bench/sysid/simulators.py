@@ -137,7 +137,7 @@ class NaiveSingleLinkSimulator:
             th, w = y
             return (w, (-mgl * math.sin(th) - Fc * min(max(w / wth, -1.0), 1.0) - fv * w) / J)
 
-        n = int(round(duration / self.step)) + 1
+        n = max(1, math.ceil(duration / self.step - 1e-6)) + 1
         t = np.arange(n) * self.step
         sol = solve_ivp(rhs, (0.0, t[-1]), [params["theta1_0"], params["omega1_0"]], t_eval=t,
                         method="RK45", rtol=self.rtol, atol=self.atol)

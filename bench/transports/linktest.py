@@ -303,7 +303,7 @@ class EchoPeer:
         opts = dict(options)
         peer_opts = dict(options)
         if transport == "serial":
-            self.pty = LinkedPty("raw")
+            self.pty = LinkedPty("raw", relay="process")
             opts["port"], peer_opts["port"] = self.pty.a_path, self.pty.b_path
         elif transport == "zenoh":
             endpoint = opts.get("endpoint") or f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -323,7 +323,7 @@ class EchoPeer:
                     f"can: slcan channel {opts['channel']!r} is an adapter on a real bus; its "
                     "echo peer is a board on that bus (use --port / --external-peer)")
             if interface == "slcan":
-                self.pty = LinkedPty("slcan")
+                self.pty = LinkedPty("slcan", relay="process")
                 opts["channel"], peer_opts["channel"] = self.pty.a_path, self.pty.b_path
                 for o in (opts, peer_opts):
                     o.setdefault("sleep_after_open", 0)  # a pty needs no settling time

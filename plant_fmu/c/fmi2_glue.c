@@ -1,4 +1,5 @@
 /* FMI 2.0 co-simulation glue: thin wrappers over instance.c. Unsupported functions refuse. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -74,8 +75,13 @@ void fmi2FreeInstance(fmi2Component c) { free(c); }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     CHECK_INSTANCE();
+    if (inst_refuse_if_failed(INST, "fmi2SetupExperiment")) return fmi2Error;
     if (INST->phase != IS_INSTANTIATED) {
         inst_error(INST, "fmi2SetupExperiment is only allowed after instantiation or reset");
+        return fmi2Error;
+    }
+    if (!isfinite(startTime)) {
+        inst_error(INST, "refused startTime = %g s: must be finite", startTime);
         return fmi2Error;
     }
     INST->plant.s.time = startTime;

@@ -17,7 +17,19 @@ void inst_error(PlantInstance *inst, const char *fmt, ...) {
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
     va_end(ap);
+    /* FMI: after an error the simulation must not go on (reset, free or set a saved state) */
+    if (!inst->failed) {
+        inst->failed = true;
+        snprintf(inst->failure, sizeof inst->failure, "%.150s", buf);
+    }
     emit(inst, ST_ERROR, "logStatusError", buf);  /* errors are always reported */
+}
+
+bool inst_refuse_if_failed(PlantInstance *inst, const char *fn) {
+    if (!inst->failed) return false;
+    inst_error(inst, "%s refused: the instance is in the error state since \"%s\"; call reset "
+               "(or set a saved FMU state) to continue", fn, inst->failure);
+    return true;
 }
 
 static void warn(PlantInstance *inst, const char *msg) {
@@ -128,6 +140,7 @@ static InstStatus ensure_initial_outputs(PlantInstance *inst) {
 }
 
 InstStatus inst_set_float64(PlantInstance *inst, const unsigned vr[], size_t n, const double x[]) {
+    if (inst_refuse_if_failed(inst, "setting a Float64")) return ST_ERROR;
     for (size_t i = 0; i < n; i++) {
         const PlantVarInfo *vi = lookup(inst, vr[i], PV_FLOAT64, "Float64");
         if (!vi || !may_set(inst, vi)) return ST_ERROR;
@@ -152,6 +165,7 @@ InstStatus inst_set_float64(PlantInstance *inst, const unsigned vr[], size_t n, 
 }
 
 InstStatus inst_set_boolean(PlantInstance *inst, const unsigned vr[], size_t n, const bool x[]) {
+    if (inst_refuse_if_failed(inst, "setting a Boolean")) return ST_ERROR;
     for (size_t i = 0; i < n; i++) {
         const PlantVarInfo *vi = lookup(inst, vr[i], PV_BOOLEAN, "Boolean");
         if (!vi || !may_set(inst, vi)) return ST_ERROR;
@@ -186,7 +200,7 @@ InstStatus inst_get_boolean(PlantInstance *inst, const unsigned vr[], size_t n, 
 }
 
 InstStatus inst_no_such_type(PlantInstance *inst, const unsigned vr[], size_t n, const char *type) {
-    if (n == 0) return ST_OK;
+    if (n == 0) return inst->failed ? ST_ERROR : ST_OK;
     if (vr[0] < PLANT_NUM_VR)
         inst_error(inst, "variable %s (value reference %u) is not of type %s",
                    PLANT_VARS[vr[0]].name, vr[0], type);
@@ -196,6 +210,7 @@ InstStatus inst_no_such_type(PlantInstance *inst, const unsigned vr[], size_t n,
 }
 
 InstStatus inst_enter_initialization(PlantInstance *inst, double start_time) {
+    if (inst_refuse_if_failed(inst, "enterInitializationMode")) return ST_ERROR;
     if (inst->phase != IS_INSTANTIATED) {
         inst_error(inst, "enterInitializationMode is only allowed after instantiation or reset");
         return ST_ERROR;
@@ -211,6 +226,7 @@ InstStatus inst_enter_initialization(PlantInstance *inst, double start_time) {
 }
 
 InstStatus inst_exit_initialization(PlantInstance *inst) {
+    if (inst_refuse_if_failed(inst, "exitInitializationMode")) return ST_ERROR;
     if (inst->phase != IS_INITIALIZATION) {
         inst_error(inst, "exitInitializationMode called outside initialization mode");
         return ST_ERROR;
@@ -227,7 +243,11 @@ InstStatus inst_exit_initialization(PlantInstance *inst) {
     return ST_OK;
 }
 
+/* A doStep needing more internal sub-steps than this is refused (it would hang the importer). */
+#define MAX_SUBSTEPS_PER_STEP 1e7
+
 InstStatus inst_do_step(PlantInstance *inst, double t, double h) {
+    if (inst_refuse_if_failed(inst, "doStep")) return ST_ERROR;
     if (inst->phase != IS_STEP) {
         inst_error(inst, "doStep called before initialisation finished or after terminate");
         return ST_ERROR;
@@ -236,6 +256,13 @@ InstStatus inst_do_step(PlantInstance *inst, double t, double h) {
     if (!isfinite(t) || !isfinite(h) || !(h > 0.0)) {
         inst_error(inst, "refused communication step: currentCommunicationPoint = %.17g s, "
                    "communicationStepSize = %.17g s (the step size must be finite and > 0)", t, h);
+        return ST_ERROR;
+    }
+    const double h_int = inst->plant.v.p.h_internal;
+    if (!(h / h_int <= MAX_SUBSTEPS_PER_STEP) || !isfinite(t + h)) {
+        inst_error(inst, "refused communicationStepSize = %.17g s: it needs more than %.0f "
+                   "internal sub-steps of h_internal = %g s; use shorter communication steps",
+                   h, MAX_SUBSTEPS_PER_STEP, h_int);
         return ST_ERROR;
     }
     if (fabs(t - now) > 1e-9 * fmax(1.0, fabs(now))) {
@@ -254,6 +281,10 @@ InstStatus inst_do_step(PlantInstance *inst, double t, double h) {
 }
 
 InstStatus inst_terminate(PlantInstance *inst) {
+    if (inst->failed) {  /* ends a failed simulation; still failed until reset */
+        inst->phase = IS_TERMINATED;
+        return ST_OK;
+    }
     if (inst->phase != IS_STEP && inst->phase != IS_INITIALIZATION) {
         inst_error(inst, "terminate called in a state that does not allow it");
         return ST_ERROR;
@@ -268,6 +299,9 @@ InstStatus inst_reset(PlantInstance *inst) {
     inst->phase = IS_INSTANTIATED;
     inst->init_dirty = true;
     inst->duty_warned = false;
+    inst->outputs_dirty = false;
+    inst->failed = false;
+    inst->failure[0] = '\0';
     return ST_OK;
 }
 
@@ -304,7 +338,12 @@ static bool valid(const Snapshot *snap) {
 }
 
 InstStatus inst_get_state(PlantInstance *inst, void **state) {
-    if (!state) return ST_ERROR;
+    if (!state) {
+        inst_error(inst, "getFMUState: NULL state pointer");
+        return ST_ERROR;
+    }
+    /* a snapshot of a failed instance would restore as a healthy one */
+    if (inst_refuse_if_failed(inst, "getFMUState")) return ST_ERROR;
     if (!*state) {
         *state = malloc(sizeof(Snapshot));
         if (!*state) {
@@ -327,7 +366,9 @@ InstStatus inst_set_state(PlantInstance *inst, const void *state) {
     inst->phase = snap->phase;
     inst->init_dirty = snap->init_dirty;
     inst->duty_warned = snap->duty_warned;
-    inst->outputs_dirty = false;
+    inst->outputs_dirty = true;  /* recomputed on the next get: the same function of the state */
+    inst->failed = false;        /* restoring a good state is the FMI way out of an error */
+    inst->failure[0] = '\0';
     return ST_OK;
 }
 

@@ -24,6 +24,9 @@ typedef struct PlantInstance {
     bool init_dirty;        /* parameters changed since the initial state was computed */
     bool outputs_dirty;     /* inputs changed since the outputs were computed */
     bool duty_warned;
+    bool failed;            /* an fmiXXX call returned an error: only reset/free/terminate, getters
+                             * (values for debugging) and setting a saved FMU state are allowed */
+    char failure[200];      /* the first error since instantiation/reset/set state */
     InstLogFn log;
     void *env;              /* the importer's environment pointer */
     const void *callbacks;  /* FMI 2.0: the importer's callback struct */
@@ -32,6 +35,8 @@ typedef struct PlantInstance {
 
 void inst_init(PlantInstance *inst, const char *name, bool logging_on, InstLogFn log, void *env);
 void inst_error(PlantInstance *inst, const char *fmt, ...);
+/* In the error state: logs why `fn` is refused and returns true. */
+bool inst_refuse_if_failed(PlantInstance *inst, const char *fn);
 void inst_set_debug_logging(PlantInstance *inst, bool on, size_t n, const char *const cats[]);
 
 InstStatus inst_set_float64(PlantInstance *inst, const unsigned vr[], size_t n, const double x[]);
