@@ -9,6 +9,8 @@ For each medium, in the same run:
   * bare: the same number of same-sized messages at the same rate, echoed as raw bytes
     (serial: `echo --bare` writes back what it reads, over the same pty pair) or as raw samples
     (zenoh: a plain put/subscribe echo on its own keys), with no protocol layer at either end.
+Each is measured twice: ping-pong (one message in flight, one sent every 1/rate s) and stream
+(one sent every 1/rate s whatever is in flight, as `bench link test --rate` does).
 The ratio protocol / bare is the cost of our layers over the medium's own. The two alternate in
 --rounds rounds so that load from other processes hits both alike; the table gives percentiles of
 all rounds pooled, and the ratios as the median over rounds of (protocol round / bare round).

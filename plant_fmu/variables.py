@@ -70,7 +70,7 @@ VARIABLES: list[tuple] = [
     ("T_ambient", "Float64", "parameter", 293.15, "K", POS, "ambient temperature (for sensor models; unused by the physics)"),
     ("d_line", "Float64", "parameter", 0.0386, "m", POS, "conductor diameter (< jaw_opening)"),
     ("t_peak", "Float64", "parameter", 0.75, "s", POS, "time the controller sustains I_peak from cold (I2t budget)"),
-    ("h_internal", "Float64", "parameter", 0.25e-3, "s", (0.0, 0.1, "l"), "internal RK4 sub-step (upper bound)"),
+    ("h_internal", "Float64", "parameter", 0.25e-3, "s", (1e-6, 0.1, ""), "internal RK4 sub-step (upper bound)"),
     # --- inputs -----------------------------------------------------------------------------------
     ("motor_duty", "Float64", "input", 0.0, "1", (-math.inf, math.inf, "lh"), "PWM duty cycle u, clamped to [-1, 1]"),
     ("motor_enable", "Boolean", "input", False, None, None, "motor controller enabled (false = freewheel)"),

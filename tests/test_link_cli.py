@@ -41,7 +41,7 @@ def test_reports_injected_loss_and_fails_max_loss(tmp_path):
     out = tmp_path / "lossy.json"
     r = bench("--transport", "serial", "--frames", "500", "--json", str(out),
               "--fault", "drop_messages=0.3@sensors", "--fault", "corrupt_bytes=0.002@actuators",
-              "--max-loss", "0.1", "--drain-timeout", "0.5")
+              "--max-loss", "0.1", "--drain-timeout", "2")
     assert r.returncode == 3, r.stderr
     assert "link degraded" in r.stderr
     data = json.loads(out.read_text())

@@ -74,3 +74,13 @@ def test_coloured_residuals_widen_the_ar1_standard_errors():
     assert res_c.lag1_autocorrelation > 0.7
     np.testing.assert_allclose(res_w.stderr_ar1, res_w.stderr, rtol=0.2)
     assert np.all(res_c.stderr_ar1 > 2 * res_c.stderr)
+
+
+def test_a_fit_whose_every_start_breaks_is_a_failure_not_a_user_error():
+    from bench.sysid.errors import SysidFailure
+
+    def broken(p):
+        raise SysidFailure("the plant could not complete the simulation: numerical failure")
+
+    with pytest.raises(SysidFailure, match="every start of the fit failed.*numerical failure"):
+        fit(broken, [FreeParam("a", 1.0, 0, 2)], n_starts=2)

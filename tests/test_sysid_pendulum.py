@@ -127,3 +127,13 @@ def test_pot_zero_offset_is_fitted_not_absorbed_by_friction(tmp_path, fmu_paths)
     assert abs(cv["Fc"] - 0.12) < 3 * cv["Fc_stderr"]
     assert abs(cv["fv"] - 0.04) < 3 * cv["fv_stderr"]
     assert cv["rms_deg"] < 1.3 * math.degrees(sensing.pot_sigma_rad())
+
+
+def test_settling_time():
+    t = np.arange(0, 20, 0.01)
+    decaying = math.radians(10) * np.exp(-t / 2) * np.cos(4.7 * t)
+    st = pr.settling_time(t, decaying)
+    # |10° e^(-t/2)| falls under 0.5° at t = 2 ln 20 ≈ 6.0 s (the last peak before it a bit earlier)
+    assert 5.0 < st <= 6.0
+    assert pr.settling_time(t, math.radians(5) * np.cos(4.7 * t)) is None
+    assert pr.settling_time(t, np.zeros_like(t)) == 0.0

@@ -146,3 +146,17 @@ def test_motor_step_refuses_a_log_without_a_step(tmp_path):
     with pytest.raises(SysidError, match="no motor step"):
         motor_step.estimate(motor_step.read(p))
     assert math.isfinite(motor_step.WINDOW)
+
+
+def test_estimate_from_the_bench_plant_swing_csv(tmp_path, fmu_paths, capsys):
+    """The bench's own logs read directly: `bench plant swing` writes t + every output in SI;
+    sysid takes theta1/theta2 from it and finds the plant's own (Table 6.2) friction."""
+    assert main(["plant", "swing", "--theta1", "30", "--theta2", "20", "--duration", "5",
+                 "--every", "10", "--no-plot", "--out", str(tmp_path)]) == 0
+    out = tmp_path / "est.json"
+    assert main(["sysid", "double-pendulum-release", "--log", str(tmp_path / "swing.csv"),
+                 "--json", str(out), "--starts", "1", "--quiet"]) == 0
+    est = json.loads(out.read_text())["estimates"]
+    table_6_2 = {"Fc1": 0.255, "fv1": 0.15, "Fc2": 0.3, "fv2": 0.25}
+    for k, v in table_6_2.items():
+        assert est[k]["value"] == pytest.approx(v, rel=2e-3), k

@@ -13,7 +13,7 @@ from bench.transports.linktest import EchoPeer, run_link_test, sensor_frame
 from bench.transports.pty import LinkedPty
 from protocols import codec
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = pytest.mark.timeout(600)
 
 SENSOR_CAN_FRAMES = len(codec.KIND_MESSAGES["sensors"])
 
@@ -78,12 +78,13 @@ def test_virtual_bus_regroups_frames():
         fw.close()
 
 
-# 10 000 CAN frames each way = 1 112 sensor frames of 9 CAN frames. (python-can's slcan reads a
-# byte at a time and its virtual bus copies every message: ~2 000 CAN frames/s here.)
-N_SENSOR_FRAMES = math.ceil(10_000 / SENSOR_CAN_FRAMES)
+# 10 000 whole sensor frames each way, as on the other transports: 90 000 CAN frames each way.
+# (python-can's slcan reads a byte at a time: ~1 000-2 000 CAN frames/s over a pty, so this is the
+# suite's slowest test, a minute or two.)
+N_SENSOR_FRAMES = 10_000
 
 
-def test_ten_thousand_can_frames_each_way_on_the_virtual_bus():
+def test_ten_thousand_sensor_frames_each_way_on_the_virtual_bus():
     n = N_SENSOR_FRAMES
     with EchoPeer("can", {"interface": "virtual"}) as peer:
         t = open_transport("can", role="bench", **peer.bench_options)
@@ -93,10 +94,10 @@ def test_ten_thousand_can_frames_each_way_on_the_virtual_bus():
             t.close()
     assert r["sent"] == r["received"] == n
     assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
-    assert r["transport_stats"]["can_frames_received"] >= 10_000
+    assert r["transport_stats"]["can_frames_received"] >= n * SENSOR_CAN_FRAMES  # + the peer handshake
 
 
-def test_ten_thousand_can_frames_each_way_between_processes_over_slcan():
+def test_ten_thousand_sensor_frames_each_way_between_processes_over_slcan():
     n = N_SENSOR_FRAMES
     with EchoPeer("can", {"interface": "slcan", "bitrate": 1_000_000}) as peer:
         t = open_transport("can", role="bench", **peer.bench_options)
@@ -106,7 +107,7 @@ def test_ten_thousand_can_frames_each_way_between_processes_over_slcan():
             t.close()
     assert r["sent"] == r["received"] == n
     assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
-    assert r["transport_stats"]["can_frames_received"] >= 10_000
+    assert r["transport_stats"]["can_frames_received"] >= n * SENSOR_CAN_FRAMES  # + the peer handshake
     assert r["transport_stats"]["interface"] == "slcan"
 
 
@@ -116,7 +117,7 @@ def test_dropped_messages_are_counted_as_lost():
         t = FaultyTransport(open_transport("can", role="bench", **peer.bench_options),
                             recv={"drop_messages": p}, seed=9)
         try:
-            r = run_link_test(t, n, drain_timeout=0.5)
+            r = run_link_test(t, n, drain_timeout=2.0)
         finally:
             t.close()
     assert r["lost"] == r["transport_stats"]["faults"]["dropped_messages"]

@@ -90,14 +90,14 @@ def test_corrupt_and_drop_bytes_hit_the_payload():
 
 def test_latency_delays_and_keeps_order():
     bench, fw = inproc_pair()
-    t = FaultyTransport(fw, recv={"latency": 0.15}, seed=0)
+    t = FaultyTransport(fw, recv={"latency": 0.5}, seed=0)
     with t, bench:
         t0 = time.monotonic()
         for i in range(5):
             bench.send("control", _numbered(i))
         assert t.recv(0.05) is None  # not yet due
-        got = [t.recv(1.0) for _ in range(5)]
-        assert time.monotonic() - t0 >= 0.15
+        got = [t.recv(2.0) for _ in range(5)]
+        assert time.monotonic() - t0 >= 0.5
         assert [_seq(f) for f in got] == list(range(5))
 
 
@@ -108,7 +108,7 @@ def test_send_latency_and_jitter_can_reorder():
         for i in range(200):
             t.send("control", _numbered(i))
         got = []
-        while (f := fw.recv(0.3)) is not None:
+        while len(got) < 200 and (f := fw.recv(2.0)) is not None:
             got.append(_seq(f))
         assert sorted(got) == list(range(200))  # all delivered ...
         assert got != list(range(200))  # ... some overtaking others, as jitter makes them
@@ -140,3 +140,10 @@ def test_byte_faults_need_a_byte_transport():
 
     with pytest.raises(TransportError, match="byte transport"):
         FaultyTransport(Fake(), recv={"drop_bytes": 0.1})
+    link_bytes = parse_faults([{"kind": "drop_bytes", "target": "link", "probability": 0.1}])
+    with pytest.raises(TransportError, match=r"faults\[0\]"):
+        FaultyTransport.from_scenario(Fake(), link_bytes, transport="can")
+    # a scenario without byte faults wraps a CAN-like transport fine
+    drops = parse_faults([{"kind": "drop_messages", "target": "link", "probability": 0.1}])
+    assert FaultyTransport.from_scenario(Fake(), drops, transport="can").params("rx") \
+        .drop_messages == 0.1

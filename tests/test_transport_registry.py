@@ -4,7 +4,7 @@ import pytest
 
 from bench.transports import TransportError, open_transport, register_transport, transport_names
 from bench.transports.inproc import InprocTransport, inproc_pair
-from protocols import codec, frames
+from protocols import codec
 
 
 def test_known_transports():
@@ -33,6 +33,8 @@ def test_unknown_option_is_named():
 
 
 def test_missing_serial_port_is_a_clear_error():
+    with pytest.raises(TransportError, match="a port is required"):
+        open_transport("serial", role="bench")
     with pytest.raises(TransportError, match="/dev/does-not-exist"):
         open_transport("serial", role="bench", port="/dev/does-not-exist")
 
@@ -51,34 +53,6 @@ def test_registered_transport_is_opened_by_name():
         a.send("control", msgs)
         assert b.recv(1.0) == ("control", msgs)
     assert "inproc-alias" in transport_names()
-
-
-def test_inproc_passes_encoded_frames():
-    bench, fw = inproc_pair()
-    with bench, fw:
-        values = {name: 1 for name in codec.signals("actuators")}
-        values.update(motor_duty=0.25, seq=41)
-        msgs = codec.encode("actuators", values)
-        fw.send("actuators", msgs)
-        kind, got = bench.recv(1.0)
-        assert kind == "actuators" and got == msgs
-        assert codec.decode(got)[1]["seq"] == 41
-        assert bench.stats["bytes_received"] == len(frames.pack(msgs))
-        assert bench.recv(0.01) is None
-        # a damaged payload is counted and dropped, never delivered
-        bench.rx_filter = lambda data: b"\x99" + data[1:]
-        fw.send("actuators", msgs)
-        assert bench.recv(0.05) is None
-        assert bench.stats["frames_rejected"] == 1
-
-
-def test_inproc_channel_end_taken_twice():
-    a = open_transport("inproc", role="bench", channel="twice")
-    try:
-        with pytest.raises(TransportError, match="already has a bench end"):
-            open_transport("inproc", role="bench", channel="twice")
-    finally:
-        a.close()
 
 
 def test_closed_transport_refuses_use():

@@ -1,7 +1,6 @@
 """Serial transport over a linked pty pair: framing, resync, 10 000 frames each way, faults."""
 
 import math
-import os
 import random
 
 import pytest
@@ -103,7 +102,7 @@ def _faulty_link_test(n, send=None, recv=None, seed=5):
         t = FaultyTransport(open_transport("serial", role="bench", **peer.bench_options),
                             send=send, recv=recv, seed=seed)
         try:
-            return run_link_test(t, n, drain_timeout=0.5)
+            return run_link_test(t, n, drain_timeout=2.0)
         finally:
             t.close()
 

@@ -96,7 +96,7 @@ def test_dropped_messages_are_counted_as_lost():
     with EchoPeer("zenoh", {}) as peer:
         t = FaultyTransport(_link(peer), send={"drop_messages": p}, seed=2)
         try:
-            r = run_link_test(t, n, drain_timeout=0.5)
+            r = run_link_test(t, n, drain_timeout=2.0)
         finally:
             t.close()
     assert r["lost"] == r["transport_stats"]["faults"]["dropped_messages"]
@@ -108,7 +108,7 @@ def test_corrupted_payloads_are_counted_as_corrupt():
     with EchoPeer("zenoh", {}) as peer:
         t = FaultyTransport(_link(peer), recv={"corrupt_bytes": 0.01}, seed=4)
         try:
-            r = run_link_test(t, n, drain_timeout=0.5)
+            r = run_link_test(t, n, drain_timeout=2.0)
         finally:
             t.close()
     # no CRC on a zenoh payload: damage shows as a bad frame or as content that does not match

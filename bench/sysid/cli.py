@@ -116,11 +116,14 @@ def _experiment_options(name, p, g, s) -> None:
 
 
 def run(args) -> int:
-    from bench.sysid.errors import SysidError
+    from bench.sysid.errors import SysidError, SysidFailure
     try:
         return _run(args)
     except SysidError as exc:
         raise UserError(str(exc)) from None
+    except SysidFailure as exc:
+        print(f"bench: sysid failed: {exc}", file=sys.stderr)
+        return 1
 
 
 def _say(args):
@@ -162,11 +165,18 @@ def _run(args) -> int:
     t0 = time.perf_counter()
     doc = _estimate(args, _overrides(args))
     doc["seconds"] = round(time.perf_counter() - t0, 2)
+    check = _truth_check(args.log, doc)
+    if check:
+        doc["truth_check"] = check
+        print("against the simulation's truth.json: " + ", ".join(
+            f"{k} {c['estimate']:.4g} vs {c['truth']:.4g}"
+            + (f" ({c['z']:+.1f}σ)" if c.get("z") is not None else "") for k, c in check.items()))
     from bench.sysid.common import write_json
     if args.json:
         write_json(args.json, doc)
         print(f"wrote {args.json}")
     if args.out:
+        write_json(args.out / "estimates.json", doc)       # again, with the CLI's additions
         print(f"wrote {args.out}/ (estimates.json, report.md, params.toml, plots)")
     return 0
 
@@ -262,6 +272,26 @@ def _estimate(args, overrides: dict) -> dict:
     return doc
 
 
+def _truth_check(log: Path, doc: dict) -> dict:
+    """When the log is a bench simulation with its truth.json beside it: estimate vs truth."""
+    import json
+    path = log.parent / "truth.json"
+    try:
+        truth_doc = json.loads(path.read_text())
+        if Path(truth_doc["log"]).name != log.name:
+            return {}
+        truth = truth_doc["truth"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    out = {}
+    for k, v in (doc.get("parameters") or {}).items():
+        if k in truth:
+            se = (doc.get("uncertainty") or {}).get(k)
+            out[k] = {"truth": truth[k], "estimate": v, "stderr": se,
+                      "z": (v - truth[k]) / se if se else None}
+    return out
+
+
 def _print_pendulum(doc: dict) -> None:
     cv, vo = doc["coulomb_viscous"], doc["viscous_only"]
     print(f"{'model':<20} {'Fc [N m]':>20} {'fv [N m s/rad]':>20} {'RMS [deg]':>10} {'fit [%]':>8} "
@@ -274,6 +304,10 @@ def _print_pendulum(doc: dict) -> None:
           f"{vo['validation'].get('rms_deg', math.nan):>10.3f}")
     print(f"RMS ratio viscous-only / Coulomb+viscous: {doc['rms_ratio_viscous_over_coulomb']:.2f} "
           "(thesis: 13.6 / 3.5 = 3.9)")
+    st = doc["settling_time_s"]
+    print("settles within ±0.5°: " + ", ".join(
+        f"{k.replace('_', ' ')} {'at %.1f s' % v if v is not None else 'not in the log'}"
+        for k, v in st.items()))
 
 
 def _pm(v: float, s: float) -> str:

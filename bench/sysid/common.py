@@ -74,10 +74,23 @@ def json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
+def _finite(o):
+    """NaN/inf become null: strict JSON, readable by any tool."""
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _finite(o.tolist())
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    return o
+
+
 def write_json(path: str | Path, data: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, default=json_default, allow_nan=True) + "\n")
+    path.write_text(json.dumps(_finite(data), indent=2, default=json_default, allow_nan=False) + "\n")
     return path
 
 

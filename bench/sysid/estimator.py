@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import least_squares
 
-from bench.sysid.errors import SysidError
+from bench.sysid.errors import SysidError, SysidFailure
 
 
 @dataclass(frozen=True)
@@ -140,8 +140,10 @@ def fit(residuals: Callable[[np.ndarray], np.ndarray], params: list[FreeParam], 
         try:
             sol = least_squares(residuals, x0, bounds=(lower, upper), x_scale="jac", diff_step=diff_step,
                                 max_nfev=max_nfev, method="trf")
-        except FloatingPointError as exc:      # a start that blows the model up is just a bad start
+        except (FloatingPointError, SysidFailure) as exc:   # a start that breaks the model is a bad start
             starts_log.append({"start": x0.tolist(), "error": str(exc)})
+            if progress:
+                progress(f"  start {k + 1}/{n_starts}: failed ({exc})")
             continue
         nfev += sol.nfev
         starts_log.append({"start": [float(v) for v in x0], "cost": float(sol.cost),
@@ -151,7 +153,8 @@ def fit(residuals: Callable[[np.ndarray], np.ndarray], params: list[FreeParam], 
         if best is None or sol.cost < best.cost:
             best = sol
     if best is None:
-        raise SysidError("every start of the fit failed; check the log and the parameter bounds")
+        raise SysidFailure("every start of the fit failed: " + "; ".join(
+            s.get("error", "?") for s in starts_log))
     cov = covariance(best.jac, best.fun, len(params))
     stderr = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -117,7 +117,7 @@ def _read_csv(path: Path) -> RawTable:
     header: list[str] | None = None
     rows: list[list[float]] = []
     lines: list[int] = []
-    with path.open(newline="") as fh:
+    with path.open(newline="", encoding="utf-8-sig") as fh:      # a spreadsheet's BOM is fine
         for lineno, row in enumerate(csv.reader(fh), start=1):
             if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
                 continue

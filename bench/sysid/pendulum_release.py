@@ -257,12 +257,31 @@ def estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int
             sim.close()
     cv, vo = doc["coulomb_viscous"], doc["viscous_only"]
     doc["rms_ratio_viscous_over_coulomb"] = vo["rms_deg"] / max(cv["rms_deg"], 1e-12)
+    # the thesis's other symptom: the viscous-only model swings on after the link has stopped
+    centre = cv["theta1_offset"]
+    doc["settling_time_s"] = {"measured": settling_time(t, theta - centre),
+                              **{m: settling_time(t, fitted[m] - doc[m]["theta1_offset"])
+                                 for m in MODELS}}
     doc["parameters"] = {"Fc1": cv["Fc"], "fv1": cv["fv"]}
     doc["uncertainty"] = {"Fc1": cv["Fc_stderr"], "fv1": cv["fv_stderr"]}
     if out_dir is not None:
         from bench.sysid import report
         report.pendulum_release_outputs(Path(out_dir), doc, t, theta, fitted)
     return doc
+
+
+SETTLED_DEG = 0.5
+
+
+def settling_time(t: np.ndarray, theta: np.ndarray, band_deg: float = SETTLED_DEG) -> float | None:
+    """When the swing last leaves ±band_deg about the hanging position (None: still swinging
+    at the end of the log)."""
+    out = np.flatnonzero(np.abs(theta) > math.radians(band_deg))
+    if out.size == 0:
+        return 0.0
+    if out[-1] >= len(t) - 1 - int(round(1.0 / max(float(np.median(np.diff(t))), 1e-6))):
+        return None          # outside the band within the last second: not settled
+    return float(t[out[-1] + 1])
 
 
 def _validate(sim, base: dict, model: str, result, source: str, t: np.ndarray, theta: np.ndarray,

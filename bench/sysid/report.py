@@ -71,6 +71,9 @@ def pendulum_release_outputs(out: Path, doc: dict, t: np.ndarray, theta: np.ndar
         "(thesis Table 6.1: 13.6° / 3.5° = 3.9).", "",
         f"Validation: {cv['validation'].get('kind')} (friction fixed from the fit, initial state "
         "refitted or carried over).", "",
+        "Settling (last time outside ±0.5° of the hanging position): " + ", ".join(
+            f"{k.replace('_', ' ')} " + (f"{v:.1f} s" if v is not None else "still swinging at the end")
+            for k, v in doc["settling_time_s"].items()) + ".", "",
         whiteness_note(cv["fit"]), "",
         "Correlations (Coulomb + viscous):", "", *_corr_table(cv["fit"]),
         "", "![fit](release_fit.png)",

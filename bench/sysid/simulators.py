@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from bench.sysid.errors import SysidError
+from bench.sysid.errors import SysidError, SysidFailure
 
 Inputs = Callable[[float, dict], dict] | dict | None
 
@@ -80,6 +80,10 @@ class PlantSimulator:
         try:
             self._plant.set_parameters(params)
             self._plant.reset()
+        except PlantError as exc:        # a parameter the plant refuses: the user's input
+            why = "; ".join(getattr(exc, "log", None) or [str(exc)])
+            raise SysidError(f"the plant refused the parameters: {why}") from None
+        try:
             self.runs += 1
             if lead > 0:
                 if callable(inputs):
@@ -92,7 +96,7 @@ class PlantSimulator:
             out = self._plant.simulate(n * self.step, inputs=inputs, outputs=outputs)
         except PlantError as exc:
             why = "; ".join(getattr(exc, "log", None) or [str(exc)])
-            raise SysidError(f"the plant refused the simulation: {why}") from None
+            raise SysidFailure(f"the plant could not complete the simulation: {why}") from None
         res = {k: np.asarray(v, dtype=float) for k, v in out.items()}
         res["t"] = res["t"] - res["t"][0]
         return res

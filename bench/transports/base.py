@@ -102,9 +102,6 @@ class PayloadTransport(Transport):
     fault injector uses them to corrupt or drop bytes (bench.transports.faults).
     """
 
-    #: what the byte filters act on, for docs and error messages: "stream" or "payload"
-    byte_unit = "payload"
-
     def __init__(self, role: str) -> None:
         super().__init__(role)
         self.tx_filter: Optional[ByteFilter] = None

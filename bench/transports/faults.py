@@ -181,6 +181,8 @@ class FaultyTransport(Transport):
             if not self._maybe_bytes(d):
                 continue
             if not isinstance(inner, PayloadTransport):
+                if callable(self._spec[d]):
+                    continue  # from_scenario checked that none of its faults is a byte fault
                 raise TransportError(
                     f"{inner.name}: byte faults (corrupt_bytes, drop_bytes) need a byte transport "
                     "(serial, zenoh, inproc); a CAN controller drops damaged frames itself, "
@@ -203,6 +205,14 @@ class FaultyTransport(Transport):
         from bench.faults import transport_faults
 
         transport = transport or inner.name
+        if not isinstance(inner, PayloadTransport):
+            byte_faults = [f for f in faults if f.kind in ("corrupt_bytes", "drop_bytes")
+                           and f.target in (transport, "link")]
+            if byte_faults:
+                raise TransportError(
+                    f"{inner.name}: the scenario's {byte_faults[0].kind} fault (faults"
+                    f"[{byte_faults[0].index}]) needs a byte transport (serial, zenoh, inproc); "
+                    "use drop_messages on CAN")
         sends = "sensors" if inner.role == "bench" else "actuators"
         recvs = "actuators" if inner.role == "bench" else "sensors"
         return cls(inner,

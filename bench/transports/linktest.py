@@ -26,7 +26,8 @@ from protocols import codec, frames
 
 PROBE_SEQ0 = 0xFFFF0000  # probes are numbered far above the test frames, so never mistaken
 RESULT_KEYS = ("transport", "peer", "frames", "rate_hz", "frame_bytes", "sent", "received",
-               "lost", "reordered", "duplicated", "corrupt", "corrupt_undetected", "loss_ratio", "rtt_min_ms",
+               "lost", "reordered", "duplicated", "corrupt", "corrupt_undetected", "other_frames",
+               "loss_ratio", "rtt_min_ms",
                "rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "rtt_mean_ms", "duration_s",
                "frames_per_s", "bench_cpu_s", "faults", "ok", "error", "transport_stats")
 
@@ -103,6 +104,7 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
 
     # -- the test --------------------------------------------------------------------------------
     base = t.stats
+    base_dropped = base.get("faults", {}).get("dropped_messages", 0)
     sent_at = np.full(n, np.nan)
     rtt = np.full(n, np.nan)
     sent = [0]
@@ -122,7 +124,7 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
         except Exception as exc:  # reported by the main thread
             send_error.append(exc)
 
-    received = reordered = duplicated = mismatched = 0
+    received = reordered = duplicated = mismatched = other = 0
     highest = -1
     th = threading.Thread(target=sender, name="link-test-sender", daemon=True)
     cpu_start = time.process_time()
@@ -136,7 +138,9 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
         if got is not None:
             last_rx = now
             i = index.get(_key(got[1]))
-            if i is None:
+            if got[0] != "sensors":
+                other += 1  # a board may send heartbeats or telemetry besides its echoes
+            elif i is None:
                 if _key(got[1]) not in probes:
                     mismatched += 1
             elif not np.isnan(rtt[i]):
@@ -152,9 +156,13 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
             next_report = now + 1.0
         if received == n or send_error:
             break
-        if not th.is_alive() and now - max(last_rx, sent_at[n - 1] if n else t_start) \
-                > drain_timeout:
-            break
+        if got is None and not th.is_alive():
+            if now - max(last_rx, sent_at[n - 1] if n else t_start) > drain_timeout:
+                break
+            # every frame either back or dropped by an injected fault (exactly one frame each)?
+            gone = t.stats.get("faults", {}).get("dropped_messages", 0) - base_dropped
+            if gone and received + gone >= sent[0]:
+                break
     th.join(timeout=5)
     duration = time.monotonic() - t_start
     cpu = time.process_time() - cpu_start
@@ -173,7 +181,7 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
         "transport": t.name, "frames": n, "rate_hz": rate_hz, "frame_bytes": frame_bytes,
         "sent": sent[0], "received": received, "lost": sent[0] - received,
         "reordered": reordered, "duplicated": duplicated, "corrupt": corrupt,
-        "corrupt_undetected": mismatched,
+        "corrupt_undetected": mismatched, "other_frames": other,
         "loss_ratio": round((sent[0] - received) / sent[0], 6) if sent[0] else None,
         "rtt_min_ms": ms(rtts.min()) if rtts.size else None,
         "rtt_p50_ms": ms(np.percentile(rtts, 50)) if rtts.size else None,

@@ -23,9 +23,8 @@ _POLL_S = 0.01  # pyserial read timeout: bounds how long recv() overruns a short
 
 class SerialTransport(PayloadTransport):
     name = "serial"
-    byte_unit = "stream"  # byte faults act on the raw byte stream, framing included
 
-    def __init__(self, role: str, port: str, baud: int = DEFAULT_BAUD, rtscts: bool = False,
+    def __init__(self, role: str, port: Optional[str] = None, baud: int = DEFAULT_BAUD, rtscts: bool = False,
                  **unknown) -> None:
         super().__init__(role)
         if unknown:

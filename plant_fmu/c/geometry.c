@@ -89,7 +89,11 @@ const char *find_collision(const PlantParams *p, PlantState *s) {
     for (int g = 0; g < 2 && !what; g++) {
         const double f = fmax(len[g] - 0.5 * p->jaw_opening, 0.0) / len[g];
         const double jd = ed + f * (ad[g] - ed);
-        if (fmin(ed, jd) < r) what = g == GRIP_A ? "link 1 hit the line" : "link 2 hit the line";
+        /* a gripper holding (or just releasing) the conductor has it in its jaw: its own link
+         * meets the line only if the elbow end crosses it (B's joint is on the line axis, so at
+         * a shallow link angle the link beside the jaw is within r of it without touching) */
+        const double d_link = (s->hold[g] || s->leaving[g]) ? ed : fmin(ed, jd);
+        if (d_link < r) what = g == GRIP_A ? "link 1 hit the line" : "link 2 hit the line";
         else if (jaw_hits_line(p, s, g, jd_jaw[g]))
             what = g == GRIP_A ? "gripper A hit the line" : "gripper B hit the line";
     }

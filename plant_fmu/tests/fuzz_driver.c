@@ -26,6 +26,19 @@
 #include "fmi2Functions.h"
 #include "plant_vars.h"
 
+/* ---------------------------------------------------------------- allocation counting
+ * Linked with -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc: every allocation made by the plant's
+ * sources (and this driver) is counted, so doStep can be checked to allocate nothing. */
+static long n_alloc = 0;
+#ifdef COUNT_ALLOC
+void *__real_malloc(size_t n);
+void *__real_calloc(size_t n, size_t size);
+void *__real_realloc(void *p, size_t n);
+void *__wrap_malloc(size_t n) { n_alloc++; return __real_malloc(n); }
+void *__wrap_calloc(size_t n, size_t size) { n_alloc++; return __real_calloc(n, size); }
+void *__wrap_realloc(void *p, size_t n) { n_alloc++; return __real_realloc(p, n); }
+#endif
+
 /* ---------------------------------------------------------------- deterministic PRNG (xorshift) */
 static uint64_t rng = 88172645463325252ull;
 static uint64_t next_u64(void) {
@@ -301,7 +314,9 @@ static void do_run(fmi2Component c, int run) {
         }
         double h = 1e-3;
         if (chance(0.1)) h = pow(10.0, urange(-6.0, -1.3));
+        const long alloc_before = n_alloc;
         const fmi2Status st = fmi2DoStep(c, t, h, fmi2True);
+        if (n_alloc != alloc_before) fail("doStep allocated memory (%ld calls)", n_alloc - alloc_before);
         n_steps++;
         if (st != fmi2OK) {
             /* a numerical failure (singular or overflowing dynamics with extreme parameters):
@@ -310,6 +325,13 @@ static void do_run(fmi2Component c, int run) {
             if (!strstr(last_msg, "numerical failure") && !strstr(last_msg, "sub-steps"))
                 fail("unexpected doStep error");
             n_numerical++;
+            if (getenv("FUZZ_DUMP")) {
+                fprintf(stderr, "numerical failure at run %d step %ld h %g: %s\n", run, k, h, last_msg);
+                for (unsigned vr = 1; vr < PLANT_NUM_VR; vr++)
+                    if (PLANT_VARS[vr].causality != PV_OUTPUT && PLANT_VARS[vr].type == PV_FLOAT64)
+                        fprintf(stderr, "  %s=%.6g", PLANT_VARS[vr].name, get_real(c, vr));
+                fprintf(stderr, "\n");
+            }
             check_outputs_finite(c, "after a numerical failure");
             expect_error_state(c, t + h);
             break;
@@ -365,10 +387,14 @@ int main(int argc, char **argv) {
     if (other) fmi2FreeInstance(other);
     if (fmi2Instantiate("bad", fmi2CoSimulation, "{not-the-token}", "", &cb, fmi2False, fmi2False))
         fail("instantiated with a wrong GUID");
-    printf("fuzz: runs=%d steps=%ld ok_runs=%ld refused_values=%ld refused_calls=%ld "
+#ifdef COUNT_ALLOC
+    /* the wrapping works: FMU states and instances are counted */
+    if (n_alloc == 0) fail("allocation counting is not active");
+#endif
+    printf("fuzz: allocs=%ld runs=%d steps=%ld ok_runs=%ld refused_values=%ld refused_calls=%ld "
            "refused_init=%ld numerical_failures=%ld restores=%ld serialised=%ld caught=%ld "
            "detached=%ld collided=%ld stuck=%ld messages=%ld errors=%ld nan=0\n",
-           runs, n_steps, n_runs_ok, n_refused_values, n_refused_calls, n_refused_init,
+           n_alloc, runs, n_steps, n_runs_ok, n_refused_values, n_refused_calls, n_refused_init,
            n_numerical, n_restores, n_serialised, n_caught, n_detached, n_collided, n_stuck,
            n_messages, n_error_messages);
     (void)n_events;

@@ -1,0 +1,48 @@
+"""In-process transport: a pair of queues that still carries encoded frames."""
+
+import pytest
+
+from bench.transports import TransportError, open_transport
+from bench.transports.inproc import inproc_pair
+from bench.transports.linktest import EchoPeer, run_link_test
+from protocols import codec, frames
+
+
+def test_inproc_passes_encoded_frames():
+    bench, fw = inproc_pair()
+    with bench, fw:
+        values = {name: 1 for name in codec.signals("actuators")}
+        values.update(motor_duty=0.25, seq=41)
+        msgs = codec.encode("actuators", values)
+        fw.send("actuators", msgs)
+        kind, got = bench.recv(1.0)
+        assert kind == "actuators" and got == msgs
+        assert codec.decode(got)[1]["seq"] == 41
+        assert bench.stats["bytes_received"] == len(frames.pack(msgs))
+        assert bench.recv(0.01) is None
+        # a damaged payload is counted and dropped, never delivered
+        bench.rx_filter = lambda data: b"\x99" + data[1:]
+        fw.send("actuators", msgs)
+        assert bench.recv(0.05) is None
+        assert bench.stats["frames_rejected"] == 1
+
+
+def test_inproc_channel_end_taken_twice():
+    a = open_transport("inproc", role="bench", channel="twice")
+    try:
+        with pytest.raises(TransportError, match="already has a bench end"):
+            open_transport("inproc", role="bench", channel="twice")
+    finally:
+        a.close()
+
+
+def test_ten_thousand_frames_each_way():
+    with EchoPeer("inproc", {}) as peer:  # the echo is a thread: inproc never leaves the process
+        t = open_transport("inproc", role="bench", **peer.bench_options)
+        try:
+            r = run_link_test(t, 10_000)
+        finally:
+            t.close()
+    assert r["sent"] == r["received"] == 10_000
+    assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
+    assert r["transport_stats"]["bytes_received"] >= 10_000 * r["frame_bytes"]
