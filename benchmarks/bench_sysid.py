@@ -1,7 +1,8 @@
 """Benchmark: fitting a 60 s, 100 Hz single-pendulum release (Coulomb + viscous pivot friction).
 
 The bench's grey-box fit (the plant FMU as the model, one instance reset between candidates,
-10 ms communication step, 2 ms internal RK4) against the naive way: the same equations as a
+40 ms communication step read between samples as Hermite splines through the plant's rates,
+4 ms internal RK4: the settings `bench sysid pendulum-release` uses) against the naive way: the same equations as a
 Python right-hand side under scipy's solve_ivp (RK45, rtol 1e-8) inside the same least-squares
 loop, on the same data, in the same process (2 interleaved rounds, best of each). Prints times, their ratio and both
 estimates.
@@ -20,8 +21,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.sysid import pendulum_release as pr  # noqa: E402
-from bench.sysid.simulators import (FIT_H_INTERNAL, NaiveSingleLinkSimulator,  # noqa: E402
-                                    PlantSimulator)
+from bench.sysid.simulators import (RELEASE_H_INTERNAL, NaiveSingleLinkSimulator,  # noqa: E402
+                                    PlantSimulator, release_step)
 
 TRUTH = {"Fc1": 0.105, "fv1": 0.05}
 ROUNDS = 2
@@ -40,7 +41,8 @@ def main() -> int:
         log = pr.read(info["log"])
     t, theta, _ = pr._trimmed(log)
     base = pr.single_link_parameters()
-    makers = (("plant FMU (bench)", lambda: PlantSimulator(step=0.01, h_internal=FIT_H_INTERNAL)),
+    makers = (("plant FMU (bench)", lambda: PlantSimulator(step=release_step(0.01),
+                                                           h_internal=RELEASE_H_INTERNAL)),
               ("solve_ivp in the loop (naive)", lambda: NaiveSingleLinkSimulator(step=0.01)))
     best: dict = {}
     # interleaved rounds, best of each: the machine is shared, a round can be slowed by others

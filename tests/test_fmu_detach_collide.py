@@ -34,20 +34,22 @@ def test_violent_motor_driven_swing_exceeds_the_hold_capacity(make_plant):
     assert any("overload" in line for line in p.log), p.log[-5:]
 
 
-@pytest.mark.parametrize("f_hold, lets_go", [(60.0, True), (61.0, False)])
-def test_a_low_hold_capacity_lets_go_just_above_the_weight(make_plant, f_hold, lets_go):
-    """At rest the pull is the weight, (4.071 + 2.188) kg * 9.81 = 61.4 N."""
+@pytest.mark.parametrize("margin, lets_go", [(-0.5, True), (+0.01, False)])
+def test_a_hold_capacity_just_below_the_weight_lets_go(make_plant, margin, lets_go):
+    """At rest the pull is the weight, (4.071 + 2.188) kg * 9.81 = 61.4 N: F_hold_max 0.5 N
+    below it lets go at once; 0.01 N above it holds."""
     probe = make_plant()
     m = probe.parameters
     weight = (m["m1"] + m["m2"]) * m["g"]
-    f_hold = weight + (f_hold - 61.0)  # 1 N below / just at the weight
-    p = make_plant(parameters={"F_hold_max": f_hold, "obstacle_length": 0.0})
+    p = make_plant(parameters={"F_hold_max": weight + margin, "obstacle_length": 0.0})
     run = p.simulate(0.5, outputs=["detached", "F_orthogonal", "ee_y", "E_kin"])
-    assert bool(run["detached"][-1]) is (f_hold < weight)
+    assert bool(run["detached"][-1]) is lets_go
     if lets_go:
+        assert run["detached"][1] == 1.0  # in the first step
         assert run["ee_y"][-1] < run["ee_y"][0] - 0.5 * 9.81 * 0.45 ** 2  # falls freely
         assert np.all(np.isfinite(run["E_kin"]))
     else:
+        assert not np.any(run["detached"])
         assert run["F_orthogonal"][-1] == pytest.approx(weight, rel=1e-9)
 
 
@@ -118,7 +120,7 @@ def test_catch_only_within_the_jaw_distance_limit(make_plant, offset, catches):
     assert any(("catch" if catches else "miss") in line for line in p.log)
 
 
-def test_a_caught_robot_does_not_swing_and_an_open_jaw_does_not_catch(make_plant):
+def test_an_open_jaw_does_not_catch_and_closing_far_below_misses(make_plant):
     probe = make_plant()
     th1, th2 = pose_with_b_at(probe, -1.2, probe.parameters["line_y"])
     p = make_plant(parameters={"theta1_0": th1, "theta2_0": th2, "obstacle_length": 0.0})

@@ -84,3 +84,17 @@ def test_a_fit_whose_every_start_breaks_is_a_failure_not_a_user_error():
 
     with pytest.raises(SysidFailure, match="every start of the fit failed.*numerical failure"):
         fit(broken, [FreeParam("a", 1.0, 0, 2)], n_starts=2)
+
+
+def test_hermite_reading_between_samples_is_fourth_order():
+    from bench.sysid.common import on_log_times
+    ts = np.arange(0, 10.0001, 0.04)
+    w = 4.67
+    sim = {"t": ts, "theta1": 0.5 * np.sin(w * ts), "omega1": 0.5 * w * np.cos(w * ts)}
+    t = np.arange(0, 10, 0.01)
+    exact = 0.5 * np.sin(w * t)
+    herm = on_log_times(sim, t, ["theta1"])["theta1"]
+    lin = np.interp(t, ts, sim["theta1"])
+    bound = 0.04 ** 4 / 384 * 0.5 * w ** 4        # h^4/384 max|y''''|
+    assert np.max(np.abs(herm - exact)) <= bound * 1.01
+    assert np.max(np.abs(lin - exact)) > 100 * np.max(np.abs(herm - exact))

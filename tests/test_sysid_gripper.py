@@ -31,13 +31,13 @@ def test_margin_table_with_simulated_swings(tmp_path, fmu_paths, capsys):
     assert main(["sysid", "gripper-load", "--log", str(info["log"]), "--out",
                  str(tmp_path / "est"), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    for label in ("vibration damper", "swing-up", "jumper to main", "rigid fall"):
+    for label in ("vibration damper", "swing-up", "jumper to main", "fall from horizontal"):
         assert label in printed
     doc = __import__("json").loads((tmp_path / "est" / "estimates.json").read_text())
     sim = [m for m in doc["margins"] if m["source"] == "plant simulation"]
     assert len(sim) == len(gripper_load.STANDARD_SWINGS)
     weight = (4.071 + 2.188) * 9.81
-    # every swing loads the pivot with more than the robot's weight, and a rigid fall from
+    # every swing loads the pivot with more than the robot's weight, and a fall from
     # horizontal with about three times it (a point-mass pendulum gives exactly 3x)
     assert all(m["peak_N"] > weight for m in sim)
     assert 2.0 * weight < sim[1]["peak_N"] < 3.5 * weight

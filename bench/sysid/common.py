@@ -12,12 +12,39 @@ from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FitResult, nrmse_fit_percent, rms
 
 
+# Outputs whose time derivative the plant also outputs: these are interpolated as cubic Hermite
+# splines (4th-order accurate), which lets the fits use a communication step coarser than the log.
+DERIVATIVE = {"theta1": "omega1", "theta2": "omega2"}
+
+
+def hermite(t: np.ndarray, ts: np.ndarray, y: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    k = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2)
+    h = ts[k + 1] - ts[k]
+    s = (t - ts[k]) / h
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * y[k] + (s3 - 2 * s2 + s) * h * dy[k]
+            + (3 * s2 - 2 * s3) * y[k + 1] + (s3 - s2) * h * dy[k + 1])
+
+
 def on_log_times(sim: dict, t_log: np.ndarray, names: list[str]) -> dict[str, np.ndarray]:
-    """Simulated outputs interpolated onto the log's time stamps (both start at 0)."""
+    """Simulated outputs on the log's time stamps (both start at 0): Hermite where the
+    derivative was simulated too, linear otherwise."""
     ts = sim["t"]
     if ts[-1] < t_log[-1] - 1e-9:
         raise SysidError(f"simulation ended at {ts[-1]:.3f} s, before the log ({t_log[-1]:.3f} s)")
-    return {n: np.interp(t_log, ts, sim[n]) for n in names}
+    out = {}
+    for n in names:
+        d = DERIVATIVE.get(n)
+        if d in sim and len(ts) > 1:
+            out[n] = hermite(t_log, ts, sim[n], sim[d])
+        else:
+            out[n] = np.interp(t_log, ts, sim[n])
+    return out
+
+
+def with_derivatives(names: list[str]) -> list[str]:
+    """The outputs to simulate for ``names``, with the derivatives Hermite interpolation uses."""
+    return list(dict.fromkeys([*names, *(DERIVATIVE[n] for n in names if n in DERIVATIVE)]))
 
 
 def detect_release(t: np.ndarray, theta: np.ndarray, sigma: float, *, min_move: float = math.radians(0.25),
@@ -139,7 +166,7 @@ class TrajectoryProblem:
         else:
             where = {n: self.times.get(n, self.t) for n in names}
         end = max(float(v[-1]) for v in where.values())
-        run = self.sim.run(p, end + 1e-9, names, inputs=self.inputs, **kw)
+        run = self.sim.run(p, end + 1e-9, with_derivatives(names), inputs=self.inputs, **kw)
         out = {n: on_log_times(run, where[n], [n])[n] for n in names}
         for c, off in offsets.items():
             out[c] = out[c] + off

@@ -4,7 +4,7 @@ The whole robot hangs from the pivot, is released from a pose with the motor dis
 (freewheeling: no current, no torque) and swings to rest; θ1 from the potentiometer, θ2 from the
 elbow encoder. The four friction coefficients Fc1, fv1, Fc2, fv2 are fitted by simulating the plant
 FMU, together with the initial state (θ1, θ2 within ±2° of the first samples, ω1, ω2 free within
-±2 rad/s) and the two sensors' zero offsets (±5°) as nuisance parameters. No stiction in the fitted model (Fs1 = Fs2 = 0): a real robot's
+±5 rad/s) and the two sensors' zero offsets (±5°) as nuisance parameters. No stiction in the fitted model (Fs1 = Fs2 = 0): a real robot's
 stiction shows as late-swing residuals (thesis §6.3).
 """
 
@@ -20,7 +20,7 @@ from bench.sysid import logs, sensing
 from bench.sysid.common import TrajectoryProblem, detect_release, fit_block, write_json
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
-from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
+from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, plant_defaults, release_step
 
 NAME = "double-pendulum-release"
 FRICTION = ("Fc1", "fv1", "Fc2", "fv2")
@@ -106,8 +106,8 @@ def _state_params(t: np.ndarray, meas: dict, guess: dict | None = None,
     w2 = guess.get("omega2_0", _omega(t, meas["theta2"]))
     free = [FreeParam("theta1_0", guess.get("theta1_0", th1), th1 - d2, th1 + d2, "rad"),
             FreeParam("theta2_0", guess.get("theta2_0", th2), th2 - d2, th2 + d2, "rad"),
-            FreeParam("omega1_0", float(np.clip(w1, -1.9, 1.9)), -2.0, 2.0, "rad/s"),
-            FreeParam("omega2_0", float(np.clip(w2, -1.9, 1.9)), -2.0, 2.0, "rad/s")]
+            FreeParam("omega1_0", float(np.clip(w1, -4.9, 4.9)), -5.0, 5.0, "rad/s"),
+            FreeParam("omega2_0", float(np.clip(w2, -4.9, 4.9)), -5.0, 5.0, "rad/s")]
     if offsets is None:
         lim = math.radians(OFFSET_LIMIT_DEG)
         free += [FreeParam(f"{c}_offset", float(np.clip(off[c], -0.99 * lim, 0.99 * lim)),
@@ -158,7 +158,8 @@ def estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3,
     t, meas, t_release = _trimmed(log)
     free = [FreeParam(k, base[k], *BOUNDS[k]) for k in FRICTION] + _state_params(t, meas)
     own = sim is None
-    sim = sim or PlantSimulator(step=fit_step(log.dt), h_internal=FIT_H_INTERNAL)
+    # the elbow's faster motion wants the 2 ms RK4 step (4 ms moves Fc1 by 0.3σ)
+    sim = sim or PlantSimulator(step=release_step(log.dt), h_internal=FIT_H_INTERNAL)
     try:
         say(f"{NAME}: fitting Fc1, fv1, Fc2, fv2 and the initial state ({len(t)} samples)")
         prob, result = _fit(sim, base, t, meas, free, n_starts=n_starts, seed=seed,

@@ -35,7 +35,7 @@ TABLE_8_2 = [("vibration damper (Table 8.2, slope 0°)", 130.0),
 STANDARD_SWINGS = [
     ("release from the brachiation start pose (θ1 30°, θ2 60°, motor off)",
      {"theta1_0": math.radians(30), "theta2_0": math.radians(60)}, {"motor_enable": False}, 3.0),
-    ("rigid fall from horizontal (θ1 90°, θ2 0°, motor off)",
+    ("fall from horizontal, links aligned (θ1 90°, θ2 0°, motor off)",
      {"theta1_0": math.radians(90), "theta2_0": 0.0}, {"motor_enable": False}, 3.0),
     ("elbow kick from hanging (12 V step)",
      {"theta1_0": 0.0, "theta2_0": 0.0}, {"motor_enable": True, "motor_duty": 12 / 48}, 2.0),

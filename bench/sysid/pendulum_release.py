@@ -6,8 +6,8 @@ viscous only, by simulating the plant FMU itself with the elbow locked and m2 = 
 rigid link with link-1 parameters).
 
 Initial state: the log is trimmed at the release (see common.detect_release); θ(0) and ω(0) are
-then fitted as nuisance parameters, θ(0) within ±2° of the first sample and ω(0) within ±1 rad/s
-(a release from rest fits ω(0) ≈ 0), so neither a noisy first sample nor a trim a sample late
+then fitted as nuisance parameters, θ(0) within ±2° of the first sample and ω(0) within ±5 rad/s
+(a release from rest fits ω(0) ≈ 0; a log that starts mid-swing works too), so neither a noisy first sample nor a trim a sample late
 biases the friction. The pot's zero offset is fitted alongside (the swing's centre shows it).
 """
 
@@ -23,7 +23,8 @@ from bench.sysid import logs, sensing
 from bench.sysid.common import detect_release, fit_block, on_log_times, write_json
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit
-from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
+from bench.sysid.simulators import (RELEASE_H_INTERNAL, PlantSimulator, plant_defaults,
+                                    release_step)
 
 NAME = "pendulum-release"
 TABLE_6_1 = {"Fc1": 0.105, "fv1": 0.05}          # Coulomb+viscous fit of the thesis (truth default)
@@ -32,6 +33,7 @@ LINK_KEYS = ("m1", "lc1", "I1", "l1", "g")
 # position) is fitted with the initial state, within ±OFFSET_LIMIT_DEG. Not an FMU parameter.
 OFFSET = "theta1_offset"
 OFFSET_LIMIT_DEG = 5.0
+W_MAX = 5.0          # |ω(0)| bound, rad/s: a log may start mid-swing (a 60° release peaks at 3.3)
 CHANNELS = [logs.THETA1]
 
 
@@ -120,7 +122,7 @@ class _Problem:
         t = self.t if t is None else t
         p = self.params(x)
         offset = p.pop(OFFSET, 0.0)
-        out = self.sim.run(p, float(t[-1]) + 1e-9, ["theta1"])
+        out = self.sim.run(p, float(t[-1]) + 1e-9, ["theta1", "omega1"])
         return on_log_times(out, t, ["theta1"])["theta1"] + offset
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
@@ -145,10 +147,10 @@ def _initial_params(t: np.ndarray, theta: np.ndarray, guess: dict | None = None,
     guess = guess or {}
     off0 = offset if offset is not None else guess.get(OFFSET, swing_centre(theta))
     th0 = float(theta[0]) - off0
-    w0 = float(np.clip(guess.get("omega1_0", initial_rate(t, theta)), -0.99, 0.99))
+    w0 = float(np.clip(guess.get("omega1_0", initial_rate(t, theta)), -0.99 * W_MAX, 0.99 * W_MAX))
     free = [FreeParam("theta1_0", guess.get("theta1_0", th0), th0 - math.radians(2),
                       th0 + math.radians(2), "rad"),
-            FreeParam("omega1_0", w0, -1.0, 1.0, "rad/s")]
+            FreeParam("omega1_0", w0, -W_MAX, W_MAX, "rad/s")]
     if offset is None:
         lim = math.radians(OFFSET_LIMIT_DEG)
         free.append(FreeParam(OFFSET, float(np.clip(off0, -0.99 * lim, 0.99 * lim)), -lim, lim, "rad"))
@@ -228,7 +230,7 @@ def estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int
         raise SysidError(f"{log.source}: only {t[-1]:.2f} s of data after the release at "
                          f"t={t_release:.2f} s; need at least 2 s")
     own = sim is None
-    sim = sim or PlantSimulator(step=fit_step(log.dt), h_internal=FIT_H_INTERNAL)
+    sim = sim or PlantSimulator(step=release_step(log.dt), h_internal=RELEASE_H_INTERNAL)
     doc: dict = {
         "experiment": NAME, "log": log.source, "samples": int(len(t)), "sample_period": log.dt,
         "release_time": t_release, "duration_fitted": float(t[-1]),

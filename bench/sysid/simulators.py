@@ -18,15 +18,27 @@ from bench.sysid.errors import SysidError, SysidFailure
 
 Inputs = Callable[[float, dict], dict] | dict | None
 
-# Fits run the FMU with a coarser internal RK4 step than its default: at 2 ms the single-link
-# release differs from the 0.25 ms solution by < 1e-5 rad (100x below the pot's noise), and each
-# candidate simulates faster.
+# Fits run the FMU coarser than its defaults, at an accuracy far below the sensors' noise:
+# - internal RK4 step: 2 ms (double pendulum, motor step) differs from the FMU's 0.25 ms by
+#   < 1e-5 rad on a 60 s single-link release, 4 ms (single link) by < 2e-5 rad, 100x below the
+#   pot's noise (1.7e-3 rad); on the double pendulum 4 ms would move Fc1 by 0.3σ, 2 ms by < 0.02σ;
+# - communication step: angles are read between samples as cubic Hermite splines through the
+#   plant's own rates (common.on_log_times), so release fits step 40 ms for a 100 Hz log
+#   (< 1e-5 rad more); the motor current has no derivative output: its fits step at the log's
+#   rate and interpolate linearly.
 FIT_H_INTERNAL = 2e-3
+RELEASE_H_INTERNAL = 4e-3
+RELEASE_STEP = 0.04
 
 
 def fit_step(log_dt: float) -> float:
     """Communication step for fitting a log sampled every log_dt (outputs interpolated onto it)."""
     return float(min(max(log_dt, 0.002), 0.02))
+
+
+def release_step(log_dt: float) -> float:
+    """Communication step for the release fits (angles only, Hermite interpolated)."""
+    return float(max(log_dt, RELEASE_STEP))
 
 
 _DEFAULTS: dict | None = None

@@ -115,6 +115,16 @@ static void describe_bounds(const PlantVarInfo *vi, char *buf, size_t n) {
     }
 }
 
+/* Parameters each within its range can still combine into overflowing outputs (huge speeds on
+ * huge masses...): refused at initialisation, naming the output. */
+static bool initial_outputs_finite(PlantInstance *inst) {
+    const char *bad = plant_nonfinite_output(&inst->plant);
+    if (!bad) return true;
+    inst_error(inst, "invalid parameters: they give a non-finite initial %s (check the masses, "
+               "lengths, inertias, speeds and motor constants)", bad);
+    return false;
+}
+
 /* Outputs before the first step come from the initial state of the present parameters. */
 static InstStatus ensure_initial_outputs(PlantInstance *inst) {
     if (inst->phase == IS_STEP || inst->phase == IS_TERMINATED) {
@@ -134,6 +144,7 @@ static InstStatus ensure_initial_outputs(PlantInstance *inst) {
         return ST_ERROR;
     }
     plant_initialize(&inst->plant, inst->plant.s.time);
+    if (!initial_outputs_finite(inst)) return ST_ERROR;
     inst->init_dirty = false;
     inst->outputs_dirty = false;
     return ST_OK;
@@ -237,6 +248,7 @@ InstStatus inst_exit_initialization(PlantInstance *inst) {
         return ST_ERROR;
     }
     plant_initialize(&inst->plant, inst->plant.s.time);
+    if (!initial_outputs_finite(inst)) return ST_ERROR;
     inst->init_dirty = false;
     inst->outputs_dirty = false;
     inst->phase = IS_STEP;

@@ -166,6 +166,15 @@ void plant_update_outputs(Plant *m) {
     y->stuck2 = s->stuck[1] || p->elbow_locked;
 }
 
+const char *plant_nonfinite_output(const Plant *m) {
+    for (unsigned vr = 1; vr < PLANT_NUM_VR; vr++) {
+        const PlantVarInfo *vi = &PLANT_VARS[vr];
+        if (vi->causality != PV_OUTPUT || vi->type != PV_FLOAT64) continue;
+        if (!isfinite(*(const double *)((const char *)&m->v + vi->offset))) return vi->name;
+    }
+    return NULL;
+}
+
 /* ------------------------------------------------------------------------------------------ */
 /* Hand-over: re-root the chain at the other gripper, keeping the physical state               */
 
@@ -271,6 +280,10 @@ void plant_initialize(Plant *m, double start_time) {
 /* Time stepping                                                                                */
 
 #define NY 10  /* q[4], v[4], E_elec, i2t */
+/* Beyond these the integration has blown up (extreme parameters, a too-long h_internal): treated
+ * as a numerical failure before squares of the state overflow into non-finite outputs. */
+#define SPEED_MAX 1e6     /* rad/s, m/s */
+#define POSITION_MAX 1e9  /* m, rad */
 
 static bool derivative(const Plant *m, const double y[NY], double dy[NY], PlantEval *e) {
     const PlantParams *p = &m->v.p;
@@ -452,6 +465,8 @@ static bool substep(Plant *m, double h) {
             yt[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             if (!isfinite(yt[i])) return false;
         }
+        for (int i = 0; i < 4; i++)
+            if (!(fabs(yt[i]) <= POSITION_MAX && fabs(yt[4 + i]) <= SPEED_MAX)) return false;
         memcpy(s->q, yt, sizeof s->q);
         memcpy(s->v, yt + 4, sizeof s->v);
         s->E_elec = yt[8];
@@ -470,6 +485,7 @@ bool plant_advance(Plant *m, double h, char *msg, size_t n) {
     if (nsub < 1.0) nsub = 1.0;
     const long N = (long)nsub;
     const double dt = h / (double)N;
+    const PlantState at_start = m->s;
     for (long i = 0; i < N; i++) {
         PlantState saved = m->s;
         if (!substep(m, dt)) {
@@ -477,12 +493,22 @@ bool plant_advance(Plant *m, double h, char *msg, size_t n) {
             m->s.mode = MODE_FROZEN;
             memset(m->s.v, 0, sizeof m->s.v);
             snprintf(msg, n, "numerical failure at t = %.9g s (singular mass matrix or non-finite "
-                     "state); the plant is frozen, reset to continue", saved.time);
+                     "or runaway state); the plant is frozen, reset to continue", saved.time);
             plant_update_outputs(m);
             return false;
         }
     }
     m->s.time = t_end;
     plant_update_outputs(m);
+    const char *bad = plant_nonfinite_output(m);
+    if (bad) {  /* a finite state whose outputs overflow: back to the step's start, frozen */
+        m->s = at_start;
+        m->s.mode = MODE_FROZEN;
+        memset(m->s.v, 0, sizeof m->s.v);
+        snprintf(msg, n, "numerical failure at t = %.9g s (output %s is not finite); the plant "
+                 "is frozen, reset to continue", at_start.time, bad);
+        plant_update_outputs(m);
+        return false;
+    }
     return true;
 }

@@ -78,4 +78,7 @@ bool plant_advance(Plant *m, double h, char *msg, size_t n);
 /* Recompute the outputs from the present state and inputs. */
 void plant_update_outputs(Plant *m);
 
+/* The name of the first Float64 output that is not finite, or NULL when all are. */
+const char *plant_nonfinite_output(const Plant *m);
+
 #endif

@@ -106,6 +106,8 @@ static int in_bounds(const PlantVarInfo *vi, double x) {
 static double random_valid(const PlantVarInfo *vi, double def) {
     double x;
     if (strcmp(vi->name, "h_internal") == 0) return urange(0.05e-3, 1e-3);  /* keeps runs short */
+    if (vi->bounded && isfinite(vi->hi) && chance(0.04))  /* the range's far end: no overflow */
+        return vi->hi_excl ? vi->hi * (1.0 - 1e-12) : vi->hi;
     if (def > 0.0) {
         x = def * pow(10.0, chance(0.05) ? urange(-8.0, 8.0) : urange(-1.0, 1.0));
     } else if (vi->bounded && vi->lo == 0.0) {
