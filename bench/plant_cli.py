@@ -43,6 +43,9 @@ def register(subparsers) -> None:
                             "without --duty/--duty-step the motor is disabled (free swing)")
     drive.add_argument("--duty-step", metavar="T:U",
                        help="duty 0 until T seconds, then U (enables the motor)")
+    swing.add_argument("--params", type=Path, metavar="FILE",
+                       help="load FMU parameters from a parameter file (.toml/.json, e.g. the "
+                            "params.toml a `bench sysid` estimate writes); --param wins over it")
     swing.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                        help="override an FMU parameter (SI units; repeatable; see `bench plant "
                             "info`)")
@@ -125,11 +128,20 @@ def _check_args(args) -> None:
 
 # --- swing ------------------------------------------------------------------------------------
 
+def _load_params_file(path: Path) -> dict[str, float]:
+    from bench.plant_params import ParameterFileError, load
+    try:
+        return load(path)
+    except ParameterFileError as exc:
+        raise UserError(str(exc)) from None
+
+
 def cmd_swing(args) -> int:
     from bench.plant import FmuStatusError, Plant, PlantError
 
     _check_args(args)
-    params = parse_params(args.param)
+    params = _load_params_file(args.params) if args.params else {}
+    params.update(parse_params(args.param))
     pose = {"theta1_0": math.radians(args.theta1), "theta2_0": math.radians(args.theta2),
             "omega1_0": math.radians(args.omega1), "omega2_0": math.radians(args.omega2)}
     for name in pose:

@@ -8,7 +8,7 @@ import pytest
 
 from bench.cli import main
 from bench.sysid import gripper_load, logs
-from bench.sysid import params as params_file
+from bench import plant_params as params_file
 from bench.sysid.errors import SysidError
 
 

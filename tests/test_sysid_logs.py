@@ -10,7 +10,7 @@ import pytest
 
 from bench.cli import main
 from bench.sysid import logs, sensing
-from bench.sysid import params as params_file
+from bench import plant_params as params_file
 from bench.sysid.errors import SysidError
 from bench.sysid.pendulum_release import read as read_release
 
@@ -159,26 +159,6 @@ def test_cli_usage_errors_exit_2(tmp_path, capsys):
     assert main(["sysid", "pendulum-release", "simulate", "--out", str(tmp_path),
                  "--param", "m9=3"]) == 2
     assert "m9" in capsys.readouterr().err
-
-
-def test_parameter_file_round_trip_and_checks(tmp_path):
-    for suffix in (".toml", ".json"):
-        p = params_file.save(tmp_path / f"p{suffix}", {"Fc1": 0.1, "fv1": 0.05},
-                             uncertainty={"Fc1": 0.001}, meta={"source": "test"})
-        full = params_file.load_full(p)
-        assert full["parameters"] == {"Fc1": 0.1, "fv1": 0.05}
-        assert full["uncertainty"] == {"Fc1": 0.001}
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[parameters]\nFcl = 0.1\n")
-    with pytest.raises(SysidError, match="unknown plant parameter.*Fcl"):
-        params_file.load(bad)
-    flat = tmp_path / "flat.json"
-    flat.write_text('{"fv2": 0.2}')
-    assert params_file.load(flat) == {"fv2": 0.2}
-    nan = tmp_path / "nan.json"
-    nan.write_text('{"parameters": {"fv2": "x"}}')
-    with pytest.raises(SysidError, match="not a finite number"):
-        params_file.load(nan)
 
 
 def test_write_csv_reads_back(tmp_path):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from bench.cli import main
-from bench.sysid import params as params_file
+from bench import plant_params as params_file
 from bench.sysid import pendulum_release as pr
 from bench.sysid import sensing
 

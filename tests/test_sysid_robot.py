@@ -12,7 +12,7 @@ import pytest
 
 from bench.cli import main
 from bench.sysid import current_limits, double_pendulum, motor_step
-from bench.sysid import params as params_file
+from bench import plant_params as params_file
 from bench.sysid.errors import SysidError
 
 

@@ -116,10 +116,11 @@ def _experiment_options(name, p, g, s) -> None:
 
 
 def run(args) -> int:
+    from bench.plant_params import ParameterFileError
     from bench.sysid.errors import SysidError, SysidFailure
     try:
         return _run(args)
-    except SysidError as exc:
+    except (SysidError, ParameterFileError) as exc:
         raise UserError(str(exc)) from None
     except SysidFailure as exc:
         print(f"bench: sysid failed: {exc}", file=sys.stderr)
@@ -133,7 +134,7 @@ def _say(args):
 
 
 def _overrides(args) -> dict:
-    from bench.sysid import params as params_file
+    from bench import plant_params as params_file
     from bench.sysid.common import parse_assignments
     out = {}
     if getattr(args, "params", None):

@@ -161,7 +161,7 @@ def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 12.0, duratio
 
 def outputs(out: Path, doc: dict, t: np.ndarray, current: np.ndarray) -> None:
     """estimates.json, params.toml (when a limit was seen), current.png and report.md."""
-    from bench.sysid import params as params_file
+    from bench import plant_params as params_file
     from bench.sysid import plots
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "estimates.json", doc)

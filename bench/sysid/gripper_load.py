@@ -123,7 +123,7 @@ def format_table(doc: dict) -> str:
 
 
 def _outputs(out: Path, doc: dict, log: logs.Log) -> None:
-    from bench.sysid import params as params_file
+    from bench import plant_params as params_file
     from bench.sysid import plots
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "estimates.json", doc)

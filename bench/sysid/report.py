@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.sysid import params as params_file
+from bench import plant_params as params_file
 from bench.sysid import plots
 from bench.sysid.common import write_json
 

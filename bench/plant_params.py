@@ -1,5 +1,7 @@
 """Parameter files: FMU parameter name -> value, the way identified parameters flow back to the plant.
 
+`bench sysid ...` writes them; `bench plant swing --params FILE` (and every later runner) loads them.
+
 Format (TOML or JSON, chosen by suffix; see docs/CONTRACTS.md "Parameter files")::
 
     # bench sysid pendulum-release, 2026-12-12
@@ -21,34 +23,26 @@ import math
 import tomllib
 from pathlib import Path
 
-from bench.sysid.errors import SysidError
-
-# The FMU's parameter names (docs/CONTRACTS.md). A file naming anything else is an error, so a typo
-# does not silently leave the plant at its default.
-FMU_PARAMETERS = frozenset("""
-m1 m2 l1 l2 lc1 lc2 I1 I2 g Fc1 Fc2 fv1 fv2 Fs1 Fs2 k_m R_m N_gear eta_gear V_supply I_peak I_cont
-t_peak theta1_0 theta2_0 omega1_0 omega2_0 line_y F_hold_max omega_th line_slope t_close jaw_opening
-obstacle_x obstacle_length obstacle_height elbow_locked T_ambient
-""".split())
+from functools import cache
 
 
-_FROM_FMU: frozenset[str] | None = None
+class ParameterFileError(ValueError):
+    """A parameter file that cannot be used, worded for the user (what and where)."""
 
 
+@cache
 def known_parameters() -> frozenset[str]:
-    """The parameter names the plant accepts: from the FMU when it can be read, else the contract."""
-    global _FROM_FMU
-    if _FROM_FMU is None:
-        try:
-            from fmpy import read_model_description
+    """The parameter names the plant accepts, read from the built FMU (their one source of truth).
 
-            from bench.plant import default_fmu_path
-            md = read_model_description(str(default_fmu_path(fmi=3)))
-            _FROM_FMU = frozenset(v.name for v in md.modelVariables
-                                  if v.causality in ("parameter", "structuralParameter"))
-        except Exception:      # no FMU built yet: the contract's list
-            _FROM_FMU = frozenset()
-    return _FROM_FMU or FMU_PARAMETERS
+    A file naming anything else is an error, so a typo does not silently leave the plant at its
+    default. Raises bench.plant.FmuNotFoundError (saying how to build) when no FMU is built.
+    """
+    from fmpy import read_model_description
+
+    from bench.plant import default_fmu_path
+    md = read_model_description(str(default_fmu_path(fmi=3)))
+    return frozenset(v.name for v in md.modelVariables
+                     if v.causality in ("parameter", "structuralParameter"))
 
 
 def save(path: str | Path, parameters: dict[str, float], *, uncertainty: dict[str, float] | None = None,
@@ -66,7 +60,7 @@ def save(path: str | Path, parameters: dict[str, float], *, uncertainty: dict[st
     elif path.suffix.lower() == ".toml":
         path.write_text(_to_toml(tables))
     else:
-        raise SysidError(f"{path}: parameter files are .toml or .json")
+        raise ParameterFileError(f"{path}: parameter files are .toml or .json")
     return path
 
 
@@ -78,29 +72,29 @@ def load(path: str | Path) -> dict[str, float]:
 def load_full(path: str | Path) -> dict[str, dict]:
     path = Path(path)
     if not path.is_file():
-        raise SysidError(f"{path}: no such parameter file")
+        raise ParameterFileError(f"{path}: no such parameter file")
     try:
         if path.suffix.lower() == ".json":
             data = json.loads(path.read_text())
         elif path.suffix.lower() == ".toml":
             data = tomllib.loads(path.read_text())
         else:
-            raise SysidError(f"{path}: parameter files are .toml or .json")
+            raise ParameterFileError(f"{path}: parameter files are .toml or .json")
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise SysidError(f"{path}: not a valid parameter file: {exc}")
+        raise ParameterFileError(f"{path}: not a valid parameter file: {exc}")
     if not isinstance(data, dict):
-        raise SysidError(f"{path}: expected a table of parameters")
+        raise ParameterFileError(f"{path}: expected a table of parameters")
     if "parameters" not in data:
         data = {"parameters": data}
     params = data["parameters"]
     if not isinstance(params, dict):
-        raise SysidError(f"{path}: [parameters] must be a table of name = value")
+        raise ParameterFileError(f"{path}: [parameters] must be a table of name = value")
     out: dict[str, float] = {}
     for k, v in params.items():
         if isinstance(v, bool):
             v = float(v)
         if not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-            raise SysidError(f"{path}: parameter {k!r} = {v!r} is not a finite number")
+            raise ParameterFileError(f"{path}: parameter {k!r} = {v!r} is not a finite number")
         out[k] = float(v)
     _check_names(out, str(path))
     return {"parameters": out, "uncertainty": dict(data.get("uncertainty", {})),
@@ -110,7 +104,7 @@ def load_full(path: str | Path) -> dict[str, dict]:
 def _check_names(params: dict[str, float], where: str) -> None:
     unknown = sorted(set(params) - known_parameters())
     if unknown:
-        raise SysidError(f"{where}: unknown plant parameter(s) {', '.join(unknown)} "
+        raise ParameterFileError(f"{where}: unknown plant parameter(s) {', '.join(unknown)} "
                          f"(the FMU's names are listed in docs/CONTRACTS.md)")
 
 

@@ -1,0 +1,56 @@
+"""Parameter files: identified parameters flow back into the plant."""
+
+import csv
+
+import pytest
+
+from bench import plant_params as params_file
+from bench.cli import main
+from bench.plant_params import ParameterFileError
+
+
+def test_parameter_file_round_trip_and_checks(tmp_path):
+    for suffix in (".toml", ".json"):
+        p = params_file.save(tmp_path / f"p{suffix}", {"Fc1": 0.1, "fv1": 0.05},
+                             uncertainty={"Fc1": 0.001}, meta={"source": "test"})
+        full = params_file.load_full(p)
+        assert full["parameters"] == {"Fc1": 0.1, "fv1": 0.05}
+        assert full["uncertainty"] == {"Fc1": 0.001}
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[parameters]\nFcl = 0.1\n")
+    with pytest.raises(ParameterFileError, match="unknown plant parameter.*Fcl"):
+        params_file.load(bad)
+    flat = tmp_path / "flat.json"
+    flat.write_text('{"fv2": 0.2}')
+    assert params_file.load(flat) == {"fv2": 0.2}
+    nan = tmp_path / "nan.json"
+    nan.write_text('{"parameters": {"fv2": "x"}}')
+    with pytest.raises(ParameterFileError, match="not a finite number"):
+        params_file.load(nan)
+
+
+
+def test_swing_loads_a_parameter_file_and_the_option_wins(tmp_path, fmu3_path):
+    p = params_file.save(tmp_path / "id.toml", {"fv1": 2.0, "fv2": 2.0, "Fc1": 0.0, "Fc2": 0.0})
+    runs = {}
+    for name, extra in (("file", []), ("file_then_param", ["--param", "fv1=0"]), ("none", None)):
+        argv = ["plant", "swing", "--theta1", "30", "--duration", "3", "--no-plot",
+                "--out", str(tmp_path / name)]
+        if extra is not None:
+            argv += ["--params", str(p)] + extra
+        assert main(argv) == 0
+        with open(tmp_path / name / "swing.csv") as f:
+            rows = list(csv.DictReader(f))
+        mech = [float(r["E_kin"]) + float(r["E_pot"]) for r in rows]
+        runs[name] = mech[0] - mech[-1]  # mechanical energy lost to friction, J
+    # heavy viscous friction from the file dissipates far more than the defaults, and --param
+    # fv1=0 on top of the file changes the run (the option wins over the file)
+    assert runs["file"] > 2 * runs["none"] > 0
+    assert abs(runs["file_then_param"] - runs["file"]) > 0.05 * runs["file"]
+
+
+def test_swing_refuses_a_bad_parameter_file(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[parameters]\nFcl = 0.1\n")
+    assert main(["plant", "swing", "--params", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "Fcl" in capsys.readouterr().err
