@@ -239,15 +239,22 @@ def parse_faults(tables) -> list[Fault]:
     return [parse_fault(i, t) for i, t in enumerate(tables)]
 
 
-def load_faults(path: str | Path) -> list[Fault]:
-    """Read the [[faults]] tables of a TOML scenario file."""
+def read_scenario(path: str | Path) -> dict:
+    """A TOML scenario file's tables; an unreadable or malformed file says so, naming it."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise FaultSpecError(f"{path}: cannot read scenario: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise FaultSpecError(f"{path}: not valid TOML: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise FaultSpecError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load_faults(path: str | Path) -> list[Fault]:
+    """Read the [[faults]] tables of a TOML scenario file."""
+    data = read_scenario(path)
     try:
         return parse_faults(data.get("faults"))
     except FaultSpecError as exc:

@@ -221,6 +221,19 @@ class _Backend:
         self._get = {k: (self._bind(g), g) for k, (g, _) in names.items()}
         self._set = {k: (self._bind(s), s) for k, (_, s) in names.items()}
 
+    # the same calls in both FMI versions (fmpy names them alike)
+    def exit_init(self):
+        self.fmu.exitInitializationMode()
+
+    def reset(self):
+        self.fmu.reset()
+
+    def terminate(self):
+        self.fmu.terminate()
+
+    def free(self):
+        self.fmu.freeInstance()
+
 
 class _Fmi3Backend(_Backend):
     bool_t = ctypes.c_bool
@@ -258,24 +271,12 @@ class _Fmi3Backend(_Backend):
     def enter_init(self, start_time):
         self.fmu.enterInitializationMode(startTime=start_time)
 
-    def exit_init(self):
-        self.fmu.exitInitializationMode()
-
     def do_step(self, t, h) -> bool:
         e, term, early, last = self._refs
         status = self._doStep(self._inst, t, h, True, e, term, early, last)
         if status > 1:
             raise FMICallException("fmi3DoStep", status)
         return self._terminate.value
-
-    def reset(self):
-        self.fmu.reset()
-
-    def terminate(self):
-        self.fmu.terminate()
-
-    def free(self):
-        self.fmu.freeInstance()
 
 
 class _Fmi2Backend(_Backend):
@@ -322,23 +323,11 @@ class _Fmi2Backend(_Backend):
         self.fmu.setupExperiment(startTime=start_time)
         self.fmu.enterInitializationMode()
 
-    def exit_init(self):
-        self.fmu.exitInitializationMode()
-
     def do_step(self, t, h) -> bool:
         status = self._doStep(self._inst, t, h, 1)
         if status > 1:
             raise FMICallException("fmi2DoStep", status)
         return False
-
-    def reset(self):
-        self.fmu.reset()
-
-    def terminate(self):
-        self.fmu.terminate()
-
-    def free(self):
-        self.fmu.freeInstance()
 
 
 # --- cached batch access -----------------------------------------------------------------------
@@ -541,15 +530,7 @@ class Plant:
     # parameters and inputs -----------------------------------------------------------------
     def set_parameters(self, values: Mapping[str, object]) -> None:
         """Store parameter overrides (None drops one); they apply from the next reset()."""
-        checked = {}
-        for name, value in values.items():
-            var = self._lookup(name, "parameter")
-            checked[name] = None if value is None else var.convert(value)
-        for name, value in checked.items():
-            if value is None:
-                self._overrides.pop(name, None)
-            else:
-                self._overrides[name] = value
+        self._store(self._overrides, values, "parameter")
 
     def set_initial_inputs(self, values: Mapping[str, object]) -> None:
         """Inputs to set during initialisation (None drops one), from the next reset() on.
@@ -557,15 +538,19 @@ class Plant:
         For states that depend on an input at t = 0, e.g. ``gripper_cmd`` true at
         initialisation starts the free gripper closed (caught if the line is in its jaw).
         """
+        self._store(self._initial_inputs, values, "input")
+
+    def _store(self, into: dict, values: Mapping[str, object], causality: str) -> None:
+        """Check every name and value first (all or nothing), then apply; None drops a name."""
         checked = {}
         for name, value in values.items():
-            var = self._lookup(name, "input")
+            var = self._lookup(name, causality)
             checked[name] = None if value is None else var.convert(value)
         for name, value in checked.items():
             if value is None:
-                self._initial_inputs.pop(name, None)
+                into.pop(name, None)
             else:
-                self._initial_inputs[name] = value
+                into[name] = value
 
     @property
     def parameters(self) -> dict[str, object]:
@@ -656,6 +641,13 @@ class Plant:
             raise self._backend.fail(exc, "reset") from None
         self._initialize()
 
+    def _ended(self, t: float) -> PlantError:
+        """The FMU asked to stop at ``t``: the plant is terminated until reset()."""
+        self._state = "terminated"
+        self.time = t
+        return PlantError(f"the FMU ended the simulation at t = {t:.6g} s: "
+                          + ("; ".join(self._take_log()) or "no message"))
+
     def step(self, n: int = 1, dt: float | None = None, at: float | None = None) -> None:
         """Advance ``n`` communication steps of ``dt`` (default: the step size)."""
         self._require("stepping", "step")
@@ -665,10 +657,7 @@ class Plant:
         try:
             for _ in range(n):
                 if backend.do_step(t, h):
-                    self._state = "terminated"
-                    self.time = t + h
-                    raise PlantError(f"the FMU ended the simulation at t = {self.time:.6g} s: "
-                                     + ("; ".join(self._take_log()) or "no message"))
+                    raise self._ended(t + h)
                 t += h
         except FMICallException as exc:
             self._state = "error"
@@ -710,10 +699,8 @@ class Plant:
                             writer = self.input_writer(tuple(u))
                         writer.write(tuple(u.values()))
                 if backend.do_step(t, h):
-                    self._state = "terminated"
                     t += h
-                    raise PlantError(f"the FMU ended the simulation at t = {t:.6g} s: "
-                                     + ("; ".join(self._take_log()) or "no message"))
+                    raise self._ended(t)
                 t += h
                 if k % every == 0:
                     data[row] = reader.read()

@@ -82,6 +82,8 @@ def load_full(path: str | Path) -> dict[str, dict]:
             raise ParameterFileError(f"{path}: parameter files are .toml or .json")
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ParameterFileError(f"{path}: not a valid parameter file: {exc}")
+    except UnicodeDecodeError:
+        raise ParameterFileError(f"{path}: not a valid parameter file: not UTF-8 text") from None
     if not isinstance(data, dict):
         raise ParameterFileError(f"{path}: expected a table of parameters")
     if "parameters" not in data:
@@ -97,6 +99,9 @@ def load_full(path: str | Path) -> dict[str, dict]:
             raise ParameterFileError(f"{path}: parameter {k!r} = {v!r} is not a finite number")
         out[k] = float(v)
     _check_names(out, str(path))
+    for table in ("uncertainty", "meta"):
+        if not isinstance(data.get(table, {}), dict):
+            raise ParameterFileError(f"{path}: [{table}] must be a table of name = value")
     return {"parameters": out, "uncertainty": dict(data.get("uncertainty", {})),
             "meta": dict(data.get("meta", {}))}
 

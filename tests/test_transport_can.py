@@ -9,9 +9,10 @@ import serial
 
 from bench.transports import TransportError, open_transport
 from bench.transports.faults import FaultyTransport
-from bench.transports.linktest import EchoPeer, run_link_test, sensor_frame
+from bench.transports.linktest import sensor_frame
 from bench.transports.pty import LinkedPty
 from protocols import codec
+from tests.link_helpers import echo_link_test
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -86,12 +87,7 @@ N_SENSOR_FRAMES = 10_000
 
 def test_ten_thousand_sensor_frames_each_way_on_the_virtual_bus():
     n = N_SENSOR_FRAMES
-    with EchoPeer("can", {"interface": "virtual"}) as peer:
-        t = open_transport("can", role="bench", **peer.bench_options)
-        try:
-            r = run_link_test(t, n)
-        finally:
-            t.close()
+    r = echo_link_test("can", {"interface": "virtual"}, n)
     assert r["sent"] == r["received"] == n
     assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
     assert r["transport_stats"]["can_frames_received"] >= n * SENSOR_CAN_FRAMES  # + the peer handshake
@@ -99,12 +95,7 @@ def test_ten_thousand_sensor_frames_each_way_on_the_virtual_bus():
 
 def test_ten_thousand_sensor_frames_each_way_between_processes_over_slcan():
     n = N_SENSOR_FRAMES
-    with EchoPeer("can", {"interface": "slcan", "bitrate": 1_000_000}) as peer:
-        t = open_transport("can", role="bench", **peer.bench_options)
-        try:
-            r = run_link_test(t, n, drain_timeout=3.0)
-        finally:
-            t.close()
+    r = echo_link_test("can", {"interface": "slcan", "bitrate": 1_000_000}, n, drain_timeout=3.0)
     assert r["sent"] == r["received"] == n
     assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
     assert r["transport_stats"]["can_frames_received"] >= n * SENSOR_CAN_FRAMES  # + the peer handshake
@@ -113,13 +104,8 @@ def test_ten_thousand_sensor_frames_each_way_between_processes_over_slcan():
 
 def test_dropped_messages_are_counted_as_lost():
     n, p = 2000, 0.05
-    with EchoPeer("can", {"interface": "virtual"}) as peer:
-        t = FaultyTransport(open_transport("can", role="bench", **peer.bench_options),
-                            recv={"drop_messages": p}, seed=9)
-        try:
-            r = run_link_test(t, n, drain_timeout=2.0)
-        finally:
-            t.close()
+    r = echo_link_test("can", {"interface": "virtual"}, n, recv={"drop_messages": p}, seed=9,
+                       drain_timeout=2.0)
     assert r["lost"] == r["transport_stats"]["faults"]["dropped_messages"]
     assert abs(r["lost"] - n * p) < 5 * math.sqrt(n * p * (1 - p))
 

@@ -4,8 +4,8 @@ import pytest
 
 from bench.transports import TransportError, open_transport
 from bench.transports.inproc import inproc_pair
-from bench.transports.linktest import EchoPeer, run_link_test
 from protocols import codec, frames
+from tests.link_helpers import echo_link_test
 
 
 def test_inproc_passes_encoded_frames():
@@ -37,12 +37,7 @@ def test_inproc_channel_end_taken_twice():
 
 
 def test_ten_thousand_frames_each_way():
-    with EchoPeer("inproc", {}) as peer:  # the echo is a thread: inproc never leaves the process
-        t = open_transport("inproc", role="bench", **peer.bench_options)
-        try:
-            r = run_link_test(t, 10_000)
-        finally:
-            t.close()
+    r = echo_link_test("inproc", {}, 10_000)  # the echo is a thread: inproc never leaves the process
     assert r["sent"] == r["received"] == 10_000
     assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
     assert r["transport_stats"]["bytes_received"] >= 10_000 * r["frame_bytes"]

@@ -7,11 +7,11 @@ import pytest
 import serial
 
 from bench.transports import open_transport
-from bench.transports.faults import FaultyTransport
-from bench.transports.linktest import EchoPeer, run_link_test, sensor_frame
+from bench.transports.linktest import sensor_frame
 from bench.transports.pty import LinkedPty
 from protocols.frames import pack
 from protocols.serial_framing import encode_packet
+from tests.link_helpers import echo_link_test
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -85,12 +85,7 @@ def test_serial_frames_and_decoder_resynchronises():
 
 
 def test_ten_thousand_frames_each_way_between_processes():
-    with EchoPeer("serial", {}) as peer:
-        t = open_transport("serial", role="bench", **peer.bench_options)
-        try:
-            r = run_link_test(t, 10_000)
-        finally:
-            t.close()
+    r = echo_link_test("serial", {}, 10_000)
     assert r["sent"] == r["received"] == 10_000
     assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
     assert sum(r["transport_stats"]["decoder_errors"].values()) == 0
@@ -98,13 +93,7 @@ def test_ten_thousand_frames_each_way_between_processes():
 
 
 def _faulty_link_test(n, send=None, recv=None, seed=5):
-    with EchoPeer("serial", {}) as peer:
-        t = FaultyTransport(open_transport("serial", role="bench", **peer.bench_options),
-                            send=send, recv=recv, seed=seed)
-        try:
-            return run_link_test(t, n, drain_timeout=2.0)
-        finally:
-            t.close()
+    return echo_link_test("serial", {}, n, send=send, recv=recv, seed=seed, drain_timeout=2.0)
 
 
 def test_dropped_messages_are_counted_as_lost():

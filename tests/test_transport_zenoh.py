@@ -6,9 +6,9 @@ import math
 import pytest
 
 from bench.transports import TransportError, open_transport
-from bench.transports.faults import FaultyTransport
 from bench.transports.linktest import EchoPeer, LinkBroken, free_tcp_port, run_link_test
 from bench.transports.zenohlink import key_for, make_config
+from tests.link_helpers import echo_link_test
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -58,17 +58,8 @@ def test_in_process_pair_does_not_hear_itself():
         fw.close()
 
 
-def _link(peer):
-    return open_transport("zenoh", role="bench", **peer.bench_options)
-
-
 def test_ten_thousand_frames_each_way_between_processes():
-    with EchoPeer("zenoh", {}) as peer:
-        t = _link(peer)
-        try:
-            r = run_link_test(t, 10_000)
-        finally:
-            t.close()
+    r = echo_link_test("zenoh", {}, 10_000)
     assert r["sent"] == r["received"] == 10_000
     assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
 
@@ -76,7 +67,7 @@ def test_ten_thousand_frames_each_way_between_processes():
 @pytest.mark.parametrize("bench_mode", ["listen", "connect"])
 def test_traffic_resumes_after_the_peer_is_killed_and_restarted(bench_mode):
     with EchoPeer("zenoh", {"mode": bench_mode}) as peer:
-        t = _link(peer)
+        t = open_transport("zenoh", role="bench", **peer.bench_options)
         try:
             before = run_link_test(t, 500)
             assert before["received"] == 500
@@ -93,24 +84,14 @@ def test_traffic_resumes_after_the_peer_is_killed_and_restarted(bench_mode):
 
 def test_dropped_messages_are_counted_as_lost():
     n, p = 2000, 0.05
-    with EchoPeer("zenoh", {}) as peer:
-        t = FaultyTransport(_link(peer), send={"drop_messages": p}, seed=2)
-        try:
-            r = run_link_test(t, n, drain_timeout=2.0)
-        finally:
-            t.close()
+    r = echo_link_test("zenoh", {}, n, send={"drop_messages": p}, seed=2, drain_timeout=2.0)
     assert r["lost"] == r["transport_stats"]["faults"]["dropped_messages"]
     assert abs(r["lost"] - n * p) < 5 * math.sqrt(n * p * (1 - p))
 
 
 def test_corrupted_payloads_are_counted_as_corrupt():
     n = 2000
-    with EchoPeer("zenoh", {}) as peer:
-        t = FaultyTransport(_link(peer), recv={"corrupt_bytes": 0.01}, seed=4)
-        try:
-            r = run_link_test(t, n, drain_timeout=2.0)
-        finally:
-            t.close()
+    r = echo_link_test("zenoh", {}, n, recv={"corrupt_bytes": 0.01}, seed=4, drain_timeout=2.0)
     # no CRC on a zenoh payload: damage shows as a bad frame or as content that does not match
     assert r["corrupt"] > 0
     assert r["corrupt"] == r["lost"]

@@ -6,7 +6,6 @@ import argparse
 import json
 import math
 import sys
-import tomllib
 from pathlib import Path
 
 from bench.cli import UserError
@@ -52,18 +51,15 @@ def register(subparsers) -> None:
         description="Read a scenario (TOML), apply its [sensors] overrides and validate its "
                     "[[faults]]; print what it declares. Exit 2 with the table and field on "
                     "any mistake.")
-    check.add_argument("scenario", type=Path, metavar="TOML")
+    check.add_argument("scenario", type=Path, metavar="TOML", help="the scenario file")
     check.add_argument("--json", action="store_true", help="print the parsed faults as JSON")
     check.set_defaults(func=cmd_check)
 
 
 def _read(path: Path) -> dict:
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read scenario: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: not valid TOML: {exc}") from None
+    from bench.faults import read_scenario
+
+    return read_scenario(path)  # its errors are UserErrors
 
 
 def _params(path: Path | None):
@@ -71,8 +67,9 @@ def _params(path: Path | None):
 
     params = SuiteParams()
     if path is not None:
+        tables = _read(path)
         try:
-            override(params, _read(path).get("sensors", {}))
+            override(params, tables.get("sensors", {}))
         except ValueError as exc:
             raise UserError(f"{path}: {exc}") from None
     return params

@@ -44,8 +44,3 @@ TARGET_GROUPS: dict[str, tuple[str, ...]] = {
     "current": (CURRENT,),
     **{s: (s,) for s in ALL_SIGNALS},
 }
-
-
-def resolve_target(target: str) -> tuple[str, ...] | None:
-    """The signals a sensor fault target names, or None if it names none."""
-    return TARGET_GROUPS.get(target)

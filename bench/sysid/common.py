@@ -121,10 +121,6 @@ def write_json(path: str | Path, data: dict) -> Path:
     return path
 
 
-def read_truth(path: str | Path) -> dict:
-    return json.loads(Path(path).read_text())
-
-
 # Time from an input step to the log's first sample (a nuisance parameter, not an FMU parameter).
 LEAD = "step_lead"
 

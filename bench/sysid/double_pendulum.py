@@ -20,23 +20,12 @@ from bench.sysid import logs, sensing
 from bench.sysid.common import TrajectoryProblem, detect_release, fit_block, write_json
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
-from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, plant_defaults, release_step
+from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, release_step, robot_parameters
 
 NAME = "double-pendulum-release"
 FRICTION = ("Fc1", "fv1", "Fc2", "fv2")
 CHANNELS = [logs.THETA1, logs.THETA2]
 BOUNDS = {"Fc1": (0.0, 5.0), "fv1": (0.0, 5.0), "Fc2": (0.0, 5.0), "fv2": (0.0, 5.0)}
-
-
-def robot_parameters(overrides: dict | None = None) -> dict:
-    p = plant_defaults()
-    p.update(elbow_locked=False, Fs1=0.0, Fs2=0.0)
-    if overrides:
-        unknown = set(overrides) - set(p)
-        if unknown:
-            raise SysidError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}")
-        p.update(overrides)
-    return p
 
 
 def read(path: str | Path) -> logs.Log:

@@ -99,10 +99,6 @@ class Log:
         return Log(self.t[keep], {k: v[keep] for k, v in self.channels.items()},
                    f"{self.source}[{t0}:{t1}]", dict(self.columns_used))
 
-    def shifted(self) -> "Log":
-        """The same log with time starting at zero."""
-        return Log(self.t - self.t[0], dict(self.channels), self.source, dict(self.columns_used))
-
 
 RawTable = tuple[list[str], np.ndarray, list[int]]   # header, values (rows x cols), file line numbers
 _READERS: dict[str, Callable[[Path], RawTable]] = {}

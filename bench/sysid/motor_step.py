@@ -27,7 +27,7 @@ from bench.sysid import current_limits, logs, sensing
 from bench.sysid.common import LEAD, TrajectoryProblem, fit_block, write_json
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
-from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, plant_defaults
+from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, robot_parameters
 
 NAME = "motor-step"
 MOTOR = ("k_m", "R_m", "eta_gear")
@@ -35,17 +35,6 @@ BOUNDS = {"k_m": (0.002, 0.5), "R_m": (0.02, 20.0), "eta_gear": (0.05, 1.0)}
 CHANNELS = [logs.THETA1, logs.THETA2, logs.CURRENT]
 WINDOW = 1.25
 OFFSET_LIMIT_DEG = 5.0
-
-
-def robot_parameters(overrides: dict | None = None) -> dict:
-    p = plant_defaults()
-    p.update(elbow_locked=False, Fs1=0.0, Fs2=0.0)
-    if overrides:
-        unknown = set(overrides) - set(p)
-        if unknown:
-            raise SysidError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}")
-        p.update(overrides)
-    return p
 
 
 def read(path: str | Path, current_log: str | Path | None = None) -> logs.Log:

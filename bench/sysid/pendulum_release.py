@@ -24,7 +24,7 @@ from bench.sysid.common import detect_release, fit_block, on_log_times, write_js
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit
 from bench.sysid.simulators import (RELEASE_H_INTERNAL, PlantSimulator, plant_defaults,
-                                    release_step)
+                                    release_step, with_overrides)
 
 NAME = "pendulum-release"
 TABLE_6_1 = {"Fc1": 0.105, "fv1": 0.05}          # Coulomb+viscous fit of the thesis (truth default)
@@ -42,12 +42,7 @@ def single_link_parameters(link: dict | None = None) -> dict:
     p = plant_defaults()
     p.update(elbow_locked=True, m2=0.0, I2=0.0, theta2_0=0.0, omega2_0=0.0, Fs1=0.0, Fs2=0.0)
     p.update(TABLE_6_1)
-    if link:
-        unknown = set(link) - set(p)
-        if unknown:
-            raise SysidError(f"unknown link parameter(s): {', '.join(sorted(unknown))}")
-        p.update(link)
-    return p
+    return with_overrides(p, link, "link parameter")
 
 
 def read(path: str | Path) -> logs.Log:

@@ -42,12 +42,7 @@ def measured_vs_fitted(path: str | Path, t: np.ndarray, channels: list[tuple[str
         rax.grid(alpha=0.3)
     axes[0].set_title(title)
     axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def lines(path: str | Path, t_series: list[tuple[str, np.ndarray, np.ndarray]], title: str,
@@ -67,6 +62,10 @@ def lines(path: str | Path, t_series: list[tuple[str, np.ndarray, np.ndarray]], 
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -60,6 +60,23 @@ def plant_defaults() -> dict[str, float]:
     return dict(_DEFAULTS)
 
 
+def with_overrides(p: dict, overrides: dict | None, what: str = "plant parameter") -> dict:
+    """``p`` updated by the user's ``overrides``, refusing names the plant does not have."""
+    if overrides:
+        unknown = set(overrides) - set(p)
+        if unknown:
+            raise SysidError(f"unknown {what}(s): {', '.join(sorted(unknown))}")
+        p.update(overrides)
+    return p
+
+
+def robot_parameters(overrides: dict | None = None) -> dict:
+    """The whole robot as the two-link fits model it: elbow free, no stiction (Fs1 = Fs2 = 0)."""
+    p = plant_defaults()
+    p.update(elbow_locked=False, Fs1=0.0, Fs2=0.0)
+    return with_overrides(p, overrides)
+
+
 class PlantSimulator:
     """Simulates through bench.plant.Plant (the FMU), one instance reused across candidates."""
 

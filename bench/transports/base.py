@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import queue
 import threading
+import time
 from typing import Callable, Optional
 
 from protocols import frames
@@ -116,6 +118,29 @@ class PayloadTransport(Transport):
         if self.rx_filter:
             payload = self.rx_filter(payload)
         return self._unpack(payload)
+
+    def _put(self, outbox, msgs: list[Msg]) -> None:
+        """Encode ``msgs`` and hand them to ``outbox`` (anything with ``put(bytes)``)."""
+        data = self.encode(msgs)
+        outbox.put(data)
+        self._count("bytes_sent", len(data))
+
+    def _next_from(self, inbox: "queue.SimpleQueue[bytes]",
+                   timeout: Optional[float]) -> Optional[Frame]:
+        """The next payload in ``inbox`` that decodes, within ``timeout`` s (None: for ever)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            try:
+                if deadline is None:
+                    data = inbox.get()
+                else:
+                    data = inbox.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                return None
+            self._count("bytes_received", len(data))
+            frame = self.decode(data)
+            if frame is not None:
+                return frame
 
     def _unpack(self, payload: bytes) -> Optional[Frame]:
         try:

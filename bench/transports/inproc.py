@@ -42,22 +42,10 @@ class InprocTransport(PayloadTransport):
         self._outbox = self._queues[other_role(role)]
 
     def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
-        data = self.encode(msgs)
-        self._outbox.put(data)
-        self._count("bytes_sent", len(data))
+        self._put(self._outbox, msgs)
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            try:
-                wait = None if deadline is None else max(0.0, deadline - time.monotonic())
-                data = self._inbox.get(timeout=wait) if wait != 0.0 else self._inbox.get_nowait()
-            except queue.Empty:
-                return None
-            self._count("bytes_received", len(data))
-            frame = self.decode(data)
-            if frame is not None:
-                return frame
+        return self._next_from(self._inbox, timeout)
 
     def _close(self) -> None:
         with _lock:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import atexit
 import json
 import queue
-import time
 from typing import Optional
 
 import zenoh
@@ -107,24 +106,10 @@ class ZenohTransport(PayloadTransport):
         except KeyError:
             raise TransportError(f"zenoh: unknown frame kind {kind!r}; kinds: {', '.join(KINDS)}") \
                 from None
-        data = self.encode(msgs)
-        pub.put(data)
-        self._count("bytes_sent", len(data))
+        self._put(pub, msgs)
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            try:
-                if deadline is None:
-                    data = self._inbox.get()
-                else:
-                    data = self._inbox.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                return None
-            self._count("bytes_received", len(data))
-            frame = self.decode(data)
-            if frame is not None:
-                return frame
+        return self._next_from(self._inbox, timeout)
 
     def peers(self) -> int:
         """How many zenoh peers this session is connected to now."""

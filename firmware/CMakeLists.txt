@@ -1,0 +1,31 @@
+# Reference firmware, host build (the "SIL process" rung): `python -m firmware.build`.
+# protocols/c is compiled from its single source; nothing is copied or downloaded.
+cmake_minimum_required(VERSION 3.16)
+project(brachiator_firmware C)
+
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+set(PROTOCOL_C ${CMAKE_CURRENT_SOURCE_DIR}/../protocols/c)
+# The flags protocols/c is tested with (tests/test_protocol_vectors.py), warnings as errors.
+set(STRICT_FLAGS -Wall -Wextra -Werror -pedantic -Wconversion -Wsign-conversion -Wshadow)
+
+# The protocol: CRC-16, COBS, frames, packet decoder, generated message codec.
+add_library(brp_protocol STATIC ${PROTOCOL_C}/brp_framing.c ${PROTOCOL_C}/brp_messages.c)
+target_include_directories(brp_protocol PUBLIC ${PROTOCOL_C})
+target_compile_options(brp_protocol PRIVATE ${STRICT_FLAGS})
+
+# The echo core: no I/O, no malloc; what an MCU build links too.
+add_library(echo_core STATIC echo/echo_core.c)
+target_include_directories(echo_core PUBLIC echo)
+target_link_libraries(echo_core PUBLIC brp_protocol)
+target_compile_options(echo_core PRIVATE ${STRICT_FLAGS})
+
+# POSIX HAL: a tty or pty in raw mode.
+add_executable(echo_posix echo/echo_posix.c)
+target_link_libraries(echo_posix PRIVATE echo_core)
+target_compile_options(echo_posix PRIVATE ${STRICT_FLAGS})

@@ -1,0 +1,76 @@
+"""Build the reference firmware for the host: `python -m firmware.build [--build-dir DIR] [--clean]`.
+
+Runs cmake + gcc on firmware/CMakeLists.txt (which compiles protocols/c from its own sources) into
+build/firmware/ and prints the path of each program. Nothing is downloaded. cmake rebuilds only
+what changed, so calling it again is cheap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+DEFAULT_BUILD_DIR = REPO / "build" / "firmware"
+PROGRAMS = ("echo_posix",)
+LIBRARIES = ("libecho_core.a", "libbrp_protocol.a")
+
+
+class BuildError(Exception):
+    pass
+
+
+def _run(cmd: list[str], what: str, quiet: bool) -> None:
+    res = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if res.returncode != 0:
+        raise BuildError(f"firmware {what} failed ({' '.join(cmd)}):\n{res.stdout.strip()}")
+    if not quiet and res.stdout.strip():
+        print(res.stdout.rstrip(), file=sys.stderr, flush=True)
+
+
+def build(build_dir: Path | str = DEFAULT_BUILD_DIR, clean: bool = False,
+          quiet: bool = True) -> dict[str, Path]:
+    """Configure and compile; returns {program or library name: path}. Raises BuildError."""
+    for tool in ("cmake", "gcc"):
+        if shutil.which(tool) is None:
+            raise BuildError(f"{tool} not found on PATH: the firmware build needs gcc and cmake")
+    build_dir = Path(build_dir).resolve()
+    if clean and build_dir.exists():
+        shutil.rmtree(build_dir)
+    if not (build_dir / "CMakeCache.txt").is_file():
+        _run(["cmake", "-S", str(HERE), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release",
+              "-DCMAKE_C_COMPILER=gcc"], "configure", quiet)
+    _run(["cmake", "--build", str(build_dir), "--", f"-j{min(2, os.cpu_count() or 1)}"],
+         "compile", quiet)
+    out = {name: build_dir / name for name in PROGRAMS + LIBRARIES}
+    missing = [str(p) for p in out.values() if not p.is_file()]
+    if missing:
+        raise BuildError(f"the firmware build finished without producing {', '.join(missing)}")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m firmware.build", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--build-dir", default=str(DEFAULT_BUILD_DIR), metavar="DIR",
+                        help="cmake build directory (default: build/firmware)")
+    parser.add_argument("--clean", action="store_true", help="delete the build directory first")
+    args = parser.parse_args(argv)
+    print(f"[firmware.build] building into {args.build_dir}", file=sys.stderr, flush=True)
+    try:
+        paths = build(args.build_dir, clean=args.clean, quiet=False)
+    except BuildError as exc:
+        print(f"firmware.build: error: {exc}", file=sys.stderr)
+        return 1
+    for name in PROGRAMS:
+        print(paths[name])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
