@@ -91,6 +91,11 @@ class FmuStatusError(PlantError):
         text = "; ".join(self.log) if self.log else "the FMU logged nothing"
         super().__init__(f"{function} returned {label}{where}: {text}")
 
+    @property
+    def reason(self) -> str:
+        """What the FMU said, for a user: its messages without the "[LEVEL] category: " prefix."""
+        return "; ".join(line.split(": ", 1)[-1] for line in self.log) or str(self)
+
 
 def default_fmu_path(fmi: int = 3) -> Path:
     """Path of the built plant FMU for FMI version 3 or 2; raises FmuNotFoundError if missing."""

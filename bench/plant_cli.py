@@ -129,10 +129,11 @@ def _check_args(args) -> None:
 # --- swing ------------------------------------------------------------------------------------
 
 def _load_params_file(path: Path) -> dict[str, float]:
+    from bench.plant import FmuNotFoundError
     from bench.plant_params import ParameterFileError, load
     try:
         return load(path)
-    except ParameterFileError as exc:
+    except (ParameterFileError, FmuNotFoundError) as exc:  # the names come from the built FMU
         raise UserError(str(exc)) from None
 
 
@@ -155,8 +156,7 @@ def cmd_swing(args) -> int:
     try:
         plant = Plant(fmu, step=args.step, parameters=params)
     except FmuStatusError as exc:  # the FMU refused a value: its own words name the variable
-        said = "; ".join(line.split(": ", 1)[-1] for line in exc.log) or str(exc)
-        raise UserError(f"the plant FMU refused the parameters: {said}") from None
+        raise UserError(f"the plant FMU refused the parameters: {exc.reason}") from None
     except PlantError as exc:  # unknown name or a value of the wrong type
         raise UserError(f"plant parameters: {exc}") from None
     n_steps = int(round(args.duration / args.step))

@@ -10,9 +10,22 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
+# ASan + UBSan for the tests (tests/test_firmware_echo.py builds a second tree with it on).
+option(FIRMWARE_SANITIZE "build with -fsanitize=address,undefined" OFF)
+if(FIRMWARE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 set(PROTOCOL_C ${CMAKE_CURRENT_SOURCE_DIR}/../protocols/c)
 # The flags protocols/c is tested with (tests/test_protocol_vectors.py), warnings as errors.
 set(STRICT_FLAGS -Wall -Wextra -Werror -pedantic -Wconversion -Wsign-conversion -Wshadow)
+if(FIRMWARE_SANITIZE)
+  # gcc 12's UBSan instrumentation of shifts makes -Wconversion flag explicit casts (e.g. in
+  # brp_crc16_update); the plain build keeps these warnings as errors.
+  list(APPEND STRICT_FLAGS -Wno-conversion -Wno-sign-conversion)
+endif()
 
 # The protocol: CRC-16, COBS, frames, packet decoder, generated message codec.
 add_library(brp_protocol STATIC ${PROTOCOL_C}/brp_framing.c ${PROTOCOL_C}/brp_messages.c)
@@ -29,3 +42,9 @@ target_compile_options(echo_core PRIVATE ${STRICT_FLAGS})
 add_executable(echo_posix echo/echo_posix.c)
 target_link_libraries(echo_posix PRIVATE echo_core)
 target_compile_options(echo_posix PRIVATE ${STRICT_FLAGS})
+
+# The core's own test (the only C here that prints): byte-at-a-time feeding, back-pressure,
+# every error kind, a seeded fuzz.
+add_executable(test_echo_core echo/test_echo_core.c)
+target_link_libraries(test_echo_core PRIVATE echo_core)
+target_compile_options(test_echo_core PRIVATE ${STRICT_FLAGS})

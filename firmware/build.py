@@ -17,7 +17,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 DEFAULT_BUILD_DIR = REPO / "build" / "firmware"
-PROGRAMS = ("echo_posix",)
+PROGRAMS = ("echo_posix", "test_echo_core")
 LIBRARIES = ("libecho_core.a", "libbrp_protocol.a")
 
 
@@ -33,18 +33,20 @@ def _run(cmd: list[str], what: str, quiet: bool) -> None:
         print(res.stdout.rstrip(), file=sys.stderr, flush=True)
 
 
-def build(build_dir: Path | str = DEFAULT_BUILD_DIR, clean: bool = False,
-          quiet: bool = True) -> dict[str, Path]:
-    """Configure and compile; returns {program or library name: path}. Raises BuildError."""
+def build(build_dir: Path | str = DEFAULT_BUILD_DIR, clean: bool = False, quiet: bool = True,
+          sanitize: bool = False) -> dict[str, Path]:
+    """Configure and compile; returns {program or library name: path}. Raises BuildError.
+
+    ``sanitize`` builds with ASan + UBSan (use its own build_dir)."""
     for tool in ("cmake", "gcc"):
         if shutil.which(tool) is None:
             raise BuildError(f"{tool} not found on PATH: the firmware build needs gcc and cmake")
     build_dir = Path(build_dir).resolve()
     if clean and build_dir.exists():
         shutil.rmtree(build_dir)
-    if not (build_dir / "CMakeCache.txt").is_file():
-        _run(["cmake", "-S", str(HERE), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release",
-              "-DCMAKE_C_COMPILER=gcc"], "configure", quiet)
+    _run(["cmake", "-S", str(HERE), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release",
+          "-DCMAKE_C_COMPILER=gcc", f"-DFIRMWARE_SANITIZE={'ON' if sanitize else 'OFF'}"],
+         "configure", quiet)
     _run(["cmake", "--build", str(build_dir), "--", f"-j{min(2, os.cpu_count() or 1)}"],
          "compile", quiet)
     out = {name: build_dir / name for name in PROGRAMS + LIBRARIES}
@@ -60,10 +62,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--build-dir", default=str(DEFAULT_BUILD_DIR), metavar="DIR",
                         help="cmake build directory (default: build/firmware)")
     parser.add_argument("--clean", action="store_true", help="delete the build directory first")
+    parser.add_argument("--sanitize", action="store_true",
+                        help="build with ASan + UBSan (default build dir: build/firmware-asan)")
     args = parser.parse_args(argv)
+    if args.sanitize and args.build_dir == str(DEFAULT_BUILD_DIR):
+        args.build_dir = str(DEFAULT_BUILD_DIR.with_name("firmware-asan"))
     print(f"[firmware.build] building into {args.build_dir}", file=sys.stderr, flush=True)
     try:
-        paths = build(args.build_dir, clean=args.clean, quiet=False)
+        paths = build(args.build_dir, clean=args.clean, quiet=False, sanitize=args.sanitize)
     except BuildError as exc:
         print(f"firmware.build: error: {exc}", file=sys.stderr)
         return 1

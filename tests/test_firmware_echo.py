@@ -9,6 +9,7 @@ and compare what comes back with the packets the Python side would send.
 from __future__ import annotations
 
 import json
+import os
 import random
 import signal
 import subprocess
@@ -34,6 +35,10 @@ DECODER_KINDS = ERROR_KINDS[:5]
 pytestmark = pytest.mark.timeout(120)
 
 
+SAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1",
+           "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
+
+
 @pytest.fixture(scope="module")
 def fw(tmp_path_factory) -> dict[str, Path]:
     try:
@@ -42,13 +47,33 @@ def fw(tmp_path_factory) -> dict[str, Path]:
         pytest.fail(str(exc), pytrace=False)
 
 
+@pytest.fixture(scope="module")
+def fw_asan(tmp_path_factory) -> dict[str, Path]:
+    """The same firmware under ASan + UBSan; skipped only if gcc has no sanitizer runtime."""
+    tmp = tmp_path_factory.mktemp("asan-probe")
+    (tmp / "p.c").write_text("int main(void){return 0;}\n")
+    probe = subprocess.run(["gcc", "-fsanitize=address,undefined", str(tmp / "p.c"), "-o",
+                            str(tmp / "p")], capture_output=True, text=True)
+    if probe.returncode != 0 or subprocess.run([str(tmp / "p")]).returncode != 0:
+        pytest.skip(f"gcc cannot build ASan programs here: {probe.stderr.strip()[:200]}")
+    try:
+        return build(tmp_path_factory.mktemp("firmware-asan"), sanitize=True)
+    except BuildError as exc:
+        pytest.fail(str(exc), pytrace=False)
+
+
+@pytest.fixture(params=["plain", "asan"])
+def any_fw(request) -> dict[str, Path]:
+    return request.getfixturevalue("fw" if request.param == "plain" else "fw_asan")
+
+
 class EchoFirmware:
     """echo_posix running on ``port``; ``stop()`` sends a signal and returns its counters."""
 
     def __init__(self, exe: Path, port: str, *args: str) -> None:
         self.proc = subprocess.Popen([str(exe), *args, port], stdin=subprocess.DEVNULL,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                     text=True)
+                                     text=True, env={**os.environ, **SAN_ENV})
         self.lines: list[str] = []
         ready = threading.Event()
 
@@ -114,6 +139,17 @@ def test_core_and_protocol_libraries_need_no_io_and_no_heap(fw):
     assert {"echo_core_feed", "brp_decoder_push"} <= defined
     external = symbols("-u") - defined
     assert external <= allowed, f"the core calls {sorted(external - allowed)}"
+
+
+@pytest.mark.parametrize("which", ["plain", "asan"])
+def test_core_unit_test(fw, fw_asan, which):
+    """The core alone (firmware/echo/test_echo_core.c): byte-at-a-time feeding, back-pressure,
+    every error kind, a seeded fuzz; and again under ASan + UBSan."""
+    exe = (fw if which == "plain" else fw_asan)["test_echo_core"]
+    res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60,
+                         env={**os.environ, **SAN_ENV})
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert " 0 failures" in res.stdout and "checks" in res.stdout
 
 
 def test_link_test_10000_frames_through_the_c_echo(fw, tmp_path):
@@ -242,7 +278,8 @@ def _garbage_stream(rng: random.Random) -> tuple[bytes, bytes, dict]:
     return bytes(out), bytes(want), {"oversized": 1, "crc": 1}
 
 
-def test_garbage_does_not_crash_the_firmware_and_it_resynchronises(fw):
+def test_garbage_does_not_crash_the_firmware_and_it_resynchronises(any_fw):
+    fw = any_fw
     rng = random.Random(5)
     stream, want, at_least = _garbage_stream(rng)
     invalid = _invalid_but_framed(rng)

@@ -116,11 +116,12 @@ def _experiment_options(name, p, g, s) -> None:
 
 
 def run(args) -> int:
+    from bench.plant import FmuNotFoundError
     from bench.plant_params import ParameterFileError
     from bench.sysid.errors import SysidError, SysidFailure
     try:
         return _run(args)
-    except (SysidError, ParameterFileError) as exc:
+    except (SysidError, ParameterFileError, FmuNotFoundError) as exc:
         raise UserError(str(exc)) from None
     except SysidFailure as exc:
         print(f"bench: sysid failed: {exc}", file=sys.stderr)

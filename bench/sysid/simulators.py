@@ -110,8 +110,7 @@ class PlantSimulator:
             self._plant.set_parameters(params)
             self._plant.reset()
         except PlantError as exc:        # a parameter the plant refuses: the user's input
-            why = "; ".join(getattr(exc, "log", None) or [str(exc)])
-            raise SysidError(f"the plant refused the parameters: {why}") from None
+            raise SysidError(f"the plant refused the parameters: {_said(exc)}") from None
         try:
             self.runs += 1
             if lead > 0:
@@ -124,8 +123,8 @@ class PlantSimulator:
             n = max(1, math.ceil(duration / self.step - 1e-6))
             out = self._plant.simulate(n * self.step, inputs=inputs, outputs=outputs)
         except PlantError as exc:
-            why = "; ".join(getattr(exc, "log", None) or [str(exc)])
-            raise SysidFailure(f"the plant could not complete the simulation: {why}") from None
+            raise SysidFailure(f"the plant could not complete the simulation: {_said(exc)}") \
+                from None
         res = {k: np.asarray(v, dtype=float) for k, v in out.items()}
         res["t"] = res["t"] - res["t"][0]
         return res
@@ -138,6 +137,11 @@ class PlantSimulator:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _said(exc) -> str:
+    """A plant error in the FMU's own words where it gave some."""
+    return getattr(exc, "reason", None) or str(exc)
 
 
 def friction(omega, Fc: float, fv: float, omega_th: float):

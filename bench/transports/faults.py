@@ -170,7 +170,9 @@ class FaultyTransport(Transport):
         self.name = inner.name
         t0 = time.monotonic()
         self.now = clock or (lambda: time.monotonic() - t0)
-        self._spec = {"tx": send, "rx": recv}
+        # a fixed spec is checked once here, not again for every frame
+        self._spec = {d: s if callable(s) else LinkFaults.of(s)
+                      for d, s in (("tx", send), ("rx", recv))}
         self.fault_counts = {"dropped_messages": 0, "corrupted_bytes": 0, "dropped_bytes": 0,
                              "delayed_frames": 0}
         # one random stream per use, so adding a fault never shifts another's draws
@@ -222,13 +224,11 @@ class FaultyTransport(Transport):
 
     def params(self, direction: str) -> LinkFaults:
         spec = self._spec[direction]
-        if callable(spec):
-            spec = spec(self.now())
-        return LinkFaults.of(spec)
+        return LinkFaults.of(spec(self.now())) if callable(spec) else spec
 
     def _maybe_bytes(self, direction: str) -> bool:
         spec = self._spec[direction]
-        return callable(spec) or LinkFaults.of(spec).bytes
+        return callable(spec) or spec.bytes
 
     def _delay(self, direction: str, p: LinkFaults) -> float:
         delay = p.latency

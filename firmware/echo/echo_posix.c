@@ -89,7 +89,9 @@ static int open_port(const char *path, long baud, int rtscts)
         fprintf(stderr, "\n");
         return -1;
     }
-    fd = open(path, O_RDWR | O_NOCTTY | O_CLOEXEC);
+    /* O_NONBLOCK so that open() does not wait for carrier on a modem-control line; blocking
+     * again once CLOCAL is set */
+    fd = open(path, O_RDWR | O_NOCTTY | O_CLOEXEC | O_NONBLOCK);
     if (fd < 0) {
         fprintf(stderr, "echo_posix: error: cannot open %s: %s\n", path, strerror(errno));
         return -1;
@@ -111,6 +113,11 @@ static int open_port(const char *path, long baud, int rtscts)
         tcsetattr(fd, TCSANOW, &tio) != 0) {
         fprintf(stderr, "echo_posix: error: cannot configure %s at %ld baud: %s\n", path, baud,
                 strerror(errno));
+        close(fd);
+        return -1;
+    }
+    if (fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) & ~O_NONBLOCK) != 0) {
+        fprintf(stderr, "echo_posix: error: %s: %s\n", path, strerror(errno));
         close(fd);
         return -1;
     }
