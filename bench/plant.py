@@ -337,6 +337,19 @@ class _Fmi2Backend(_Backend):
 
 # --- cached batch access -----------------------------------------------------------------------
 
+def _typed_groups(backend: _Backend, variables: Sequence[Variable]) -> list[tuple]:
+    """One batch per FMI type present: (kind, value references, count, ctypes buffer, positions
+    of its variables in ``variables``)."""
+    ctype = {"real": backend.real_t, "bool": backend.bool_t, "int": backend.int_t}
+    groups = []
+    for kind in ("real", "bool", "int"):
+        idx = [i for i, v in enumerate(variables) if v.kind == kind]
+        if idx:
+            vrs = (ctypes.c_uint * len(idx))(*[variables[i].vr for i in idx])
+            groups.append((kind, vrs, len(idx), (ctype[kind] * len(idx))(), idx))
+    return groups
+
+
 class OutputReader:
     """Reads a fixed list of variables in one FMI call per type into reused buffers."""
 
@@ -345,19 +358,11 @@ class OutputReader:
         variables = [plant._lookup(n) for n in self.names]
         self._plant = plant
         self._backend = plant._backend
-        self._groups = []  # (kind, vr array, n, ctypes buffer, numpy view, positions)
         self._out = np.empty(len(self.names), dtype=np.float64)
         kinds = {v.kind for v in variables}
-        for kind in ("real", "bool", "int"):
-            idx = [i for i, v in enumerate(variables) if v.kind == kind]
-            if not idx:
-                continue
-            ctype = {"real": plant._backend.real_t, "bool": plant._backend.bool_t,
-                     "int": plant._backend.int_t}[kind]
-            vrs = (ctypes.c_uint * len(idx))(*[variables[i].vr for i in idx])
-            buf = (ctype * len(idx))()
-            self._groups.append((kind, vrs, len(idx), buf, np.ctypeslib.as_array(buf),
-                                 np.array(idx)))
+        # (kind, vr array, n, ctypes buffer, numpy view, positions)
+        self._groups = [(kind, vrs, n, buf, np.ctypeslib.as_array(buf), np.array(idx))
+                        for kind, vrs, n, buf, idx in _typed_groups(plant._backend, variables)]
         for v in variables:
             if v.kind == "other":
                 raise PlantError(f"{v.name!r} has type {v.type}, which the wrapper cannot read")
@@ -365,8 +370,7 @@ class OutputReader:
         self._direct = kinds == {"real"}
         if self._direct:
             self._out = self._groups[0][4]
-        self._bool_mask = np.array([v.kind == "bool" for v in variables])
-        self._int_mask = np.array([v.kind == "int" for v in variables])
+        self._convert = [{"bool": bool, "int": int}.get(v.kind, float) for v in variables]
 
     def read(self) -> np.ndarray:
         """Current values as float64 (a reused buffer: copy it to keep it)."""
@@ -381,12 +385,8 @@ class OutputReader:
         return self._out
 
     def read_dict(self) -> dict:
-        values = self.read()
-        out = {}
-        for i, name in enumerate(self.names):
-            x = values[i]
-            out[name] = bool(x) if self._bool_mask[i] else int(x) if self._int_mask[i] else float(x)
-        return out
+        return {name: convert(x) for name, convert, x
+                in zip(self.names, self._convert, self.read().tolist())}
 
 
 class InputWriter:
@@ -397,15 +397,9 @@ class InputWriter:
         self._vars = list(variables)
         self._plant = plant
         self._backend = plant._backend
-        self._groups = []  # (kind, vrs, n, buf, positions)
-        for kind in ("real", "bool", "int"):
-            idx = [i for i, v in enumerate(self._vars) if v.kind == kind]
-            if not idx:
-                continue
-            ctype = {"real": plant._backend.real_t, "bool": plant._backend.bool_t,
-                     "int": plant._backend.int_t}[kind]
-            vrs = (ctypes.c_uint * len(idx))(*[self._vars[i].vr for i in idx])
-            self._groups.append((kind, vrs, len(idx), (ctype * len(idx))(), tuple(idx)))
+        # (kind, vrs, n, buf, positions)
+        self._groups = [(kind, vrs, n, buf, tuple(idx))
+                        for kind, vrs, n, buf, idx in _typed_groups(plant._backend, self._vars)]
 
     def write(self, values: Sequence) -> None:
         """Set the variables to ``values`` (same order as ``names``), converted per type."""

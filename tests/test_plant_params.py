@@ -54,3 +54,14 @@ def test_swing_refuses_a_bad_parameter_file(tmp_path, capsys):
     bad.write_text("[parameters]\nFcl = 0.1\n")
     assert main(["plant", "swing", "--params", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "Fcl" in capsys.readouterr().err
+
+
+def test_swing_refuses_an_unreadable_or_malformed_parameter_file(tmp_path, capsys):
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    assert main(["plant", "swing", "--params", str(binary), "--out", str(tmp_path / "o")]) == 2
+    assert "not UTF-8 text" in capsys.readouterr().err
+    odd = tmp_path / "odd.toml"
+    odd.write_text("uncertainty = 3\n[parameters]\nFc1 = 0.1\n")
+    assert main(["plant", "swing", "--params", str(odd), "--out", str(tmp_path / "o")]) == 2
+    assert "[uncertainty] must be a table" in capsys.readouterr().err

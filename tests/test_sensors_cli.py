@@ -45,6 +45,13 @@ def test_check_reports_mistakes_with_exit_2(tmp_path, capsys):
     assert "sensors.vibration.level_is_rms: must be true or false" in capsys.readouterr().err
     assert main(["sensors", "check", str(tmp_path / "nope.toml")]) == 2
     assert "cannot read" in capsys.readouterr().err
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    assert main(["sensors", "check", str(binary)]) == 2
+    assert "binary.toml: not valid TOML: not UTF-8 text" in capsys.readouterr().err
+    assert main(["sensors", "scales", "--scenario", str(binary)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("binary.toml") == 1 and "not UTF-8 text" in err
 
 
 def test_the_sensors_md_override_example_is_valid(tmp_path, capsys):

@@ -195,3 +195,20 @@ def test_arbitrary_csv_gives_a_log_or_a_sysid_error(tmp_path_factory, header, ro
         assert str(exc).startswith(str(path))
         return
     assert np.all(np.diff(log.t) > 0) and np.all(np.isfinite(log["theta1"]))
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["pendulum-release", "simulate", "--duration", "-1"], "--duration -1: must be > 0"),
+    (["double-pendulum-release", "simulate", "--hold", "-1"], "--hold -1: must be >= 0"),
+    (["pendulum-release", "simulate", "--theta1", "nan"], "--theta1 nan: must be a finite"),
+    (["motor-step", "simulate", "--volts", "1000"], "--volts 1000.0 is outside ±V_supply"),
+    (["current-limits", "simulate", "--volts", "60"], "--volts 60.0 is outside ±V_supply"),
+    (["gripper-load", "simulate", "--capacity", "-5"], "must exceed the hanging mass's weight"),
+    (["pendulum-release", "--log", "x.csv", "--starts", "0"], "--starts 0: must be at least 1"),
+])
+def test_cli_bad_numbers_exit_2_before_any_work(tmp_path, capsys, argv, expect):
+    out = tmp_path / "out"
+    assert main(["sysid", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert expect in err and "Traceback" not in err
+    assert not out.exists()

@@ -113,7 +113,13 @@ def test_corrupted_bytes_are_counted_as_corrupt():
     assert r["transport_stats"]["faults"]["corrupted_bytes"] > 0
     assert r["corrupt"] == errors > 0  # the CRC caught every damaged packet ...
     assert r["corrupt_undetected"] == 0  # ... so none reached us with wrong content
-    assert r["corrupt"] <= r["lost"]  # a hit delimiter merges two packets into one error
+    # Each damaged packet is one decoder error, plus one per 0x00 the corruption made inside it
+    # (a split), minus one per delimiter it destroyed (a merge). Damaged packets are the lost test
+    # frames plus any damaged replies to the link test's handshake probes.
+    faults = r["transport_stats"]["faults"]
+    probes = r["transport_stats"]["frames_sent"] - n
+    assert r["lost"] - faults["zero_bytes_hit"] <= r["corrupt"]
+    assert r["corrupt"] <= r["lost"] + probes + faults["zero_bytes_made"]
     packet = len(encode_packet(pack(sensor_frame(0, random.Random(0)))))
     hit = 1 - (1 - p) ** packet  # chance that a packet has at least one corrupted byte
     assert abs(r["lost"] - n * hit) < 5 * math.sqrt(n * hit * (1 - hit))

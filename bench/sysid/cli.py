@@ -147,8 +147,31 @@ def _overrides(args) -> dict:
     return out
 
 
+# Numeric options by what they must be (each present only on some experiments).
+_POSITIVE = ("duration", "current_period", "window", "drop_window", "i_peak")
+_NON_NEGATIVE = ("hold", "pre", "noise")
+_FINITE = ("theta1", "theta2", "volts", "capacity")
+
+
+def _check_numbers(args) -> None:
+    for name in _POSITIVE + _NON_NEGATIVE + _FINITE:
+        v = getattr(args, name, None)
+        if v is None:
+            continue
+        flag = "--" + name.replace("_", "-")
+        if not math.isfinite(v):
+            raise UserError(f"{flag} {v}: must be a finite number")
+        if name in _POSITIVE and not v > 0:
+            raise UserError(f"{flag} {v:g}: must be > 0")
+        if name in _NON_NEGATIVE and v < 0:
+            raise UserError(f"{flag} {v:g}: must be >= 0")
+    if getattr(args, "starts", 1) < 1:
+        raise UserError(f"--starts {args.starts}: must be at least 1")
+
+
 def _run(args) -> int:
     from bench.sysid.common import parse_assignments
+    _check_numbers(args)
     if args.action == "simulate":
         if args.out is None:
             raise UserError("simulate needs --out DIR")

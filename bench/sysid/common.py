@@ -65,6 +65,12 @@ def detect_release(t: np.ndarray, theta: np.ndarray, sigma: float, *, min_move: 
     return max(0, int(moving[0]) - lead_samples)
 
 
+def initial_rate(t: np.ndarray, theta: np.ndarray, n: int = 6) -> float:
+    """d(theta)/dt at the first sample, from a quadratic through the first few samples."""
+    c = np.polyfit(t[:n] - t[0], theta[:n], 2)
+    return float(c[1])
+
+
 def fit_block(result: FitResult, measured: dict[str, np.ndarray], simulated: dict[str, np.ndarray],
               names: dict[str, str], angle_channels: tuple[str, ...] = ("theta1", "theta2")) -> dict:
     """Estimates + standard errors (under the short names in ``names``) and per-channel metrics."""

@@ -24,7 +24,7 @@ import numpy as np
 from bench.sysid import logs, sensing
 from bench.sysid.common import write_json
 from bench.sysid.errors import SysidError
-from bench.sysid.simulators import PlantSimulator, plant_defaults
+from bench.sysid.simulators import PlantSimulator, duty_for, plant_defaults
 
 NAME = "current-limits"
 
@@ -143,7 +143,7 @@ def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 12.0, duratio
     params = plant_defaults()
     params.update(elbow_locked=True)
     params.update(truth or {})
-    duty = volts / params["V_supply"]
+    duty = duty_for(volts, params)
     with PlantSimulator(step=1.0 / rate) as sim:
         res = sim.run(params, duration, ["motor_current"],
                       inputs={"motor_enable": True, "motor_duty": duty})

@@ -17,7 +17,8 @@ from typing import Callable
 import numpy as np
 
 from bench.sysid import logs, sensing
-from bench.sysid.common import TrajectoryProblem, detect_release, fit_block, write_json
+from bench.sysid.common import (TrajectoryProblem, detect_release, fit_block, initial_rate,
+                                write_json)
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
 from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, release_step, robot_parameters
@@ -30,10 +31,6 @@ BOUNDS = {"Fc1": (0.0, 5.0), "fv1": (0.0, 5.0), "Fc2": (0.0, 5.0), "fv2": (0.0, 
 
 def read(path: str | Path) -> logs.Log:
     return logs.read_log(path, CHANNELS, min_duration=2.0, min_samples=100)
-
-
-def _omega(t: np.ndarray, y: np.ndarray, n: int = 6) -> float:
-    return float(np.polyfit(t[:n] - t[0], y[:n], 2)[1])
 
 
 def simulate(out_dir: str | Path, *, seed: int = 1, theta1_deg: float = 25.0, theta2_deg: float = 40.0,
@@ -91,8 +88,8 @@ def _state_params(t: np.ndarray, meas: dict, guess: dict | None = None,
     th1 = float(meas["theta1"][0]) - off["theta1"]
     th2 = float(meas["theta2"][0]) - off["theta2"]
     d2 = math.radians(2)
-    w1 = guess.get("omega1_0", _omega(t, meas["theta1"]))
-    w2 = guess.get("omega2_0", _omega(t, meas["theta2"]))
+    w1 = guess.get("omega1_0", initial_rate(t, meas["theta1"]))
+    w2 = guess.get("omega2_0", initial_rate(t, meas["theta2"]))
     free = [FreeParam("theta1_0", guess.get("theta1_0", th1), th1 - d2, th1 + d2, "rad"),
             FreeParam("theta2_0", guess.get("theta2_0", th2), th2 - d2, th2 + d2, "rad"),
             FreeParam("omega1_0", float(np.clip(w1, -4.9, 4.9)), -5.0, 5.0, "rad/s"),

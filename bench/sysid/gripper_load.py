@@ -148,8 +148,11 @@ def simulate(out_dir: str | Path, *, seed: int = 1, capacity: float = 180.0, rat
     here): the 3 kg mass's weight, then a hand pull rising at ``pull_rate`` N/s with a slow
     tremor, scale noise ``noise`` N, until the force reaches ``capacity``, where the gripper lets
     go and the scale reads ~0 with a decaying ring. Writes pull.csv (t, force) and truth.json."""
-    rng = np.random.default_rng(seed)
     w0 = mass * 9.81
+    if not (math.isfinite(capacity) and capacity > w0):
+        raise SysidError(f"capacity {capacity:g} N: must exceed the hanging mass's weight "
+                         f"({w0:.1f} N) for the pull to reach it")
+    rng = np.random.default_rng(seed)
     t_let = 0.5 + (capacity - w0) / pull_rate
     t = np.arange(0.0, t_let + 1.0, 1.0 / rate)
     phase = rng.uniform(0, 2 * math.pi)

@@ -27,7 +27,8 @@ from bench.sysid import current_limits, logs, sensing
 from bench.sysid.common import LEAD, TrajectoryProblem, fit_block, write_json
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
-from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, fit_step, robot_parameters
+from bench.sysid.simulators import (FIT_H_INTERNAL, PlantSimulator, duty_for, fit_step,
+                                    robot_parameters)
 
 NAME = "motor-step"
 MOTOR = ("k_m", "R_m", "eta_gear")
@@ -68,7 +69,7 @@ def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 5.0, duration
     params = robot_parameters(overrides)
     params.update(truth or {})
     params.update(theta1_0=0.0, theta2_0=0.0, omega1_0=0.0, omega2_0=0.0)
-    duty = volts / params["V_supply"]
+    duty = duty_for(volts, params)
     if lead is None:
         lead = float(np.random.default_rng(seed + 2000).uniform(0.05, 0.95)) / rate
     if not 0 <= lead < 1.0 / rate:
@@ -159,9 +160,7 @@ def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
              sim=None) -> dict:
     say = progress or (lambda _m: None)
     base = robot_parameters(overrides)
-    duty = volts / base["V_supply"]
-    if not 0 < abs(duty) <= 1:
-        raise SysidError(f"--volts {volts} is outside ±V_supply ({base['V_supply']} V)")
+    duty = duty_for(volts, base)
     # the current may come on its own clock (a separate log): the step is found in it
     cur_log = log.current_log
     t_cur = cur_log.t if cur_log is not None else log.t

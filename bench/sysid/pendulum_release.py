@@ -20,7 +20,8 @@ from typing import Callable
 import numpy as np
 
 from bench.sysid import logs, sensing
-from bench.sysid.common import detect_release, fit_block, on_log_times, write_json
+from bench.sysid.common import (TrajectoryProblem, detect_release, fit_block, initial_rate,
+                                write_json)
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit
 from bench.sysid.simulators import (RELEASE_H_INTERNAL, PlantSimulator, plant_defaults,
@@ -97,43 +98,18 @@ MODELS = {
 }
 
 
-class _Problem:
-    """Residuals of one model on one (trimmed) log: θ(t) simulated minus measured, over σ_pot."""
-
-    def __init__(self, sim, base: dict, t: np.ndarray, theta: np.ndarray, free: list[str],
-                 fixed: dict | None = None):
-        self.sim, self.base, self.t, self.theta, self.free = sim, dict(base), t, theta, free
-        self.base.update(fixed or {})
-        self.sigma = sensing.pot_sigma_rad()
-        self.duration = float(t[-1]) + 1e-9
-
-    def params(self, x: np.ndarray) -> dict:
-        p = dict(self.base)
-        p.update(zip(self.free, map(float, x)))
-        return p
-
-    def simulate(self, x: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
-        """θ1 as the pot would read it: the plant's angle plus the pot's zero offset."""
-        t = self.t if t is None else t
-        p = self.params(x)
-        offset = p.pop(OFFSET, 0.0)
-        out = self.sim.run(p, float(t[-1]) + 1e-9, ["theta1", "omega1"])
-        return on_log_times(out, t, ["theta1"])["theta1"] + offset
-
-    def residuals(self, x: np.ndarray) -> np.ndarray:
-        return (self.simulate(x) - self.theta) / self.sigma
+def _problem(sim, base: dict, t: np.ndarray, theta: np.ndarray, free: list[str],
+             fixed: dict | None = None) -> TrajectoryProblem:
+    """Residuals of one model on one (trimmed) log: θ1 as the pot reads it (the plant's angle
+    plus the pot's zero offset, OFFSET) minus measured, over σ_pot."""
+    return TrajectoryProblem(sim, {**base, **(fixed or {})}, t, {"theta1": theta},
+                             {"theta1": sensing.pot_sigma_rad()}, free)
 
 
 def _trimmed(log: logs.Log) -> tuple[np.ndarray, np.ndarray, float]:
     i0 = detect_release(log.t, log["theta1"], sensing.pot_sigma_rad())
     t = log.t[i0:] - log.t[i0]
     return t, log["theta1"][i0:], float(log.t[i0])
-
-
-def initial_rate(t: np.ndarray, theta: np.ndarray, n: int = 6) -> float:
-    """d(theta)/dt at the first sample, from a quadratic through the first few samples."""
-    c = np.polyfit(t[:n] - t[0], theta[:n], 2)
-    return float(c[1])
 
 
 def _initial_params(t: np.ndarray, theta: np.ndarray, guess: dict | None = None,
@@ -209,7 +185,7 @@ def fit_model(sim, base: dict, t: np.ndarray, theta: np.ndarray, model: str, *, 
         guess = {"Fc1": g["Fc1"], "fv1": g["fv1"] if model == "coulomb_viscous" else g["fv1_only"]}
     free = [FreeParam(k, guess.get(k, g), lo, hi) for k, (_, g, lo, hi) in spec.items()]
     free += _initial_params(t, theta, guess)
-    prob = _Problem(sim, base, t, theta, [p.name for p in free], fixed)
+    prob = _problem(sim, base, t, theta, [p.name for p in free], fixed)
     result = fit(prob.residuals, free, n_starts=n_starts, seed=seed, progress=progress)
     return prob, result
 
@@ -240,7 +216,7 @@ def estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int
                                      progress=progress)
             names = {k: short for k, (short, *_r) in MODELS[model].items()}
             names.update(theta1_0="theta1_0", omega1_0="omega1_0", theta1_offset="theta1_offset")
-            sim_theta = prob.simulate(result.x)
+            sim_theta = prob.simulate(result.x)["theta1"]
             fitted[model] = sim_theta
             block = fit_block(result, {"theta1": theta}, {"theta1": sim_theta}, names)
             block["theta1_0_deg"] = math.degrees(block["theta1_0"])
@@ -296,9 +272,9 @@ def _validate(sim, base: dict, model: str, result, source: str, t: np.ndarray, t
         # the same pot: its offset carries over, only the release's own state is refitted
         friction[OFFSET] = result.values[OFFSET]
         free = _initial_params(t2, theta2, offset=result.values[OFFSET])
-        prob = _Problem(sim, base, t2, theta2, [p.name for p in free], friction)
+        prob = _problem(sim, base, t2, theta2, [p.name for p in free], friction)
         res2 = fit(prob.residuals, free, n_starts=1)
-        err = prob.simulate(res2.x) - theta2
+        err = prob.simulate(res2.x)["theta1"] - theta2
         return {"kind": "second log", "log": validate.source,
                 "rms_deg": math.degrees(float(np.sqrt(np.mean(err ** 2)))),
                 "samples": int(len(t2))}
@@ -308,7 +284,7 @@ def _validate(sim, base: dict, model: str, result, source: str, t: np.ndarray, t
     guess = dict(result.values)
     prob_h, res_h = fit_model(sim, base, t[:half], theta[:half], model, n_starts=1, seed=0,
                               guess=guess)
-    pred = prob_h.simulate(res_h.x, t)
+    pred = prob_h.simulate(res_h.x, t)["theta1"]
     err = pred[half:] - theta[half:]
     fr = {k: res_h.values[k] for k in MODELS[model]}
     return {"kind": "second half", "fitted_on_s": [0.0, float(t[half - 1])],

@@ -77,6 +77,14 @@ def robot_parameters(overrides: dict | None = None) -> dict:
     return with_overrides(p, overrides)
 
 
+def duty_for(volts: float, params: dict) -> float:
+    """The duty cycle that puts ``volts`` on the motor from the plant's supply."""
+    duty = volts / params["V_supply"]
+    if not 0 < abs(duty) <= 1:
+        raise SysidError(f"--volts {volts} is outside ±V_supply ({params['V_supply']} V)")
+    return duty
+
+
 class PlantSimulator:
     """Simulates through bench.plant.Plant (the FMU), one instance reused across candidates."""
 

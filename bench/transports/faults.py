@@ -151,7 +151,14 @@ class _ByteMangler:
         buf = bytearray(data)
         hits = self._hits("corrupt_bytes", params.corrupt_bytes, len(buf))
         for i in hits:
+            was = buf[i]
             buf[i] ^= self.rng.randrange(1, 256)
+            # 0x00 is the serial framing's delimiter: a hit that makes or destroys one splits a
+            # packet in two or merges two, which is what the decoder's error count then shows
+            if was == 0:
+                self.counts["zero_bytes_hit"] += 1
+            elif buf[i] == 0:
+                self.counts["zero_bytes_made"] += 1
         self.counts["corrupted_bytes"] += len(hits)
         hits = self._hits("drop_bytes", params.drop_bytes, len(buf))
         for i in reversed(hits):
@@ -174,7 +181,7 @@ class FaultyTransport(Transport):
         self._spec = {d: s if callable(s) else LinkFaults.of(s)
                       for d, s in (("tx", send), ("rx", recv))}
         self.fault_counts = {"dropped_messages": 0, "corrupted_bytes": 0, "dropped_bytes": 0,
-                             "delayed_frames": 0}
+                             "delayed_frames": 0, "zero_bytes_hit": 0, "zero_bytes_made": 0}
         # one random stream per use, so adding a fault never shifts another's draws
         seeds = random.Random(seed)
         self._rng = {use: random.Random(seeds.getrandbits(64)) for use in
