@@ -204,6 +204,7 @@ def protocol_serial(link: LinkedPty, n: int, rate: float) -> tuple[Run, Run]:
 
 def bare_zenoh(n: int, rate: float, size: int) -> tuple[Run, Run]:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    # make_config: explicit loopback endpoints, multicast scouting and gossip off
     session = zenoh.open(make_config([endpoint], []))
     echo = EchoProcess(echo_command("zenoh", {"endpoint": endpoint, "mode": "connect"},
                                     bare=True))

@@ -72,6 +72,7 @@ def echo_bare_zenoh(args) -> int:
 
     endpoint = args.endpoint or DEFAULT_ENDPOINT
     listen = args.zenoh_mode == "listen"
+    # make_config: explicit loopback endpoints, multicast scouting and gossip off
     session = zenoh.open(make_config([endpoint] if listen else [], [] if listen else [endpoint]))
     pub = session.declare_publisher(BARE_ZENOH_KEYS[1],
                                     congestion_control=zenoh.CongestionControl.BLOCK, express=True)
