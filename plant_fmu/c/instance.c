@@ -125,6 +125,20 @@ static bool initial_outputs_finite(PlantInstance *inst) {
     return false;
 }
 
+/* Checks the parameters as a whole and computes the initial state and outputs from them. */
+static InstStatus apply_initialization(PlantInstance *inst) {
+    char msg[256];
+    if (!plant_check_parameters(&inst->plant.v.p, msg, sizeof msg)) {
+        inst_error(inst, "invalid parameters: %s", msg);
+        return ST_ERROR;
+    }
+    plant_initialize(&inst->plant, inst->plant.s.time);
+    if (!initial_outputs_finite(inst)) return ST_ERROR;
+    inst->init_dirty = false;
+    inst->outputs_dirty = false;
+    return ST_OK;
+}
+
 /* Outputs before the first step come from the initial state of the present parameters. */
 static InstStatus ensure_initial_outputs(PlantInstance *inst) {
     if (inst->phase == IS_STEP || inst->phase == IS_TERMINATED) {
@@ -138,16 +152,7 @@ static InstStatus ensure_initial_outputs(PlantInstance *inst) {
         inst->outputs_dirty = false;
         return ST_OK;
     }
-    char msg[256];
-    if (!plant_check_parameters(&inst->plant.v.p, msg, sizeof msg)) {
-        inst_error(inst, "invalid parameters: %s", msg);
-        return ST_ERROR;
-    }
-    plant_initialize(&inst->plant, inst->plant.s.time);
-    if (!initial_outputs_finite(inst)) return ST_ERROR;
-    inst->init_dirty = false;
-    inst->outputs_dirty = false;
-    return ST_OK;
+    return apply_initialization(inst);
 }
 
 InstStatus inst_set_float64(PlantInstance *inst, const unsigned vr[], size_t n, const double x[]) {
@@ -242,15 +247,7 @@ InstStatus inst_exit_initialization(PlantInstance *inst) {
         inst_error(inst, "exitInitializationMode called outside initialization mode");
         return ST_ERROR;
     }
-    char msg[256];
-    if (!plant_check_parameters(&inst->plant.v.p, msg, sizeof msg)) {
-        inst_error(inst, "invalid parameters: %s", msg);
-        return ST_ERROR;
-    }
-    plant_initialize(&inst->plant, inst->plant.s.time);
-    if (!initial_outputs_finite(inst)) return ST_ERROR;
-    inst->init_dirty = false;
-    inst->outputs_dirty = false;
+    if (apply_initialization(inst) != ST_OK) return ST_ERROR;
     inst->phase = IS_STEP;
     return ST_OK;
 }
