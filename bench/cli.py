@@ -20,8 +20,7 @@ COMMAND_MODULES = [
 ]
 
 
-class UserError(Exception):
-    """A problem with the user's input: printed without a traceback, exit code 2."""
+from bench.errors import BenchError, UserError  # noqa: F401  (UserError kept for old imports)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,9 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except UserError as exc:
+    except BenchError as exc:
         print(f"bench: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
     except KeyboardInterrupt:
         print("bench: interrupted", file=sys.stderr)
         return 130

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bench.cli import UserError
+from bench.errors import UserError
 from bench.sensors.signals import TARGET_GROUPS
 
 

@@ -15,7 +15,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
-from bench.cli import UserError
+from bench.errors import UserError
 
 EXIT_BROKEN = 1
 EXIT_DEGRADED = 3

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.cli import UserError
+from bench.errors import UserError
 
 
 def register(subparsers) -> None:

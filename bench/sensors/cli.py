@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from bench.cli import UserError
+from bench.errors import UserError
 
 
 def register(subparsers) -> None:

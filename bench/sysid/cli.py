@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from bench.cli import UserError
+from bench.errors import UserError
 
 EXPERIMENTS = {
     "pendulum-release": "single link released from an angle: pivot friction, Coulomb+viscous "
