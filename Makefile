@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 FMUS    := plant_fmu/dist/brachiator_plant.fmu plant_fmu/dist/brachiator_plant_fmi2.fmu
 OUT     ?= runs/swing
 
-.PHONY: run test fmu setup benchmarks clean
+.PHONY: run test fmu setup benchmarks mutation clean
 
 run: setup fmu
 	$(BIN)/bench plant swing --theta1 30 --duration 10 --out $(OUT)
@@ -24,6 +24,9 @@ $(STAMP): pyproject.toml
 
 fmu: setup
 	$(BIN)/python -m plant_fmu.build
+
+mutation: setup fmu
+	$(BIN)/python -m mutation.run
 
 benchmarks: setup fmu
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
