@@ -1,0 +1,171 @@
+"""What a measurement can be computed from: reducers over a run's channels, by name.
+
+A metric is called with a `ChannelSource` (anything that gives a channel back as bench-time and
+values arrays, plus the run's scalar counters) and its arguments from the `from` text. Each declares
+the unit of its result relative to its channel's unit, so a measurement's unit can be checked.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+
+class ChannelSource(Protocol):
+    def channel(self, ref: str) -> tuple[np.ndarray, np.ndarray]:
+        """(t in bench seconds, values) of `group.signal`; KeyError when there is no such channel."""
+
+    def unit(self, ref: str) -> str:
+        """The SI unit of `group.signal` ("" for counts, flags and states)."""
+
+    def scalar(self, ref: str) -> float:
+        """A run-level number such as `answers.missing`; KeyError when unknown."""
+
+
+@dataclass(frozen=True)
+class Metric:
+    name: str
+    fn: Callable
+    n_numbers: tuple[int, int]      # how many numeric arguments after the channel (min, max)
+    unit: Callable[[str], str]      # result unit from the channel's unit
+    doc: str
+    needs_channel: bool = True
+
+
+def _same(u: str) -> str:
+    return u
+
+
+def _seconds(_: str) -> str:
+    return "s"
+
+
+def _none(_: str) -> str:
+    return ""
+
+
+def _window(t: np.ndarray, v: np.ndarray, t0: float | None, t1: float | None):
+    keep = np.ones(len(t), dtype=bool)
+    if t0 is not None:
+        keep &= t >= t0
+    if t1 is not None:
+        keep &= t <= t1
+    return t[keep], v[keep]
+
+
+def _nonempty(v: np.ndarray) -> bool:
+    return len(v) > 0
+
+
+def _reduce(op):
+    def fn(t, v, t0=None, t1=None):
+        t, v = _window(t, np.asarray(v, dtype=float), t0, t1)
+        return float(op(v)) if _nonempty(v) else math.nan
+    return fn
+
+
+def _first_time(t, v, t0=None, t1=None):
+    t, v = _window(t, np.asarray(v), t0, t1)
+    hit = np.flatnonzero(np.asarray(v, dtype=float) > 0.5)
+    return float(t[hit[0]]) if len(hit) else math.nan
+
+
+def _step_parts(t, v, t_step):
+    """The response after a step at t_step: start value, final value (mean of the last 10 %)."""
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(v, dtype=float)
+    before = v[t < t_step]
+    after_mask = t >= t_step
+    ta, va = t[after_mask], v[after_mask]
+    if len(before) == 0 or len(va) < 10:
+        return None
+    start = float(before[-1])
+    tail = max(1, len(va) // 10)
+    final = float(np.mean(va[-tail:]))
+    return ta, va, start, final
+
+
+def _rise_time(t, v, t_step=0.0):
+    """10-90 % rise time of a step response that starts at t_step (s)."""
+    parts = _step_parts(t, v, t_step)
+    if parts is None:
+        return math.nan
+    ta, va, start, final = parts
+    span = final - start
+    if abs(span) < 1e-12:
+        return math.nan
+    frac = (va - start) / span
+    i10 = np.flatnonzero(frac >= 0.1)
+    i90 = np.flatnonzero(frac >= 0.9)
+    if not len(i10) or not len(i90):
+        return math.nan
+    return float(ta[i90[0]] - ta[i10[0]])
+
+
+def _overshoot(t, v, t_step=0.0):
+    """Peak overshoot past the final value, as a fraction of the step (0.1 = 10 %)."""
+    parts = _step_parts(t, v, t_step)
+    if parts is None:
+        return math.nan
+    _, va, start, final = parts
+    span = final - start
+    if abs(span) < 1e-12:
+        return math.nan
+    return float(max(0.0, np.max((va - start) / span) - 1.0))
+
+
+def _time_constant(t, v, t_step=0.0):
+    """Time from the step to 63.2 % of the final change (s)."""
+    parts = _step_parts(t, v, t_step)
+    if parts is None:
+        return math.nan
+    ta, va, start, final = parts
+    span = final - start
+    if abs(span) < 1e-12:
+        return math.nan
+    hit = np.flatnonzero((va - start) / span >= 1 - math.exp(-1))
+    return float(ta[hit[0]] - t_step) if len(hit) else math.nan
+
+
+def _settled_error(t, v, target, t0=None):
+    """|mean of the last 10 % of the window - target| (the steady-state error)."""
+    t, v = _window(np.asarray(t), np.asarray(v, dtype=float), t0, None)
+    if len(v) < 10:
+        return math.nan
+    tail = max(1, len(v) // 10)
+    return float(abs(np.mean(v[-tail:]) - target))
+
+
+def _oscillation(t, v, t0=0.0, t1=None):
+    """Mean half peak-to-peak amplitude over the window, after removing the mean (dither)."""
+    t, v = _window(np.asarray(t), np.asarray(v, dtype=float), t0, t1)
+    if len(v) < 4:
+        return math.nan
+    x = v - np.mean(v)
+    # peaks and troughs: sign changes of the first difference
+    d = np.diff(x)
+    turns = np.flatnonzero(np.sign(d[1:]) != np.sign(d[:-1])) + 1
+    if len(turns) < 2:
+        return float((np.max(x) - np.min(x)) / 2)
+    ext = x[turns]
+    return float(np.mean(np.abs(np.diff(ext))) / 2)
+
+
+METRICS: dict[str, Metric] = {m.name: m for m in (
+    Metric("max", _reduce(np.max), (0, 2), _same, "largest value [in the window t0..t1]"),
+    Metric("min", _reduce(np.min), (0, 2), _same, "smallest value"),
+    Metric("max_abs", _reduce(lambda v: np.max(np.abs(v))), (0, 2), _same, "largest magnitude"),
+    Metric("mean", _reduce(np.mean), (0, 2), _same, "mean value"),
+    Metric("rms", _reduce(lambda v: np.sqrt(np.mean(np.square(v)))), (0, 2), _same, "root mean square"),
+    Metric("final", _reduce(lambda v: v[-1]), (0, 2), _same, "last value"),
+    Metric("any", _reduce(lambda v: float(np.any(v > 0.5))), (0, 2), _none, "1 if ever true"),
+    Metric("first_time", _first_time, (0, 2), _seconds, "bench time it first became true (nan: never)"),
+    Metric("rise_time", _rise_time, (0, 1), _seconds, "10-90 % rise time of a step at t_step"),
+    Metric("time_constant", _time_constant, (0, 1), _seconds, "time to 63 % of a step at t_step"),
+    Metric("overshoot", _overshoot, (0, 1), _none, "overshoot of a step at t_step, fraction of the step"),
+    Metric("settled_error", _settled_error, (1, 2), _same, "|final mean - target| [after t0]"),
+    Metric("oscillation", _oscillation, (0, 2), _same, "mean half peak-to-peak amplitude [t0..t1]"),
+)}
