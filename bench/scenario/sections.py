@@ -1,0 +1,425 @@
+"""The built-in scenario sections, in the order a resolved scenario is written.
+
+[scenario] [plant] [start] [sensors] [[faults]] [transport] [firmware] [[measurements]]
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+from dataclasses import dataclass, fields, is_dataclass
+from functools import cache
+from pathlib import Path
+
+from bench.scenario.errors import ScenarioError, suggest
+from bench.scenario.schema import (REQUIRED, ArraySection, Context, Key, TableSection,
+                                   register_section)
+
+MAX_DURATION = 86400.0  # s: a day of bench time is the longest run a scenario may ask for
+
+
+# --- [scenario] -------------------------------------------------------------------------------
+
+class ScenarioSection(TableSection):
+    def finish(self, out, ctx):
+        out.setdefault("name", ctx.default_name)
+        return out
+
+
+SCENARIO = register_section(ScenarioSection("scenario", "what the run is and how long it lasts", (
+    Key("name", "string", doc="the run's name (default: the file's stem)"),
+    Key("description", "string", "", doc="free text for the report"),
+    Key("duration", "number", 10.0, unit="s", low=0.0, low_open=True, high=MAX_DURATION,
+        doc="bench time the run lasts"),
+    Key("seed", "integer", 0, low=0, high=2**63 - 1,
+        doc="seed of every random stream (sensor noise, faults); written into the run folder"),
+    Key("frame_rate", "number", 100.0, unit="Hz", low=0.0, low_open=True, high=1000.0,
+        doc="sensor frames per second; a frame period must be a whole number of plant steps"),
+    Key("realtime", "bool", False, doc="pace the run on the wall clock instead of lockstep"),
+)))
+
+
+# --- [plant] ----------------------------------------------------------------------------------
+
+POSE_PARAMETERS = {"theta1_0": "theta1", "theta2_0": "theta2",
+                   "omega1_0": "omega1", "omega2_0": "omega2"}
+
+
+@cache
+def _plant_table() -> dict[str, dict]:
+    """Type and accepted bounds of each plant parameter (plant_fmu/variables.py, their one source)."""
+    try:
+        from plant_fmu.variables import rows
+    except ImportError:  # an installed bench without the FMU sources: the FMU still checks
+        return {}
+    return {r["name"]: r for r in rows() if r["causality"] == "parameter"}
+
+
+def plant_value_error(name: str, value) -> str | None:
+    """Why `value` is not a value the plant accepts for parameter `name`, or None."""
+    row = _plant_table().get(name)
+    if row is not None and row["type"] == "Boolean":
+        return None if isinstance(value, bool) else f"must be true or false, got {value!r}"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"must be a number, got {value!r}"
+    if not math.isfinite(value):
+        return f"must be a finite number, got {value!r}"
+    bounds = row and row["bounds"]
+    if bounds:
+        lo, hi, flags = bounds
+        unit = f" {row['unit']}" if row.get("unit") not in (None, "1") else ""
+        if value < lo or ("l" in flags and value == lo):
+            return f"must be {'>' if 'l' in flags else '>='} {lo:g}{unit}, got {value!r}"
+        if value > hi or ("h" in flags and value == hi):
+            return f"must be {'<' if 'h' in flags else '<='} {hi:g}{unit}, got {value!r}"
+    return None
+
+
+def _known_parameters(ctx, path) -> frozenset[str]:
+    from bench.plant import FmuNotFoundError
+    from bench.plant_params import known_parameters
+
+    try:
+        return known_parameters()
+    except FmuNotFoundError as exc:  # the names come from the built FMU
+        raise ctx.error(path, f"cannot check plant parameter names: {exc}") from None
+
+
+class PlantSection(TableSection):
+    """Declared keys, plus any plant parameter by its FMU name; explicit keys win over the file."""
+
+    def extra(self, name, value, ctx):
+        path = (self.name, name)
+        if name in POSE_PARAMETERS:
+            raise ctx.error(path, f"the start pose is set in [start]: use start.{POSE_PARAMETERS[name]}")
+        known = _known_parameters(ctx, path)
+        if name not in known:
+            raise ctx.error(path, "unknown plant parameter" + suggest(name, sorted(known))
+                            + " (the FMU's names: docs/plant_fmu.md)")
+        if (reason := plant_value_error(name, value)):
+            raise ctx.error(path, reason)
+        return float(value) if not isinstance(value, bool) else value
+
+    def known_names(self):
+        try:
+            from bench.plant_params import known_parameters
+            return [*self.keys, *sorted(known_parameters())]
+        except Exception:  # only for a suggestion
+            return list(self.keys)
+
+    def expected(self):
+        return " (a plant parameter by its FMU name, or params_file / step)"
+
+    def finish(self, out, ctx):
+        file = out.pop("params_file", None)
+        if file is None:
+            return out
+        path = (self.name, "params_file")
+        base = Path.cwd() if ctx.overridden(path) or ctx.base_dir is None else ctx.base_dir
+        resolved = (base / Path(file).expanduser()).resolve()
+        from bench.plant import FmuNotFoundError
+        from bench.plant_params import ParameterFileError, load
+
+        try:
+            loaded = load(resolved)
+        except (ParameterFileError, FmuNotFoundError) as exc:
+            raise ctx.error(path, str(exc)) from None
+        for name, value in loaded.items():
+            if (reason := plant_value_error(name, value)):
+                raise ctx.error(path, f"{resolved}: {name} {reason}")
+        ctx.notes["plant.params_file"] = resolved
+        # the file's pose values are [start]'s business; explicit keys win over the file
+        merged = {k: v for k, v in loaded.items() if k not in POSE_PARAMETERS}
+        step = out.pop("step")
+        merged.update(out)
+        return {"step": step, **merged}
+
+
+PLANT = register_section(PlantSection("plant", "the plant FMU: its step and parameter values", (
+    Key("params_file", "string",
+        doc="a parameter file (bench sysid writes them), relative to the scenario file; "
+            "keys given here win over it"),
+    Key("step", "number", 1e-3, unit="s", low=0.0, low_open=True, high=0.1,
+        doc="plant communication step"),
+), extra_doc="any other key is a plant parameter by its FMU name (SI units, docs/plant_fmu.md), "
+             "checked against the built FMU's names and each parameter's accepted range"))
+
+
+# --- [start] ----------------------------------------------------------------------------------
+
+class StartSection(TableSection):
+    """The start pose in SI (rad, rad/s); `_deg` / `_dps` alternatives are converted on reading."""
+
+    def finish(self, out, ctx):
+        for base, alt, to_si in (("theta1", "theta1_deg", math.radians),
+                                 ("theta2", "theta2_deg", math.radians),
+                                 ("omega1", "omega1_dps", math.radians),
+                                 ("omega2", "omega2_dps", math.radians)):
+            key = alt if alt in out else base
+            if alt in out:
+                out[base] = to_si(out.pop(alt))
+            if (reason := plant_value_error(f"{base}_0", out[base])):
+                raise ctx.error((self.name, key), reason)
+        return {k: out[k] for k in ("theta1", "theta2", "omega1", "omega2")}
+
+
+def _pose_keys():
+    keys = []
+    for base, alt, unit, alt_unit, what in (
+            ("theta1", "theta1_deg", "rad", "deg", "pivot angle from the downward vertical"),
+            ("theta2", "theta2_deg", "rad", "deg", "elbow angle, relative to link 1"),
+            ("omega1", "omega1_dps", "rad/s", "deg/s", "rate of theta1"),
+            ("omega2", "omega2_dps", "rad/s", "deg/s", "rate of theta2")):
+        keys.append(Key(base, "number", 0.0, unit=unit, doc=what, excludes=(alt,)))
+        keys.append(Key(alt, "number", unit=alt_unit, doc=f"{base} in {alt_unit} (give one of "
+                                                            f"the two)", excludes=(base,)))
+    return tuple(keys)
+
+
+START = register_section(StartSection(
+    "start", "the start pose (ROBOT.md §2 angles); the plant's theta*_0 / omega*_0", _pose_keys()))
+
+
+# --- [sensors] --------------------------------------------------------------------------------
+
+def _leaves(table: dict, prefix: tuple) -> list[tuple[tuple, object]]:
+    out = []
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out.extend(_leaves(v, (*prefix, k)))
+        else:
+            out.append(((*prefix, k), v))
+    return out
+
+
+def _nest(path: tuple, value) -> dict:
+    out = value
+    for part in reversed(path):
+        out = {part: out}
+    return out
+
+
+class SensorsSection(TableSection):
+    """bench.sensors.SuiteParams overrides by name, nested as the dataclasses are."""
+
+    def resolve(self, raw, ctx):
+        if not isinstance(raw, dict):
+            raise ctx.error((self.name,), "must be a table ([sensors]), not an array")
+        from bench.sensors.suite import SensorSuite, SuiteParams, override
+
+        self._check_names(raw, SuiteParams(), (self.name,), ctx)
+        for path, value in _leaves(raw, ()):
+            try:
+                override(SuiteParams(), _nest(path, value), self.name)
+            except ValueError as exc:
+                raise ctx.error((self.name, *path), _strip(str(exc), (self.name, *path))) from None
+        try:
+            SensorSuite.from_scenario({"sensors": raw}, seed=0,
+                                      plant_parameters=ctx.resolved.get("plant", {}))
+        except ValueError as exc:  # a rule between values (e.g. full_scale_dps choices)
+            text = str(exc)
+            named = [p for p, _ in _leaves(raw, ()) if re.search(rf"\b{re.escape(p[-1])}\b", text)]
+            raise ctx.error((self.name, *named[0]) if named else (self.name,), text) from None
+        return copy.deepcopy(raw)
+
+    def _check_names(self, table, params, path, ctx):
+        if not isinstance(table, dict):
+            raise ctx.error(path, f"must be a table of {type(params).__name__} fields, "
+                                  f"got {table!r}")
+        known = {f.name: f for f in fields(params)}
+        for key, value in table.items():
+            if key not in known:
+                raise ctx.error((*path, key), "unknown sensor parameter" + suggest(key, known)
+                                + f" (here: {', '.join(known)})")
+            current = getattr(params, key)
+            if is_dataclass(current):
+                self._check_names(value, current, (*path, key), ctx)
+            elif isinstance(value, dict):
+                raise ctx.error((*path, key), "is a value, not a table")
+
+
+def _strip(text: str, path: tuple) -> str:
+    prefix = ".".join(map(str, path)) + ": "
+    return text[len(prefix):] if text.startswith(prefix) else text
+
+
+SENSORS = register_section(SensorsSection(
+    "sensors", "sensor model parameters (docs/sensors.md)",
+    extra_doc="nested tables as bench.sensors.SuiteParams: imu1, imu2 (gyro, accel, mag, temp), "
+              "vibration, encoder, pot, ir, current; e.g. `[sensors.imu1.gyro] full_scale_dps = 500`"))
+
+
+# --- [[faults]] -------------------------------------------------------------------------------
+
+_FAULT_MSG = re.compile(r"^faults\[(\d+)\](?:\.(\w+))?: (.*)$", re.S)
+
+
+class FaultsSection(ArraySection):
+    """Parsed by bench.faults.parse_faults (docs/faults.md); its messages get file and line."""
+
+    def resolve(self, raw, ctx):
+        from bench.faults import parse_faults
+
+        if not isinstance(raw, list):
+            raise ctx.error((self.name,), f"must be an array of tables ([[faults]]), got {raw!r}")
+        try:
+            return tuple(parse_faults(raw))
+        except ScenarioError:
+            raise
+        except ValueError as exc:  # FaultSpecError (a UserInputError, so a ValueError)
+            m = _FAULT_MSG.match(str(exc))
+            if not m:
+                raise ctx.error((self.name,), str(exc)) from None
+            index, key, reason = int(m.group(1)), m.group(2), m.group(3)
+            path = (self.name, index) + ((key,) if key else ())
+            raise ctx.error(path, reason) from None
+
+    def dump(self, resolved):
+        out = []
+        for f in resolved:
+            out.append({"kind": f.kind, "target": f.target, "start": f.start,
+                        "duration": f.duration, **f.params})
+        return out
+
+    def override_path(self, raw, parts, flag):
+        raise ScenarioError(f"{flag}: [[faults]] are not set one by one; add a file's faults "
+                            "with --faults FILE")
+
+
+FAULTS = register_section(FaultsSection(
+    "faults", "fault injection, one table per fault (docs/faults.md)",
+    extra_doc="kind, target, start, duration and the kind's fields: the tables of docs/faults.md"))
+
+
+# --- [transport] ------------------------------------------------------------------------------
+
+def _transport_names() -> tuple[str, ...]:
+    import bench.transports as t
+
+    names = getattr(t, "TRANSPORT_NAMES", None)  # TODO(transports helper): drop the fallback
+    return tuple(names) if names is not None else tuple(t.transport_names())
+
+
+_OPTION_KEY = re.compile(r"\btransport\.(\w+)")
+
+
+class TransportSection(TableSection):
+    """`name` picks the transport; every other key is one of its options (docs/transports.md)."""
+
+    def extra(self, name, value, ctx):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ctx.error((self.name, name), f"must be a finite number, got {value!r}")
+        if isinstance(value, (dict, list)):
+            raise ctx.error((self.name, name), "a transport option is a single value")
+        return value
+
+    def expected(self):
+        return " (name, or an option of the named transport)"
+
+    def finish(self, out, ctx):
+        name = out["name"]
+        options = {k: v for k, v in out.items() if k != "name"}
+        import bench.transports as t
+
+        parse = getattr(t, "parse_options", None)  # TODO(transports helper): always there
+        if parse is not None:
+            try:
+                parse(name, options, self.name)
+            except (ValueError, TypeError) as exc:
+                text = str(exc)
+                m = _OPTION_KEY.search(text)
+                key = m.group(1) if m and m.group(1) in options else None
+                if key is None:
+                    key = next((k for k in options if re.search(rf"\b{re.escape(k)}\b", text)),
+                               None)
+                text = re.sub(rf"^{self.name}(\.\w+)?: ", "", text)
+                raise ctx.error((self.name, key) if key else (self.name, "name"), text) from None
+        return out
+
+
+TRANSPORT = register_section(TransportSection("transport", "the medium to the firmware", (
+    Key("name", "string", "inproc", choices=_transport_names(), doc="which transport"),
+), extra_doc="every other key is an option of that transport (docs/transports.md), e.g. "
+             "`port`, `baud` for serial"))
+
+
+# --- [firmware] -------------------------------------------------------------------------------
+
+FIRMWARE = register_section(TableSection("firmware", "the firmware under test and its settings", (
+    Key("mode", "string", doc="what the firmware does (the loop issue names the modes)"),
+    Key("gains", "numbers", {}, doc="controller gains by name"),
+    Key("pre_actuation", "bool", False,
+        doc="close the gripper early, from the estimated height (ROBOT.md §6)"),
+    Key("trajectory", "string", doc="the reference trajectory's name"),
+)))
+
+
+# --- [[measurements]] -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Measurement:
+    """One declared measurement, OpenHTF-style: computed from `source`, judged by its limits."""
+
+    name: str
+    source: str  # the TOML key is `from`
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    equals: float | None = None
+
+    def passes(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        if self.equals is not None:
+            return value == self.equals
+        return (self.low is None or value >= self.low) and (self.high is None or value <= self.high)
+
+    def to_table(self) -> dict:
+        out = {"name": self.name, "from": self.source, "unit": self.unit}
+        for k in ("low", "high", "equals"):
+            if getattr(self, k) is not None:
+                out[k] = getattr(self, k)
+        return out
+
+
+_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+class MeasurementsSection(ArraySection):
+    def finish(self, items, ctx):
+        seen: dict[str, int] = {}
+        out = []
+        for i, m in enumerate(items):
+            if not _NAME.fullmatch(m["name"]):
+                raise ctx.error((self.name, i, "name"), "must be letters, digits, _ or - "
+                                                         f"(it is a --set address), got {m['name']!r}")
+            if m["name"] in seen:
+                raise ctx.error((self.name, i, "name"), f"{m['name']!r} is already measurement "
+                                                         f"{seen[m['name']]}")
+            seen[m["name"]] = i
+            if "equals" in m and ("low" in m or "high" in m):
+                raise ctx.error((self.name, i, "equals"), "give equals, or low/high, not both")
+            if "low" in m and "high" in m and m["low"] > m["high"]:
+                raise ctx.error((self.name, i, "high"), f"must be >= low ({m['low']!r}), "
+                                                         f"got {m['high']!r}")
+            out.append(Measurement(name=m["name"], source=m["from"], unit=m["unit"],
+                                   low=m.get("low"), high=m.get("high"), equals=m.get("equals")))
+        return tuple(out)
+
+    def dump(self, resolved):
+        return [m.to_table() for m in resolved]
+
+
+MEASUREMENTS = register_section(MeasurementsSection(
+    "measurements", "what the run measures and the limits that decide its verdict", (
+        Key("name", "string", REQUIRED, doc="unique; letters, digits, _ and -"),
+        Key("from", "string", REQUIRED, doc="what it is computed from (the loop issue names them)"),
+        Key("unit", "string", "", doc="the unit it is reported in"),
+        Key("low", "number", doc="lowest passing value"),
+        Key("high", "number", doc="highest passing value"),
+        Key("equals", "number", doc="the one passing value (instead of low/high)"),
+    ), item_key="name"))
+
+
+__all__ = ["Measurement", "POSE_PARAMETERS", "plant_value_error"]
