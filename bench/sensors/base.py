@@ -3,8 +3,12 @@
 A model turns plant outputs into raw counts in three steps, kept apart so that the SensorSuite
 can inject faults in the right domain: `clean()` (the SI reading with the sensor's deterministic
 errors), `noise()` (white noise, SI; one numpy Generator per sensor drawing one row per sample, so
-that results do not depend on how samples are batched), and `scales[name].to_counts()` (quantise
-and saturate).
+that results do not depend on how samples are batched; white noise does not depend on t), and
+`scales[name].to_counts()` (quantise and saturate).
+
+The per-frame path (one plant sample, SensorSuite.sample) writes the clean reading as an affine
+map of a few scalars: `frame_inputs(plant, t)` (plain Python floats, no numpy) and `frame_map()`
+(A, c) with SI = inputs @ A + c. It must equal clean(); tests hold the two paths equal.
 """
 
 from __future__ import annotations
@@ -82,6 +86,18 @@ class SensorModel:
 
     def reset(self) -> None:
         """Forget state carried between calls (latched zeros, phases)."""
+
+    # -- the per-frame path: clean SI of one sample = frame_inputs(plant, t) @ A + c --------------
+    def frame_map(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, c): the clean SI readings (columns in `scales` order) from frame_inputs()."""
+        k = len(self.scales)
+        return np.eye(k), np.zeros(k)
+
+    def frame_inputs(self, plant: Plant, t: float) -> list[float]:
+        """The inputs of frame_map() for one plant sample (scalars). Models override this with
+        plain-float arithmetic for speed; this default goes through clean_matrix()."""
+        one = {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in plant.items()}
+        return self.clean_matrix(one, np.array([float(t)]))[0].tolist()
 
     def measure(self, plant: Plant, t) -> dict[str, np.ndarray]:
         """Raw counts (int64 arrays, one per signal) for plant samples at times t."""

@@ -46,6 +46,10 @@ class CurrentMonitor(SensorModel):
         # The ESCON's own output saturates at ±volts_full_scale, i.e. ±amps_full_scale.
         return {CURRENT: np.clip(amps, -self.p.amps_full_scale, self.p.amps_full_scale)}
 
+    def frame_inputs(self, plant: Plant, t: float) -> list[float]:
+        top = self.p.amps_full_scale
+        return [min(max(float(plant["motor_current"]), -top), top)]  # NaN stays NaN, as np.clip
+
     def noise(self, t: np.ndarray) -> dict[str, np.ndarray]:
         return {CURRENT: self._rng.standard_normal(len(t)) * self.p.noise_lsb
                 * abs(self.scales[CURRENT].lsb)}

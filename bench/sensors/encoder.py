@@ -55,6 +55,12 @@ class Encoder(SensorModel):
             self._zero = float(theta2[0])
         return {ENCODER: theta2 - self._zero}
 
+    def frame_inputs(self, plant: Plant, t: float) -> list[float]:
+        theta2 = float(plant["theta2"])
+        if self._zero is None:
+            self._zero = theta2
+        return [theta2 - self._zero]
+
     def to_angle(self, counts) -> np.ndarray:
         """θ2 (rad) from counts, adding back the zero angle (if latched or given)."""
         return self.scales[ENCODER].to_si(counts) + (self._zero or 0.0)

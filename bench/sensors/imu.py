@@ -17,6 +17,7 @@ link-frame specific force is (fx, fy, 0) and the rate (0, 0, wz).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -135,6 +136,12 @@ class TempParams:
         t = np.asarray(t, dtype=float)
         return self.ambient_c + self.warmup_c * (1.0 - np.exp(-t / self.warmup_tau_s))
 
+    def temperature_at(self, t: float) -> float:
+        """temperature() of one time, in plain floats (the per-frame path)."""
+        if self.warmup_c == 0.0:
+            return self.ambient_c + 0.0
+        return self.ambient_c + self.warmup_c * (1.0 - math.exp(-t / self.warmup_tau_s))
+
     def scale(self) -> Scale:
         return Scale.signed(16, 1.0 / TEMP_LSB_PER_C, "degC", si_zero=TEMP_ZERO_C)
 
@@ -182,6 +189,9 @@ class Imu(SensorModel):
         # from the reference 3-D path itself (so the two cannot disagree), X = Z @ W + C.
         self._C = self._reference(np.zeros((1, 7)))[0]
         self._W = self._reference(np.eye(7)) - self._C
+        self._vib_gain = self.p.mount_damping * self.vib.amplitude
+        self._temp_key = f"{name}_temperature"
+        self._rate_keys = tuple(f"imu{self.p.link}_{q}" for q in ("wz", "fx", "fy"))
 
     def _reference(self, z: np.ndarray) -> np.ndarray:
         wz, temp, fx, fy, vib, s, c = z.T
@@ -242,3 +252,22 @@ class Imu(SensorModel):
 
     def noise_matrix(self, t: np.ndarray) -> np.ndarray:
         return self._rng.standard_normal((len(t), len(self._sigma))) * self._sigma
+
+    def frame_map(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._W, self._C
+
+    def frame_inputs(self, plant: Plant, t: float) -> list[float]:
+        """Z = [wz, T, fx, fy, vib, sin phi, cos phi] of one sample (clean_matrix's, in floats)."""
+        vib = self.vib
+        holding = float(plant.get("gripper_pos", 0.0)) >= vib.hold_threshold
+        if not holding and "holding_b" in plant:
+            holding = float(plant["holding_b"]) > 0.5
+        shake = (self._vib_gain * math.sin(vib.omega_rad_s * t + vib.phase_rad) * holding
+                 if holding else 0.0)
+        phi = float(plant["theta1"])
+        if self.p.link == 2:
+            phi = phi + float(plant["theta2"])
+        key = self._temp_key
+        temp = float(plant[key]) if key in plant else self.p.temp.temperature_at(t)
+        wz, fx, fy = (float(plant[k]) for k in self._rate_keys)
+        return [wz, temp, fx, fy, shake, math.sin(phi), math.cos(phi)]

@@ -12,6 +12,7 @@ under the line (a vibration damper) blocks the beam as well, if its geometry is 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +62,10 @@ def obstacle_fraction(p: IrParams, line_dist, line_along) -> np.ndarray:
     return np.clip(overlap / (2 * w), 0.0, 1.0) * beside
 
 
+def _clip01(x: float) -> float:
+    return 0.0 if x < 0.0 else 1.0 if x > 1.0 else x  # NaN stays NaN, as np.clip
+
+
 def alignment(p: IrParams, gripper_pos) -> np.ndarray:
     g = np.asarray(gripper_pos, float)
     return np.clip((p.align_lost_at - g) / (p.align_lost_at - p.align_full_below), 0.0, 1.0)
@@ -89,6 +94,23 @@ class IrLineSensor(SensorModel):
         p = self.p
         v = p.v_blocked + (p.v_clear - p.v_blocked) * self.transmission(plant, t)
         return {IR: v + p.flicker_v * np.sin(2 * np.pi * p.flicker_hz * t)}
+
+    def frame_inputs(self, plant: Plant, t: float) -> list[float]:
+        """clean() for one sample in plain floats (the same formulas as the functions above)."""
+        p = self.p
+        dist, w = float(plant["line_dist"]), p.beam_width / 2
+        d, r = dist - p.beam_height, p.conductor_diameter / 2
+        clear = 1.0 - _clip01((min(d + r, w) - max(d - r, -w)) / (2 * w))
+        if p.obstacle_length > 0:
+            overlap = min(d + w, p.obstacle_height) - max(d - w, 0.0)
+            if abs(float(plant["line_along"]) - p.obstacle_x) <= p.obstacle_length / 2:
+                clear = clear * (1.0 - _clip01(overlap / (2 * w)))
+        g = float(plant["gripper_pos"])
+        align = _clip01((p.align_lost_at - g) / (p.align_lost_at - p.align_full_below))
+        v = p.v_blocked + (p.v_clear - p.v_blocked) * (clear * align)
+        if p.flicker_v != 0.0:
+            v = v + p.flicker_v * math.sin(2 * math.pi * p.flicker_hz * t)
+        return [v]
 
     def noise(self, t: np.ndarray) -> dict[str, np.ndarray]:
         return {IR: self._rng.standard_normal(len(t)) * self.p.noise_v}

@@ -9,6 +9,7 @@ mains-hum tone.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,13 @@ class Potentiometer(SensorModel):
         theta1 = plant_value(plant, "theta1", len(t))
         hum = self.p.hum_lsb * self.lsb * np.sin(2 * np.pi * self.p.hum_hz * t)
         return {POT: theta1 + self.p.sign * hum}
+
+    def frame_inputs(self, plant: Plant, t: float) -> list[float]:
+        theta1 = float(plant["theta1"])
+        if self.p.hum_lsb == 0.0:
+            return [theta1]
+        hum = self.p.hum_lsb * self.lsb * math.sin(2 * math.pi * self.p.hum_hz * t)
+        return [theta1 + self.p.sign * hum]
 
     def noise(self, t: np.ndarray) -> dict[str, np.ndarray]:
         return {POT: self._rng.standard_normal(len(t)) * self.p.noise_lsb * self.lsb}

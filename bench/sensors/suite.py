@@ -9,6 +9,13 @@ Sensor-level faults (bench.faults) are applied here, each only inside its window
 and SI bias before quantisation, then count bias, spikes, IR false positives, stuck-at and
 drop-outs on the counts. Each sensor and each fault draws from its own Generator spawned from the
 seed, so a frame does not depend on how samples are batched or which other faults exist.
+
+sample() is the per-frame fast path of the HIL loop: plain-float model inputs, one affine map
+for the whole frame with the scales folded in, and noise drawn from the sensors' Generators in
+blocks of rows ahead of use (_NoiseBlocks). The Generators draw row after row whatever the block
+size, so sample() and measure() give the same counts for the same seed (tested); only code that
+draws from a member model's Generator directly (suite.imu1.measure(...)) would see the rows the
+suite has already drawn.
 """
 
 from __future__ import annotations
@@ -81,6 +88,43 @@ PLANT_OUTPUTS = ("theta1", "theta2", "imu1_fx", "imu1_fy", "imu1_wz", "imu2_fx",
                  "imu2_wz", "motor_current", "line_dist", "gripper_pos")
 
 
+class _NoiseBlocks:
+    """Every model's white noise (SI, columns in the suite's signal order), drawn in blocks.
+
+    `si` holds the block; `scaled` the same rows in counts with the frame's offset folded in
+    (si / lsb + offset), for the per-frame path. Rows are handed out once, in order.
+    """
+
+    ROWS = 256
+
+    def __init__(self, models, lsb: np.ndarray, offset: np.ndarray):
+        self.models, self.lsb, self.offset = models, lsb, offset
+        self.si = self.scaled = np.empty((0, len(lsb)))
+        self.next = 0
+
+    def _draw(self, n: int) -> np.ndarray:
+        t = np.zeros(n)  # white noise: independent of the sample times
+        return np.concatenate([m.noise_matrix(t) for m in self.models], axis=1)
+
+    def row(self) -> int:
+        """Index (into si / scaled) of the next row."""
+        i = self.next
+        if i >= len(self.si):
+            self.si = self._draw(self.ROWS)
+            self.scaled = self.si / self.lsb + self.offset
+            i = 0
+        self.next = i + 1
+        return i
+
+    def take(self, n: int) -> np.ndarray:
+        """The next n rows (SI), a fresh array."""
+        rest = self.si[self.next:self.next + n]
+        self.next += len(rest)
+        if len(rest) == n:
+            return rest.copy()
+        return np.concatenate([rest, self._draw(n - len(rest))])
+
+
 class _FaultState:
     """Per-fault state: its Generator and, for `stuck` without a value, the latched counts."""
 
@@ -113,6 +157,29 @@ class SensorSuite:
         self._names = tuple(self.scales)
         self._index = {n: i for i, n in enumerate(self._names)}
         self._last: dict[str, int] = {}
+        self._prepare_frame_path()
+
+    def _prepare_frame_path(self) -> None:
+        """The per-frame map: one matrix from every model's frame inputs to the whole frame,
+        in SI (A, c) and in counts before flooring (A / lsb, (c - si_zero) / lsb + 0.5 + zero)."""
+        maps = [m.frame_map() for m in self.models]
+        rows = sum(a.shape[0] for a, _ in maps)
+        a_si, r = np.zeros((rows, len(self._names))), 0
+        col = 0
+        for a, _ in maps:
+            a_si[r:r + a.shape[0], col:col + a.shape[1]] = a
+            r, col = r + a.shape[0], col + a.shape[1]
+        ss = self._scaleset
+        self._a_si, self._c_si = a_si, np.concatenate([c for _, c in maps])
+        self._a_counts = a_si / ss.lsb
+        offset = (self._c_si - ss.si_zero) / ss.lsb + 0.5 + ss.zero
+        self._noise = _NoiseBlocks(self.models, ss.lsb, offset)
+        self._lo, self._hi = ss.lo.astype(float), ss.hi.astype(float)
+        # Wrapping registers (the encoder) are wrapped from the unclipped value, in Python ints.
+        self._wraps = [(i, int(ss.lo[i]), int(ss.span[i])) for i in np.flatnonzero(ss.wrap)]
+        self._inputs = [m.frame_inputs for m in self.models]
+        self._windows = [(st.fault.start, st.fault.end) for st in self._fstate]
+        self._holds = any(st.fault.kind == "dropout" for st in self._fstate)
 
     @classmethod
     def from_scenario(cls, scenario: Mapping, seed=0, plant_parameters: Mapping | None = None):
@@ -148,8 +215,43 @@ class SensorSuite:
         return {n: self.scales[n].to_si(c) for n, c in counts.items() if n in self.scales}
 
     def sample(self, plant: Mapping[str, float], t: float) -> dict[str, int]:
-        """One sensor frame (raw counts as Python ints) from one plant sample at time t."""
-        return dict(zip(self._names, self._measure(plant, t)[0].tolist()))
+        """One sensor frame (raw counts as Python ints) from one plant sample at time t.
+
+        The per-frame fast path; the same counts as measure() of the same samples."""
+        try:
+            t = float(t)
+            u = []
+            for inputs in self._inputs:
+                u += inputs(plant, t)
+        except (KeyError, TypeError, ValueError):  # missing or non-scalar output: the
+            return dict(zip(self._names, self._measure(plant, t)[0].tolist()))  # general path
+        total = sum(u)
+        if total - total != 0.0:  # a NaN or inf input: the general path names the signal
+            return dict(zip(self._names, self._measure(plant, t)[0].tolist()))
+        if self._windows and any(s <= t < e for s, e in self._windows):
+            return self._faulty_frame(u, t)
+        v = np.array(u) @ self._a_counts
+        i = self._noise.row()  # first: it may draw a new block
+        v += self._noise.scaled[i]
+        np.floor(v, out=v)
+        wrapped = [(i, (int(v[i]) - lo) % span + lo) for i, lo, span in self._wraps]
+        np.minimum(v, self._hi, out=v)
+        np.maximum(v, self._lo, out=v)
+        counts = v.astype(np.int64).tolist()
+        for i, c in wrapped:
+            counts[i] = c
+        frame = dict(zip(self._names, counts))
+        if self._holds:  # a later dropout window holds the last delivered value
+            self._last = dict(frame)
+        return frame
+
+    def _faulty_frame(self, u: list[float], t: float) -> dict[str, int]:
+        """One frame while a fault is active: the general fault code on a one-row batch."""
+        x = (np.array(u) @ self._a_si + self._c_si)[None, :]
+        i = self._noise.row()  # first: it may draw a new block
+        noise = self._noise.si[i][None, :].copy()
+        mat = self._apply_faults(x, noise, np.array([t]))
+        return dict(zip(self._names, mat[0].tolist()))
 
     def measure(self, plant: Mapping[str, object], t) -> dict[str, np.ndarray]:
         """Sensor frames for plant samples at times t (ascending), faults applied."""
@@ -165,9 +267,13 @@ class SensorSuite:
         if len(t) > 1 and np.any(np.diff(t) < 0):
             raise ValueError("measure(): times must be ascending (faults hold state in time)")
         x = np.concatenate([m.clean_matrix(plant, t) for m in self.models], axis=1)
-        noise = np.concatenate([m.noise_matrix(t) for m in self.models], axis=1)
+        noise = self._noise.take(len(t))
         if not self._fstate:
             return self._scaleset.quantise(x + noise)
+        return self._apply_faults(x, noise, t)
+
+    def _apply_faults(self, x: np.ndarray, noise: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Counts (samples, signals) from clean SI x and noise at times t, faults applied."""
         masks = {id(st): (t >= st.fault.start) & (t < st.fault.end) for st in self._fstate}
         for st in self._fstate:
             f, cols = st.fault, self._cols(st.fault.signals)
