@@ -19,7 +19,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 # -ffp-contract=off: no fused multiply-adds, so results do not depend on the compiler's choice
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -ffp-contract=off)
 
-add_library(plant_core OBJECT model.c dynamics.c geometry.c instance.c)
+add_library(plant_core OBJECT model.c dynamics.c geometry.c instance.c snapshot.c)
 target_include_directories(plant_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${GEN_DIR})
 
 foreach(V 3 2)

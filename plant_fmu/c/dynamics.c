@@ -1,4 +1,4 @@
-/* Dynamics of the chain seen from its root gripper (ROBOT.md §2, §4, §5): kinematics, mass
+/* Dynamics of the chain seen from its root gripper (ROBOT.md §2, §4, §5): dyn_kinematics, mass
  * matrix, friction, motor, and the constrained solve for accelerations and constraint forces. */
 #include "dynamics.h"
 
@@ -9,8 +9,8 @@
 /* Small fixed-size linear algebra (no allocation).                                            */
 
 /* Cholesky solve of the n x n SPD system A x = b (A row-major, n <= 4). */
-static bool chol_solve(int n, const double A[NQ][NQ], const double b[NQ], double x[NQ]) {
-    double L[NQ][NQ] = {{0}};
+static bool chol_solve(int n, const double A[DYN_NQ][DYN_NQ], const double b[DYN_NQ], double x[DYN_NQ]) {
+    double L[DYN_NQ][DYN_NQ] = {{0}};
     double scale = 0.0;
     for (int i = 0; i < n; i++) scale = fmax(scale, fabs(A[i][i]));
     if (!(scale > 0.0)) return false;
@@ -26,7 +26,7 @@ static bool chol_solve(int n, const double A[NQ][NQ], const double b[NQ], double
             }
         }
     }
-    double y[NQ];
+    double y[DYN_NQ];
     for (int i = 0; i < n; i++) {
         double s = b[i];
         for (int k = 0; k < i; k++) s -= L[i][k] * y[k];
@@ -43,8 +43,8 @@ static bool chol_solve(int n, const double A[NQ][NQ], const double b[NQ], double
 /* ------------------------------------------------------------------------------------------ */
 /* The chain seen from its root gripper                                                        */
 
-void geo_for_root(const PlantParams *p, int root, PlantGeo *g) {
-    if (root == GRIP_A) {
+void dyn_geo_for_root(const PlantParams *p, int root, PlantGeo *g) {
+    if (root == PLANT_GRIP_A) {
         *g = (PlantGeo){p->m1, p->m2, p->l1, p->l2, p->lc1, p->lc2, p->I1, p->I2, 1.0};
     } else {  /* hanging from B: B's link (2) is the root link, COMs measured from the far ends */
         *g = (PlantGeo){p->m2, p->m1, p->l2, p->l1, p->l2 - p->lc2, p->l1 - p->lc1, p->I2, p->I1,
@@ -53,8 +53,8 @@ void geo_for_root(const PlantParams *p, int root, PlantGeo *g) {
 }
 
 /* Physical link angles/rates/accelerations (ROBOT.md's theta1, theta2) from rooted ones. */
-void to_physical(const PlantState *s, const double r[2], double out[2], bool angles) {
-    if (s->root == GRIP_A) {
+void dyn_to_physical(const PlantState *s, const double r[2], double out[2], bool angles) {
+    if (s->root == PLANT_GRIP_A) {
         out[0] = r[0];
         out[1] = r[1];
     } else {
@@ -68,13 +68,13 @@ void to_physical(const PlantState *s, const double r[2], double out[2], bool ang
 
 
 
-void kinematics(const PlantGeo *p, const double q[NQ], const double v[NQ], Kin *k) {
-    const double t1 = q[QT1], t12 = q[QT1] + q[QT2];
-    const double w1 = v[QT1], w12 = v[QT1] + v[QT2];
+void dyn_kinematics(const PlantGeo *p, const double q[DYN_NQ], const double v[DYN_NQ], DynKin *k) {
+    const double t1 = q[DYN_QT1], t12 = q[DYN_QT1] + q[DYN_QT2];
+    const double w1 = v[DYN_QT1], w12 = v[DYN_QT1] + v[DYN_QT2];
     k->s1 = sin(t1); k->c1 = cos(t1); k->s12 = sin(t12); k->c12 = cos(t12);
     /* COM1 = P + lc1 (s1, -c1);  COM2 = P + l1 (s1, -c1) + lc2 (s12, -c12) */
-    double J1[2][NQ] = {{1, 0, p->lc1 * k->c1, 0}, {0, 1, p->lc1 * k->s1, 0}};
-    double J2[2][NQ] = {{1, 0, p->l1 * k->c1 + p->lc2 * k->c12, p->lc2 * k->c12},
+    double J1[2][DYN_NQ] = {{1, 0, p->lc1 * k->c1, 0}, {0, 1, p->lc1 * k->s1, 0}};
+    double J2[2][DYN_NQ] = {{1, 0, p->l1 * k->c1 + p->lc2 * k->c12, p->lc2 * k->c12},
                         {0, 1, p->l1 * k->s1 + p->lc2 * k->s12, p->lc2 * k->s12}};
     memcpy(k->J1, J1, sizeof J1);
     memcpy(k->J2, J2, sizeof J2);
@@ -84,19 +84,19 @@ void kinematics(const PlantGeo *p, const double q[NQ], const double v[NQ], Kin *
     k->a2q[1] = p->l1 * w1 * w1 * k->c1 + p->lc2 * w12 * w12 * k->c12;
 }
 
-void mass_matrix(const PlantGeo *p, const Kin *k, double M[NQ][NQ]) {
-    for (int i = 0; i < NQ; i++)
-        for (int j = 0; j < NQ; j++) {
+void dyn_mass_matrix(const PlantGeo *p, const DynKin *k, double M[DYN_NQ][DYN_NQ]) {
+    for (int i = 0; i < DYN_NQ; i++)
+        for (int j = 0; j < DYN_NQ; j++) {
             double s = 0.0;
             for (int r = 0; r < 2; r++)
                 s += p->m1 * k->J1[r][i] * k->J1[r][j] + p->m2 * k->J2[r][i] * k->J2[r][j];
             M[i][j] = s;
         }
     /* rotational inertia: link 1 turns with theta1, link 2 with theta1 + theta2 */
-    M[QT1][QT1] += p->I1 + p->I2;
-    M[QT1][QT2] += p->I2;
-    M[QT2][QT1] += p->I2;
-    M[QT2][QT2] += p->I2;
+    M[DYN_QT1][DYN_QT1] += p->I1 + p->I2;
+    M[DYN_QT1][DYN_QT2] += p->I2;
+    M[DYN_QT2][DYN_QT1] += p->I2;
+    M[DYN_QT2][DYN_QT2] += p->I2;
 }
 
 /* Coulomb + viscous friction, Coulomb part on a linear ramp inside |w| < omega_th (ROBOT.md §4). */
@@ -120,14 +120,14 @@ static void motor(const Plant *m, double w2, double i_limit, double *I, double *
     *P = (p->R_m * i + emf) * i;                            /* terminal voltage x current */
 }
 
-bool coord_locked(const Plant *m, PlantMode mode, const bool stuck[2], int i) {
+bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[2], int i) {
     switch (mode) {
-    case MODE_HANG:
-        if (i == QX || i == QY) return true;
-        if (i == QT1) return stuck[0];
-        return stuck[1] || m->v.p.elbow_locked;
-    case MODE_FLIGHT:
-        if (i == QT2) return stuck[1] || m->v.p.elbow_locked;
+    case PLANT_MODE_HANG:
+        if (i == DYN_QX || i == DYN_QY) return true;
+        if (i == DYN_QT1) return stuck[0];
+        return stuck[1] || p->elbow_locked;
+    case PLANT_MODE_FLIGHT:
+        if (i == DYN_QT2) return stuck[1] || p->elbow_locked;
         return false;
     default:
         return true;
@@ -135,31 +135,31 @@ bool coord_locked(const Plant *m, PlantMode mode, const bool stuck[2], int i) {
 }
 
 /* The dynamics M qdd = Q + lambda with lambda the constraint forces of the locked coordinates. */
-void evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double q[NQ],
-                     const double v[NQ], double i_limit, PlantEval *e) {
+void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double q[DYN_NQ],
+                     const double v[DYN_NQ], double i_limit, PlantEval *e) {
     const PlantParams *p = &m->v.p;
     const PlantGeo *G = &m->s.geo;
-    Kin k;
-    double M[NQ][NQ], Q[NQ];
-    kinematics(G, q, v, &k);
-    mass_matrix(G, &k, M);
+    DynKin k;
+    double M[DYN_NQ][DYN_NQ], Q[DYN_NQ];
+    dyn_kinematics(G, q, v, &k);
+    dyn_mass_matrix(G, &k, M);
     memset(e, 0, sizeof *e);
     e->ok = true;
-    motor(m, G->sgn * v[QT2], i_limit, &e->current, &e->torque, &e->power);
+    motor(m, G->sgn * v[DYN_QT2], i_limit, &e->current, &e->torque, &e->power);
 
     const double gv[2] = {0.0, -p->g};
-    for (int i = 0; i < NQ; i++) {
+    for (int i = 0; i < DYN_NQ; i++) {
         double s = 0.0;
         for (int r = 0; r < 2; r++)
             s += G->m1 * k.J1[r][i] * (gv[r] - k.a1q[r]) + G->m2 * k.J2[r][i] * (gv[r] - k.a2q[r]);
         Q[i] = s;
     }
-    if (mode == MODE_HANG && !stuck[0]) Q[QT1] -= friction(p->Fc1, p->fv1, p->omega_th, v[QT1]);
-    Q[QT2] += G->sgn * e->torque;
-    if (!(stuck[1] || p->elbow_locked)) Q[QT2] -= friction(p->Fc2, p->fv2, p->omega_th, v[QT2]);
+    if (mode == PLANT_MODE_HANG && !stuck[0]) Q[DYN_QT1] -= friction(p->Fc1, p->fv1, p->omega_th, v[DYN_QT1]);
+    Q[DYN_QT2] += G->sgn * e->torque;
+    if (!(stuck[1] || p->elbow_locked)) Q[DYN_QT2] -= friction(p->Fc2, p->fv2, p->omega_th, v[DYN_QT2]);
 
-    if (mode == MODE_FROZEN) return;
-    if (mode == MODE_CAUGHT) {
+    if (mode == PLANT_MODE_FROZEN) return;
+    if (mode == PLANT_MODE_CAUGHT) {
         /* Static three-hinge arch: pins at both grippers and the elbow, velocities zero.
          * Rows theta1, theta2 of Q + JE^T lamE = 0 give lamE; rows x, y then give lamR.
          * Regularised so that collinear links (indeterminate axial force) stay finite. */
@@ -168,55 +168,55 @@ void evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double 
         const double A00 = bx1 * bx1 + bx2 * bx2, A01 = bx1 * by1 + bx2 * by2;
         const double A11 = by1 * by1 + by2 * by2;
         const double eps = 1e-9 * (A00 + A11);
-        const double r0 = -(bx1 * Q[QT1] + bx2 * Q[QT2]), r1 = -(by1 * Q[QT1] + by2 * Q[QT2]);
+        const double r0 = -(bx1 * Q[DYN_QT1] + bx2 * Q[DYN_QT2]), r1 = -(by1 * Q[DYN_QT1] + by2 * Q[DYN_QT2]);
         const double det = (A00 + eps) * (A11 + eps) - A01 * A01;
         e->lamE[0] = ((A11 + eps) * r0 - A01 * r1) / det;
         e->lamE[1] = ((A00 + eps) * r1 - A01 * r0) / det;
-        e->lamR[0] = -Q[QX] - e->lamE[0];
-        e->lamR[1] = -Q[QY] - e->lamE[1];
+        e->lamR[0] = -Q[DYN_QX] - e->lamE[0];
+        e->lamR[1] = -Q[DYN_QY] - e->lamE[1];
         return;
     }
-    int fi[NQ], nf = 0;
-    for (int i = 0; i < NQ; i++)
-        if (!coord_locked(m, mode, stuck, i)) fi[nf++] = i;
-    double Mf[NQ][NQ], bf[NQ], af[NQ] = {0};
+    int fi[DYN_NQ], nf = 0;
+    for (int i = 0; i < DYN_NQ; i++)
+        if (!dyn_coord_locked(&m->v.p, mode, stuck, i)) fi[nf++] = i;
+    double Mf[DYN_NQ][DYN_NQ], bf[DYN_NQ], af[DYN_NQ] = {0};
     for (int a = 0; a < nf; a++) {
         bf[a] = Q[fi[a]];
         for (int b = 0; b < nf; b++) Mf[a][b] = M[fi[a]][fi[b]];
     }
-    if (nf > 0 && !chol_solve(nf, (const double (*)[NQ])Mf, bf, af)) { e->ok = false; return; }
+    if (nf > 0 && !chol_solve(nf, (const double (*)[DYN_NQ])Mf, bf, af)) { e->ok = false; return; }
     for (int a = 0; a < nf; a++) e->acc[fi[a]] = af[a];
-    double lam[NQ];
-    for (int i = 0; i < NQ; i++) {
+    double lam[DYN_NQ];
+    for (int i = 0; i < DYN_NQ; i++) {
         double s = -Q[i];
-        for (int j = 0; j < NQ; j++) s += M[i][j] * e->acc[j];
-        lam[i] = coord_locked(m, mode, stuck, i) ? s : 0.0;
+        for (int j = 0; j < DYN_NQ; j++) s += M[i][j] * e->acc[j];
+        lam[i] = dyn_coord_locked(&m->v.p, mode, stuck, i) ? s : 0.0;
     }
-    e->lamR[0] = lam[QX];
-    e->lamR[1] = lam[QY];
-    e->hold[0] = lam[QT1];
-    e->hold[1] = lam[QT2];
+    e->lamR[0] = lam[DYN_QX];
+    e->lamR[1] = lam[DYN_QY];
+    e->hold[0] = lam[DYN_QT1];
+    e->hold[1] = lam[DYN_QT2];
 }
 
 
 /* Impulsive locking of coordinate j: the velocity change that zeroes v_j with an impulse on
  * coordinate j alone, i.e. the momenta of the other free coordinates are conserved. */
-bool lock_velocity(const Plant *m, int j, double v[NQ]) {
-    Kin k;
-    double M[NQ][NQ];
-    kinematics(&m->s.geo, m->s.q, v, &k);
-    mass_matrix(&m->s.geo, &k, M);
-    int fi[NQ], nf = 0, jj = -1;
-    for (int i = 0; i < NQ; i++)
-        if (!coord_locked(m, m->s.mode, m->s.stuck, i) || i == j) {
+bool dyn_lock_velocity(const Plant *m, int j, double v[DYN_NQ]) {
+    DynKin k;
+    double M[DYN_NQ][DYN_NQ];
+    dyn_kinematics(&m->s.geo, m->s.q, v, &k);
+    dyn_mass_matrix(&m->s.geo, &k, M);
+    int fi[DYN_NQ], nf = 0, jj = -1;
+    for (int i = 0; i < DYN_NQ; i++)
+        if (!dyn_coord_locked(&m->v.p, m->s.mode, m->s.stuck, i) || i == j) {
             if (i == j) jj = nf;
             fi[nf++] = i;
         }
-    double Mf[NQ][NQ], b[NQ] = {0}, w[NQ] = {0};
+    double Mf[DYN_NQ][DYN_NQ], b[DYN_NQ] = {0}, w[DYN_NQ] = {0};
     for (int a = 0; a < nf; a++)
         for (int c = 0; c < nf; c++) Mf[a][c] = M[fi[a]][fi[c]];
     b[jj] = 1.0;
-    if (!chol_solve(nf, (const double (*)[NQ])Mf, b, w)) return false;
+    if (!chol_solve(nf, (const double (*)[DYN_NQ])Mf, b, w)) return false;
     const double scale = -v[j] / w[jj];
     for (int a = 0; a < nf; a++) v[fi[a]] += scale * w[a];
     v[j] = 0.0;

@@ -6,27 +6,26 @@
 
 #include "model.h"
 
-#define NQ 4
-enum { QX = 0, QY = 1, QT1 = 2, QT2 = 3 };  /* (x, y) of the root gripper, theta1', theta2' */
-#define PLANT_PI 3.14159265358979323846
+#define DYN_NQ 4
+enum { DYN_QX = 0, DYN_QY = 1, DYN_QT1 = 2, DYN_QT2 = 3 };  /* (x, y) of the root gripper, theta1', theta2' */
 
 typedef struct {
     double s1, c1, s12, c12;
-    double J1[2][NQ], J2[2][NQ];  /* Jacobians of the link COM positions */
+    double J1[2][DYN_NQ], J2[2][DYN_NQ];  /* Jacobians of the link COM positions */
     double a1q[2], a2q[2];        /* velocity-product part of the COM accelerations */
-} Kin;
+} DynKin;
 
 /* The rooted chain's parameters (links swap when rooted at B). */
-void geo_for_root(const PlantParams *p, int root, PlantGeo *g);
+void dyn_geo_for_root(const PlantParams *p, int root, PlantGeo *g);
 /* Physical link angles (angles = true), rates or accelerations from rooted ones. */
-void to_physical(const PlantState *s, const double r[2], double out[2], bool angles);
-void kinematics(const PlantGeo *p, const double q[NQ], const double v[NQ], Kin *k);
-void mass_matrix(const PlantGeo *p, const Kin *k, double M[NQ][NQ]);
-bool coord_locked(const Plant *m, PlantMode mode, const bool stuck[2], int i);
+void dyn_to_physical(const PlantState *s, const double r[2], double out[2], bool angles);
+void dyn_kinematics(const PlantGeo *p, const double q[DYN_NQ], const double v[DYN_NQ], DynKin *k);
+void dyn_mass_matrix(const PlantGeo *p, const DynKin *k, double M[DYN_NQ][DYN_NQ]);
+bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[2], int i);
 /* M qdd = Q + lambda with lambda the constraint forces of the locked coordinates. */
-void evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double q[NQ],
-              const double v[NQ], double i_limit, PlantEval *e);
+void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double q[DYN_NQ],
+              const double v[DYN_NQ], double i_limit, PlantEval *e);
 /* Zero v[j] by an impulse on coordinate j alone (other free momenta conserved). */
-bool lock_velocity(const Plant *m, int j, double v[NQ]);
+bool dyn_lock_velocity(const Plant *m, int j, double v[DYN_NQ]);
 
 #endif

@@ -16,7 +16,7 @@ typedef struct {
 #define CHECK_INSTANCE() do { if (!c) return fmi2Error; } while (0)
 
 static fmi2Status to_fmi2(InstStatus s) {
-    return s == ST_OK ? fmi2OK : (s == ST_WARNING ? fmi2Warning : fmi2Error);
+    return s == INST_OK ? fmi2OK : (s == INST_WARNING ? fmi2Warning : fmi2Error);
 }
 
 static void log_fmi2(PlantInstance *inst, InstStatus st, const char *cat, const char *msg) {
@@ -75,11 +75,7 @@ void fmi2FreeInstance(fmi2Component c) { free(c); }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     CHECK_INSTANCE();
-    if (inst_refuse_if_failed(INST, "fmi2SetupExperiment")) return fmi2Error;
-    if (INST->phase != IS_INSTANTIATED) {
-        inst_error(INST, "fmi2SetupExperiment is only allowed after instantiation or reset");
-        return fmi2Error;
-    }
+    if (!inst_allowed(INST, INST_CALL_SETUP_EXPERIMENT, NULL)) return fmi2Error;
     if (!isfinite(startTime)) {
         inst_error(INST, "refused startTime = %g s: must be finite", startTime);
         return fmi2Error;
@@ -125,7 +121,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     CHECK_INSTANCE();
     for (size_t i = 0; i < nvr; i++) {
         bool b;
-        if (inst_get_boolean(INST, &vr[i], 1, &b) != ST_OK) return fmi2Error;
+        if (inst_get_boolean(INST, &vr[i], 1, &b) != INST_OK) return fmi2Error;
         value[i] = b ? fmi2True : fmi2False;
     }
     return fmi2OK;
@@ -136,7 +132,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     CHECK_INSTANCE();
     for (size_t i = 0; i < nvr; i++) {
         const bool b = value[i] != fmi2False;
-        if (inst_set_boolean(INST, &vr[i], 1, &b) != ST_OK) return fmi2Error;
+        if (inst_set_boolean(INST, &vr[i], 1, &b) != INST_OK) return fmi2Error;
     }
     return fmi2OK;
 }

@@ -14,7 +14,7 @@ typedef struct {
 #define CHECK_INSTANCE() do { if (!instance) return fmi3Error; } while (0)
 
 static fmi3Status to_fmi3(InstStatus s) {
-    return s == ST_OK ? fmi3OK : (s == ST_WARNING ? fmi3Warning : fmi3Error);
+    return s == INST_OK ? fmi3OK : (s == INST_WARNING ? fmi3Warning : fmi3Error);
 }
 
 static void log_fmi3(PlantInstance *inst, InstStatus st, const char *cat, const char *msg) {

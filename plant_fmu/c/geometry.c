@@ -7,21 +7,21 @@
 
 /* Jaw centres: B's is at the end of link 2; A's sits line_y above its joint (across the line),
  * where the line is when A holds at the start. */
-static void jaws(const PlantParams *p, Points *pt) {
+static void jaws(const PlantParams *p, GeomPoints *pt) {
     const double off = p->line_y * cos(p->line_slope);
-    pt->jx[GRIP_A] = pt->x[GRIP_A] - off * sin(p->line_slope);
-    pt->jy[GRIP_A] = pt->y[GRIP_A] + off * cos(p->line_slope);
-    pt->jx[GRIP_B] = pt->x[GRIP_B];
-    pt->jy[GRIP_B] = pt->y[GRIP_B];
+    pt->jx[PLANT_GRIP_A] = pt->x[PLANT_GRIP_A] - off * sin(p->line_slope);
+    pt->jy[PLANT_GRIP_A] = pt->y[PLANT_GRIP_A] + off * cos(p->line_slope);
+    pt->jx[PLANT_GRIP_B] = pt->x[PLANT_GRIP_B];
+    pt->jy[PLANT_GRIP_B] = pt->y[PLANT_GRIP_B];
 }
 
-void points(const PlantParams *p, const PlantState *s, const double q[NQ], Points *pt) {
+void geom_points(const PlantParams *p, const PlantState *s, const double q[DYN_NQ], GeomPoints *pt) {
     const PlantGeo *G = &s->geo;
-    const double rx = q[QX], ry = q[QY];
-    pt->ex = rx + G->l1 * sin(q[QT1]);
-    pt->ey = ry - G->l1 * cos(q[QT1]);
-    const double tx = pt->ex + G->l2 * sin(q[QT1] + q[QT2]);
-    const double ty = pt->ey - G->l2 * cos(q[QT1] + q[QT2]);
+    const double rx = q[DYN_QX], ry = q[DYN_QY];
+    pt->ex = rx + G->l1 * sin(q[DYN_QT1]);
+    pt->ey = ry - G->l1 * cos(q[DYN_QT1]);
+    const double tx = pt->ex + G->l2 * sin(q[DYN_QT1] + q[DYN_QT2]);
+    const double ty = pt->ey - G->l2 * cos(q[DYN_QT1] + q[DYN_QT2]);
     const int r = s->root;
     pt->x[r] = rx; pt->y[r] = ry;
     pt->x[1 - r] = tx; pt->y[1 - r] = ty;
@@ -29,14 +29,14 @@ void points(const PlantParams *p, const PlantState *s, const double q[NQ], Point
 }
 
 /* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
-void to_line(const PlantParams *p, double x, double y, double *along, double *dist) {
+void geom_to_line(const PlantParams *p, double x, double y, double *along, double *dist) {
     const double ct = cos(p->line_slope), st = sin(p->line_slope);
     const double dx = x, dy = y - p->line_y;
     *along = dx * ct + dy * st;
     *dist = dx * st - dy * ct;
 }
 
-double orthogonal(const PlantParams *p, const double f[2]) {
+double geom_orthogonal(const PlantParams *p, const double f[2]) {
     return -f[0] * sin(p->line_slope) + f[1] * cos(p->line_slope);
 }
 
@@ -59,29 +59,29 @@ static bool segment_hits_box(double a_a, double d_a, double a_b, double d_b, dou
     return true;
 }
 
-double contact_pos(const PlantParams *p) { return 1.0 - p->d_line / p->jaw_opening; }
-double capture_radius(const PlantParams *p) { return 0.5 * (p->jaw_opening - p->d_line); }
+double geom_contact_pos(const PlantParams *p) { return 1.0 - p->d_line / p->jaw_opening; }
+double geom_capture_radius(const PlantParams *p) { return 0.5 * (p->jaw_opening - p->d_line); }
 
 /* A gripper's jaw may touch the line when it can take it in (or holds it). */
 static bool jaw_hits_line(const PlantParams *p, PlantState *s, int g, double d) {
     if (s->hold[g]) return false;
     if (s->leaving[g]) {
-        if (fabs(d) <= capture_radius(p) + 0.5 * p->d_line) return false;
+        if (fabs(d) <= geom_capture_radius(p) + 0.5 * p->d_line) return false;
         s->leaving[g] = false;
     }
     const double gap = p->jaw_opening * (1.0 - s->grip[g]);
     return (gap < p->d_line && d < 0.5 * p->d_line) || d < -0.5 * p->jaw_opening;
 }
 
-const char *find_collision(const PlantParams *p, PlantState *s) {
-    Points pt;
-    points(p, s, s->q, &pt);
+const char *geom_find_collision(const PlantParams *p, PlantState *s) {
+    GeomPoints pt;
+    geom_points(p, s, s->q, &pt);
     double aa[2], ad[2], ea, ed, ja, jd_jaw[2];
     for (int g = 0; g < 2; g++) {
-        to_line(p, pt.x[g], pt.y[g], &aa[g], &ad[g]);
-        to_line(p, pt.jx[g], pt.jy[g], &ja, &jd_jaw[g]);
+        geom_to_line(p, pt.x[g], pt.y[g], &aa[g], &ad[g]);
+        geom_to_line(p, pt.jx[g], pt.jy[g], &ja, &jd_jaw[g]);
     }
-    to_line(p, pt.ex, pt.ey, &ea, &ed);
+    geom_to_line(p, pt.ex, pt.ey, &ea, &ed);
     const double r = 0.5 * p->d_line;
     const char *what = NULL;
     /* the line against each link up to its jaw (the last jaw_opening/2 at the gripper end) */
@@ -93,16 +93,16 @@ const char *find_collision(const PlantParams *p, PlantState *s) {
          * meets the line only if the elbow end crosses it (B's joint is on the line axis, so at
          * a shallow link angle the link beside the jaw is within r of it without touching) */
         const double d_link = (s->hold[g] || s->leaving[g]) ? ed : fmin(ed, jd);
-        if (d_link < r) what = g == GRIP_A ? "link 1 hit the line" : "link 2 hit the line";
+        if (d_link < r) what = g == PLANT_GRIP_A ? "link 1 hit the line" : "link 2 hit the line";
         else if (jaw_hits_line(p, s, g, jd_jaw[g]))
-            what = g == GRIP_A ? "gripper A hit the line" : "gripper B hit the line";
+            what = g == PLANT_GRIP_A ? "gripper A hit the line" : "gripper B hit the line";
     }
     if (!what && p->obstacle_length > 0.0 && p->obstacle_height > 0.0) {
         const double a0 = p->obstacle_x - 0.5 * p->obstacle_length;
         const double a1 = p->obstacle_x + 0.5 * p->obstacle_length;
-        if (segment_hits_box(aa[GRIP_A], ad[GRIP_A], ea, ed, a0, a1, 0.0, p->obstacle_height))
+        if (segment_hits_box(aa[PLANT_GRIP_A], ad[PLANT_GRIP_A], ea, ed, a0, a1, 0.0, p->obstacle_height))
             what = "link 1 or gripper A hit the obstacle";
-        else if (segment_hits_box(ea, ed, aa[GRIP_B], ad[GRIP_B], a0, a1, 0.0, p->obstacle_height))
+        else if (segment_hits_box(ea, ed, aa[PLANT_GRIP_B], ad[PLANT_GRIP_B], a0, a1, 0.0, p->obstacle_height))
             what = "link 2 or gripper B hit the obstacle";
     }
     return what;

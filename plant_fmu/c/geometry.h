@@ -6,18 +6,18 @@
 
 /* Gripper joints A, B (chain ends), elbow, and the jaw centres: B's jaw is at the end of link 2;
  * A's sits line_y above its joint (across the line), where the line is when A holds at the start. */
-typedef struct { double x[2], y[2]; double ex, ey; double jx[2], jy[2]; } Points;
+typedef struct { double x[2], y[2]; double ex, ey; double jx[2], jy[2]; } GeomPoints;
 
-void points(const PlantParams *p, const PlantState *s, const double q[4], Points *pt);
+void geom_points(const PlantParams *p, const PlantState *s, const double q[4], GeomPoints *pt);
 /* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
-void to_line(const PlantParams *p, double x, double y, double *along, double *dist);
+void geom_to_line(const PlantParams *p, double x, double y, double *along, double *dist);
 /* Component of a force normal to the line (up +). */
-double orthogonal(const PlantParams *p, const double f[2]);
+double geom_orthogonal(const PlantParams *p, const double f[2]);
 /* Gripper position at which the jaw gap equals the conductor diameter. */
-double contact_pos(const PlantParams *p);
+double geom_contact_pos(const PlantParams *p);
 /* Largest jaw-centre distance from the line axis that still catches. */
-double capture_radius(const PlantParams *p);
+double geom_capture_radius(const PlantParams *p);
 /* What collides with the line or the obstacle (NULL: nothing); updates s->leaving. */
-const char *find_collision(const PlantParams *p, PlantState *s);
+const char *geom_find_collision(const PlantParams *p, PlantState *s);
 
 #endif

@@ -8,8 +8,34 @@
 
 #include "model.h"
 
-typedef enum { ST_OK = 0, ST_WARNING = 1, ST_ERROR = 3 } InstStatus;
-typedef enum { IS_INSTANTIATED, IS_INITIALIZATION, IS_STEP, IS_TERMINATED } InstPhase;
+typedef enum { INST_OK = 0, INST_WARNING = 1, INST_ERROR = 3 } InstStatus;
+/* The instance's FMI phase; one bit each, so that a set of phases is a mask. */
+typedef enum {
+    INST_INSTANTIATED = 1 << 0,
+    INST_INITIALIZATION = 1 << 1,
+    INST_STEP = 1 << 2,
+    INST_TERMINATED = 1 << 3
+} InstPhase;
+#define INST_ANY_PHASE (INST_INSTANTIATED | INST_INITIALIZATION | INST_STEP | INST_TERMINATED)
+
+/* Every call the glue makes, for the one table of where each is allowed (instance.c, INST_CALLS,
+ * after the state machines of FMI 3.0 §4.3 / FMI 2.0 §4.2.4). */
+typedef enum {
+    INST_CALL_SETUP_EXPERIMENT,
+    INST_CALL_ENTER_INITIALIZATION,
+    INST_CALL_EXIT_INITIALIZATION,
+    INST_CALL_DO_STEP,
+    INST_CALL_TERMINATE,
+    INST_CALL_RESET,
+    INST_CALL_SET_PARAMETER,
+    INST_CALL_SET_INPUT,
+    INST_CALL_GET_VALUE,
+    INST_CALL_GET_STATE,
+    INST_CALL_SET_STATE,
+    INST_CALL_SERIALIZE_STATE,
+    INST_CALL_DESERIALIZE_STATE,
+    INST_CALL_COUNT
+} InstCall;
 
 struct PlantInstance;
 /* Forwards a finished message to the importer's logger (status, category, text). */
@@ -35,9 +61,15 @@ typedef struct PlantInstance {
 
 void inst_init(PlantInstance *inst, const char *name, bool logging_on, InstLogFn log, void *env);
 void inst_error(PlantInstance *inst, const char *fmt, ...);
-/* In the error state: logs why `fn` is refused and returns true. */
-bool inst_refuse_if_failed(PlantInstance *inst, const char *fn);
+/* Is `call` allowed in the present phase (and in the error state)? If not, logs why (naming
+ * `subject`, e.g. the variable, when not NULL) and returns false. */
+bool inst_allowed(PlantInstance *inst, InstCall call, const char *subject);
 void inst_set_debug_logging(PlantInstance *inst, bool on, size_t n, const char *const cats[]);
+
+/* A Float64 value within the variable's accepted range (variables.py); NaN/Inf never are. */
+bool inst_value_in_bounds(const PlantVarInfo *vi, double x);
+/* "must be in (0, 1]" and the like, for messages. */
+void inst_describe_bounds(const PlantVarInfo *vi, char *buf, size_t n);
 
 InstStatus inst_set_float64(PlantInstance *inst, const unsigned vr[], size_t n, const double x[]);
 InstStatus inst_get_float64(PlantInstance *inst, const unsigned vr[], size_t n, double x[]);

@@ -10,9 +10,9 @@
 #include "geometry.h"
 
 static bool grip_cmd(const Plant *m, int g) {
-    return g == GRIP_A ? m->v.u.gripperA_cmd : m->v.u.gripper_cmd;
+    return g == PLANT_GRIP_A ? m->v.u.gripperA_cmd : m->v.u.gripper_cmd;
 }
-static const char *grip_name(int g) { return g == GRIP_A ? "gripper A" : "gripper B"; }
+static const char *grip_name(int g) { return g == PLANT_GRIP_A ? "gripper A" : "gripper B"; }
 
 static void log_event(Plant *m, const char *fmt_what, double a, double b) {
     if (!m->log_event) return;
@@ -32,8 +32,8 @@ static void log_text(Plant *m, const char *what, const char *who) {
 
 static void check_collisions(Plant *m) {
     PlantState *s = &m->s;
-    if (s->collided || s->mode == MODE_FROZEN) return;
-    const char *what = find_collision(&m->v.p, s);
+    if (s->collided || s->mode == PLANT_MODE_FROZEN) return;
+    const char *what = geom_find_collision(&m->v.p, s);
     if (what) {
         s->collided = true;
         log_text(m, what, "collision: ");
@@ -78,17 +78,17 @@ void plant_update_outputs(Plant *m) {
     const PlantGeo *G = &s->geo;
     PlantOutputs *y = &m->v.y;
     PlantEval e;
-    evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+    dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
     if (!e.ok) memset(e.acc, 0, sizeof e.acc);
-    Kin k;
-    double M[NQ][NQ];
-    kinematics(G, s->q, s->v, &k);
-    mass_matrix(G, &k, M);
+    DynKin k;
+    double M[DYN_NQ][DYN_NQ];
+    dyn_kinematics(G, s->q, s->v, &k);
+    dyn_mass_matrix(G, &k, M);
 
     double th[2], w[2], al[2];
-    to_physical(s, s->q + QT1, th, true);
-    to_physical(s, s->v + QT1, w, false);
-    to_physical(s, e.acc + QT1, al, false);
+    dyn_to_physical(s, s->q + DYN_QT1, th, true);
+    dyn_to_physical(s, s->v + DYN_QT1, w, false);
+    dyn_to_physical(s, e.acc + DYN_QT1, al, false);
     y->theta1 = th[0];
     y->theta2 = th[1];
     y->omega1 = w[0];
@@ -101,37 +101,37 @@ void plant_update_outputs(Plant *m) {
     y->I_limit = s->i_limit;
 
     /* line forces per physical gripper */
-    const double *fA = s->root == GRIP_A ? e.lamR : e.lamE;
-    const double *fB = s->root == GRIP_A ? e.lamE : e.lamR;
+    const double *fA = s->root == PLANT_GRIP_A ? e.lamR : e.lamE;
+    const double *fB = s->root == PLANT_GRIP_A ? e.lamE : e.lamR;
     const double ct = cos(p->line_slope), st = sin(p->line_slope);
     y->F_x = fA[0];
     y->F_y = fA[1];
     y->F_parallel = fA[0] * ct + fA[1] * st;
-    y->F_orthogonal = orthogonal(p, fA);
+    y->F_orthogonal = geom_orthogonal(p, fA);
     y->FB_x = fB[0];
     y->FB_y = fB[1];
     y->FB_parallel = fB[0] * ct + fB[1] * st;
-    y->FB_orthogonal = orthogonal(p, fB);
+    y->FB_orthogonal = geom_orthogonal(p, fB);
 
-    Points pt;
-    points(p, s, s->q, &pt);
-    y->gripperA_x = pt.x[GRIP_A];
-    y->gripperA_y = pt.y[GRIP_A];
+    GeomPoints pt;
+    geom_points(p, s, s->q, &pt);
+    y->gripperA_x = pt.x[PLANT_GRIP_A];
+    y->gripperA_y = pt.y[PLANT_GRIP_A];
     y->elbow_x = pt.ex;
     y->elbow_y = pt.ey;
-    y->ee_x = pt.x[GRIP_B];
-    y->ee_y = pt.y[GRIP_B];
-    to_line(p, pt.jx[GRIP_B], pt.jy[GRIP_B], &y->line_along, &y->line_dist);
-    to_line(p, pt.jx[GRIP_A], pt.jy[GRIP_A], &y->gripperA_line_along, &y->gripperA_line_dist);
-    y->gripper_pos = s->grip[GRIP_B];
-    y->gripperA_pos = s->grip[GRIP_A];
+    y->ee_x = pt.x[PLANT_GRIP_B];
+    y->ee_y = pt.y[PLANT_GRIP_B];
+    geom_to_line(p, pt.jx[PLANT_GRIP_B], pt.jy[PLANT_GRIP_B], &y->line_along, &y->line_dist);
+    geom_to_line(p, pt.jx[PLANT_GRIP_A], pt.jy[PLANT_GRIP_A], &y->gripperA_line_along, &y->gripperA_line_dist);
+    y->gripper_pos = s->grip[PLANT_GRIP_B];
+    y->gripperA_pos = s->grip[PLANT_GRIP_A];
 
     double ek = 0.0;
-    for (int i = 0; i < NQ; i++)
-        for (int j = 0; j < NQ; j++) ek += 0.5 * s->v[i] * M[i][j] * s->v[j];
+    for (int i = 0; i < DYN_NQ; i++)
+        for (int j = 0; j < DYN_NQ; j++) ek += 0.5 * s->v[i] * M[i][j] * s->v[j];
     y->E_kin = ek;
-    const double yc1 = s->q[QY] - G->lc1 * k.c1;
-    const double yc2 = s->q[QY] - G->l1 * k.c1 - G->lc2 * k.c12;
+    const double yc1 = s->q[DYN_QY] - G->lc1 * k.c1;
+    const double yc2 = s->q[DYN_QY] - G->l1 * k.c1 - G->lc2 * k.c12;
     y->E_pot = p->g * (G->m1 * yc1 + G->m2 * yc2);
     y->E_elec = s->E_elec;
 
@@ -141,13 +141,13 @@ void plant_update_outputs(Plant *m) {
     for (int r = 0; r < 2; r++) {
         a[0][r] = k.a1q[r];
         a[1][r] = k.a2q[r];
-        for (int j = 0; j < NQ; j++) {
+        for (int j = 0; j < DYN_NQ; j++) {
             a[0][r] += k.J1[r][j] * e.acc[j];
             a[1][r] += k.J2[r][j] * e.acc[j];
         }
     }
-    const double *a1 = s->root == GRIP_A ? a[0] : a[1];
-    const double *a2 = s->root == GRIP_A ? a[1] : a[0];
+    const double *a1 = s->root == PLANT_GRIP_A ? a[0] : a[1];
+    const double *a2 = s->root == PLANT_GRIP_A ? a[1] : a[0];
     const double f1x = a1[0], f1y = a1[1] + p->g, f2x = a2[0], f2y = a2[1] + p->g;
     const double s1 = sin(th[0]), c1 = cos(th[0]), s12 = sin(th[0] + th[1]), c12 = cos(th[0] + th[1]);
     y->imu1_fx = f1x * s1 - f1y * c1;
@@ -157,9 +157,9 @@ void plant_update_outputs(Plant *m) {
     y->imu1_wz = w[0];
     y->imu2_wz = w[0] + w[1];
 
-    y->holding_a = s->hold[GRIP_A];
-    y->holding_b = s->hold[GRIP_B];
-    y->caught = s->hold[GRIP_A] && s->hold[GRIP_B];
+    y->holding_a = s->hold[PLANT_GRIP_A];
+    y->holding_b = s->hold[PLANT_GRIP_B];
+    y->caught = s->hold[PLANT_GRIP_A] && s->hold[PLANT_GRIP_B];
     y->detached = s->detached;
     y->collided = s->collided;
     y->stuck1 = s->stuck[0];
@@ -182,34 +182,34 @@ static void set_root(Plant *m, int root) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     if (root == s->root) return;
-    Points pt;
-    points(p, s, s->q, &pt);
+    GeomPoints pt;
+    geom_points(p, s, s->q, &pt);
     double th[2], w[2];
-    to_physical(s, s->q + QT1, th, true);
-    to_physical(s, s->v + QT1, w, false);
+    dyn_to_physical(s, s->q + DYN_QT1, th, true);
+    dyn_to_physical(s, s->v + DYN_QT1, w, false);
     /* translational velocity of the new root = that of the old end point */
     const PlantGeo *G = &s->geo;
-    const double t1 = s->q[QT1], t12 = s->q[QT1] + s->q[QT2];
-    const double w1 = s->v[QT1], w12 = s->v[QT1] + s->v[QT2];
-    const double vx = s->v[QX] + G->l1 * cos(t1) * w1 + G->l2 * cos(t12) * w12;
-    const double vy = s->v[QY] + G->l1 * sin(t1) * w1 + G->l2 * sin(t12) * w12;
+    const double t1 = s->q[DYN_QT1], t12 = s->q[DYN_QT1] + s->q[DYN_QT2];
+    const double w1 = s->v[DYN_QT1], w12 = s->v[DYN_QT1] + s->v[DYN_QT2];
+    const double vx = s->v[DYN_QX] + G->l1 * cos(t1) * w1 + G->l2 * cos(t12) * w12;
+    const double vy = s->v[DYN_QY] + G->l1 * sin(t1) * w1 + G->l2 * sin(t12) * w12;
     s->root = root;
-    geo_for_root(&m->v.p, root, &s->geo);
-    s->q[QX] = pt.x[root];
-    s->q[QY] = pt.y[root];
-    s->v[QX] = vx;
-    s->v[QY] = vy;
-    if (root == GRIP_A) {
-        s->q[QT1] = th[0]; s->q[QT2] = th[1];
-        s->v[QT1] = w[0]; s->v[QT2] = w[1];
+    dyn_geo_for_root(&m->v.p, root, &s->geo);
+    s->q[DYN_QX] = pt.x[root];
+    s->q[DYN_QY] = pt.y[root];
+    s->v[DYN_QX] = vx;
+    s->v[DYN_QY] = vy;
+    if (root == PLANT_GRIP_A) {
+        s->q[DYN_QT1] = th[0]; s->q[DYN_QT2] = th[1];
+        s->v[DYN_QT1] = w[0]; s->v[DYN_QT2] = w[1];
         s->th_offset = 0.0;
     } else {
         const double t = th[0] + th[1] + PLANT_PI;
-        s->q[QT1] = t - 2.0 * PLANT_PI * floor((t + PLANT_PI) / (2.0 * PLANT_PI));  /* wrapped to [-pi, pi) */
-        s->q[QT2] = -th[1];
-        s->v[QT1] = w[0] + w[1];
-        s->v[QT2] = -w[1];
-        s->th_offset = th[0] - (s->q[QT1] + s->q[QT2] - PLANT_PI);
+        s->q[DYN_QT1] = t - 2.0 * PLANT_PI * floor((t + PLANT_PI) / (2.0 * PLANT_PI));  /* wrapped to [-pi, pi) */
+        s->q[DYN_QT2] = -th[1];
+        s->v[DYN_QT1] = w[0] + w[1];
+        s->v[DYN_QT2] = -w[1];
+        s->th_offset = th[0] - (s->q[DYN_QT1] + s->q[DYN_QT2] - PLANT_PI);
     }
     s->stuck[0] = false;
 }
@@ -226,51 +226,51 @@ static double current_limit(const PlantParams *p, double i2t) {
 }
 
 static bool in_jaw(const Plant *m, int g) {
-    Points pt;
+    GeomPoints pt;
     double along, dist;
-    points(&m->v.p, &m->s, m->s.q, &pt);
-    to_line(&m->v.p, pt.jx[g], pt.jy[g], &along, &dist);
-    return fabs(dist) <= capture_radius(&m->v.p);
+    geom_points(&m->v.p, &m->s, m->s.q, &pt);
+    geom_to_line(&m->v.p, pt.jx[g], pt.jy[g], &along, &dist);
+    return fabs(dist) <= geom_capture_radius(&m->v.p);
 }
 
-static void stick_capture(Plant *m, const double v_before[NQ]);
+static void stick_capture(Plant *m, const double v_before[DYN_NQ]);
 
 void plant_initialize(Plant *m, double start_time) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     memset(s, 0, sizeof *s);
-    s->root = GRIP_A;
-    geo_for_root(p, GRIP_A, &s->geo);
-    s->q[QT1] = p->theta1_0;
-    s->q[QT2] = p->theta2_0;
-    s->v[QT1] = p->omega1_0;
-    s->v[QT2] = p->elbow_locked ? 0.0 : p->omega2_0;
+    s->root = PLANT_GRIP_A;
+    dyn_geo_for_root(p, PLANT_GRIP_A, &s->geo);
+    s->q[DYN_QT1] = p->theta1_0;
+    s->q[DYN_QT2] = p->theta2_0;
+    s->v[DYN_QT1] = p->omega1_0;
+    s->v[DYN_QT2] = p->elbow_locked ? 0.0 : p->omega2_0;
     s->time = start_time;
     s->i_limit = current_limit(p, 0.0);
-    const double pc = contact_pos(p);
+    const double pc = geom_contact_pos(p);
     /* gripper A holds at the pivot by definition; a gripper closed at the start around the line
      * holds it too (starting caught, or hanging from B alone) */
-    s->hold[GRIP_A] = m->v.u.gripperA_cmd;
-    s->grip[GRIP_A] = m->v.u.gripperA_cmd ? pc : 0.0;
-    s->grip[GRIP_B] = m->v.u.gripper_cmd ? 1.0 : 0.0;
-    if (m->v.u.gripper_cmd && in_jaw(m, GRIP_B)) {
-        s->hold[GRIP_B] = true;
-        s->grip[GRIP_B] = pc;
+    s->hold[PLANT_GRIP_A] = m->v.u.gripperA_cmd;
+    s->grip[PLANT_GRIP_A] = m->v.u.gripperA_cmd ? pc : 0.0;
+    s->grip[PLANT_GRIP_B] = m->v.u.gripper_cmd ? 1.0 : 0.0;
+    if (m->v.u.gripper_cmd && in_jaw(m, PLANT_GRIP_B)) {
+        s->hold[PLANT_GRIP_B] = true;
+        s->grip[PLANT_GRIP_B] = pc;
     }
-    if (s->hold[GRIP_A] && s->hold[GRIP_B]) {
-        s->mode = MODE_CAUGHT;
+    if (s->hold[PLANT_GRIP_A] && s->hold[PLANT_GRIP_B]) {
+        s->mode = PLANT_MODE_CAUGHT;
         memset(s->v, 0, sizeof s->v);
-    } else if (s->hold[GRIP_A]) {
-        s->mode = MODE_HANG;
-    } else if (s->hold[GRIP_B]) {
-        set_root(m, GRIP_B);
-        s->mode = MODE_HANG;
-        s->v[QX] = s->v[QY] = 0.0;
+    } else if (s->hold[PLANT_GRIP_A]) {
+        s->mode = PLANT_MODE_HANG;
+    } else if (s->hold[PLANT_GRIP_B]) {
+        set_root(m, PLANT_GRIP_B);
+        s->mode = PLANT_MODE_HANG;
+        s->v[DYN_QX] = s->v[DYN_QY] = 0.0;
     } else {
-        s->mode = MODE_FLIGHT;
+        s->mode = PLANT_MODE_FLIGHT;
         s->detached = true;
     }
-    const double zero[NQ] = {0};
+    const double zero[DYN_NQ] = {0};
     stick_capture(m, zero);  /* a joint at rest under less than its stiction starts stuck */
     check_collisions(m);
     plant_update_outputs(m);
@@ -280,17 +280,13 @@ void plant_initialize(Plant *m, double start_time) {
 /* Time stepping                                                                                */
 
 #define NY 10  /* q[4], v[4], E_elec, i2t */
-/* Beyond these the integration has blown up (extreme parameters, a too-long h_internal): treated
- * as a numerical failure before squares of the state overflow into non-finite outputs. */
-#define SPEED_MAX 1e6     /* rad/s, m/s */
-#define POSITION_MAX 1e9  /* m, rad */
 
 static bool derivative(const Plant *m, const double y[NY], double dy[NY], PlantEval *e) {
     const PlantParams *p = &m->v.p;
-    evaluate(m, m->s.mode, m->s.stuck, y, y + 4, m->s.i_limit, e);
+    dyn_evaluate(m, m->s.mode, m->s.stuck, y, y + 4, m->s.i_limit, e);
     if (!e->ok) return false;
     for (int i = 0; i < 4; i++) {
-        dy[i] = coord_locked(m, m->s.mode, m->s.stuck, i) ? 0.0 : y[4 + i];
+        dy[i] = dyn_coord_locked(&m->v.p, m->s.mode, m->s.stuck, i) ? 0.0 : y[4 + i];
         dy[4 + i] = e->acc[i];
     }
     dy[8] = e->power;
@@ -302,24 +298,24 @@ static double stiction(const PlantParams *p, int j) { return j == 0 ? p->Fs1 : p
 
 /* A slipping joint that stops (its speed inside the ramp, or reversed over the last sub-step)
  * sticks if the holding torque it would need stays within its static friction. */
-static void stick_capture(Plant *m, const double v_before[NQ]) {
+static void stick_capture(Plant *m, const double v_before[DYN_NQ]) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
-    if (s->mode != MODE_HANG && s->mode != MODE_FLIGHT) return;
+    if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_FLIGHT) return;
     for (int j = 0; j < 2; j++) {
-        const int qi = QT1 + j;
+        const int qi = DYN_QT1 + j;
         const double Fs = stiction(p, j);
         if (s->stuck[j] || Fs <= 0.0 || (j == 1 && p->elbow_locked)) continue;
-        if (j == 0 && s->mode != MODE_HANG) continue;
+        if (j == 0 && s->mode != PLANT_MODE_HANG) continue;
         const double w = s->v[qi];
         if (!(fabs(w) < p->omega_th || w * v_before[qi] < 0.0)) continue;
-        double v_new[NQ];
+        double v_new[DYN_NQ];
         memcpy(v_new, s->v, sizeof v_new);
-        if (!lock_velocity(m, qi, v_new)) continue;
+        if (!dyn_lock_velocity(m, qi, v_new)) continue;
         bool stuck_try[2] = {s->stuck[0], s->stuck[1]};
         stuck_try[j] = true;
         PlantEval e;
-        evaluate(m, s->mode, stuck_try, s->q, v_new, s->i_limit, &e);
+        dyn_evaluate(m, s->mode, stuck_try, s->q, v_new, s->i_limit, &e);
         if (e.ok && fabs(e.hold[j]) <= Fs) {
             memcpy(s->v, v_new, sizeof v_new);
             s->stuck[j] = true;
@@ -336,15 +332,15 @@ static void let_go(Plant *m, int g, const char *why) {
     s->hold[g] = false;
     s->leaving[g] = true;
     log_text(m, why, grip_name(g));
-    if (s->mode == MODE_CAUGHT) {
+    if (s->mode == PLANT_MODE_CAUGHT) {
         const int other = 1 - g;
         if (other != s->root) set_root(m, other);  /* hand-over */
         memset(s->v, 0, sizeof s->v);
-        s->mode = MODE_HANG;
+        s->mode = PLANT_MODE_HANG;
         s->stuck[0] = s->stuck[1] = false;
         log_text(m, " now holds the robot alone", grip_name(other));
     } else {
-        s->mode = MODE_FLIGHT;
+        s->mode = PLANT_MODE_FLIGHT;
         s->stuck[0] = false;
         s->detached = true;
         log_text(m, "the robot is in free flight", NULL);
@@ -356,9 +352,9 @@ static void events_before(Plant *m) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     PlantEval e;
-    if (s->mode == MODE_HANG || s->mode == MODE_FLIGHT) {
+    if (s->mode == PLANT_MODE_HANG || s->mode == PLANT_MODE_FLIGHT) {
         for (int iter = 0; iter < 2; iter++) {
-            evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+            dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
             int worst = -1;
             double worst_ratio = 1.0;
             for (int j = 0; j < 2; j++) {
@@ -373,11 +369,11 @@ static void events_before(Plant *m) {
                       fabs(e.hold[worst]), stiction(p, worst));
         }
     }
-    if (s->mode != MODE_HANG && s->mode != MODE_CAUGHT) return;
-    evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+    if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_CAUGHT) return;
+    dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
     const int r = s->root;
-    const double f_orth[2] = {r == GRIP_A ? orthogonal(p, e.lamR) : orthogonal(p, e.lamE),
-                              r == GRIP_A ? orthogonal(p, e.lamE) : orthogonal(p, e.lamR)};
+    const double f_orth[2] = {r == PLANT_GRIP_A ? geom_orthogonal(p, e.lamR) : geom_orthogonal(p, e.lamE),
+                              r == PLANT_GRIP_A ? geom_orthogonal(p, e.lamE) : geom_orthogonal(p, e.lamR)};
     bool go[2] = {false, false};
     for (int g = 0; g < 2; g++) {
         if (!s->hold[g]) continue;
@@ -385,14 +381,14 @@ static void events_before(Plant *m) {
             go[g] = true;
             log_event(m, "overload: orthogonal force %.4g N > F_hold_max %.4g N", f_orth[g],
                       p->F_hold_max);
-        } else if (!grip_cmd(m, g) && s->grip[g] < contact_pos(p)) {
+        } else if (!grip_cmd(m, g) && s->grip[g] < geom_contact_pos(p)) {
             go[g] = true;
         }
     }
     if (go[0] && go[1]) {  /* both at once: released together */
-        s->hold[GRIP_A] = s->hold[GRIP_B] = false;
-        s->leaving[GRIP_A] = s->leaving[GRIP_B] = true;
-        s->mode = MODE_FLIGHT;
+        s->hold[PLANT_GRIP_A] = s->hold[PLANT_GRIP_B] = false;
+        s->leaving[PLANT_GRIP_A] = s->leaving[PLANT_GRIP_B] = true;
+        s->mode = PLANT_MODE_FLIGHT;
         s->stuck[0] = false;
         s->detached = true;
         log_text(m, "both grippers let go: the robot is in free flight", NULL);
@@ -403,23 +399,23 @@ static void events_before(Plant *m) {
 }
 
 /* Post-step events: gripper servos and catch, stick capture, collisions. */
-static void events_after(Plant *m, double h, const double v_before[NQ]) {
+static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
-    const double pc = contact_pos(p), step = h / p->t_close;
+    const double pc = geom_contact_pos(p), step = h / p->t_close;
     for (int g = 0; g < 2; g++) {
         /* servo: constant speed, a full stroke in t_close; the conductor stops a holding jaw */
         const double g0 = s->grip[g], target = grip_cmd(m, g) ? 1.0 : 0.0;
         s->grip[g] = target > g0 ? fmin(target, g0 + step) : fmax(target, g0 - step);
         if (s->hold[g] && s->grip[g] > pc) s->grip[g] = pc;
-        if (s->mode != MODE_HANG || s->hold[g] || !(g0 < pc && s->grip[g] >= pc)) continue;
-        Points pt;
+        if (s->mode != PLANT_MODE_HANG || s->hold[g] || !(g0 < pc && s->grip[g] >= pc)) continue;
+        GeomPoints pt;
         double along, dist;
-        points(p, s, s->q, &pt);
-        to_line(p, pt.jx[g], pt.jy[g], &along, &dist);
-        if (fabs(dist) <= capture_radius(p)) {
+        geom_points(p, s, s->q, &pt);
+        geom_to_line(p, pt.jx[g], pt.jy[g], &along, &dist);
+        if (fabs(dist) <= geom_capture_radius(p)) {
             s->hold[g] = true;
-            s->mode = MODE_CAUGHT;
+            s->mode = PLANT_MODE_CAUGHT;
             s->grip[g] = pc;
             memset(s->v, 0, sizeof s->v);
             s->stuck[0] = s->stuck[1] = false;
@@ -439,12 +435,12 @@ static bool substep(Plant *m, double h) {
     PlantState *s = &m->s;
     events_before(m);
     s->i_limit = current_limit(p, s->i2t);
-    double v_before[NQ];
+    double v_before[DYN_NQ];
     memcpy(v_before, s->v, sizeof v_before);
-    if (s->mode == MODE_CAUGHT || s->mode == MODE_FROZEN) {
+    if (s->mode == PLANT_MODE_CAUGHT || s->mode == PLANT_MODE_FROZEN) {
         /* fixed robot: only the motor's electrical integrals advance (stalled, w2 = 0) */
         PlantEval e;
-        evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+        dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
         s->E_elec += e.power * h;
         s->i2t += (e.current * e.current - p->I_cont * p->I_cont) * h;
     } else {
@@ -466,7 +462,7 @@ static bool substep(Plant *m, double h) {
             if (!isfinite(yt[i])) return false;
         }
         for (int i = 0; i < 4; i++)
-            if (!(fabs(yt[i]) <= POSITION_MAX && fabs(yt[4 + i]) <= SPEED_MAX)) return false;
+            if (!(fabs(yt[i]) <= PLANT_POSITION_MAX && fabs(yt[4 + i]) <= PLANT_SPEED_MAX)) return false;
         memcpy(s->q, yt, sizeof s->q);
         memcpy(s->v, yt + 4, sizeof s->v);
         s->E_elec = yt[8];
@@ -490,7 +486,7 @@ bool plant_advance(Plant *m, double h, char *msg, size_t n) {
         PlantState saved = m->s;
         if (!substep(m, dt)) {
             m->s = saved;
-            m->s.mode = MODE_FROZEN;
+            m->s.mode = PLANT_MODE_FROZEN;
             memset(m->s.v, 0, sizeof m->s.v);
             snprintf(msg, n, "numerical failure at t = %.9g s (singular mass matrix or non-finite "
                      "or runaway state); the plant is frozen, reset to continue", saved.time);
@@ -503,12 +499,108 @@ bool plant_advance(Plant *m, double h, char *msg, size_t n) {
     const char *bad = plant_nonfinite_output(m);
     if (bad) {  /* a finite state whose outputs overflow: back to the step's start, frozen */
         m->s = at_start;
-        m->s.mode = MODE_FROZEN;
+        m->s.mode = PLANT_MODE_FROZEN;
         memset(m->s.v, 0, sizeof m->s.v);
         snprintf(msg, n, "numerical failure at t = %.9g s (output %s is not finite); the plant "
                  "is frozen, reset to continue", at_start.time, bad);
         plant_update_outputs(m);
         return false;
     }
+    return true;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* A state from outside: every field checked before any of it is used                          */
+
+/* A bool read from foreign bytes: anything but 0 or 1 is not a bool (and reading it as one is
+ * undefined behaviour), so its byte is inspected. */
+static bool bool_ok(const bool *b) {
+    unsigned char c;
+    memcpy(&c, b, 1);
+    return c <= 1;
+}
+
+#define STATE_FAIL(...) do { snprintf(msg, n, __VA_ARGS__); return false; } while (0)
+
+static bool check_bools(const bool *b, int count, const char *field, char *msg, size_t n) {
+    for (int i = 0; i < count; i++)
+        if (!bool_ok(&b[i])) {
+            unsigned char c;
+            memcpy(&c, &b[i], 1);
+            if (count == 1) STATE_FAIL("%s = %u is not a Boolean", field, c);
+            STATE_FAIL("%s[%d] = %u is not a Boolean", field, i, c);
+        }
+    return true;
+}
+
+static bool check_range(const double *x, int count, const char *field, double lo, double hi,
+                        char *msg, size_t n) {
+    for (int i = 0; i < count; i++)
+        if (!(x[i] >= lo && x[i] <= hi)) {
+            if (count == 1) STATE_FAIL("%s = %g is outside [%g, %g]", field, x[i], lo, hi);
+            STATE_FAIL("%s[%d] = %g is outside [%g, %g]", field, i, x[i], lo, hi);
+        }
+    return true;
+}
+
+bool plant_check_state(const PlantParams *p, const PlantState *s, char *msg, size_t n) {
+    const double big = PLANT_POSITION_MAX;
+    /* indices and enumerations first: everything below may index with them */
+    if (s->root != PLANT_GRIP_A && s->root != PLANT_GRIP_B)
+        STATE_FAIL("s.root = %d is not a gripper (0 = A, 1 = B)", s->root);
+    const int mode = (int)s->mode;
+    if (mode < PLANT_MODE_HANG || mode > PLANT_MODE_FROZEN)
+        STATE_FAIL("s.mode = %d is not a mode (0 .. 3)", mode);
+    if (!check_bools(s->hold, 2, "s.hold", msg, n) ||
+        !check_bools(s->leaving, 2, "s.leaving", msg, n) ||
+        !check_bools(s->stuck, 2, "s.stuck", msg, n) ||
+        !check_bools(&s->detached, 1, "s.detached", msg, n) ||
+        !check_bools(&s->collided, 1, "s.collided", msg, n))
+        return false;
+    if (!check_range(s->q, DYN_NQ, "s.q", -big, big, msg, n) ||
+        !check_range(s->v, DYN_NQ, "s.v", -PLANT_SPEED_MAX, PLANT_SPEED_MAX, msg, n) ||
+        !check_range(&s->E_elec, 1, "s.E_elec", -1e300, 1e300, msg, n) ||
+        !check_range(&s->i2t, 1, "s.i2t", 0.0, i2t_max(p), msg, n) ||
+        !check_range(s->grip, 2, "s.grip", 0.0, 1.0, msg, n) ||
+        !check_range(&s->th_offset, 1, "s.th_offset", -big, big, msg, n) ||
+        !check_range(&s->time, 1, "s.time", -1e300, 1e300, msg, n))
+        return false;
+    if (s->root == PLANT_GRIP_A && s->th_offset != 0.0)
+        STATE_FAIL("s.th_offset = %g must be 0 while the chain hangs from gripper A", s->th_offset);
+    if (s->i_limit != p->I_peak && s->i_limit != p->I_cont)
+        STATE_FAIL("s.i_limit = %g is neither I_peak = %g nor I_cont = %g", s->i_limit, p->I_peak,
+                   p->I_cont);
+    /* the rooted geometry is a function of the parameters and the root */
+    PlantGeo g;
+    dyn_geo_for_root(p, s->root, &g);
+    static const char *const geo_names[] = {"m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2",
+                                            "sgn"};
+    const double *have = &s->geo.m1, *want = &g.m1;
+    for (int i = 0; i < 9; i++)
+        if (!(have[i] == want[i]))
+            STATE_FAIL("s.geo.%s = %g does not match the parameters (%g with s.root = %d)",
+                       geo_names[i], have[i], want[i], s->root);
+    /* the mode follows from which grippers hold */
+    const bool a = s->hold[PLANT_GRIP_A], b = s->hold[PLANT_GRIP_B];
+    switch (s->mode) {
+    case PLANT_MODE_HANG:
+        if (!s->hold[s->root] || s->hold[1 - s->root])
+            STATE_FAIL("s.mode = hanging but s.hold = {%d, %d} with s.root = %d", a, b, s->root);
+        break;
+    case PLANT_MODE_CAUGHT:
+        if (!(a && b)) STATE_FAIL("s.mode = caught but s.hold = {%d, %d}", a, b);
+        break;
+    case PLANT_MODE_FLIGHT:
+        if (a || b) STATE_FAIL("s.mode = free flight but s.hold = {%d, %d}", a, b);
+        if (!s->detached) STATE_FAIL("s.detached = 0 in free flight");
+        break;
+    default:
+        break;
+    }
+    /* locked coordinates do not move */
+    for (int i = 0; i < DYN_NQ; i++)
+        if (dyn_coord_locked(p, s->mode, s->stuck, i) &&
+            s->v[i] != 0.0)
+            STATE_FAIL("s.v[%d] = %g: that coordinate is locked in this mode", i, s->v[i]);
     return true;
 }

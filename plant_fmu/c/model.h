@@ -13,14 +13,20 @@
 
 #include "plant_vars.h"
 
+#define PLANT_PI 3.14159265358979323846
+/* Beyond these the integration has blown up (extreme parameters, a too-long h_internal): treated
+ * as a numerical failure before squares of the state overflow into non-finite outputs. */
+#define PLANT_SPEED_MAX 1e6     /* rad/s, m/s */
+#define PLANT_POSITION_MAX 1e9  /* m, rad */
+
 typedef enum {
-    MODE_HANG = 0,   /* hanging from one gripper (the double pendulum of ROBOT.md §2) */
-    MODE_CAUGHT,     /* hanging from both grippers: closed chain, both links fixed */
-    MODE_FLIGHT,     /* no gripper holds: planar free body of two links and the elbow joint */
-    MODE_FROZEN      /* state held after a numerical failure; outputs stay finite */
+    PLANT_MODE_HANG = 0,   /* hanging from one gripper (the double pendulum of ROBOT.md §2) */
+    PLANT_MODE_CAUGHT,     /* hanging from both grippers: closed chain, both links fixed */
+    PLANT_MODE_FLIGHT,     /* no gripper holds: planar free body of two links and the elbow joint */
+    PLANT_MODE_FROZEN      /* state held after a numerical failure; outputs stay finite */
 } PlantMode;
 
-enum { GRIP_A = 0, GRIP_B = 1 };  /* A: end of link 1 (the pivot at start); B: end of link 2 */
+enum { PLANT_GRIP_A = 0, PLANT_GRIP_B = 1 };  /* A: end of link 1 (the pivot at start); B: end of link 2 */
 
 /* The chain as seen from its root gripper: link 1 is the link at the root. Rooted at A it is the
  * robot's own parameters; rooted at B (after a hand-over) links 1 and 2 swap. */
@@ -45,7 +51,7 @@ typedef struct {
     double grip[2];    /* gripper positions 0 open .. 1 closed (A, B) */
     bool hold[2];      /* gripper holds the line (A, B) */
     bool leaving[2];   /* let go and still at the line: not a collision until clear of it */
-    int root;          /* GRIP_A or GRIP_B: the gripper the chain hangs from */
+    int root;          /* PLANT_GRIP_A or PLANT_GRIP_B: the gripper the chain hangs from */
     double th_offset;  /* rooted at B: physical theta1 = theta1' + theta2' - pi + th_offset */
     PlantGeo geo;
     double time;
@@ -74,6 +80,12 @@ void plant_initialize(Plant *m, double start_time);
 /* Advance by h (> 0) in equal sub-steps no longer than h_internal. Returns false (state restored
  * to the start of the failing sub-step, mode frozen, msg written) on a numerical failure. */
 bool plant_advance(Plant *m, double h, char *msg, size_t n);
+
+/* Is `s` a state the plant can be in with parameters `p` (every field in its range, the mode
+ * consistent with the grippers, the rooted geometry that of `p`)? A state read from outside (a
+ * deserialised FMU state) is checked before it is used: a bad index would be an out-of-bounds
+ * access. Returns true, else writes a message naming the first bad field ("s.root = 7 ..."). */
+bool plant_check_state(const PlantParams *p, const PlantState *s, char *msg, size_t n);
 
 /* Recompute the outputs from the present state and inputs. */
 void plant_update_outputs(Plant *m);
