@@ -2,20 +2,18 @@
 
 Sends N numbered sensor frames to an echo peer (started here over a medium set up here, or with
 --port a board running an echo firmware) and writes what came back to a JSON file.
-Exit codes: 0 the link works, 1 the link is broken (no answer), 2 bad input, 3 worse than
---max-loss.
+Exit codes: 0 the link works, 1 the link is broken (no answer), 2 bad input, 3 more frames
+lost than --max-loss allows (default 0: any lost or corrupt frame).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from dataclasses import asdict
-from pathlib import Path
 
 from bench.errors import UserError
+from bench.values import int_arg, number_arg
 
 EXIT_BROKEN = 1
 EXIT_DEGRADED = 3
@@ -32,26 +30,34 @@ def register(subparsers) -> None:
         "test", help="send N sensor frames to an echo peer and report loss and round-trip time",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_transport_arguments(p)
-    p.add_argument("--frames", type=int, default=1000, metavar="N",
+    p.add_argument("--frames", type=int_arg("--frames", low=1, high=10_000_000), default=1000,
+                   metavar="N",
                    help="sensor frames to send (default %(default)s)")
     p.add_argument("--json", required=True, metavar="OUT", help="write the results here")
-    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+    p.add_argument("--rate", type=number_arg("--rate", low=0, high=1e6, low_open=True),
+                   default=None, metavar="HZ",
                    help="pace the frames at HZ (default: as fast as the link takes them)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND=VALUE[@DIR]",
                    help="inject a fault at this end (repeatable): drop_messages, corrupt_bytes, "
                         "drop_bytes (probabilities), latency, jitter (s); DIR both (default), "
                         "sensors (outgoing) or actuators (incoming)")
-    p.add_argument("--seed", type=int, default=0, help="seed of frame contents and faults")
+    p.add_argument("--seed", type=int_arg("--seed", low=0), default=0, help="seed of frame contents and faults")
     p.add_argument("--external-peer", action="store_true",
                    help="do not start an echo peer: one is already there (implied by --port)")
-    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+    p.add_argument("--connect-timeout", type=number_arg("--connect-timeout", low=0, high=3600,
+                                                        low_open=True),
+                   default=10.0, metavar="S",
                    help="give up if the peer has not answered after S seconds (default 10)")
-    p.add_argument("--drain-timeout", type=float, default=1.0, metavar="S",
+    p.add_argument("--drain-timeout", type=number_arg("--drain-timeout", low=0, high=3600,
+                                                      low_open=True),
+                   default=1.0, metavar="S",
                    help="after the last frame, wait S seconds of silence before counting the "
                         "rest as lost (default 1)")
-    p.add_argument("--max-loss", type=float, default=None, metavar="FRACTION",
-                   help="exit 3 if more than this fraction of frames is lost (corrupt ones "
-                        "included)")
+    p.add_argument("--max-loss", type=number_arg("--max-loss", low=0, high=1), default=0.0,
+                   metavar="FRACTION",
+                   help="the link passes (ok, exit 0) only if at most this fraction of the frames "
+                        "is lost, corrupt ones included; else exit 3 (default 0: any loss fails; "
+                        "give one with --fault)")
     p.set_defaults(func=run)
 
 
@@ -59,30 +65,26 @@ def _say(msg: str) -> None:
     print(f"link test: {msg}", file=sys.stderr, flush=True)
 
 
+def _passes(result: dict, max_loss: float) -> bool:
+    """The link check's verdict on loss: at most ``max_loss`` of the sent frames lost."""
+    return result["lost"] <= max_loss * result["sent"]
+
+
 def run(args) -> int:
+    from bench.files import check_output_file, write_json
     from bench.transports import TransportError, open_transport
     from bench.transports.faults import FaultyTransport, parse_fault_option, split_by_direction
     from bench.transports.linktest import RESULT_KEYS, EchoPeer, LinkBroken, LinkBrokenWith, \
         run_link_test
-    from bench.transports.options import transport_options
+    from bench.transports.options import options_from_args
 
-    if args.frames < 1:
-        raise UserError(f"--frames must be at least 1, got {args.frames}")
-    if args.rate is not None and not (args.rate > 0 and math.isfinite(args.rate)):
-        raise UserError(f"--rate must be a positive number of Hz, got {args.rate}")
-    if args.connect_timeout <= 0 or args.drain_timeout <= 0:
-        raise UserError("--connect-timeout and --drain-timeout must be positive")
-    if args.max_loss is not None and not 0 <= args.max_loss <= 1:
-        raise UserError(f"--max-loss must be a fraction in [0, 1], got {args.max_loss}")
     try:
         fault_opts = [parse_fault_option(f) for f in args.fault]
         send_faults, recv_faults = split_by_direction(fault_opts, role="bench")
-        options = transport_options(args)
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    out = Path(args.json)
-    if out.is_dir():
-        raise UserError(f"--json {out}: is a directory; give a file name")
+    options = options_from_args(args)
+    out = check_output_file(args.json, flag="--json")
     external = args.external_peer or bool(args.port)
     if args.transport == "serial" and external and not args.port:
         raise UserError("--external-peer with serial needs --port DEV")
@@ -93,26 +95,25 @@ def run(args) -> int:
     transport = None
     result = None
     try:
-        try:
-            if not external:
-                _say(f"starting an echo peer over {args.transport}")
-                peer = EchoPeer(args.transport, options)
-                options = peer.bench_options
-            transport = open_transport(args.transport, role="bench", **options)
-            if send_faults or recv_faults:
-                transport = FaultyTransport(transport, send=send_faults, recv=recv_faults,
-                                            seed=args.seed)
-        except TransportError as exc:
-            raise UserError(str(exc)) from None
+        if not external:
+            _say(f"starting an echo peer over {args.transport}")
+            peer = EchoPeer(args.transport, options)
+            options = peer.bench
+        transport = open_transport(args.transport, role="bench", options=options)
+        if send_faults or recv_faults:
+            transport = FaultyTransport(transport, send=send_faults, recv=recv_faults,
+                                        seed=args.seed)
         try:
             result = run_link_test(transport, args.frames, rate_hz=args.rate, seed=args.seed,
                                    connect_timeout=args.connect_timeout,
                                    drain_timeout=args.drain_timeout, progress=_say)
             error = None
         except LinkBroken as exc:
-            result = getattr(exc, "result", None) if isinstance(exc, LinkBrokenWith) else None
+            result = exc.result if isinstance(exc, LinkBrokenWith) else None
             error = str(exc) + (peer.describe_failure() if peer else "")
         except TransportError as exc:
+            if transport is None:
+                raise
             error = f"the link failed: {exc}"
     finally:
         if transport is not None:
@@ -124,24 +125,21 @@ def run(args) -> int:
         result = {"transport": args.transport, "frames": args.frames, "rate_hz": args.rate,
                   "sent": 0, "received": 0, "lost": 0, "reordered": 0, "duplicated": 0,
                   "corrupt": 0}
-    result.update(peer="external" if external else "started", ok=error is None, error=error,
+    passed = error is None and _passes(result, args.max_loss)
+    result.update(peer="external" if external else "started", ok=passed, error=error,
+                  max_loss=args.max_loss,
                   faults={"sensors": asdict(send_faults), "actuators": asdict(recv_faults)},
                   seed=args.seed)
     for key in RESULT_KEYS:
         result.setdefault(key, None)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2, default=str) + "\n")
-    except OSError as exc:
-        raise UserError(f"--json {out}: cannot write: {exc.strerror}") from None
+    write_json(out, result)
     if error is not None:
         print(f"bench: link broken: {error}", file=sys.stderr)
         return EXIT_BROKEN
     _say(f"results in {out}")
-    if args.max_loss is not None:
-        bad = result["lost"] / max(1, result["sent"])  # a corrupt frame is a lost one too
-        if bad > args.max_loss:
-            print(f"bench: link degraded: {bad:.4%} of frames lost, more than "
-                  f"--max-loss {args.max_loss:.4%}", file=sys.stderr)
-            return EXIT_DEGRADED
+    if not passed:
+        print(f"bench: link degraded: {result['lost']} of {result['sent']} frames lost "
+              f"({result['lost'] / max(1, result['sent']):.4%}), more than --max-loss "
+              f"{args.max_loss:.4%}", file=sys.stderr)
+        return EXIT_DEGRADED
     return 0

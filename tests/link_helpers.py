@@ -12,7 +12,7 @@ def echo_link_test(transport: str, peer_options: dict, n: int, *, send: dict | N
     """``run_link_test`` of ``n`` frames against an echo peer over ``transport`` (started for the
     call and stopped after it); with ``send``/``recv`` faults the bench end is a FaultyTransport."""
     with EchoPeer(transport, peer_options) as peer:
-        t = open_transport(transport, role="bench", **peer.bench_options)
+        t = open_transport(transport, role="bench", options=peer.bench)
         if send or recv:
             t = FaultyTransport(t, send=send, recv=recv, seed=seed)
         try:

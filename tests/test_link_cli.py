@@ -62,6 +62,14 @@ def test_broken_link_exits_non_zero_with_a_clear_message(tmp_path):
     assert data["ok"] is False and data["received"] == 0 and data["peer"] == "external"
 
 
+def _main(argv) -> int:
+    """bench's exit code, whether argparse (SystemExit) or the command refused the input."""
+    try:
+        return main(argv)
+    except SystemExit as exit_:
+        return exit_.code
+
+
 @pytest.mark.parametrize("args, message", [
     (["--transport", "serial", "--fault", "smoke=1"], "smoke"),
     (["--transport", "serial", "--fault", "drop_messages=2"], "probability"),
@@ -73,8 +81,8 @@ def test_broken_link_exits_non_zero_with_a_clear_message(tmp_path):
     (["--transport", "can", "--channel", "/dev/ttyACM0"], "--external-peer"),
 ])
 def test_bad_input_is_a_user_error(tmp_path, capsys, args, message):
-    code = main(["link", "test", *args, "--json", str(tmp_path / "x.json"),
-                 "--connect-timeout", "1"])
+    code = _main(["link", "test", *args, "--json", str(tmp_path / "x.json"),
+                  "--connect-timeout", "1"])
     err = capsys.readouterr().err
     assert code == 2, err
     assert message in err

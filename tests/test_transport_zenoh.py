@@ -67,7 +67,7 @@ def test_ten_thousand_frames_each_way_between_processes():
 @pytest.mark.parametrize("bench_mode", ["listen", "connect"])
 def test_traffic_resumes_after_the_peer_is_killed_and_restarted(bench_mode):
     with EchoPeer("zenoh", {"mode": bench_mode}) as peer:
-        t = open_transport("zenoh", role="bench", **peer.bench_options)
+        t = open_transport("zenoh", role="bench", options=peer.bench)
         try:
             before = run_link_test(t, 500)
             assert before["received"] == 500

@@ -5,9 +5,10 @@ Chosen by name, the way python-can chooses a bus::
     from bench.transports import open_transport
     with open_transport("serial", role="bench", port="/dev/ttyUSB0", baud=1_000_000) as t:
         t.send("sensors", msgs)
-        got = t.recv(timeout=0.1)          # (kind, msgs) or None
+        got = t.recv(timeout=0.1)          # Frame (unpacks as (kind, msgs); .t_recv) or None
 
-See docs/transports.md for each transport's options.
+Each transport's options are declared once, in bench.transports.options; see
+docs/transports.md.
 """
 
 from __future__ import annotations
@@ -15,44 +16,60 @@ from __future__ import annotations
 import importlib
 from typing import Any, Callable
 
-from bench.transports.base import ROLES, Transport, TransportError
+from bench.transports.base import ROLES, Frame, Transport
+from bench.transports.errors import (TransportError, TransportIOError, TransportOpenError,
+                                     TransportOptionError, TransportTimeoutError)
+from bench.transports.options import (BYTE_TRANSPORTS, OPTIONS, TRANSPORT_NAMES,
+                                      TransportOptions, parse_options)
 
-__all__ = ["ROLES", "Transport", "TransportError", "open_transport", "register_transport",
-           "transport_names"]
+__all__ = ["BYTE_TRANSPORTS", "Frame", "ROLES", "TRANSPORT_NAMES", "Transport", "TransportError",
+           "TransportIOError", "TransportOpenError", "TransportOptionError",
+           "TransportOptions", "TransportTimeoutError", "open_transport", "parse_options",
+           "register_transport", "transport_names"]
 
-# name -> "module:Class"; imported lazily so a serial user never pays for importing zenoh.
-_REGISTRY: dict[str, str | Callable[..., Transport]] = {
-    "serial": "bench.transports.serialport:SerialTransport",
-    "zenoh": "bench.transports.zenohlink:ZenohTransport",
-    "can": "bench.transports.canbus:CanTransport",
-    "inproc": "bench.transports.inproc:InprocTransport",
-}
+# Factories added at run time (tests, plug-ins): name -> factory(role=..., **options).
+_EXTRA: dict[str, str | Callable[..., Transport]] = {}
 
 
 def register_transport(name: str, factory: str | Callable[..., Transport]) -> None:
     """Add a transport: ``factory(role=..., **options)`` or a "module:Class" path."""
-    _REGISTRY[name] = factory
+    if name in OPTIONS:
+        raise TransportOpenError(f"transport {name!r} is built in")
+    _EXTRA[name] = factory
 
 
 def transport_names() -> list[str]:
-    return sorted(_REGISTRY)
+    """The built-in names (TRANSPORT_NAMES) and any registered ones."""
+    return [*TRANSPORT_NAMES, *sorted(_EXTRA)]
 
 
-def _factory(name: str) -> Callable[..., Transport]:
-    try:
-        entry = _REGISTRY[name]
-    except KeyError:
-        raise TransportError(
-            f"unknown transport {name!r}; known transports: {', '.join(transport_names())}"
-        ) from None
+def _load(entry: str | Callable[..., Transport]) -> Callable[..., Transport]:
     if callable(entry):
         return entry
     module, _, cls = entry.partition(":")
     return getattr(importlib.import_module(module), cls)
 
 
-def open_transport(name: str, role: str = "bench", **options: Any) -> Transport:
-    """Open transport ``name`` as ``role`` ("bench" or "firmware") with its own options."""
+def open_transport(name: str, role: str = "bench", options: TransportOptions | None = None,
+                   **keywords: Any) -> Transport:
+    """Open transport ``name`` as ``role`` ("bench" or "firmware").
+
+    Options as keywords (checked against the transport's declaration: an unknown or bad one is a
+    TransportOptionError naming it) or as an options object (``parse_options``).
+    """
     if role not in ROLES:
-        raise TransportError(f"unknown role {role!r}; roles are: {', '.join(ROLES)}")
-    return _factory(name)(role=role, **options)
+        raise TransportOpenError(f"unknown role {role!r}; roles are: {', '.join(ROLES)}")
+    if name in OPTIONS:
+        cls = OPTIONS[name]
+        opts = options if options is not None and not keywords else \
+            cls.from_mapping(keywords, name) if options is None else None
+        if opts is None or not isinstance(opts, cls):
+            raise TransportOptionError(f"{name}: give a {cls.__name__} or keyword options, "
+                                       "not both")
+        return _load(cls.factory)(role=role, options=opts)
+    if name in _EXTRA:
+        if options is not None:
+            keywords = {**options.kwargs(), **keywords}
+        return _load(_EXTRA[name])(role=role, **keywords)
+    raise TransportOpenError(f"unknown transport {name!r}; known transports: "
+                             f"{', '.join(transport_names())}")

@@ -5,19 +5,39 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from typing import Callable, Optional
+from typing import Callable, NamedTuple, Optional
 
+from bench.transports.errors import (TransportError, TransportIOError, TransportOpenError,
+                                     TransportOptionError, TransportTimeoutError)
 from protocols import frames
 
+__all__ = ["ByteFilter", "Frame", "Msg", "PayloadTransport", "ROLES", "Transport",
+           "TransportError", "TransportIOError", "TransportOpenError", "TransportOptionError",
+           "TransportTimeoutError", "other_role"]
+
 Msg = tuple[int, bytes]
-Frame = tuple[str, list[Msg]]
 ByteFilter = Callable[[bytes], bytes]
 
 ROLES = ("bench", "firmware")
 
 
-class TransportError(Exception):
-    """The transport could not be opened or used (bad option, missing port, closed link)."""
+class _KindMsgs(NamedTuple):
+    kind: str
+    msgs: list
+
+
+class Frame(_KindMsgs):
+    """A received frame: unpacks and compares as ``(kind, msgs)``, as it always has; ``t_recv``
+    is when it arrived (``time.monotonic()`` s, stamped as the transport took its last byte off
+    the medium, or when a fault wrapper delivered it late)."""
+
+    def __new__(cls, kind: str, msgs: list, t_recv: float) -> "Frame":
+        self = super().__new__(cls, kind, msgs)
+        self.t_recv = t_recv
+        return self
+
+    def __repr__(self) -> str:
+        return f"Frame(kind={self.kind!r}, msgs={self.msgs!r}, t_recv={self.t_recv!r})"
 
 
 def other_role(role: str) -> str:
@@ -28,15 +48,16 @@ class Transport:
     """One end of a link. Subclasses implement ``_send_frame`` / ``_recv_frame`` / ``_close``.
 
     ``send(kind, msgs)`` takes the protocol's messages (list of (CAN id, payload)); ``recv``
-    returns the next whole frame as ``(kind, msgs)`` or None on timeout. Frames are always
-    encoded on the wire, whatever the medium, so every rung of the ladder runs the codec.
+    returns the next whole frame as a ``Frame`` (unpacks as ``(kind, msgs)``, plus ``t_recv``)
+    or None on timeout. Frames are always encoded on the wire, whatever the medium, so every rung
+    of the ladder runs the codec.
     """
 
     name = "transport"
 
     def __init__(self, role: str) -> None:
         if role not in ROLES:
-            raise TransportError(f"unknown role {role!r}; roles are: {', '.join(ROLES)}")
+            raise TransportOpenError(f"unknown role {role!r}; roles are: {', '.join(ROLES)}")
         self.role = role
         self.closed = False
         self._counts = {"frames_sent": 0, "frames_received": 0, "bytes_sent": 0,
@@ -46,14 +67,14 @@ class Transport:
     # -- the interface ------------------------------------------------------------------------
     def send(self, kind: str, msgs: list[Msg]) -> None:
         if self.closed:
-            raise TransportError(f"{self.name}: send on a closed transport")
+            raise TransportIOError(f"{self.name}: send on a closed transport")
         self._send_frame(kind, msgs)
         self._count("frames_sent")
 
     def recv(self, timeout: Optional[float] = None) -> Optional[Frame]:
         """The next frame, waiting at most ``timeout`` s (None: wait for ever)."""
         if self.closed:
-            raise TransportError(f"{self.name}: recv on a closed transport")
+            raise TransportIOError(f"{self.name}: recv on a closed transport")
         frame = self._recv_frame(timeout)
         if frame is not None:
             self._count("frames_received")
@@ -98,10 +119,13 @@ class Transport:
 
 
 class PayloadTransport(Transport):
-    """A transport whose frames travel as ``frames.pack(msgs)`` byte strings.
+    """A transport whose frames travel as byte strings (``frames.pack(msgs)``, framed as the
+    medium needs: COBS + CRC-16 on serial, bare on zenoh and inproc).
 
-    ``tx_filter`` / ``rx_filter`` (bytes -> bytes) sit between the codec and the medium; the
-    fault injector uses them to corrupt or drop bytes (bench.transports.faults).
+    ``tx_filter`` / ``rx_filter`` (bytes -> bytes) are the official byte-fault hooks: they always
+    see the wire bytes, exactly what goes onto or came off the medium (on serial the encoded
+    packets, delimiters and CRC included; elsewhere the payload). Subclasses send with
+    ``_wire_out`` and pass what they receive through ``_wire_in``.
     """
 
     def __init__(self, role: str) -> None:
@@ -109,45 +133,45 @@ class PayloadTransport(Transport):
         self.tx_filter: Optional[ByteFilter] = None
         self.rx_filter: Optional[ByteFilter] = None
 
-    def encode(self, msgs: list[Msg]) -> bytes:
-        data = frames.pack(msgs)
-        return self.tx_filter(data) if self.tx_filter else data
-
-    def decode(self, payload: bytes) -> Optional[Frame]:
-        """Unpack one received payload; a damaged one is counted and dropped (returns None)."""
-        if self.rx_filter:
-            payload = self.rx_filter(payload)
-        return self._unpack(payload)
-
-    def _put(self, outbox, msgs: list[Msg]) -> None:
-        """Encode ``msgs`` and hand them to ``outbox`` (anything with ``put(bytes)``)."""
-        data = self.encode(msgs)
-        outbox.put(data)
+    def _wire_out(self, data: bytes) -> bytes:
+        """Wire bytes about to be written, after the tx hook; counted as sent."""
+        if self.tx_filter:
+            data = self.tx_filter(data)
         self._count("bytes_sent", len(data))
+        return data
 
-    def _next_from(self, inbox: "queue.SimpleQueue[bytes]",
+    def _wire_in(self, data: bytes) -> bytes:
+        """Wire bytes just read, counted as received, after the rx hook."""
+        self._count("bytes_received", len(data))
+        return self.rx_filter(data) if self.rx_filter else data
+
+    def _payload(self, msgs: list[Msg]) -> bytes:
+        """The wire bytes of one frame for a medium that carries bare payloads."""
+        return self._wire_out(frames.pack(msgs))
+
+    def _next_from(self, inbox: "queue.SimpleQueue[tuple[float, bytes]]",
                    timeout: Optional[float]) -> Optional[Frame]:
-        """The next payload in ``inbox`` that decodes, within ``timeout`` s (None: for ever)."""
+        """The next (arrival time, payload) in ``inbox`` that unpacks, within ``timeout`` s."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             try:
                 if deadline is None:
-                    data = inbox.get()
+                    t_recv, data = inbox.get()
                 else:
-                    data = inbox.get(timeout=max(0.0, deadline - time.monotonic()))
+                    t_recv, data = inbox.get(timeout=max(0.0, deadline - time.monotonic()))
             except queue.Empty:
                 return None
-            self._count("bytes_received", len(data))
-            frame = self.decode(data)
+            frame = self._unpack(self._wire_in(data), t_recv)
             if frame is not None:
                 return frame
 
-    def _unpack(self, payload: bytes) -> Optional[Frame]:
+    def _unpack(self, payload: bytes, t_recv: float) -> Optional[Frame]:
+        """One received payload as a Frame; a damaged one is counted and dropped (None)."""
         try:
             msgs = frames.unpack(payload)
             if not msgs:
                 raise ValueError("empty frame")
-            return frames.kind_of(msgs[0][0]), msgs
+            return Frame(frames.kind_of(msgs[0][0]), msgs, t_recv)
         except Exception:  # FrameError, or anything a damaged payload provokes: never crash
             self._count("frames_rejected")
             return None

@@ -2,43 +2,35 @@
 
 Any python-can interface by name (``interface="virtual" | "socketcan" | "slcan" | "pcan" …`` with
 its ``channel``); the receiver regroups frames into whole protocol frames with
-``protocols.frames.FrameAssembler``. Extra keyword options go to ``can.Bus`` unchanged (for slcan:
-``tty_baudrate``, ``sleep_after_open``; see docs/transports.md).
+``protocols.frames.FrameAssembler``. ``bus_options`` go to ``can.Bus`` unchanged (for slcan:
+``sleep_after_open``, ``rtscts``; see docs/transports.md).
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from typing import Any, Optional
+from typing import Optional
 
 import can
 
-from bench.transports.base import Frame, Msg, Transport, TransportError
+from bench.transports.base import Frame, Msg, Transport, TransportIOError, TransportOpenError
+from bench.transports.options import CanOptions, resolve
 from protocols.frames import FrameAssembler
-
-DEFAULT_INTERFACE = "virtual"
-DEFAULT_CHANNEL = "brachiator"
 
 
 class CanTransport(Transport):
     name = "can"
 
-    def __init__(self, role: str, interface: str = DEFAULT_INTERFACE,
-                 channel: Optional[str] = DEFAULT_CHANNEL, bitrate: Optional[int] = None,
-                 **bus_options: Any) -> None:
+    def __init__(self, role: str, options: Optional[CanOptions] = None, **keywords) -> None:
         super().__init__(role)
-        if interface not in can.VALID_INTERFACES:
-            raise TransportError(f"can: unknown python-can interface {interface!r}; known: "
-                                 f"{', '.join(sorted(can.VALID_INTERFACES))}")
-        kwargs = dict(bus_options)
-        if bitrate is not None:
-            kwargs["bitrate"] = int(bitrate)
+        self.options = opts = resolve(CanOptions, options, keywords)
+        interface, channel = opts.interface, opts.channel
         try:
-            self._bus = can.Bus(interface=interface, channel=channel, **kwargs)
-        except (can.CanError, OSError, ValueError, ImportError) as exc:
-            raise TransportError(f"can: cannot open {interface} channel {channel!r}: {exc}") \
-                from None
+            self._bus = can.Bus(interface=interface, channel=channel, **opts.bus_kwargs())
+        except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:
+            raise TransportOpenError(f"can: cannot open {interface} channel {channel!r}: "
+                                     f"{exc}") from None
         self.interface, self.channel = interface, channel
         self._assembler = FrameAssembler()
         self._read_lock = threading.Lock()
@@ -50,7 +42,7 @@ class CanTransport(Transport):
             try:
                 self._bus.send(message)
             except can.CanError as exc:
-                raise TransportError(f"can: send on {self.interface} {self.channel!r} failed: "
+                raise TransportIOError(f"can: send on {self.interface} {self.channel!r} failed: "
                                      f"{exc}") from None
             self._count("bytes_sent", len(data))
         self._count("can_frames_sent", len(msgs))
@@ -63,7 +55,7 @@ class CanTransport(Transport):
                 try:
                     message = self._bus.recv(wait)
                 except can.CanError as exc:
-                    raise TransportError(f"can: receive on {self.interface} {self.channel!r} "
+                    raise TransportIOError(f"can: receive on {self.interface} {self.channel!r} "
                                          f"failed: {exc}") from None
                 if message is None:
                     return None
@@ -76,8 +68,8 @@ class CanTransport(Transport):
                 except Exception:  # a frame the protocol does not know: count it, keep going
                     self._count("frames_rejected")
                     continue
-                if done is not None:
-                    return done[0], list(done[1])
+                if done is not None:  # arrived with its closing message, just now
+                    return Frame(done[0], list(done[1]), time.monotonic())
 
     def _close(self) -> None:
         try:

@@ -16,9 +16,12 @@ import signal
 import sys
 import time
 
-from bench.transports import TransportError, open_transport
-from bench.transports.options import add_transport_arguments, transport_options
-from bench.transports.zenohlink import DEFAULT_ENDPOINT, KEY_ROOT, make_config
+from bench.errors import BenchError
+from bench.values import number_arg
+from bench.transports import open_transport
+from bench.transports.options import (DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT,
+                                      add_transport_arguments, options_from_args)
+from protocols.errors import FrameError
 
 BARE_ZENOH_KEYS = (f"{KEY_ROOT}/bare/ping", f"{KEY_ROOT}/bare/pong")
 
@@ -31,15 +34,18 @@ def _on_signal(signum, frame):
     raise _Stop()
 
 
-def echo_frames(args) -> int:
-    t = open_transport(args.transport, role="firmware", **transport_options(args))
-    print(f"echo: {args.transport} ready", file=sys.stderr, flush=True)
+def echo_frames(args, opts) -> int:
+    t = open_transport(opts.transport, role="firmware", options=opts)
+    print(f"echo: {opts.transport} ready", file=sys.stderr, flush=True)
     last = time.monotonic()
     try:
         while True:
             frame = t.recv(0.2)
             if frame is not None:
-                t.send(*frame)
+                try:
+                    t.send(frame.kind, frame.msgs)
+                except FrameError as exc:  # one bad frame must not end the peer
+                    print(f"echo: not echoed: {exc}", file=sys.stderr, flush=True)
                 last = time.monotonic()
             elif args.idle_exit and time.monotonic() - last > args.idle_exit:
                 return 0
@@ -47,10 +53,10 @@ def echo_frames(args) -> int:
         t.close()
 
 
-def echo_bare_serial(args) -> int:
+def echo_bare_serial(args, opts) -> int:
     import serial
 
-    port = serial.serial_for_url(args.port, baudrate=args.baud, timeout=0.2)
+    port = serial.serial_for_url(opts.port, baudrate=opts.baud, timeout=0.2)
     print("echo: bare serial ready", file=sys.stderr, flush=True)
     last = time.monotonic()
     try:
@@ -65,13 +71,15 @@ def echo_bare_serial(args) -> int:
         port.close()
 
 
-def echo_bare_zenoh(args) -> int:
+def echo_bare_zenoh(args, opts) -> int:
     import threading
 
     import zenoh
 
-    endpoint = args.endpoint or DEFAULT_ENDPOINT
-    listen = args.zenoh_mode == "listen"
+    from bench.transports.zenohlink import make_config
+
+    endpoint = opts.endpoint or DEFAULT_ENDPOINT
+    listen = opts.mode == "listen"
     # make_config: explicit loopback endpoints, multicast scouting and gossip off
     session = zenoh.open(make_config([endpoint] if listen else [], [] if listen else [endpoint]))
     pub = session.declare_publisher(BARE_ZENOH_KEYS[1],
@@ -97,21 +105,23 @@ def main(argv=None) -> int:
     add_transport_arguments(parser)
     parser.add_argument("--bare", action="store_true",
                         help="echo raw bytes / samples, without the protocol (serial, zenoh)")
-    parser.add_argument("--idle-exit", type=float, default=0.0, metavar="S",
+    parser.add_argument("--idle-exit", type=number_arg("--idle-exit", low=0), default=0.0,
+                        metavar="S",
                         help="exit after S seconds without traffic (default: never)")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _on_signal)
     try:
+        opts = options_from_args(args)
         if args.bare:
             if args.transport == "serial":
-                return echo_bare_serial(args)
+                return echo_bare_serial(args, opts)
             if args.transport == "zenoh":
-                return echo_bare_zenoh(args)
+                return echo_bare_zenoh(args, opts)
             parser.error("--bare is for serial and zenoh")
-        return echo_frames(args)
+        return echo_frames(args, opts)
     except (_Stop, KeyboardInterrupt):
         return 0
-    except (TransportError, ValueError) as exc:
+    except (BenchError, ValueError) as exc:
         print(f"echo: error: {exc}", file=sys.stderr)
         return 2
 

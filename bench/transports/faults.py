@@ -33,7 +33,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Optional, Union
 
-from bench.transports.base import Frame, Msg, PayloadTransport, Transport, TransportError
+from bench.transports.base import (Frame, Msg, PayloadTransport, Transport, TransportError,
+                                   TransportOpenError)
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,7 @@ class FaultyTransport(Transport):
             if not isinstance(inner, PayloadTransport):
                 if callable(self._spec[d]):
                     continue  # from_scenario checked that none of its faults is a byte fault
-                raise TransportError(
+                raise TransportOpenError(
                     f"{inner.name}: byte faults (corrupt_bytes, drop_bytes) need a byte transport "
                     "(serial, zenoh, inproc); a CAN controller drops damaged frames itself, "
                     "so use drop_messages on CAN")
@@ -218,7 +219,7 @@ class FaultyTransport(Transport):
             byte_faults = [f for f in faults if f.kind in ("corrupt_bytes", "drop_bytes")
                            and f.target in (transport, "link")]
             if byte_faults:
-                raise TransportError(
+                raise TransportOpenError(
                     f"{inner.name}: the scenario's {byte_faults[0].kind} fault (faults"
                     f"[{byte_faults[0].index}]) needs a byte transport (serial, zenoh, inproc); "
                     "use drop_messages on CAN")

@@ -14,9 +14,10 @@ import threading
 import time
 from typing import Optional
 
-from bench.transports.base import Frame, Msg, PayloadTransport, TransportError, other_role
+from bench.transports.base import Frame, Msg, PayloadTransport, TransportOpenError, other_role
+from bench.transports.options import InprocOptions, resolve
 
-_channels: dict[str, dict[str, "queue.SimpleQueue[bytes]"]] = {}
+_channels: dict[str, dict[str, "queue.SimpleQueue[tuple[float, bytes]]"]] = {}
 _ends: dict[str, set[str]] = {}
 _lock = threading.Lock()
 
@@ -24,15 +25,14 @@ _lock = threading.Lock()
 class InprocTransport(PayloadTransport):
     name = "inproc"
 
-    def __init__(self, role: str, channel: str = "default", **unknown) -> None:
+    def __init__(self, role: str, options: Optional[InprocOptions] = None, **keywords) -> None:
         super().__init__(role)
-        if unknown:
-            raise TransportError(f"inproc: unknown option(s) {', '.join(sorted(unknown))}; "
-                                 "options are: channel")
+        self.options = options = resolve(InprocOptions, options, keywords)
+        channel = options.channel
         with _lock:
             ends = _ends.setdefault(channel, set())
             if role in ends:
-                raise TransportError(f"inproc: channel {channel!r} already has a {role} end")
+                raise TransportOpenError(f"inproc: channel {channel!r} already has a {role} end")
             ends.add(role)
             # one queue per receiving role, shared by both ends of the channel
             self._queues = _channels.setdefault(
@@ -42,7 +42,8 @@ class InprocTransport(PayloadTransport):
         self._outbox = self._queues[other_role(role)]
 
     def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
-        self._put(self._outbox, msgs)
+        data = self._payload(msgs)
+        self._outbox.put((time.monotonic(), data))  # it arrives as it is put
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
         return self._next_from(self._inbox, timeout)
@@ -62,4 +63,4 @@ class InprocTransport(PayloadTransport):
 def inproc_pair(channel: Optional[str] = None) -> tuple[InprocTransport, InprocTransport]:
     """A (bench, firmware) pair on a fresh channel."""
     channel = channel or f"pair-{id(object())}-{time.monotonic_ns()}"
-    return InprocTransport("bench", channel), InprocTransport("firmware", channel)
+    return InprocTransport("bench", channel=channel), InprocTransport("firmware", channel=channel)

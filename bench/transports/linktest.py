@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import random
-import socket
 import subprocess
 import sys
 import tempfile
@@ -20,19 +19,24 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from bench.transports import Transport, TransportError, open_transport
-from bench.transports.pty import LinkedPty
+from bench.transports import (Transport, TransportIOError, TransportOptions,
+                              TransportTimeoutError, open_transport, parse_options)
+from bench.transports.options import free_tcp_port, option_argv
 from protocols import codec, frames
+from protocols.errors import FrameError
+
+__all__ = ["EchoPeer", "EchoProcess", "LinkBroken", "LinkBrokenWith", "RESULT_KEYS",
+           "echo_command", "free_tcp_port", "run_link_test", "sensor_frame"]
 
 PROBE_SEQ0 = 0xFFFF0000  # probes are numbered far above the test frames, so never mistaken
 RESULT_KEYS = ("transport", "peer", "frames", "rate_hz", "frame_bytes", "sent", "received",
                "lost", "reordered", "duplicated", "corrupt", "corrupt_undetected", "other_frames",
                "loss_ratio", "rtt_min_ms",
                "rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "rtt_mean_ms", "duration_s",
-               "frames_per_s", "bench_cpu_s", "faults", "ok", "error", "transport_stats")
+               "frames_per_s", "bench_cpu_s", "faults", "max_loss", "ok", "error", "transport_stats")
 
 
-class LinkBroken(Exception):
+class LinkBroken(TransportTimeoutError):
     """The peer never answered, or stopped answering altogether."""
 
 
@@ -167,7 +171,7 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
     duration = time.monotonic() - t_start
     cpu = time.process_time() - cpu_start
     if send_error:
-        raise TransportError(f"sending failed after {sent[0]} frames: {send_error[0]}")
+        raise TransportIOError(f"sending failed after {sent[0]} frames: {send_error[0]}")
     stats = t.stats
     corrupt = mismatched + _damage_count(stats) - _damage_count(base)
     rtts = rtt[~np.isnan(rtt)] * 1e3
@@ -210,29 +214,18 @@ class LinkBrokenWith(LinkBroken):
 
 
 # -- peers ---------------------------------------------------------------------------------------
-def free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _options(transport: str, options) -> TransportOptions:
+    """An options object from one, or from a dict of keyword options."""
+    if isinstance(options, TransportOptions):
+        return options
+    return parse_options(transport, options or {}, transport)
 
 
-def echo_command(transport: str, options: dict, bare: bool = False) -> list[str]:
+def echo_command(transport: str, options, bare: bool = False) -> list[str]:
     """The command line of a bench.transports.echo process for firmware-side ``options``."""
-    cmd = [sys.executable, "-m", "bench.transports.echo", "--transport", transport]
-    extra = dict(options)
-    for key, flag in (("port", "--port"), ("baud", "--baud"), ("endpoint", "--endpoint"),
-                      ("mode", "--zenoh-mode"), ("bench_id", "--bench-id"),
-                      ("interface", "--interface"), ("channel", "--channel"),
-                      ("bitrate", "--bitrate"), ("tty_baudrate", "--baud")):
-        if key in extra:
-            value = extra.pop(key)
-            if value is not None and not (flag == "--baud" and flag in cmd):
-                cmd += [flag, str(value)]
-    for key, value in extra.items():
-        cmd += ["--can-option", f"{key}={value}"]
-    if bare:
-        cmd.append("--bare")
-    return cmd
+    cmd = [sys.executable, "-m", "bench.transports.echo",
+           *option_argv(_options(transport, options))]
+    return cmd + (["--bare"] if bare else [])
 
 
 class EchoProcess:
@@ -272,9 +265,10 @@ class EchoProcess:
 class _EchoThread:
     """An echo peer inside this process (inproc, and python-can's in-process virtual bus)."""
 
-    def __init__(self, transport: str, options: dict) -> None:
+    def __init__(self, options: TransportOptions) -> None:
         self._stop = threading.Event()
-        self._t = open_transport(transport, role="firmware", **options)
+        self._t = open_transport(options.transport, role="firmware", options=options)
+        self.unsendable = 0  # frames that unpacked but could not be sent back (never expected)
         self._th = threading.Thread(target=self._run, daemon=True, name="echo")
         self._th.start()
 
@@ -282,7 +276,10 @@ class _EchoThread:
         while not self._stop.is_set():
             frame = self._t.recv(0.05)
             if frame is not None:
-                self._t.send(*frame)
+                try:
+                    self._t.send(frame.kind, frame.msgs)
+                except FrameError:  # a damaged frame must not end the peer: count it, go on
+                    self.unsendable += 1
 
     def alive(self) -> bool:
         return self._th.is_alive()
@@ -297,64 +294,30 @@ class _EchoThread:
 
 
 class EchoPeer:
-    """Sets up a medium and an echo peer on its far end; ``bench_options`` opens our end.
-
-    serial: a linked pty pair; can (slcan): a linked pty pair acting as two adapters on one bus;
-    can (virtual) and inproc: an echo thread; can (other interfaces): a peer on the same channel;
-    zenoh: our end listens on a free loopback port (or ``endpoint``), the peer connects.
+    """Sets up a loopback medium (the transport's own ``loopback()``) and an echo peer on its far
+    end; ``bench_options`` (keywords) / ``bench`` (options object) open our end.
     """
 
-    def __init__(self, transport: str, options: dict, bare: bool = False) -> None:
+    def __init__(self, transport: str, options=None, bare: bool = False) -> None:
         self.transport = transport
-        self.pty: Optional[LinkedPty] = None
         self.peer = None
-        opts = dict(options)
-        peer_opts = dict(options)
-        if transport == "serial":
-            self.pty = LinkedPty("raw", relay="process")
-            opts["port"], peer_opts["port"] = self.pty.a_path, self.pty.b_path
-        elif transport == "zenoh":
-            endpoint = opts.get("endpoint") or f"tcp/127.0.0.1:{free_tcp_port()}"
-            mode = opts.get("mode", "listen")
-            opts.update(endpoint=endpoint, mode=mode)
-            peer_opts.update(endpoint=endpoint, mode="connect" if mode == "listen" else "listen")
-        elif transport == "can":
-            interface = opts.get("interface") or "slcan"
-            opts["interface"] = peer_opts["interface"] = interface
-            import can
-
-            if interface not in can.VALID_INTERFACES:  # before starting a peer that would fail
-                raise TransportError(f"can: unknown python-can interface {interface!r}; known: "
-                                     f"{', '.join(sorted(can.VALID_INTERFACES))}")
-            if interface == "slcan" and opts.get("channel"):
-                raise TransportError(
-                    f"can: slcan channel {opts['channel']!r} is an adapter on a real bus; its "
-                    "echo peer is a board on that bus (use --port / --external-peer)")
-            if interface == "slcan":
-                self.pty = LinkedPty("slcan", relay="process")
-                opts["channel"], peer_opts["channel"] = self.pty.a_path, self.pty.b_path
-                for o in (opts, peer_opts):
-                    o.setdefault("sleep_after_open", 0)  # a pty needs no settling time
-            elif interface == "virtual":
-                channel = opts.get("channel") or f"link-test-{os.getpid()}-{time.monotonic_ns()}"
-                opts["channel"] = peer_opts["channel"] = channel
-        elif transport == "inproc":
-            channel = f"link-test-{time.monotonic_ns()}"
-            opts["channel"] = peer_opts["channel"] = channel
-        else:
-            raise TransportError(f"no echo peer for transport {transport!r}")
-        self.bench_options = opts
-        self.peer_options = peer_opts
+        self.loop = _options(transport, options).loopback()
+        self.pty = self.loop.pty
+        self.bench = self.loop.bench
+        self.bench_options = self.bench.kwargs()
+        self.peer_options = self.loop.peer.kwargs()
         self.bare = bare
-        self.start()
+        try:
+            self.start()
+        except BaseException:
+            self.close()
+            raise
 
     def start(self) -> None:
-        in_process = self.transport == "inproc" or (
-            self.transport == "can" and self.peer_options.get("interface") == "virtual")
-        if in_process:
-            self.peer = _EchoThread(self.transport, self.peer_options)
+        if self.loop.in_process:
+            self.peer = _EchoThread(self.loop.peer)
         else:
-            self.peer = EchoProcess(echo_command(self.transport, self.peer_options, self.bare))
+            self.peer = EchoProcess(echo_command(self.transport, self.loop.peer, self.bare))
 
     def stop_peer(self, kill: bool = False) -> None:
         if self.peer is not None:

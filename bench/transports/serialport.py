@@ -1,7 +1,8 @@
 """Serial transport (pyserial): COBS + CRC-16 packets, one frame per packet.
 
 Works on anything pyserial opens: /dev/ttyUSB0 with a real board, one end of a pty pair in tests
-(bench.transports.pty), or a pyserial URL such as ``socket://127.0.0.1:5000``.
+(bench.transports.pty), or a pyserial URL such as ``socket://127.0.0.1:5000``. The byte-fault
+hooks see the packets as they go onto and come off the line (delimiters and CRC included).
 """
 
 from __future__ import annotations
@@ -13,51 +14,45 @@ from typing import Optional
 
 import serial
 
-from bench.transports.base import Frame, Msg, PayloadTransport, TransportError
+from bench.transports.base import (Frame, Msg, PayloadTransport, TransportIOError,
+                                   TransportOpenError)
+from bench.transports.options import DEFAULT_BAUD, SerialOptions, resolve
 from protocols import frames
 from protocols.serial_framing import PacketDecoder, encode_packet
 
-DEFAULT_BAUD = 1_000_000  # the protocol's byte budget is sized so 1 kHz frames fit 1 Mbaud
+__all__ = ["DEFAULT_BAUD", "SerialTransport"]
+
 _POLL_S = 0.01  # pyserial read timeout: bounds how long recv() overruns a short timeout
 
 
 class SerialTransport(PayloadTransport):
     name = "serial"
 
-    def __init__(self, role: str, port: Optional[str] = None, baud: int = DEFAULT_BAUD, rtscts: bool = False,
-                 **unknown) -> None:
+    def __init__(self, role: str, options: Optional[SerialOptions] = None, **keywords) -> None:
         super().__init__(role)
-        if unknown:
-            raise TransportError(f"serial: unknown option(s) {', '.join(sorted(unknown))}; "
-                                 "options are: port, baud, rtscts")
-        if not port:
-            raise TransportError("serial: a port is required (e.g. port=/dev/ttyUSB0)")
+        self.options = opts = resolve(SerialOptions, options, keywords)
+        if not opts.port:
+            raise TransportOpenError("serial: a port is required (e.g. port=/dev/ttyUSB0)")
         try:
-            baud = int(baud)
-        except (TypeError, ValueError):
-            raise TransportError(f"serial: baud must be an integer, got {baud!r}") from None
-        try:
-            self._port = serial.serial_for_url(port, baudrate=baud, rtscts=rtscts,
+            self._port = serial.serial_for_url(opts.port, baudrate=opts.baud, rtscts=opts.rtscts,
                                                timeout=_POLL_S, write_timeout=None)
         except (serial.SerialException, ValueError, OSError) as exc:
-            raise TransportError(f"serial: cannot open {port!r}: {exc}") from None
-        self.port_name = port
-        self.baud = baud
+            raise TransportOpenError(f"serial: cannot open {opts.port!r}: {exc}") from None
+        self.port_name = opts.port
+        self.baud = opts.baud
         self._decoder = PacketDecoder()
         self._pending: collections.deque[Frame] = collections.deque()
         self._write_lock = threading.Lock()
         self._read_lock = threading.Lock()
 
     def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
-        packet = encode_packet(frames.pack(msgs))
-        if self.tx_filter:
-            packet = self.tx_filter(packet)
+        packet = self._wire_out(encode_packet(frames.pack(msgs)))
         with self._write_lock:
             try:
                 self._port.write(packet)
             except (serial.SerialException, OSError) as exc:
-                raise TransportError(f"serial: write to {self.port_name} failed: {exc}") from None
-        self._count("bytes_sent", len(packet))
+                raise TransportIOError(f"serial: write to {self.port_name} failed: {exc}") \
+                    from None
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -70,14 +65,12 @@ class SerialTransport(PayloadTransport):
                     if data and self._port.in_waiting:
                         data += self._port.read(self._port.in_waiting)
                 except (serial.SerialException, OSError) as exc:
-                    raise TransportError(f"serial: read from {self.port_name} failed: {exc}") \
-                        from None
+                    raise TransportIOError(f"serial: read from {self.port_name} failed: "
+                                           f"{exc}") from None
                 if data:
-                    self._count("bytes_received", len(data))
-                    if self.rx_filter:
-                        data = self.rx_filter(data)
-                    for payload in self._decoder.feed(data):
-                        frame = self._unpack(payload)  # stream already filtered
+                    t_recv = time.monotonic()
+                    for payload in self._decoder.feed(self._wire_in(data)):
+                        frame = self._unpack(payload, t_recv)
                         if frame is not None:
                             self._pending.append(frame)
                     continue

@@ -22,16 +22,16 @@ from __future__ import annotations
 import atexit
 import json
 import queue
+import time
 from typing import Optional
 
 import zenoh
 
-from bench.transports.base import Frame, Msg, PayloadTransport, TransportError, other_role
-
-KEY_ROOT = "brachiator"
+from bench.transports.base import (Frame, Msg, PayloadTransport, TransportIOError,
+                                   TransportOpenError, other_role)
+from bench.transports.options import DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT, \
+    ZenohOptions, _loopback_endpoint, resolve
 KINDS = ("sensors", "actuators", "telemetry", "control")
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-_ALL_INTERFACES = ("0.0.0.0", "[::]", "::")
 
 
 def key_for(bench_id: str, kind: str, sender: str) -> str:
@@ -41,9 +41,8 @@ def key_for(bench_id: str, kind: str, sender: str) -> str:
 def make_config(listen: list[str], connect: list[str]) -> "zenoh.Config":
     """A peer-mode config with explicit endpoints, scouting off and quick reconnection."""
     for ep in listen + connect:
-        if any(f"/{host}:" in ep for host in _ALL_INTERFACES):
-            raise TransportError(f"zenoh: refusing endpoint {ep!r} on all interfaces; "
-                                 "give an explicit address such as tcp/127.0.0.1:7447")
+        if msg := _loopback_endpoint(ep):
+            raise TransportOpenError(f"zenoh: endpoint {ep!r}: {msg}")
     conf = zenoh.Config()
     settings = {
         "mode": "peer",
@@ -66,47 +65,44 @@ def make_config(listen: list[str], connect: list[str]) -> "zenoh.Config":
 class ZenohTransport(PayloadTransport):
     name = "zenoh"
 
-    def __init__(self, role: str, endpoint: str = DEFAULT_ENDPOINT, mode: Optional[str] = None,
-                 bench_id: str = "default", congestion: str = "block", **unknown) -> None:
+    def __init__(self, role: str, options: Optional[ZenohOptions] = None, **keywords) -> None:
         super().__init__(role)
-        if unknown:
-            raise TransportError(f"zenoh: unknown option(s) {', '.join(sorted(unknown))}; "
-                                 "options are: endpoint, mode, bench_id, congestion")
-        mode = mode or ("listen" if role == "bench" else "connect")
-        if mode not in ("listen", "connect"):
-            raise TransportError(f"zenoh: mode must be 'listen' or 'connect', got {mode!r}")
-        if congestion not in ("block", "drop"):
-            raise TransportError(f"zenoh: congestion must be 'block' or 'drop', got {congestion!r}")
-        if not bench_id or "/" in bench_id or any(c in bench_id for c in "*$#?"):
-            raise TransportError(f"zenoh: bench_id must be one key chunk (no / * $ # ?), "
-                                 f"got {bench_id!r}")
+        self.options = opts = resolve(ZenohOptions, options, keywords)
+        endpoint = opts.endpoint or DEFAULT_ENDPOINT
+        mode = opts.mode or ("listen" if role == "bench" else "connect")
+        bench_id, congestion = opts.bench_id, opts.congestion
         self.endpoint, self.mode, self.bench_id = endpoint, mode, bench_id
         listen, connect = ([endpoint], []) if mode == "listen" else ([], [endpoint])
         try:
             self._session = zenoh.open(make_config(listen, connect))
         except zenoh.ZError as exc:
-            raise TransportError(f"zenoh: cannot open a session ({mode} {endpoint}): {exc}") \
-                from None
+            raise TransportOpenError(f"zenoh: cannot open a session ({mode} {endpoint}): "
+                                     f"{exc}") from None
         cc = zenoh.CongestionControl.BLOCK if congestion == "block" \
             else zenoh.CongestionControl.DROP
         self._publishers = {
             kind: self._session.declare_publisher(key_for(bench_id, kind, role),
                                                   congestion_control=cc, express=True)
             for kind in KINDS}
-        self._inbox: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
-        # a callback, not a bounded channel: the receiver never drops what zenoh delivered
+        self._inbox: "queue.SimpleQueue[tuple[float, bytes]]" = queue.SimpleQueue()
+        # a callback, not a bounded channel: the receiver never drops what zenoh delivered;
+        # stamped as zenoh hands the sample over
         self._subscriber = self._session.declare_subscriber(
             f"{KEY_ROOT}/{bench_id}/*/{other_role(role)}",
-            lambda sample: self._inbox.put(sample.payload.to_bytes()))
+            lambda sample: self._inbox.put((time.monotonic(), sample.payload.to_bytes())))
         atexit.register(self.close)  # an unclosed session can hang the interpreter's exit
 
     def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
         try:
             pub = self._publishers[kind]
         except KeyError:
-            raise TransportError(f"zenoh: unknown frame kind {kind!r}; kinds: {', '.join(KINDS)}") \
-                from None
-        self._put(pub, msgs)
+            raise TransportIOError(f"zenoh: unknown frame kind {kind!r}; kinds: "
+                                   f"{', '.join(KINDS)}") from None
+        data = self._payload(msgs)
+        try:
+            pub.put(data)
+        except zenoh.ZError as exc:
+            raise TransportIOError(f"zenoh: put on {self.endpoint} failed: {exc}") from None
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
         return self._next_from(self._inbox, timeout)
