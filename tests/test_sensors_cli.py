@@ -36,22 +36,52 @@ def test_check_prints_the_faults(tmp_path, capsys):
 def test_check_reports_mistakes_with_exit_2(tmp_path, capsys):
     path = write(tmp_path, '[[faults]]\nkind = "bias"\ntarget = "pot"\n')
     assert main(["sensors", "check", str(path)]) == 2
-    assert "faults[0]: a bias fault needs exactly one" in capsys.readouterr().err
+    assert f"{path}:1: faults[0]: a bias fault needs exactly one" in capsys.readouterr().err
     path = write(tmp_path, "[sensors.imu1.gyro]\nfull_scale_dps = 300\n")
     assert main(["sensors", "check", str(path)]) == 2
-    assert "full_scale_dps must be one of" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{path}:2: sensors.imu1.gyro.full_scale_dps:" in err
+    assert "full_scale_dps must be one of" in err
     path = write(tmp_path, "[sensors.vibration]\nlevel_is_rms = 1\n")
     assert main(["sensors", "check", str(path)]) == 2
-    assert "sensors.vibration.level_is_rms: must be true or false" in capsys.readouterr().err
+    assert f"{path}:2: sensors.vibration.level_is_rms: must be true or false" \
+        in capsys.readouterr().err
     assert main(["sensors", "check", str(tmp_path / "nope.toml")]) == 2
-    assert "cannot read" in capsys.readouterr().err
+    assert "nope.toml: no such scenario file" in capsys.readouterr().err
     binary = tmp_path / "binary.toml"
     binary.write_bytes(b"\xff\xfe\x00")
     assert main(["sensors", "check", str(binary)]) == 2
-    assert "binary.toml: not valid TOML: not UTF-8 text" in capsys.readouterr().err
+    assert "binary.toml:1: not UTF-8 text" in capsys.readouterr().err
     assert main(["sensors", "scales", "--scenario", str(binary)]) == 2
     err = capsys.readouterr().err
     assert err.count("binary.toml") == 1 and "not UTF-8 text" in err
+
+
+def test_check_refuses_a_misspelt_faults_table(tmp_path, capsys):
+    """[[faluts]] used to be ignored ("0 fault(s)", exit 0): now one line with the suggestion."""
+    for table in ("faluts", "fault"):
+        path = write(tmp_path, f'[[{table}]]\nkind = "bias"\ntarget = "pot"\ncounts = 4\n')
+        assert main(["sensors", "check", str(path)]) == 2
+        captured = capsys.readouterr()
+        assert captured.out == ""
+        lines = captured.err.splitlines()
+        assert len(lines) == 1
+        assert lines[0].startswith(f"bench: error: {path}:1: {table}: unknown table; "
+                                   "did you mean [[faults]]?")
+
+
+def test_check_takes_overrides_and_fault_files(tmp_path, capsys):
+    path = write(tmp_path, '[[faults]]\nkind = "bias"\ntarget = "pot"\ncounts = 4\n')
+    extra = tmp_path / "link.toml"
+    extra.write_text('[[faults]]\nkind = "latency"\ntarget = "link"\ndelay = 0.002\n')
+    assert main(["sensors", "check", "--json", "--faults", str(extra), str(path)]) == 0
+    parsed = json.loads(capsys.readouterr().out)
+    assert [(f["index"], f["kind"]) for f in parsed] == [(0, "bias"), (1, "latency")]
+    assert main(["sensors", "check", "--set", "sensors.pot.noise_lsb=3", str(path)]) == 0
+    assert "overrides 1 group(s); 1 fault(s)" in capsys.readouterr().out
+    assert main(["sensors", "check", "--set", "sensors.pot.noise_lbs=3", str(path)]) == 2
+    assert ("--set sensors.pot.noise_lbs: unknown sensor parameter; did you mean noise_lsb?"
+            in capsys.readouterr().err)
 
 
 def test_the_sensors_md_override_example_is_valid(tmp_path, capsys):

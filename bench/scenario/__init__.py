@@ -14,8 +14,7 @@ from bench.scenario.model import (SET_FLAG, Override, Scenario, from_tables, loa
                                   parse_override, parse_overrides)
 from bench.scenario.schema import (REQUIRED, SECTIONS, ArraySection, Key, Section, TableSection,
                                    register_section)
-from bench.scenario.sections import Measurement
 
-__all__ = ["ArraySection", "Key", "Measurement", "Override", "REQUIRED", "SECTIONS", "SET_FLAG",
+__all__ = ["ArraySection", "Key", "Override", "REQUIRED", "SECTIONS", "SET_FLAG",
            "Scenario", "ScenarioError", "Section", "TableSection", "from_tables", "load",
            "parse_override", "parse_overrides", "register_section"]

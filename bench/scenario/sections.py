@@ -8,7 +8,7 @@ from __future__ import annotations
 import copy
 import math
 import re
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import fields, is_dataclass
 from functools import cache
 from pathlib import Path
 
@@ -357,54 +357,37 @@ FIRMWARE = register_section(TableSection("firmware", "the firmware under test an
 
 # --- [[measurements]] -------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class Measurement:
-    """One declared measurement, OpenHTF-style: computed from `source`, judged by its limits."""
-
-    name: str
-    source: str  # the TOML key is `from`
-    unit: str = ""
-    low: float | None = None
-    high: float | None = None
-    equals: float | None = None
-
-    def passes(self, value: float) -> bool:
-        if not math.isfinite(value):
-            return False
-        if self.equals is not None:
-            return value == self.equals
-        return (self.low is None or value >= self.low) and (self.high is None or value <= self.high)
-
-    def to_table(self) -> dict:
-        out = {"name": self.name, "from": self.source, "unit": self.unit}
-        for k in ("low", "high", "equals"):
-            if getattr(self, k) is not None:
-                out[k] = getattr(self, k)
-        return out
-
-
+_MEASUREMENT_MSG = re.compile(r"^measurements\[(\d+)\](?:\.(\w+))?: (.*)$", re.S)
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
 
 
 class MeasurementsSection(ArraySection):
-    def finish(self, items, ctx):
-        seen: dict[str, int] = {}
-        out = []
-        for i, m in enumerate(items):
-            if not _NAME.fullmatch(m["name"]):
-                raise ctx.error((self.name, i, "name"), "must be letters, digits, _ or - "
-                                                         f"(it is a --set address), got {m['name']!r}")
-            if m["name"] in seen:
-                raise ctx.error((self.name, i, "name"), f"{m['name']!r} is already measurement "
-                                                         f"{seen[m['name']]}")
-            seen[m["name"]] = i
-            if "equals" in m and ("low" in m or "high" in m):
-                raise ctx.error((self.name, i, "equals"), "give equals, or low/high, not both")
-            if "low" in m and "high" in m and m["low"] > m["high"]:
-                raise ctx.error((self.name, i, "high"), f"must be >= low ({m['low']!r}), "
-                                                         f"got {m['high']!r}")
-            out.append(Measurement(name=m["name"], source=m["from"], unit=m["unit"],
-                                   low=m.get("low"), high=m.get("high"), equals=m.get("equals")))
+    """Parsed by bench.verdict.parse_measurement (the verdict's one schema); names made unique."""
+
+    def resolve(self, raw, ctx):
+        from bench.verdict import parse_measurement
+
+        if not isinstance(raw, list):
+            raise ctx.error((self.name,), "must be an array of tables ([[measurements]]), "
+                                          f"got {raw!r}")
+        out, seen = [], {}
+        for i, table in enumerate(raw):
+            try:
+                m = parse_measurement(table, f"{self.name}[{i}]")
+            except ValueError as exc:  # MeasurementError (a UserInputError)
+                found = _MEASUREMENT_MSG.match(str(exc))
+                if not found:
+                    raise ctx.error((self.name, i), str(exc)) from None
+                key = found.group(2)
+                raise ctx.error((self.name, i) + ((key,) if key else ()), found.group(3)) from None
+            if not _NAME.fullmatch(m.name):
+                raise ctx.error((self.name, i, "name"), "must be letters, digits, _ or - (it "
+                                                         f"is a --set address), got {m.name!r}")
+            if m.name in seen:
+                raise ctx.error((self.name, i, "name"),
+                                f"{m.name!r} is already measurement {seen[m.name]}")
+            seen[m.name] = i
+            out.append(m)
         return tuple(out)
 
     def dump(self, resolved):
@@ -412,14 +395,18 @@ class MeasurementsSection(ArraySection):
 
 
 MEASUREMENTS = register_section(MeasurementsSection(
-    "measurements", "what the run measures and the limits that decide its verdict", (
+    "measurements", "what the run measures and the limits that decide its verdict "
+                    "(bench.verdict)", (
         Key("name", "string", REQUIRED, doc="unique; letters, digits, _ and -"),
-        Key("from", "string", REQUIRED, doc="what it is computed from (the loop issue names them)"),
-        Key("unit", "string", "", doc="the unit it is reported in"),
+        Key("from", "string", REQUIRED,
+            doc="what it is computed from: FUNCTION(group.signal[, numbers]) or group.name, "
+                "e.g. `max(plant.F_orthogonal)`"),
+        Key("unit", "string", "", doc="the unit it is reported in (SI, or deg, ms, %, mA)"),
         Key("low", "number", doc="lowest passing value"),
         Key("high", "number", doc="highest passing value"),
         Key("equals", "number", doc="the one passing value (instead of low/high)"),
+        Key("description", "string", "", doc="what it checks, for the report"),
     ), item_key="name"))
 
 
-__all__ = ["Measurement", "POSE_PARAMETERS", "plant_value_error"]
+__all__ = ["POSE_PARAMETERS", "plant_value_error"]

@@ -24,7 +24,8 @@ def register(subparsers) -> None:
                     "zero, the register range and the SI range it covers (after the scenario's "
                     "[sensors] overrides, if given).")
     scales.add_argument("--scenario", type=Path, metavar="TOML",
-                        help="apply this scenario's [sensors] table first")
+                        help="apply this scenario's [sensors] table first (the whole scenario "
+                             "is checked)")
     scales.add_argument("--json", action="store_true", help="print JSON instead of a table")
     scales.set_defaults(func=cmd_scales)
 
@@ -37,7 +38,8 @@ def register(subparsers) -> None:
                     "and, for checking, the models' true values.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     cal.add_argument("--scenario", type=Path, metavar="TOML",
-                     help="apply this scenario's [sensors] table first")
+                     help="apply this scenario's [sensors] table first (the whole scenario "
+                          "is checked)")
     cal.add_argument("--seed", type=int, default=0, help="noise seed")
     cal.add_argument("--accel-seconds", type=float, default=60.0, metavar="S",
                      help="logging time per static pose")
@@ -47,45 +49,52 @@ def register(subparsers) -> None:
     cal.set_defaults(func=cmd_calibrate)
 
     check = sub.add_parser(
-        "check", help="validate a scenario's [sensors] table and [[faults]] tables",
-        description="Read a scenario (TOML), apply its [sensors] overrides and validate its "
-                    "[[faults]]; print what it declares. Exit 2 with the table and field on "
-                    "any mistake.")
+        "check", help="validate a scenario and list its [sensors] overrides and [[faults]]",
+        description="Read and check a whole scenario (docs/scenarios.md): its [sensors] "
+                    "overrides and [[faults]] and every other section; print the sensor "
+                    "overrides and faults it declares. Exit 2 with file, line, key and reason "
+                    "on any mistake (a misspelt table such as [[faluts]] included).")
     check.add_argument("scenario", type=Path, metavar="TOML", help="the scenario file")
+    check.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                       help="override one scenario value (repeatable), e.g. "
+                            "--set sensors.pot.noise_lsb=3")
+    check.add_argument("--faults", action="append", default=[], type=Path, metavar="TOML",
+                       help="add the [[faults]] tables of another file (repeatable)")
     check.add_argument("--json", action="store_true", help="print the parsed faults as JSON")
     check.set_defaults(func=cmd_check)
 
 
-def _read(path: Path) -> dict:
-    from bench.faults import read_scenario
+def _scenario(path: Path | None, sets=(), faults_files=()):
+    """The checked Scenario (bench.scenario: errors name file, line and key), or None."""
+    if path is None:
+        return None
+    from bench.scenario import load
 
-    return read_scenario(path)  # its errors are UserErrors
+    scn = load(path)
+    if sets:
+        scn = scn.with_overrides(sets)
+    for extra in faults_files:
+        scn = scn.add_faults_from(extra)
+    return scn
 
 
-def _params(path: Path | None):
+def _params(scn):
     from bench.sensors.suite import SuiteParams, override
 
     params = SuiteParams()
-    if path is not None:
-        tables = _read(path)
-        try:
-            override(params, tables.get("sensors", {}))
-        except ValueError as exc:
-            raise UserError(f"{path}: {exc}") from None
+    if scn is not None:
+        override(params, scn.sensors)  # already checked by the Scenario
     return params
 
 
-def _suite(params, path):
+def _suite(params):
     from bench.sensors.suite import SensorSuite
 
-    try:
-        return SensorSuite(params=params)
-    except ValueError as exc:
-        raise UserError(f"{path}: [sensors]: {exc}") from None
+    return SensorSuite(params=params)
 
 
 def cmd_scales(args) -> int:
-    suite = _suite(_params(args.scenario), args.scenario)
+    suite = _suite(_params(_scenario(args.scenario)))
     rows = []
     for name, sc in suite.scales.items():
         lo, hi = sc.si_range
@@ -105,21 +114,14 @@ def cmd_scales(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from bench.faults import parse_faults
-
-    data = _read(args.scenario)
-    _suite(_params(args.scenario), args.scenario)
-    try:
-        faults = parse_faults(data.get("faults"))
-    except UserError as exc:
-        raise UserError(f"{args.scenario}: {exc}") from None
+    scn = _scenario(args.scenario, args.set, args.faults)
+    faults = scn.faults
     if args.json:
         print(json.dumps([{"index": f.index, "kind": f.kind, "target": f.target,
                            "start": f.start, "duration": None if math.isinf(f.duration)
                            else f.duration, **f.params} for f in faults], indent=2))
         return 0
-    overrides = data.get("sensors", {})
-    print(f"{args.scenario}: [sensors] overrides {len(overrides)} group(s); "
+    print(f"{args.scenario}: [sensors] overrides {len(scn.sensors)} group(s); "
           f"{len(faults)} fault(s)")
     for f in faults:
         end = "end" if math.isinf(f.end) else f"{f.end:g} s"
@@ -136,10 +138,13 @@ def cmd_calibrate(args) -> int:
 
     if not (args.accel_seconds > 0 and args.gyro_seconds > 0):
         raise UserError("--accel-seconds and --gyro-seconds must be > 0")
+    if args.out is not None:  # before the work, and never over the scenario it read
+        from bench.files import check_output_file
+
+        check_output_file(args.out, flag="--out", inputs=[args.scenario])
     from bench.sensors.imu import Imu
 
-    params = _params(args.scenario)
-    _suite(params, args.scenario)  # validates the whole [sensors] table
+    params = _params(_scenario(args.scenario))
     out = {"units": {"accel": "m/s^2", "gyro_bias_0c": "rad/s", "gyro_slope": "rad/s/degC"},
            "seed": args.seed}
     for k, name in enumerate(("imu1", "imu2")):
@@ -156,9 +161,10 @@ def cmd_calibrate(args) -> int:
     if args.out is None:
         print(text)
     else:
+        from bench.files import write_text
+
         try:
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(text + "\n", encoding="utf-8")
+            write_text(args.out, text + "\n")
         except OSError as exc:
             raise UserError(f"{args.out}: cannot write: {exc.strerror}") from None
         print(f"wrote {args.out}", file=sys.stderr)
