@@ -1,0 +1,390 @@
+"""The HIL loop: lockstep (bench time waits for every answer) and real time (the wall clock sets
+the pace, answers apply when they arrive).
+
+Per frame k at bench time t_k = k / frame_rate:
+  truth(t_k) -> sensor counts -> SENSORS frame {.., bench_time_us, seq=k} -> firmware
+  firmware -> ACTUATORS frame {.., seq=k} (+ TELEMETRY) -> applied -> plant steps to t_{k+1}
+Lockstep moves to k+1 only once the answer to k has arrived; a missing answer within the
+answer timeout ends the run with a "firmware lost" reason (never a hang). Real time holds the last
+answer (zero-order hold) and ends the run after `lost_after` frames in a row without one.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from protocols import codec
+from protocols.errors import ProtocolError
+
+from bench.loop.answers import AnswerCounts
+from bench.loop.links import FirmwareLink
+from bench.loop.plant_side import ACTUATOR_INPUTS, PlantSide
+from bench.loop.record import RunRecord
+
+SAFE_ACTUATORS = {"motor_duty": 0.0, "drive_cmd": 0.0, "gripper_cmd": 1.0, "motor_enable": 0.0}
+ACTUATOR_FIELDS = ("motor_duty", "drive_cmd", "gripper_cmd", "motor_enable")
+STOP_REASONS = {"NORMAL": 0, "FAULT": 1, "TIMEOUT": 2, "USER": 3}
+KIND_RANK = {"control": 0, "actuators": 1, "telemetry": 2, "sensors": 3}
+
+
+@dataclass
+class LoopConfig:
+    frame_rate: float = 100.0
+    duration: float = 5.0
+    realtime: bool = False
+    answer_timeout: float = 0.5      # lockstep: wall seconds to wait for each answer
+    handshake_timeout: float = 3.0   # wall seconds for the firmware's HELLO
+    lost_after: int = 3              # real time: frames in a row without an answer
+    babble_limit: int = 50           # frames from the firmware per bench frame before "babbling"
+    initial_actuators: dict = field(default_factory=lambda: dict(SAFE_ACTUATORS))
+
+    @property
+    def frame_dt(self) -> float:
+        return 1.0 / self.frame_rate
+
+    @property
+    def n_frames(self) -> int:
+        return int(math.floor(self.duration * self.frame_rate + 1e-9))
+
+
+@dataclass
+class LoopResult:
+    record: RunRecord
+    answers: AnswerCounts
+    reason: str = ""            # why the run ended early ("" = ran to the end)
+    lost: bool = False          # the firmware was lost (verdict fails whatever the measurements)
+    bench_s: float = 0.0
+    wall_s: float = 0.0
+    frames: int = 0
+
+
+@dataclass
+class FirmwareFault:
+    kind: str        # kill_firmware | freeze_firmware
+    start: float
+    duration: float = 0.0
+
+
+class Loop:
+    def __init__(self, side: PlantSide, link: FirmwareLink, config: LoopConfig,
+                 firmware_faults: list[FirmwareFault] | None = None,
+                 progress: Callable[[int, int], None] | None = None):
+        self.side, self.link, self.cfg = side, link, config
+        self.faults = sorted(firmware_faults or [], key=lambda f: f.start)
+        self.progress = progress
+        self.answers = AnswerCounts()
+        units, choices = _units_and_choices(side)
+        self.record = RunRecord(units, choices)
+        self.record.declare("plant", side.output_names)
+        self.record.declare("sensors", codec.signals("sensors"))
+        self.record.declare("actuators", (*ACTUATOR_FIELDS, "answered"))
+        self.telemetry_names = tuple(codec.signals("telemetry"))
+        self.record.declare("telemetry", self.telemetry_names)
+        self._telemetry: dict[int, tuple] = {}
+        self._frames: list[tuple] = []   # (k, dir, kind rank, order, bench t, payload)
+        self._order = 0
+        self._act = dict(config.initial_actuators)
+        self._answer: Optional[dict] = None
+        self._fsm_last: Optional[int] = None
+        self._flags_last: dict[str, float] = {}
+        self._timers: list[threading.Timer] = []
+
+    # -- wire helpers ------------------------------------------------------------------------------
+    def _send(self, kind: str, values: dict, k: int) -> None:
+        msgs = codec.encode(kind, values)
+        payload = self.link.send(kind, msgs)
+        self._keep_frame(k, 0, kind, k * self.cfg.frame_dt, payload)
+
+    def _keep_frame(self, k, direction, kind, t, payload):
+        self._frames.append((k, direction, KIND_RANK.get(kind, 9), self._order, t, payload))
+        self._order += 1
+
+    def _take(self, frame, k: int) -> Optional[str]:
+        """Handle one frame from the firmware; returns 'answer' when it answers frame k."""
+        from protocols import frames as _frames
+        try:
+            kind, values = codec.decode(frame.msgs)
+        except ProtocolError:
+            self.answers.unexpected += 1
+            return None
+        payload = _frames.pack(frame.msgs)
+        if kind == "actuators":
+            seq = int(values["seq"])
+            self._keep_frame(seq, 1, kind, seq * self.cfg.frame_dt, payload)
+            what = self.answers.classify(seq, k)
+            self.record.time("answer_latency_s", frame.t_recv - self._sent_at) if what == "current" else None
+            if what == "current":
+                self._answer = values
+                return "answer"
+            if what == "late" and self.cfg.realtime:
+                self._answer = values   # real time: a late answer still updates the hold
+            return None
+        if kind == "telemetry":
+            seq = int(values["seq"])
+            self._keep_frame(seq, 1, kind, seq * self.cfg.frame_dt, payload)
+            self._telemetry[seq] = tuple(float(values[n]) for n in self.telemetry_names)
+            return None
+        if kind == "control":
+            self._keep_frame(k, 1, kind, k * self.cfg.frame_dt, payload)
+            if values.get("message") != "HEARTBEAT":
+                self.answers.unexpected += 1
+            return None
+        self.answers.unexpected += 1   # a firmware sending SENSORS frames is confused
+        return None
+
+    # -- handshake ----------------------------------------------------------------------------------
+    def handshake(self) -> Optional[str]:
+        """HELLO both ways, then START. Returns a failure reason, or None."""
+        self._send("control", {"message": "HELLO", "protocol_version": codec.PROTOCOL_VERSION,
+                               "role": 0}, 0)
+        deadline = time.monotonic() + self.cfg.handshake_timeout
+        other = 0
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            f = self.link.recv(min(left, 0.05))
+            if f is None:
+                dead = self.link.dead()
+                if dead:
+                    return f"firmware lost before the handshake: {dead}"
+                continue
+            try:
+                kind, values = codec.decode(f.msgs)
+            except ProtocolError:
+                other += 1
+                continue
+            if kind == "control" and values.get("message") == "HELLO" and int(values["role"]) == 1:
+                self._keep_frame(0, 1, kind, 0.0, __import__("protocols.frames").frames.pack(f.msgs))
+                v = int(values["protocol_version"])
+                if v != codec.PROTOCOL_VERSION:
+                    return (f"firmware speaks protocol version {v}; the bench speaks "
+                            f"{codec.PROTOCOL_VERSION}")
+                mode = 1 if self.cfg.realtime else 0
+                self._send("control", {"message": "START", "start_mode": mode}, 0)
+                return None
+            other += 1
+        errs = self.link.errors()
+        if errs or other:
+            detail = ", ".join(f"{n} {k}" for k, n in errs.items())
+            return ("firmware sends garbage: no valid HELLO within "
+                    f"{self.cfg.handshake_timeout:g} s ({detail or f'{other} frames that are not HELLO'})")
+        return (f"firmware silent: no HELLO within {self.cfg.handshake_timeout:g} s"
+                + (f" ({self.link.dead()})" if self.link.dead() else ""))
+
+    # -- firmware faults -----------------------------------------------------------------------------
+    def _fire_faults(self, t: float) -> None:
+        while self.faults and self.faults[0].start <= t + 1e-12:
+            f = self.faults.pop(0)
+            if f.kind == "kill_firmware":
+                self.record.event(t, "fault_start", fault="kill_firmware")
+                self.link.kill()
+            elif f.kind == "freeze_firmware":
+                self.record.event(t, "fault_start", fault="freeze_firmware", duration=f.duration)
+                self.link.freeze()
+                timer = threading.Timer(f.duration, self.link.thaw)
+                timer.daemon = True
+                timer.start()
+                self._timers.append(timer)
+
+    # -- the run ------------------------------------------------------------------------------------
+    def run(self) -> LoopResult:
+        wall0 = time.monotonic()
+        reason = self.handshake()
+        k = 0
+        lost = reason is not None
+        if not lost:
+            runner = self._realtime if self.cfg.realtime else self._lockstep
+            k, reason, lost = runner()
+        stop = "FAULT" if lost else "NORMAL"
+        try:
+            self._send("control", {"message": "STOP", "stop_reason": STOP_REASONS[stop]}, k)
+        except Exception:
+            pass   # the firmware may be gone; the record is what matters
+        for timer in self._timers:
+            timer.cancel()
+        self.link.thaw()
+        self._finish()
+        bench_s = k * self.cfg.frame_dt
+        self.record.scalars.update({f"answers.{n}": float(v) for n, v in self.answers.to_json().items()})
+        self.record.scalars["run.bench_s"] = bench_s
+        self.record.scalars["run.lost"] = float(lost)
+        if lost:
+            self.record.event(bench_s, "firmware_lost", reason=reason)
+        return LoopResult(self.record, self.answers, reason or "", lost, bench_s,
+                          time.monotonic() - wall0, k)
+
+    def _frame_out(self, k: int) -> None:
+        t = k * self.cfg.frame_dt
+        self._fire_faults(t)
+        truth = self.side.truth()
+        self.record.add("plant", t, truth)
+        self._events_from_truth(t, truth)
+        values = self.side.sensor_values(t, k)
+        self.record.add("sensors", t, [values[n] for n in self.record.group_names("sensors")])
+        self._answer = None
+        self._sent_at = time.monotonic()
+        self._send("sensors", values, k)
+
+    def _lockstep(self):
+        n = self.cfg.n_frames
+        for k in range(n):
+            self._frame_out(k)
+            deadline = self._sent_at + self.cfg.answer_timeout
+            got = False
+            count = 0
+            while not got:
+                left = deadline - time.monotonic()
+                f = self.link.recv(max(0.0, min(left, 0.05)) if left > 0 else 0.0)
+                if f is None:
+                    dead = self.link.dead()
+                    if dead:
+                        self.answers.missing += 1
+                        return k, f"firmware lost at t = {k * self.cfg.frame_dt:.3f} s: {dead}", True
+                    if left <= 0:
+                        self.answers.missing += 1
+                        return k, (f"firmware lost at t = {k * self.cfg.frame_dt:.3f} s: no answer "
+                                   f"to frame {k} within {self.cfg.answer_timeout * 1e3:.0f} ms"), True
+                    continue
+                count += 1
+                if count > self.cfg.babble_limit:
+                    return k, (f"firmware babbling: {count} frames without an answer to frame {k}"), True
+                got = self._take(f, k) == "answer"
+                bad = self._bad_answers(k)
+                if bad:
+                    self.answers.missing += 0 if got else 1
+                    return k, bad, True
+            self._apply(k, answered=True)
+            self.side.advance()
+            if self.progress and k % 100 == 0:
+                self.progress(k, n)
+        self._drain(0.05 if not hasattr(self.link, "core") else 0.0)
+        return n, "", False
+
+    def _bad_answers(self, k: int) -> Optional[str]:
+        a = self.answers
+        if a.out_of_order:
+            return (f"firmware answers with the wrong seq at frame {k} ({a.out_of_order} answer(s) "
+                    f"to frames not sent)")
+        return None
+
+    def _realtime(self):
+        n = self.cfg.n_frames
+        dt = self.cfg.frame_dt
+        sub = self.side.n_sub
+        h = dt / sub
+        t0 = time.monotonic()
+        missing_run = 0
+        for k in range(n):
+            tick = t0 + k * dt
+            now = time.monotonic()
+            if now < tick:
+                time.sleep(tick - now)
+            self.record.time("tick_lateness_s", time.monotonic() - tick)
+            self._frame_out(k)
+            answered = False
+            for j in range(sub):
+                sub_deadline = tick + (j + 1) * h
+                while True:
+                    left = sub_deadline - time.monotonic()
+                    f = self.link.recv(max(0.0, left))
+                    if f is None:
+                        break
+                    if self._take(f, k) == "answer":
+                        answered = True
+                        self.side.apply(self._answer_to_act(self._answer))
+                        self._act = self._answer_to_act(self._answer)
+                bad = self._bad_answers(k)
+                if bad:
+                    return k, bad, True
+                self.side.apply(self._act)
+                self.side.plant.step(1)
+            self._record_actuators(k, answered)
+            if answered:
+                missing_run = 0
+            else:
+                self.answers.missing += 1
+                missing_run += 1
+                dead = self.link.dead()
+                if dead or missing_run >= self.cfg.lost_after:
+                    why = dead or f"no answer for {missing_run} frames ({missing_run * dt * 1e3:.0f} ms)"
+                    return k + 1, f"firmware lost at t = {(k + 1) * dt:.3f} s: {why}", True
+            if self.progress and k % 100 == 0:
+                self.progress(k, n)
+        return n, "", False
+
+    def _answer_to_act(self, values: dict) -> dict:
+        return {n: float(values[n]) for n in ACTUATOR_FIELDS}
+
+    def _apply(self, k: int, answered: bool) -> None:
+        if answered and self._answer is not None:
+            self._act = self._answer_to_act(self._answer)
+        self.side.apply(self._act)
+        self._record_actuators(k, answered)
+
+    def _record_actuators(self, k, answered):
+        self.record.add("actuators", k * self.cfg.frame_dt,
+                        [self._act[n] for n in ACTUATOR_FIELDS] + [float(answered)])
+
+    def _drain(self, wait: float) -> None:
+        """Take the telemetry that follows the last answer."""
+        end = time.monotonic() + wait
+        while True:
+            f = self.link.recv(max(0.0, end - time.monotonic()))
+            if f is None:
+                return
+            self._take(f, self.cfg.n_frames)
+
+    def _events_from_truth(self, t: float, truth: np.ndarray) -> None:
+        idx = self.side._idx
+        for flag in ("caught", "detached", "collided", "holding_b"):
+            if flag in idx:
+                v = float(truth[idx[flag]])
+                last = self._flags_last.get(flag)
+                if last is not None and v != last:
+                    self.record.event(t, f"{flag}_{'on' if v > 0.5 else 'off'}")
+                self._flags_last[flag] = v
+
+    def _finish(self) -> None:
+        dt = self.cfg.frame_dt
+        states = codec.choices("TELEM_STATE", "fsm_state") if _has_choices() else {}
+        last = None
+        for seq in sorted(self._telemetry):
+            row = self._telemetry[seq]
+            self.record.add("telemetry", seq * dt, row)
+            st = int(row[self.telemetry_names.index("fsm_state")]) if "fsm_state" in self.telemetry_names else None
+            if st is not None and st != last:
+                self.record.event(seq * dt, "state", state=states.get(st, st))
+                last = st
+        for k, d, _, _, t, payload in sorted(self._frames, key=lambda x: (x[0], x[1], x[2], x[3])):
+            self.record.frame(t, "to_firmware" if d == 0 else "from_firmware", payload)
+        self.record.events.sort(key=lambda e: (e["t"], e["kind"]))
+
+
+def _has_choices() -> bool:
+    try:
+        codec.choices("TELEM_STATE", "fsm_state")
+        return True
+    except Exception:
+        return False
+
+
+def _units_and_choices(side: PlantSide):
+    units = {}
+    for n in side.output_names:
+        var = side.plant.variables.get(n)
+        units[f"plant.{n}"] = (getattr(var, "unit", "") or "") if var is not None else ""
+    for name in codec.KIND_MESSAGES["telemetry"]:
+        for sig in codec.MESSAGES[name][4]:
+            units[f"telemetry.{sig[0]}"] = sig[1].replace("N.m", "N m")
+    units["actuators.motor_duty"] = ""
+    choices = {}
+    if _has_choices():
+        choices["telemetry.fsm_state"] = codec.choices("TELEM_STATE", "fsm_state")
+    return units, choices

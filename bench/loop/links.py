@@ -1,0 +1,192 @@
+"""A firmware as the loop sees it: frames out, frames back, and whether it is still alive.
+
+`FirmwareLink` is the one interface the loop drives; each rung makes one (bench/loop/rungs.py):
+an in-process core (`sil`), or a transport to a program the bench started (`process`, `zenoh`)
+or to a board it did not (`serial:PORT`, `can:IFACE`). The loop never asks which.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from collections import deque
+from typing import Optional
+
+from protocols import codec, frames
+
+from bench.errors import RunFailure
+from bench.transports import Frame, Transport
+
+
+class FirmwareLost(RunFailure):
+    """The firmware stopped answering, died, or said something the bench cannot accept."""
+
+
+class FirmwareLink:
+    rung = "?"
+    owns_process = False
+
+    def send(self, kind: str, msgs: list) -> bytes:
+        """Send one frame; returns its wire payload (frames.pack form) for the record."""
+        raise NotImplementedError
+
+    def recv(self, timeout: float) -> Optional[Frame]:
+        raise NotImplementedError
+
+    def dead(self) -> Optional[str]:
+        """None while the firmware may be alive; else why it is not (exit code, signal)."""
+        return None
+
+    def errors(self) -> dict[str, int]:
+        """Malformed input seen from the firmware so far, by kind (decoder, framing, version)."""
+        return {}
+
+    def kill(self) -> None:
+        raise FirmwareLost(f"{self.rung}: the bench does not own this firmware's process")
+
+    def freeze(self) -> None:
+        raise FirmwareLost(f"{self.rung}: the bench does not own this firmware's process")
+
+    def thaw(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class TransportLink(FirmwareLink):
+    """A firmware behind a transport; `process` is the Popen when the bench started it."""
+
+    def __init__(self, rung: str, transport: Transport, process: subprocess.Popen | None = None,
+                 stderr_path=None):
+        self.rung = rung
+        self.transport = transport
+        self.process = process
+        self.owns_process = process is not None
+        self.stderr_path = stderr_path
+        self._frozen = False
+
+    def send(self, kind, msgs):
+        self.transport.send(kind, msgs)
+        return frames.pack(msgs)
+
+    def recv(self, timeout):
+        return self.transport.recv(timeout)
+
+    def dead(self):
+        if self.process is None:
+            return None
+        rc = self.process.poll()
+        if rc is None:
+            return None
+        if rc < 0:
+            try:
+                name = signal.Signals(-rc).name
+            except ValueError:
+                name = f"signal {-rc}"
+            return f"the firmware process died ({name})"
+        return f"the firmware process exited with code {rc}" + self._stderr_tail()
+
+    def _stderr_tail(self) -> str:
+        if not self.stderr_path:
+            return ""
+        try:
+            lines = [ln for ln in open(self.stderr_path, errors="replace").read().splitlines() if ln.strip()]
+        except OSError:
+            return ""
+        return f": {lines[-1][:200]}" if lines else ""
+
+    def errors(self):
+        st = self.transport.stats
+        out = {}
+        for k, v in (st.get("decoder_errors") or {}).items():
+            if v:
+                out[k] = v
+        if st.get("frames_rejected"):
+            out["rejected"] = st["frames_rejected"]
+        for k, v in (st.get("assembler_errors") or {}).items():
+            if v:
+                out[k] = v
+        return out
+
+    def kill(self):
+        if self.process is None:
+            return super().kill()
+        self.process.send_signal(signal.SIGKILL)
+
+    def freeze(self):
+        if self.process is None:
+            return super().freeze()
+        self.process.send_signal(signal.SIGSTOP)
+        self._frozen = True
+
+    def thaw(self):
+        if self.process is not None and self._frozen:
+            self.process.send_signal(signal.SIGCONT)
+            self._frozen = False
+
+    def close(self):
+        try:
+            self.transport.close()
+        finally:
+            if self.process is not None:
+                self.thaw()
+                if self.process.poll() is None:
+                    self.process.terminate()
+                    try:
+                        self.process.wait(2.0)
+                    except subprocess.TimeoutExpired:
+                        self.process.kill()
+                        self.process.wait(2.0)
+
+
+class CoreLink(FirmwareLink):
+    """The firmware core in this process (`sil`): each frame is packed, handed to the core, and
+    its answers unpacked — the same codec as every wire, with no transport in between."""
+
+    rung = "sil"
+
+    def __init__(self, core):
+        self.core = core
+        self._inbox: deque[Frame] = deque()
+        self._errors = {"unpack": 0}
+
+    def send(self, kind, msgs):
+        payload = frames.pack(msgs)
+        t = time.monotonic()
+        for out in self.core.step_payload(payload):
+            try:
+                out_msgs = frames.unpack(out)
+                out_kind = codec.kind_of(out_msgs[-1][0])
+            except Exception:
+                self._errors["unpack"] += 1
+                continue
+            self._inbox.append(Frame(out_kind, out_msgs, t))
+        return payload
+
+    def recv(self, timeout):
+        return self._inbox.popleft() if self._inbox else None
+
+    def errors(self):
+        return {k: v for k, v in self._errors.items() if v}
+
+    def close(self):
+        close = getattr(self.core, "close", None)
+        if close:
+            close()
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+        return True
+    except OSError:
+        return False
