@@ -25,7 +25,8 @@ from plant_fmu import variables as V
 REPO = Path(__file__).resolve().parents[1]
 C_DIR = REPO / "plant_fmu" / "c"
 DRIVER = REPO / "plant_fmu" / "tests" / "fuzz_driver.c"
-SOURCES = [C_DIR / n for n in ("fmi2_glue.c", "model.c", "dynamics.c", "geometry.c", "instance.c")]
+SOURCES = [C_DIR / n for n in ("fmi2_glue.c", "model.c", "dynamics.c", "geometry.c", "instance.c",
+                                  "snapshot.c")]
 SAN = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all",
        "-fno-omit-frame-pointer"]
 ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:halt_on_error=1",

@@ -180,3 +180,193 @@ def test_a_step_needing_too_many_sub_steps_is_refused_not_hung(plants, fmi):
     p.reset()
     p.init({"h_internal": 1e-6})
     p.step(1e-3)  # 1000 sub-steps: fine
+
+
+# --- a serialised state from outside is never trusted ---------------------------------------
+
+import ctypes  # noqa: E402
+import shutil  # noqa: E402
+import struct  # noqa: E402
+import subprocess  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def layout(tmp_path_factory) -> dict:
+    """name -> (offset, size, kind) of every field of a serialised state, and its total size,
+    from plant_fmu/tests/state_layout.c compiled against the same headers as the FMUs."""
+    from plant_fmu import build as fmu_build
+    from plant_fmu import variables as V
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not on PATH")
+    tmp = tmp_path_factory.mktemp("state_layout")
+    (tmp / "plant_vars.h").write_text(fmu_build.gen_header(V.rows()))
+    exe = tmp / "state_layout"
+    res = subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", f"-I{tmp}",
+                          f"-I{REPO / 'plant_fmu' / 'c'}",
+                          str(REPO / "plant_fmu" / "tests" / "state_layout.c"), "-o", str(exe)],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split("\n")
+    fields = {}
+    for line in out:
+        parts = line.split()
+        if len(parts) == 4:
+            fields[parts[0]] = (int(parts[1]), int(parts[2]), parts[3])
+        elif len(parts) == 2 and parts[0] == "size":
+            total = int(parts[1])
+    return {"fields": fields, "size": total}
+
+
+def _bad_values(name: str, kind: str, size: int) -> list[bytes]:
+    """Values the field can never hold in a state the plant wrote (all of them are refused)."""
+    f64 = lambda x: struct.pack("<d", x)  # noqa: E731
+    i32 = lambda x: struct.pack("<i", x)  # noqa: E731
+    if kind == "f64":
+        out = [f64(math.nan), f64(math.inf)]
+        extra = {"s.grip": 1.5, "s.i2t": -1.0, "s.q": 1e12, "s.v": 1e9, "s.i_limit": 7.0,
+                 "s.th_offset": 0.5, "s.geo": 1e3}
+        for prefix, x in extra.items():
+            if name.startswith(prefix):
+                out.append(f64(x))
+        return out
+    if kind == "bool":
+        return [bytes([2]), bytes([0xFF])]
+    if kind == "int":
+        return {"s.root": [i32(2), i32(-1), i32(1 << 20), i32(1)],  # 1: B's geometry is not A's
+                "s.mode": [i32(4), i32(-1), i32(1), i32(2)],  # caught / flight: A alone holds
+                "phase": [i32(0), i32(3), i32(16)]}[name]
+    if kind == "u32":
+        return [b"\xff\xff\xff\x7f"]
+    assert kind == "token", kind
+    return [b"{" + b"0" * 35 + b"}\0\0\0", b"x" * 40]
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_serialised_state_with_any_field_corrupted_is_refused_naming_it(plants, fmi, layout):
+    from plant_fmu.variables import VARIABLES
+
+    p = plants(fmi)
+    p.init(PARAMS)
+    drive(p, 0, 500)  # hanging from A, swinging, with stiction and the current limit active
+    state = p.get_state()
+    blob = p.serialize(state)
+    p.free_state(state)
+    assert len(blob) == layout["size"]
+    reference = drive(p, 500, 700)
+    bounded = {name: b for name, typ, caus, _, _, b, _ in VARIABLES
+               if caus in ("parameter", "input") and b is not None}
+    tried = 0
+    for name, (offset, size, kind) in layout["fields"].items():
+        values = _bad_values(name, kind, size)
+        short = name.split(".")[-1]
+        if short in bounded and bounded[short][0] > -math.inf:  # just below the accepted range
+            lo = bounded[short][0]
+            values.append(struct.pack("<d", lo if "l" in bounded[short][2] else lo - 1e-3))
+        for bad in values:
+            assert len(bad) == size, name
+            corrupt = blob[:offset] + bad + blob[offset + size:]
+            if corrupt == blob:
+                continue
+            p.log.clear()
+            with pytest.raises(FMICallException):
+                p.deserialize(corrupt)
+            assert p.log and name in p.log[-1], (name, bad, p.log[-1:])
+            assert "refused" in p.log[-1]
+            tried += 1
+    assert tried > 2 * len(layout["fields"])
+    # the importer's process is alive and the instance usable: the good state still restores
+    good = p.deserialize(blob)
+    p.set_state(good, 0.5)
+    np.testing.assert_array_equal(drive(p, 500, 700), reference)
+    p.free_state(good)
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_bytes_no_field_covers_are_padding(plants, fmi, layout):
+    """The layout lists every field: flipping any other byte changes nothing."""
+    covered = bytearray(layout["size"])
+    for offset, size, _ in layout["fields"].values():
+        covered[offset:offset + size] = b"\1" * size
+    padding = [i for i, c in enumerate(covered) if not c]
+    assert len(padding) < 0.05 * layout["size"]
+    p = plants(fmi)
+    p.init(PARAMS)
+    drive(p, 0, 300)
+    state = p.get_state()
+    blob = p.serialize(state)
+    p.free_state(state)
+    reference = drive(p, 300, 400)
+    flipped = bytearray(blob)
+    for i in padding:
+        flipped[i] ^= 0xFF
+    restored = p.deserialize(bytes(flipped))
+    p.set_state(restored, 0.3)
+    np.testing.assert_array_equal(drive(p, 300, 400), reference)
+    p.free_state(restored)
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_corrupted_state_in_memory_is_refused_by_set_state(plants, fmi, layout):
+    p = plants(fmi)
+    p.init(PARAMS)
+    drive(p, 0, 200)
+    state = p.get_state()
+    good = ctypes.string_at(state, layout["size"])
+    reference = drive(p, 200, 300)
+    for name, bad in (("s.root", struct.pack("<i", 5)), ("s.mode", struct.pack("<i", 9))):
+        offset, size, _ = layout["fields"][name]
+        ctypes.memmove(state, good[:offset] + bad + good[offset + size:], layout["size"])
+        with pytest.raises(FMICallException):
+            p.set_state(state, 0.2)
+        assert name in p.log[-1], p.log[-1:]
+    ctypes.memmove(state, good, layout["size"])
+    p.set_state(state, 0.2)
+    np.testing.assert_array_equal(drive(p, 200, 300), reference)
+    p.free_state(state)
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("situation", ["caught", "hanging from B", "free flight"])
+def test_states_of_every_mode_round_trip(plants, fmi, situation):
+    """The checks refuse only impossible states: one of each mode serialises and restores."""
+    import tests.test_fmu_handover as ho
+
+    p = plants(fmi)
+    probe = {"l1": 0.798, "l2": 1.0}
+
+    class _P:  # pose_with_b_at only needs parameters
+        parameters = probe
+    th1, th2 = ho.pose_with_b_at(_P, -1.2, 0.05)
+    if situation == "free flight":
+        p.init({"F_hold_max": 1.0, "theta1_0": 0.4, "omega1_0": 1.0})
+    else:
+        p.init({"theta1_0": th1, "theta2_0": th2, "obstacle_length": 0.0, "F_hold_max": 1e6},
+               {"gripper_cmd": True})
+    k = 0
+    for k in range(20):
+        p.step(1e-3, at=k * 1e-3)
+    if situation == "hanging from B":
+        p.set({"gripperA_cmd": False})
+        for k in range(20, 60):
+            p.step(1e-3, at=k * 1e-3)
+    flags = dict(zip(["caught", "holding_a", "holding_b", "detached"],
+                     p.get(["caught", "holding_a", "holding_b", "detached"])))
+    expect = {"caught": {"caught": True}, "hanging from B": {"holding_b": True, "holding_a": False},
+              "free flight": {"detached": True}}[situation]
+    assert all(flags[key] is v for key, v in expect.items()), flags
+    state = p.get_state()
+    blob = p.serialize(state)
+    t = (k + 1) * 1e-3
+    first = [p.get(WATCH)]
+    p.step(1e-3, at=t)
+    first.append(p.get(WATCH))
+    restored = p.deserialize(blob)
+    p.set_state(restored, t)
+    again = [p.get(WATCH)]
+    p.step(1e-3, at=t)
+    again.append(p.get(WATCH))
+    assert again == first
