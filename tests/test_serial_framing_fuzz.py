@@ -150,20 +150,91 @@ C_FUZZ = r"""
 #include "brp_framing.h"
 #include "brp_messages.h"
 
-/* stdin: a stream fed byte by byte to the decoder; prints the good frames and the error counts
- * by kind. With any argument, first also fuzzes brp_frame_unpack and every kind's decoder with
- * random payloads (only memory safety is checked there: ASan/UBSan abort on a fault). */
+/* Three modes, all run under ASan/UBSan (which abort on any memory fault):
+ *   (no argument) stdin is a byte stream fed byte by byte to the packet decoder; prints the
+ *       number of good frames and the error counts by kind;
+ *   frames: stdin is a list of payloads (u16 little-endian length, bytes); prints one line per
+ *       payload: the brp_frame_unpack result, and for an accepted payload its messages
+ *       (id:data in hex), for comparison with Python's frames.unpack;
+ *   random: random message lists into every kind's decoder and the frame packer (memory
+ *       safety only: the results are not checked here). */
+static void frames_mode(void)
+{
+    static uint8_t buf[65536];
+    static brp_msg_t msgs[BRP_MAX_MESSAGES];
+    uint8_t len_le[2];
+    while (fread(len_le, 1, 2, stdin) == 2) {
+        size_t len = (size_t)len_le[0] | ((size_t)len_le[1] << 8), m = 0, j, b;
+        int rc;
+        if (fread(buf, 1, len, stdin) != len)
+            exit(3);
+        rc = brp_frame_unpack(BRP_PROTOCOL_VERSION, buf, len, msgs, BRP_MAX_MESSAGES, &m);
+        if (rc != BRP_OK) {
+            printf("%d\n", rc);
+            continue;
+        }
+        printf("0");
+        for (j = 0; j < m; j++) {
+            printf(" %x:", (unsigned)msgs[j].id);
+            for (b = 0; b < msgs[j].dlc; b++)
+                printf("%02x", msgs[j].data[b]);
+        }
+        printf("\n");
+    }
+}
+
+static void random_mode(void)
+{
+    uint32_t x = 2463534242u;
+    uint8_t buf[160];
+    long it;
+    brp_sensors_t s;
+    brp_actuators_t a;
+    brp_telemetry_t t;
+    brp_control_t c;
+    static const uint16_t ids[] = {0x010, 0x011, 0x012, 0x013, 0x014, 0x100, 0x101, 0x200,
+                                   0x201, 0x202, 0x203, 0x204, 0x205, 0x206, 0x207, 0x20f,
+                                   0x300, 0x301, 0x30f};
+    for (it = 0; it < 200000L; it++) {
+        brp_msg_t msgs[32];
+        size_t m, j;
+        x ^= x << 13; x ^= x >> 17; x ^= x << 5;
+        /* well-formed message lists of known and unknown ids, right and wrong lengths */
+        m = x % 12u;
+        for (j = 0; j < m; j++) {
+            x ^= x << 13; x ^= x >> 17; x ^= x << 5;
+            msgs[j].id = (x & 0x100u) ? ids[(x >> 9) % (sizeof ids / sizeof ids[0])]
+                                      : (uint16_t)((x >> 9) & 0x7ffu);
+            msgs[j].dlc = (uint8_t)((x & 0x3u) ? (x >> 20) % 9u : 8u);
+            memcpy(msgs[j].data, &x, 4);
+            memcpy(msgs[j].data + 4, &it, 4);
+        }
+        (void)brp_sensors_decode(&s, msgs, m);
+        (void)brp_actuators_decode(&a, msgs, m);
+        (void)brp_telemetry_decode(&t, msgs, m);
+        (void)brp_control_decode(&c, msgs, m);
+        (void)brp_frame_pack(BRP_PROTOCOL_VERSION, msgs, m, buf, sizeof buf);
+    }
+}
+
 int main(int argc, char **argv)
 {
     static uint8_t stream[1 << 22];
     static brp_decoder_t d;
-    size_t n = fread(stream, 1, sizeof stream, stdin), i;
-    int random_phase = argc > 1;
+    size_t n, i;
     unsigned long good = 0;
     int k;
-    (void)argv;
+    if (argc > 1 && strcmp(argv[1], "frames") == 0) {
+        frames_mode();
+        return 0;
+    }
+    if (argc > 1) {
+        random_mode();
+        return 0;
+    }
+    n = fread(stream, 1, sizeof stream, stdin);
     brp_decoder_init(&d, 1, BRP_PROTOCOL_VERSION);
-    for (i = 0; i < n && !random_phase; i++) {
+    for (i = 0; i < n; i++) {
         if (brp_decoder_push(&d, stream[i]) == 1) {
             brp_msg_t msgs[32];
             size_t m = 0;
@@ -171,55 +242,6 @@ int main(int argc, char **argv)
                                  &m) == BRP_OK)
                 good++;
         }
-    }
-    /* then (with an argument) random payloads straight into the frame and message decoders */
-    if (random_phase) {
-        uint32_t x = 2463534242u;
-        uint8_t buf[160];
-        long it;
-        brp_sensors_t s;
-        brp_actuators_t a;
-        brp_telemetry_t t;
-        brp_control_t c;
-        static const uint16_t ids[] = {0x010, 0x011, 0x012, 0x013, 0x014, 0x100, 0x101, 0x200,
-                                       0x201, 0x202, 0x203, 0x204, 0x205, 0x206, 0x207, 0x20f,
-                                       0x300, 0x301, 0x30f};
-        for (it = 0; it < 200000L; it++) {
-            brp_msg_t msgs[32];
-            size_t m = 0, len, j;
-            int packed;
-            x ^= x << 13; x ^= x >> 17; x ^= x << 5;
-            len = x % sizeof buf;
-            for (j = 0; j < len; j++) {
-                x ^= x << 13; x ^= x >> 17; x ^= x << 5;
-                buf[j] = (uint8_t)x;
-            }
-            if (len >= 2) {
-                buf[0] = BRP_PROTOCOL_VERSION;
-                buf[1] = (uint8_t)(buf[1] % 12u);
-            }
-            (void)brp_frame_unpack(BRP_PROTOCOL_VERSION, buf, len, msgs, 32, &m);
-            /* well-formed message lists of known and unknown ids, right and wrong lengths */
-            m = x % 12u;
-            for (j = 0; j < m; j++) {
-                x ^= x << 13; x ^= x >> 17; x ^= x << 5;
-                msgs[j].id = (x & 0x100u) ? ids[(x >> 9) % (sizeof ids / sizeof ids[0])]
-                                          : (uint16_t)((x >> 9) & 0x7ffu);
-                msgs[j].dlc = (uint8_t)((x & 0x3u) ? (x >> 20) % 9u : 8u);
-                memcpy(msgs[j].data, &x, 4);
-                memcpy(msgs[j].data + 4, buf, 4);
-            }
-            good += (brp_sensors_decode(&s, msgs, m) == BRP_OK);
-            good += (brp_actuators_decode(&a, msgs, m) == BRP_OK);
-            good += (brp_telemetry_decode(&t, msgs, m) == BRP_OK);
-            good += (brp_control_decode(&c, msgs, m) == BRP_OK);
-            packed = brp_frame_pack(BRP_PROTOCOL_VERSION, msgs, m, buf, sizeof buf);
-            if (packed > 0)
-                good += (brp_frame_unpack(BRP_PROTOCOL_VERSION, buf, (size_t)packed, msgs, 32,
-                                          &m) == BRP_OK);
-        }
-        printf("random-ok=%lu\n", good);
-        return 0;
     }
     printf("%lu", good);
     for (k = 0; k < BRP_PKT_NKINDS; k++)
@@ -229,14 +251,62 @@ int main(int argc, char **argv)
 }
 """
 
+# brp_frame_unpack's codes for the FrameError kinds of protocols.frames.unpack
+C_FRAME_ERRORS = {-4: "truncated", -3: "version", -1: "length"}
 
-@pytest.mark.timeout(240)
-def test_c_decoder_fuzz_under_sanitizers(tmp_path):
+
+def random_frame_payloads(rng: random.Random, count: int) -> list[bytes]:
+    """Frame payloads near the valid ones: packed random messages, then maybe damaged (a bit
+    flip, a cut, extra bytes, another count or version byte), plus some plain random bytes."""
+    out = []
+    for _ in range(count):
+        if rng.random() < 0.15:
+            out.append(rng.randbytes(rng.randint(0, 40)))
+            continue
+        msgs = [(rng.randrange(0x800), rng.randbytes(rng.randint(0, 8)))
+                for _ in range(rng.randint(0, 12))]
+        p = bytearray(frames.pack(msgs))
+        damage = rng.randrange(6)
+        if damage == 1 and len(p) > 2:
+            i = rng.randrange(len(p))
+            p[i] ^= 1 << rng.randrange(8)
+        elif damage == 2:
+            del p[rng.randrange(len(p) + 1):]
+        elif damage == 3:
+            p += rng.randbytes(rng.randint(1, 4))
+        elif damage == 4:
+            p[1] = rng.randrange(256)
+        elif damage == 5 and rng.random() < 0.3:
+            p[0] = rng.randrange(256)
+        out.append(bytes(p))
+    return out
+
+
+def python_frame_verdict(payload: bytes) -> str:
+    """What protocols.frames makes of a payload, in the C program's output format."""
+    try:
+        msgs = frames.unpack(payload)
+    except frames.FrameError as e:
+        return e.kind
+    return " ".join(["ok"] + [f"{cid:x}:{data.hex()}" for cid, data in msgs])
+
+
+def c_frame_verdict(line: str) -> str:
+    code, *rest = line.split()
+    if int(code) != 0:
+        return C_FRAME_ERRORS.get(int(code), f"code {code}")
+    return " ".join(["ok", *rest])
+
+
+@pytest.fixture(scope="module")
+def c_fuzz(tmp_path_factory):
+    """The fuzz program, built with the framing and message sources under ASan/UBSan."""
     if shutil.which("gcc") is None:
         pytest.fail("gcc is required")
-    src = tmp_path / "fuzz.c"
+    tmp = tmp_path_factory.mktemp("fuzz")
+    src = tmp / "fuzz.c"
     src.write_text(C_FUZZ)
-    exe = tmp_path / "fuzz"
+    exe = tmp / "fuzz"
     c_dir = ROOT / "protocols" / "c"
     res = subprocess.run(
         ["gcc", "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror",
@@ -245,14 +315,18 @@ def test_c_decoder_fuzz_under_sanitizers(tmp_path):
          "-o", str(exe)],
         capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
+    return exe
+
+
+@pytest.mark.timeout(240)
+def test_c_decoder_fuzz_under_sanitizers(c_fuzz):
     stream, want, expect, _unknown = build_stream(seed=SEED + 4, rounds=1500)
     py = PacketDecoder()
     py_good = py.feed(stream)
     assert py_good == want
-    res = subprocess.run([str(exe), "random"], input=b"", capture_output=True, timeout=120)
+    res = subprocess.run([str(c_fuzz), "random"], input=b"", capture_output=True, timeout=120)
     assert res.returncode == 0, res.stderr.decode()[-2000:]  # sanitizers abort on any fault
-    assert int(res.stdout.decode().split("=")[1]) > 0  # some random lists did decode
-    res = subprocess.run([str(exe)], input=stream, capture_output=True, timeout=120)
+    res = subprocess.run([str(c_fuzz)], input=stream, capture_output=True, timeout=120)
     assert res.returncode == 0, res.stderr.decode()[-2000:]
     fields = res.stdout.decode().split()
     assert int(fields[0]) == len(want)
@@ -260,3 +334,22 @@ def test_c_decoder_fuzz_under_sanitizers(tmp_path):
     assert {k: int(v) for k, v in c_errors.items()} == py.errors  # same counts, kind by kind
     for kind in ERROR_KINDS:
         assert py.errors[kind] >= expect[kind]
+
+
+@pytest.mark.timeout(240)
+def test_c_frame_unpack_agrees_with_python_on_damaged_payloads(c_fuzz):
+    """Payload by payload, C and Python accept the same frames, with the same messages, and
+    refuse the rest for the same reason."""
+    payloads = random_frame_payloads(random.Random(SEED + 5), 6000)
+    data = b"".join(len(p).to_bytes(2, "little") + p for p in payloads)
+    res = subprocess.run([str(c_fuzz), "frames"], input=data, capture_output=True, timeout=120)
+    assert res.returncode == 0, res.stderr.decode()[-2000:]
+    c_lines = res.stdout.decode().splitlines()
+    assert len(c_lines) == len(payloads)
+    py = [python_frame_verdict(p) for p in payloads]
+    disagree = [(p.hex(), a, c_frame_verdict(b)) for p, a, b in zip(payloads, py, c_lines)
+                if a != c_frame_verdict(b)]
+    assert disagree == []
+    # the payloads reach every verdict, so the agreement above covers each path
+    kinds = {v.split()[0] for v in py}
+    assert kinds == {"ok", "truncated", "version", "length"}, kinds
