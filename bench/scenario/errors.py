@@ -97,6 +97,9 @@ class Locator:
             key = _plain(path[:n])
             if key in self.overrides:
                 return f"--set {self.overrides[key]}"
+        inner = [k for k in self.overrides if k.startswith(_plain(path) + ".")]
+        if inner:  # a table whose entry an override set (transport.bus_options.x)
+            return f"--set {self.overrides[inner[0]]}"
         source, item = self.source, None
         if len(path) > 1 and isinstance(path[1], int):  # an array item: which file, which table
             source, item = self.items.get((path[0], path[1]), (self.source, path[1]))

@@ -162,8 +162,13 @@ class Scenario:
         return self.values["transport"]["name"]
 
     @property
-    def transport_options(self) -> dict[str, Any]:
-        return {k: v for k, v in self.values["transport"].items() if k != "name"}
+    def transport_options(self):
+        """The transport's checked options (bench.transports.parse_options), defaults filled:
+        `open_transport(scn.transport, role, options=scn.transport_options)`."""
+        from bench.transports import parse_options
+
+        given = {k: v for k, v in self.values["transport"].items() if k != "name"}
+        return parse_options(self.transport, given, "transport")
 
     @property
     def firmware(self) -> dict[str, Any]:

@@ -21,9 +21,11 @@ from bench.scenario.errors import KeyPath, Locator, ScenarioError, suggest
 
 REQUIRED = object()  # Key default: the key must be given
 
-KINDS = ("number", "integer", "bool", "string", "numbers")  # numbers: a table of name = number
+# numbers: a table of name = number; scalar: a number, true/false or a string
+KINDS = ("number", "integer", "bool", "string", "numbers", "scalar")
 _KIND_TEXT = {"number": "a number", "integer": "a whole number", "bool": "true or false",
-              "string": "a string", "numbers": "a table of name = number"}
+              "string": "a string", "numbers": "a table of name = number",
+              "scalar": "a number, true/false or a string"}
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,12 @@ class Key:
         return self._scalar(value, path, ctx, self.kind)
 
     def _scalar(self, value, path, ctx, kind):
+        if kind == "scalar":
+            if isinstance(value, (bool, str)):
+                return value
+            if not isinstance(value, (int, float)):
+                raise ctx.error(path, f"must be {_KIND_TEXT[kind]}, got {_show(value)}")
+            kind = "number"
         if kind == "bool":
             if not isinstance(value, bool):
                 raise ctx.error(path, f"must be true or false, got {_show(value)}")
@@ -92,10 +100,12 @@ class Key:
             return " \\| ".join(f"`{c}`" for c in self.choices)
         if self.low is None and self.high is None:
             return ""
+        def show(v):
+            return str(v) if isinstance(v, int) else f"{v:g}"
         lo = "(" if self.low_open else "["
         hi = ")" if self.high_open else "]"
-        a = "−∞" if self.low is None else f"{self.low:g}"
-        b = "∞" if self.high is None else f"{self.high:g}"
+        a = "−∞" if self.low is None else show(self.low)
+        b = "∞" if self.high is None else show(self.high)
         return f"{lo}{a}, {b}{hi}"
 
 

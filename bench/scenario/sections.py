@@ -142,7 +142,7 @@ PLANT = register_section(PlantSection("plant", "the plant FMU: its step and para
             "keys given here win over it"),
     Key("step", "number", 1e-3, unit="s", low=0.0, low_open=True, high=0.1,
         doc="plant communication step"),
-), extra_doc="any other key is a plant parameter by its FMU name (SI units, docs/plant_fmu.md), "
+), extra_doc="a plant parameter by its FMU name (SI units, docs/plant_fmu.md), "
              "checked against the built FMU's names and each parameter's accepted range"))
 
 
@@ -178,7 +178,8 @@ def _pose_keys():
 
 
 START = register_section(StartSection(
-    "start", "the start pose (ROBOT.md §2 angles); the plant's theta*_0 / omega*_0", _pose_keys()))
+    "start", "the start pose (ROBOT.md §2 angles): the plant's theta*_0 / omega*_0, within "
+             "their accepted ranges", _pose_keys()))
 
 
 # --- [sensors] --------------------------------------------------------------------------------
@@ -294,54 +295,44 @@ FAULTS = register_section(FaultsSection(
 
 # --- [transport] ------------------------------------------------------------------------------
 
-def _transport_names() -> tuple[str, ...]:
-    import bench.transports as t
-
-    names = getattr(t, "TRANSPORT_NAMES", None)  # TODO(transports helper): drop the fallback
-    return tuple(names) if names is not None else tuple(t.transport_names())
-
-
 _OPTION_KEY = re.compile(r"\btransport\.(\w+)")
 
 
 class TransportSection(TableSection):
-    """`name` picks the transport; every other key is one of its options (docs/transports.md)."""
+    """`name` picks the transport; every other key is one of its options, checked by
+    bench.transports.parse_options (the transport's own declaration, docs/transports.md)."""
 
     def extra(self, name, value, ctx):
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ctx.error((self.name, name), f"must be a finite number, got {value!r}")
-        if isinstance(value, (dict, list)):
-            raise ctx.error((self.name, name), "a transport option is a single value")
-        return value
+        return value  # checked with the others in finish(), once the transport is known
 
     def expected(self):
         return " (name, or an option of the named transport)"
 
     def finish(self, out, ctx):
-        name = out["name"]
-        options = {k: v for k, v in out.items() if k != "name"}
-        import bench.transports as t
+        from bench.transports import parse_options
 
-        parse = getattr(t, "parse_options", None)  # TODO(transports helper): always there
-        if parse is not None:
-            try:
-                parse(name, options, self.name)
-            except (ValueError, TypeError) as exc:
-                text = str(exc)
-                m = _OPTION_KEY.search(text)
-                key = m.group(1) if m and m.group(1) in options else None
-                if key is None:
-                    key = next((k for k in options if re.search(rf"\b{re.escape(k)}\b", text)),
-                               None)
-                text = re.sub(rf"^{self.name}(\.\w+)?: ", "", text)
-                raise ctx.error((self.name, key) if key else (self.name, "name"), text) from None
+        options = {k: v for k, v in out.items() if k != "name"}
+        try:
+            parse_options(out["name"], options, self.name)
+        except ValueError as exc:  # TransportOptionError, a UserInputError: names transport.KEY
+            text = str(exc)
+            m = _OPTION_KEY.match(text)
+            key = m.group(1) if m and m.group(1) in options else "name"
+            text = re.sub(rf"^{self.name}(\.\w+)?: ", "", text)
+            raise ctx.error((self.name, key), text) from None
         return out
+
+
+def _transport_names() -> tuple[str, ...]:
+    from bench.transports import TRANSPORT_NAMES
+
+    return tuple(TRANSPORT_NAMES)
 
 
 TRANSPORT = register_section(TransportSection("transport", "the medium to the firmware", (
     Key("name", "string", "inproc", choices=_transport_names(), doc="which transport"),
-), extra_doc="every other key is an option of that transport (docs/transports.md), e.g. "
-             "`port`, `baud` for serial"))
+), extra_doc="an option of that transport, checked by "
+             "bench.transports.parse_options (docs/transports.md), e.g. `port`, `baud` for serial"))
 
 
 # --- [firmware] -------------------------------------------------------------------------------
@@ -372,6 +363,9 @@ class MeasurementsSection(ArraySection):
                                           f"got {raw!r}")
         out, seen = [], {}
         for i, table in enumerate(raw):
+            if not isinstance(table, dict):
+                raise ctx.error((self.name, i), "must be a table")
+            self.resolve_item(i, table, ctx)  # declared keys: names, types, finite values
             try:
                 m = parse_measurement(table, f"{self.name}[{i}]")
             except ValueError as exc:  # MeasurementError (a UserInputError)
@@ -404,7 +398,8 @@ MEASUREMENTS = register_section(MeasurementsSection(
         Key("unit", "string", "", doc="the unit it is reported in (SI, or deg, ms, %, mA)"),
         Key("low", "number", doc="lowest passing value"),
         Key("high", "number", doc="highest passing value"),
-        Key("equals", "number", doc="the one passing value (instead of low/high)"),
+        Key("equals", "scalar", doc="the one passing value (instead of low/high): a number, "
+                                    "true/false, or a state's name"),
         Key("description", "string", "", doc="what it checks, for the report"),
     ), item_key="name"))
 
