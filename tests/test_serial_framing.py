@@ -49,6 +49,46 @@ def test_cobs_rejects_overrun_and_zero():
         cobs.decode(b"\x02\x11\x00")
 
 
+def code_positions(enc: bytes) -> set[int]:
+    """Offsets of the COBS code bytes of a valid encoding (walked independently of decode)."""
+    pos, out = 0, set()
+    while pos < len(enc):
+        out.add(pos)
+        pos += enc[pos]
+    assert pos == len(enc)
+    return out
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.binary(max_size=600))
+def test_cobs_decode_refuses_every_cut_inside_a_block(data):
+    # Cut an encoding anywhere: at a code byte (a block boundary) it still decodes; anywhere
+    # inside a block the last code runs past the end, by exactly the bytes cut from its block.
+    enc = cobs.encode(data)
+    codes = code_positions(enc)
+    for m in range(len(enc) + 1):
+        if m in codes or m == len(enc):
+            cobs.decode(enc[:m])
+            continue
+        start = max(c for c in codes if c < m)
+        short = start + enc[start] - m
+        with pytest.raises(cobs.CobsError, match=f"code {enc[start]} at offset {start} runs "
+                                                 f"{short} bytes past the end"):
+            cobs.decode(enc[:m])
+
+
+def test_cobs_decode_bounds_at_one_byte():
+    assert cobs.decode(b"\x02\x11") == b"\x11"  # a block that ends exactly at the end
+    with pytest.raises(cobs.CobsError, match="runs 1 bytes past"):
+        cobs.decode(b"\x03\x11")
+    assert cobs.decode(b"\xff" + bytes(range(1, 255))) == bytes(range(1, 255))
+    with pytest.raises(cobs.CobsError, match="code 255 at offset 0 runs 1 bytes past"):
+        cobs.decode(b"\xff" + bytes(range(1, 254)))
+    # no zero is appended after the last block, nor after a full (0xFF) block
+    assert cobs.decode(b"\x01") == b"" and cobs.decode(b"\x01\x01") == b"\x00"
+    assert cobs.decode(b"\xff" + bytes(range(1, 255)) + b"\x01") == bytes(range(1, 255))
+
+
 def test_crc_check_value_and_residue():
     assert crc16.crc16_reference(b"123456789") == 0x29B1  # CRC-16/IBM-3740 check value
     assert crc16.crc16(b"123456789") == 0x29B1
@@ -118,3 +158,58 @@ def test_version_check_can_be_turned_off_and_limits_are_configurable():
     assert small.errors["oversized"] == 1
     with pytest.raises(ValueError, match="exceeds 256"):
         encode_packet(bytes(257))
+
+
+def worst_case_payload(size: int) -> bytes:
+    """A payload whose packet has no zero byte before COBS at all (payload and CRC non-zero),
+    so its encoding is as long as COBS allows."""
+    for k in range(1, 1000):
+        p = bytes([frames.PROTOCOL_VERSION]) + bytes((k + i) % 255 + 1 for i in range(size - 1))
+        crc = crc16.crc16(p)
+        if crc >> 8 and crc & 0xFF:
+            return p
+    raise AssertionError("no payload found")
+
+
+@pytest.mark.parametrize("max_payload", [8, 253, serial_framing.MAX_PAYLOAD])
+def test_decoder_accepts_the_largest_packet_and_refuses_one_byte_more(max_payload):
+    p = worst_case_payload(max_payload)
+    packet = encode_packet(p)
+    assert len(packet) - 1 == PacketDecoder(max_payload=max_payload).max_encoded
+    for chunk in (len(packet), 1):  # whole, and byte by byte (the buffered path)
+        dec = PacketDecoder(max_payload=max_payload)
+        got = [q for i in range(0, len(packet), chunk) for q in dec.feed(packet[i:i + chunk])]
+        assert got == [p] and dec.error_count == 0, chunk
+    # One payload byte more, with zeros in it so that COBS adds only one byte: for the larger
+    # limits its encoding still fits the encoded bound and the decoded length must refuse it.
+    longer = bytes([frames.PROTOCOL_VERSION]) + bytes(1 + i % 100 if i % 90 else 0
+                                                      for i in range(max_payload))
+    encoded = cobs.encode(longer + crc_bytes(longer))
+    dec = PacketDecoder(max_payload=max_payload)
+    assert (len(encoded) <= dec.max_encoded) == (max_payload >= 252)
+    assert dec.feed(encoded + b"\x00") == []
+    assert dec.errors == {k: int(k == "oversized") for k in serial_framing.ERROR_KINDS}
+    # One encoded byte more than any packet can have, whole or byte by byte.
+    for chunk in (dec.max_encoded + 1, 1):
+        dec = PacketDecoder(max_payload=max_payload)
+        runaway = b"\x11" * (dec.max_encoded + 1) + b"\x00"
+        for i in range(0, len(runaway), chunk):
+            assert dec.feed(runaway[i:i + chunk]) == []
+        assert dec.errors == {k: int(k == "oversized") for k in serial_framing.ERROR_KINDS}
+
+
+def crc_bytes(p: bytes) -> bytes:
+    c = crc16.crc16(p)
+    return bytes((c >> 8, c & 0xFF))
+
+
+def test_decoder_shortest_packets():
+    # With the version check a payload needs the frame header (2 bytes); without, one byte.
+    header_only = frames.pack([])
+    assert len(header_only) == frames.HEADER_SIZE
+    dec = PacketDecoder()
+    assert dec.feed(encode_packet(header_only)) == [header_only]
+    assert dec.feed(encode_packet(header_only[:1])) == [] and dec.errors["truncated"] == 1
+    loose = PacketDecoder(check_version=False)
+    assert loose.feed(encode_packet(b"\x07")) == [b"\x07"]
+    assert loose.feed(encode_packet(b"")) == [] and loose.errors["truncated"] == 1
