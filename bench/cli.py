@@ -17,6 +17,7 @@ COMMAND_MODULES = [
     "bench.sensors.cli",
     "bench.sysid.cli",
     "bench.link_cli",
+    "bench.run_cli",
 ]
 
 

@@ -1,0 +1,161 @@
+"""The ladder's rungs, by name: each makes the FirmwareLink the loop drives.
+
+    sil                      the reference firmware core (shared library) in this process
+    process                  the reference firmware program, started by the bench, over a pty
+    zenoh                    the reference firmware as its own process, over Zenoh (loopback)
+    serial:PORT              any firmware on a serial device; the bench is not its parent
+    can:INTERFACE[:CHANNEL]  any firmware on a CAN bus through python-can (slcan included)
+
+`process` and `zenoh` are the rungs whose process the bench owns (kill/freeze faults act there).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from bench.errors import UserInputError
+from bench.loop.links import CoreLink, FirmwareLink, TransportLink
+
+
+class RungError(UserInputError):
+    """An unknown rung or a malformed rung argument."""
+
+
+@dataclass(frozen=True)
+class Rung:
+    name: str
+    takes_argument: bool
+    owns_process: bool
+    help: str
+    open: Callable  # (argument, firmware_config: dict, workdir: Path, transport_faults) -> FirmwareLink
+
+
+def _firmware_config(scenario_firmware: dict) -> dict:
+    return dict(scenario_firmware)
+
+
+def _open_sil(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.firmware import FirmwareCore
+    return CoreLink(FirmwareCore(config))
+
+
+def _wrap_faults(transport, faults):
+    if not faults:
+        return transport
+    from bench.faults import FaultyTransport
+    return FaultyTransport.from_scenario(transport, faults)
+
+
+def _open_process(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.firmware import program_path, write_config
+    from bench.transports import open_transport
+    from bench.transports.pty import LinkedPty
+
+    pty = LinkedPty()
+    cfg_file = write_config(Path(workdir) / "firmware.cfg", config)
+    err = Path(workdir) / "firmware.stderr"
+    with open(err, "wb") as fh:
+        proc = subprocess.Popen([str(program_path()), "--port", pty.a_path, "--config", str(cfg_file)],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh)
+    try:
+        t = open_transport("serial", role="bench", port=pty.b_path)
+    except Exception:
+        proc.kill()
+        pty.close()
+        raise
+    link = TransportLink("process", _wrap_faults(t, faults), proc, err)
+    _close_also(link, pty)
+    return link
+
+
+def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.firmware import write_config
+    from bench.transports import open_transport
+    from bench.transports.zenohlink import free_loopback_endpoint
+
+    endpoint = free_loopback_endpoint()
+    cfg_file = write_config(Path(workdir) / "firmware.cfg", config)
+    t = open_transport("zenoh", role="bench", endpoint=endpoint, mode="listen")
+    err = Path(workdir) / "firmware.stderr"
+    with open(err, "wb") as fh:
+        proc = subprocess.Popen([sys.executable, "-m", "bench.firmware.zenoh_host", "--endpoint",
+                                 endpoint, "--config", str(cfg_file)],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh,
+                                env=_child_env())
+    return TransportLink("zenoh", _wrap_faults(t, faults), proc, err)
+
+
+def _open_serial(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.transports import open_transport
+    if not arg:
+        raise RungError("serial:PORT needs the device, e.g. serial:/dev/ttyUSB0")
+    return TransportLink(f"serial:{arg}", _wrap_faults(open_transport("serial", role="bench", port=arg), faults))
+
+
+def _open_can(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.transports import open_transport
+    if not arg:
+        raise RungError("can:INTERFACE[:CHANNEL] needs the interface, e.g. can:socketcan:can0 or "
+                        "can:slcan:/dev/ttyACM0")
+    interface, _, channel = arg.partition(":")
+    opts = {"interface": interface}
+    if channel:
+        opts["channel"] = channel
+    return TransportLink(f"can:{arg}", _wrap_faults(open_transport("can", role="bench", **opts), faults))
+
+
+def _child_env() -> dict:
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def _close_also(link: TransportLink, resource) -> None:
+    inner = link.close
+
+    def close():
+        try:
+            inner()
+        finally:
+            resource.close()
+    link.close = close
+
+
+RUNGS: dict[str, Rung] = {r.name: r for r in (
+    Rung("sil", False, False, "the reference firmware core in this process (shared library)", _open_sil),
+    Rung("process", False, True, "the reference firmware program, started by the bench, over a pty",
+         _open_process),
+    Rung("zenoh", False, True, "the reference firmware as its own process over Zenoh (loopback)",
+         _open_zenoh),
+    Rung("serial", True, False, "serial:PORT - any firmware on a serial device", _open_serial),
+    Rung("can", True, False, "can:INTERFACE[:CHANNEL] - any firmware on a CAN bus (python-can)", _open_can),
+)}
+
+
+def parse_rung(spec: str) -> tuple[Rung, str]:
+    name, _, arg = spec.partition(":")
+    rung = RUNGS.get(name)
+    if rung is None:
+        import difflib
+        close = difflib.get_close_matches(name, RUNGS, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise RungError(f"--firmware {spec!r}: unknown rung{hint}; rungs are: "
+                        + ", ".join(("serial:PORT" if r.name == "serial" else
+                                     "can:INTERFACE[:CHANNEL]" if r.name == "can" else r.name)
+                                    for r in RUNGS.values()))
+    if rung.takes_argument and not arg:
+        rung.open(arg, {}, ".", None)  # raises the rung's own message
+    if not rung.takes_argument and arg:
+        raise RungError(f"--firmware {spec!r}: {name} takes no argument")
+    return rung, arg
+
+
+def open_rung(spec: str, firmware_config: dict, workdir, transport_faults=None) -> FirmwareLink:
+    rung, arg = parse_rung(spec)
+    return rung.open(arg, _firmware_config(firmware_config), workdir, transport_faults)

@@ -1,0 +1,101 @@
+"""One scenario at one rung: build the plant and sensors, open the firmware, run the loop, judge.
+
+    verdict = run_scenario(load("scenarios/damper.toml"), "sil", Path("runs/damper"))
+
+The run folder gets the resolved scenario (scenario.toml), the record (record.npz, timing.npz,
+events.jsonl), verdict.json and junit.xml. A firmware that is lost fails the verdict whatever the
+measurements say; the measurements are still computed on the record up to that moment.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+from bench.files import make_dir, write_text
+from bench.loop.engine import FirmwareFault, Loop, LoopConfig
+from bench.loop.plant_side import PlantSide
+from bench.loop.rungs import open_rung, parse_rung
+from bench.verdict import Verdict, evaluate
+
+FIRMWARE_FAULT_KINDS = ("kill_firmware", "freeze_firmware")
+FIRMWARE_MODES = {"brachiate": 0, "position": 1, "idle": 2}
+SCENARIO_FILE = "scenario.toml"
+
+
+def firmware_config(firmware: dict) -> dict:
+    """The core's configuration fields (bra_config_t names) from a scenario's [firmware] table."""
+    out: dict = {}
+    mode = firmware.get("mode")
+    if mode is not None:
+        out["mode"] = FIRMWARE_MODES[mode] if isinstance(mode, str) else int(mode)
+    if firmware.get("pre_actuation") is not None:
+        out["preact_enable"] = int(bool(firmware["pre_actuation"]))
+    for k, v in (firmware.get("gains") or {}).items():
+        out[k] = v
+    for k, v in (firmware.get("config") or {}).items():
+        out[k] = v
+    return out
+
+
+def _split_faults(faults):
+    fw, other = [], []
+    for f in faults:
+        if f.kind in FIRMWARE_FAULT_KINDS:
+            dur = f.params.get("duration", getattr(f, "duration", 0.0)) if hasattr(f, "params") else 0.0
+            dur = getattr(f, "duration", dur)
+            fw.append(FirmwareFault(f.kind, float(f.start), float(dur if dur != float("inf") else 0.0)))
+        else:
+            other.append(f)
+    return fw, other
+
+
+def _transport_faults(faults):
+    from bench import faults as F
+    kinds = set(getattr(F, "TRANSPORT_KINDS", ()))
+    return [f for f in faults if f.kind in kinds]
+
+
+def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
+                 progress: Callable[[int, int], None] | None = None,
+                 loop_options: dict | None = None) -> Verdict:
+    from bench.plant import Plant, default_fmu_path
+
+    rung_def, _ = parse_rung(rung)
+    fw_faults, other_faults = _split_faults(scn.faults)
+    if fw_faults and not rung_def.owns_process:
+        from bench.loop.rungs import RungError
+        raise RungError(f"{', '.join(sorted({f.kind for f in fw_faults}))}: the bench can kill or "
+                        f"freeze only a firmware whose process it owns (process, zenoh), not {rung}")
+    out_dir = make_dir(out_dir)
+    write_text(out_dir / SCENARIO_FILE, scn.to_toml())
+    opts = dict(loop_options or {})
+    loop_section = scn.values.get("loop", {}) if hasattr(scn, "values") else {}
+    cfg = LoopConfig(frame_rate=scn.frame_rate, duration=scn.duration,
+                     realtime=scn.realtime if realtime is None else realtime,
+                     **{k: v for k, v in {**loop_section, **opts}.items()
+                        if k in ("answer_timeout", "handshake_timeout", "lost_after", "babble_limit")})
+    wall0 = time.monotonic()
+    plant = Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters,
+                  inputs={"gripper_cmd": True})
+    try:
+        suite = scn.sensor_suite()
+        side = PlantSide(plant, suite, 1.0 / scn.frame_rate)
+        link = open_rung(rung, firmware_config(scn.firmware), out_dir, _transport_faults(other_faults))
+        try:
+            result = Loop(side, link, cfg, fw_faults, progress).run()
+        finally:
+            link.close()
+    finally:
+        plant.close()
+    result.record.save(out_dir)
+    measured = evaluate(scn.measurements, result.record)
+    verdict = Verdict(scn.name, rung, scn.seed, measured, reason=result.reason, run_failed=result.lost,
+                      bench_s=result.bench_s, wall_s=time.monotonic() - wall0,
+                      answers=result.answers.to_json(),
+                      extra={"record_sha256": result.record.digest(),
+                             "mode": "realtime" if cfg.realtime else "lockstep",
+                             "frames": result.frames, "link_errors": {}})
+    verdict.write(out_dir)
+    return verdict

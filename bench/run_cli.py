@@ -1,0 +1,157 @@
+"""`bench run`, `bench run-suite`, `bench export`: scenarios against a firmware, and their records."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from bench.errors import UserInputError
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIO_DIR = REPO / "scenarios"
+
+
+def builtin_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def resolve_scenario_path(text: str) -> Path:
+    p = Path(text)
+    if p.suffix == ".toml" or p.exists() or "/" in text:
+        if not p.exists():
+            raise UserInputError(f"{text}: no such scenario file")
+        return p
+    q = SCENARIO_DIR / f"{text}.toml"
+    if q.is_file():
+        return q
+    import difflib
+    close = difflib.get_close_matches(text, builtin_scenarios(), n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise UserInputError(f"{text}: not a built-in scenario{hint} nor a file; built in: "
+                         f"{', '.join(builtin_scenarios())}")
+
+
+def load_scenario(text: str, overrides=(), faults_files=(), seed=None):
+    from bench.scenario import load
+    scn = load(resolve_scenario_path(text))
+    for f in faults_files or ():
+        scn = scn.add_faults_from(f)
+    items = list(overrides or ())
+    if seed is not None:
+        items.append(f"scenario.seed={seed}")
+    return scn.with_overrides(items) if items else scn
+
+
+def _progress(prefix: str):
+    if not sys.stderr.isatty():
+        return None
+
+    def show(k, n):
+        print(f"\r{prefix}: frame {k}/{n}", end="", file=sys.stderr, flush=True)
+    return show
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    from bench.values import int_arg
+    p.add_argument("--firmware", default="sil", metavar="RUNG",
+                   help="sil | process | zenoh | serial:PORT | can:INTERFACE[:CHANNEL] (default %(default)s)")
+    p.add_argument("--seed", type=int_arg("--seed", low=0, high=2**63 - 1), default=None,
+                   help="override the scenario's seed")
+    p.add_argument("--realtime", action="store_true", help="pace the run on the wall clock (default: lockstep)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a scenario value (repeatable), e.g. --set plant.t_close=0.25")
+    p.add_argument("--faults", action="append", default=[], metavar="FILE",
+                   help="add the [[faults]] tables of another file (repeatable)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run one scenario against a firmware and judge it",
+                       description="Run a scenario (a built-in name or a path) at one rung of the "
+                                   "ladder; exit 0 when the verdict passes, 1 when it fails, 2 for bad input.")
+    p.add_argument("scenario", help=f"built in: {', '.join(builtin_scenarios()) or '(none yet)'}; or a .toml path")
+    _add_common(p)
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="the run folder to write")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("run-suite", help="run several scenarios (a CI job) and write one JUnit file",
+                       description="Run each scenario at the given rung; exit 0 only when every verdict passes.")
+    p.add_argument("scenarios", nargs="+", help="built-in names or .toml paths")
+    _add_common(p)
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="one run folder per scenario inside")
+    p.add_argument("--junit", type=Path, metavar="FILE", help="write all verdicts as one JUnit XML file")
+    p.set_defaults(func=cmd_run_suite)
+
+    p = sub.add_parser("export", help="a run's channel as CSV",
+                       description="Write one channel group of a run folder as CSV: t first, then "
+                                   "the group's signals, one row per frame.")
+    p.add_argument("run_dir", type=Path, metavar="DIR")
+    p.add_argument("--channel", default="plant", help="plant | sensors | actuators | telemetry (default %(default)s)")
+    p.add_argument("--csv", required=True, type=Path, metavar="FILE")
+    p.set_defaults(func=cmd_export)
+
+
+def _check_out(out: Path, inputs) -> None:
+    from bench.files import check_output_dir
+    check_output_dir(out, flag="--out", inputs=inputs)
+
+
+def _print_summary(verdict, out: Path) -> None:
+    from bench.verdict import summary_lines
+    for line in summary_lines(verdict, out):
+        print(line)
+
+
+def cmd_run(args) -> int:
+    from bench.loop.rungs import parse_rung
+    from bench.loop.runner import run_scenario
+    parse_rung(args.firmware)
+    scn = load_scenario(args.scenario, args.set, args.faults, args.seed)
+    _check_out(args.out, [scn.path])
+    verdict = run_scenario(scn, args.firmware, args.out, realtime=True if args.realtime else None,
+                           progress=_progress(scn.name))
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    _print_summary(verdict, args.out)
+    return 0 if verdict.passed else 1
+
+
+def cmd_run_suite(args) -> int:
+    from bench.files import check_output_file
+    from bench.loop.rungs import parse_rung
+    from bench.loop.runner import run_scenario
+    from bench.verdict import write_junit
+    parse_rung(args.firmware)
+    scns = [load_scenario(s, args.set, args.faults, args.seed) for s in args.scenarios]
+    names = [s.name for s in scns]
+    if len(set(names)) != len(names):
+        raise UserInputError(f"run-suite: scenario names repeat ({', '.join(names)}); each gets its own folder")
+    _check_out(args.out, [s.path for s in scns])
+    if args.junit:
+        check_output_file(args.junit, flag="--junit", inputs=[s.path for s in scns])
+    verdicts = []
+    for i, scn in enumerate(scns, 1):
+        print(f"[{i}/{len(scns)}] {scn.name} @ {args.firmware}", flush=True)
+        v = run_scenario(scn, args.firmware, args.out / scn.name,
+                         realtime=True if args.realtime else None)
+        verdicts.append(v)
+        print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)
+    if args.junit:
+        write_junit(args.junit, verdicts)
+    passed = sum(v.passed for v in verdicts)
+    print(f"{passed} passed, {len(verdicts) - passed} failed")
+    return 0 if passed == len(verdicts) else 1
+
+
+def cmd_export(args) -> int:
+    from bench.files import check_output_file, write_csv
+    from bench.loop.record import RunRecord
+    check_output_file(args.csv, flag="--csv", inputs=[args.run_dir / "record.npz"])
+    rec = RunRecord.load(args.run_dir)
+    if args.channel not in rec.groups():
+        raise UserInputError(f"--channel {args.channel}: not in {args.run_dir} (it has "
+                             f"{', '.join(rec.groups())})")
+    t, cols = rec.group(args.channel)
+    write_csv(args.csv, {"t": t, **cols}, float_format="%.17g")
+    print(f"{args.csv}: {len(t)} rows, {len(cols)} columns")
+    return 0
