@@ -48,3 +48,53 @@ target_compile_options(echo_posix PRIVATE ${STRICT_FLAGS})
 add_executable(test_echo_core echo/test_echo_core.c)
 target_link_libraries(test_echo_core PRIVATE echo_core)
 target_compile_options(test_echo_core PRIVATE ${STRICT_FLAGS})
+
+# ---- The brachiator firmware core (firmware/brachiator/, docs/firmware.md) ---------------------
+# C11, no I/O: estimator, control, state machine. Position-independent so the same objects go
+# into the shared library (the loop's `sil` rung) and the POSIX program (its `process` rung).
+set_target_properties(brp_protocol PROPERTIES POSITION_INDEPENDENT_CODE ON)
+set(BRA_SOURCES brachiator/bra_config.c brachiator/bra_est.c brachiator/bra_ctrl.c
+                brachiator/bra_fw.c brachiator/gen/traj_damper.c)
+add_library(bra_core STATIC ${BRA_SOURCES})
+set_target_properties(bra_core PROPERTIES C_STANDARD 11 POSITION_INDEPENDENT_CODE ON)
+target_include_directories(bra_core PUBLIC brachiator brachiator/gen)
+target_link_libraries(bra_core PUBLIC brp_protocol)
+target_compile_options(bra_core PRIVATE ${STRICT_FLAGS})
+find_library(MATH_LIBRARY m)
+if(MATH_LIBRARY)
+  target_link_libraries(bra_core PUBLIC ${MATH_LIBRARY})
+endif()
+
+# The same sources compiled -ffreestanding (not linked): proof that an MCU port needs only a HAL.
+add_library(bra_core_freestanding OBJECT ${BRA_SOURCES} ${PROTOCOL_C}/brp_framing.c
+                                         ${PROTOCOL_C}/brp_messages.c)
+set_target_properties(bra_core_freestanding PROPERTIES C_STANDARD 11)
+target_include_directories(bra_core_freestanding PRIVATE brachiator brachiator/gen ${PROTOCOL_C})
+target_compile_options(bra_core_freestanding PRIVATE ${STRICT_FLAGS} -ffreestanding)
+
+# In-process API for ctypes (bench/firmware/): libbrachiator.so.
+# Built from the sources (not from libbra_core.a) so that every API function is exported.
+add_library(brachiator SHARED brachiator/bra_shared.c ${BRA_SOURCES})
+set_target_properties(brachiator PROPERTIES C_STANDARD 11)
+target_include_directories(brachiator PRIVATE brachiator brachiator/gen)
+target_link_libraries(brachiator PRIVATE brp_protocol)
+if(MATH_LIBRARY)
+  target_link_libraries(brachiator PRIVATE ${MATH_LIBRARY})
+endif()
+target_compile_options(brachiator PRIVATE ${STRICT_FLAGS})
+
+# POSIX HAL: the protocol over a serial device.
+add_executable(brachiator_fw brachiator/posix/brachiator_posix.c)
+set_target_properties(brachiator_fw PROPERTIES C_STANDARD 11)
+target_link_libraries(brachiator_fw PRIVATE bra_core)
+target_compile_options(brachiator_fw PRIVATE ${STRICT_FLAGS})
+
+# The core's own C tests and its per-frame timing benchmark.
+add_executable(test_bra_core brachiator/test_bra_core.c)
+set_target_properties(test_bra_core PROPERTIES C_STANDARD 11)
+target_link_libraries(test_bra_core PRIVATE bra_core)
+target_compile_options(test_bra_core PRIVATE ${STRICT_FLAGS})
+add_executable(bench_bra_core brachiator/bench_bra_core.c)
+set_target_properties(bench_bra_core PROPERTIES C_STANDARD 11)
+target_link_libraries(bench_bra_core PRIVATE bra_core)
+target_compile_options(bench_bra_core PRIVATE ${STRICT_FLAGS})
