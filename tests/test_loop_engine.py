@@ -85,3 +85,38 @@ def test_realtime_mute_firmware_is_lost_after_a_few_frames(make_plant):
     r = run_loop(make_plant, "mute", 10, duration=1.0, realtime=True, lost_after=3)
     assert r.lost and "no answer for 3 frames" in r.reason
     assert r.frames == 13
+
+
+class FailingListener:
+    name = "recorder"
+
+    def __init__(self, fail_at):
+        self.rows, self.fail_at, self.frames, self.events = 0, fail_at, 0, []
+
+    def row(self, group, t, row):
+        if group == "plant":
+            self.rows += 1
+            if self.rows == self.fail_at:
+                raise OSError(28, "No space left on device")
+
+    def frame(self, t, direction, kind, payload):
+        self.frames += 1
+
+    def event(self, t, kind, info):
+        self.events.append(kind)
+
+
+def test_a_failing_listener_ends_the_run_cleanly(make_plant):
+    plant = make_plant(parameters={"theta1_0": 0.3})
+    bench_end, fw_end = inproc_pair()
+    fw = PyFirmware(fw_end)
+    fw.start()
+    lst = FailingListener(fail_at=20)
+    with TransportLink("inproc", bench_end) as link:
+        r = Loop(PlantSide(plant, SensorSuite(seed=0), 0.01), link, LoopConfig(duration=1.0),
+                 listeners=[lst]).run()
+    fw.stopped.set()
+    assert r.lost and "recorder failed" in r.reason and "No space left" in r.reason
+    assert r.frames == 20  # stopped at the frame after the failure, the record up to it kept
+    assert len(r.record.channel("plant.theta1")[0]) == 20
+    assert lst.frames > 0

@@ -33,6 +33,10 @@ STOP_REASONS = {"NORMAL": 0, "FAULT": 1, "TIMEOUT": 2, "USER": 3}
 KIND_RANK = {"control": 0, "actuators": 1, "telemetry": 2, "sensors": 3}
 
 
+class _Aborted(Exception):
+    """A listener failed (e.g. the disk filled up): the run ends at this frame."""
+
+
 @dataclass
 class LoopConfig:
     frame_rate: float = 100.0
@@ -74,8 +78,11 @@ class FirmwareFault:
 class Loop:
     def __init__(self, side: PlantSide, link: FirmwareLink, config: LoopConfig,
                  firmware_faults: list[FirmwareFault] | None = None,
-                 progress: Callable[[int, int], None] | None = None):
+                 progress: Callable[[int, int], None] | None = None,
+                 listeners: list | None = None):
         self.side, self.link, self.cfg = side, link, config
+        self.listeners = list(listeners or [])
+        self._abort: Optional[str] = None
         self.faults = sorted(firmware_faults or [], key=lambda f: f.start)
         self.progress = progress
         self.answers = AnswerCounts()
@@ -104,6 +111,31 @@ class Loop:
     def _keep_frame(self, k, direction, kind, t, payload):
         self._frames.append((k, direction, KIND_RANK.get(kind, 9), self._order, t, payload))
         self._order += 1
+        self._emit("frame", t, "to_firmware" if direction == 0 else "from_firmware", kind, payload)
+
+    # -- live listeners (recorder, dashboard, telemetry publisher) -------------------------------
+    def _emit(self, what: str, *args) -> None:
+        """Hand a record item to every listener; a listener that fails ends the run (the record
+        so far is kept), it never takes the loop down with a traceback."""
+        for lst in self.listeners:
+            fn = getattr(lst, what, None)
+            if fn is None:
+                continue
+            try:
+                fn(*args)
+            except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
+                if self._abort is None:
+                    name = getattr(lst, "name", type(lst).__name__)
+                    self._abort = f"{name} failed: {exc}"
+                self.listeners = [x for x in self.listeners if x is not lst]
+
+    def _add(self, group: str, t: float, row) -> None:
+        self.record.add(group, t, row)
+        self._emit("row", group, t, row)
+
+    def _event(self, t: float, kind: str, **info) -> None:
+        self.record.event(t, kind, **info)
+        self._emit("event", t, kind, info)
 
     def _take(self, frame, k: int) -> Optional[str]:
         """Handle one frame from the firmware; returns 'answer' when it answers frame k."""
@@ -128,7 +160,9 @@ class Loop:
         if kind == "telemetry":
             seq = int(values["seq"])
             self._keep_frame(seq, 1, kind, seq * self.cfg.frame_dt, payload)
-            self._telemetry[seq] = tuple(float(values[n]) for n in self.telemetry_names)
+            row = tuple(float(values[n]) for n in self.telemetry_names)
+            self._telemetry[seq] = row
+            self._emit("row", "telemetry", seq * self.cfg.frame_dt, row)
             return None
         if kind == "control":
             self._keep_frame(k, 1, kind, k * self.cfg.frame_dt, payload)
@@ -183,10 +217,10 @@ class Loop:
         while self.faults and self.faults[0].start <= t + 1e-12:
             f = self.faults.pop(0)
             if f.kind == "kill_firmware":
-                self.record.event(t, "fault_start", fault="kill_firmware")
+                self._event(t, "fault_start", fault="kill_firmware")
                 self.link.kill()
             elif f.kind == "freeze_firmware":
-                self.record.event(t, "fault_start", fault="freeze_firmware", duration=f.duration)
+                self._event(t, "fault_start", fault="freeze_firmware", duration=f.duration)
                 self.link.freeze()
                 timer = threading.Timer(f.duration, self.link.thaw)
                 timer.daemon = True
@@ -196,12 +230,17 @@ class Loop:
     # -- the run ------------------------------------------------------------------------------------
     def run(self) -> LoopResult:
         wall0 = time.monotonic()
+        self._emit("start", {g: self.record.group_names(g) for g in ("plant", "sensors", "actuators", "telemetry")},
+                   dict(self.record.units), {k: dict(v) for k, v in self.record._choices.items()})
         reason = self.handshake()
         k = 0
         lost = reason is not None
         if not lost:
             runner = self._realtime if self.cfg.realtime else self._lockstep
-            k, reason, lost = runner()
+            try:
+                k, reason, lost = runner()
+            except _Aborted as exc:
+                k, reason, lost = len(self.record._groups["plant"].t), f"run stopped: {exc}", True
         stop = "FAULT" if lost else "NORMAL"
         try:
             self._send("control", {"message": "STOP", "stop_reason": STOP_REASONS[stop]}, k)
@@ -216,18 +255,22 @@ class Loop:
         self.record.scalars["run.bench_s"] = bench_s
         self.record.scalars["run.lost"] = float(lost)
         if lost:
-            self.record.event(bench_s, "firmware_lost", reason=reason)
-        return LoopResult(self.record, self.answers, reason or "", lost, bench_s,
-                          time.monotonic() - wall0, k)
+            self._event(bench_s, "run_failed", reason=reason)
+        result = LoopResult(self.record, self.answers, reason or "", lost, bench_s,
+                            time.monotonic() - wall0, k)
+        self._emit("end", result)
+        return result
 
     def _frame_out(self, k: int) -> None:
+        if self._abort:
+            raise _Aborted(self._abort)
         t = k * self.cfg.frame_dt
         self._fire_faults(t)
         truth = self.side.truth()
-        self.record.add("plant", t, truth)
+        self._add("plant", t, truth)
         self._events_from_truth(t, truth)
         values = self.side.sensor_values(t, k)
-        self.record.add("sensors", t, [values[n] for n in self.record.group_names("sensors")])
+        self._add("sensors", t, [values[n] for n in self.record.group_names("sensors")])
         self._answer = None
         self._sent_at = time.monotonic()
         self._send("sensors", values, k)
@@ -329,7 +372,7 @@ class Loop:
         self._record_actuators(k, answered)
 
     def _record_actuators(self, k, answered):
-        self.record.add("actuators", k * self.cfg.frame_dt,
+        self._add("actuators", k * self.cfg.frame_dt,
                         [self._act[n] for n in ACTUATOR_FIELDS] + [float(answered)])
 
     def _drain(self, wait: float) -> None:
@@ -348,7 +391,7 @@ class Loop:
                 v = float(truth[idx[flag]])
                 last = self._flags_last.get(flag)
                 if last is not None and v != last:
-                    self.record.event(t, f"{flag}_{'on' if v > 0.5 else 'off'}")
+                    self._event(t, f"{flag}_{'on' if v > 0.5 else 'off'}")
                 self._flags_last[flag] = v
 
     def _finish(self) -> None:
