@@ -189,3 +189,38 @@ def test_any_plant_sample_gives_a_frame_the_codec_accepts(values, t, seed):
     msgs = codec.encode("sensors", {**frame, "bench_time_us": 0, "seq": 0})
     kind, back = codec.decode(msgs)
     assert kind == "sensors" and all(back[n] == v for n, v in frame.items())
+
+
+def int32(x: int) -> int:
+    return (x + 2**31) % 2**32 - 2**31
+
+
+@pytest.mark.parametrize("path", ["sample", "measure"])
+@pytest.mark.parametrize("direction", [1, -1], ids=["up", "down"])
+def test_suite_encoder_wraps_past_2_31_like_an_int32_counter(path, direction):
+    # θ2 turns far enough that the count passes +2^31 (or -2^31); the wire value must be what
+    # an int32 counter on the MCU holds: it starts at the first reading and adds each sample's
+    # step of counts, wrapping. θ2 sits 0..0.3 count from whole counts (no rounding ties).
+    rng = np.random.default_rng(8)
+    n = 400
+    start = direction * (2**31 - 150)
+    k = start + direction * np.cumsum(rng.integers(0, 4, n))  # whole counts, unwrapped
+    lsb = 2 * np.pi / 2000
+    t = np.arange(n) * 0.01
+    p = plant(t)
+    p["theta2"] = (k + rng.uniform(-0.3, 0.3, n)) * lsb
+    suite = SensorSuite(seed=2)
+    if path == "sample":
+        got = [suite.sample({q: float(v[i]) for q, v in p.items()}, t[i])["enc_counts"]
+               for i in range(n)]
+    else:
+        got = suite.measure(p, t)["enc_counts"].tolist()
+    counter = [int32(int(k[0]))]
+    for step in np.diff(k):
+        counter.append(int32(counter[-1] + int(step)))
+    assert got == counter
+    assert max(got) > 2**31 - 10 and min(got) < -(2**31) + 10  # it did cross the boundary
+    # ... and the wire carries it: the codec's int32 signal round-trips every value.
+    frame = {n_: 0 for n_ in codec.signals("sensors")}
+    for c in (got[0], got[-1], max(got), min(got)):
+        assert codec.decode(codec.encode("sensors", {**frame, "enc_counts": c}))[1]["enc_counts"] == c
