@@ -52,9 +52,23 @@ class SourceFile:
             return _array_item_line(self.text, names[0], item, names[1:])
         for n in range(len(names), 0, -1):  # the key, else its closest enclosing table
             line = key_line(self.text, ".".join(names[:n]))
+            if line is None:
+                line = _first_header_within(self.text, names[:n])
             if line is not None:
                 return line
         return None
+
+
+_TABLE = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+
+
+def _first_header_within(text: str, names: list[str]) -> int | None:
+    """Line of the first table header inside `names` (`[senors.pot]` for `senors`)."""
+    for i, raw in enumerate(text.splitlines(), start=1):
+        m = _TABLE.match(raw)
+        if m and [p.strip().strip('"') for p in m.group(1).split(".")][:len(names)] == names:
+            return i
+    return None
 
 
 _HEADER = re.compile(r"^\s*\[\[\s*([^\]]+?)\s*\]\]\s*(#.*)?$")

@@ -39,7 +39,10 @@ class Override:
 
 def parse_override(item: str) -> Override:
     """`section.key=value` -> Override; the value is a literal (bench.values.parse_literal)."""
-    name, text = parse_assignment(item, SET_FLAG, example="SECTION.KEY=VALUE")
+    try:
+        name, text = parse_assignment(item, SET_FLAG, example="SECTION.KEY=VALUE")
+    except ValueTextError as exc:
+        raise ScenarioError(str(exc)) from None
     parts = name.split(".")
     if len(parts) < 2 or not all(parts):
         raise ScenarioError(f"{SET_FLAG} {item!r}: expected SECTION.KEY=VALUE, "
@@ -259,7 +262,7 @@ def _resolve(origin: _Origin) -> Scenario:
     for name, section in SECTIONS.items():
         ctx.resolved[name] = (section.resolve(raw[name], ctx) if name in raw
                               else section.default(ctx))
-    _check_frame_rate(ctx)
+    _check_frame_rate(ctx, raw)
     return Scenario(values=ctx.resolved, origin=origin, notes=ctx.notes)
 
 
@@ -306,13 +309,21 @@ def _merge_fault_files(raw: dict, origin: _Origin, locator: Locator) -> None:
     raw["faults"] = own
 
 
-def _check_frame_rate(ctx: Context) -> None:
+def _check_frame_rate(ctx: Context, raw: dict) -> None:
+    """A frame period is a whole number of plant steps; blame the key the user last touched."""
     rate, step = ctx.resolved["scenario"]["frame_rate"], ctx.resolved["plant"]["step"]
     n = 1.0 / (rate * step)
+    if n >= 1 - 1e-9 and math.isclose(n, round(n), rel_tol=1e-9):
+        return
+    rate_key, step_key = ("scenario", "frame_rate"), ("plant", "step")
+    if ctx.overridden(rate_key):
+        blame = rate_key
+    elif ctx.overridden(step_key):
+        blame = step_key
+    else:
+        blame = rate_key if "frame_rate" in raw.get("scenario", {}) else step_key
     if n < 1 - 1e-9:
-        raise ctx.error(("scenario", "frame_rate"), f"{rate:g} Hz is faster than the plant "
-                                                   f"steps (plant.step = {step:g} s)")
-    if not math.isclose(n, round(n), rel_tol=1e-9):
-        raise ctx.error(("scenario", "frame_rate"), f"a frame period of 1/{rate:g} s is not a "
-                                                   f"whole number of plant steps "
-                                                   f"(plant.step = {step:g} s)")
+        raise ctx.error(blame, f"{rate:g} Hz frames are faster than the plant steps "
+                               f"(plant.step = {step:g} s)")
+    raise ctx.error(blame, f"a frame period of 1/{rate:g} s is not a whole number of plant "
+                           f"steps (plant.step = {step:g} s)")

@@ -126,6 +126,9 @@ class PlantSection(TableSection):
         except (ParameterFileError, FmuNotFoundError) as exc:
             raise ctx.error(path, str(exc)) from None
         for name, value in loaded.items():
+            row = _plant_table().get(name)
+            if row is not None and row["type"] == "Boolean" and value in (0.0, 1.0):
+                loaded[name] = value = bool(value)  # parameter files hold numbers only
             if (reason := plant_value_error(name, value)):
                 raise ctx.error(path, f"{resolved}: {name} {reason}")
         ctx.notes["plant.params_file"] = resolved
