@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -97,36 +95,6 @@ def fit_block(result: FitResult, measured: dict[str, np.ndarray], simulated: dic
     return out
 
 
-def json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o)}")
-
-
-def _finite(o):
-    """NaN/inf become null: strict JSON, readable by any tool."""
-    if isinstance(o, dict):
-        return {k: _finite(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _finite(o.tolist())
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    return o
-
-
-def write_json(path: str | Path, data: dict) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_finite(data), indent=2, default=json_default, allow_nan=False) + "\n")
-    return path
-
-
 # Time from an input step to the log's first sample (a nuisance parameter, not an FMU parameter).
 LEAD = "step_lead"
 
@@ -177,17 +145,3 @@ class TrajectoryProblem:
     def residuals(self, x: np.ndarray) -> np.ndarray:
         s = self.simulate(x)
         return np.concatenate([(s[c] - self.measured[c]) / self.sigma[c] for c in self.channels])
-
-
-def parse_assignments(items: list[str] | None, what: str = "--set") -> dict[str, float]:
-    """NAME=VALUE strings (from the command line) as a dict of floats."""
-    out: dict[str, float] = {}
-    for item in items or []:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip():
-            raise SysidError(f"{what} {item!r}: expected NAME=VALUE")
-        try:
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise SysidError(f"{what} {item!r}: {value!r} is not a number")
-    return out

@@ -21,9 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import files
+from bench.files import write_json
 from bench.sysid import logs, sensing
-from bench.sysid.common import write_json
 from bench.sysid.errors import SysidError
+from bench.sysid.experiment import Estimate, Experiment, pm
 from bench.sysid.simulators import PlantSimulator, duty_for, plant_defaults
 
 NAME = "current-limits"
@@ -145,12 +147,15 @@ def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 12.0, duratio
     params.update(truth or {})
     duty = duty_for(volts, params)
     with PlantSimulator(step=1.0 / rate) as sim:
-        res = sim.run(params, duration, ["motor_current"],
+        res = sim.run(params, duration, list(sensing.SUITE_INPUTS),
                       inputs={"motor_enable": True, "motor_duty": duty})
+    # at rest before the step: the first sample (no current yet) repeated
     n_pre = int(round(pre * rate))
-    cur = np.concatenate([np.zeros(n_pre), res["motor_current"][1:]])
-    t = np.arange(len(cur)) / rate
-    amps = sensing.current_counts_to_amps(sensing.measure_current(cur, seed, rate))
+    outputs = {k: np.concatenate([np.full(n_pre, v[0]), v[1:]]) for k, v in res.items() if k != "t"}
+    outputs["motor_current"][:n_pre] = 0.0
+    t = np.arange(len(outputs["motor_current"])) / rate
+    counts = sensing.measure(outputs, t, seed, (sensing.CURRENT_COLUMN,))[sensing.CURRENT_COLUMN]
+    amps = sensing.current_counts_to_amps(counts)
     path = logs.write_csv(out_dir / "current.csv", t, {"motor_current": amps},
                           comment=f"bench sysid {NAME} simulate (stall test, {volts} V), seed {seed}")
     doc = {"experiment": NAME, "seed": seed, "volts": volts, "step_time": pre,
@@ -160,17 +165,18 @@ def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 12.0, duratio
 
 
 def outputs(out: Path, doc: dict, t: np.ndarray, current: np.ndarray) -> None:
-    """estimates.json, params.toml (when a limit was seen), current.png and report.md."""
-    from bench import plant_params as params_file
+    """Every output: current.png, report.md, estimates.json and params.toml (a limit was seen)."""
+    from bench.sysid.run import write_outputs
+    write_outputs(out, Estimate(doc, lambda o: _write(o, doc, t, current)))
+
+
+def _write(out: Path, doc: dict, t: np.ndarray, current: np.ndarray) -> None:
+    """current.png and report.md."""
     from bench.sysid import plots
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "estimates.json", doc)
-    p = parameters_from(doc)
-    if p:
-        params_file.save(out / "params.toml", p, meta={"source": f"bench sysid {NAME}",
-                                                        "log": doc.get("log", "")})
+    from bench.sysid.report import quality_lines
     h = []
-    md = ["# Controller current limits", "", f"Log: `{doc.get('log', '')}`", ""]
+    md = ["# Controller current limits", "", f"Log: `{doc.get('log', '')}`", "",
+          *quality_lines(doc)]
     if doc.get("limited"):
         pk = doc["I_peak"]
         h = [(f"I_cont {doc['I_cont']['value']:.2f} A", doc["I_cont"]["value"])]
@@ -188,4 +194,59 @@ def outputs(out: Path, doc: dict, t: np.ndarray, current: np.ndarray) -> None:
     plots.lines(out / "current.png", [("|current|", t, np.abs(current))],
                 "Motor controller output current", "current [A]", hlines=h)
     md += ["", "![current](current.png)", ""]
-    (out / "report.md").write_text("\n".join(md))
+    files.write_text(out / "report.md", "\n".join(md))
+
+
+def limits_line(doc: dict) -> str:
+    """One line saying which limits a current log shows."""
+    if not doc.get("limited"):
+        return f"current limits: none reached ({doc.get('reason')}); max {doc['max_current']:.2f} A"
+    pk = doc["I_peak"]
+    peak = (f"{pk['value']:.2f} A for {doc['peak_duration']['value']:.2f} s" if pk.get("observed")
+            else f"not reached (log max {pk['lower_bound']:.2f} A; nominal {pk['value']:.1f} A)")
+    return (f"current limits: continuous {pm(doc['I_cont']['value'], doc['I_cont']['stderr'])} A, "
+            f"peak {peak}, t_peak (I²t) {doc['t_peak']['value']:.3f} s, drop at "
+            f"{doc['drop_time']:.2f} s")
+
+
+class CurrentLimits(Experiment):
+    name = NAME
+    help = "controller's peak/continuous current limits from a current log (§6.3)"
+    truth_names = ("I_peak", "I_cont", "t_peak")
+    simulated_files = ("current.csv", "truth.json")
+    multistart = False
+
+    def add_arguments(self, p, estimate, simulate) -> None:
+        from bench.values import number_arg
+        estimate.add_argument("--i-peak", type=number_arg("--i-peak", low=0, high=1000,
+                                                          low_open=True),
+                              default=None, metavar="A",
+                              help="nominal peak limit used when the log never reaches it "
+                                   "(default: the plant's I_peak)")
+        simulate.add_argument("--volts", type=number_arg("--volts", low=-1000, high=1000),
+                              default=12.0, metavar="V", help="stall-test voltage (elbow locked)")
+        simulate.add_argument("--duration", type=number_arg("--duration", low=0, high=600,
+                                                            low_open=True),
+                              default=3.0, metavar="S", help="logged after the step")
+
+    def simulate(self, opts, out_dir, *, seed, truth, overrides) -> dict:
+        return simulate(out_dir, seed=seed, volts=opts.volts, duration=opts.duration,
+                        truth={**overrides, **truth})
+
+    def read(self, opts) -> dict:
+        return {"log": read(opts.log)}
+
+    def estimate(self, opts, logs, *, overrides, seed, progress) -> Estimate:
+        log = logs["log"]
+        i_peak = opts.i_peak if opts.i_peak is not None else overrides.get(
+            "I_peak", plant_defaults()["I_peak"])
+        doc = estimate(log.t, log["motor_current"], I_peak_nominal=i_peak, source=log.source)
+        doc["experiment"] = NAME
+        doc["parameters"] = parameters_from(doc)
+        return Estimate(doc, lambda out: _write(out, doc, log.t, log["motor_current"]))
+
+    def summary(self, doc) -> str:
+        return limits_line(doc)
+
+
+EXPERIMENT = CurrentLimits()

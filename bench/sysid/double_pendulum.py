@@ -16,11 +16,12 @@ from typing import Callable
 
 import numpy as np
 
+from bench.files import write_json
 from bench.sysid import logs, sensing
-from bench.sysid.common import (TrajectoryProblem, detect_release, fit_block, initial_rate,
-                                write_json)
+from bench.sysid.common import TrajectoryProblem, detect_release, fit_block, initial_rate
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
+from bench.sysid.experiment import Estimate, Experiment, fit_quality, pm, stderr_quality
 from bench.sysid.simulators import FIT_H_INTERNAL, PlantSimulator, release_step, robot_parameters
 
 NAME = "double-pendulum-release"
@@ -42,19 +43,17 @@ def simulate(out_dir: str | Path, *, seed: int = 1, theta1_deg: float = 25.0, th
     params.update(theta1_0=math.radians(theta1_deg), theta2_0=math.radians(theta2_deg),
                   omega1_0=0.0, omega2_0=0.0)
     with PlantSimulator(step=1.0 / rate) as sim:
-        res = sim.run(params, duration, ["theta1", "theta2", "detached"],
+        res = sim.run(params, duration, [*sensing.SUITE_INPUTS, "detached"],
                       inputs={"motor_enable": False, "motor_duty": 0.0})
     if np.any(res["detached"] > 0.5):
         raise SysidError("the simulated release pulled the robot off the line; start from a "
                          "smaller pose")
+    # held still before the release: the plant's first sample repeated
     n_hold = int(round(hold * rate))
-    th1 = np.concatenate([np.full(n_hold, params["theta1_0"]), res["theta1"]])
-    th2 = np.concatenate([np.full(n_hold, params["theta2_0"]), res["theta2"]])
-    t = np.arange(len(th1)) / rate
-    pot = sensing.measure_pot(th1, seed, rate)
-    enc = sensing.measure_encoder(th2, rate)
-    csv_path = logs.write_csv(out_dir / f"{name}.csv", t,
-                              {sensing.POT_COLUMN: pot, sensing.ENC_COLUMN: enc},
+    outputs = {k: np.concatenate([np.full(n_hold, v[0]), v]) for k, v in res.items() if k != "t"}
+    t = np.arange(len(outputs["theta1"])) / rate
+    counts = sensing.measure(outputs, t, seed, (sensing.POT_COLUMN, sensing.ENC_COLUMN))
+    csv_path = logs.write_csv(out_dir / f"{name}.csv", t, counts,
                               comment=f"bench sysid {NAME} simulate, seed {seed}")
     doc = {"experiment": NAME, "seed": seed, "release_time": hold, "rate_hz": rate,
            "truth": {k: params[k] for k in FRICTION},
@@ -139,6 +138,18 @@ def _validate(sim, base: dict, result, t, meas, validate: logs.Log | None) -> di
 def estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3, seed: int = 0,
              validate: logs.Log | None = None, out_dir: str | Path | None = None,
              progress: Callable[[str], None] | None = None, sim=None) -> dict:
+    """Fit the four frictions to a release log; with ``out_dir``, write every output there."""
+    est = run_estimate(log, overrides=overrides, n_starts=n_starts, seed=seed, validate=validate,
+                       progress=progress, sim=sim)
+    if out_dir is not None:
+        from bench.sysid.run import write_outputs
+        write_outputs(Path(out_dir), est)
+    return est.doc
+
+
+def run_estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3, seed: int = 0,
+                 validate: logs.Log | None = None, progress: Callable[[str], None] | None = None,
+                 sim=None) -> Estimate:
     say = progress or (lambda _m: None)
     base = robot_parameters(overrides)
     t, meas, t_release = _trimmed(log)
@@ -166,7 +177,8 @@ def estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3,
            "rms_deg": block["rms_deg"],
            "parameters": {k: block[k] for k in FRICTION},
            "uncertainty": {k: block[f"{k}_stderr"] for k in FRICTION}}
-    if out_dir is not None:
+
+    def write(out: Path) -> None:
         from bench.sysid import report
         table = ["| parameter | estimate | thesis Table 6.2 |", "|---|---|---|"]
         thesis = {"Fc1": 0.255, "fv1": 0.15, "Fc2": 0.3, "fv2": 0.25}
@@ -178,11 +190,63 @@ def estimate(log: logs.Log, *, overrides: dict | None = None, n_starts: int = 3,
                   f"{block['metrics']['theta2']['fit_percent']:.1f} %.",
                   f"Validation ({validation['kind']}): RMS " + ", ".join(
                       f"{c} {v:.3f}°" for c, v in validation.get("rms_deg", {}).items())]
-        report.generic_fit_outputs(Path(out_dir), doc, "Double-pendulum release: joint friction",
+        report.generic_fit_outputs(out, doc, "Double-pendulum release: joint friction",
                                    "double_release_fit.png", t,
                                    [("theta1", "θ1", meas["theta1"]), ("theta2", "θ2", meas["theta2"])],
                                    [simd["theta1"], simd["theta2"]],
                                    {"theta1": 180 / math.pi, "theta2": 180 / math.pi},
-                                   {"theta1": "deg", "theta2": "deg"}, table,
-                                   source=f"bench sysid {NAME}")
-    return doc
+                                   {"theta1": "deg", "theta2": "deg"}, table)
+    return Estimate(doc, write)
+
+
+class DoublePendulumRelease(Experiment):
+    name = NAME
+    help = "whole robot released, motor off: Fc1, fv1, Fc2, fv2 (thesis §6.2)"
+    truth_names = FRICTION
+    simulated_files = ("double_release.csv", "truth.json")
+    seconds_per_log_second = 0.5
+
+    def add_arguments(self, p, estimate, simulate) -> None:
+        from bench.values import number_arg
+        estimate.add_argument("--validate", type=Path, metavar="FILE",
+                              help="a second release log to validate on (default: the second half)")
+        simulate.add_argument("--theta1", type=number_arg("--theta1", low=-120, high=120),
+                              default=25.0, metavar="DEG", help="initial θ1")
+        simulate.add_argument("--theta2", type=number_arg("--theta2", low=-170, high=170),
+                              default=40.0, metavar="DEG", help="initial θ2")
+        simulate.add_argument("--duration", type=number_arg("--duration", low=0, high=3600,
+                                                            low_open=True),
+                              default=10.0, metavar="S", help="swing time logged")
+        simulate.add_argument("--hold", type=number_arg("--hold", low=0, high=60), default=0.5,
+                              metavar="S", help="held still before release")
+
+    def input_files(self, opts) -> list[Path]:
+        return [Path(f) for f in (opts.log, getattr(opts, "validate", None)) if f is not None]
+
+    def simulate(self, opts, out_dir, *, seed, truth, overrides) -> dict:
+        return simulate(out_dir, seed=seed, theta1_deg=opts.theta1, theta2_deg=opts.theta2,
+                        duration=opts.duration, hold=opts.hold, truth=truth, overrides=overrides)
+
+    def read(self, opts) -> dict:
+        return {"log": read(opts.log),
+                "validate": read(opts.validate) if getattr(opts, "validate", None) else None}
+
+    def estimate(self, opts, logs, *, overrides, seed, progress) -> Estimate:
+        return run_estimate(logs["log"], overrides=overrides, n_starts=opts.starts, seed=seed,
+                            validate=logs["validate"], progress=progress)
+
+    def quality(self, doc) -> list[str]:
+        return (fit_quality(doc["fit"]["metrics"], "friction fit")
+                + stderr_quality(doc["uncertainty"], "friction fit"))
+
+    def summary(self, doc) -> str:
+        rows = [f"{k:<10} {pm(e['value'], e['stderr'])}" for k, e in doc["estimates"].items()]
+        rows.append(f"RMS angle error {doc['rms_deg']:.3f}°")
+        v = doc["validation"]
+        if "rms_deg" in v:
+            rows.append(f"validation ({v['kind']}): RMS " + ", ".join(
+                f"{c} {r:.3f}°" for c, r in v["rms_deg"].items()))
+        return "\n".join(rows)
+
+
+EXPERIMENT = DoublePendulumRelease()

@@ -111,6 +111,27 @@ def _start_points(params: list[FreeParam], n_starts: int, rng: np.random.Generat
     return starts
 
 
+PROGRESS_SECONDS = 10.0       # long fits say how far they are this often
+
+
+def _watched(residuals, progress, label: str):
+    """``residuals`` that report, every PROGRESS_SECONDS, how many evaluations a start has run."""
+    if progress is None:
+        return residuals
+    state = {"n": 0, "t0": time.perf_counter(), "last": time.perf_counter()}
+
+    def wrapped(x):
+        r = residuals(x)
+        state["n"] += 1
+        now = time.perf_counter()
+        if now - state["last"] >= PROGRESS_SECONDS:
+            state["last"] = now
+            progress(f"{label}: {state['n']} evaluations in {now - state['t0']:.0f} s, "
+                     f"cost {0.5 * float(np.dot(r, r)):.6g}")
+        return r
+    return wrapped
+
+
 def covariance(jac: np.ndarray, residuals: np.ndarray, n_params: int) -> np.ndarray:
     """s² (JᵀJ)⁻¹ through the SVD, so an unidentifiable direction shows as a huge variance."""
     n = len(residuals)
@@ -137,8 +158,9 @@ def fit(residuals: Callable[[np.ndarray], np.ndarray], params: list[FreeParam], 
     starts_log = []
     nfev = 0
     for k, x0 in enumerate(_start_points(params, n_starts, rng)):
+        watched = _watched(residuals, progress, f"  start {k + 1}/{n_starts}")
         try:
-            sol = least_squares(residuals, x0, bounds=(lower, upper), x_scale="jac", diff_step=diff_step,
+            sol = least_squares(watched, x0, bounds=(lower, upper), x_scale="jac", diff_step=diff_step,
                                 max_nfev=max_nfev, method="trf")
         except (FloatingPointError, SysidFailure) as exc:   # a start that breaks the model is a bad start
             starts_log.append({"start": x0.tolist(), "error": str(exc)})

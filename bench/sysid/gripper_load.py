@@ -20,9 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import files
+from bench.files import write_json
 from bench.sysid import logs
-from bench.sysid.common import write_json
 from bench.sysid.errors import SysidError
+from bench.sysid.experiment import Estimate, Experiment
 from bench.sysid.simulators import PlantSimulator, plant_defaults
 
 NAME = "gripper-load"
@@ -94,6 +96,17 @@ def margin_table(capacity: float, loads: list[dict]) -> list[dict]:
 
 def estimate(log: logs.Log, *, drop_window: float = 0.1, overrides: dict | None = None,
              simulate_swings: bool = True, out_dir: str | Path | None = None, progress=None) -> dict:
+    """Capacity and margins from a pull log; with ``out_dir``, write every output there."""
+    est = run_estimate(log, drop_window=drop_window, overrides=overrides,
+                       simulate_swings=simulate_swings, progress=progress)
+    if out_dir is not None:
+        from bench.sysid.run import write_outputs
+        write_outputs(Path(out_dir), est)
+    return est.doc
+
+
+def run_estimate(log: logs.Log, *, drop_window: float = 0.1, overrides: dict | None = None,
+                 simulate_swings: bool = True, progress=None) -> Estimate:
     say = progress or (lambda _m: None)
     let_go = find_let_go(log.t, log["force"], drop_window, log.source)
     cap = let_go["peak_N"]
@@ -106,9 +119,7 @@ def estimate(log: logs.Log, *, drop_window: float = 0.1, overrides: dict | None 
            "margins": margin_table(cap, loads),
            "parameters": {"F_hold_max": cap},
            "uncertainty": {"F_hold_max": let_go["noise_N"]} if math.isfinite(let_go["noise_N"]) else {}}
-    if out_dir is not None:
-        _outputs(Path(out_dir), doc, log)
-    return doc
+    return Estimate(doc, lambda out: _outputs(out, doc, log))
 
 
 def format_table(doc: dict) -> str:
@@ -123,23 +134,21 @@ def format_table(doc: dict) -> str:
 
 
 def _outputs(out: Path, doc: dict, log: logs.Log) -> None:
-    from bench import plant_params as params_file
+    """pull_test.png and report.md."""
     from bench.sysid import plots
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "estimates.json", doc)
-    params_file.save(out / "params.toml", doc["parameters"], uncertainty=doc["uncertainty"],
-                     meta={"source": f"bench sysid {NAME}", "log": doc["log"]})
+    from bench.sysid.report import quality_lines
     plots.lines(out / "pull_test.png", [("force", log.t, log["force"])], "Gripper pull test",
                 "force [N]", hlines=[(f"capacity {doc['capacity_N']:.0f} N", doc["capacity_N"], "red")]
                 + [(m["name"].split(" (")[0], m["peak_N"]) for m in doc["margins"]])
     md = ["# Gripper load: capacity and margins", "", f"Log: `{doc['log']}`", "",
+          *quality_lines(doc),
           "| load case | peak [N] | margin [N] | safety factor | holds |", "|---|---|---|---|---|"]
     for m in doc["margins"]:
         md.append(f"| {m['name']} | {m['peak_N']:.1f} | {m['margin_N']:.1f} | "
                   f"{m['safety_factor']:.2f} | {'yes' if m['holds'] else '**no**'} |")
     md += ["", f"Capacity {doc['capacity_N']:.1f} N (scale noise ≈ {doc['noise_N']:.2g} N), "
            f"let go at t = {doc['drop_time']:.2f} s.", "", "![pull test](pull_test.png)", ""]
-    (out / "report.md").write_text("\n".join(md))
+    files.write_text(out / "report.md", "\n".join(md))
 
 
 def simulate(out_dir: str | Path, *, seed: int = 1, capacity: float = 180.0, rate: float = 100.0,
@@ -173,3 +182,41 @@ def simulate(out_dir: str | Path, *, seed: int = 1, capacity: float = 180.0, rat
            "noise_N": noise, "let_go_time": float(t[i_let]), "log": str(path)}
     truth_path = write_json(out_dir / "truth.json", doc)
     return {**doc, "log": path, "truth_file": truth_path}
+
+
+class GripperLoad(Experiment):
+    name = NAME
+    help = "pull test: gripper capacity and margins against swing loads (§8.1.2)"
+    truth_names = ("F_hold_max",)
+    simulated_files = ("pull.csv", "truth.json")
+    multistart = False
+
+    def add_arguments(self, p, estimate, simulate) -> None:
+        from bench.values import number_arg
+        estimate.add_argument("--drop-window", type=number_arg("--drop-window", low=0, high=10,
+                                                               low_open=True),
+                              default=0.1, metavar="S",
+                              help="the let-go is a fall to half the force within this time")
+        estimate.add_argument("--no-swings", action="store_true",
+                              help="skip simulating the standard swings (Table 8.2 only)")
+        simulate.add_argument("--capacity", type=number_arg("--capacity", low=-1e6, high=1e5),
+                              default=180.0, metavar="N", help="true holding capacity (thesis: 180 N)")
+        simulate.add_argument("--noise", type=number_arg("--noise", low=0, high=1000), default=0.8,
+                              metavar="N", help="scale noise, σ")
+
+    def simulate(self, opts, out_dir, *, seed, truth, overrides) -> dict:
+        return simulate(out_dir, seed=seed, capacity=truth.get("F_hold_max", opts.capacity),
+                        noise=opts.noise)
+
+    def read(self, opts) -> dict:
+        return {"log": read(opts.log)}
+
+    def estimate(self, opts, logs, *, overrides, seed, progress) -> Estimate:
+        return run_estimate(logs["log"], drop_window=opts.drop_window, overrides=overrides,
+                            simulate_swings=not opts.no_swings, progress=progress)
+
+    def summary(self, doc) -> str:
+        return format_table(doc)
+
+
+EXPERIMENT = GripperLoad()

@@ -23,10 +23,12 @@ from typing import Callable
 import numpy as np
 from scipy.signal import savgol_filter
 
+from bench.files import write_json
 from bench.sysid import current_limits, logs, sensing
-from bench.sysid.common import LEAD, TrajectoryProblem, fit_block, write_json
+from bench.sysid.common import LEAD, TrajectoryProblem, fit_block
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit, rms
+from bench.sysid.experiment import Estimate, Experiment, fit_quality, pm, stderr_quality
 from bench.sysid.simulators import (FIT_H_INTERNAL, PlantSimulator, duty_for, fit_step,
                                     robot_parameters)
 
@@ -98,14 +100,19 @@ def simulate(out_dir: str | Path, *, seed: int = 1, volts: float = 5.0, duration
         cur_c = np.where(t_cur >= t_step,
                          np.interp(t_cur - t_step, res["t"], res["motor_current"]), 0.0)
     t = np.arange(len(th1)) / rate
-    cols = {sensing.POT_COLUMN: sensing.measure_pot(th1, seed, rate),
-            sensing.ENC_COLUMN: sensing.measure_encoder(th2, rate)}
+    # the sensor frames come from the SensorSuite (outputs the log does not hold are zero)
     if current_period is None:
-        cols["motor_current"] = sensing.current_counts_to_amps(
-            sensing.measure_current(cur, seed + 1000, rate))
+        counts = sensing.measure({"theta1": th1, "theta2": th2, "motor_current": cur}, t, seed,
+                                 (sensing.POT_COLUMN, sensing.ENC_COLUMN, sensing.CURRENT_COLUMN))
+        cols = {sensing.POT_COLUMN: counts[sensing.POT_COLUMN],
+                sensing.ENC_COLUMN: counts[sensing.ENC_COLUMN],
+                "motor_current": sensing.current_counts_to_amps(counts[sensing.CURRENT_COLUMN])}
     else:
-        amps = sensing.current_counts_to_amps(
-            sensing.measure_current(cur_c, seed + 1000, 1.0 / current_period))
+        cols = sensing.measure({"theta1": th1, "theta2": th2}, t, seed,
+                               (sensing.POT_COLUMN, sensing.ENC_COLUMN))
+        amps = sensing.current_counts_to_amps(sensing.measure(
+            {"motor_current": cur_c}, t_cur, seed + 1000,
+            (sensing.CURRENT_COLUMN,))[sensing.CURRENT_COLUMN])
         cur_path = logs.write_csv(out_dir / "current.csv", t_cur, {"motor_current": amps},
                                   comment=f"bench sysid {NAME} simulate: current every "
                                           f"{current_period * 1e3:g} ms, seed {seed}")
@@ -158,6 +165,18 @@ def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
              overrides: dict | None = None, n_starts: int = 3, seed: int = 0,
              out_dir: str | Path | None = None, progress: Callable[[str], None] | None = None,
              sim=None) -> dict:
+    """Fit the motor and gearbox to a step log; with ``out_dir``, write every output there."""
+    est = run_estimate(log, volts=volts, window=window, overrides=overrides, n_starts=n_starts,
+                       seed=seed, progress=progress, sim=sim)
+    if out_dir is not None:
+        from bench.sysid.run import write_outputs
+        write_outputs(Path(out_dir), est)
+    return est.doc
+
+
+def run_estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
+                 overrides: dict | None = None, n_starts: int = 3, seed: int = 0,
+                 progress: Callable[[str], None] | None = None, sim=None) -> Estimate:
     say = progress or (lambda _m: None)
     base = robot_parameters(overrides)
     duty = duty_for(volts, base)
@@ -263,10 +282,10 @@ def estimate(log: logs.Log, *, volts: float = 5.0, window: float = WINDOW,
            "current_limits": limits,
            "parameters": {**{k: v[k] for k in MOTOR}, **lim_params},
            "uncertainty": {k: result.sigmas[k] for k in MOTOR}}
-    if out_dir is not None:
-        _outputs(Path(out_dir), doc, t, tc, meas, simd, sim_tau_c, tau_meas, tau_ms, ta_all,
-                 log, ia, full)
-    return doc
+
+    def write(out: Path) -> None:
+        _outputs(out, doc, t, tc, meas, simd, sim_tau_c, tau_meas, tau_ms, ta_all, log, ia, full)
+    return Estimate(doc, write)
 
 
 def _outputs(out: Path, doc, t, tc, meas, simd, sim_tau_c, tau_meas, tau_ms, t_all, log, i0,
@@ -299,7 +318,7 @@ def _outputs(out: Path, doc, t, tc, meas, simd, sim_tau_c, tau_meas, tau_ms, t_a
                                [simd["theta1"], simd["theta2"], simd["motor_current"]],
                                {"theta1": deg, "theta2": deg}, {"theta1": "deg", "theta2": "deg",
                                                                 "motor_current": "A"},
-                               table, extra, source=f"bench sysid {NAME}")
+                               table, extra)
     plots.lines(out / "torque_eq6_1.png",
                 [("from current (eq 6.1)", tc, tau_meas), ("model (own speed)", tc, sim_tau_c),
                  ("model (measured speed)", tc, tau_ms)],
@@ -309,3 +328,67 @@ def _outputs(out: Path, doc, t, tc, meas, simd, sim_tau_c, tau_meas, tau_ms, t_a
                  ("θ1 measured", t_all, log["theta1"][i0:] * deg), ("θ1 fitted model", t_all, full["theta1"] * deg)],
                 "Motor step, whole log (fitted on the shaded window)", "angle [deg]",
                 vspan=(0.0, doc["window_s"]))
+
+
+class MotorStep(Experiment):
+    name = NAME
+    help = "0 → 5 V step on the hanging robot: k_m, R_m, eta_gear, current limits (§6.3)"
+    truth_names = ("k_m", "R_m", "eta_gear", "I_peak", "I_cont", "t_peak")
+    simulated_files = ("step.csv", "current.csv", "truth.json")
+    seconds_per_log_second = 0.0       # the fit covers --window, not the whole log
+
+    def add_arguments(self, p, estimate, simulate) -> None:
+        from bench.values import number_arg
+        p.add_argument("--volts", type=number_arg("--volts", low=-1000, high=1000), default=5.0,
+                       metavar="V", help="step voltage (duty = V / V_supply)")
+        estimate.add_argument("--current-log", type=Path, metavar="FILE",
+                              help="the current in its own CSV (t, motor_current; e.g. ESCON "
+                                   "Studio's 15.7 ms log on the same clock) instead of a column "
+                                   "of --log")
+        estimate.add_argument("--window", type=number_arg("--window", low=0, high=60,
+                                                          low_open=True),
+                              default=WINDOW, metavar="S",
+                              help="transient fitted after the step (thesis: 0–1.25 s)")
+        simulate.add_argument("--duration", type=number_arg("--duration", low=0, high=600,
+                                                            low_open=True),
+                              default=3.0, metavar="S", help="logged after the step")
+        simulate.add_argument("--pre", type=number_arg("--pre", low=0, high=60), default=0.5,
+                              metavar="S", help="logged before the step")
+        simulate.add_argument("--current-period", type=number_arg("--current-period", low=0,
+                                                                  high=1, low_open=True),
+                              default=None, metavar="S",
+                              help="write the current to its own current.csv every S seconds "
+                                   "(ESCON Studio: 0.0157) instead of a step.csv column")
+
+    def input_files(self, opts) -> list[Path]:
+        return [Path(f) for f in (opts.log, getattr(opts, "current_log", None)) if f is not None]
+
+    def simulate(self, opts, out_dir, *, seed, truth, overrides) -> dict:
+        return simulate(out_dir, seed=seed, volts=opts.volts, duration=opts.duration,
+                        pre=opts.pre, truth=truth, overrides=overrides,
+                        current_period=opts.current_period)
+
+    def read(self, opts) -> dict:
+        return {"log": read(opts.log, getattr(opts, "current_log", None))}
+
+    def estimate(self, opts, logs, *, overrides, seed, progress) -> Estimate:
+        return run_estimate(logs["log"], volts=opts.volts, window=opts.window,
+                            overrides=overrides, n_starts=opts.starts, seed=seed,
+                            progress=progress)
+
+    def predicted_seconds(self, opts, logs) -> float:
+        return 4.0 * min(opts.window, logs["log"].duration) * (opts.starts or 1)
+
+    def quality(self, doc) -> list[str]:
+        return (fit_quality(doc["fit"]["metrics"], "motor fit", angle_channels=("theta2", "motor_current"))
+                + stderr_quality(doc["uncertainty"], "motor fit"))
+
+    def summary(self, doc) -> str:
+        est = {**doc["estimates"], "k_m*eta": doc["k_m_eta"]}
+        rows = [f"{k:<10} {pm(e['value'], e['stderr'])}" for k, e in est.items()]
+        rows.append(f"RMS angle error {doc['fit']['rms_deg']:.3f}°")
+        rows.append(current_limits.limits_line(doc["current_limits"]))
+        return "\n".join(rows)
+
+
+EXPERIMENT = MotorStep()

@@ -19,11 +19,12 @@ from typing import Callable
 
 import numpy as np
 
+from bench.files import write_json
 from bench.sysid import logs, sensing
-from bench.sysid.common import (TrajectoryProblem, detect_release, fit_block, initial_rate,
-                                write_json)
+from bench.sysid.common import TrajectoryProblem, detect_release, fit_block, initial_rate
 from bench.sysid.errors import SysidError
 from bench.sysid.estimator import FreeParam, fit
+from bench.sysid.experiment import Estimate, Experiment, fit_quality, pm, stderr_quality
 from bench.sysid.simulators import (RELEASE_H_INTERNAL, PlantSimulator, plant_defaults,
                                     release_step, with_overrides)
 
@@ -55,8 +56,9 @@ def read(path: str | Path) -> logs.Log:
 def simulate(out_dir: str | Path, *, seed: int = 1, theta0_deg: float = 30.0, duration: float = 20.0,
              hold: float = 0.5, rate: float = 100.0, truth: dict | None = None, link: dict | None = None,
              name: str = "release", sim=None) -> dict:
-    """A release on the bench: plant + pot model (quantisation, noise), seeded; writes
-    ``<name>.csv`` (t, theta1) and ``<name>_truth.json`` (``truth.json`` for the default name)."""
+    """A release on the bench: the plant's outputs through the seeded SensorSuite (the pot's
+    quantisation and noise); writes ``<name>.csv`` (t, theta1 in rad, as the pot reads it) and
+    ``<name>_truth.json`` (``truth.json`` for the default name)."""
     out_dir = Path(out_dir)
     params = single_link_parameters(link)
     params.update(truth or {})
@@ -64,14 +66,15 @@ def simulate(out_dir: str | Path, *, seed: int = 1, theta0_deg: float = 30.0, du
     own = sim is None
     sim = sim or PlantSimulator(step=1.0 / rate)
     try:
-        res = sim.run(params, duration, ["theta1"])
+        res = sim.run(params, duration, list(sensing.SUITE_INPUTS))
     finally:
         if own:
             sim.close()
+    # held still before the release: the plant's first sample repeated
     n_hold = int(round(hold * rate))
-    theta_true = np.concatenate([np.full(n_hold, params["theta1_0"]), res["theta1"]])
-    t = np.arange(len(theta_true)) / rate
-    counts = sensing.measure_pot(theta_true, seed, rate)
+    outputs = {k: np.concatenate([np.full(n_hold, v[0]), v]) for k, v in res.items() if k != "t"}
+    t = np.arange(len(outputs["theta1"])) / rate
+    counts = sensing.measure(outputs, t, seed, (sensing.POT_COLUMN,))[sensing.POT_COLUMN]
     theta_meas = sensing.pot_counts_to_rad(counts)
     csv_path = logs.write_csv(out_dir / f"{name}.csv", t, {"theta1": theta_meas},
                               comment=f"bench sysid {NAME} simulate, seed {seed}")
@@ -193,7 +196,19 @@ def fit_model(sim, base: dict, t: np.ndarray, theta: np.ndarray, model: str, *, 
 def estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int = 3, seed: int = 0,
              validate: logs.Log | None = None, out_dir: str | Path | None = None,
              progress: Callable[[str], None] | None = None) -> dict:
-    """Fit both friction models to a release log; returns the result document (see docs/sysid.md)."""
+    """Fit both friction models to a release log; returns the result document (see docs/sysid.md)
+    and, with ``out_dir``, writes every output there."""
+    est = run_estimate(log, link=link, sim=sim, n_starts=n_starts, seed=seed, validate=validate,
+                       progress=progress)
+    if out_dir is not None:
+        from bench.sysid.run import write_outputs
+        write_outputs(Path(out_dir), est)
+    return est.doc
+
+
+def run_estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int = 3,
+                 seed: int = 0, validate: logs.Log | None = None,
+                 progress: Callable[[str], None] | None = None) -> Estimate:
     say = progress or (lambda _m: None)
     base = single_link_parameters(link)
     t, theta, t_release = _trimmed(log)
@@ -225,6 +240,8 @@ def estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int
             block["validation"] = _validate(sim, base, model, result, log.source, t, theta,
                                             validate, progress)
             doc[model] = block
+            if model == "coulomb_viscous":
+                check_not_degrees(log, doc, link, sim)
     finally:
         if own:
             sim.close()
@@ -237,10 +254,35 @@ def estimate(log: logs.Log, *, link: dict | None = None, sim=None, n_starts: int
                                  for m in MODELS}}
     doc["parameters"] = {"Fc1": cv["Fc"], "fv1": cv["fv"]}
     doc["uncertainty"] = {"Fc1": cv["Fc_stderr"], "fv1": cv["fv_stderr"]}
-    if out_dir is not None:
+
+    def write(out: Path) -> None:
         from bench.sysid import report
-        report.pendulum_release_outputs(Path(out_dir), doc, t, theta, fitted)
-    return doc
+        report.pendulum_release_outputs(out, doc, t, theta, fitted)
+    return Estimate(doc, write)
+
+
+def check_not_degrees(log: logs.Log, doc: dict, link: dict | None, sim) -> None:
+    """A swing logged in degrees under the radian column ``theta1`` can lie within the pot's
+    ±2.3 rad, and then no range check sees it; the fit does: read as radians the swing is a
+    different pendulum the model cannot follow. When the fit is far from the noise, the same
+    log read as degrees is fitted once more; if that explains it far better, the log is refused.
+    """
+    cv = doc["coulomb_viscous"]
+    if log.columns_used.get("theta1") != "theta1" or cv["fit"]["residual_std"] < 5.0:
+        return
+    as_deg = logs.Log(log.t, {"theta1": np.radians(log["theta1"])}, log.source,
+                      {"theta1": "theta1_deg"})
+    try:
+        t, theta, _ = _trimmed(as_deg)
+        _, res = fit_model(sim, single_link_parameters(link), t, theta, "coulomb_viscous",
+                           n_starts=1, seed=0)
+    except SysidError:
+        return
+    if res.residual_std < 0.2 * cv["fit"]["residual_std"]:
+        raise SysidError(f"{log.source}: column 'theta1' fits as radians with residuals "
+                         f"{cv['fit']['residual_std']:.0f}x the pot's noise, as degrees "
+                         f"{res.residual_std:.1f}x: looks like degrees (give it as theta1_deg, "
+                         "or convert to radians)")
 
 
 SETTLED_DEG = 0.5
@@ -291,3 +333,65 @@ def _validate(sim, base: dict, model: str, result, source: str, t: np.ndarray, t
             "predicted_s": [float(t[half]), float(t[-1])],
             "rms_deg": math.degrees(float(np.sqrt(np.mean(err ** 2)))),
             "friction_first_half": fr}
+
+
+class PendulumRelease(Experiment):
+    name = NAME
+    help = ("single link released from an angle: pivot friction, Coulomb+viscous vs "
+            "viscous-only (thesis §6.1)")
+    truth_names = ("Fc1", "fv1")
+    simulated_files = ("release.csv", "truth.json")
+    seconds_per_log_second = 0.05
+
+    def add_arguments(self, p, estimate, simulate) -> None:
+        from bench.values import number_arg
+        estimate.add_argument("--validate", type=Path, metavar="FILE",
+                              help="a second release log to validate on (default: the second half)")
+        simulate.add_argument("--theta1", type=number_arg("--theta1", low=-120, high=120),
+                              default=30.0, metavar="DEG", help="release angle")
+        simulate.add_argument("--duration", type=number_arg("--duration", low=0, high=3600,
+                                                            low_open=True),
+                              default=20.0, metavar="S", help="swing time logged")
+        simulate.add_argument("--hold", type=number_arg("--hold", low=0, high=60), default=0.5,
+                              metavar="S", help="held still before release")
+
+    def input_files(self, opts) -> list[Path]:
+        return [Path(f) for f in (opts.log, getattr(opts, "validate", None)) if f is not None]
+
+    def simulate(self, opts, out_dir, *, seed, truth, overrides) -> dict:
+        return simulate(out_dir, seed=seed, theta0_deg=opts.theta1, duration=opts.duration,
+                        hold=opts.hold, truth=truth, link=overrides)
+
+    def read(self, opts) -> dict:
+        return {"log": read(opts.log),
+                "validate": read(opts.validate) if getattr(opts, "validate", None) else None}
+
+    def estimate(self, opts, logs, *, overrides, seed, progress) -> Estimate:
+        return run_estimate(logs["log"], link=overrides, n_starts=opts.starts, seed=seed,
+                            validate=logs["validate"], progress=progress)
+
+    def quality(self, doc) -> list[str]:
+        cv = doc["coulomb_viscous"]
+        return (fit_quality(cv["metrics"], "Coulomb + viscous fit")
+                + stderr_quality(doc["uncertainty"], "Coulomb + viscous fit"))
+
+    def summary(self, doc) -> str:
+        cv, vo = doc["coulomb_viscous"], doc["viscous_only"]
+        rows = [f"{'model':<20} {'Fc [N m]':>20} {'fv [N m s/rad]':>20} {'RMS [deg]':>10} "
+                f"{'fit [%]':>8} {'valid. RMS':>10}",
+                f"{'Coulomb + viscous':<20} {pm(cv['Fc'], cv['Fc_stderr']):>20} "
+                f"{pm(cv['fv'], cv['fv_stderr']):>20} {cv['rms_deg']:>10.3f} "
+                f"{cv['fit_percent']:>8.2f} {cv['validation'].get('rms_deg', math.nan):>10.3f}",
+                f"{'viscous only':<20} {'-':>20} {pm(vo['fv'], vo['fv_stderr']):>20} "
+                f"{vo['rms_deg']:>10.3f} {vo['fit_percent']:>8.2f} "
+                f"{vo['validation'].get('rms_deg', math.nan):>10.3f}",
+                f"RMS ratio viscous-only / Coulomb+viscous: "
+                f"{doc['rms_ratio_viscous_over_coulomb']:.2f} (thesis: 13.6 / 3.5 = 3.9)"]
+        st = doc["settling_time_s"]
+        rows.append("settles within ±0.5°: " + ", ".join(
+            f"{k.replace('_', ' ')} {'at %.1f s' % v if v is not None else 'not in the log'}"
+            for k, v in st.items()))
+        return "\n".join(rows)
+
+
+EXPERIMENT = PendulumRelease()

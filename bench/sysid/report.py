@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import plant_params as params_file
+from bench import files
 from bench.sysid import plots
-from bench.sysid.common import write_json
 
 
 def _fmt(v: float, s: float | None = None, digits: int = 4) -> str:
@@ -37,14 +36,26 @@ def whiteness_note(fit_json: dict) -> str:
             f"Widened for AR(1) residuals: {wide}.")
 
 
-def _write_common(out: Path, doc: dict, title: str, body: list[str], meta_source: str) -> None:
-    write_json(out / "estimates.json", doc)
-    params_file.save(out / "params.toml", doc["parameters"], uncertainty=doc.get("uncertainty"),
-                     meta={"source": meta_source, "log": doc.get("log", "")})
-    text = [f"# {title}", "", f"Log: `{doc.get('log', '')}`", ""] + body + [
+def quality_lines(doc: dict) -> list[str]:
+    """The fit's own quality verdict, for the top of a report."""
+    q = doc.get("quality")
+    if not q:
+        return []
+    if q["passed"]:
+        return ["Quality check: passed.", ""]
+    head = ("**Quality check FAILED** (accepted with --accept-poor-fit):" if q.get("accepted_anyway")
+            else "**Quality check FAILED**: no params.toml was written.")
+    return [head, "", *(f"- {p}" for p in q["problems"]), ""]
+
+
+def write_report(out: Path, doc: dict, title: str, body: list[str]) -> None:
+    """report.md; estimates.json and params.toml are written by bench.sysid.run.write_outputs."""
+    ignored = doc.get("columns_ignored")
+    text = [f"# {title}", "", f"Log: `{doc.get('log', '')}`", "", *quality_lines(doc)] + (
+        [f"Columns not used: {', '.join(ignored)}.", ""] if ignored else []) + body + [
         "", "Files: `estimates.json` (all numbers), `params.toml` (load into the plant: "
         "`--params params.toml`, see docs/sysid.md), PNG plots.", ""]
-    (out / "report.md").write_text("\n".join(text))
+    files.write_text(out / "report.md", "\n".join(text))
 
 
 def pendulum_release_outputs(out: Path, doc: dict, t: np.ndarray, theta: np.ndarray,
@@ -78,16 +89,15 @@ def pendulum_release_outputs(out: Path, doc: dict, t: np.ndarray, theta: np.ndar
         "Correlations (Coulomb + viscous):", "", *_corr_table(cv["fit"]),
         "", "![fit](release_fit.png)",
     ]
-    _write_common(out, doc, "Pendulum release: pivot friction", body, "bench sysid pendulum-release")
+    write_report(out, doc, "Pendulum release: pivot friction", body)
 
 
 def generic_fit_outputs(out: Path, doc: dict, title: str, png: str, t: np.ndarray,
                         channels: list[tuple[str, str, np.ndarray]], fitted: list[np.ndarray],
-                        scale: dict, units: dict, table: list[str], extra: list[str] = (),
-                        source: str = "") -> None:
+                        scale: dict, units: dict, table: list[str], extra: list[str] = ()) -> None:
     out.mkdir(parents=True, exist_ok=True)
     plots.measured_vs_fitted(out / png, t, channels, {"fitted": fitted}, title, scale, units)
     body = [*table, "", whiteness_note(doc["fit"]["fit"]), "", "Correlations:", "",
             *_corr_table(doc["fit"]["fit"]), "", *extra, "",
             f"![fit]({png})"]
-    _write_common(out, doc, title, body, source)
+    write_report(out, doc, title, body)

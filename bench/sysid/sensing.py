@@ -1,8 +1,9 @@
-"""The sensor facts sysid needs, taken from the bench's sensor models (bench/sensors/).
+"""The sensor facts sysid needs, taken from the bench's sensor suite (bench/sensors/).
 
-Counts <-> SI conversions and simulated measurements both go through bench.sensors (their
-Scale objects are the single source of truth for every signal's scale); this module only picks
-the default models and adds the noise levels the fits weight residuals by.
+Simulated measurements go through `SensorSuite.measure`, the same route the HIL loop uses from
+plant outputs to raw counts; counts <-> SI go through the suite's Scale objects (the single source
+of truth for every signal's scale). This module only adds the noise levels the fits weight
+residuals by and the register ranges the log reader checks counts against.
 """
 
 from __future__ import annotations
@@ -11,57 +12,60 @@ import math
 
 import numpy as np
 
-from bench.sensors import CurrentMonitor, Encoder, Potentiometer
+from bench.sensors import SensorSuite
 from bench.sensors.signals import CURRENT, ENCODER, POT
+from bench.sensors.suite import PLANT_OUTPUTS
 
-_POT = Potentiometer()
-_ENC = Encoder()
-_CUR = CurrentMonitor()
+_SUITE = SensorSuite()
+SCALES = _SUITE.scales
 
 POT_COLUMN, ENC_COLUMN, CURRENT_COLUMN = POT, ENCODER, CURRENT
-POT_RAD_PER_COUNT = abs(_POT.scales[POT].lsb)
-ENC_RAD_PER_COUNT = abs(_ENC.scales[ENCODER].lsb)
-CURRENT_A_PER_COUNT = abs(_CUR.scales[CURRENT].lsb)
-POT_NOISE_COUNTS = _POT.p.noise_lsb
-POT_RANGE_RAD = max(abs(v) for v in _POT.scales[POT].si_range)   # electrical range, ±133°
+POT_RAD_PER_COUNT = abs(SCALES[POT].lsb)
+ENC_RAD_PER_COUNT = abs(SCALES[ENCODER].lsb)
+CURRENT_A_PER_COUNT = abs(SCALES[CURRENT].lsb)
+POT_NOISE_COUNTS = _SUITE.pot.p.noise_lsb
+POT_RANGE_RAD = max(abs(v) for v in SCALES[POT].si_range)   # electrical range, ±133°
+
+# What the plant must output for the suite to make a frame: the sysid runs ask for these.
+SUITE_INPUTS = PLANT_OUTPUTS
+
+
+def register_range(signal: str) -> tuple[int, int]:
+    """The counts a signal's register can hold (pot 0..4095, encoder int32, ...)."""
+    sc = SCALES[signal]
+    return sc.lo, sc.hi
 
 
 def pot_counts_to_rad(counts: np.ndarray) -> np.ndarray:
-    return np.asarray(_POT.scales[POT].to_si(np.asarray(counts, dtype=float)), dtype=float)
+    return np.asarray(SCALES[POT].to_si(np.asarray(counts, dtype=float)), dtype=float)
 
 
 def enc_counts_to_rad(counts: np.ndarray) -> np.ndarray:
     """Encoder counts are relative; a log is taken as zeroed at theta2 = 0 (links aligned)."""
-    return np.asarray(_ENC.scales[ENCODER].to_si(np.asarray(counts, dtype=float)), dtype=float)
+    return np.asarray(SCALES[ENCODER].to_si(np.asarray(counts, dtype=float)), dtype=float)
 
 
 def current_counts_to_amps(counts: np.ndarray) -> np.ndarray:
-    return np.asarray(_CUR.scales[CURRENT].to_si(np.asarray(counts, dtype=float)), dtype=float)
+    return np.asarray(SCALES[CURRENT].to_si(np.asarray(counts, dtype=float)), dtype=float)
 
 
-def _times(n: int, rate: float) -> np.ndarray:
-    return np.arange(n) / rate
+def measure(outputs: dict[str, np.ndarray], t: np.ndarray, seed: int,
+            signals: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Raw counts of ``signals`` for plant outputs sampled at times ``t``, through a seeded
+    SensorSuite (quantisation, noise, saturation exactly as the loop's sensor frames).
 
-
-def measure_pot(theta1: np.ndarray, seed: int, rate: float = 100.0) -> np.ndarray:
-    theta1 = np.asarray(theta1, dtype=float)
-    return Potentiometer(seed=seed).measure({"theta1": theta1}, _times(len(theta1), rate))[POT]
-
-
-def measure_encoder(theta2: np.ndarray, rate: float = 100.0) -> np.ndarray:
-    theta2 = np.asarray(theta2, dtype=float)
-    return Encoder().measure({"theta2": theta2}, _times(len(theta2), rate))[ENCODER]
-
-
-def measure_current(current: np.ndarray, seed: int, rate: float = 100.0) -> np.ndarray:
-    current = np.asarray(current, dtype=float)
-    return CurrentMonitor(seed=seed).measure({"motor_current": current},
-                                             _times(len(current), rate))[CURRENT]
+    ``outputs`` maps plant output names to arrays on ``t``; outputs the suite reads but the
+    experiment did not simulate (e.g. the IMUs of a single-link release) are taken as zero.
+    """
+    t = np.asarray(t, dtype=float)
+    plant = {n: np.asarray(outputs.get(n, np.zeros(len(t))), dtype=float) for n in SUITE_INPUTS}
+    counts = SensorSuite(seed=seed).measure(plant, t)
+    return {s: counts[s] for s in signals}
 
 
 def pot_sigma_rad() -> float:
     """Standard deviation of one pot reading about the true angle (noise plus quantisation)."""
-    return math.sqrt(_POT.p.noise_lsb ** 2 + 1 / 12) * POT_RAD_PER_COUNT
+    return math.sqrt(_SUITE.pot.p.noise_lsb ** 2 + 1 / 12) * POT_RAD_PER_COUNT
 
 
 def enc_sigma_rad() -> float:
@@ -69,4 +73,4 @@ def enc_sigma_rad() -> float:
 
 
 def current_sigma_a() -> float:
-    return math.sqrt(_CUR.p.noise_lsb ** 2 + 1 / 12) * CURRENT_A_PER_COUNT
+    return math.sqrt(_SUITE.current.p.noise_lsb ** 2 + 1 / 12) * CURRENT_A_PER_COUNT
