@@ -81,19 +81,17 @@ def _array_item_line(text: str, table: str, index: int, keys: list[str]) -> int 
     header_line = None
     for i, raw in enumerate(text.splitlines(), start=1):
         m = _HEADER.match(raw)
-        if m and m.group(1).strip('"') == table:
-            count += 1
-            if count == index:
+        ours = bool(m) and m.group(1).strip('"') == table
+        if header_line is None:
+            count += ours
+            if ours and count == index:
                 header_line = i
-                continue
-            if count > index:
-                break
-        elif header_line is not None and _ANY_HEADER.match(raw):
+            continue
+        if _ANY_HEADER.match(raw):  # the item's table has ended
             break
-        if header_line is not None and keys:
-            key, sep, _ = raw.partition("=")
-            if sep and key.strip().strip('"') == keys[0]:
-                return i
+        key, sep, _ = raw.partition("=")
+        if keys and sep and key.strip().strip('"') == keys[0]:
+            return i
     return header_line
 
 
