@@ -9,12 +9,13 @@ in bench/scenario/sections.py). Every mistake is a ScenarioError `FILE:LINE: sec
 or `--set KEY: reason` for an override.
 """
 
+from bench.scenario.args import add_override_arguments, scenario_from_args
 from bench.scenario.errors import ScenarioError
 from bench.scenario.model import (SET_FLAG, Override, Scenario, from_tables, load,
                                   parse_override, parse_overrides)
 from bench.scenario.schema import (REQUIRED, SECTIONS, ArraySection, Key, Section, TableSection,
                                    register_section)
 
-__all__ = ["ArraySection", "Key", "Override", "REQUIRED", "SECTIONS", "SET_FLAG",
+__all__ = ["add_override_arguments", "scenario_from_args", "ArraySection", "Key", "Override", "REQUIRED", "SECTIONS", "SET_FLAG",
            "Scenario", "ScenarioError", "Section", "TableSection", "from_tables", "load",
            "parse_override", "parse_overrides", "register_section"]

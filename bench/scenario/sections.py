@@ -13,7 +13,7 @@ from functools import cache
 from pathlib import Path
 
 from bench.scenario.errors import ScenarioError, suggest
-from bench.scenario.schema import (REQUIRED, ArraySection, Context, Key, TableSection,
+from bench.scenario.schema import (REQUIRED, ArraySection, Key, TableSection,
                                    register_section)
 
 MAX_DURATION = 86400.0  # s: a day of bench time is the longest run a scenario may ask for

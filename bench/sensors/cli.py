@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from bench.errors import UserError
+from bench.scenario.args import add_override_arguments, scenario_from_args
 
 
 def register(subparsers) -> None:
@@ -55,27 +56,16 @@ def register(subparsers) -> None:
                     "overrides and faults it declares. Exit 2 with file, line, key and reason "
                     "on any mistake (a misspelt table such as [[faluts]] included).")
     check.add_argument("scenario", type=Path, metavar="TOML", help="the scenario file")
-    check.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                       help="override one scenario value (repeatable), e.g. "
-                            "--set sensors.pot.noise_lsb=3")
-    check.add_argument("--faults", action="append", default=[], type=Path, metavar="TOML",
-                       help="add the [[faults]] tables of another file (repeatable)")
+    add_override_arguments(check)
     check.add_argument("--json", action="store_true", help="print the parsed faults as JSON")
     check.set_defaults(func=cmd_check)
 
 
-def _scenario(path: Path | None, sets=(), faults_files=()):
+def _scenario(path: Path | None, args=None):
     """The checked Scenario (bench.scenario: errors name file, line and key), or None."""
     if path is None:
         return None
-    from bench.scenario import load
-
-    scn = load(path)
-    if sets:
-        scn = scn.with_overrides(sets)
-    for extra in faults_files:
-        scn = scn.add_faults_from(extra)
-    return scn
+    return scenario_from_args(path, args)
 
 
 def _params(scn):
@@ -114,7 +104,7 @@ def cmd_scales(args) -> int:
 
 
 def cmd_check(args) -> int:
-    scn = _scenario(args.scenario, args.set, args.faults)
+    scn = _scenario(args.scenario, args)
     faults = scn.faults
     if args.json:
         print(json.dumps([{"index": f.index, "kind": f.kind, "target": f.target,
