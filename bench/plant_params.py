@@ -14,76 +14,67 @@ Format (TOML or JSON, chosen by suffix; see docs/CONTRACTS.md "Parameter files")
     source = "bench sysid pendulum-release --log release.csv"
 
 JSON holds the same tables as objects. A flat table of name = value is read as [parameters].
+Files are read through bench.textfiles (size bounded, UTF-8, no absurd nesting or integers), so
+a bad file is one line naming it (exit 2), never a traceback.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import tomllib
 from pathlib import Path
 
-from functools import cache
+from bench.errors import UserInputError
+from bench.files import dumps_json, write_text
+from bench.textfiles import key_line, read_json, read_text, read_toml
+
+SUFFIXES = (".toml", ".json")
 
 
-class ParameterFileError(ValueError):
+class ParameterFileError(UserInputError):
     """A parameter file that cannot be used, worded for the user (what and where)."""
 
 
-@cache
-def known_parameters() -> frozenset[str]:
-    """The parameter names the plant accepts, read from the built FMU (their one source of truth).
+def known_parameters(fmu: str | Path | None = None) -> frozenset[str]:
+    """The parameter names the plant accepts: the variable table of the built FMU (``fmu``, or
+    the default one). A file naming anything else is an error, so a typo does not silently leave
+    the plant at its default. Raises bench.plant.FmuNotFoundError when no FMU is built."""
+    from bench.plant.variables import parameter_names
 
-    A file naming anything else is an error, so a typo does not silently leave the plant at its
-    default. Raises bench.plant.FmuNotFoundError (saying how to build) when no FMU is built.
-    """
-    from fmpy import read_model_description
+    return parameter_names(3, fmu)
 
-    from bench.plant import default_fmu_path
-    md = read_model_description(str(default_fmu_path(fmi=3)))
-    return frozenset(v.name for v in md.modelVariables
-                     if v.causality in ("parameter", "structuralParameter"))
+
+def _kind(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise ParameterFileError(f"{path}: parameter files are .toml or .json")
+    return suffix
 
 
 def save(path: str | Path, parameters: dict[str, float], *, uncertainty: dict[str, float] | None = None,
-         meta: dict[str, object] | None = None) -> Path:
+         meta: dict[str, object] | None = None, fmu: str | Path | None = None) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _check_names(parameters, str(path))
+    kind = _kind(path)
+    _check_names(parameters, str(path), fmu)
     tables = {"parameters": {k: float(v) for k, v in parameters.items()}}
     if uncertainty:
         tables["uncertainty"] = {k: float(v) for k, v in uncertainty.items() if k in parameters}
     if meta:
         tables["meta"] = dict(meta)
-    if path.suffix.lower() == ".json":
-        path.write_text(json.dumps(tables, indent=2) + "\n")
-    elif path.suffix.lower() == ".toml":
-        path.write_text(_to_toml(tables))
-    else:
-        raise ParameterFileError(f"{path}: parameter files are .toml or .json")
-    return path
+    return write_text(path, dumps_json(tables) if kind == ".json" else _to_toml(tables))
 
 
-def load(path: str | Path) -> dict[str, float]:
+def load(path: str | Path, fmu: str | Path | None = None) -> dict[str, float]:
     """The [parameters] table of a parameter file, checked against the plant's parameter names."""
-    return load_full(path)["parameters"]
+    return load_full(path, fmu)["parameters"]
 
 
-def load_full(path: str | Path) -> dict[str, dict]:
+def load_full(path: str | Path, fmu: str | Path | None = None) -> dict[str, dict]:
     path = Path(path)
-    if not path.is_file():
+    kind = _kind(path)
+    if not path.is_file() and not path.is_dir():
         raise ParameterFileError(f"{path}: no such parameter file")
-    try:
-        if path.suffix.lower() == ".json":
-            data = json.loads(path.read_text())
-        elif path.suffix.lower() == ".toml":
-            data = tomllib.loads(path.read_text())
-        else:
-            raise ParameterFileError(f"{path}: parameter files are .toml or .json")
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ParameterFileError(f"{path}: not a valid parameter file: {exc}")
-    except UnicodeDecodeError:
-        raise ParameterFileError(f"{path}: not a valid parameter file: not UTF-8 text") from None
+    data = read_json(path, "parameter file") if kind == ".json" else read_toml(path, "parameter file")
     if not isinstance(data, dict):
         raise ParameterFileError(f"{path}: expected a table of parameters")
     if "parameters" not in data:
@@ -91,14 +82,18 @@ def load_full(path: str | Path) -> dict[str, dict]:
     params = data["parameters"]
     if not isinstance(params, dict):
         raise ParameterFileError(f"{path}: [parameters] must be a table of name = value")
+    text = read_text(path, "parameter file") if kind == ".toml" else None
     out: dict[str, float] = {}
     for k, v in params.items():
         if isinstance(v, bool):
             v = float(v)
         if not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-            raise ParameterFileError(f"{path}: parameter {k!r} = {v!r} is not a finite number")
+            line = key_line(text, f"parameters.{k}") or key_line(text, k) if text else None
+            where = f"{path}:{line}" if line else str(path)
+            raise ParameterFileError(f"{where}: parameter {k!r} = {_short(v)} is not a finite "
+                                     "number")
         out[k] = float(v)
-    _check_names(out, str(path))
+    _check_names(out, str(path), fmu)
     for table in ("uncertainty", "meta"):
         if not isinstance(data.get(table, {}), dict):
             raise ParameterFileError(f"{path}: [{table}] must be a table of name = value")
@@ -106,11 +101,16 @@ def load_full(path: str | Path) -> dict[str, dict]:
             "meta": dict(data.get("meta", {}))}
 
 
-def _check_names(params: dict[str, float], where: str) -> None:
-    unknown = sorted(set(params) - known_parameters())
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_names(params: dict[str, float], where: str, fmu=None) -> None:
+    unknown = sorted(set(params) - known_parameters(fmu))
     if unknown:
         raise ParameterFileError(f"{where}: unknown plant parameter(s) {', '.join(unknown)} "
-                         f"(the FMU's names are listed in docs/CONTRACTS.md)")
+                                 f"(see `bench plant info`)")
 
 
 def _to_toml(tables: dict[str, dict]) -> str:

@@ -15,6 +15,14 @@ from bench.cli import main
 REPO = Path(__file__).resolve().parents[1]
 
 
+def run(argv) -> int:
+    """bench's exit code for argv, whether argparse (SystemExit) or a command decides it."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
 def _read_csv(path):
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
@@ -60,19 +68,76 @@ def test_driven_swing_with_a_duty_step(fmu_paths, tmp_path):
     (["--param", "m1=heavy"], "m1"),
     (["--param", "elbow_locked=perhaps"], "elbow_locked"),
     (["--param", "theta1_0=0.1"], "--theta1"),
-    (["--duty", "2"], "[-1, 1]"),
+    (["--param", "m1=1_0"], "m1"),                    # Python's float() would take it
+    (["--param", "Fc1=0.1", "--param", "Fc1=0.2"], "twice"),
+    (["--duty", "2"], "--duty"),
+    (["--duty", "nan"], "--duty"),
     (["--duty-step", "0.5"], "T:U"),
     (["--duty-step", "x:0.1"], "T:U"),
+    (["--duty-step", "0.5:3"], "[-1, 1]"),
     (["--duration", "0"], "--duration"),
+    (["--duration", "0.0001"], "--duration"),       # less than one step
+    (["--duration", "1e9", "--step", "1e-3"], "steps"),
     (["--step", "-1"], "--step"),
+    (["--theta1", "inf"], "--theta1"),
     (["--every", "0"], "--every"),
 ])
 def test_swing_refuses_bad_arguments_cleanly(fmu_paths, tmp_path, capsys, args, message):
-    code = main(["plant", "swing", "--duration", "0.1", "--out", str(tmp_path / "o")] + args)
+    code = run(["plant", "swing", "--duration", "0.1", "--out", str(tmp_path / "o")] + args)
     err = capsys.readouterr().err
     assert code == 2
     assert message in err and "Traceback" not in err
     assert not (tmp_path / "o" / "swing.csv").exists()
+
+
+def test_swing_csv_columns_are_the_simulated_outputs(fmu_paths, tmp_path):
+    """The CSV holds exactly what the library's swing job simulated, every N-th row."""
+    from bench.plant.swing import SwingSpec, run_swing
+
+    out = tmp_path / "s"
+    assert main(["plant", "swing", "--theta1", "20", "--duration", "0.5", "--every", "7",
+                 "--no-plot", "--out", str(out)]) == 0
+    header, data = _read_csv(out / "swing.csv")
+    result = run_swing(SwingSpec(theta1=20.0, duration=0.5, every=7))
+    assert header == ["t"] + result.outputs
+    for i, name in enumerate(header):
+        np.testing.assert_allclose(data[:, i], result.run[name], rtol=1e-9, atol=1e-12,
+                                   err_msg=name)
+
+
+def test_swing_refuses_an_output_folder_that_is_a_file(fmu_paths, tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert run(["plant", "swing", "--duration", "0.1", "--out", str(blocker)]) == 2
+    assert "is a file" in capsys.readouterr().err
+
+
+def test_the_fmu_is_found_by_env_var_or_explicit_path(fmu_paths, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    from bench.plant import FMU_DIR_ENV, FmuNotFoundError, default_fmu_path
+
+    elsewhere = tmp_path / "fmus"
+    elsewhere.mkdir()
+    monkeypatch.setenv(FMU_DIR_ENV, str(elsewhere))
+    with pytest.raises(FmuNotFoundError, match=FMU_DIR_ENV):
+        default_fmu_path(3)
+    assert run(["plant", "info"]) == 2
+    assert FMU_DIR_ENV in capsys.readouterr().err
+    shutil.copy(fmu_paths[2], elsewhere / fmu_paths[2].name)
+    assert default_fmu_path(2) == elsewhere / fmu_paths[2].name
+    assert run(["plant", "info", "--fmi", "2"]) == 0
+    assert str(elsewhere) in capsys.readouterr().out
+    # an explicit path wins over both
+    copy3 = tmp_path / "mine.fmu"
+    shutil.copy(fmu_paths[3], copy3)
+    assert run(["plant", "info", "--fmu", str(copy3)]) == 0
+    assert str(copy3) in capsys.readouterr().out
+    out = tmp_path / "swing"
+    assert run(["plant", "swing", "--fmu", str(copy3), "--duration", "0.05", "--no-plot",
+                "--out", str(out)]) == 0
+    assert (out / "swing.csv").is_file()
+    assert run(["plant", "info", "--fmu", str(tmp_path / "nope.fmu")]) == 2
 
 
 def test_bad_arguments_exit_non_zero_without_traceback(fmu_paths, tmp_path):

@@ -65,3 +65,44 @@ def test_swing_refuses_an_unreadable_or_malformed_parameter_file(tmp_path, capsy
     odd.write_text("uncertainty = 3\n[parameters]\nFc1 = 0.1\n")
     assert main(["plant", "swing", "--params", str(odd), "--out", str(tmp_path / "o")]) == 2
     assert "[uncertainty] must be a table" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("suffix, text", [
+    (".toml", "[parameters]\nFc1 = \"" + "x" * 10_000_000 + "\"\n"),    # a 10 MB field
+    (".json", '{"parameters": {"Fc1": "' + "x" * 10_000_000 + '"}}'),
+    (".toml", "[parameters]\nFc1 = " + "9" * 5000 + "\n"),              # a 5000-digit integer
+    (".json", '{"parameters": {"Fc1": ' + "9" * 5000 + "}}"),
+    (".json", "[" * 100_000 + "]" * 100_000),                          # 100 000 deep
+    (".toml", "[parameters]\nFc1 = " + "[" * 100_000 + "]" * 100_000 + "\n"),
+    (".toml", "[parameters]\nFc1 = 0.1\nFc1 = 0.2\n"),                 # invalid TOML
+    (".json", '{"parameters": {"Fc1": NaN}}'),
+])
+def test_a_hostile_parameter_file_is_one_line_and_exit_2(tmp_path, fmu3_path, suffix, text):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = tmp_path / f"hostile{suffix}"
+    path.write_text(text)
+    from bench.errors import UserInputError
+
+    with pytest.raises(UserInputError):  # never a crash, never a traceback
+        params_file.load(path)
+    proc = subprocess.run([sys.executable, "-m", "bench", "plant", "swing", "--params", str(path),
+                           "--duration", "0.01", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=120,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and len(lines[0]) < 400, lines[:3]
+    assert not (tmp_path / "o").exists()
+
+
+def test_names_are_checked_against_the_fmu_in_use(tmp_path, fmu3_path):
+    """known_parameters is the built FMU's parameter list: every name in it, nothing else."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu3_path))
+    declared = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    assert params_file.known_parameters() == declared
+    assert params_file.known_parameters(fmu3_path) == declared
