@@ -16,6 +16,6 @@ from bench.scenario.model import (SET_FLAG, Override, Scenario, from_tables, loa
 from bench.scenario.schema import (REQUIRED, SECTIONS, ArraySection, Key, Section, TableSection,
                                    register_section)
 
-__all__ = ["add_override_arguments", "scenario_from_args", "ArraySection", "Key", "Override", "REQUIRED", "SECTIONS", "SET_FLAG",
-           "Scenario", "ScenarioError", "Section", "TableSection", "from_tables", "load",
-           "parse_override", "parse_overrides", "register_section"]
+__all__ = ["ArraySection", "Key", "Override", "REQUIRED", "SECTIONS", "SET_FLAG", "Scenario",
+           "ScenarioError", "Section", "TableSection", "add_override_arguments", "from_tables",
+           "load", "parse_override", "parse_overrides", "register_section", "scenario_from_args"]
