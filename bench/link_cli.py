@@ -38,8 +38,9 @@ def register(subparsers) -> None:
                    default=None, metavar="HZ",
                    help="pace the frames at HZ (default: as fast as the link takes them)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND=VALUE[@DIR]",
-                   help="inject a fault at this end (repeatable): drop_messages, corrupt_bytes, "
-                        "drop_bytes (probabilities), latency, jitter (s); DIR both (default), "
+                   help="inject a fault at this end for the whole run (repeatable), checked as a "
+                        "scenario's [[faults]] table: drop_messages, corrupt_bytes, drop_bytes "
+                        "(probabilities in [0, 1]), latency, jitter (s); DIR both (default), "
                         "sensors (outgoing) or actuators (incoming)")
     p.add_argument("--seed", type=int_arg("--seed", low=0), default=0, help="seed of frame contents and faults")
     p.add_argument("--external-peer", action="store_true",
@@ -71,18 +72,17 @@ def _passes(result: dict, max_loss: float) -> bool:
 
 
 def run(args) -> int:
+    from bench.faults import check_byte_faults, link_faults, parse_fault_option
+    from bench.faults.injector import FaultyTransport
     from bench.files import check_output_file, write_json
     from bench.transports import TransportError, open_transport
-    from bench.transports.faults import FaultyTransport, parse_fault_option, split_by_direction
     from bench.transports.linktest import RESULT_KEYS, EchoPeer, LinkBroken, LinkBrokenWith, \
         run_link_test
     from bench.transports.options import options_from_args
 
-    try:
-        fault_opts = [parse_fault_option(f) for f in args.fault]
-        send_faults, recv_faults = split_by_direction(fault_opts, role="bench")
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
+    faults = [parse_fault_option(text, i) for i, text in enumerate(args.fault)]
+    check_byte_faults(faults, args.transport, label=lambda f: f"--fault {args.fault[f.index]!r}")
+    send_faults, recv_faults = link_faults(faults, args.transport, role="bench")
     options = options_from_args(args)
     out = check_output_file(args.json, flag="--json")
     external = args.external_peer or bool(args.port)
@@ -100,7 +100,7 @@ def run(args) -> int:
             peer = EchoPeer(args.transport, options)
             options = peer.bench
         transport = open_transport(args.transport, role="bench", options=options)
-        if send_faults or recv_faults:
+        if faults:
             transport = FaultyTransport(transport, send=send_faults, recv=recv_faults,
                                         seed=args.seed)
         try:

@@ -67,6 +67,8 @@ def unpack(payload) -> list[Msg]:
                              "truncated")
         hd = payload[pos] | (payload[pos + 1] << 8)
         dlc = hd & 0xF
+        if hd >> 4 > MAX_ID:  # 12 bits hold 0..0xfff; an 11-bit CAN id is what pack() takes
+            raise FrameError(f"message {i} has id {hd >> 4:#x}, beyond the 11-bit 0x7ff", "range")
         if dlc > MAX_DLC:
             raise FrameError(f"message {i} (id {hd >> 4:#x}) has dlc {dlc} > 8", "length")
         end = pos + MSG_OVERHEAD + dlc

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bench.transports import open_transport
-from bench.transports.faults import FaultyTransport
+from bench.faults.injector import FaultyTransport
 from bench.transports.linktest import EchoPeer, run_link_test
 
 

@@ -161,8 +161,10 @@ BAD = [
     ({"kind": "stuck", "target": "elbow"}, r"faults\[0\]\.target: unknown sensor target 'elbow'"),
     ({"kind": "drop_messages", "target": "pot", "probability": 0.1},
      r"faults\[0\]\.target: unknown target 'pot' for a drop_messages fault"),
-    ({"kind": "corrupt_bytes", "target": "zenoh", "probability": 0.1},
-     r"faults\[0\]\.target: unknown target 'zenoh' for a corrupt_bytes fault"),
+    ({"kind": "corrupt_bytes", "target": "can", "probability": 0.1},
+     r"faults\[0\]\.target: unknown target 'can' for a corrupt_bytes fault"),
+    ({"kind": "drop_messages", "target": "link", "probability": 1.5},
+     r"faults\[0\]\.probability: must be a probability in \[0, 1\]"),
     ({"kind": "ir_false_positive", "target": "pot"}, r"faults\[0\]\.target: .*IR sensor"),
     ({"kind": "stuck", "target": "pot", "valeu": 1}, r"faults\[0\]\.valeu: unknown field"),
     ({"kind": "dropout", "target": "pot", "probability": 1.5}, r"faults\[0\]\.probability: must be a probability"),
@@ -188,6 +190,31 @@ BAD = [
 def test_bad_fault_tables_name_the_index_and_field(table, message):
     with pytest.raises(FaultSpecError, match=message):
         parse_faults([table])
+
+
+def test_byte_faults_go_where_frames_travel_as_bytes():
+    """One rule for the scenario and the wrapper: the transports whose frames are bytes."""
+    from bench.transports import BYTE_TRANSPORTS, TRANSPORT_NAMES
+    from bench.transports.base import PayloadTransport
+    from bench.transports.options import OPTIONS
+    import importlib
+
+    for name in TRANSPORT_NAMES:
+        module, _, cls = OPTIONS[name].factory.partition(":")
+        carries_bytes = issubclass(getattr(importlib.import_module(module), cls), PayloadTransport)
+        assert (name in BYTE_TRANSPORTS) == carries_bytes, name
+        table = {"kind": "drop_bytes", "target": name, "probability": 0.1}
+        if carries_bytes:
+            assert parse_faults([table])[0].target == name
+        else:
+            with pytest.raises(FaultSpecError, match="unknown target"):
+                parse_faults([table])
+
+
+def test_units_of_fault_values_are_the_sensor_scales_units():
+    from bench.sensors.signals import SIGNAL_UNITS
+
+    assert {n: sc.unit for n, sc in SensorSuite().scales.items()} == SIGNAL_UNITS
 
 
 def test_errors_name_the_right_index_and_are_user_errors():

@@ -174,7 +174,7 @@ def test_corrupt_bytes_are_rejected_by_the_c_decoder(fw, tmp_path, direction):
     n = 3000
     with LinkedPty() as link, EchoFirmware(fw["echo_posix"], link.a_path) as echo:
         res = bench_link_test(link.b_path, tmp_path / "lossy.json", n, "--fault",
-                              f"corrupt_bytes=1e-3@{direction}", "--seed", "7")
+                              f"corrupt_bytes=1e-3@{direction}", "--seed", "7", "--max-loss", "1")
         stats = echo.stop()
     bench = res["transport_stats"]
     assert bench["faults"]["corrupted_bytes"] > 0
@@ -240,17 +240,21 @@ def _invalid_but_framed(rng: random.Random) -> dict[str, bytes]:
     out_of_range = [(cid, data[:4] + b"\xff\xff" + data[6:]) if cid == joints else (cid, data)
                     for cid, data in good]  # pot_adc 65535 > 4095
     payload = frames.pack(good)
+    # a 12-bit id the header can hold but pack() refuses (0x800..0xfff): a frame error, not an
+    # unknown id, however the rest of the frame looks
+    wide_id = bytes((payload[0], payload[1] + 1)) + payload[2:] + \
+        ((0x900 << 4) | 1).to_bytes(2, "little") + b"\x01"
     return {
         "codec": _packet(good[:-1]) + _packet(good + good[:1]) + _packet(out_of_range),
         "unknown_id": _packet([(0x7FF, b"\x01")] + good),
         "empty": _raw_packet(bytes((frames.PROTOCOL_VERSION, 0))),
-        "frame": _raw_packet(payload[:-3]) + _raw_packet(payload + b"\x00"),
+        "frame": _raw_packet(payload[:-3]) + _raw_packet(payload + b"\x00") + _raw_packet(wide_id),
         "version": _raw_packet(bytes((frames.PROTOCOL_VERSION + 1,)) + payload[1:]),
         "truncated": _raw_packet(bytes((frames.PROTOCOL_VERSION,))),
     }
 
 
-EXPECTED_INVALID = {"codec": 3, "unknown_id": 1, "empty": 1, "frame": 2, "version": 1,
+EXPECTED_INVALID = {"codec": 3, "unknown_id": 1, "empty": 1, "frame": 3, "version": 1,
                     "truncated": 1}
 
 

@@ -50,6 +50,32 @@ def test_reports_injected_loss_and_fails_max_loss(tmp_path):
     assert data["faults"]["actuators"]["corrupt_bytes"] == 0.002
 
 
+def test_a_corrupting_link_without_crc_counts_corrupt_frames_and_is_not_ok(tmp_path):
+    """inproc has no CRC: damaged payloads reach the unpacker. Each is counted as corrupt (or
+    rejected by the peer, so lost), the echo peer lives on, and `ok` says the link lost frames."""
+    out = tmp_path / "inproc.json"
+    r = bench("--transport", "inproc", "--frames", "3000", "--json", str(out),
+              "--fault", "corrupt_bytes=0.001", "--seed", "3")
+    assert r.returncode == 3, r.stderr
+    data = json.loads(out.read_text())
+    assert data["ok"] is False and data["error"] is None and data["max_loss"] == 0
+    assert 0 < data["corrupt"] <= data["lost"] < 0.5 * data["sent"]  # the peer kept echoing
+    assert data["received"] + data["lost"] == data["sent"] == 3000
+    # the same run passes once the user allows that much loss
+    r = bench("--transport", "inproc", "--frames", "3000", "--json", str(out),
+              "--fault", "corrupt_bytes=0.001", "--seed", "3", "--max-loss", "0.5")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text())["ok"] is True
+
+
+def test_the_verdict_counts_every_lost_frame_against_max_loss():
+    from bench.link_cli import _passes
+
+    assert _passes({"lost": 0, "sent": 10}, 0.0)
+    assert not _passes({"lost": 1, "sent": 10}, 0.0)
+    assert _passes({"lost": 1, "sent": 10}, 0.1) and not _passes({"lost": 2, "sent": 10}, 0.1)
+
+
 def test_broken_link_exits_non_zero_with_a_clear_message(tmp_path):
     out = tmp_path / "broken.json"
     with LinkedPty() as link:  # a "board" that never answers
@@ -79,13 +105,25 @@ def _main(argv) -> int:
     (["--transport", "can", "--interface", "virtual", "--fault", "drop_bytes=0.1"],
      "drop_messages"),
     (["--transport", "can", "--channel", "/dev/ttyACM0"], "--external-peer"),
+    (["--transport", "serial", "--connect-timeout", "nan"], "--connect-timeout"),
+    (["--transport", "serial", "--drain-timeout", "nan"], "--drain-timeout"),
+    (["--transport", "serial", "--drain-timeout", "0"], "--drain-timeout"),
+    (["--transport", "serial", "--baud", "0"], "--baud"),
+    (["--transport", "can", "--bitrate", "-5"], "--bitrate"),
+    (["--transport", "serial", "--rate", "inf"], "--rate"),
+    (["--transport", "serial", "--max-loss", "1.5"], "--max-loss"),
+    (["--transport", "serial", "--fault", "latency=nan"], "latency=nan"),
+    (["--transport", "zenoh", "--endpoint", "tcp/0.0.0.0:7447"], "all interfaces"),
+    (["--transport", "zenoh", "--bench-id", "a/b"], "--bench-id"),
+    (["--transport", "can", "--can-option", "novalue"], "--can-option"),
 ])
 def test_bad_input_is_a_user_error(tmp_path, capsys, args, message):
     code = _main(["link", "test", *args, "--json", str(tmp_path / "x.json"),
                   "--connect-timeout", "1"])
     err = capsys.readouterr().err
     assert code == 2, err
-    assert message in err
+    error_lines = [line for line in err.splitlines() if "error" in line]
+    assert len(error_lines) == 1 and message in error_lines[0], err  # one line, naming it
     assert "Traceback" not in err
 
 

@@ -42,6 +42,28 @@ def test_unpack_errors_have_kinds():
         assert exc.value.kind == kind, payload
 
 
+@pytest.mark.parametrize("can_id", [0x800, 0x900, 0xFFF])
+def test_unpack_refuses_ids_that_pack_refuses(can_id):
+    """The 12-bit id field holds 0x800..0xfff; pack takes 11-bit ids only, and so must unpack:
+    anything unpack returns packs again (an echo peer re-packs what it received)."""
+    good = frames.pack([(0x201, b"\x01")])
+    wide = bytes((good[0], 2)) + good[2:] + ((can_id << 4) | 1).to_bytes(2, "little") + b"\x02"
+    with pytest.raises(FrameError) as exc:
+        frames.unpack(wide)
+    assert exc.value.kind == "range" and f"{can_id:#x}" in str(exc.value)
+
+
+@settings(max_examples=500, deadline=None, derandomize=True)
+@given(st.binary(min_size=2, max_size=60))
+def test_whatever_unpacks_packs_back_to_the_same_bytes(data):
+    payload = bytes((frames.PROTOCOL_VERSION,)) + data[1:]
+    try:
+        msgs = frames.unpack(payload)
+    except FrameError:
+        return
+    assert frames.pack(msgs) == payload
+
+
 def sensor_frame(seq: int):
     values = {n: 0 for n in codec.signals("sensors")}
     values["seq"] = seq

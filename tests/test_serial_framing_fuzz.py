@@ -252,7 +252,7 @@ int main(int argc, char **argv)
 """
 
 # brp_frame_unpack's codes for the FrameError kinds of protocols.frames.unpack
-C_FRAME_ERRORS = {-4: "truncated", -3: "version", -1: "length"}
+C_FRAME_ERRORS = {-4: "truncated", -3: "version", -2: "range", -1: "length"}
 
 
 def random_frame_payloads(rng: random.Random, count: int) -> list[bytes]:
@@ -352,4 +352,4 @@ def test_c_frame_unpack_agrees_with_python_on_damaged_payloads(c_fuzz):
     assert disagree == []
     # the payloads reach every verdict, so the agreement above covers each path
     kinds = {v.split()[0] for v in py}
-    assert kinds == {"ok", "truncated", "version", "length"}, kinds
+    assert kinds == {"ok", "truncated", "version", "length", "range"}, kinds

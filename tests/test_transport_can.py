@@ -8,7 +8,7 @@ import pytest
 import serial
 
 from bench.transports import TransportError, open_transport
-from bench.transports.faults import FaultyTransport
+from bench.faults.injector import FaultyTransport
 from bench.transports.linktest import sensor_frame
 from bench.transports.pty import LinkedPty
 from protocols import codec

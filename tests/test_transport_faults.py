@@ -4,10 +4,9 @@ import time
 
 import pytest
 
-from bench.faults import parse_faults
+from bench.faults import FaultSpecError, LinkFaults, link_faults, parse_fault_option, parse_faults
+from bench.faults.injector import FaultyTransport
 from bench.transports import TransportError
-from bench.transports.faults import (FaultyTransport, LinkFaults, parse_fault_option,
-                                     split_by_direction)
 from bench.transports.inproc import inproc_pair
 
 CONTROL = ("control", [(0x14, bytes([0, 1, 0, 0, 0]))])
@@ -24,7 +23,7 @@ def _seq(frame):
 def test_parameters_use_the_scenario_kind_names_and_check_ranges():
     assert LinkFaults.of({"drop_messages": 0.1, "latency": 0.002}).latency == 0.002
     assert not LinkFaults.of({}) and LinkFaults.of({"jitter": 0.001})
-    with pytest.raises(ValueError, match="drop_packets"):
+    with pytest.raises(FaultSpecError, match="drop_packets"):
         LinkFaults.of({"drop_packets": 0.1})
     with pytest.raises(ValueError, match="probability"):
         LinkFaults.of({"corrupt_bytes": 1.5})
@@ -33,18 +32,38 @@ def test_parameters_use_the_scenario_kind_names_and_check_ranges():
 
 
 def test_command_line_form():
-    assert parse_fault_option("drop_messages=0.05") == ("drop_messages", 0.05, "both")
-    assert parse_fault_option("latency=0.002@sensors") == ("latency", 0.002, "sensors")
-    for bad in ("drop=0.1", "latency", "latency=fast", "jitter=0.1@upwards",
-                "drop_bytes=2"):
-        with pytest.raises(ValueError):
+    f = parse_fault_option("drop_messages=0.05")
+    assert (f.kind, f.target, f["probability"], f["direction"]) == \
+        ("drop_messages", "link", 0.05, "both")
+    assert parse_fault_option("latency=0.002@sensors")["delay"] == 0.002
+    for bad, message in (("drop=0.1", "KIND"), ("latency", "KIND"), ("latency=fast", "fast"),
+                         ("jitter=0.1@upwards", "direction"), ("drop_bytes=2", "probability"),
+                         ("latency=nan", "finite"), ("latency=-1", ">= 0")):
+        with pytest.raises(FaultSpecError, match=message):
             parse_fault_option(bad)
-    send, recv = split_by_direction([("drop_messages", 0.1, "both"),
-                                     ("latency", 0.003, "actuators")], role="bench")
+    faults = [parse_fault_option("drop_messages=0.1"), parse_fault_option("latency=0.003@actuators")]
+    send, recv = link_faults(faults, "serial", role="bench")
     assert send == LinkFaults(drop_messages=0.1)
     assert recv == LinkFaults(drop_messages=0.1, latency=0.003)
-    send_fw, recv_fw = split_by_direction([("latency", 0.003, "actuators")], role="firmware")
+    send_fw, recv_fw = link_faults(faults[1:], "serial", role="firmware")
     assert send_fw.latency == 0.003 and recv_fw.latency == 0.0
+
+
+def test_one_probability_rule_for_tables_flags_and_parameters():
+    """[0, 1] everywhere: a scenario table, a --fault flag and the wrapper's parameters agree."""
+    for p, ok in ((0.0, True), (1.0, True), (1.0000001, False), (-1e-9, False)):
+        table = {"kind": "drop_messages", "target": "link", "probability": p}
+        outcomes = []
+        for parse in (lambda: parse_faults([table]), lambda: parse_fault_option(f"drop_messages={p!r}"),
+                      lambda: LinkFaults.of({"drop_messages": p}),
+                      lambda: parse_faults([{"kind": "dropout", "target": "pot", "probability": p}])):
+            try:
+                parse()
+                outcomes.append(True)
+            except FaultSpecError as exc:
+                assert "[0, 1]" in str(exc)
+                outcomes.append(False)
+        assert outcomes == [ok] * 4, p
 
 
 def _run_drops(seed, n=2000, p=0.1):

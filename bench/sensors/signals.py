@@ -44,3 +44,13 @@ TARGET_GROUPS: dict[str, tuple[str, ...]] = {
     "current": (CURRENT,),
     **{s: (s,) for s in ALL_SIGNALS},
 }
+
+# SI unit of each signal once converted (Scale.to_si): what a fault's `value` / `magnitude` is in.
+PART_UNITS = {"gyro": "rad/s", "accel": "m/s^2", "mag": "T", "temp": "degC"}
+SIGNAL_UNITS: dict[str, str] = {
+    **{s: PART_UNITS[part] for imu in IMUS for part in IMU_PARTS for s in imu_signals(imu, part)},
+    ENCODER: "rad",  # θ2 relative to the encoder's zero
+    POT: "rad",  # θ1
+    IR: "V",  # at the ADC
+    CURRENT: "A",
+}

@@ -22,11 +22,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, is_dataclass
-from functools import lru_cache
 
 import numpy as np
 
-import bench.faults as _faults  # module import: bench.faults imports bench.sensors.signals
+import bench.faults as _faults
 from bench.sensors.base import as_time, spawn_generators
 from bench.sensors.current_monitor import CurrentMonitor, CurrentMonitorParams
 from bench.sensors.encoder import Encoder, EncoderParams
@@ -34,7 +33,7 @@ from bench.sensors.imu import Imu, ImuParams
 from bench.sensors.ir_line import IrLineSensor, IrParams
 from bench.sensors.potentiometer import Potentiometer, PotParams
 from bench.sensors.scale import Scale, ScaleSet
-from bench.sensors.signals import IR
+from bench.sensors.signals import IR, SIGNAL_UNITS
 from bench.sensors.vibration import ServoVibrationParams
 
 
@@ -180,6 +179,7 @@ class SensorSuite:
         self._inputs = [m.frame_inputs for m in self.models]
         self._windows = [(st.fault.start, st.fault.end) for st in self._fstate]
         self._holds = any(st.fault.kind == "dropout" for st in self._fstate)
+        self._plans: dict[tuple[int, ...], _FramePlan] = {}
 
     @classmethod
     def from_scenario(cls, scenario: Mapping, seed=0, plant_parameters: Mapping | None = None):
@@ -233,6 +233,13 @@ class SensorSuite:
         v = np.array(u) @ self._a_counts
         i = self._noise.row()  # first: it may draw a new block
         v += self._noise.scaled[i]
+        frame = dict(zip(self._names, self._quantised(v)))
+        if self._holds:  # a later dropout window holds the last delivered value
+            self._last = dict(frame)
+        return frame
+
+    def _quantised(self, v: np.ndarray) -> list[int]:
+        """Counts (Python ints) from v = SI / lsb + 0.5 + zero, not yet floored (v is reused)."""
         np.floor(v, out=v)
         wrapped = [(i, (int(v[i]) - lo) % span + lo) for i, lo, span in self._wraps]
         np.minimum(v, self._hi, out=v)
@@ -240,18 +247,26 @@ class SensorSuite:
         counts = v.astype(np.int64).tolist()
         for i, c in wrapped:
             counts[i] = c
-        frame = dict(zip(self._names, counts))
-        if self._holds:  # a later dropout window holds the last delivered value
-            self._last = dict(frame)
-        return frame
+        return counts
 
     def _faulty_frame(self, u: list[float], t: float) -> dict[str, int]:
-        """One frame while a fault is active: the general fault code on a one-row batch."""
-        x = (np.array(u) @ self._a_si + self._c_si)[None, :]
+        """One frame while some fault is active: _apply_faults' effects for one sample, in the
+        same order, drawing the same rows from each fault's Generator (so measure()'s counts)."""
+        active = tuple(k for k, (s, e) in enumerate(self._windows) if s <= t < e)
+        plan = self._plans.get(active) or self._plan(active)
+        v = np.array(u) @ self._a_counts
         i = self._noise.row()  # first: it may draw a new block
-        noise = self._noise.si[i][None, :].copy()
-        mat = self._apply_faults(x, noise, np.array([t]))
-        return dict(zip(self._names, mat[0].tolist()))
+        v += self._noise.scaled[i]
+        if plan.gain is not None:  # noise_scale: factor - 1 more of the noise
+            v += plan.gain * (self._noise.si[i] / self._scaleset.lsb)
+        if plan.shift is not None:  # bias in SI, in counts
+            v += plan.shift
+        counts = self._quantised(v)
+        for effect in plan.effects:
+            effect(counts)
+        frame = dict(zip(self._names, counts))
+        self._last = dict(frame)
+        return frame
 
     def measure(self, plant: Mapping[str, object], t) -> dict[str, np.ndarray]:
         """Sensor frames for plant samples at times t (ascending), faults applied."""
@@ -290,6 +305,70 @@ class SensorSuite:
         self._count_faults(mat, masks, ("dropout",))
         self._last = dict(zip(self._names, mat[-1].tolist()))
         return mat
+
+    # -- per-frame fault effects: what _apply_faults does, for one sample ------------------------
+    def _plan(self, active: tuple[int, ...]) -> "_FramePlan":
+        """The effects of one set of active faults (cached: the set changes rarely)."""
+        n = len(self._names)
+        gain, shift = np.ones(n), np.zeros(n)
+        states = [self._fstate[k] for k in active]
+        for st in states:
+            f, cols = st.fault, self._cols(st.fault.signals)
+            if f.kind == "noise_scale":
+                gain[cols] *= f["factor"]
+            elif f.kind == "bias" and "value" in f.params:
+                shift[cols] += f["value"] / self._scaleset.lsb[cols]
+        effects = [self._frame_effect(st) for kinds in _COUNT_STAGES for st in states
+                   if st.fault.kind in kinds and not (st.fault.kind == "bias"
+                                                       and "counts" not in st.fault.params)]
+        plan = _FramePlan(gain - 1.0 if np.any(gain != 1.0) else None,
+                          shift if np.any(shift != 0.0) else None, effects)
+        self._plans[active] = plan
+        return plan
+
+    def _frame_effect(self, st: _FaultState):
+        """A function applying one count-level fault to a frame's counts (a list, in place)."""
+        f = st.fault
+        names = (IR,) if f.kind == "ir_false_positive" else f.signals
+        cols = [(self._index[n], n, self.scales[n]) for n in names]
+        limit = _limit_int
+        if f.kind == "bias":
+            def effect(c, d=f["counts"]):
+                for i, _, sc in cols:
+                    c[i] = limit(sc, c[i] + d)
+        elif f.kind == "spike":
+            steps = [(i, sc, f["counts"] if "counts" in f.params
+                      else _si_delta_counts(sc, f["magnitude"])) for i, _, sc in cols]
+            sign = {"positive": 1, "negative": -1}.get(f["sign"])
+
+            def effect(c, p=f["probability"]):
+                u = st.rng.random(2)  # the batch path's row for this sample
+                if u[0] < p:
+                    s = sign if sign is not None else (-1 if u[1] < 0.5 else 1)
+                    for i, sc, step in steps:
+                        c[i] = limit(sc, c[i] + s * step)
+        elif f.kind == "ir_false_positive":
+            sc = self.scales[IR]
+            level = limit(sc, f["counts"] if "counts" in f.params else self.ir.blocked_counts)
+
+            def effect(c, p=f["probability"], i=self._index[IR]):
+                if st.rng.random(2)[0] < p:
+                    c[i] = level
+        elif f.kind == "stuck":
+            def effect(c):
+                for i, name, sc in cols:
+                    if "counts" in f.params:
+                        c[i] = limit(sc, f["counts"])
+                    elif "value" in f.params:
+                        c[i] = int(sc.to_counts(f["value"], name))
+                    else:  # the first in-window reading, latched
+                        c[i] = st.latched.setdefault(name, c[i])
+        else:  # dropout
+            def effect(c, p=f["probability"], zero=f["mode"] == "zero"):
+                if st.rng.random(2)[0] < p:
+                    for i, name, _ in cols:
+                        c[i] = 0 if zero else self._last.get(name, c[i])
+        return effect
 
     def _cols(self, names) -> list[int]:
         return [self._index[n] for n in names]
@@ -353,6 +432,24 @@ class SensorSuite:
         return vals[idx][1:]
 
 
+# The count-level fault kinds in the order _apply_faults applies them.
+_COUNT_STAGES = (("bias", "spike", "ir_false_positive"), ("stuck",), ("dropout",))
+
+
+@dataclass
+class _FramePlan:
+    gain: np.ndarray | None  # per signal: noise factor - 1 (None: no noise_scale active)
+    shift: np.ndarray | None  # per signal: SI bias in counts (None: none active)
+    effects: list  # count-level effects, in _apply_faults' order
+
+
+def _limit_int(sc: Scale, c: int) -> int:
+    """Scale.limit for one Python int."""
+    if sc.wrap:
+        return (c - sc.lo) % (sc.hi - sc.lo + 1) + sc.lo
+    return min(max(c, sc.lo), sc.hi)
+
+
 def _si_delta_counts(sc: Scale, delta: float) -> int:
     """An SI step as a whole number of counts (at least one, at most the register's span)."""
     span = sc.hi - sc.lo + 1
@@ -360,14 +457,9 @@ def _si_delta_counts(sc: Scale, delta: float) -> int:
     return n if n != 0 else (1 if delta / sc.lsb > 0 else -1)
 
 
-@lru_cache(maxsize=1)
-def _default_units() -> tuple:
-    return tuple((n, sc.unit) for n, sc in SensorSuite().scales.items())
-
-
 def signal_units() -> dict[str, str]:
-    """SI unit of each signal's converted value (for fault validation and docs)."""
-    return dict(_default_units())
+    """SI unit of each signal's converted value (the table is bench.sensors.signals')."""
+    return dict(SIGNAL_UNITS)
 
 
 def protocol_mismatches(scales: Mapping[str, Scale]) -> list[str]:

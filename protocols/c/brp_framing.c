@@ -148,6 +148,8 @@ int brp_frame_unpack(uint8_t version, const uint8_t *p, size_t len, brp_msg_t *m
             return BRP_ERR_TRUNCATED;
         hd = brp_get_u16(p + pos);
         dlc = (uint8_t)(hd & 0xFu);
+        if ((hd >> 4) > BRP_MAX_ID) /* 12 bits hold 0..0xfff; pack takes 11-bit ids only */
+            return BRP_ERR_RANGE;
         if (dlc > BRP_MAX_DLC)
             return BRP_ERR_LENGTH;
         if (pos + BRP_MSG_OVERHEAD + dlc > len)

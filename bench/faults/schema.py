@@ -1,9 +1,10 @@
-"""Fault injection declared in a scenario: parse and validate its [[faults]] tables.
+"""The one fault schema: every kind, its fields and their rules, the targets and directions.
 
 A scenario (TOML) lists faults as an array of tables; each has a kind, a target, a window
 (start, duration in bench seconds) and kind-specific fields (docs/faults.md). Sensor-level kinds
-are applied by bench.sensors.SensorSuite; transport-level kinds are handed to the transports via
-`transport_faults()`. Every mistake is reported with the table's index and the field's name.
+are applied by bench.sensors.SensorSuite; transport-level kinds by bench.faults.injector
+(through `bench.faults.link.transport_faults()`). `bench link test --fault` is parsed here too.
+Every mistake is reported with the table's index and the field's name.
 """
 
 from __future__ import annotations
@@ -14,23 +15,31 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bench.errors import UserError
-from bench.sensors.signals import TARGET_GROUPS
+from bench.errors import UserInputError
+from bench.sensors.signals import SIGNAL_UNITS, TARGET_GROUPS
+from bench.transports.options import BYTE_TRANSPORTS, TRANSPORT_NAMES
 
 
-class FaultSpecError(UserError, ValueError):
+class FaultSpecError(UserInputError):
     """A fault table is wrong; the message names the table index and the field."""
-
 
 SENSOR_KINDS = ("noise_scale", "bias", "dropout", "stuck", "spike", "ir_false_positive")
 TRANSPORT_KINDS = ("latency", "jitter", "corrupt_bytes", "drop_bytes", "drop_messages")
+BYTE_KINDS = ("corrupt_bytes", "drop_bytes")  # act on wire bytes: only where frames are bytes
 KINDS = SENSOR_KINDS + TRANSPORT_KINDS
+# The number field of each transport kind (its value is the wrapper's parameter of that name).
+TRANSPORT_VALUE_FIELD = {"latency": "delay", "jitter": "std", "corrupt_bytes": "probability",
+                         "drop_bytes": "probability", "drop_messages": "probability"}
 
-TRANSPORTS = ("serial", "zenoh", "can", "inproc")
+TRANSPORTS = TRANSPORT_NAMES
 LINK = "link"  # whichever transport the run uses
-BYTE_TRANSPORTS = ("serial",)
-DIRECTIONS = ("both", "sensors", "actuators")
 IR_TARGETS = ("ir", "ir_adc")
+
+# Directions of a transport fault, and which one each end sends and receives.
+DIRECTIONS = ("both", "sensors", "actuators")
+ROLE_DIRECTIONS = {"bench": ("sensors", "actuators"),  # (what it sends, what it receives)
+                   "firmware": ("actuators", "sensors")}
+MAX_SECONDS = 3600.0  # delays and jitters: under an hour
 
 _NUM = (int, float)
 
@@ -42,7 +51,6 @@ class _Field:
     check: Any = None  # callable(value) -> error text or None
     choices: tuple | None = None
 
-
 _REQUIRED = object()
 
 
@@ -50,8 +58,10 @@ def _nonneg(v):
     return None if v >= 0 else f"must be >= 0, got {v!r}"
 
 
-def _prob(v):
-    return None if 0 < v <= 1 else f"must be a probability in (0, 1], got {v!r}"
+def probability_problem(v):
+    """The one probability rule, for every fault (sensor or transport) and the link wrapper:
+    [0, 1], 0 = never."""
+    return None if 0 <= v <= 1 else f"must be a probability in [0, 1], got {v!r}"
 
 
 def _nonzero(v):
@@ -65,8 +75,10 @@ def _within(limit: float, what: str = ""):
     return check
 
 
-def _seconds(v):
-    return _nonneg(v) or (None if v < 3600 else f"must be under 3600 s, got {v!r}")
+def seconds_problem(v):
+    """Delays and jitters: [0, 3600) s."""
+    return _nonneg(v) or (None if v < MAX_SECONDS else
+                          f"must be under {MAX_SECONDS:g} s, got {v!r}")
 
 
 _SI = _within(1e9, " (SI units)")
@@ -88,20 +100,20 @@ _COMMON = {
 _KIND_FIELDS: dict[str, dict[str, _Field]] = {
     "noise_scale": {"factor": _Field(_NUM, _REQUIRED, lambda v: _nonneg(v) or _within(1e6)(v))},
     "bias": {"value": _Field(_NUM, None, _SI), "counts": _Field(_NUM, None, _int_counts)},
-    "dropout": {"probability": _Field(_NUM, 1.0, _prob),
+    "dropout": {"probability": _Field(_NUM, 1.0, probability_problem),
                 "mode": _Field((str,), "hold", choices=("hold", "zero"))},
     "stuck": {"value": _Field(_NUM, None, _SI), "counts": _Field(_NUM, None, _int_counts)},
     "spike": {"magnitude": _Field(_NUM, None, lambda v: _nonzero(v) or _SI(v)),
               "counts": _Field(_NUM, None, lambda v: _nonzero(v) or _int_counts(v)),
-              "probability": _Field(_NUM, 0.01, _prob),
+              "probability": _Field(_NUM, 0.01, probability_problem),
               "sign": _Field((str,), "both", choices=("both", "positive", "negative"))},
-    "ir_false_positive": {"probability": _Field(_NUM, 1.0, _prob),
+    "ir_false_positive": {"probability": _Field(_NUM, 1.0, probability_problem),
                           "counts": _Field(_NUM, None, _int_counts)},
-    "latency": {"delay": _Field(_NUM, _REQUIRED, _seconds)},
-    "jitter": {"std": _Field(_NUM, _REQUIRED, _seconds)},
-    "corrupt_bytes": {"probability": _Field(_NUM, _REQUIRED, _prob)},
-    "drop_bytes": {"probability": _Field(_NUM, _REQUIRED, _prob)},
-    "drop_messages": {"probability": _Field(_NUM, _REQUIRED, _prob)},
+    "latency": {"delay": _Field(_NUM, _REQUIRED, seconds_problem)},
+    "jitter": {"std": _Field(_NUM, _REQUIRED, seconds_problem)},
+    "corrupt_bytes": {"probability": _Field(_NUM, _REQUIRED, probability_problem)},
+    "drop_bytes": {"probability": _Field(_NUM, _REQUIRED, probability_problem)},
+    "drop_messages": {"probability": _Field(_NUM, _REQUIRED, probability_problem)},
 }
 for _k in TRANSPORT_KINDS:
     _KIND_FIELDS[_k]["direction"] = _Field((str,), "both", choices=DIRECTIONS)
@@ -167,7 +179,7 @@ def _check_field(index: int, name: str, spec: _Field, value):
 def _check_target(index: int, kind: str, target: str) -> None:
     where = _where(index, "target")
     if kind in TRANSPORT_KINDS:
-        allowed = BYTE_TRANSPORTS if kind in ("corrupt_bytes", "drop_bytes") else TRANSPORTS
+        allowed = BYTE_TRANSPORTS if kind in BYTE_KINDS else TRANSPORTS
         allowed = (*allowed, LINK)
         if target not in allowed:
             raise FaultSpecError(f"{where}: unknown target {target!r} for a {kind} fault; "
@@ -184,9 +196,7 @@ def _check_target(index: int, kind: str, target: str) -> None:
 
 def _single_unit(index: int, target: str, name: str) -> None:
     """An SI value must mean one unit: reject it on a target mixing quantities (e.g. imu1)."""
-    from bench.sensors.suite import signal_units  # lazy: the suite imports this module
-
-    units = {signal_units()[s] for s in TARGET_GROUPS[target]}
+    units = {SIGNAL_UNITS[s] for s in TARGET_GROUPS[target]}
     if len(units) > 1:
         raise FaultSpecError(f"{_where(index, name)}: target {target!r} mixes quantities "
                              f"({', '.join(sorted(units))}); give `counts` instead, or target "
@@ -265,37 +275,25 @@ def sensor_faults(faults) -> list[Fault]:
     return [f for f in faults if f.layer == "sensor"]
 
 
-def transport_faults(faults, transport: str | None = None, t: float | None = None,
-                     direction: str | None = None) -> dict[str, float]:
-    """The transport-level faults as transport wrapper parameters.
+def parse_fault_option(text: str, index: int = 0) -> Fault:
+    """``KIND=VALUE[@DIRECTION]`` (``bench link test --fault``) -> a transport Fault on "link"
+    for the whole run, checked by the same rules as a scenario table."""
+    from bench.values import ValueTextError, parse_number
 
-    Keys: drop_messages, corrupt_bytes, drop_bytes (probabilities per message / byte),
-    latency (added delay, s) and jitter (std of the added delay, s); absent kinds are 0.
-    `transport` keeps the faults aimed at it (or at "link"); `t` keeps those active at bench
-    time t; `direction` ("sensors" | "actuators") keeps those for that direction (or "both").
-    Several faults of one kind combine: probabilities as independent events, latencies add,
-    jitters add in quadrature.
-    """
-    out = {"drop_messages": 0.0, "corrupt_bytes": 0.0, "drop_bytes": 0.0,
-           "latency": 0.0, "jitter": 0.0}
-    if transport is not None and transport not in TRANSPORTS:
-        raise ValueError(f"unknown transport {transport!r}; expected one of {', '.join(TRANSPORTS)}")
-    if direction is not None and direction not in ("sensors", "actuators"):
-        raise ValueError(f"direction must be 'sensors' or 'actuators', got {direction!r}")
-    for f in faults:
-        if f.layer != "transport":
-            continue
-        if transport is not None and f.target not in (transport, LINK):
-            continue
-        if t is not None and not f.active(t):
-            continue
-        if direction is not None and f["direction"] not in (direction, "both"):
-            continue
-        if f.kind == "latency":
-            out["latency"] += f["delay"]
-        elif f.kind == "jitter":
-            out["jitter"] = math.hypot(out["jitter"], f["std"])
-        else:
-            q = out[f.kind]
-            out[f.kind] = f["probability"] if q == 0 else 1.0 - (1.0 - q) * (1.0 - f["probability"])
-    return out
+    kind, sep, rest = text.partition("=")
+    kind = kind.strip()
+    if not sep or kind not in TRANSPORT_KINDS:
+        raise FaultSpecError(f"--fault {text!r}: expected KIND=VALUE[@DIRECTION] with KIND one "
+                             f"of {', '.join(TRANSPORT_KINDS)}")
+    value, _, direction = rest.partition("@")
+    try:
+        number = parse_number(value, f"--fault {text!r}")
+    except ValueTextError as exc:
+        raise FaultSpecError(str(exc)) from None
+    table = {"kind": kind, "target": LINK, TRANSPORT_VALUE_FIELD[kind]: number,
+             "direction": direction or "both"}
+    try:
+        return parse_fault(index, table)
+    except FaultSpecError as exc:  # "faults[0].probability: ..." -> "--fault '...': probability: ..."
+        detail = str(exc).removeprefix(f"{_where(index)}.")
+        raise FaultSpecError(f"--fault {text!r}: {detail}") from None

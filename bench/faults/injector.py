@@ -1,121 +1,44 @@
-"""Transport faults as data: message loss, byte corruption and loss, latency and jitter, seeded.
+"""The transport fault wrapper: message loss, byte corruption and loss, latency and jitter, seeded.
 
 ``FaultyTransport`` wraps any transport and applies, separately to what it sends and what it
-receives, the parameters of ``bench.faults.transport_faults()`` (docs/faults.md), as a plain dict
-or a ``LinkFaults``, or a callable ``t -> dict`` so scenario windows open and close on time::
+receives, the parameters of ``bench.faults.link`` (a ``LinkFaults``, a plain dict of them, or a
+callable ``t -> dict`` so scenario windows open and close on time)::
 
     t = FaultyTransport(open_transport("serial", port=p),
                         send={"drop_messages": 0.05}, recv={"corrupt_bytes": 1e-3}, seed=1)
-    t = FaultyTransport.from_scenario(inner, faults, transport="serial", clock=bench_time)
+    t = FaultyTransport.from_scenario(inner, faults, clock=bench_time)
 
 Parameters (SI units), 0 = off:
     drop_messages  probability that a whole frame is lost
-    corrupt_bytes  probability per byte of a random non-zero XOR
-    drop_bytes     probability per byte that it is removed
+    corrupt_bytes  probability per wire byte of a random non-zero XOR
+    drop_bytes     probability per wire byte that it is removed
     latency        added delay, s
     jitter         standard deviation of a further Gaussian delay, s (total delay clipped at 0,
                    so frames can overtake one another, as they would on a real jittery link)
 
-Byte faults act on the byte stream on serial (framing bytes and CRC are hit too, so the decoder
-has to resynchronise) and on each frame's payload on zenoh and inproc. CAN takes no byte faults:
-a CAN controller's CRC drops a damaged frame itself, so use drop_messages there.
+Byte faults go through the payload transport's official byte hooks (``tx_filter`` /
+``rx_filter``), which see the wire bytes: the encoded packets on serial (delimiters and CRC hit
+too, so the decoder has to resynchronise), the frame payloads on zenoh and inproc. CAN takes no
+byte faults: a CAN controller's CRC drops a damaged frame itself, so use drop_messages there.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import heapq
 import itertools
 import math
 import random
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Optional, Union
 
-from bench.transports.base import (Frame, Msg, PayloadTransport, Transport, TransportError,
-                                   TransportOpenError)
-
-
-@dataclass(frozen=True)
-class LinkFaults:
-    drop_messages: float = 0.0
-    corrupt_bytes: float = 0.0
-    drop_bytes: float = 0.0
-    latency: float = 0.0
-    jitter: float = 0.0
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-                raise ValueError(f"fault {f.name}: must be a number, got {v!r}")
-            if f.name in PROBABILITIES and not 0.0 <= v <= 1.0:
-                raise ValueError(f"fault {f.name}: a probability must be in [0, 1], got {v}")
-            if f.name in DELAYS and not 0.0 <= v < 3600.0:
-                raise ValueError(f"fault {f.name}: seconds must be in [0, 3600), got {v}")
-
-    @classmethod
-    def of(cls, spec: Union["LinkFaults", Mapping[str, Any], None]) -> "LinkFaults":
-        if spec is None:
-            return cls()
-        if isinstance(spec, LinkFaults):
-            return spec
-        unknown = set(spec) - set(KINDS)
-        if unknown:
-            raise ValueError(f"unknown transport fault(s) {', '.join(sorted(unknown))}; "
-                             f"kinds: {', '.join(KINDS)}")
-        return cls(**{k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-                      for k, v in spec.items()})
-
-    @property
-    def bytes(self) -> bool:
-        return self.corrupt_bytes > 0 or self.drop_bytes > 0
-
-    def __bool__(self) -> bool:
-        return any(getattr(self, k) > 0 for k in KINDS)
-
-
-KINDS = tuple(f.name for f in dataclasses.fields(LinkFaults))
-PROBABILITIES = ("drop_messages", "corrupt_bytes", "drop_bytes")
-DELAYS = ("latency", "jitter")
-DIRECTIONS = ("both", "sensors", "actuators")
+from bench.faults.link import LinkFaults, always_on, check_byte_faults, link_faults, \
+    transport_faults
+from bench.faults.schema import ROLE_DIRECTIONS, FaultSpecError
+from bench.transports.base import Frame, Msg, PayloadTransport, Transport
+from bench.transports.errors import TransportIOError, TransportOpenError
 
 Spec = Union[LinkFaults, Mapping[str, Any], Callable[[float], Mapping[str, Any]], None]
-
-
-def parse_fault_option(text: str) -> tuple[str, float, str]:
-    """``KIND=VALUE[@DIRECTION]`` (command line) -> (kind, value, direction).
-
-    DIRECTION as in a scenario: both (default), sensors (bench -> firmware) or actuators.
-    """
-    kind, sep, rest = text.partition("=")
-    kind = kind.strip()
-    if not sep or kind not in KINDS:
-        raise ValueError(f"--fault {text!r}: expected KIND=VALUE[@DIRECTION] with KIND one of "
-                         f"{', '.join(KINDS)}")
-    value, _, direction = rest.partition("@")
-    direction = direction or "both"
-    if direction not in DIRECTIONS:
-        raise ValueError(f"--fault {text!r}: direction must be one of {', '.join(DIRECTIONS)}")
-    try:
-        number = float(value)
-    except ValueError:
-        raise ValueError(f"--fault {text!r}: {value!r} is not a number") from None
-    LinkFaults.of({kind: number})  # range check, with the kind named
-    return kind, number, direction
-
-
-def split_by_direction(options: list[tuple[str, float, str]], role: str = "bench"
-                       ) -> tuple[LinkFaults, LinkFaults]:
-    """(send, recv) faults for an end playing ``role`` from parsed --fault options."""
-    out = {"sensors": {}, "actuators": {}}
-    for kind, value, direction in options:
-        for d in (("sensors", "actuators") if direction == "both" else (direction,)):
-            out[d][kind] = value
-    sends = "sensors" if role == "bench" else "actuators"
-    recvs = "actuators" if role == "bench" else "sensors"
-    return LinkFaults.of(out[sends]), LinkFaults.of(out[recvs])
 
 
 class _ByteMangler:
@@ -211,23 +134,21 @@ class FaultyTransport(Transport):
     def from_scenario(cls, inner: Transport, faults, transport: Optional[str] = None,
                       seed: int = 0, clock: Optional[Callable[[], float]] = None
                       ) -> "FaultyTransport":
-        """Apply a scenario's parsed faults (bench.faults.parse_faults) on their windows."""
-        from bench.faults import transport_faults
-
+        """Apply parsed faults (bench.faults.parse_faults) aimed at ``transport`` (default: the
+        inner one's name) on their windows; for the wrapped end's role, its send direction and
+        its receive direction (bench.faults.schema.ROLE_DIRECTIONS)."""
         transport = transport or inner.name
-        if not isinstance(inner, PayloadTransport):
-            byte_faults = [f for f in faults if f.kind in ("corrupt_bytes", "drop_bytes")
-                           and f.target in (transport, "link")]
-            if byte_faults:
-                raise TransportOpenError(
-                    f"{inner.name}: the scenario's {byte_faults[0].kind} fault (faults"
-                    f"[{byte_faults[0].index}]) needs a byte transport (serial, zenoh, inproc); "
-                    "use drop_messages on CAN")
-        sends = "sensors" if inner.role == "bench" else "actuators"
-        recvs = "actuators" if inner.role == "bench" else "sensors"
+        try:
+            check_byte_faults(faults, transport)
+        except FaultSpecError as exc:
+            raise TransportOpenError(str(exc)) from None
+        if always_on(faults):  # fixed parameters, checked once
+            send, recv = link_faults(faults, transport, inner.role)
+            return cls(inner, send=send, recv=recv, seed=seed, clock=clock)
+        sends, receives = ROLE_DIRECTIONS[inner.role]
         return cls(inner,
                    send=lambda t: transport_faults(faults, transport, t=t, direction=sends),
-                   recv=lambda t: transport_faults(faults, transport, t=t, direction=recvs),
+                   recv=lambda t: transport_faults(faults, transport, t=t, direction=receives),
                    seed=seed, clock=clock)
 
     def params(self, direction: str) -> LinkFaults:
@@ -253,7 +174,7 @@ class FaultyTransport(Transport):
     # -- interface -------------------------------------------------------------------------------
     def send(self, kind: str, msgs: list[Msg]) -> None:
         if self._tx_error is not None:
-            raise TransportError(f"{self.name}: delayed send failed: {self._tx_error}")
+            raise TransportIOError(f"{self.name}: delayed send failed: {self._tx_error}")
         p = self.params("tx")
         if self._dropped("tx", p):
             return
@@ -296,7 +217,8 @@ class FaultyTransport(Transport):
         while True:
             now = time.monotonic()
             if self._rx_heap and self._rx_heap[0][0] <= now:
-                return heapq.heappop(self._rx_heap)[2]
+                due, _, frame = heapq.heappop(self._rx_heap)
+                return Frame(frame.kind, frame.msgs, due)  # it arrives when it is due
             if deadline is not None and now >= deadline:
                 return None
             wait = None if deadline is None else deadline - now

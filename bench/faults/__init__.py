@@ -1,0 +1,29 @@
+"""Faults: one package, one schema (docs/faults.md).
+
+    schema    every kind, field, target, direction and rule; parse_faults / parse_fault_option
+    link      transport faults as the link wrapper's parameters (LinkFaults, transport_faults)
+    injector  FaultyTransport, the wrapper that applies them (imported on first use)
+
+Sensor-level faults are applied by bench.sensors.SensorSuite.
+"""
+
+from __future__ import annotations
+
+from bench.faults.link import LinkFaults, check_byte_faults, link_faults, transport_faults
+from bench.faults.schema import (BYTE_KINDS, DIRECTIONS, KINDS, LINK, ROLE_DIRECTIONS,
+                                 SENSOR_KINDS, TRANSPORT_KINDS, Fault, FaultSpecError,
+                                 load_faults, parse_fault, parse_fault_option, parse_faults,
+                                 read_scenario, sensor_faults)
+
+__all__ = ["BYTE_KINDS", "DIRECTIONS", "Fault", "FaultSpecError", "FaultyTransport", "KINDS",
+           "LINK", "LinkFaults", "ROLE_DIRECTIONS", "SENSOR_KINDS", "TRANSPORT_KINDS",
+           "check_byte_faults", "link_faults", "load_faults", "parse_fault", "parse_fault_option",
+           "parse_faults", "read_scenario", "sensor_faults", "transport_faults"]
+
+
+def __getattr__(name: str):
+    if name == "FaultyTransport":  # the wrapper pulls in the transports: only when asked for
+        from bench.faults.injector import FaultyTransport
+
+        return FaultyTransport
+    raise AttributeError(f"module 'bench.faults' has no attribute {name!r}")
