@@ -1,7 +1,9 @@
 """Build the reference firmware for the host: `python -m firmware.build [--build-dir DIR] [--clean]`.
 
 Runs cmake + gcc on firmware/CMakeLists.txt (which compiles protocols/c from its own sources) into
-build/firmware/ and prints the path of each program. Nothing is downloaded. cmake rebuilds only
+build/firmware/: the echo firmware, and the brachiator firmware (its shared library
+libbrachiator.so for in-process use, the POSIX program brachiator_fw, its C tests and timing
+benchmark), and prints the path of each program and of the shared library. Nothing is downloaded. cmake rebuilds only
 what changed, so calling it again is cheap.
 """
 
@@ -17,8 +19,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 DEFAULT_BUILD_DIR = REPO / "build" / "firmware"
-PROGRAMS = ("echo_posix", "test_echo_core")
-LIBRARIES = ("libecho_core.a", "libbrp_protocol.a")
+PROGRAMS = ("echo_posix", "test_echo_core", "brachiator_fw", "test_bra_core", "bench_bra_core")
+LIBRARIES = ("libecho_core.a", "libbrp_protocol.a", "libbra_core.a", "libbrachiator.so")
 
 
 class BuildError(Exception):
@@ -73,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     except BuildError as exc:
         print(f"firmware.build: error: {exc}", file=sys.stderr)
         return 1
-    for name in PROGRAMS:
+    for name in PROGRAMS + ("libbrachiator.so",):
         print(paths[name])
     return 0
 

@@ -94,6 +94,7 @@ extern "C" {
     X(F, pid_ki, 1.0f, "1/s", "eq 7.19 constant coefficient") \
     X(F, pid_tf, 0.05f, "s", "eq 7.19 derivative filter time constant") \
     X(F, pid_gain, 10.0f, "1", "factor on eq 7.19 (1 = as extracted: ~200 ms rise; 10 = the text's ~60 ms)") \
+    X(F, pid_kv, 20.0f, "1/s", "rate feedback v += kv (omega2_ref - omega2_est) (bench addition: eq 7.19 alone is nearly undamped; 0 = the thesis's law)") \
     X(I, ff_enable, 1, "0/1", "feed-forward theta2'' of the table") \
     X(F, dither_amp, 2.5f, "N m", "10 Hz dither torque amplitude (Table 7.2; 0 = off)") \
     X(F, dither_hz, 10.0f, "Hz", "dither frequency") \

@@ -263,7 +263,8 @@ static void control(bra_fw_t *fw, const bra_q_t *q, float dt)
         reference(fw, s->t_ref, &s->ref_theta2, &s->ref_omega2, &s->ref_alpha2);
     }
     if (on) {
-        float v = bra_pid_step(&fw->pid, c, s->ref_theta2 - q->th2, dt);
+        float v = bra_pid_step(&fw->pid, c, s->ref_theta2 - q->th2, dt) +
+                  c->pid_kv * (s->ref_omega2 - q->w2);
         if (c->ff_enable)
             v += s->ref_alpha2;
         s->v = v;
