@@ -54,8 +54,9 @@ def _progress(prefix: str):
 
 def _add_common(p: argparse.ArgumentParser) -> None:
     from bench.values import int_arg
-    p.add_argument("--firmware", default="sil", metavar="RUNG",
-                   help="sil | process | zenoh | serial:PORT | can:INTERFACE[:CHANNEL] (default %(default)s)")
+    p.add_argument("--firmware", default=None, metavar="RUNG",
+                   help="sil | process | zenoh | serial:PORT | can:INTERFACE[:CHANNEL] (default: the "
+                        "scenario's [loop] rung, sil unless it says otherwise)")
     p.add_argument("--seed", type=int_arg("--seed", low=0, high=2**63 - 1), default=None,
                    help="override the scenario's seed")
     p.add_argument("--realtime", action="store_true", help="pace the run on the wall clock (default: lockstep)")
@@ -105,10 +106,13 @@ def _print_summary(verdict, out: Path) -> None:
 def cmd_run(args) -> int:
     from bench.loop.rungs import parse_rung
     from bench.loop.runner import run_scenario
-    parse_rung(args.firmware)
+    if args.firmware:
+        parse_rung(args.firmware)
     scn = load_scenario(args.scenario, args.set, args.faults, args.seed)
+    rung = args.firmware or scn["loop"]["rung"]
+    parse_rung(rung)
     _check_out(args.out, [scn.path])
-    verdict = run_scenario(scn, args.firmware, args.out, realtime=True if args.realtime else None,
+    verdict = run_scenario(scn, rung, args.out, realtime=True if args.realtime else None,
                            progress=_progress(scn.name))
     if sys.stderr.isatty():
         print(file=sys.stderr)
@@ -121,7 +125,8 @@ def cmd_run_suite(args) -> int:
     from bench.loop.rungs import parse_rung
     from bench.loop.runner import run_scenario
     from bench.verdict import write_junit
-    parse_rung(args.firmware)
+    if args.firmware:
+        parse_rung(args.firmware)
     scns = [load_scenario(s, args.set, args.faults, args.seed) for s in args.scenarios]
     names = [s.name for s in scns]
     if len(set(names)) != len(names):
@@ -131,8 +136,9 @@ def cmd_run_suite(args) -> int:
         check_output_file(args.junit, flag="--junit", inputs=[s.path for s in scns])
     verdicts = []
     for i, scn in enumerate(scns, 1):
-        print(f"[{i}/{len(scns)}] {scn.name} @ {args.firmware}", flush=True)
-        v = run_scenario(scn, args.firmware, args.out / scn.name,
+        rung = args.firmware or scn["loop"]["rung"]
+        print(f"[{i}/{len(scns)}] {scn.name} @ {rung}", flush=True)
+        v = run_scenario(scn, rung, args.out / scn.name,
                          realtime=True if args.realtime else None)
         verdicts.append(v)
         print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)

@@ -29,7 +29,10 @@ def test_an_empty_file_gives_the_seeded_defaults(tmp_path):
     assert scn.start == {"theta1": 0.0, "theta2": 0.0, "omega1": 0.0, "omega2": 0.0}
     assert scn.faults == [] and scn.measurements == [] and scn.sensors == {}
     assert scn.transport == "inproc"
-    assert scn.firmware == {"gains": {}, "pre_actuation": False}
+    assert scn.firmware == {"mode": "brachiate", "gains": {}, "pre_actuation": False,
+                            "trajectory": "damper", "config": {}}
+    assert scn["loop"] == {"rung": "sil", "answer_timeout": 0.5, "handshake_timeout": 3.0,
+                           "lost_after": 3}
     assert issubclass(ScenarioError, UserInputError)
 
 
@@ -57,7 +60,7 @@ counts = 4
 name = "serial"
 port = "/dev/ttyUSB0"
 [firmware]
-mode = "swing"
+mode = "position"
 gains = {kp = 2, kd = 0.5}
 pre_actuation = true
 [[measurements]]
@@ -78,8 +81,8 @@ high = 60
     (fault,) = scn.faults
     assert (fault.kind, fault.target, fault["counts"]) == ("bias", "pot", 4)
     assert scn.transport == "serial" and scn.transport_options.port == "/dev/ttyUSB0"
-    assert scn.firmware == {"mode": "swing", "gains": {"kp": 2.0, "kd": 0.5},
-                            "pre_actuation": True}
+    assert scn.firmware == {"mode": "position", "gains": {"kp": 2.0, "kd": 0.5},
+                            "pre_actuation": True, "trajectory": "damper", "config": {}}
     (m,) = scn.measurements
     assert (m.name, m.source, m.unit, m.high) == ("peak", "max(plant.F_orthogonal)", "N", 60.0)
 

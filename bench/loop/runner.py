@@ -33,7 +33,7 @@ def firmware_config(firmware: dict) -> dict:
     if firmware.get("pre_actuation") is not None:
         out["preact_enable"] = int(bool(firmware["pre_actuation"]))
     for k, v in (firmware.get("gains") or {}).items():
-        out[k] = v
+        out[f"pid_{k}"] = v
     for k, v in (firmware.get("config") or {}).items():
         out[k] = v
     return out

@@ -340,12 +340,33 @@ TRANSPORT = register_section(TransportSection("transport", "the medium to the fi
 
 # --- [firmware] -------------------------------------------------------------------------------
 
+FIRMWARE_MODES = ("brachiate", "position", "idle")
+
 FIRMWARE = register_section(TableSection("firmware", "the firmware under test and its settings", (
-    Key("mode", "string", doc="what the firmware does (the loop issue names the modes)"),
-    Key("gains", "numbers", {}, doc="controller gains by name"),
+    Key("mode", "string", "brachiate", choices=FIRMWARE_MODES,
+        doc="brachiate (the Fig 9.3 sequence), position (hold θ2 at `config.pos_theta2_ref`), "
+            "idle (motor off)"),
+    Key("gains", "numbers", {}, doc="PID gains by name: kp, ki, kd, tf, gain (the core's pid_* "
+                                   "fields, docs/firmware.md)"),
     Key("pre_actuation", "bool", False,
         doc="close the gripper early, from the estimated height (ROBOT.md §6)"),
-    Key("trajectory", "string", doc="the reference trajectory's name"),
+    Key("trajectory", "string", "damper", choices=("damper",),
+        doc="the reference trajectory compiled into the firmware"),
+    Key("config", "numbers", {}, doc="any other field of the core's configuration by name "
+                                    "(bra_config_t, docs/firmware.md), SI units"),
+)))
+
+
+# --- [loop] -----------------------------------------------------------------------------------
+
+LOOP = register_section(TableSection("loop", "how the bench drives the firmware (docs/loop.md)", (
+    Key("rung", "string", "sil", doc="the default --firmware rung for this scenario"),
+    Key("answer_timeout", "number", 0.5, unit="s", low=0.0, low_open=True, high=60.0,
+        doc="lockstep: wall time to wait for each actuator answer before the firmware is lost"),
+    Key("handshake_timeout", "number", 3.0, unit="s", low=0.0, low_open=True, high=60.0,
+        doc="wall time to wait for the firmware's HELLO"),
+    Key("lost_after", "integer", 3, low=1, high=1000,
+        doc="real time: frames in a row without an answer before the firmware is lost"),
 )))
 
 
