@@ -48,21 +48,29 @@ def test_defaults_are_robot_md(make_plant):
 
 # --- energy ----------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("pose", [(60.0, 30.0), (-120.0, 90.0)])
+# docs/plant_fmu.md ("Integrator"): the drift each of these swings shows, 10 s at 1 ms
+DRIFT_CLAIMED = {(30.0, 0.0): 1e-13, (60.0, 30.0): 2e-10, (-120.0, 90.0): 2e-10}
+
+
+@pytest.mark.parametrize("pose", list(DRIFT_CLAIMED))
 def test_frictionless_free_swing_conserves_energy(make_plant, pose):
     th1, th2 = map(math.radians, pose)
-    p = make_plant(parameters=dict(FRICTIONLESS, theta1_0=th1, theta2_0=th2, omega1_0=0.5))
-    run = p.simulate(10.0, outputs=["E_kin", "E_pot", "theta2", "omega2"])
+    omega = 0.0 if pose == (30.0, 0.0) else 0.5
+    p = make_plant(parameters=dict(FRICTIONLESS, theta1_0=th1, theta2_0=th2, omega1_0=omega))
+    run = p.simulate(10.0, outputs=["E_kin", "E_pot", "theta1", "theta2", "omega2"])
     e = run["E_kin"] + run["E_pot"]
     m = model_of(p)
     e_rest = m.energies(np.zeros(4))[1]  # the lowest energy: hanging at rest
     drift = np.max(np.abs(e - e[0])) / (e[0] - e_rest)
-    assert drift < 1e-4
-    assert np.ptp(run["theta2"]) > 0.5  # it really swung (chaotically), not stood still
+    assert drift < DRIFT_CLAIMED[pose]
     # and the FMU's energy outputs are the textbook expressions of its own state
-    k, pot = m.energies(np.array([th1, th2, 0.5, 0.0]))
+    k, pot = m.energies(np.array([th1, th2, omega, 0.0]))
     assert run["E_kin"][0] == pytest.approx(k, rel=1e-12)
     assert run["E_pot"][0] == pytest.approx(pot, rel=1e-12)
+    assert np.ptp(run["theta1"]) > 0.5  # it really swung, not stood still
+    if pose == (30.0, 0.0):
+        return
+    assert np.ptp(run["theta2"]) > 0.5  # it really swung (chaotically)
 
 
 # --- linearised periods ------------------------------------------------------------------------
@@ -375,3 +383,110 @@ def test_free_flight_after_detaching_conserves_energy(make_plant):
     e = (run["E_kin"] + run["E_pot"])[1:]
     assert np.max(np.abs(e - e[0])) < 1e-6 * np.max(run["E_kin"])
     assert np.max(run["E_kin"]) > 40.0  # it fell (about g^2 t^2 / 2 per kg after 1 s)
+
+
+def test_pivot_friction_does_not_act_in_free_flight(make_plant):
+    """Once no gripper holds, nothing acts on the robot but gravity: the COM falls at g and the
+    angular momentum about the COM is conserved, however large the pivot friction (it belongs
+    to the gripper on the line)."""
+    p = make_plant(parameters=dict(FRICTIONLESS, Fc1=2.0, fv1=2.0, F_hold_max=1.0,
+                                   theta1_0=0.4, theta2_0=0.5, omega1_0=3.0))
+    names = ["detached", "gripperA_x", "gripperA_y", "theta1", "theta2", "omega1", "omega2",
+             "E_kin", "E_pot"]
+    run = p.simulate(0.6, outputs=names)
+    assert np.all(run["detached"][1:] == 1.0)
+    m = p.parameters
+    th1, th12 = run["theta1"], run["theta1"] + run["theta2"]
+    ax, ay = run["gripperA_x"], run["gripperA_y"]
+    c1 = np.stack([ax + m["lc1"] * np.sin(th1), ay - m["lc1"] * np.cos(th1)])
+    c2 = np.stack([ax + m["l1"] * np.sin(th1) + m["lc2"] * np.sin(th12),
+                   ay - m["l1"] * np.cos(th1) - m["lc2"] * np.cos(th12)])
+    mass = m["m1"] + m["m2"]
+    com = (m["m1"] * c1 + m["m2"] * c2) / mass
+    h = run["t"][1] - run["t"][0]
+    k = slice(2, -1)  # in flight, central differences
+    acc = (com[:, 2:] - 2 * com[:, 1:-1] + com[:, :-2]) / h**2
+    np.testing.assert_allclose(acc[:, 1:], np.array([[0.0], [-m["g"]]]) * np.ones((2, acc.shape[1] - 1)),
+                               atol=1e-5 * m["g"])
+    v1 = (c1[:, 2:] - c1[:, :-2]) / (2 * h)
+    v2 = (c2[:, 2:] - c2[:, :-2]) / (2 * h)
+    vc = (m["m1"] * v1 + m["m2"] * v2) / mass
+    r1, r2 = c1[:, 1:-1] - com[:, 1:-1], c2[:, 1:-1] - com[:, 1:-1]
+    cross = lambda r, v: r[0] * v[1] - r[1] * v[0]  # noqa: E731
+    w1, w12 = run["omega1"][1:-1], (run["omega1"] + run["omega2"])[1:-1]
+    L = (m["m1"] * cross(r1, v1 - vc) + m["m2"] * cross(r2, v2 - vc) + m["I1"] * w1
+         + m["I2"] * w12)[1:]
+    assert abs(L[0]) > 1.0  # it spins
+    assert np.max(np.abs(L - L[0])) < 1e-5 * abs(L[0])
+    e = (run["E_kin"] + run["E_pot"])[k]
+    assert np.max(np.abs(e - e[0])) < 1e-8 * np.max(run["E_kin"])
+
+
+def _stall_torque(m: dict, u: float) -> float:
+    """The motor's torque at stall from ROBOT.md §5 (within the current limit)."""
+    current = u * m["V_supply"] / m["R_m"]
+    assert abs(current) < m["I_cont"]
+    return m["eta_gear"] * m["N_gear"] * m["k_m"] * current
+
+
+def _arch_reactions(m: dict, a, e, b, tau: float):
+    """Forces of the line on grippers A and B of the caught robot at rest, from the statics of
+    the three-hinged arch: each link's moments about the elbow, and the whole robot's forces."""
+    g = np.array([0.0, -m["g"]])
+    c1 = a + m["lc1"] / m["l1"] * (e - a)
+    c2 = e + m["lc2"] / m["l2"] * (b - e)
+    cross = lambda r, f: r[0] * f[1] - r[1] * f[0]  # noqa: E731
+    # unknowns (FAx, FAy, FBx, FBy)
+    A = np.array([[1.0, 0.0, 1.0, 0.0],
+                  [0.0, 1.0, 0.0, 1.0],
+                  [-(a - e)[1], (a - e)[0], 0.0, 0.0],   # link 1 about the elbow
+                  [0.0, 0.0, -(b - e)[1], (b - e)[0]]])  # link 2 about the elbow
+    rhs = np.array([-(m["m1"] + m["m2"]) * g[0], -(m["m1"] + m["m2"]) * g[1],
+                    -cross(c1 - e, m["m1"] * g) + tau,   # the motor turns link 1 back
+                    -cross(c2 - e, m["m2"] * g) - tau])
+    f = np.linalg.solve(A, rhs)
+    return f[:2], f[2:]
+
+
+@pytest.mark.parametrize("jaw_x", [-1.2, 1.3])
+@pytest.mark.parametrize("duty", [0.0, 0.02, -0.015])
+def test_caught_reactions_split_between_the_grippers_as_the_arch_statics(make_plant, jaw_x, duty):
+    probe = make_plant()
+    th1, th2 = _pose_for_jaw_at(model_of(probe), jaw_x, probe.parameters["line_y"])
+    p = make_plant(parameters={"theta1_0": th1, "theta2_0": th2, "obstacle_length": 0.0,
+                               "F_hold_max": 1e6}, inputs={"gripper_cmd": True})
+    p.set_inputs({"motor_enable": True, "motor_duty": duty})
+    p.step(n=20)
+    o = p.get(["caught", "F_x", "F_y", "FB_x", "FB_y", "F_orthogonal", "FB_orthogonal",
+               "gripperA_x", "gripperA_y", "elbow_x", "elbow_y", "ee_x", "ee_y"])
+    assert o["caught"]
+    m = p.parameters
+    fa, fb = _arch_reactions(m, np.array([o["gripperA_x"], o["gripperA_y"]]),
+                             np.array([o["elbow_x"], o["elbow_y"]]),
+                             np.array([o["ee_x"], o["ee_y"]]), _stall_torque(m, duty))
+    weight = (m["m1"] + m["m2"]) * m["g"]
+    np.testing.assert_allclose([o["F_x"], o["F_y"]], fa, rtol=0, atol=1e-6 * weight)
+    np.testing.assert_allclose([o["FB_x"], o["FB_y"]], fb, rtol=0, atol=1e-6 * weight)
+    # level line: the orthogonal components are the vertical ones, and share the weight
+    assert o["F_orthogonal"] + o["FB_orthogonal"] == pytest.approx(weight, rel=1e-9)
+
+
+def test_overload_release_acts_on_a_push_as_well_as_a_pull(make_plant):
+    """Over the top at 8 rad/s the line must pull the robot down: F_orthogonal < 0 (a push on
+    the gripper, m (g - w^2 r) with r the COM's distance). Beyond F_hold_max it lets go too."""
+    base = dict(FRICTIONLESS, elbow_locked=True, theta1_0=math.pi, omega1_0=8.0,
+                obstacle_length=0.0)
+    probe = make_plant(parameters=dict(base, F_hold_max=1e6))
+    m = probe.parameters
+    mass = m["m1"] + m["m2"]
+    r_com = (m["m1"] * m["lc1"] + m["m2"] * (m["l1"] + m["lc2"])) / mass
+    push = mass * (m["g"] - 8.0**2 * r_com)  # the top of the circle, no tangential torque
+    assert push < -200.0
+    assert probe.get("F_orthogonal")["F_orthogonal"] == pytest.approx(push, rel=1e-9)
+    weak = make_plant(parameters=dict(base, F_hold_max=0.6 * abs(push)))
+    weak.step()
+    assert weak.get("detached")["detached"] is True
+    assert any("overload" in line for line in weak.log), weak.log[-3:]
+    strong = make_plant(parameters=dict(base, F_hold_max=1.2 * abs(push)))
+    run = strong.simulate(0.02, outputs=["detached", "F_orthogonal"])
+    assert not np.any(run["detached"]) and np.all(run["F_orthogonal"] < 0)
