@@ -162,7 +162,7 @@ def test_the_resolved_scenario_loads_back_equal(base, tmp_path):
     scn = base.with_overrides([
         f"plant.params_file={tmp_path / 'p.toml'}", "scenario.description=a \"quoted\" ° text",
         "transport.name=can", "transport.bus_options.sleep_after_open=0",
-        "start.omega2_dps=10", "firmware.trajectory=min_energy"]).add_faults_from(extra)
+        "start.omega2_dps=10", "firmware.trajectory=damper"]).add_faults_from(extra)
     out = tmp_path / "run" / "scenario.toml"
     out.parent.mkdir()
     out.write_text(scn.to_toml())
