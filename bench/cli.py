@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "bench.sysid.cli",
     "bench.link_cli",
     "bench.run_cli",
+    "bench.trajectory.cli",
 ]
 
 
