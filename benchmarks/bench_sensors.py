@@ -2,9 +2,12 @@
 
 Figures are ratios against baselines run in the same process, cases interleaved over rounds
 (best round each, the machine being shared):
-- per-frame SensorSuite.sample() against protocols.codec.encode() of the same frame, the other
-  per-frame cost on the bench side of the wire;
-- batched SensorSuite.measure() per frame against per-frame sample() (the batch speed-up);
+- per-frame SensorSuite.sample() (the fast path) against the general path on one-sample batches,
+  SensorSuite.measure(row, t), which is what sample() ran before the fast path (the speed-up);
+- sample() against protocols.codec.encode() + serial framing of the same frame, the other
+  per-frame costs on the bench side of the wire, and the three together against the 50 µs a
+  frame may take for the `sil` aim (>= 200x real time at 100 Hz frames);
+- batched SensorSuite.measure() per frame against per-frame sample();
 - sample() with five active sensor faults against sample() without.
 Run: .venv/bin/python benchmarks/bench_sensors.py
 """
@@ -21,10 +24,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 
 from bench.sensors import SensorSuite  # noqa: E402
 from bench.sensors.synthetic import swing  # noqa: E402
-from protocols import codec  # noqa: E402
+from protocols import codec, frames  # noqa: E402
+from protocols.serial_framing import encode_packet  # noqa: E402
 
-N = 1000
+N = 2000
 ROUNDS = 5
+FRAME_BUDGET = 50e-6  # s per frame for >= 200x real time at 100 Hz
 FAULTS = [{"kind": k, "target": tg, **f} for k, tg, f in (
     ("noise_scale", "pot", {"factor": 3.0}), ("bias", "imu1.gyro", {"value": 0.01}),
     ("spike", "imu2.accel", {"counts": 50, "probability": 0.1}),
@@ -38,37 +43,50 @@ def timed(fn) -> float:
 
 
 def main() -> None:
-    t = np.arange(N) * 1e-3
+    t = np.arange(N) * 1e-2
     plant = swing(t, motor_current=1.0, line_dist=0.1)
     rows = [{k: float(v[i]) for k, v in plant.items()} for i in range(N)]
-    frames = [SensorSuite(seed=1).sample(rows[i], t[i]) | {"bench_time_us": i * 1000, "seq": i}
-              for i in range(N)]
+    frames_ = [SensorSuite(seed=1).sample(rows[i], t[i]) | {"bench_time_us": i * 10_000, "seq": i}
+               for i in range(N)]
+    times = t.tolist()
 
     def per_frame(faults=()):
         suite = SensorSuite(seed=1, faults=faults)
-        return lambda: [suite.sample(rows[i], t[i]) for i in range(N)]
+        return lambda: [suite.sample(rows[i], times[i]) for i in range(N)]
+
+    def one_sample_batches():
+        suite = SensorSuite(seed=1)
+        return lambda: [suite.measure(rows[i], times[i]) for i in range(N)]
 
     cases = {
         "sample": per_frame(),
+        "general": one_sample_batches(),
         "sample_faults": per_frame(FAULTS),
-        "encode": lambda: [codec.encode("sensors", f) for f in frames],
+        "encode": lambda: [codec.encode("sensors", f) for f in frames_],
+        "framing": lambda: [encode_packet(frames.pack(codec.encode("sensors", f)))
+                            for f in frames_],
         "batch": lambda: [SensorSuite(seed=1).measure(plant, t) for _ in range(10)],
     }
-    per = {"sample": N, "sample_faults": N, "encode": N, "batch": 10 * N}
+    per = {k: N for k in cases} | {"batch": 10 * N}
     best = {k: float("inf") for k in cases}
     for r in range(ROUNDS):
         for name, fn in cases.items():
             best[name] = min(best[name], timed(fn) / per[name])
         print(f"round {r + 1}/{ROUNDS} done", file=sys.stderr)
-    s, e, b, f = (best[k] for k in ("sample", "encode", "batch", "sample_faults"))
-    print(f"sensors: sample() per frame          {s * 1e6:8.1f} us  ({1 / s:9.0f} frames/s)")
-    print(f"baseline: codec.encode per frame     {e * 1e6:8.1f} us  ({1 / e:9.0f} frames/s)")
-    print(f"  ratio sample / encode              {s / e:8.1f}")
-    print(f"sensors: measure() batch, per frame  {b * 1e6:8.2f} us  ({1 / b:9.0f} frames/s)")
-    print(f"  batch speed-up over sample()       {s / b:8.1f}x")
-    print(f"sensors: sample() with 5 faults      {f * 1e6:8.1f} us")
-    print(f"  ratio faults / no faults           {f / s:8.2f}")
-    print(f"  sample() share of a 1 kHz tick     {s / 1e-3:8.1%}")
+    s, g, f, e, w, b = (best[k] for k in ("sample", "general", "sample_faults", "encode",
+                                          "framing", "batch"))
+    print(f"sensors: sample() per frame (fast path)     {s * 1e6:8.1f} us  ({1 / s:9.0f} frames/s)")
+    print(f"baseline: general path, 1-sample measure()  {g * 1e6:8.1f} us")
+    print(f"  speed-up of sample() over the general path {g / s:8.1f}x")
+    print(f"baseline: codec.encode per frame            {e * 1e6:8.1f} us")
+    print(f"baseline: encode + pack + COBS/CRC packet   {w * 1e6:8.1f} us")
+    print(f"  ratio sample / (encode + framing)         {s / w:8.2f}")
+    print(f"  sample + encode + framing per frame       {(s + w) * 1e6:8.1f} us "
+          f"({(s + w) / FRAME_BUDGET:.0%} of the {FRAME_BUDGET * 1e6:.0f} us sil budget)")
+    print(f"sensors: measure() batch, per frame         {b * 1e6:8.2f} us  ({1 / b:9.0f} frames/s)")
+    print(f"  batch speed-up over sample()              {s / b:8.1f}x")
+    print(f"sensors: sample() with 5 active faults      {f * 1e6:8.1f} us")
+    print(f"  ratio faults / no faults                  {f / s:8.2f}")
 
 
 if __name__ == "__main__":

@@ -70,6 +70,7 @@ def test_sample_equals_measure_for_any_configuration(run):
 
 FAULTS = [
     {"kind": "noise_scale", "target": "imu1.gyro", "factor": 4.0, "start": 0.5, "duration": 1.0},
+    {"kind": "noise_scale", "target": "imu1_gx", "factor": 3.0, "start": 1.0, "duration": 1.0},
     {"kind": "bias", "target": "imu2.accel", "value": 0.3, "start": 1.0, "duration": 2.0},
     {"kind": "bias", "target": "pot", "counts": -40, "start": 2.5},
     {"kind": "spike", "target": "current", "magnitude": 1.0, "probability": 0.3, "start": 1.5,
