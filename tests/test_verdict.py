@@ -135,3 +135,19 @@ def test_junit_has_one_case_per_measurement_and_failures():
     root = ET.fromstring(junit_text([lost]).split("\n", 1)[1])
     assert root.find(".//failure").get("message").startswith("firmware lost")
     assert any("FAILED" in line for line in summary_lines(lost))
+
+
+def test_two_channel_difference():
+    t = np.linspace(0, 1, 101)
+    truth = np.sin(t)
+    est = truth + 0.01
+    src = Source(t, {"plant.theta1": truth, "telemetry.est_theta1": est},
+                 {"plant.theta1": "rad", "telemetry.est_theta1": "rad", "plant.F": "N"} )
+    src.channels["plant.F"] = t
+    got = evaluate([parse_measurement({"name": "e", "from": "rms_diff(telemetry.est_theta1, plant.theta1)",
+                                       "unit": "deg", "high": 0.6})], src)
+    assert got[0].value == pytest.approx(np.degrees(0.01)) and got[0].passed
+    with pytest.raises(MeasurementError, match="different units"):
+        evaluate([parse_measurement({"name": "e", "from": "rms_diff(plant.F, plant.theta1)", "high": 1})], src)
+    with pytest.raises(MeasurementError, match="takes 2 channels"):
+        parse_measurement({"name": "e", "from": "rms_diff(plant.F)", "high": 1})

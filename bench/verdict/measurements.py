@@ -8,10 +8,14 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from bench.errors import UserInputError
 from bench.verdict.metrics import METRICS, ChannelSource
 
-_CALL = re.compile(r"^\s*([a-z_]+)\s*\(\s*([A-Za-z_][\w]*\.[A-Za-z_][\w]*)\s*((?:,\s*[^,()]+\s*)*)\)\s*$")
+_REF_TEXT = r"[A-Za-z_]\w*\.[A-Za-z_]\w*"
+_CALL = re.compile(r"^\s*([a-z_]+)\s*\(\s*(%s)\s*((?:,\s*[^,()]+\s*)*)\)\s*$" % _REF_TEXT)
+_IS_REF = re.compile(_REF_TEXT)
 _REF = re.compile(r"^\s*([A-Za-z_][\w]*\.[A-Za-z_][\w]*)\s*$")
 
 # Display units a measurement may use instead of its metric's SI unit: (SI, display) -> factor.
@@ -91,7 +95,15 @@ def parse_source(text: str, where: str) -> tuple[str | None, str, tuple]:
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise _err(where, f"unknown function {fn!r}{hint}; known: {', '.join(METRICS)}")
         args = []
-        for a in [x.strip() for x in rest.split(",") if x.strip()]:
+        parts = [x.strip() for x in rest.split(",") if x.strip()]
+        n_ch = METRICS[fn].channels
+        refs = [ref]
+        while len(refs) < n_ch and parts and _IS_REF.fullmatch(parts[0]):
+            refs.append(parts.pop(0))
+        if len(refs) != n_ch:
+            raise _err(where, f"{fn}() takes {n_ch} channels (group.signal), got {len(refs)}")
+        ref = ",".join(refs)
+        for a in parts:
             try:
                 args.append(float(a) if re.fullmatch(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", a)
                             else _raise())
@@ -156,13 +168,17 @@ def _unit_factor(m: Measurement, si: str, where: str) -> float:
     return f
 
 
+def _refs(m: Measurement) -> list[str]:
+    return m.ref.split(",")
+
+
 def result_unit(m: Measurement, source: ChannelSource) -> str:
     if m.metric is None:
         try:
             return source.unit(m.ref)
         except KeyError:
             return ""
-    return METRICS[m.metric].unit(source.unit(m.ref))
+    return METRICS[m.metric].unit(source.unit(_refs(m)[0]))
 
 
 def check(m: Measurement, source: ChannelSource, where: str) -> None:
@@ -173,10 +189,15 @@ def check(m: Measurement, source: ChannelSource, where: str) -> None:
             return
         except KeyError:
             pass
-    try:
-        source.unit(m.ref)
-    except KeyError:
-        raise _err(f"{where}.from", f"no channel or counter {m.ref!r} in this run") from None
+    units = []
+    for ref in _refs(m):
+        try:
+            units.append(source.unit(ref))
+        except KeyError:
+            raise _err(f"{where}.from", f"no channel or counter {ref!r} in this run") from None
+    if len(set(units)) > 1:
+        raise _err(f"{where}.from", f"{' and '.join(_refs(m))} have different units "
+                                    f"({' vs '.join(repr(u) for u in units)})")
     if m.equals is None or m.unit:
         _unit_factor(m, result_unit(m, source), where)
 
@@ -188,7 +209,13 @@ def _value(m: Measurement, source: ChannelSource):
         except KeyError:
             t, v = source.channel(m.ref)
             return float(v[-1]) if len(v) else math.nan
-    t, v = source.channel(m.ref)
+    refs = _refs(m)
+    t, v = source.channel(refs[0])
+    if len(refs) == 2:
+        tb, vb = source.channel(refs[1])
+        if len(t) == 0 or len(tb) == 0:
+            return math.nan
+        return METRICS[m.metric].fn(t, v, np.interp(t, tb, np.asarray(vb, dtype=float)), *m.args)
     return METRICS[m.metric].fn(t, v, *m.args)
 
 

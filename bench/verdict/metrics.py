@@ -29,10 +29,10 @@ class ChannelSource(Protocol):
 class Metric:
     name: str
     fn: Callable
-    n_numbers: tuple[int, int]      # how many numeric arguments after the channel (min, max)
-    unit: Callable[[str], str]      # result unit from the channel's unit
+    n_numbers: tuple[int, int]      # how many numeric arguments after the channel(s) (min, max)
+    unit: Callable[[str], str]      # result unit from the (first) channel's unit
     doc: str
-    needs_channel: bool = True
+    channels: int = 1               # 2: fn(t, a, b_on_t, *numbers), b interpolated onto a's times
 
 
 def _same(u: str) -> str:
@@ -80,9 +80,9 @@ def _step_parts(t, v, t_step):
     before = v[t < t_step]
     after_mask = t >= t_step
     ta, va = t[after_mask], v[after_mask]
-    if len(before) == 0 or len(va) < 10:
+    if len(va) < 10:
         return None
-    start = float(before[-1])
+    start = float(before[-1]) if len(before) else float(va[0])
     tail = max(1, len(va) // 10)
     final = float(np.mean(va[-tail:]))
     return ta, va, start, final
@@ -154,7 +154,18 @@ def _oscillation(t, v, t0=0.0, t1=None):
     return float(np.mean(np.abs(np.diff(ext))) / 2)
 
 
+def _diff(op):
+    def fn(t, a, b, t0=None, t1=None):
+        t, d = _window(t, np.asarray(a, dtype=float) - np.asarray(b, dtype=float), t0, t1)
+        return float(op(d)) if _nonempty(d) else math.nan
+    return fn
+
+
 METRICS: dict[str, Metric] = {m.name: m for m in (
+    Metric("rms_diff", _diff(lambda d: np.sqrt(np.mean(np.square(d)))), (0, 2), _same,
+           "rms of (first - second) [in t0..t1], e.g. an estimate against the truth", channels=2),
+    Metric("max_abs_diff", _diff(lambda d: np.max(np.abs(d))), (0, 2), _same,
+           "largest |first - second| [in t0..t1]", channels=2),
     Metric("max", _reduce(np.max), (0, 2), _same, "largest value [in the window t0..t1]"),
     Metric("min", _reduce(np.min), (0, 2), _same, "smallest value"),
     Metric("max_abs", _reduce(lambda v: np.max(np.abs(v))), (0, 2), _same, "largest magnitude"),
