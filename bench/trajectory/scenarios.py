@@ -104,3 +104,12 @@ def phase2(phase1: Problem, p: dict, catch_pose: tuple[float, float], d1: float,
 
 def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
+
+
+def effective_parameters(pb: Problem, p: dict) -> dict[str, float]:
+    """The plant parameters that reproduce `pb` in the FMU (the scenario's slope and obstacle)."""
+    out = dict(p)
+    out["line_slope"] = pb.slope
+    if pb.obstacle is None:
+        out["obstacle_length"] = 0.0
+    return out
