@@ -47,7 +47,7 @@ def test_degrees_column_and_raw_counts_convert_to_radians(tmp_path):
     deg = read_release(write(tmp_path / "deg.csv", "t,theta1_deg",
                              [(f"{a:.3f}", f"{math.degrees(b):.6f}") for a, b in zip(t, th)]))
     np.testing.assert_allclose(deg["theta1"], th, atol=1e-7)
-    counts = sensing.measure_pot(th, seed=3)
+    counts = sensing.measure({"theta1": th}, t, 3, (sensing.POT_COLUMN,))[sensing.POT_COLUMN]
     raw = read_release(write(tmp_path / "raw.csv", "t,pot_adc",
                              [(f"{a:.3f}", int(c)) for a, c in zip(t, counts)]))
     # within the pot's noise (1.5 LSB) plus half a count, at 5 sigma
@@ -64,7 +64,7 @@ def test_degrees_column_and_raw_counts_convert_to_radians(tmp_path):
     ("no_t", "no time column 't'"),
     ("short", "too short"),
     ("short_time", "too short"),
-    ("text", "is not a number"),
+    ("text", "not a number"),
     ("ragged", "fields"),
     ("empty_cell", "is empty"),
     ("millis", "milliseconds"),
@@ -151,6 +151,14 @@ def test_cli_exit_2_with_message(tmp_path, capsys, case, expect):
     assert not (tmp_path / "o.json").exists()
 
 
+def cli(argv) -> int:
+    """bench's exit code, argparse's own refusals (SystemExit 2) included."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
 def test_cli_usage_errors_exit_2(tmp_path, capsys):
     assert main(["sysid", "pendulum-release"]) == 2
     assert "needs --log" in capsys.readouterr().err
@@ -198,17 +206,19 @@ def test_arbitrary_csv_gives_a_log_or_a_sysid_error(tmp_path_factory, header, ro
 
 
 @pytest.mark.parametrize("argv, expect", [
-    (["pendulum-release", "simulate", "--duration", "-1"], "--duration -1: must be > 0"),
-    (["double-pendulum-release", "simulate", "--hold", "-1"], "--hold -1: must be >= 0"),
-    (["pendulum-release", "simulate", "--theta1", "nan"], "--theta1 nan: must be a finite"),
+    (["pendulum-release", "simulate", "--duration", "-1"], "argument --duration: -1.0: must be > 0"),
+    (["double-pendulum-release", "simulate", "--hold", "-1"], "argument --hold: -1.0: must be >= 0"),
+    (["pendulum-release", "simulate", "--theta1", "nan"], "argument --theta1"),
     (["motor-step", "simulate", "--volts", "1000"], "--volts 1000.0 is outside ±V_supply"),
     (["current-limits", "simulate", "--volts", "60"], "--volts 60.0 is outside ±V_supply"),
     (["gripper-load", "simulate", "--capacity", "-5"], "must exceed the hanging mass's weight"),
-    (["pendulum-release", "--log", "x.csv", "--starts", "0"], "--starts 0: must be at least 1"),
+    (["pendulum-release", "--log", "x.csv", "--starts", "0"], "argument --starts: must be >= 1"),
+    (["pendulum-release", "--log", "x.csv", "--starts", "100000"], "argument --starts: must be <= 50"),
+    (["pendulum-release", "simulate", "--seed", "-1"], "argument --seed: must be >= 0"),
 ])
 def test_cli_bad_numbers_exit_2_before_any_work(tmp_path, capsys, argv, expect):
     out = tmp_path / "out"
-    assert main(["sysid", *argv, "--out", str(out)]) == 2
+    assert cli(["sysid", *argv, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert expect in err and "Traceback" not in err
     assert not out.exists()

@@ -278,11 +278,23 @@ def check_not_degrees(log: logs.Log, doc: dict, link: dict | None, sim) -> None:
                            n_starts=1, seed=0)
     except SysidError:
         return
-    if res.residual_std < 0.2 * cv["fit"]["residual_std"]:
-        raise SysidError(f"{log.source}: column 'theta1' fits as radians with residuals "
-                         f"{cv['fit']['residual_std']:.0f}x the pot's noise, as degrees "
-                         f"{res.residual_std:.1f}x: looks like degrees (give it as theta1_deg, "
-                         "or convert to radians)")
+    # degrees read as radians: the fit is far from the noise, the same log read as degrees fits
+    # at the noise, and the sample-to-sample noise is many times the pot's
+    noise = noise_estimate(log["theta1"])
+    if (res.residual_std < 2.0 and noise > 10 * sensing.pot_sigma_rad()
+            and res.residual_std < 0.2 * cv["fit"]["residual_std"]):
+        raise SysidError(f"{log.source}: column 'theta1' read as radians leaves residuals "
+                         f"{cv['fit']['residual_std']:.0f}x the pot's noise and is "
+                         f"{noise / sensing.pot_sigma_rad():.0f}x noisier than the pot; read as "
+                         f"degrees it fits to {res.residual_std:.1f}x: looks like degrees (give "
+                         "it as theta1_deg, or convert to radians)")
+
+
+def noise_estimate(x: np.ndarray) -> float:
+    """The white-noise σ of a sampled signal from its third differences (a swing's own curvature
+    barely shows in them at 100 Hz), robustly (median absolute deviation)."""
+    d3 = np.diff(x, 3)
+    return float(1.4826 * np.median(np.abs(d3 - np.median(d3))) / math.sqrt(20))
 
 
 SETTLED_DEG = 0.5
