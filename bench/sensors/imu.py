@@ -189,7 +189,6 @@ class Imu(SensorModel):
         # from the reference 3-D path itself (so the two cannot disagree), X = Z @ W + C.
         self._C = self._reference(np.zeros((1, 7)))[0]
         self._W = self._reference(np.eye(7)) - self._C
-        self._vib_gain = self.p.mount_damping * self.vib.amplitude
         self._temp_key = f"{name}_temperature"
         self._rate_keys = tuple(f"imu{self.p.link}_{q}" for q in ("wz", "fx", "fy"))
 
@@ -262,12 +261,14 @@ class Imu(SensorModel):
         holding = float(plant.get("gripper_pos", 0.0)) >= vib.hold_threshold
         if not holding and "holding_b" in plant:
             holding = float(plant["holding_b"]) > 0.5
-        shake = (self._vib_gain * math.sin(vib.omega_rad_s * t + vib.phase_rad) * holding
+        shake = (self.p.mount_damping * vib.amplitude * math.sin(vib.omega_rad_s * t
+                                                                   + vib.phase_rad)
                  if holding else 0.0)
         phi = float(plant["theta1"])
         if self.p.link == 2:
             phi = phi + float(plant["theta2"])
         key = self._temp_key
         temp = float(plant[key]) if key in plant else self.p.temp.temperature_at(t)
-        wz, fx, fy = (float(plant[k]) for k in self._rate_keys)
-        return [wz, temp, fx, fy, shake, math.sin(phi), math.cos(phi)]
+        wz, fx, fy = self._rate_keys
+        return [float(plant[wz]), temp, float(plant[fx]), float(plant[fy]), shake,
+                math.sin(phi), math.cos(phi)]
