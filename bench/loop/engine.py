@@ -30,6 +30,7 @@ from bench.loop.record import RunRecord
 SAFE_ACTUATORS = {"motor_duty": 0.0, "drive_cmd": 0.0, "gripper_cmd": 1.0, "motor_enable": 0.0}
 ACTUATOR_FIELDS = ("motor_duty", "drive_cmd", "gripper_cmd", "motor_enable")
 STOP_REASONS = {"NORMAL": 0, "FAULT": 1, "TIMEOUT": 2, "USER": 3}
+HELLO_REPEAT = 0.25
 KIND_RANK = {"control": 0, "actuators": 1, "telemetry": 2, "sensors": 3}
 
 
@@ -103,10 +104,11 @@ class Loop:
         self._timers: list[threading.Timer] = []
 
     # -- wire helpers ------------------------------------------------------------------------------
-    def _send(self, kind: str, values: dict, k: int) -> None:
+    def _send(self, kind: str, values: dict, k: int, keep: bool = True) -> None:
         msgs = codec.encode(kind, values)
         payload = self.link.send(kind, msgs)
-        self._keep_frame(k, 0, kind, k * self.cfg.frame_dt, payload)
+        if keep:   # repeated HELLOs stay out of the record: it must not depend on link timing
+            self._keep_frame(k, 0, kind, k * self.cfg.frame_dt, payload)
 
     def _keep_frame(self, k, direction, kind, t, payload):
         self._frames.append((k, direction, KIND_RANK.get(kind, 9), self._order, t, payload))
@@ -165,6 +167,8 @@ class Loop:
             self._emit("row", "telemetry", seq * self.cfg.frame_dt, row)
             return None
         if kind == "control":
+            if values.get("message") == "HELLO":
+                return None   # the answer to a repeated HELLO of the handshake
             self._keep_frame(k, 1, kind, k * self.cfg.frame_dt, payload)
             if values.get("message") != "HEARTBEAT":
                 self.answers.unexpected += 1
@@ -175,14 +179,21 @@ class Loop:
     # -- handshake ----------------------------------------------------------------------------------
     def handshake(self) -> Optional[str]:
         """HELLO both ways, then START. Returns a failure reason, or None."""
-        self._send("control", {"message": "HELLO", "protocol_version": codec.PROTOCOL_VERSION,
-                               "role": 0}, 0)
+        hello = {"message": "HELLO", "protocol_version": codec.PROTOCOL_VERSION, "role": 0}
+        self._send("control", hello, 0)
         deadline = time.monotonic() + self.cfg.handshake_timeout
+        # HELLO again every HELLO_REPEAT s: a link that drops what it carries before the far end
+        # listens (Zenoh before the firmware's subscriber exists, a board still booting) loses it.
+        next_hello = time.monotonic() + HELLO_REPEAT
         other = 0
         while True:
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            left = deadline - now
             if left <= 0:
                 break
+            if now >= next_hello:
+                self._send("control", hello, 0, keep=False)
+                next_hello = now + HELLO_REPEAT
             f = self.link.recv(min(left, 0.05))
             if f is None:
                 dead = self.link.dead()

@@ -14,7 +14,8 @@ import time
 from collections import deque
 from typing import Optional
 
-from protocols import codec, frames
+from protocols import frames
+from protocols.errors import ProtocolError
 
 from bench.errors import RunFailure
 from bench.transports import Frame, Transport
@@ -161,12 +162,12 @@ class CoreLink(FirmwareLink):
 
     def send(self, kind, msgs):
         payload = frames.pack(msgs)
+        replies = self.core.control(payload) if kind == "control" else self.core.step(payload)
         t = time.monotonic()
-        for out in self.core.step_payload(payload):
+        for out_kind, out in replies:
             try:
                 out_msgs = frames.unpack(out)
-                out_kind = codec.kind_of(out_msgs[-1][0])
-            except Exception:
+            except ProtocolError:
                 self._errors["unpack"] += 1
                 continue
             self._inbox.append(Frame(out_kind, out_msgs, t))

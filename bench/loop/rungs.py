@@ -51,16 +51,27 @@ def _wrap_faults(transport, faults):
     return FaultyTransport.from_scenario(transport, faults)
 
 
+def _set_args(config: dict) -> list[str]:
+    out = []
+    for k, v in config.items():
+        if isinstance(v, (list, tuple)):
+            v = ",".join(repr(float(x)) for x in v)
+        elif isinstance(v, bool):
+            v = int(v)
+        out += ["--set", f"{k}={v}"]
+    return out
+
+
 def _open_process(arg, config, workdir, faults) -> FirmwareLink:
-    from bench.firmware import program_path, write_config
+    from bench.firmware import firmware_paths
     from bench.transports import open_transport
     from bench.transports.pty import LinkedPty
 
+    program = firmware_paths()["brachiator_fw"]
     pty = LinkedPty()
-    cfg_file = write_config(Path(workdir) / "firmware.cfg", config)
     err = Path(workdir) / "firmware.stderr"
     with open(err, "wb") as fh:
-        proc = subprocess.Popen([str(program_path()), "--port", pty.a_path, "--config", str(cfg_file)],
+        proc = subprocess.Popen([str(program), "--port", pty.a_path, *_set_args(config)],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh)
     try:
         t = open_transport("serial", role="bench", port=pty.b_path)
@@ -74,17 +85,15 @@ def _open_process(arg, config, workdir, faults) -> FirmwareLink:
 
 
 def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
-    from bench.firmware import write_config
     from bench.transports import open_transport
-    from bench.transports.zenohlink import free_loopback_endpoint
+    from bench.transports.options import free_tcp_port
 
-    endpoint = free_loopback_endpoint()
-    cfg_file = write_config(Path(workdir) / "firmware.cfg", config)
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     t = open_transport("zenoh", role="bench", endpoint=endpoint, mode="listen")
     err = Path(workdir) / "firmware.stderr"
     with open(err, "wb") as fh:
-        proc = subprocess.Popen([sys.executable, "-m", "bench.firmware.zenoh_host", "--endpoint",
-                                 endpoint, "--config", str(cfg_file)],
+        proc = subprocess.Popen([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint",
+                                 endpoint, *_set_args(config)],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh,
                                 env=_child_env())
     return TransportLink("zenoh", _wrap_faults(t, faults), proc, err)

@@ -1,0 +1,67 @@
+"""The reference firmware as its own process over Zenoh (the `zenoh` rung).
+
+The C core has no Zenoh HAL (zenoh-c is not on the package registries), so this host process
+loads the same core (libbrachiator.so) and speaks Zenoh through the bench's own transport: a
+separate process, a real Zenoh session, the firmware's own clock from the frames.
+
+    python -m bench.loop.zenoh_firmware --endpoint tcp/127.0.0.1:7447 [--set key=value ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from bench.errors import BenchError
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.loop.zenoh_firmware", description=__doc__.split("\n")[0])
+    ap.add_argument("--endpoint", required=True, help="the bench's Zenoh endpoint (tcp/127.0.0.1:PORT)")
+    ap.add_argument("--bench-id", default="default")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a field of the core's configuration (repeatable)")
+    ap.add_argument("--idle-exit", type=float, default=30.0,
+                    help="exit after this many seconds without a frame (default %(default)s)")
+    args = ap.parse_args(argv)
+    from bench.firmware import FirmwareCore
+    from bench.transports import open_transport
+    from bench.values import parse_assignments, parse_number
+
+    def value(text, where):
+        if "," in text:
+            return [parse_number(x, where) for x in text.split(",")]
+        return parse_number(text, where)
+
+    try:
+        core = FirmwareCore(parse_assignments(args.set, "--set", convert=value))
+        t = open_transport("zenoh", role="firmware", endpoint=args.endpoint, mode="connect",
+                           bench_id=args.bench_id)
+    except BenchError as exc:
+        print(f"zenoh_firmware: error: {exc}", file=sys.stderr)
+        return 2
+    from protocols import frames
+    last = time.monotonic()
+    try:
+        while True:
+            f = t.recv(0.01)
+            now = time.monotonic()
+            if f is None:
+                if now - last > args.idle_exit:
+                    return 0
+                replies = core.idle(int((now - last) * 1e6))
+            else:
+                last = now
+                payload = frames.pack(f.msgs)
+                replies = core.control(payload) if f.kind == "control" else core.step(payload)
+            for kind, out in replies:
+                t.send(kind, frames.unpack(out))
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        t.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
