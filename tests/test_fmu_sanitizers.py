@@ -92,6 +92,8 @@ def test_random_sequences_run_clean_under_asan_and_ubsan(fuzz_exe):
     assert stats["caught"] >= 1 and stats["detached"] >= 1 and stats["collided"] >= 1, stats
     assert stats["stuck"] >= 1, stats
     assert stats["allocs"] > 0 and stats["nan"] == 0, stats
+    # randomly corrupted serialised states: refused, or safe to step (ASan watches)
+    assert stats["corrupted"] >= 10 and stats["corrupted_refused"] >= 5, stats
 
 
 def test_the_driver_detects_a_broken_promise(fuzz_exe, tmp_path):

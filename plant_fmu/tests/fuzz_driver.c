@@ -205,6 +205,42 @@ static void pose_at_line(fmi2Component c) {
 /* ---------------------------------------------------------------- one run */
 typedef struct { fmi2FMUstate st; double t; int valid; } Saved;
 
+static long n_corrupt = 0, n_corrupt_refused = 0;
+
+/* A serialised state with a few random bytes changed: refused naming a field, or (when the
+ * change happens to give another possible state, or hits padding) accepted, and then it must
+ * step without memory errors and keep its outputs finite. */
+static void corrupt_state(fmi2Component c, const fmi2Byte *good, size_t n, double t) {
+    fmi2Byte *bad = malloc(n);
+    if (!bad) fail("out of memory");
+    memcpy(bad, good, n);
+    const int flips = 1 + (int)(next_u64() % 4);
+    for (int i = 0; i < flips; i++) bad[next_u64() % n] = (fmi2Byte)(next_u64() & 0xFF);
+    fmi2FMUstate st = NULL;
+    n_corrupt++;
+    if (fmi2DeSerializeFMUstate(c, bad, n, &st) != fmi2OK) {
+        if (!strstr(last_msg, "invalid FMU state") && !strstr(last_msg, "deserialize"))
+            fail("a corrupted state was refused without saying why: %s", last_msg);
+        n_corrupt_refused++;
+    } else {
+        if (fmi2SetFMUstate(c, st) != fmi2OK) fail("a deserialised state was refused by set");
+        for (int i = 0; i < 5; i++)
+            if (fmi2DoStep(c, t + i * 1e-3, 1e-3, fmi2True) != fmi2OK) break;
+        /* outputs finite, or refused (a stale pre-initialisation state whose parameters now
+         * break a cross-variable rule is refused when the outputs are first computed) */
+        fmi2Real y[PLANT_NUM_VR];
+        if (fmi2GetReal(c, out_real, n_out_real, y) == fmi2OK) {
+            for (size_t i = 0; i < n_out_real; i++)
+                if (!isfinite(y[i])) fail("output %s = %g is not finite after a corrupted state",
+                                          PLANT_VARS[out_real[i]].name, y[i]);
+        } else if (!strstr(last_msg, "invalid parameters")) {
+            fail("outputs of an accepted corrupted state: %s", last_msg);
+        }
+        if (fmi2FreeFMUstate(c, &st) != fmi2OK) fail("free FMU state");
+    }
+    free(bad);
+}
+
 static void do_run(fmi2Component c, int run) {
     cur_run = run;
     cur_step = -1;
@@ -294,7 +330,6 @@ static void do_run(fmi2Component c, int run) {
                 if (fmi2SerializeFMUstate(c, saved.st, buf, n) != fmi2OK) fail("serialise");
                 fmi2FMUstate copy = NULL;
                 if (fmi2DeSerializeFMUstate(c, buf, n, &copy) != fmi2OK) fail("deserialise");
-                free(buf);
                 fmi2Real ya[PLANT_NUM_VR], yb[PLANT_NUM_VR];
                 const int nstep = 1 + (int)(next_u64() % 20);
                 int ok = 1;
@@ -311,6 +346,8 @@ static void do_run(fmi2Component c, int run) {
                     n_serialised++;
                 }
                 if (fmi2FreeFMUstate(c, &copy) != fmi2OK || copy) fail("free FMU state");
+                corrupt_state(c, buf, n, t);
+                free(buf);
                 if (fmi2SetFMUstate(c, saved.st) != fmi2OK) fail("restore after serialising");
             }
         }
@@ -395,10 +432,11 @@ int main(int argc, char **argv) {
 #endif
     printf("fuzz: allocs=%ld runs=%d steps=%ld ok_runs=%ld refused_values=%ld refused_calls=%ld "
            "refused_init=%ld numerical_failures=%ld restores=%ld serialised=%ld caught=%ld "
-           "detached=%ld collided=%ld stuck=%ld messages=%ld errors=%ld nan=0\n",
+           "detached=%ld collided=%ld stuck=%ld messages=%ld errors=%ld corrupted=%ld "
+           "corrupted_refused=%ld nan=0\n",
            n_alloc, runs, n_steps, n_runs_ok, n_refused_values, n_refused_calls, n_refused_init,
            n_numerical, n_restores, n_serialised, n_caught, n_detached, n_collided, n_stuck,
-           n_messages, n_error_messages);
+           n_messages, n_error_messages, n_corrupt, n_corrupt_refused);
     (void)n_events;
     return 0;
 }
