@@ -1,0 +1,33 @@
+"""The run archive: MCAP files written live by the loop's recorder, read back as numpy arrays.
+
+    from bench.record import McapRecorder, open_archive, export, recover, import_robot
+    McapRecorder(path, metadata)          # a bench.loop listener (docs/recording.md)
+    open_archive(path)                    # -> Archive: channels(), channel(ref), frames(), events(),
+                                          #    metadata, to_run_record()
+    export(archive, group, out.csv|.parquet)
+    recover(broken.mcap, out.mcap)        # a cut-short archive -> a whole, indexed one
+    import_robot(log.csv, mapping.toml, out.mcap, current=escon.csv)
+"""
+
+from bench.record.recorder import McapRecorder
+from bench.record.reader import Archive, ArchiveError, open_archive
+from bench.record.sink import ArchiveWriteError
+
+
+def export(archive_path, channel_group: str, out_path):
+    from bench.record.export import export as _export
+    return _export(archive_path, channel_group, out_path)
+
+
+def recover(in_path, out_path):
+    from bench.record.recover import recover as _recover
+    return _recover(in_path, out_path)
+
+
+def import_robot(log_path, mapping_path, out_path, current=None):
+    from bench.record.robot_import import import_robot as _imp
+    return _imp(log_path, mapping_path, out_path, current=current)
+
+
+__all__ = ["McapRecorder", "Archive", "ArchiveError", "ArchiveWriteError", "open_archive",
+           "export", "recover", "import_robot"]

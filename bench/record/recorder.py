@@ -1,0 +1,212 @@
+"""McapRecorder: the loop listener that streams a run into an MCAP archive as it happens.
+
+    rec = McapRecorder("runs/x/run.mcap", {"scenario": "damper", "seed": "1"}, scales=suite.scales)
+    Loop(side, link, cfg, listeners=[rec]).run()      # start .. frame/row/event .. end
+    rec.verdict(verdict.to_json())                    # optional, with close_on_end=False
+    rec.close()
+
+Topics: /plant /sensors (counts) /sensors_si (the same samples in SI, via bench.sensors scales)
+/actuators /telemetry, /wire (every frame both ways, raw bytes) and /events. Each message's
+log_time is the wall clock when it reached the recorder (time.time_ns()), its publish_time the
+bench time in ns; the exact bench time is the message's "t_bench" field.
+
+Flush policy (docs/recording.md): a chunk is closed and written when bench time has moved on
+FLUSH_BENCH_S since the last one, or FLUSH_WALL_S of wall time has passed, or it holds
+CHUNK_BYTES of messages; so a SIGKILL loses at most the chunk in progress.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from bench import __version__
+from bench.record import schemas as S
+from bench.record.sink import ArchiveWriteError, Sink
+
+FLUSH_BENCH_S = 0.5
+FLUSH_WALL_S = 1.0
+CHUNK_BYTES = 1 << 20
+PROFILE = "brachiator-bench"
+LAYOUT = "bench.layout"     # metadata record: groups, units, choices, scales, flush policy
+RUN = "bench.run"           # metadata record: the caller's metadata (text values)
+RESULT = "bench.result"     # metadata record: how the run ended
+VERDICT = "bench.verdict"   # metadata record: the verdict, when given
+
+
+def _text(v) -> str:
+    return v if isinstance(v, str) else json.dumps(v, default=str)
+
+
+def _scale_table(scales) -> dict:
+    return {n: {"lsb": s.lsb, "zero": s.zero, "si_zero": s.si_zero, "unit": s.unit}
+            for n, s in scales.items()}
+
+
+def default_scales():
+    from bench.sensors import SensorSuite
+    return SensorSuite().scales
+
+
+class McapRecorder:
+    """Loop listener writing an MCAP archive. Failures to write raise ArchiveWriteError (an
+    OSError) naming the file; the loop then ends the run, and the archive stays readable."""
+
+    name = "recorder"
+
+    def __init__(self, path, metadata: dict | None = None, *, scales=None,
+                 close_on_end: bool = True, compression: str = "zstd",
+                 flush_bench_s: float = FLUSH_BENCH_S, flush_wall_s: float = FLUSH_WALL_S,
+                 chunk_bytes: int = CHUNK_BYTES):
+        self.path = Path(path)
+        self.metadata = {str(k): _text(v) for k, v in (metadata or {}).items()}
+        self._scales = scales
+        self.close_on_end = close_on_end
+        self.flush_bench_s, self.flush_wall_s = flush_bench_s, flush_wall_s
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}[compression]
+        self.sink = Sink(self.path)
+        self.writer = Writer(self.sink, chunk_size=chunk_bytes, compression=comp)
+        self._closed = False
+        self._channels: dict[str, int] = {}
+        self._encoders: dict[str, S.RowEncoder] = {}
+        self._seq: dict[int, int] = {}
+        self._si = None
+        self._last_flush_t = -math.inf
+        self._last_flush_wall = time.monotonic()
+        self._fsm_index = None
+        self._fsm_last = None
+        self._choices: dict = {}
+        self._clock_group = "plant"   # the group whose rows pace the flushes (one row a frame)
+        self.messages = 0
+        self.t_last = 0.0
+        self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / mcap-python")
+        self._guard(self.writer.add_metadata, RUN, self.metadata)
+        self._wire = self._channel(S.WIRE_TOPIC, "bench.wire_frame", S.WIRE_SCHEMA)
+        self._events = self._channel(S.EVENTS_TOPIC, "bench.event", S.EVENT_SCHEMA)
+
+    # -- plumbing ---------------------------------------------------------------------------------
+    def _guard(self, fn, *args):
+        try:
+            return fn(*args)
+        except ArchiveWriteError:
+            raise
+        except OSError as exc:   # an error that did not come through the sink (should not happen)
+            raise ArchiveWriteError(exc.errno, f"cannot write {self.path}: {exc}") from None
+
+    def _channel(self, topic: str, schema_name: str, schema: bytes, meta: dict | None = None) -> int:
+        sid = self.writer.register_schema(schema_name, S.SCHEMA_ENCODING, schema)
+        cid = self.writer.register_channel(topic, S.MESSAGE_ENCODING, sid, meta or {})
+        self._seq[cid] = 0
+        return cid
+
+    def _put(self, cid: int, t_bench: float, data: bytes) -> None:
+        seq = self._seq[cid] = self._seq[cid] + 1
+        pub = int(round(t_bench * 1e9)) if t_bench > 0 else 0
+        self._guard(self.writer.add_message, cid, time.time_ns(), data, pub, seq)
+        self.messages += 1
+
+    def _maybe_flush(self, t_bench: float) -> None:
+        now = time.monotonic()
+        if t_bench - self._last_flush_t >= self.flush_bench_s or now - self._last_flush_wall >= self.flush_wall_s:
+            self.flush()
+            self._last_flush_t, self._last_flush_wall = t_bench, now
+
+    def flush(self) -> None:
+        """Close the chunk in progress and write it (it survives a SIGKILL from then on)."""
+        self._guard(self.writer.flush)
+
+    def _add_group(self, group: str, names, units: dict) -> None:
+        unit_map = {n: units.get(f"{group}.{n}", "") for n in names}
+        self._channels[group] = self._channel(
+            S.group_topic(group), f"bench.{group}", S.group_schema(group, names, units),
+            {"units": json.dumps(unit_map)})
+        self._encoders[group] = S.RowEncoder(names)
+
+    # -- listener interface -----------------------------------------------------------------------
+    def start(self, groups: dict, units: dict, choices: dict) -> None:
+        scales = self._scales if self._scales is not None else default_scales()
+        units = dict(units)
+        groups = {g: tuple(n) for g, n in groups.items()}
+        self._clock_group = "plant" if "plant" in groups else next(iter(groups), "plant")
+        for g, names in groups.items():
+            if g == "sensors":
+                for n in names:
+                    units.setdefault(f"sensors.{n}", "counts")
+            self._add_group(g, names, units)
+        if "sensors" in groups:
+            si_names = tuple(n for n in groups["sensors"] if n in scales)
+            si_group = "sensors" + S.SI_SUFFIX
+            self._add_group(si_group, si_names, {f"{si_group}.{n}": scales[n].unit for n in si_names})
+            idx = np.array([groups["sensors"].index(n) for n in si_names], dtype=np.intp)
+            lsb = np.array([scales[n].lsb for n in si_names])
+            zero = np.array([scales[n].zero for n in si_names], dtype=float)
+            si_zero = np.array([scales[n].si_zero for n in si_names])
+            self._si = (idx, lsb, zero, si_zero)   # si = (counts - zero) * lsb + si_zero (Scale.to_si)
+        tel = groups.get("telemetry", ())
+        self._fsm_index = tel.index("fsm_state") if "fsm_state" in tel else None
+        self._choices = {k: {int(c): n for c, n in v.items()} for k, v in choices.items()}
+        layout = {"groups": json.dumps({g: list(n) for g, n in groups.items()}),
+                  "units": json.dumps(units),
+                  "choices": json.dumps({k: {str(c): n for c, n in v.items()} for k, v in choices.items()}),
+                  "scales": json.dumps(_scale_table(scales)),
+                  "flush": json.dumps({"bench_s": self.flush_bench_s, "wall_s": self.flush_wall_s})}
+        self._guard(self.writer.add_metadata, LAYOUT, layout)
+
+    def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
+        self._put(self._wire, t_bench, S.encode_frame(t_bench, direction, kind, bytes(payload)))
+
+    def row(self, group: str, t_bench: float, row) -> None:
+        vals = row.tolist() if isinstance(row, np.ndarray) else [float(x) for x in row]
+        if group == self._clock_group:
+            self._maybe_flush(t_bench)
+        self._put(self._channels[group], t_bench, self._encoders[group].encode(t_bench, vals))
+        self.t_last = max(self.t_last, t_bench)
+        if group == "sensors" and self._si is not None:
+            idx, lsb, zero, si_zero = self._si
+            si = ((np.asarray(vals)[idx] - zero) * lsb + si_zero).tolist()
+            g = "sensors" + S.SI_SUFFIX
+            self._put(self._channels[g], t_bench, self._encoders[g].encode(t_bench, si))
+        elif group == "telemetry" and self._fsm_index is not None:
+            st = int(vals[self._fsm_index])
+            if st != self._fsm_last:   # live state changes, in arrival order (for viewers)
+                names = self._choices.get("telemetry.fsm_state", {})
+                self._write_event(t_bench, "state", "recorder", {"state": names.get(st, st)})
+                self._fsm_last = st
+
+    def event(self, t_bench: float, kind: str, info: dict) -> None:
+        self._write_event(t_bench, kind, "loop", info)
+
+    def _write_event(self, t_bench, kind, source, info) -> None:
+        self._put(self._events, t_bench, S.encode_event(t_bench, kind, source, dict(info)))
+
+    def end(self, result) -> None:
+        info = {"reason": result.reason, "lost": bool(result.lost), "bench_s": result.bench_s,
+                "frames": result.frames, "answers": result.answers.to_json()}
+        self._write_event(result.bench_s, "run_end", "recorder", info)
+        scalars = getattr(result.record, "scalars", {})
+        self._guard(self.writer.add_metadata, RESULT,
+                    {k: _text(v) for k, v in {**info, "scalars": scalars}.items()})
+        if self.close_on_end:
+            self.close()
+
+    def verdict(self, verdict: dict) -> None:
+        """Keep the verdict (call before close(); give the recorder close_on_end=False)."""
+        self._write_event(self.t_last, "verdict", "recorder", verdict)
+        self._guard(self.writer.add_metadata, VERDICT, {k: _text(v) for k, v in verdict.items()})
+
+    def close(self) -> None:
+        """Finish the archive (summary and index); safe to call twice, and after a failure."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.sink.failed is None:
+                self._guard(self.writer.finish)
+        finally:
+            self.sink.close()

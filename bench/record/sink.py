@@ -1,0 +1,105 @@
+"""The archive's file: every write is whole MCAP records, and the file is cut back to the last
+whole write if one fails, so a full disk (or a size limit) never leaves a torn record behind.
+
+`mcap.writer.Writer` writes through this object (write / tell / flush). Each of its writes is a
+run of complete records, so `committed` (the file size after the last successful write) is always
+a record boundary. On a failed write the file is truncated to `committed`, a small ballast file
+kept beside the archive is deleted to make room, and the archive is closed with DataEnd + Footer
+(no summary: readers then scan it linearly, `bench record recover` adds the index).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from mcap.data_stream import RecordBuilder
+from mcap.records import DataEnd, Footer
+from mcap.writer import MCAP0_MAGIC
+
+BALLAST_BYTES = 64 * 1024   # room for the closing records after the disk filled up
+
+
+class ArchiveWriteError(OSError):
+    """Writing the archive failed (disk full, file size limit, I/O error); the file on disk holds
+    whole records up to the last successful write."""
+
+
+def ballast_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.reserve")
+
+
+class Sink:
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.committed = 0
+        self.failed: OSError | None = None
+        self.bytes_written = 0
+        self._ballast = ballast_path(self.path)
+        try:
+            with open(self._ballast, "wb") as fh:
+                fh.write(b"\0" * BALLAST_BYTES)
+        except OSError:
+            self._ballast.unlink(missing_ok=True)   # no room even for that: the first write will say so
+
+    # -- the interface mcap.writer.Writer uses ---------------------------------------------------
+    def write(self, data) -> int:
+        if self.failed is not None:
+            raise self.failed
+        view = memoryview(data)
+        done = 0
+        try:
+            while done < len(view):
+                n = os.write(self.fd, view[done:])
+                if n <= 0:
+                    raise OSError(28, "No space left on device")
+                done += n
+        except OSError as exc:
+            self._fail(exc)
+            raise self.failed from None
+        self.committed += done
+        self.bytes_written += done
+        return done
+
+    def tell(self) -> int:
+        return self.committed
+
+    def flush(self) -> None:
+        if self.failed is not None:
+            raise self.failed
+
+    # -- ending ---------------------------------------------------------------------------------------
+    def _fail(self, exc: OSError) -> None:
+        what = exc.strerror or str(exc)
+        self.failed = ArchiveWriteError(exc.errno, f"cannot write {self.path}: {what}; the archive "
+                                        f"keeps everything up to the last chunk written")
+        try:
+            os.ftruncate(self.fd, self.committed)
+            self.drop_ballast()
+            b = RecordBuilder()
+            DataEnd(0).write(b)
+            Footer(0, 0, 0).write(b)
+            os.write(self.fd, b.end() + MCAP0_MAGIC)
+        except OSError:
+            try:
+                os.ftruncate(self.fd, self.committed)   # still no room: readable by recover
+            except OSError:
+                pass
+
+    def drop_ballast(self) -> None:
+        try:
+            self._ballast.unlink()
+        except OSError:
+            pass
+
+    def close(self, fsync: bool = True) -> None:
+        if self.fd < 0:
+            return
+        try:
+            if fsync and self.failed is None:
+                os.fsync(self.fd)
+        finally:
+            os.close(self.fd)
+            self.fd = -1
+            self.drop_ballast()
