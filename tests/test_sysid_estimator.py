@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.sysid.errors import SysidError
+from bench.sysid.errors import SysidError, SysidFailure
 from bench.sysid.estimator import FreeParam, fit, nrmse_fit_percent
 
 
@@ -32,13 +32,20 @@ def test_standard_errors_match_linear_regression():
 
 
 def test_three_sigma_coverage_of_a_nonlinear_fit():
+    """The start (1.0, 0.3) is far from the truth (2.0, 0.8); residuals are in units of the noise,
+    so a fit that did not move would show as residual_std >> 1 (and inflated σ), not as cover."""
     t = np.linspace(0, 4, 150)
+    sigma = 0.05
     misses = 0
     for seed in range(40):
         rng = np.random.default_rng(100 + seed)
-        y = 2.0 * np.exp(-0.8 * t) + rng.normal(0, 0.05, t.size)
-        res = fit(lambda p: p[0] * np.exp(-p[1] * t) - y,
+        y = 2.0 * np.exp(-0.8 * t) + rng.normal(0, sigma, t.size)
+        res = fit(lambda p: (p[0] * np.exp(-p[1] * t) - y) / sigma,
                   [FreeParam("A", 1.0, 0, 10), FreeParam("k", 0.3, 0, 5)], n_starts=1)
+        assert res.residual_std == pytest.approx(1.0, abs=0.2)
+        # σ bounded by what the data give (for this design about 0.014 and 0.008)
+        assert res.stderr[0] < 0.02 and res.stderr[1] < 0.015
+        assert np.all(np.abs(np.array(res.starts[0]["start"]) - [2.0, 0.8]) > 30 * res.stderr)
         misses += int(np.any(np.abs(res.x - [2.0, 0.8]) > 3 * res.stderr))
     assert misses <= 2          # 3 sigma: ~0.5 % per parameter expected
 

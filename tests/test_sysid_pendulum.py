@@ -29,12 +29,20 @@ def coulomb_release(tmp_path_factory, fmu_paths):
 def test_coulomb_viscous_recovers_truth_within_uncertainty(coulomb_release):
     truth, _, doc, _ = coulomb_release
     cv = doc["coulomb_viscous"]
+    # σ is bounded: the residuals sit at the pot's noise, so σ cannot be inflated by a misfit
+    assert cv["fit"]["residual_std"] == pytest.approx(1.0, abs=0.2)
+    starts = cv["fit"]["starts"]
+    names = cv["fit"]["correlation"]["names"]
     for short, name in (("Fc", "Fc1"), ("fv", "fv1")):
         est, se = cv[short], cv[f"{short}_stderr"]
         assert se > 0
         assert abs(est - truth[name]) < 3 * se, (short, est, se, truth[name])
         assert se < 0.05 * truth[name], (short, se)
+        # every start is far from the truth: the fit moved there
+        for st in starts:
+            assert abs(st["start"][names.index(name)] - truth[name]) > 10 * se, (name, st)
     assert doc["simulator"] == "plant FMU"
+    assert pr.EXPERIMENT.quality(doc) == []
 
 
 def test_residuals_are_at_the_sensor_noise(coulomb_release):
@@ -75,6 +83,29 @@ def test_outputs_written_and_parameters_flow_back(coulomb_release, make_plant):
     assert np.max(np.abs(runs["identified"] - runs["truth"])) < math.radians(0.1)
     # (Table 6.1 friction, the experiment's default, is off by much more)
     assert np.max(np.abs(runs["default"] - runs["truth"])) > math.radians(0.5)
+
+
+def test_friction_recovered_from_a_plant_with_stiction_the_fit_does_not_model(tmp_path, fmu_paths):
+    """Model error, not self-consistency: the log comes from the plant with pivot stiction
+    (Fs1 0.3 N m holds the link off centre at the end) and the FMU's fine 0.25 ms sub-step; the
+    fit's model has no stiction and a 4 ms sub-step. The friction still comes out within a few
+    percent, the residuals show the model error (coloured), and the widened σ covers the truth."""
+    truth = {"Fc1": 0.14, "fv1": 0.035}
+    info = pr.simulate(tmp_path, seed=14, theta0_deg=20.0, duration=16.0, truth=truth,
+                       link={"Fs1": 0.3})
+    log = pr.read(info["log"])
+    doc = pr.estimate(log, n_starts=1)
+    cv = doc["coulomb_viscous"]
+    fit = cv["fit"]
+    assert abs(cv["Fc"] - truth["Fc1"]) < 0.03 * truth["Fc1"]
+    assert abs(cv["fv"] - truth["fv1"]) < 0.10 * truth["fv1"]
+    assert fit["residual_lag1_autocorrelation"] > 0.3          # the model error shows
+    assert fit["residual_std"] > 1.3
+    for name, short in (("Fc1", "Fc"), ("fv1", "fv")):
+        assert abs(cv[short] - truth[name]) < 3 * fit["stderr_ar1"][name]
+        assert fit["stderr_ar1"][name] > 1.5 * cv[f"{short}_stderr"]
+    assert doc["rms_ratio_viscous_over_coulomb"] > 3.0
+    assert pr.EXPERIMENT.quality(doc) == []
 
 
 def test_viscous_truth_gives_no_coulomb_and_no_margin(tmp_path, fmu_paths):

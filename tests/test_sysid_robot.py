@@ -16,7 +16,12 @@ from bench import plant_params as params_file
 from bench.sysid.errors import SysidError
 
 
-def within(est: dict, truth: dict, names, k: float = 3.0, rel: float = 0.05) -> None:
+def within(est: dict, truth: dict, names, k: float = 3.0, rel: float = 0.05,
+           fit: dict | None = None) -> None:
+    """Each estimate within k σ of the truth, σ < rel of the value; with ``fit`` (the estimator's
+    block) σ is also shown not to be inflated by a misfit: residuals at the sensors' noise."""
+    if fit is not None:
+        assert fit["residual_std"] == pytest.approx(1.0, abs=0.2)
     for n in names:
         v, se = est[n]["value"], est[n]["stderr"]
         assert se > 0, n
@@ -31,7 +36,10 @@ def test_double_pendulum_recovers_four_frictions(tmp_path, fmu_paths):
     log = double_pendulum.read(info["log"])
     assert log.columns_used == {"theta1": "pot_adc", "theta2": "enc_counts"}
     doc = double_pendulum.estimate(log, n_starts=1, out_dir=tmp_path / "est")
-    within(doc["estimates"], truth, double_pendulum.FRICTION)
+    within(doc["estimates"], truth, double_pendulum.FRICTION, fit=doc["fit"]["fit"])
+    start = doc["fit"]["fit"]["starts"][0]["start"]
+    for i, k in enumerate(double_pendulum.FRICTION):       # started from Table 6.2, not the truth
+        assert abs(start[i] - truth[k]) > 10 * doc["estimates"][k]["stderr"], k
     assert doc["fit"]["metrics"]["theta1"]["rms_deg"] < 0.15
     assert doc["fit"]["metrics"]["theta2"]["rms_deg"] < 0.1
     assert params_file.load(tmp_path / "est" / "params.toml") == pytest.approx(doc["parameters"])
@@ -63,7 +71,11 @@ def step_run(tmp_path_factory, fmu_paths):
 
 def test_motor_step_recovers_motor_and_gearbox(step_run):
     truth, doc, _ = step_run
-    within(doc["estimates"], truth, motor_step.MOTOR)
+    within(doc["estimates"], truth, motor_step.MOTOR, fit=doc["fit"]["fit"])
+    start = doc["fit"]["fit"]["starts"][0]["start"]
+    names = doc["fit"]["fit"]["correlation"]["names"]
+    for k in motor_step.MOTOR:
+        assert abs(start[names.index(k)] - truth[k]) > 10 * doc["estimates"][k]["stderr"], k
     lead = doc["step_lead"]
     assert 0 < truth["step_lead"] < 0.01
     assert abs(lead["value"] - truth["step_lead"]) < max(3 * lead["stderr"], 1e-5)
@@ -94,7 +106,7 @@ def test_motor_step_with_the_current_on_its_own_clock(tmp_path, fmu_paths):
     log = motor_step.read(info["log"], info["current_log"])
     assert "motor_current" not in log.channels and log.current_log.dt == pytest.approx(0.0157)
     doc = motor_step.estimate(log, n_starts=1)
-    within(doc["estimates"], truth, motor_step.MOTOR)
+    within(doc["estimates"], truth, motor_step.MOTOR, fit=doc["fit"]["fit"])
     assert abs(doc["step_time"] - info["step_time"]) < 3 * doc["step_lead"]["stderr"] + 1e-5
 
 
@@ -150,13 +162,20 @@ def test_motor_step_refuses_a_log_without_a_step(tmp_path):
 
 def test_estimate_from_the_bench_plant_swing_csv(tmp_path, fmu_paths, capsys):
     """The bench's own logs read directly: `bench plant swing` writes t + every output in SI;
-    sysid takes theta1/theta2 from it and finds the plant's own (Table 6.2) friction."""
+    sysid takes theta1/theta2 from it and finds the friction the swing was made with. The swing's
+    friction is not the plant's default (Table 6.2), where the fit starts."""
+    made = {"Fc1": 0.2, "fv1": 0.11, "Fc2": 0.36, "fv2": 0.2}
     assert main(["plant", "swing", "--theta1", "30", "--theta2", "20", "--duration", "5",
-                 "--every", "10", "--no-plot", "--out", str(tmp_path)]) == 0
+                 "--every", "10", "--no-plot", "--out", str(tmp_path),
+                 *(a for k, v in made.items() for a in ("--param", f"{k}={v}"))]) == 0
     out = tmp_path / "est.json"
     assert main(["sysid", "double-pendulum-release", "--log", str(tmp_path / "swing.csv"),
                  "--json", str(out), "--starts", "1", "--quiet"]) == 0
-    est = json.loads(out.read_text())["estimates"]
+    doc = json.loads(out.read_text())
+    est = doc["estimates"]
     table_6_2 = {"Fc1": 0.255, "fv1": 0.15, "Fc2": 0.3, "fv2": 0.25}
-    for k, v in table_6_2.items():
+    start = doc["fit"]["fit"]["starts"][0]["start"]
+    for i, (k, v) in enumerate(made.items()):
         assert est[k]["value"] == pytest.approx(v, rel=2e-3), k
+        assert start[i] == pytest.approx(table_6_2[k], rel=1e-3)      # it started elsewhere
+        assert abs(start[i] - v) > 0.1 * v
