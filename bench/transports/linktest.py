@@ -150,7 +150,8 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
             elif not np.isnan(rtt[i]):
                 duplicated += 1
             else:
-                rtt[i] = now - sent_at[i]
+                # from the send to when the frame arrived, not to when this loop got to it
+                rtt[i] = getattr(got, "t_recv", now) - sent_at[i]
                 received += 1
                 if i < highest:
                     reordered += 1
