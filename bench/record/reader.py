@@ -68,7 +68,8 @@ def scan(path) -> dict:
     if not path.is_file():
         raise ArchiveError(f"{path}: no such archive")
     out = {"schemas": {}, "channels": {}, "topics": {}, "metadata": {}, "chunks": 0,
-           "complete": False, "damage": None, "footer": False, "messages": 0}
+           "complete": False, "damage": None, "footer": False, "messages": 0, "order": [],
+           "metadata_order": []}
     with open(path, "rb") as fh:
         head = fh.read(8)
         if head[:5] != b"\x89MCAP":
@@ -122,8 +123,10 @@ def _take(rec, out, topics) -> None:
             t.log_time.append(rec.log_time)
             t.data.append(rec.data)
             out["messages"] += 1
+            out["order"].append(rec)
     elif isinstance(rec, Metadata):
         out["metadata"][rec.name] = dict(rec.metadata)
+        out["metadata_order"].append(rec)
     elif isinstance(rec, DataEnd):
         pass
 

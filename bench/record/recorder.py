@@ -62,8 +62,10 @@ class McapRecorder:
     def __init__(self, path, metadata: dict | None = None, *, scales=None,
                  close_on_end: bool = True, compression: str = "zstd",
                  flush_bench_s: float = FLUSH_BENCH_S, flush_wall_s: float = FLUSH_WALL_S,
-                 chunk_bytes: int = CHUNK_BYTES):
+                 chunk_bytes: int = CHUNK_BYTES, log_time=None):
         self.path = Path(path)
+        # log_time(t_bench) -> ns; default: the wall clock when the item reached the recorder
+        self._log_time = log_time
         self.metadata = {str(k): _text(v) for k, v in (metadata or {}).items()}
         self._scales = scales
         self.close_on_end = close_on_end
@@ -108,7 +110,8 @@ class McapRecorder:
     def _put(self, cid: int, t_bench: float, data: bytes) -> None:
         seq = self._seq[cid] = self._seq[cid] + 1
         pub = int(round(t_bench * 1e9)) if t_bench > 0 else 0
-        self._guard(self.writer.add_message, cid, time.time_ns(), data, pub, seq)
+        wall = time.time_ns() if self._log_time is None else self._log_time(t_bench)
+        self._guard(self.writer.add_message, cid, wall, data, pub, seq)
         self.messages += 1
 
     def _maybe_flush(self, t_bench: float) -> None:
