@@ -99,7 +99,7 @@ def apply(m: Mutant, tree: Path) -> None:
 def _env(tree: Path) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    env.pop("BENCH_PLANT_FMU", None)
+    env.pop("BENCH_PLANT_FMU_DIR", None)  # the copy uses its own built FMUs
     return env
 
 

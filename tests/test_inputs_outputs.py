@@ -93,3 +93,12 @@ def test_key_line():
     assert key_line(text, "faults.kind") == 6
     assert key_line(text, "scenario.seed") == 8
     assert key_line(text, "scenario.nope") is None
+
+
+def test_outputs_are_ordinary_files(tmp_path):
+    mask = os.umask(0o022)
+    try:
+        p = write_json(tmp_path / "v.json", {"a": 1})
+    finally:
+        os.umask(mask)
+    assert p.stat().st_mode & 0o777 == 0o644

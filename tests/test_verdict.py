@@ -151,3 +151,15 @@ def test_two_channel_difference():
         evaluate([parse_measurement({"name": "e", "from": "rms_diff(plant.F, plant.theta1)", "high": 1})], src)
     with pytest.raises(MeasurementError, match="takes 2 channels"):
         parse_measurement({"name": "e", "from": "rms_diff(plant.F)", "high": 1})
+
+
+def test_last_rise_and_gap():
+    t = np.arange(0, 3, 0.01)
+    held = ((t < 1.0) | (t >= 2.3)).astype(float)
+    src = Source(t, {"plant.holding_b": held}, {})
+    got = evaluate([parse_measurement({"name": "r", "from": "last_rise(plant.holding_b)", "unit": "s", "high": 9}),
+                    parse_measurement({"name": "g", "from": "last_gap(plant.holding_b)", "unit": "s", "high": 9})], src)
+    assert got[0].value == pytest.approx(2.3) and got[1].value == pytest.approx(1.3)
+    src = Source(t, {"plant.holding_b": (t < 1.0).astype(float)}, {})
+    got = evaluate([parse_measurement({"name": "g", "from": "last_gap(plant.holding_b)", "unit": "s", "high": 9})], src)
+    assert not got[0].passed  # released, never caught: no swing time

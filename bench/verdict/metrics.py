@@ -73,6 +73,24 @@ def _first_time(t, v, t0=None, t1=None):
     return float(t[hit[0]]) if len(hit) else math.nan
 
 
+def _last_rise(t, v, t0=None, t1=None):
+    """Bench time of the last false -> true transition (nan: it never rose)."""
+    t, v = _window(t, np.asarray(v, dtype=float) > 0.5, t0, t1)
+    rises = np.flatnonzero(~v[:-1] & v[1:]) + 1
+    return float(t[rises[-1]]) if len(rises) else math.nan
+
+
+def _last_gap(t, v, t0=None, t1=None):
+    """Length of the last stretch of false that ended in a rise (e.g. release to catch)."""
+    t, v = _window(t, np.asarray(v, dtype=float) > 0.5, t0, t1)
+    rises = np.flatnonzero(~v[:-1] & v[1:]) + 1
+    if not len(rises):
+        return math.nan
+    r = rises[-1]
+    falls = np.flatnonzero(v[:r - 1] & ~v[1:r]) + 1
+    return float(t[r] - t[falls[-1]]) if len(falls) else math.nan
+
+
 def _step_parts(t, v, t_step):
     """The response after a step at t_step: start value, final value (mean of the last 10 %)."""
     t = np.asarray(t, dtype=float)
@@ -174,6 +192,9 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
     Metric("final", _reduce(lambda v: v[-1]), (0, 2), _same, "last value"),
     Metric("any", _reduce(lambda v: float(np.any(v > 0.5))), (0, 2), _none, "1 if ever true"),
     Metric("first_time", _first_time, (0, 2), _seconds, "bench time it first became true (nan: never)"),
+    Metric("last_rise", _last_rise, (0, 2), _seconds, "bench time of the last false->true change"),
+    Metric("last_gap", _last_gap, (0, 2), _seconds,
+           "duration of the last false stretch that ended true (release to catch)"),
     Metric("rise_time", _rise_time, (0, 1), _seconds, "10-90 % rise time of a step at t_step"),
     Metric("time_constant", _time_constant, (0, 1), _seconds, "time to 63 % of a step at t_step"),
     Metric("overshoot", _overshoot, (0, 1), _none, "overshoot of a step at t_step, fraction of the step"),
