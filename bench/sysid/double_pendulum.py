@@ -204,7 +204,7 @@ class DoublePendulumRelease(Experiment):
     help = "whole robot released, motor off: Fc1, fv1, Fc2, fv2 (thesis §6.2)"
     truth_names = FRICTION
     simulated_files = ("double_release.csv", "truth.json")
-    seconds_per_log_second = 0.5
+    seconds_per_log_second = 0.35
 
     def add_arguments(self, p, estimate, simulate) -> None:
         from bench.values import number_arg
