@@ -50,7 +50,7 @@ def summary(path: Path) -> dict:
         groups[g] = {"rows": int(len(t)), "signals": len(a.group_names(g)),
                      "t_first": float(t[0]) if len(t) else None,
                      "t_last": float(t[-1]) if len(t) else None}
-    return {"file": str(path), "complete": a.complete, "damage": a.damage, "chunks": a.chunks,
+    return {"file": str(path), "complete": a.complete, "indexed": a.indexed, "damage": a.damage, "chunks": a.chunks,
             "messages": a.message_count, "groups": groups, "frames": len(a.wire()),
             "events": len(a.events()), "metadata": a.metadata, "result": a.result}
 
@@ -61,8 +61,11 @@ def cmd_info(args) -> int:
         from bench.files import dumps_json
         print(dumps_json(s), end="")
         return 0
-    state = "whole" if s["complete"] else f"CUT SHORT ({s['damage'] or 'no footer'}); " \
-                                            f"`bench record recover` makes it whole"
+    if s["complete"]:
+        state = "whole" + ("" if s["indexed"] else " (no index: `bench record recover` adds one)")
+    else:
+        state = (f"CUT SHORT ({s['damage'] or 'no footer'}); `bench record recover` makes it "
+                 f"whole")
     print(f"{s['file']}: {state}")
     print(f"  {s['messages']} messages in {s['chunks']} chunks; {s['frames']} wire frames, "
           f"{s['events']} events")

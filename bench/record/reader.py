@@ -68,7 +68,7 @@ def scan(path) -> dict:
     if not path.is_file():
         raise ArchiveError(f"{path}: no such archive")
     out = {"schemas": {}, "channels": {}, "topics": {}, "metadata": {}, "chunks": 0,
-           "complete": False, "damage": None, "footer": False, "messages": 0, "order": [],
+           "complete": False, "damage": None, "footer": False, "messages": 0, "order": [], "indexed": False,
            "metadata_order": []}
     with open(path, "rb") as fh:
         head = fh.read(8)
@@ -101,6 +101,7 @@ def scan(path) -> dict:
                 _take(rec, out, topics)
                 if isinstance(rec, Footer):
                     out["footer"] = True
+                    out["indexed"] = rec.summary_start != 0
     out["topics"] = {t.channel.topic: t for t in topics.values()}
     return out
 
@@ -138,6 +139,7 @@ class Archive:
         self._scan = s
         self.complete: bool = s["complete"]
         self.damage: str | None = s["damage"]
+        self.indexed: bool = s["indexed"]      # has a summary (chunk index); recover adds one
         self.chunks: int = s["chunks"]
         self.message_count: int = s["messages"]
         md = s["metadata"]
@@ -154,7 +156,7 @@ class Archive:
                 continue
             schema = json.loads(tp.schema.data)
             g = S.topic_group(topic)
-            names = tuple(n for n in schema.get("required", []) if n != "t_bench")
+            names = S.schema_signals(schema)
             self._names[g] = names
             for n in names:
                 unit = schema["properties"][n].get("description", "")
@@ -297,3 +299,14 @@ def _maybe_json(v: str):
 
 def open_archive(path) -> Archive:
     return Archive(path)
+
+
+def sysid_table(path, group: str = "sensors"):
+    """An archive as the (header, rows, lines) table bench.sysid.logs reads (register_reader
+    ".mcap"): t, then the group's signals (raw counts for sensors, which sysid converts itself)."""
+    a = open_archive(path)
+    if group not in a.groups():
+        raise ArchiveError(f"{path}: no {group} channels (it has {', '.join(a.groups())})")
+    t, m = a._rows(group)
+    rows = np.column_stack([t, m]).tolist()
+    return ["t", *a.group_names(group)], rows, list(range(1, len(rows) + 1))

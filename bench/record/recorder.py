@@ -99,7 +99,7 @@ class McapRecorder:
         except ArchiveWriteError:
             raise
         except OSError as exc:   # an error that did not come through the sink (should not happen)
-            raise ArchiveWriteError(exc.errno, f"cannot write {self.path}: {exc}") from None
+            raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
 
     def _channel(self, topic: str, schema_name: str, schema: bytes, meta: dict | None = None) -> int:
         sid = self.writer.register_schema(schema_name, S.SCHEMA_ENCODING, schema)

@@ -7,8 +7,9 @@ exactly, so a channel read back is bit-for-bit what was recorded (the digest tes
 be smaller, but needs generated classes (protoc or a runtime descriptor builder) for every group
 layout, which varies with the plant's outputs and with real-robot mappings.
 
-A row message is one sample of a group: {"t_bench": s, "<signal>": value, ...}. A non-finite
-value (JSON has none) is written as null and named in "nonfinite": {"<signal>": "nan"|"inf"|"-inf"}.
+A row message is one sample of a group: {"t_bench": s, "<signal>": value, ...}, signals in the
+schema's property order. A non-finite value (JSON has none) is left out and named in
+"nonfinite": {"<signal>": "nan"|"inf"|"-inf"}, so every value present is a plain number.
 Wire frames carry their payload (protocols.frames.pack form) as base64, which Foxglove shows as
 bytes (contentEncoding base64).
 """
@@ -44,9 +45,14 @@ def group_schema(group: str, names, units: dict[str, str]) -> bytes:
         unit = units.get(f"{group}.{n}", "")
         props[n] = {"type": "number", **({"description": unit} if unit else {})}
     props["nonfinite"] = {"type": "object", "additionalProperties": {"enum": ["nan", "inf", "-inf"]},
-                          "description": "signals whose value is not finite (written as null)"}
+                          "description": "signals whose value is not finite (left out above)"}
     return _dumps({"title": f"bench.{group}", "type": "object", "properties": props,
-                   "required": ["t_bench", *names], "additionalProperties": False})
+                   "required": ["t_bench"], "additionalProperties": False})
+
+
+def schema_signals(schema: dict) -> tuple[str, ...]:
+    """A group's signal names, in order, from its JSON Schema."""
+    return tuple(n for n in schema.get("properties", {}) if n not in ("t_bench", "nonfinite"))
 
 
 WIRE_SCHEMA = _dumps({
@@ -92,7 +98,6 @@ class RowEncoder:
             if math.isfinite(v):
                 out[n] = v
             else:
-                out[n] = None
                 bad[n] = "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
         out["nonfinite"] = bad
         return _dumps(out)
@@ -105,9 +110,11 @@ def decode_row(data: bytes, names) -> tuple[float, list[float]]:
     """(t_bench, values aligned with names) of a row message."""
     d = json.loads(data)
     bad = d.get("nonfinite") or {}
-    vals = [float(d[n]) if d[n] is not None else _NONFINITE[bad[n]] for n in names]
-    t = d["t_bench"]
-    return float(t) if t is not None else _NONFINITE[bad["t_bench"]], vals
+    if bad:
+        vals = [float(d[n]) if n in d else _NONFINITE[bad[n]] for n in names]
+    else:
+        vals = [float(d[n]) for n in names]
+    return float(d["t_bench"]), vals
 
 
 def encode_frame(t: float, direction: str, kind: str, payload: bytes) -> bytes:

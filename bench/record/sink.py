@@ -72,10 +72,12 @@ class Sink:
     # -- ending ---------------------------------------------------------------------------------------
     def _fail(self, exc: OSError) -> None:
         what = exc.strerror or str(exc)
-        self.failed = ArchiveWriteError(exc.errno, f"cannot write {self.path}: {what}; the archive "
-                                        f"keeps everything up to the last chunk written")
+        self.failed = ArchiveWriteError(f"cannot write {self.path}: {what}; the archive keeps "
+                                        f"everything up to the last chunk written")
+        self.failed.errno = exc.errno
         try:
             os.ftruncate(self.fd, self.committed)
+            os.lseek(self.fd, self.committed, os.SEEK_SET)
             self.drop_ballast()
             b = RecordBuilder()
             DataEnd(0).write(b)

@@ -1,0 +1,64 @@
+"""Shared by the recorder's tests: a real short loop with an McapRecorder, and a small JSON
+Schema checker for the subset the archive's schemas use (type, enum, properties, required,
+additionalProperties), so 'every channel's schema decodes' needs no extra package."""
+
+from __future__ import annotations
+
+import json
+
+from bench.loop.engine import Loop, LoopConfig
+from bench.loop.links import TransportLink
+from bench.loop.plant_side import PlantSide
+from bench.record import McapRecorder
+from bench.sensors.suite import SensorSuite
+from bench.transports.inproc import inproc_pair
+from tests.loop_firmware import PyFirmware
+
+
+def recorded_run(make_plant, path, behaviour="good", after=0, duration=1.0, seed=0, duty=0.2,
+                 frame_rate=100.0, **rec_kw):
+    plant = make_plant(parameters={"theta1_0": 0.3}, step=min(1e-3, 1.0 / frame_rate))
+    bench_end, fw_end = inproc_pair()
+    fw = PyFirmware(fw_end, behaviour, after, duty)
+    fw.start()
+    rec = McapRecorder(path, {"scenario": "test", "seed": seed}, **rec_kw)
+    cfg = LoopConfig(frame_rate=frame_rate, duration=duration, answer_timeout=0.3,
+                     handshake_timeout=1.0)
+    with TransportLink("inproc", bench_end) as link:
+        result = Loop(PlantSide(plant, SensorSuite(seed=seed), 1.0 / frame_rate), link, cfg,
+                      listeners=[rec]).run()
+    rec.close()
+    fw.stopped.set()
+    fw.join(2)
+    return result, rec
+
+
+_TYPES = {"number": (int, float), "string": str, "object": dict, "boolean": bool,
+          "array": list, "integer": int}
+
+
+def check_json_schema(value, schema, where="$"):
+    """Raise AssertionError where `value` breaks `schema` (the subset the archive uses)."""
+    if "enum" in schema:
+        assert value in schema["enum"], f"{where}: {value!r} not in {schema['enum']}"
+    if "type" in schema:
+        ok = isinstance(value, _TYPES[schema["type"]]) and not (
+            schema["type"] == "number" and isinstance(value, bool))
+        assert ok, f"{where}: {value!r} is not {schema['type']}"
+    if isinstance(value, dict):
+        props = schema.get("properties", {})
+        for k in schema.get("required", []):
+            assert k in value, f"{where}: {k} missing"
+        for k, v in value.items():
+            if k in props:
+                check_json_schema(v, props[k], f"{where}.{k}")
+            else:
+                extra = schema.get("additionalProperties", True)
+                assert extra is not False, f"{where}: unexpected {k}"
+                if isinstance(extra, dict):
+                    check_json_schema(v, extra, f"{where}.{k}")
+
+
+def load_schema(schema_record):
+    assert schema_record.encoding == "jsonschema"
+    return json.loads(schema_record.data)

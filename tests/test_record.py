@@ -1,0 +1,148 @@
+"""The recorder against a real loop: what it writes reads back exactly (the loop's digest), opens
+with the mcap package's own reader (every channel's schema decodes), and exports."""
+
+import base64
+import csv
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from bench.errors import UserInputError
+from bench.record import export, open_archive
+from bench.sensors import SensorSuite
+from protocols import frames as wire_frames
+from tests.record_helpers import check_json_schema, load_schema, recorded_run
+
+
+@pytest.mark.parametrize("behaviour,after", [("good", 0), ("duplicate", 40), ("mute", 60)])
+def test_archive_gives_back_the_loops_record(make_plant, tmp_path, behaviour, after):
+    path = tmp_path / "run.mcap"
+    r, _ = recorded_run(make_plant, path, behaviour, after)
+    a = open_archive(path)
+    assert a.complete and a.indexed and a.damage is None
+    back = a.to_run_record()
+    for g in r.record.groups():
+        t0, c0 = r.record.group(g)
+        t1, c1 = back.group(g)
+        assert np.array_equal(t0, t1), g
+        assert list(c0) == list(c1), g
+        for n in c0:
+            assert np.array_equal(c0[n], c1[n]), f"{g}.{n}"
+    assert back.frames() == r.record.frames()
+    assert back.events == r.record.events
+    assert back.digest() == r.record.digest()
+    if behaviour == "mute":
+        assert r.lost and back.events[-1]["kind"] == "run_failed"
+
+
+def test_channels_frames_and_metadata(make_plant, tmp_path):
+    path = tmp_path / "run.mcap"
+    r, _ = recorded_run(make_plant, path, duration=0.5)
+    a = open_archive(path)
+    assert a.metadata == {"scenario": "test", "seed": "0"}
+    t, theta1 = a.channel("plant.theta1")
+    t0, theta0 = r.record.channel("plant.theta1")
+    assert np.array_equal(t, t0) and np.array_equal(theta1, theta0)
+    assert "sensors_si.pot_adc" in a.channels() and a.unit("plant.theta1") == "rad"
+    with pytest.raises(KeyError):
+        a.channel("plant.no_such")
+    # the wire in arrival order: every payload unpacks, directions alternate per frame
+    w = a.wire()
+    assert len(w) == len(r.record.frames())
+    assert all(wire_frames.unpack(p) for *_, p in w)
+    walls = [x[1] for x in w]
+    assert walls == sorted(walls) and walls[0] > 1e18    # wall-clock ns
+    assert a.result["reason"] == "" and a.result["lost"] is False
+    assert a.events()[-1]["kind"] == "run_end"
+
+
+def test_sensors_si_is_the_suites_scale_of_the_counts(make_plant, tmp_path):
+    path = tmp_path / "run.mcap"
+    recorded_run(make_plant, path, duration=0.3)
+    a = open_archive(path)
+    scales = SensorSuite().scales
+    for n in a.group_names("sensors_si"):
+        _, counts = a.channel(f"sensors.{n}")
+        _, si = a.channel(f"sensors_si.{n}")
+        assert np.array_equal(si, scales[n].to_si(counts)), n
+        assert a.unit(f"sensors_si.{n}") == scales[n].unit
+
+
+def test_every_channel_decodes_with_the_mcap_package(make_plant, tmp_path):
+    path = tmp_path / "run.mcap"
+    r, _ = recorded_run(make_plant, path, duration=0.5)
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None and summary.chunk_indexes
+        topics = {c.topic for c in summary.channels.values()}
+        assert topics == {"/plant", "/sensors", "/sensors_si", "/actuators", "/telemetry",
+                          "/wire", "/events"}
+        counts = dict.fromkeys(topics, 0)
+        for schema, channel, msg in reader.iter_messages():
+            assert channel.message_encoding == "json"
+            check_json_schema(json.loads(msg.data), load_schema(schema), channel.topic)
+            counts[channel.topic] += 1
+        assert all(counts.values()), counts
+        assert counts["/plant"] == r.frames
+        names = {m.name for m in reader.iter_metadata()}
+    assert {"bench.run", "bench.layout", "bench.result"} <= names
+    payloads = [base64.b64decode(json.loads(m.data)["payload"])
+                for _, _, m in make_reader(open(path, "rb")).iter_messages(topics=["/wire"])]
+    assert sorted(payloads) == sorted(p for _, _, p in r.record.frames())
+
+
+def test_nonfinite_values_round_trip(tmp_path):
+    from bench.record import McapRecorder
+    path = tmp_path / "nf.mcap"
+    rec = McapRecorder(path, {})
+    rec.start({"plant": ("a", "b", "c")}, {}, {})
+    rows = [[1.0, float("nan"), float("inf")], [-float("inf"), 2.5, 1e308 * 10], [0.1, 0.2, 0.3]]
+    for i, row in enumerate(rows):
+        rec.row("plant", i * 0.01, row)
+    rec.close()
+    a = open_archive(path)
+    _, cols = a.group("plant")
+    got = np.column_stack([cols["a"], cols["b"], cols["c"]])
+    assert np.array_equal(got, np.array(rows), equal_nan=True)
+    with open(path, "rb") as fh:      # still strict JSON for other readers
+        for schema, _, m in make_reader(fh).iter_messages(topics=["/plant"]):
+            check_json_schema(json.loads(m.data), load_schema(schema))
+
+
+def test_export_csv_and_parquet_give_the_channels(make_plant, tmp_path):
+    import pyarrow.parquet as pq
+    path = tmp_path / "run.mcap"
+    recorded_run(make_plant, path, duration=0.3)
+    a = open_archive(path)
+    t, cols = a.group("plant")
+    export(path, "plant", tmp_path / "plant.csv")
+    with open(tmp_path / "plant.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["t", *cols]
+    data = np.array(rows[1:], dtype=float)
+    assert np.array_equal(data[:, 0], t)
+    assert np.array_equal(data[:, 1:], np.column_stack(list(cols.values())))
+    export(path, "plant", tmp_path / "plant.parquet")
+    tab = pq.read_table(tmp_path / "plant.parquet")
+    assert tab.column_names == ["t", *cols]
+    assert np.array_equal(tab.column("t").to_numpy(), t)
+    for n, v in cols.items():
+        assert np.array_equal(tab.column(n).to_numpy(), v), n
+    assert tab.schema.field("theta1").metadata[b"unit"] == b"rad"
+
+
+def test_export_refuses_bad_requests(make_plant, tmp_path):
+    path = tmp_path / "run.mcap"
+    recorded_run(make_plant, path, duration=0.1)
+    with pytest.raises(UserInputError, match="not a channel group"):
+        export(path, "plants", tmp_path / "x.csv")
+    with pytest.raises(UserInputError, match=".csv or .parquet"):
+        export(path, "plant", tmp_path / "x.xlsx")
+    odd = tmp_path / "archive.parquet"          # an archive under a table's name
+    odd.write_bytes(path.read_bytes())
+    with pytest.raises(UserInputError, match="is an input"):
+        export(odd, "plant", odd)
+    assert odd.read_bytes() == path.read_bytes()
