@@ -15,10 +15,43 @@ from bench.transports.inproc import inproc_pair
 from tests.loop_firmware import PyFirmware
 
 
+class ShuffledTelemetry:
+    """A firmware-side transport that sends telemetry the way a real link may deliver it:
+    every 5th frame twice (the second copy different), every 7th one frame late, and the
+    state machine changing state every 10 frames."""
+
+    def __init__(self, inner):
+        self.inner, self.n, self.held = inner, 0, None
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def send(self, kind, msgs):
+        from protocols import codec
+        if kind != "telemetry":
+            return self.inner.send(kind, msgs)
+        _, v = codec.decode(msgs)
+        v = {k: x for k, x in v.items() if k != "message"}
+        v["fsm_state"] = 3 + (int(v["seq"]) // 10) % 3
+        self.n += 1
+        if self.n % 7 == 0:
+            self.held = codec.encode("telemetry", v)
+            return None
+        self.inner.send("telemetry", codec.encode("telemetry", v))
+        if self.n % 5 == 0:
+            self.inner.send("telemetry", codec.encode("telemetry", {**v, "ctrl_torque": 0.5}))
+        if self.held is not None:
+            self.inner.send("telemetry", self.held)
+            self.held = None
+        return None
+
+
 def recorded_run(make_plant, path, behaviour="good", after=0, duration=1.0, seed=0, duty=0.2,
                  frame_rate=100.0, **rec_kw):
     plant = make_plant(parameters={"theta1_0": 0.3}, step=min(1e-3, 1.0 / frame_rate))
     bench_end, fw_end = inproc_pair()
+    if behaviour == "shuffled":
+        fw_end, behaviour = ShuffledTelemetry(fw_end), "good"
     fw = PyFirmware(fw_end, behaviour, after, duty)
     fw.start()
     rec = McapRecorder(path, {"scenario": "test", "seed": seed}, **rec_kw)

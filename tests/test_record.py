@@ -16,7 +16,8 @@ from protocols import frames as wire_frames
 from tests.record_helpers import check_json_schema, load_schema, recorded_run
 
 
-@pytest.mark.parametrize("behaviour,after", [("good", 0), ("duplicate", 40), ("mute", 60)])
+@pytest.mark.parametrize("behaviour,after", [("good", 0), ("duplicate", 40), ("mute", 60),
+                                             ("shuffled", 0)])
 def test_archive_gives_back_the_loops_record(make_plant, tmp_path, behaviour, after):
     path = tmp_path / "run.mcap"
     r, _ = recorded_run(make_plant, path, behaviour, after)
@@ -35,6 +36,11 @@ def test_archive_gives_back_the_loops_record(make_plant, tmp_path, behaviour, af
     assert back.digest() == r.record.digest()
     if behaviour == "mute":
         assert r.lost and back.events[-1]["kind"] == "run_failed"
+    if behaviour == "shuffled":   # the archive kept arrival order; the record is rebuilt from it
+        t_arrival, _ = a.channel("telemetry.seq")
+        assert len(t_arrival) > len(back.group("telemetry")[0])
+        assert np.any(np.diff(t_arrival) < 0)
+        assert sum(e["kind"] == "state" for e in back.events) >= 5
 
 
 def test_channels_frames_and_metadata(make_plant, tmp_path):
