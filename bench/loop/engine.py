@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from time import perf_counter
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
@@ -67,6 +68,12 @@ class LoopResult:
     bench_s: float = 0.0
     wall_s: float = 0.0
     frames: int = 0
+    profile: dict = field(default_factory=dict)   # wall s per phase (plant, sensors, codec, ...)
+    loop_s: float = 0.0                            # wall s of the frames alone
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.bench_s / self.loop_s if self.loop_s > 0 else math.nan
 
 
 @dataclass
@@ -84,6 +91,7 @@ class Loop:
         self.side, self.link, self.cfg = side, link, config
         self.listeners = list(listeners or [])
         self._abort: Optional[str] = None
+        self.loop_s = 0.0   # wall time of the frames alone (no handshake, no set-up)
         self.faults = sorted(firmware_faults or [], key=lambda f: f.start)
         self.progress = progress
         self.answers = AnswerCounts()
@@ -95,6 +103,10 @@ class Loop:
         self.telemetry_names = tuple(codec.signals("telemetry"))
         self.record.declare("telemetry", self.telemetry_names)
         self._telemetry: dict[int, tuple] = {}
+        self._sensor_names = self.record.group_names("sensors")
+        # Where a frame's wall time goes (s, summed over the run); the firmware's own time is
+        # split out of "link" where the link can tell (the in-process core).
+        self.profile = {k: 0.0 for k in ("plant", "sensors", "codec", "link", "firmware", "record")}
         self._frames: list[tuple] = []   # (k, dir, kind rank, order, bench t, payload)
         self._order = 0
         self._act = dict(config.initial_actuators)
@@ -105,8 +117,12 @@ class Loop:
 
     # -- wire helpers ------------------------------------------------------------------------------
     def _send(self, kind: str, values: dict, k: int, keep: bool = True) -> None:
+        t0 = perf_counter()
         msgs = codec.encode(kind, values)
+        t1 = perf_counter()
         payload = self.link.send(kind, msgs)
+        self.profile["codec"] += t1 - t0
+        self.profile["link"] += perf_counter() - t1
         if keep:   # repeated HELLOs stay out of the record: it must not depend on link timing
             self._keep_frame(k, 0, kind, k * self.cfg.frame_dt, payload)
 
@@ -147,7 +163,7 @@ class Loop:
         except ProtocolError:
             self.answers.unexpected += 1
             return None
-        payload = _frames.pack(frame.msgs)
+        payload = getattr(frame, "payload", None) or _frames.pack(frame.msgs)
         if kind == "actuators":
             seq = int(values["seq"])
             self._keep_frame(seq, 1, kind, seq * self.cfg.frame_dt, payload)
@@ -248,10 +264,12 @@ class Loop:
         lost = reason is not None
         if not lost:
             runner = self._realtime if self.cfg.realtime else self._lockstep
+            loop0 = time.monotonic()
             try:
                 k, reason, lost = runner()
             except _Aborted as exc:
                 k, reason, lost = len(self.record._groups["plant"].t), f"run stopped: {exc}", True
+            self.loop_s = time.monotonic() - loop0
         stop = "FAULT" if lost else "NORMAL"
         try:
             self._send("control", {"message": "STOP", "stop_reason": STOP_REASONS[stop]}, k)
@@ -267,8 +285,11 @@ class Loop:
         self.record.scalars["run.lost"] = float(lost)
         if lost:
             self._event(bench_s, "run_failed", reason=reason)
+        fw = getattr(self.link, "firmware_time", 0.0)
+        self.profile["firmware"] = fw
+        self.profile["link"] = max(0.0, self.profile["link"] - fw)
         result = LoopResult(self.record, self.answers, reason or "", lost, bench_s,
-                            time.monotonic() - wall0, k)
+                            time.monotonic() - wall0, k, dict(self.profile), self.loop_s)
         self._emit("end", result)
         return result
 
@@ -277,11 +298,19 @@ class Loop:
             raise _Aborted(self._abort)
         t = k * self.cfg.frame_dt
         self._fire_faults(t)
+        p0 = perf_counter()
         truth = self.side.truth()
+        p1 = perf_counter()
         self._add("plant", t, truth)
         self._events_from_truth(t, truth)
+        p2 = perf_counter()
         values = self.side.sensor_values(t, k)
-        self._add("sensors", t, [values[n] for n in self.record.group_names("sensors")])
+        p3 = perf_counter()
+        self._add("sensors", t, [values[n] for n in self._sensor_names])
+        prof = self.profile
+        prof["plant"] += p1 - p0
+        prof["sensors"] += p3 - p2
+        prof["record"] += (p2 - p1) + (perf_counter() - p3)
         self._answer = None
         self._sent_at = time.monotonic()
         self._send("sensors", values, k)
@@ -295,7 +324,9 @@ class Loop:
             count = 0
             while not got:
                 left = deadline - time.monotonic()
+                w0 = perf_counter()
                 f = self.link.recv(max(0.0, min(left, 0.05)) if left > 0 else 0.0)
+                self.profile["link"] += perf_counter() - w0
                 if f is None:
                     dead = self.link.dead()
                     if dead:
@@ -309,13 +340,17 @@ class Loop:
                 count += 1
                 if count > self.cfg.babble_limit:
                     return k, (f"firmware babbling: {count} frames without an answer to frame {k}"), True
+                w0 = perf_counter()
                 got = self._take(f, k) == "answer"
+                self.profile["codec"] += perf_counter() - w0
                 bad = self._bad_answers(k)
                 if bad:
                     self.answers.missing += 0 if got else 1
                     return k, bad, True
+            w0 = perf_counter()
             self._apply(k, answered=True)
             self.side.advance()
+            self.profile["plant"] += perf_counter() - w0
             if self.progress and k % 100 == 0:
                 self.progress(k, n)
         self._drain(0.05 if not hasattr(self.link, "core") else 0.0)

@@ -159,10 +159,13 @@ class CoreLink(FirmwareLink):
         self.core = core
         self._inbox: deque[Frame] = deque()
         self._errors = {"unpack": 0}
+        self.firmware_time = 0.0   # wall s spent inside the core (the loop's profile splits it out)
 
     def send(self, kind, msgs):
         payload = frames.pack(msgs)
+        t0 = time.perf_counter()
         replies = self.core.control(payload) if kind == "control" else self.core.step(payload)
+        self.firmware_time += time.perf_counter() - t0
         t = time.monotonic()
         for out_kind, out in replies:
             try:
@@ -170,7 +173,9 @@ class CoreLink(FirmwareLink):
             except ProtocolError:
                 self._errors["unpack"] += 1
                 continue
-            self._inbox.append(Frame(out_kind, out_msgs, t))
+            f = Frame(out_kind, out_msgs, t)
+            f.payload = out   # the wire payload, so the loop need not pack it again
+            self._inbox.append(f)
         return payload
 
     def recv(self, timeout):

@@ -30,6 +30,9 @@ class PlantSide:
         self._reader = plant.output_reader(self.output_names)
         self._writer = plant.input_writer(ACTUATOR_INPUTS)
         self._idx = {n: i for i, n in enumerate(self.output_names)}
+        from bench.sensors.suite import PLANT_OUTPUTS
+        # the sensor models read only these outputs: build the per-frame dict from them alone
+        self._sensor_inputs = tuple((n, self._idx[n]) for n in PLANT_OUTPUTS)
         self._last = None
 
     def truth(self) -> np.ndarray:
@@ -41,7 +44,8 @@ class PlantSide:
         return {n: float(row[i]) for n, i in self._idx.items()}
 
     def sensor_values(self, t: float, seq: int) -> dict:
-        counts = self.suite.sample(self.outputs(), t)
+        row = (self._last if self._last is not None else self.truth()).tolist()
+        counts = self.suite.sample({n: row[i] for n, i in self._sensor_inputs}, t)
         counts["bench_time_us"] = int(round(t * 1e6)) & 0xFFFFFFFF
         counts["seq"] = seq & 0xFFFFFFFF
         return counts
@@ -51,4 +55,6 @@ class PlantSide:
                             bool(act["gripper_cmd"] > 0.5)))
 
     def advance(self) -> None:
-        self.plant.step(self.n_sub)
+        """One frame period as one communication step: inputs are held over the frame anyway,
+        and the FMU sub-steps inside (h_internal), so this is the 1 kHz plant at one call."""
+        self.plant.step(1, dt=self.frame_dt)

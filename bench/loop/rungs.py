@@ -51,6 +51,9 @@ def _wrap_faults(transport, faults):
     return FaultyTransport.from_scenario(transport, faults)
 
 
+PTY_RELAY = "process"  # the relay off this process's GIL, as a UART driver would be
+
+
 def _set_args(config: dict) -> list[str]:
     out = []
     for k, v in config.items():
@@ -68,7 +71,7 @@ def _open_process(arg, config, workdir, faults) -> FirmwareLink:
     from bench.transports.pty import LinkedPty
 
     program = firmware_paths()["brachiator_fw"]
-    pty = LinkedPty()
+    pty = LinkedPty(relay=PTY_RELAY)
     err = Path(workdir) / "firmware.stderr"
     with open(err, "wb") as fh:
         proc = subprocess.Popen([str(program), "--port", pty.a_path, *_set_args(config)],
