@@ -80,6 +80,9 @@ def load_library(path: str | Path | None = None) -> ctypes.CDLL:
         "bra_config_check": (ctypes.c_int, [vp]),
         "bra_shared_pfl_torque": (f, [vp, f, f, f, f, f]),
         "bra_shared_ncpfl_torque": (f, [vp, f, f, f, f, f]),
+        "bra_shared_traj_n": (ctypes.c_uint32, [vp]),
+        "bra_shared_traj_point": (ctypes.c_int, [vp, ctypes.c_uint32, ctypes.POINTER(f)]),
+        "bra_shared_traj_catch": (None, [vp, ctypes.POINTER(f)]),
         "bra_pid_size": (sz, []), "bra_pid_reset": (None, [vp]),
         "bra_pid_step": (f, [vp, vp, f, f]),
         "bra_motor_size": (sz, []), "bra_motor_reset": (None, [vp, vp]),
@@ -133,8 +136,9 @@ class Config:
                 raise UserInputError(f"firmware config {name}: {v!r} is not a finite number")
             rc = self.lib.bra_config_set(self.buf, name.encode(), i, float(v))
             if rc != 0:
+                want = "an integer" if fld["type"] == "int" else "a float"
                 raise UserInputError(f"firmware config {name}: {v!r} is not valid "
-                                     f"(an {fld['type']} is expected)")
+                                     f"({want} is expected)")
 
     def __getitem__(self, name: str):
         fld = self.fields[name]
@@ -207,6 +211,24 @@ class FirmwareCore:
         st = Status()
         self.lib.bra_fw_get_status(self._state, ctypes.byref(st))
         return st.as_dict()
+
+    def trajectory(self) -> dict:
+        """The table tracked: {"t", "theta1", "theta2", "omega1", "omega2", "tau": arrays,
+        "catch": (x, y)} (SI)."""
+        import numpy as np
+
+        n = self.lib.bra_shared_traj_n(self._state)
+        rows = np.zeros((n, 6))
+        row = (ctypes.c_float * 6)()
+        for i in range(n):
+            self.lib.bra_shared_traj_point(self._state, i, row)
+            rows[i] = list(row)
+        catch = (ctypes.c_float * 2)()
+        self.lib.bra_shared_traj_catch(self._state, catch)
+        out = {k: rows[:, j] for j, k in enumerate(("t", "theta1", "theta2", "omega1",
+                                                     "omega2", "tau"))}
+        out["catch"] = (float(catch[0]), float(catch[1]))
+        return out
 
     def estimate(self) -> tuple[dict, dict]:
         """(state estimate, its variances) by name: theta1, omega1, alpha1, theta2, ... bias2."""

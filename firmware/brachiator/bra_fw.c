@@ -380,7 +380,8 @@ void bra_fw_step(bra_fw_t *fw, const brp_sensors_t *in, brp_actuators_t *act,
     if (fw->have_last) {
         uint32_t dus = now - fw->last_time_us; /* wraps with the counter */
         uint32_t dseq = seq - fw->last_seq;
-        float limit_us = (float)c->wd_periods * c->period_s * 1e6f;
+        /* wd_periods frames missing = a gap of wd_periods + 1 periods; half a period of jitter */
+        float limit_us = ((float)c->wd_periods + 0.5f) * c->period_s * 1e6f;
         dt = (float)dus * 1e-6f;
         if (running(fw) && ((float)dus > limit_us || dseq > (uint32_t)c->wd_periods))
             fault(fw, BRA_FAULT_WATCHDOG);
@@ -449,7 +450,8 @@ int bra_fw_control(bra_fw_t *fw, const brp_control_t *in, brp_control_t *reply)
 int bra_fw_idle(bra_fw_t *fw, uint32_t us_since_frame, brp_actuators_t *act)
 {
     const bra_config_t *c = &fw->cfg;
-    if (!running(fw) || (float)us_since_frame <= (float)c->wd_periods * c->period_s * 1e6f)
+    if (!running(fw) ||
+        (float)us_since_frame <= ((float)c->wd_periods + 0.5f) * c->period_s * 1e6f)
         return 0;
     fault(fw, BRA_FAULT_WATCHDOG);
     fw->st.motor_enable = 0;

@@ -95,8 +95,10 @@ void bra_fw_step(bra_fw_t *fw, const brp_sensors_t *in, brp_actuators_t *act,
                  brp_telemetry_t *tel);
 /* One control message; 1 and *reply filled when it must be answered (HELLO, HEARTBEAT). */
 int bra_fw_control(bra_fw_t *fw, const brp_control_t *in, brp_control_t *reply);
-/* HAL watchdog without a frame: us since the last sensor frame (wall clock). When running and
- * it exceeds wd_periods periods, latches FAULT watchdog, fills *act with the motor off and the
+/* Watchdog: while running, a sensor frame whose seq jumps by more than wd_periods, or whose
+ * time is more than (wd_periods + 0.5) periods after the last one, latches FAULT watchdog.
+ * HAL watchdog without a frame: us since the last sensor frame (wall clock). When running and
+ * it exceeds (wd_periods + 0.5) periods, latches FAULT watchdog, fills *act with the motor off and the
  * last seq, and returns 1 (send it); else 0. */
 int bra_fw_idle(bra_fw_t *fw, uint32_t us_since_frame, brp_actuators_t *act);
 

@@ -32,3 +32,29 @@ float bra_shared_ncpfl_torque(const bra_config_t *c, float th1, float th2, float
 
 size_t bra_pid_size(void) { return sizeof(bra_pid_t); }
 size_t bra_motor_size(void) { return sizeof(bra_motor_t); }
+
+/* The table the instance tracks, for bindings (tests follow it; tools plot it). */
+uint32_t bra_shared_traj_n(const void *st) { return ((const bra_fw_t *)st)->traj->n; }
+
+int bra_shared_traj_point(const void *st, uint32_t i, float out[6])
+{
+    const bra_traj_t *t = ((const bra_fw_t *)st)->traj;
+    const bra_traj_point_t *p;
+    if (i >= t->n)
+        return -1;
+    p = &t->points[i];
+    out[0] = p->t;
+    out[1] = p->theta1;
+    out[2] = p->theta2;
+    out[3] = p->omega1;
+    out[4] = p->omega2;
+    out[5] = p->tau;
+    return 0;
+}
+
+void bra_shared_traj_catch(const void *st, float out[2])
+{
+    const bra_traj_t *t = ((const bra_fw_t *)st)->traj;
+    out[0] = t->catch_x;
+    out[1] = t->catch_y;
+}

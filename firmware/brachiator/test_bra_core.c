@@ -213,13 +213,22 @@ static void test_fsm_and_watchdog(void)
           "RELEASE after the 1 s delay (%u frames), gripper open", i);
     CHECK(state_after(&s, &k, th1, th2) == BRA_ST_DETECT_FALL, "DETECT_FALL");
     CHECK(state_after(&s, &k, th1, th2) == BRA_ST_DETECT_FALL, "no fall yet");
-    /* the gripper drops 5 cm: fall detected, reference fast-forwarded */
-    th2 -= 0.05;
-    for (i = 0; i < 5 && fw.st.state == BRA_ST_DETECT_FALL; i++)
-        state_after(&s, &k, th1, th2);
-    printf("  fall seen after %u frames: gripper height %.4f m, reference at %.3f s\n", i,
-           fw.st.ee_y, fw.st.t_ref);
-    CHECK(fw.st.state == BRA_ST_TRACK && fw.st.t_ref > 0.1f && fw.st.t_ref < 0.3f,
+    /* the robot falls along the table (poses and rates of its first 0.3 s): the fall is seen
+     * once the gripper is fall_threshold_m lower, and the reference jumps to the table time
+     * of the measured height */
+    for (i = 0; i < 30 && fw.st.state == BRA_ST_DETECT_FALL; i++) {
+        const bra_traj_point_t *p = &tr->points[i];
+        brp_actuators_t a2;
+        brp_telemetry_t t2;
+        th1 = p->theta1;
+        th2 = p->theta2;
+        frame_at(&s, th1, th2, p->omega1, p->omega2, 0, 0, 0, 0, k * 10000u, k);
+        bra_fw_step(&fw, &s, &a2, &t2);
+        k++;
+    }
+    printf("  fall seen at table time %.2f s: gripper height %.4f m, reference at %.3f s\n",
+           tr->points[i - 1].t, fw.st.ee_y, fw.st.t_ref);
+    CHECK(fw.st.state == BRA_ST_TRACK && fabsf(fw.st.t_ref - tr->points[i - 1].t) < 0.05f,
           "TRACK, fast-forwarded to %.3f s", fw.st.t_ref);
     /* frames missing: seq jumps by 10 -> watchdog, motor off */
     k += 10;
