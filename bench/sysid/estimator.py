@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from bench.sysid.errors import SysidError, SysidFailure
 
@@ -150,6 +149,7 @@ def fit(residuals: Callable[[np.ndarray], np.ndarray], params: list[FreeParam], 
     """Minimise |r(x)|² within the bounds from several starts; keep the best."""
     if not params:
         raise SysidError("nothing to fit: no free parameters")
+    from scipy.optimize import least_squares      # imported here: `bench` starts fast
     lower = np.array([p.lower for p in params])
     upper = np.array([p.upper for p in params])
     rng = np.random.default_rng(seed)

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from bench.files import write_json
 from bench.sysid import current_limits, logs, sensing
@@ -142,6 +141,7 @@ def step_index(current: np.ndarray) -> int:
 def _elbow_speed(t: np.ndarray, theta2: np.ndarray) -> np.ndarray:
     """Elbow speed from the encoder: a Savitzky-Golay derivative (a plain difference of 0.18°
     counts at 100 Hz is ±0.3 rad/s of noise, ±1.5 A through the back-EMF)."""
+    from scipy.signal import savgol_filter      # imported here: `bench` starts fast
     return savgol_filter(theta2, 9, 2, deriv=1, delta=float(np.median(np.diff(t))))
 
 

@@ -12,7 +12,6 @@ import math
 from typing import Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from bench.sysid.errors import SysidError, SysidFailure
 
@@ -173,6 +172,7 @@ class NaiveSingleLinkSimulator:
     def run(self, params: dict, duration: float, outputs: list[str], inputs: Inputs = None) -> dict:
         if params.get("Fs1", 0.0) > 0:
             raise SysidError("the naive simulator has no stiction (Fs1 must be 0)")
+        from scipy.integrate import solve_ivp      # imported here: `bench` starts fast
         m, lc, I, g = params["m1"], params["lc1"], params["I1"], params["g"]
         Fc, fv, wth = params["Fc1"], params["fv1"], params["omega_th"]
         J = I + m * lc * lc
