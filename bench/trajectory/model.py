@@ -146,6 +146,10 @@ class Motor:
         """u with τ = η (σ u − ψ ω2): the inverse of the plant's motor model (unlimited)."""
         return (self.current(tau) * self.R_m + self.k_m * self.N_gear * w2) / self.V_supply
 
+    def torque(self, u, w2):
+        """The plant's joint torque for duty u at elbow speed ω2 (no current limit)."""
+        return self.torque_per_amp * (u * self.V_supply - self.k_m * self.N_gear * w2) / self.R_m
+
     def power(self, tau, w2):
         """Electrical power drawn, (R I + k_m N ω2) I (plant's P_elec)."""
         i = self.current(tau)
