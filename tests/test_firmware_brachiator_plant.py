@@ -84,6 +84,7 @@ class Plant:
     enable: bool = False
     tau_direct: float | None = None  # bypass the motor: apply this elbow torque
     gripper: float = 0.0
+    clamped: bool = False  # held at its pose (the thesis's clamp/gripper) until the gripper opens
 
     def torque(self, x):
         if self.tau_direct is not None:
@@ -96,6 +97,10 @@ class Plant:
         return np.array([x[2], x[3], a[0], a[1]])
 
     def advance(self, dt, h=1e-3):
+        if self.clamped:
+            if self.gripper >= 0.5:
+                return
+            self.clamped = False
         n = max(1, int(round(dt / h)))
         h = dt / n
         for _ in range(n):
@@ -107,7 +112,8 @@ class Plant:
 
     def outputs(self):
         i, tau = self.torque(self.x)
-        acc = accelerations(self.p, self.x, tau, self.coulomb)
+        acc = np.zeros(2) if self.clamped and self.gripper >= 0.5 else \
+            accelerations(self.p, self.x, tau, self.coulomb)
         out = {"theta1": self.x[0], "theta2": self.x[1], "motor_current": i,
                "gripper_pos": self.gripper, "line_dist": 0.5, "line_along": 0.0}
         out.update(imu_outputs(self.p, self.x, acc))
