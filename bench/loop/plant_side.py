@@ -30,9 +30,10 @@ class PlantSide:
         self._reader = plant.output_reader(self.output_names)
         self._writer = plant.input_writer(ACTUATOR_INPUTS)
         self._idx = {n: i for i, n in enumerate(self.output_names)}
-        from bench.sensors.suite import PLANT_OUTPUTS
+        from bench.sensors.suite import PLANT_OPTIONAL, PLANT_OUTPUTS
         # the sensor models read only these outputs: build the per-frame dict from them alone
-        self._sensor_inputs = tuple((n, self._idx[n]) for n in PLANT_OUTPUTS)
+        self._sensor_inputs = tuple((n, self._idx[n]) for n in PLANT_OUTPUTS + PLANT_OPTIONAL
+                                    if n in self._idx)
         self._last = None
 
     def truth(self) -> np.ndarray:

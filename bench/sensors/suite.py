@@ -85,6 +85,9 @@ def _as_tuple(value, like: tuple, where: str):
 # Plant outputs the suite reads (gripper_pos also gates the servo vibration).
 PLANT_OUTPUTS = ("theta1", "theta2", "imu1_fx", "imu1_fy", "imu1_wz", "imu2_fx", "imu2_fy",
                  "imu2_wz", "motor_current", "line_dist", "gripper_pos")
+# Read when present (the IR beam near the obstacle, a gripper on the line): a per-frame caller
+# that passes only what the models read passes PLANT_OUTPUTS + PLANT_OPTIONAL.
+PLANT_OPTIONAL = ("line_along", "holding_b")
 
 
 class _NoiseBlocks:
