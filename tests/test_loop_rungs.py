@@ -1,0 +1,141 @@
+"""Closed loop at every host rung with the reference firmware; firmware that is silent, garbled,
+killed; the run folder and `bench run` / `bench export` as a CI job sees them."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from bench.loop.record import RunRecord
+from bench.loop.runner import run_scenario
+from bench.run_cli import load_scenario
+from bench.scenario import load
+from bench.transports.pty import LinkedPty
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH = [sys.executable, "-m", "bench"]
+SHORT = ["scenario.duration=1.0"]
+
+
+def bench(*args, timeout=120):
+    return subprocess.run([*BENCH, *map(str, args)], capture_output=True, text=True, timeout=timeout,
+                          cwd=REPO)
+
+
+@pytest.fixture(scope="module")
+def step_runs(tmp_path_factory):
+    """position-step-10 for 1 s at sil (twice), process and zenoh."""
+    out = {}
+    base = tmp_path_factory.mktemp("rungs")
+    for name, rung in (("sil", "sil"), ("sil2", "sil"), ("process", "process"), ("zenoh", "zenoh")):
+        scn = load_scenario("position-step-10", SHORT)
+        out[name] = (run_scenario(scn, rung, base / name), base / name)
+    return out
+
+
+def test_every_host_rung_gives_the_same_record(step_runs):
+    digests = {k: v.extra["record_sha256"] for k, (v, _) in step_runs.items()}
+    assert len(set(digests.values())) == 1, digests
+    for name, (v, _) in step_runs.items():
+        assert not v.run_failed, (name, v.reason)
+        assert v.answers["answered"] == 100 and v.answers["missing"] == 0
+
+
+def test_a_different_seed_gives_a_different_record(step_runs, tmp_path):
+    v = run_scenario(load_scenario("position-step-10", SHORT, seed=7), "sil", tmp_path / "s7")
+    assert v.extra["record_sha256"] != step_runs["sil"][0].extra["record_sha256"]
+
+
+def test_the_run_folder(step_runs):
+    v, folder = step_runs["process"]
+    assert {"scenario.toml", "verdict.json", "junit.xml", "record.npz", "events.jsonl"} <= set(os.listdir(folder))
+    again = load(folder / "scenario.toml")
+    assert again.duration == 1.0 and again.name == "position-step-10"
+    doc = json.loads((folder / "verdict.json").read_text())
+    assert set(doc) >= {"passed", "reason", "measurements", "scenario", "firmware", "seed", "bench_s",
+                        "wall_s", "answers"}
+    assert doc["firmware"] == "process" and doc["bench_s"] == pytest.approx(1.0)
+    for m in doc["measurements"]:
+        assert set(m) >= {"name", "value", "unit", "low", "high", "passed"}
+    cases = ET.parse(folder / "junit.xml").getroot().findall(".//testcase")
+    assert [c.get("name") for c in cases] == [m["name"] for m in doc["measurements"]]
+    rec = RunRecord.load(folder)
+    assert rec.digest() == v.extra["record_sha256"]
+
+
+def test_export_plant_channel_as_csv(step_runs, tmp_path):
+    _, folder = step_runs["sil"]
+    out = tmp_path / "plant.csv"
+    r = bench("export", folder, "--channel", "plant", "--csv", out)
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.reader(out.open()))
+    rec = RunRecord.load(folder)
+    assert rows[0][0] == "t" and rows[0][1:] == list(rec.group_names("plant"))
+    assert len(rows) - 1 == 100
+    t, th = rec.channel("plant.theta2")
+    assert float(rows[50][rows[0].index("theta2")]) == th[49]
+    r = bench("export", folder, "--channel", "nope", "--csv", tmp_path / "x.csv")
+    assert r.returncode == 2 and "nope" in r.stderr
+    r = bench("export", folder, "--csv", folder / "record.npz")
+    assert r.returncode == 2
+
+
+def test_bench_run_exit_codes(tmp_path):
+    ok = bench("run", "position-step-10", "--out", tmp_path / "ok")
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert "PASSED" in ok.stdout and "steady_state_error" in ok.stdout
+    fail = bench("run", "position-step-10",
+                 "--set", "measurements.time_constant.high=10", "--out", tmp_path / "fail")
+    assert fail.returncode == 1 and "FAIL  time_constant" in fail.stdout
+    bad = bench("run", "position-step-10", "--set", "plant.nope=1", "--out", tmp_path / "bad")
+    assert bad.returncode == 2 and "plant.nope" in bad.stderr and "Traceback" not in bad.stderr
+    assert not (tmp_path / "bad").exists()
+    clash = tmp_path / "afile"
+    clash.write_text("x")
+    r = bench("run", "position-step-10", "--out", clash)
+    assert r.returncode == 2 and "is a file" in r.stderr
+
+
+def test_silent_program_on_a_serial_port(tmp_path):
+    with LinkedPty() as link:  # nobody on the far end
+        t0 = time.monotonic()
+        r = bench("run", "position-step-10", "--firmware", f"serial:{link.a_path}",
+                  "--set", "loop.handshake_timeout=1.0", "--out", tmp_path / "silent")
+        took = time.monotonic() - t0
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "firmware silent" in r.stdout
+    assert took < 15
+    assert json.loads((tmp_path / "silent" / "verdict.json").read_text())["passed"] is False
+
+
+def test_garbage_on_a_serial_port(tmp_path):
+    with LinkedPty() as link:
+        stop = threading.Event()
+
+        def babble():
+            import random
+
+            import serial
+            rng = random.Random(1)
+            port = serial.serial_for_url(link.b_path, baudrate=1_000_000)
+            while not stop.is_set():
+                port.write(bytes(rng.randrange(256) for _ in range(64)))
+                time.sleep(0.005)
+            port.close()
+        th = threading.Thread(target=babble, daemon=True)
+        th.start()
+        try:
+            r = bench("run", "position-step-10", "--firmware", f"serial:{link.a_path}",
+                      "--set", "loop.handshake_timeout=1.0", "--out", tmp_path / "garbage")
+        finally:
+            stop.set()
+            th.join(2)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "firmware sends garbage" in r.stdout
