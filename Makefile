@@ -6,12 +6,12 @@ STAMP   := $(VENV)/.installed
 FMUS    := plant_fmu/dist/brachiator_plant.fmu plant_fmu/dist/brachiator_plant_fmi2.fmu
 OUT     ?= runs/swing
 
-.PHONY: run test fmu setup benchmarks mutation clean
+.PHONY: run test fmu firmware setup benchmarks mutation clean
 
-run: setup fmu
+run: setup fmu firmware
 	$(BIN)/bench plant swing --theta1 30 --duration 10 --out $(OUT)
 
-test: setup fmu
+test: setup fmu firmware
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 setup: $(STAMP)
@@ -25,10 +25,13 @@ $(STAMP): pyproject.toml
 fmu: setup
 	$(BIN)/python -m plant_fmu.build
 
-mutation: setup fmu
+firmware: setup
+	$(BIN)/python -m firmware.build > /dev/null
+
+mutation: setup fmu firmware
 	$(BIN)/python -m mutation.run
 
-benchmarks: setup fmu
+benchmarks: setup fmu firmware
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
