@@ -270,7 +270,7 @@ def test_brachiation_sequence_every_transition(lib):
     """Fig 9.3: INIT -> WAIT_SWITCH -> (START) DELAY -> RELEASE (gripper opens) -> DETECT_FALL
     -> (height drops past the threshold) TRACK, fast-forwarded -> (IR edge) CATCH (gripper
     closes) -> DONE (motor off)."""
-    d = start_pose_driver(lib, init_frames=10, op_delay_s=0.5)
+    d = start_pose_driver(lib, init_frames=10, op_delay_s=0.5, fall_threshold_m=0.05)
     assert d.step() == "INIT" and d.act["motor_enable"] == 0 and d.act["gripper_cmd"] == 1.0
     k_wait = d.until("WAIT_SWITCH")
     assert k_wait == 10
@@ -293,7 +293,7 @@ def test_brachiation_sequence_every_transition(lib):
         if d.step() == "TRACK":
             break
     t_fall, t_ref = 0.01 * k, d.core.status()["t_ref"]
-    assert 0.0 < t_fall < 0.4 and abs(t_ref - t_fall) < 0.05, \
+    assert 0.06 < t_fall < 0.4 and abs(t_ref - t_fall) < 0.03, \
         f"fall seen at table time {t_fall:.2f} s, reference fast-forwarded to {t_ref:.3f} s"
     d.ir = 372  # blocked before the IR is armed (a damper beside the beam): ignored
     d.step(5)
