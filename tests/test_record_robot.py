@@ -151,3 +151,17 @@ def test_record_cli(tmp_path, capsys):
     assert open_archive(tmp_path / "ok.mcap").complete
     with pytest.raises(UserInputError, match="is an input"):
         run("record", "recover", str(broken), "--out", str(broken))
+
+
+def test_the_documented_mapping_example_loads(tmp_path):
+    from pathlib import Path
+
+    from bench.record.robot_import import load_mapping
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "recording.md").read_text()
+    block = doc.split("```toml\n", 1)[1].split("```", 1)[0]
+    mp = tmp_path / "doc.toml"
+    mp.write_text(block)
+    m = load_mapping(mp)
+    assert m["columns"]["pot"] == ("sensors", "pot_adc", 1.0, 0.0)
+    assert m["columns"]["duty"][:2] == ("actuators", "motor_duty")
+    assert m["current"]["period_s"] == 0.0157
