@@ -47,7 +47,7 @@ class ShuffledTelemetry:
 
 
 def recorded_run(make_plant, path, behaviour="good", after=0, duration=1.0, seed=0, duty=0.2,
-                 frame_rate=100.0, **rec_kw):
+                 frame_rate=100.0, verdict=None, **rec_kw):
     plant = make_plant(parameters={"theta1_0": 0.3}, step=min(1e-3, 1.0 / frame_rate))
     bench_end, fw_end = inproc_pair()
     if behaviour == "shuffled":
@@ -60,6 +60,8 @@ def recorded_run(make_plant, path, behaviour="good", after=0, duration=1.0, seed
     with TransportLink("inproc", bench_end) as link:
         result = Loop(PlantSide(plant, SensorSuite(seed=seed), 1.0 / frame_rate), link, cfg,
                       listeners=[rec]).run()
+    if verdict is not None:
+        rec.verdict(verdict)
     rec.close()
     fw.stopped.set()
     fw.join(2)

@@ -64,6 +64,17 @@ def test_channels_frames_and_metadata(make_plant, tmp_path):
     assert a.events()[-1]["kind"] == "run_end"
 
 
+def test_verdict_goes_into_the_archive(make_plant, tmp_path):
+    path = tmp_path / "run.mcap"
+    v = {"name": "test", "passed": True, "measurements": [{"name": "peak", "value": 1.5}]}
+    r, _ = recorded_run(make_plant, path, duration=0.2, verdict=v, close_on_end=False)
+    a = open_archive(path)
+    assert a.complete and a.verdict["passed"] is True
+    assert a.verdict["measurements"] == v["measurements"]
+    assert [e["kind"] for e in a.events()][-2:] == ["run_end", "verdict"]
+    assert a.to_run_record().digest() == r.record.digest()
+
+
 def test_sensors_si_is_the_suites_scale_of_the_counts(make_plant, tmp_path):
     path = tmp_path / "run.mcap"
     recorded_run(make_plant, path, duration=0.3)
