@@ -39,6 +39,7 @@ import serial  # noqa: E402
 import zenoh  # noqa: E402
 
 from bench.transports import open_transport  # noqa: E402
+from bench.values import int_arg, number_arg  # noqa: E402
 from bench.transports.echo import BARE_ZENOH_KEYS  # noqa: E402
 from bench.transports.linktest import (EchoProcess, echo_command, free_tcp_port,  # noqa: E402
                                        run_link_test, sensor_frame)
@@ -175,8 +176,8 @@ def protocol_ping_pong(t, n: int, rate: float) -> np.ndarray:
         t_end = t1 + 1.0
         while (left := t_end - time.monotonic()) > 0:
             got = t.recv(left)
-            if got is not None and got[1] == msgs:
-                rtt.append(time.monotonic() - t1)
+            if got is not None and got.msgs == msgs:
+                rtt.append(got.t_recv - t1)  # arrival, as the bare reader thread stamps it
                 break
     return np.array(rtt) * 1e3
 
@@ -283,9 +284,12 @@ def cpu_row(name: str, proto: list[Run], bare: list[Run]) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=500, help="messages per round and case")
-    ap.add_argument("--rounds", type=int, default=4, help="rounds, bare and protocol alternating")
-    ap.add_argument("--rate", type=float, default=1000.0, help="send rate, Hz")
+    ap.add_argument("--frames", type=int_arg("--frames", low=1), default=500,
+                    help="messages per round and case")
+    ap.add_argument("--rounds", type=int_arg("--rounds", low=1), default=4,
+                    help="rounds, bare and protocol alternating")
+    ap.add_argument("--rate", type=number_arg("--rate", low=0, low_open=True), default=1000.0,
+                    help="send rate, Hz")
     args = ap.parse_args()
     n, total = args.frames, args.frames * args.rounds
     frame = sensor_frame(0, random.Random(0))

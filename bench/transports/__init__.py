@@ -20,7 +20,7 @@ from bench.transports.base import ROLES, Frame, Transport
 from bench.transports.errors import (TransportError, TransportIOError, TransportOpenError,
                                      TransportOptionError, TransportTimeoutError)
 from bench.transports.options import (BYTE_TRANSPORTS, OPTIONS, TRANSPORT_NAMES,
-                                      TransportOptions, parse_options)
+                                      TransportOptions, parse_options, resolve)
 
 __all__ = ["BYTE_TRANSPORTS", "Frame", "ROLES", "TRANSPORT_NAMES", "Transport", "TransportError",
            "TransportIOError", "TransportOpenError", "TransportOptionError",
@@ -61,11 +61,7 @@ def open_transport(name: str, role: str = "bench", options: TransportOptions | N
         raise TransportOpenError(f"unknown role {role!r}; roles are: {', '.join(ROLES)}")
     if name in OPTIONS:
         cls = OPTIONS[name]
-        opts = options if options is not None and not keywords else \
-            cls.from_mapping(keywords, name) if options is None else None
-        if opts is None or not isinstance(opts, cls):
-            raise TransportOptionError(f"{name}: give a {cls.__name__} or keyword options, "
-                                       "not both")
+        opts = resolve(cls, options, keywords)
         return _load(cls.factory)(role=role, options=opts)
     if name in _EXTRA:
         if options is not None:

@@ -304,9 +304,12 @@ def resolve(cls: type[TransportOptions], options: Optional[TransportOptions],
     """A transport constructor's options: an options object, or keywords checked into one."""
     if options is None:
         return cls.from_mapping(keywords)
-    if keywords or not isinstance(options, cls):
-        raise TransportOptionError(f"{cls.transport}: give a {cls.__name__} or keyword options, "
-                                   "not both")
+    if not isinstance(options, cls):
+        raise TransportOptionError(f"{cls.transport}: options are a {type(options).__name__}, "
+                                   f"expected {cls.__name__}")
+    if keywords:
+        raise TransportOptionError(f"{cls.transport}: give options or keywords "
+                                   f"({', '.join(keywords)}), not both")
     return options
 
 
