@@ -163,3 +163,40 @@ def test_export_refuses_bad_requests(make_plant, tmp_path):
     with pytest.raises(UserInputError, match="is an input"):
         export(odd, "plant", odd)
     assert odd.read_bytes() == path.read_bytes()
+
+
+def test_recorded_damper_run_opens_with_the_mcap_reader(tmp_path, fmu3_path):
+    """The issue's check: the damper scenario against the reference firmware (sil rung),
+    recorded live; the mcap package decodes every channel; the record comes back exactly."""
+    from bench.loop.engine import Loop, LoopConfig
+    from bench.loop.plant_side import PlantSide
+    from bench.loop.rungs import open_rung
+    from bench.loop.runner import firmware_config
+    from bench.plant import Plant
+    from bench.record import McapRecorder
+    from bench.run_cli import load_scenario
+    scn = load_scenario("damper", [], None, None)
+    plant = Plant(fmu3_path, step=scn.plant_step, parameters=scn.plant_parameters,
+                  inputs={"gripper_cmd": True})
+    suite = scn.sensor_suite()
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path, {"scenario": scn.name, "seed": scn.seed}, scales=suite.scales)
+    link = open_rung("sil", firmware_config(scn.firmware), tmp_path, [])
+    try:
+        r = Loop(PlantSide(plant, suite, 1.0 / scn.frame_rate), link,
+                 LoopConfig(frame_rate=scn.frame_rate, duration=scn.duration),
+                 listeners=[rec]).run()
+    finally:
+        link.close()
+        plant.close()
+    assert r.frames > 0
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        seen = set()
+        for schema, channel, msg in reader.iter_messages():
+            check_json_schema(json.loads(msg.data), load_schema(schema), channel.topic)
+            seen.add(channel.topic)
+    assert {"/plant", "/sensors", "/sensors_si", "/actuators", "/telemetry", "/wire"} <= seen
+    a = open_archive(path)
+    assert a.metadata["scenario"] == "damper"
+    assert a.to_run_record().digest() == r.record.digest()
