@@ -51,7 +51,14 @@ def test_ekf_converges_from_a_wrong_start_and_estimates_the_gyro_bias(lib):
                         imu1_gyro_b0=0.0, imu1_gyro_slope=0.0,
                         imu2_gyro_b0=0.0, imu2_gyro_slope=0.0)
     plant = Plant(np.array([0.6, 0.0, 0.0, 0.0]))
-    log = closed_loop(core, plant, suite, 20.0, start_at=None)
+    alphas = []
+
+    def record_alpha(k, core, plant):  # after the core's step, before the plant moves on
+        x, _ = core.estimate()
+        true = accelerations(plant.p, plant.x, 0.0)
+        alphas.append((x["alpha1"] - true[0], x["alpha2"] - true[1], true[0], true[1]))
+
+    log = closed_loop(core, plant, suite, 20.0, start_at=None, on_frame=record_alpha)
     e1 = np.abs(log["est_theta1"] - log["theta1"])
     assert e1[0] > 0.1, "it did start wrong"
     settle = np.argmax(e1 < 0.01) * 0.01
@@ -61,6 +68,12 @@ def test_ekf_converges_from_a_wrong_start_and_estimates_the_gyro_bias(lib):
           f"gyro bias estimates {x['bias1']:.5f} / {x['bias2']:.5f} rad/s, bench truth "
           f"{b1:.5f} / {b2:.5f}; sd {math.sqrt(p['bias1']):.1e} / {math.sqrt(p['bias2']):.1e}")
     assert settle < 2.0
+    # the accelerometers make the angular accelerations observable (while it swings: 1-10 s;
+    # later the elbow's Coulomb stick-slip gives alpha2 steps a white-jerk model lags)
+    ea1, ea2, ra1, ra2 = np.sqrt(np.mean(np.square(alphas[100:1000]), axis=0))
+    print(f"alpha RMS error {ea1:.2f} / {ea2:.2f} rad/s^2 (RMS of the true alpha {ra1:.2f} / "
+          f"{ra2:.2f})")
+    assert ea1 < 0.5 * ra1  # (alpha2 is reported only: the elbow's friction steps dominate it)
     assert np.max(e1[200:]) < 0.01 and np.max(np.abs(log["est_theta2"] - log["theta2"])[200:]) < 0.01
     assert abs(x["bias1"] - b1) < 0.25 * abs(b1) and abs(x["bias2"] - b2) < 0.25 * abs(b2)
     assert math.sqrt(p["bias1"]) < abs(b1)
@@ -198,6 +211,37 @@ def test_pid_step_response_both_readings(lib):
     print(f"gain 10 + pid_kv 20: rise {kv['rise']*1e3:.0f} ms overshoot "
           f"{kv['overshoot']*100:.0f} % tau63 {kv['tau63']*1e3:.0f} ms")
     assert kv["overshoot"] < 0.15
+
+
+def test_motor_inversion_and_current_limits(lib):
+    """The duty the firmware computes gives the requested torque through the plant's motor
+    model (tau = eta (sigma u - psi w)), within the current limit; the I2t budget drops the limit
+    from I_peak to I_cont after t_peak of peak current."""
+    from tests.test_firmware_brachiator_plant import motor
+
+    cfg = FirmwareCore(library=lib).config
+    mot = ctypes.create_string_buffer(lib.bra_motor_size())
+    lib.bra_motor_reset(mot, cfg.buf)
+    tau_out, i_out = ctypes.c_float(), ctypes.c_float()
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        tau, w = rng.uniform(-8, 8), rng.uniform(-4, 4)
+        u = lib.bra_motor_duty(mot, cfg.buf, tau, w, 0.0, ctypes.byref(tau_out), ctypes.byref(i_out))
+        i, tau_plant = motor(P, u, True, w)
+        assert abs(u) <= 1.0
+        assert abs(i) <= 0.9 * 15.0 + 1e-3, "i_margin x I_peak"
+        assert tau_plant == pytest.approx(tau_out.value, abs=1e-3)
+        if abs(i) < 0.9 * 15.0 - 1e-3 and abs(u) < 1.0:
+            assert tau_plant == pytest.approx(tau, abs=2e-3), "unsaturated: exactly the torque asked"
+    # hold a torque that needs ~13 A: after ~t_peak the limit falls to I_cont
+    currents = []
+    for k in range(150):
+        lib.bra_motor_duty(mot, cfg.buf, 20.0, 0.0, 0.01, ctypes.byref(tau_out), ctypes.byref(i_out))
+        currents.append(i_out.value)
+    drop = next(k for k, c in enumerate(currents) if c < 5.0) * 0.01
+    print(f"\nI2t: {currents[0]:.1f} A for {drop:.2f} s, then {currents[-1]:.2f} A")
+    assert currents[0] == pytest.approx(13.5, abs=0.01)
+    assert 0.6 < drop < 1.0 and currents[-1] <= 3.7 * 0.9 + 1e-3
 
 
 TABLE_8_3 = {10: (0.6, 0.070), 20: (0.4, 0.110), 40: (4.6, 0.180)}  # deg: ss error, time const
