@@ -519,3 +519,15 @@ def test_posix_program_arguments(fw, tmp_path):
     for args, msg in cases:
         res = subprocess.run([exe, *args], capture_output=True, text=True)
         assert res.returncode == 2 and msg in res.stderr, (args, res.stderr)
+
+
+def test_docs_list_every_configuration_field(lib):
+    """docs/firmware.md's configuration table names every bra_config_t field with its default."""
+    text = (REPO / "docs" / "firmware.md").read_text()
+    core = core_of(lib)
+    for name, fld in config_fields(lib).items():
+        rows = [ln for ln in text.splitlines() if ln.startswith(f"| `{name}` |")]
+        assert rows, f"docs/firmware.md does not list {name}"
+        if fld["count"] == 1:
+            documented = float(rows[0].split("|")[2])
+            assert documented == pytest.approx(core.config[name], rel=1e-5), name

@@ -15,7 +15,7 @@ import pytest
 from bench.firmware import FirmwareCore
 from bench.firmware.core import load_library
 from bench.sensors import SensorSuite
-from tests.test_firmware_brachiator_plant import P, Plant, accelerations, closed_loop
+from tests.test_firmware_brachiator_plant import P, Plant, accelerations, closed_loop, mass_h
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -127,7 +127,6 @@ def test_pfl_makes_theta2_follow_v_exactly(lib):
     amp, w = 20.0, 4.0
     v = lambda t: amp * math.sin(w * t)  # noqa: E731
     x = np.array([0.3, 0.2, 0.0, 0.0])
-    clock = {"t": 0.0}
 
     def deriv(x, t):
         tau = lib.bra_shared_pfl_torque(cfg.buf, *map(float, x[[0, 1, 2, 3]]), v(t))
@@ -145,7 +144,6 @@ def test_pfl_makes_theta2_follow_v_exactly(lib):
         tt = t + h
         exact = 0.2 + amp / w * tt - amp / w**2 * math.sin(w * tt)  # theta2(0)=0.2, omega2(0)=0
         worst = max(worst, abs(x[1] - exact))
-    clock["t"] = tt
     print(f"\nPFL: max |theta2 - double integral of v| over 2 s = {worst:.2e} rad "
           f"(theta1 swung to {x[0]:.2f} rad meanwhile)")
     assert worst < 1e-4
@@ -289,3 +287,25 @@ def test_dither_amplitude_beside_table_7_2(lib):
         print(f"{amp:4.1f} N m  {osc:.3f} deg ({TABLE_7_2.get(amp, '-')})")
     assert amps[0.0] < 0.2 * amps[2.0]
     assert amps[2.0] < amps[2.5] < amps[3.0]
+
+
+def test_noncollocated_pfl_makes_the_gripper_height_follow_vy(lib):
+    """eq 7.13-7.17 (the optional end phase): with the nominal model, y'' = vy wherever the
+    height is controllable by the elbow (|J M^-1 B| not small)."""
+    cfg = FirmwareCore(library=lib).config
+    l1, l2 = P["l1"], P["l2"]
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(300):
+        th1, th2 = rng.uniform(-1.5, 1.5), rng.uniform(-2.5, 2.5)
+        w1, w2, vy = rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-20, 20)
+        m, _ = mass_h(P, (th1, th2, w1, w2), coulomb=False)
+        jac = np.array([l1 * math.sin(th1) + l2 * math.sin(th1 + th2), l2 * math.sin(th1 + th2)])
+        if abs(jac @ np.linalg.solve(m, [0.0, 1.0])) < 0.05:
+            continue
+        tau = lib.bra_shared_ncpfl_torque(cfg.buf, th1, th2, w1, w2, vy)
+        a = accelerations(P, np.array([th1, th2, w1, w2]), tau, coulomb=False)
+        ydd = jac @ a + l1 * math.cos(th1) * w1**2 + l2 * math.cos(th1 + th2) * (w1 + w2) ** 2
+        assert ydd == pytest.approx(vy, abs=2e-3 * (1 + abs(vy)))
+        checked += 1
+    assert checked > 150
