@@ -166,45 +166,56 @@ def loop_run(rate, duration, record_path=None):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60.0)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--part", choices=("all", "throughput", "loop"), default="all")
     args = ap.parse_args()
     groups, fset = _frame_set()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        n_r, wall_r, size_r = recorder_run(tmp / "rec.mcap", groups, fset, args.seconds)
-        msgs = encoded_messages(groups, fset)
-        per_frame_bytes = sum(len(d) for _, d in msgs[0])
-        n_b, wall_b, bytes_b, size_b = bare_run(tmp / "bare.mcap", groups, msgs, args.seconds)
-        frames_r = n_r / 8
-        bytes_r = frames_r * per_frame_bytes
-        print(f"\n## Recorder throughput, {args.seconds:.0f} s each\n")
-        print("| writer | messages/s | MB/s (payload) | loop frames/s | file MB/s | vs bare mcap |")
-        print("|---|---:|---:|---:|---:|---:|")
-        rows = [("McapRecorder (encode + SI + policy + sink)", n_r / wall_r, bytes_r / wall_r,
-                 frames_r / wall_r, size_r / wall_r),
-                ("baseline: mcap Writer, same bytes, bare", n_b / wall_b, bytes_b / wall_b,
-                 n_b / 8 / wall_b, size_b / wall_b)]
-        for name, mps, bps, fps, fbps in rows:
-            print(f"| {name} | {mps:,.0f} | {bps / 1e6:.1f} | {fps:,.0f} | {fbps / 1e6:.2f} | "
-                  f"{mps / rows[1][1]:.2f}x |")
-        print(f"\n(8 messages a loop frame, {per_frame_bytes} B of JSON; compressed "
-              f"{size_r / bytes_r * 100:.0f} % of payload)")
+        if args.part != "loop":
+            throughput(tmp, groups, fset, args.seconds)
+        if args.part != "throughput":
+            live_cost(tmp, args.rounds)
 
-        print("\n## Live logging per frame (lockstep, Python firmware over inproc)\n")
-        print("| frame rate | frames | wall/frame, off | wall/frame, recording | cost of recording | "
-              "close (summary + fsync) |")
-        print("|---|---:|---:|---:|---:|---:|")
-        for rate, duration in ((100.0, 10.0), (1000.0, 5.0)):
-            off, on, close = [], [], []
-            for i in range(args.rounds):
-                off.append(loop_run(rate, duration)[0])
-                per, c = loop_run(rate, duration, tmp / f"loop{i}.mcap")
-                on.append(per)
-                close.append(c)
-            a, b = statistics.median(off), statistics.median(on)
-            print(f"| {rate:.0f} Hz | {int(rate * duration)} | {a * 1e6:.0f} µs | {b * 1e6:.0f} µs | "
-                  f"+{(b - a) * 1e6:.0f} µs ({b / a:.2f}x; {(b - a) * rate * 100:.1f} % of real "
-                  f"time) | {statistics.median(close) * 1e3:.0f} ms |")
+
+def throughput(tmp, groups, fset, seconds):
+    n_r, wall_r, size_r = recorder_run(tmp / "rec.mcap", groups, fset, seconds)
+    msgs = encoded_messages(groups, fset)
+    per_frame_bytes = sum(len(d) for _, d in msgs[0])
+    n_b, wall_b, bytes_b, size_b = bare_run(tmp / "bare.mcap", groups, msgs, seconds)
+    frames_r = n_r / 8
+    bytes_r = frames_r * per_frame_bytes
+    print(f"\n## Recorder throughput, {seconds:.0f} s each\n")
+    print("| writer | messages/s | MB/s (payload) | loop frames/s | file MB/s | vs bare mcap |")
+    print("|---|---:|---:|---:|---:|---:|")
+    rows = [("McapRecorder (encode + SI + policy + sink)", n_r / wall_r, bytes_r / wall_r,
+             frames_r / wall_r, size_r / wall_r),
+            ("baseline: mcap Writer, same bytes, bare", n_b / wall_b, bytes_b / wall_b,
+             n_b / 8 / wall_b, size_b / wall_b)]
+    for name, mps, bps, fps, fbps in rows:
+        print(f"| {name} | {mps:,.0f} | {bps / 1e6:.1f} | {fps:,.0f} | {fbps / 1e6:.2f} | "
+              f"{mps / rows[1][1]:.2f}x |")
+    print(f"\n(8 messages a loop frame, {per_frame_bytes} B of JSON; compressed "
+          f"{size_r / bytes_r * 100:.0f} % of payload)")
+
+
+def live_cost(tmp, rounds):
+    print("\n## Live logging per frame (lockstep, Python firmware over inproc; best of "
+          f"{rounds} interleaved rounds)\n")
+    print("| frame rate | frames | wall/frame, off | wall/frame, recording | cost of recording | "
+          "close (summary + fsync) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for rate, duration in ((100.0, 10.0), (1000.0, 5.0)):
+        off, on, close = [], [], []
+        for i in range(rounds):
+            off.append(loop_run(rate, duration)[0])
+            per, c = loop_run(rate, duration, tmp / f"loop{i}.mcap")
+            on.append(per)
+            close.append(c)
+        a, b = min(off), min(on)
+        print(f"| {rate:.0f} Hz | {int(rate * duration)} | {a * 1e6:.0f} µs | {b * 1e6:.0f} µs | "
+              f"+{(b - a) * 1e6:.0f} µs ({b / a:.2f}x; {(b - a) * rate * 100:.1f} % of real "
+              f"time) | {statistics.median(close) * 1e3:.0f} ms |")
 
 
 if __name__ == "__main__":
