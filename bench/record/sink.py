@@ -32,7 +32,12 @@ def ballast_path(path: Path) -> Path:
 class Sink:
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        except OSError as exc:
+            err = ArchiveWriteError(f"cannot create {self.path}: {exc.strerror or exc}")
+            err.errno = exc.errno
+            raise err from None
         self.committed = 0
         self.failed: OSError | None = None
         self.bytes_written = 0
