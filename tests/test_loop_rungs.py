@@ -139,3 +139,44 @@ def test_garbage_on_a_serial_port(tmp_path):
             th.join(2)
     assert r.returncode == 1, r.stdout + r.stderr
     assert "firmware sends garbage" in r.stdout
+
+
+def _faults_file(tmp_path, text):
+    p = tmp_path / "faults.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("rung", ["process", "zenoh"])
+def test_kill_firmware_mid_run_loses_it_with_the_record_up_to_then(tmp_path, rung):
+    scn = load_scenario("position-step-10").add_faults_from(
+        _faults_file(tmp_path, '[[faults]]\nkind = "kill_firmware"\nstart = 1.5\n'))
+    v = run_scenario(scn, rung, tmp_path / "run")
+    assert v.run_failed and not v.passed
+    assert "firmware lost" in v.reason and "SIGKILL" in v.reason
+    assert 1.5 <= v.bench_s <= 2.0            # within 0.5 s of bench time
+    rec = RunRecord.load(tmp_path / "run")
+    t, _ = rec.channel("plant.theta2")
+    assert len(t) == round(v.bench_s * 100) + 1 or len(t) == round(v.bench_s * 100)
+    ta, _ = rec.channel("actuators.motor_duty")
+    assert len(ta) == 150                       # every frame before the kill was answered and kept
+    assert any(e["kind"] == "run_failed" for e in rec.events)
+
+
+def test_freeze_firmware(tmp_path):
+    short = _faults_file(tmp_path, '[[faults]]\nkind = "freeze_firmware"\nstart = 1.0\nduration = 0.2\n')
+    v = run_scenario(load_scenario("position-step-10").add_faults_from(short), "process", tmp_path / "a")
+    assert not v.run_failed, v.reason          # lockstep waits out a freeze shorter than the timeout
+    rt = run_scenario(load_scenario("position-step-10", ["scenario.duration=2.0"]).add_faults_from(short),
+                      "process", tmp_path / "b", realtime=True)
+    assert rt.run_failed and "no answer for 3 frames" in rt.reason
+    assert 1.0 < rt.bench_s < 1.2
+
+
+def test_firmware_faults_need_an_owned_process(tmp_path):
+    f = _faults_file(tmp_path, '[[faults]]\nkind = "kill_firmware"\nstart = 1.0\n')
+    r = bench("run", "position-step-10", "--firmware", "sil", "--faults", f, "--out", tmp_path / "x")
+    assert r.returncode == 2 and "owns" in r.stderr
+    bad = _faults_file(tmp_path, '[[faults]]\nkind = "freeze_firmware"\nstart = 1.0\n')
+    r = bench("run", "position-step-10", "--firmware", "process", "--faults", bad, "--out", tmp_path / "y")
+    assert r.returncode == 2 and "duration" in r.stderr

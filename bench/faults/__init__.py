@@ -10,12 +10,12 @@ Sensor-level faults are applied by bench.sensors.SensorSuite.
 from __future__ import annotations
 
 from bench.faults.link import LinkFaults, check_byte_faults, link_faults, transport_faults
-from bench.faults.schema import (BYTE_KINDS, DIRECTIONS, KINDS, LINK, ROLE_DIRECTIONS,
+from bench.faults.schema import (BYTE_KINDS, DIRECTIONS, FIRMWARE_KINDS, KINDS, LINK, ROLE_DIRECTIONS,
                                  SENSOR_KINDS, TRANSPORT_KINDS, Fault, FaultSpecError,
                                  load_faults, parse_fault, parse_fault_option, parse_faults,
                                  read_scenario, sensor_faults)
 
-__all__ = ["BYTE_KINDS", "DIRECTIONS", "Fault", "FaultSpecError", "FaultyTransport", "KINDS",
+__all__ = ["BYTE_KINDS", "DIRECTIONS", "FIRMWARE_KINDS", "Fault", "FaultSpecError", "FaultyTransport", "KINDS",
            "LINK", "LinkFaults", "ROLE_DIRECTIONS", "SENSOR_KINDS", "TRANSPORT_KINDS",
            "check_byte_faults", "link_faults", "load_faults", "parse_fault", "parse_fault_option",
            "parse_faults", "read_scenario", "sensor_faults", "transport_faults"]

@@ -26,7 +26,10 @@ class FaultSpecError(UserInputError):
 SENSOR_KINDS = ("noise_scale", "bias", "dropout", "stuck", "spike", "ir_false_positive")
 TRANSPORT_KINDS = ("latency", "jitter", "corrupt_bytes", "drop_bytes", "drop_messages")
 BYTE_KINDS = ("corrupt_bytes", "drop_bytes")  # act on wire bytes: only where frames are bytes
-KINDS = SENSOR_KINDS + TRANSPORT_KINDS
+# Faults the bench does to the firmware itself, on the rungs whose process it owns (docs/loop.md).
+FIRMWARE_KINDS = ("kill_firmware", "freeze_firmware")
+FIRMWARE_TARGET = "firmware"
+KINDS = SENSOR_KINDS + TRANSPORT_KINDS + FIRMWARE_KINDS
 # The number field of each transport kind (its value is the wrapper's parameter of that name).
 TRANSPORT_VALUE_FIELD = {"latency": "delay", "jitter": "std", "corrupt_bytes": "probability",
                          "drop_bytes": "probability", "drop_messages": "probability"}
@@ -114,6 +117,8 @@ _KIND_FIELDS: dict[str, dict[str, _Field]] = {
     "corrupt_bytes": {"probability": _Field(_NUM, _REQUIRED, probability_problem)},
     "drop_bytes": {"probability": _Field(_NUM, _REQUIRED, probability_problem)},
     "drop_messages": {"probability": _Field(_NUM, _REQUIRED, probability_problem)},
+    "kill_firmware": {},
+    "freeze_firmware": {},
 }
 for _k in TRANSPORT_KINDS:
     _KIND_FIELDS[_k]["direction"] = _Field((str,), "both", choices=DIRECTIONS)
@@ -138,7 +143,9 @@ class Fault:
 
     @property
     def layer(self) -> str:
-        return "sensor" if self.kind in SENSOR_KINDS else "transport"
+        if self.kind in SENSOR_KINDS:
+            return "sensor"
+        return "firmware" if self.kind in FIRMWARE_KINDS else "transport"
 
     @property
     def signals(self) -> tuple[str, ...]:
@@ -184,6 +191,10 @@ def _check_target(index: int, kind: str, target: str) -> None:
         if target not in allowed:
             raise FaultSpecError(f"{where}: unknown target {target!r} for a {kind} fault; "
                                  f"expected one of {', '.join(allowed)}")
+    elif kind in FIRMWARE_KINDS:
+        if target != FIRMWARE_TARGET:
+            raise FaultSpecError(f"{where}: a {kind} fault targets the firmware "
+                                 f"({FIRMWARE_TARGET!r}, the default), got {target!r}")
     elif kind == "ir_false_positive":
         if target not in IR_TARGETS:
             raise FaultSpecError(f"{where}: an ir_false_positive fault targets the IR sensor "
@@ -206,10 +217,16 @@ def _single_unit(index: int, target: str, name: str) -> None:
 def parse_fault(index: int, table) -> Fault:
     if not isinstance(table, dict):
         raise FaultSpecError(f"{_where(index)}: must be a table, got {type(table).__name__}")
-    for name in ("kind", "target"):
-        if name not in table:
-            raise FaultSpecError(f"{_where(index, name)}: missing field")
+    if "kind" not in table:
+        raise FaultSpecError(f"{_where(index, 'kind')}: missing field")
     kind = _check_field(index, "kind", _COMMON["kind"], table["kind"])
+    if kind in FIRMWARE_KINDS:
+        table = {"target": FIRMWARE_TARGET, **table}
+        if kind == "freeze_firmware" and "duration" not in table:
+            raise FaultSpecError(f"{_where(index, 'duration')}: missing field (a freeze_firmware "
+                                 "fault needs how long, in s)")
+    if "target" not in table:
+        raise FaultSpecError(f"{_where(index, 'target')}: missing field")
     specs = {**_COMMON, **_KIND_FIELDS[kind]}
     unknown = sorted(set(table) - set(specs))
     if unknown:
@@ -224,6 +241,8 @@ def parse_fault(index: int, table) -> Fault:
         elif spec.default is not None:
             values[name] = spec.default
     _check_target(index, kind, values["target"])
+    if kind == "freeze_firmware" and not math.isfinite(values["duration"]):
+        raise FaultSpecError(f"{_where(index, 'duration')}: a freeze must end (give seconds)")
     if kind in _EXACTLY_ONE:
         given = [n for n in _EXACTLY_ONE[kind] if n in values]
         if len(given) != 1:

@@ -39,6 +39,17 @@ class _Aborted(Exception):
     """A listener failed (e.g. the disk filled up): the run ends at this frame."""
 
 
+class BenchClock:
+    """Bench time as the loop advances it, for parts built before the loop (the fault wrapper
+    of a transport, whose windows are in bench seconds)."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
 @dataclass
 class LoopConfig:
     frame_rate: float = 100.0
@@ -87,8 +98,9 @@ class Loop:
     def __init__(self, side: PlantSide, link: FirmwareLink, config: LoopConfig,
                  firmware_faults: list[FirmwareFault] | None = None,
                  progress: Callable[[int, int], None] | None = None,
-                 listeners: list | None = None):
+                 listeners: list | None = None, clock: BenchClock | None = None):
         self.side, self.link, self.cfg = side, link, config
+        self.clock = clock or BenchClock()
         self.listeners = list(listeners or [])
         self._abort: Optional[str] = None
         self.loop_s = 0.0   # wall time of the frames alone (no handshake, no set-up)
@@ -297,6 +309,7 @@ class Loop:
         if self._abort:
             raise _Aborted(self._abort)
         t = k * self.cfg.frame_dt
+        self.clock.t = t
         self._fire_faults(t)
         p0 = perf_counter()
         truth = self.side.truth()

@@ -45,10 +45,12 @@ def _open_sil(arg, config, workdir, faults) -> FirmwareLink:
 
 
 def _wrap_faults(transport, faults):
-    if not faults:
+    """The scenario's transport faults around the bench's end; `faults` is (list, clock, seed)."""
+    if not faults or not faults[0]:
         return transport
     from bench.faults import FaultyTransport
-    return FaultyTransport.from_scenario(transport, faults)
+    tf, clock, seed = faults
+    return FaultyTransport.from_scenario(transport, tf, seed=seed, clock=clock)
 
 
 PTY_RELAY = "process"  # the relay off this process's GIL, as a UART driver would be
@@ -168,6 +170,13 @@ def parse_rung(spec: str) -> tuple[Rung, str]:
     return rung, arg
 
 
-def open_rung(spec: str, firmware_config: dict, workdir, transport_faults=None) -> FirmwareLink:
+def open_rung(spec: str, firmware_config: dict, workdir, transport_faults=None, *, clock=None,
+              seed: int = 0) -> FirmwareLink:
+    """The link to the firmware at rung `spec`; `transport_faults` (parsed) act on its transport
+    on their bench-time windows read from `clock`."""
     rung, arg = parse_rung(spec)
-    return rung.open(arg, _firmware_config(firmware_config), workdir, transport_faults)
+    if transport_faults and not rung.takes_argument and rung.name == "sil":
+        raise RungError("transport faults need a transport: the sil rung has none (use process, "
+                        "zenoh, serial:PORT or can:...)")
+    faults = (list(transport_faults or ()), clock, seed)
+    return rung.open(arg, _firmware_config(firmware_config), workdir, faults)

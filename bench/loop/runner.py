@@ -14,12 +14,11 @@ from pathlib import Path
 from typing import Callable
 
 from bench.files import make_dir, write_text
-from bench.loop.engine import FirmwareFault, Loop, LoopConfig
+from bench.loop.engine import BenchClock, FirmwareFault, Loop, LoopConfig
 from bench.loop.plant_side import PlantSide
 from bench.loop.rungs import open_rung, parse_rung
 from bench.verdict import Verdict, evaluate
 
-FIRMWARE_FAULT_KINDS = ("kill_firmware", "freeze_firmware")
 FIRMWARE_MODES = {"brachiate": 0, "position": 1, "idle": 2}
 SCENARIO_FILE = "scenario.toml"
 
@@ -40,21 +39,10 @@ def firmware_config(firmware: dict) -> dict:
 
 
 def _split_faults(faults):
-    fw, other = [], []
-    for f in faults:
-        if f.kind in FIRMWARE_FAULT_KINDS:
-            dur = f.params.get("duration", getattr(f, "duration", 0.0)) if hasattr(f, "params") else 0.0
-            dur = getattr(f, "duration", dur)
-            fw.append(FirmwareFault(f.kind, float(f.start), float(dur if dur != float("inf") else 0.0)))
-        else:
-            other.append(f)
-    return fw, other
-
-
-def _transport_faults(faults):
-    from bench import faults as F
-    kinds = set(getattr(F, "TRANSPORT_KINDS", ()))
-    return [f for f in faults if f.kind in kinds]
+    """(firmware faults for the loop, transport faults for the rung's transport)."""
+    fw = [FirmwareFault(f.kind, float(f.start), float(f.duration) if f.kind == "freeze_firmware" else 0.0)
+          for f in faults if f.layer == "firmware"]
+    return fw, [f for f in faults if f.layer == "transport"]
 
 
 def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
@@ -63,7 +51,7 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
     from bench.plant import Plant, default_fmu_path
 
     rung_def, _ = parse_rung(rung)
-    fw_faults, other_faults = _split_faults(scn.faults)
+    fw_faults, link_faults = _split_faults(scn.faults)
     if fw_faults and not rung_def.owns_process:
         from bench.loop.rungs import RungError
         raise RungError(f"{', '.join(sorted({f.kind for f in fw_faults}))}: the bench can kill or "
@@ -82,9 +70,11 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
     try:
         suite = scn.sensor_suite()
         side = PlantSide(plant, suite, 1.0 / scn.frame_rate)
-        link = open_rung(rung, firmware_config(scn.firmware), out_dir, _transport_faults(other_faults))
+        clock = BenchClock()
+        link = open_rung(rung, firmware_config(scn.firmware), out_dir, link_faults, clock=clock,
+                         seed=scn.seed)
         try:
-            result = Loop(side, link, cfg, fw_faults, progress).run()
+            result = Loop(side, link, cfg, fw_faults, progress, clock=clock).run()
         finally:
             link.close()
     finally:

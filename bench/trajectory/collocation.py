@@ -2,9 +2,8 @@
 
 State x = (θ1, θ2, ω1, ω2) at N + 1 nodes, torque τ at the nodes, linear in between (so the table
 the firmware plays back is exactly the optimiser's control). Each constraint family is a named
-group; in elastic mode every group gets one slack (in the group's own normalised unit) and the
-sum of slacks is minimised instead of the cost: the groups that still need slack are the binding
-ones, which is how an infeasible request is named (bench.trajectory.solve).
+group; in elastic mode every row gets a slack (in its group's own normalised unit) and the sum of
+slacks is minimised instead of the cost: the groups that still need slack are the binding ones, which is how an infeasible request is named (bench.trajectory.solve).
 """
 
 from __future__ import annotations
@@ -146,10 +145,10 @@ def solve_nlp(pb: Problem, N: int, guess: Guess, *, T: float | None = None,
 
     def group(name, le_zero):
         le_zero = ca.vec(le_zero)
-        if elastic:
-            s = opti.variable()
+        if elastic:   # one slack per row (sparse), reported per group as the largest
+            s = opti.variable(le_zero.shape[0])
             opti.subject_to(s >= 0)
-            opti.set_initial(s, 0.1)
+            opti.set_initial(s, 0.0)
             slacks[name] = s
             opti.subject_to(le_zero <= s)
         else:
@@ -188,7 +187,7 @@ def solve_nlp(pb: Problem, N: int, guess: Guess, *, T: float | None = None,
 
     cost = ca.sum2(h / 3 * (U[:, :-1] ** 2 + U[:, :-1] * U[:, 1:] + U[:, 1:] ** 2))
     if elastic:
-        opti.minimize(1e3 * sum(slacks.values()) + 1e-6 * cost)
+        opti.minimize(1e3 * sum(ca.sum1(v) for v in slacks.values()) + 1e-6 * cost)
     else:
         opti.minimize(cost)
 
@@ -211,7 +210,7 @@ def solve_nlp(pb: Problem, N: int, guess: Guess, *, T: float | None = None,
         tau=np.asarray(val(U)).reshape(-1), d=float(val(d)) if pb.catch_distance is None
         else float(d), T=Tn, cost=float(val(cost)), success=success,
         status=str(stats.get("return_status")), iterations=int(stats.get("iter_count", -1)),
-        slacks={k: float(val(s)) for k, s in slacks.items()} if elastic else None)
+        slacks={k: float(np.max(val(s))) for k, s in slacks.items()} if elastic else None)
 
 
 def _target(pb: Problem, along):

@@ -21,6 +21,7 @@ from bench.trajectory.problem import Problem
 
 TICK = 0.01          # s, the firmware's 100 Hz control tick = the table spacing
 COARSE_N = 40
+COARSE_MAX_ITER = 500  # feasible swings converge in < 400; beyond, name the binding limit
 SLACK_TOL = 1e-4     # a group needing more slack than this (normalised units) is binding
 
 
@@ -105,7 +106,7 @@ def solve(pb: Problem, *, tick: float = TICK, coarse_only: bool = False) -> co.S
     T0 = pb.time if pb.time is not None else float(np.clip(1.4, *pb.time_bounds)) \
         if pb.start_pose != (0.0, 0.0) else 0.5 * sum(pb.time_bounds)
     guess = straight_guess(pb, T0, d0)
-    coarse = co.solve_nlp(pb, COARSE_N, guess, T=pb.time)
+    coarse = co.solve_nlp(pb, COARSE_N, guess, T=pb.time, max_iter=COARSE_MAX_ITER)
     if not coarse.success:
         diagnose(pb, guess, pb.time, coarse)
     if coarse_only:

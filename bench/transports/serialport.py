@@ -8,6 +8,7 @@ hooks see the packets as they go onto and come off the line (delimiters and CRC 
 from __future__ import annotations
 
 import collections
+import select
 import threading
 import time
 from typing import Optional
@@ -44,6 +45,10 @@ class SerialTransport(PayloadTransport):
         self._pending: collections.deque[Frame] = collections.deque()
         self._write_lock = threading.Lock()
         self._read_lock = threading.Lock()
+        try:
+            self._fd = self._port.fileno()
+        except (AttributeError, OSError, ValueError, serial.SerialException):
+            self._fd = None   # a pyserial URL without a file descriptor
 
     def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
         packet = self._wire_out(encode_packet(frames.pack(msgs)))
@@ -61,6 +66,14 @@ class SerialTransport(PayloadTransport):
                 if self._pending:
                     return self._pending.popleft()
                 try:
+                    if deadline is not None and self._fd is not None and \
+                            deadline - time.monotonic() < _POLL_S:
+                        # a wait shorter than the port's read timeout: select on the fd instead,
+                        # so recv(1 ms) takes 1 ms, not _POLL_S (the real-time loop relies on it)
+                        ready, _, _ = select.select([self._fd], [], [],
+                                                    max(0.0, deadline - time.monotonic()))
+                        if not ready:
+                            return None
                     data = self._port.read(max(1, self._port.in_waiting))
                     if data and self._port.in_waiting:
                         data += self._port.read(self._port.in_waiting)
