@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "bench.link_cli",
     "bench.run_cli",
     "bench.trajectory.cli",
+    "bench.record.cli",
 ]
 
 

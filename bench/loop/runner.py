@@ -45,9 +45,13 @@ def _split_faults(faults):
     return fw, [f for f in faults if f.layer == "transport"]
 
 
+ARCHIVE_FILE = "run.mcap"
+
+
 def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                  progress: Callable[[int, int], None] | None = None,
-                 loop_options: dict | None = None) -> Verdict:
+                 loop_options: dict | None = None, record: bool = True,
+                 listeners: list | None = None) -> Verdict:
     from bench.plant import Plant, default_fmu_path
 
     rung_def, _ = parse_rung(rung)
@@ -71,10 +75,19 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
         suite = scn.sensor_suite()
         side = PlantSide(plant, suite, 1.0 / scn.frame_rate)
         clock = BenchClock()
+        lst = list(listeners or [])
+        rec = None
+        if record:
+            from bench.record import McapRecorder
+            rec = McapRecorder(out_dir / ARCHIVE_FILE,
+                               {"scenario": scn.name, "seed": scn.seed, "rung": rung,
+                                "mode": "realtime" if cfg.realtime else "lockstep"},
+                               scales=suite.scales, close_on_end=False)
+            lst.insert(0, rec)
         link = open_rung(rung, firmware_config(scn.firmware), out_dir, link_faults, clock=clock,
                          seed=scn.seed)
         try:
-            result = Loop(side, link, cfg, fw_faults, progress, clock=clock).run()
+            result = Loop(side, link, cfg, fw_faults, progress, listeners=lst, clock=clock).run()
         finally:
             link.close()
     finally:
@@ -88,4 +101,9 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                              "mode": "realtime" if cfg.realtime else "lockstep",
                              "frames": result.frames, "link_errors": {}})
     verdict.write(out_dir)
+    if rec is not None:
+        try:
+            rec.verdict(verdict.to_json())
+        finally:
+            rec.close()
     return verdict
