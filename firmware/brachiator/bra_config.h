@@ -87,7 +87,7 @@ extern "C" {
     X(F, est_diverge_rad, 0.2f, "rad", "pot or encoder innovation above this ...") \
     X(I, est_diverge_frames, 10, "frames", "... for this many frames in a row -> FAULT estimator") \
     /* control (ROBOT.md §8) */ \
-    X(I, mode, 0, "0/1/2", "0 brachiate (Fig 9.3), 1 position control (theta2 set-point), 2 idle (motor off)") \
+    X(I, mode, 0, "0/1/2", "0 brachiate (Fig 9.3), 1 position control (theta2 set-point), 2 idle (estimate and report, motor off)") \
     X(F, pos_theta2_ref, 0.0f, "rad", "position mode: theta2 set-point (a step at START)") \
     X(F, pid_kd, 1.4f, "s", "eq 7.19 as extracted: C(s) = gain (kd s^2 + kp s + ki) / (tf s^2 + s)") \
     X(F, pid_kp, 24.0f, "1", "eq 7.19 s coefficient") \

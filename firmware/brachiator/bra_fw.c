@@ -195,7 +195,7 @@ static void fsm(bra_fw_t *fw, const brp_sensors_t *in, const bra_q_t *q, float d
             fw->start_pending = 0;
             fw->t_start = fw->st.t;
             bra_pid_reset(&fw->pid);
-            if (c->mode == 1) {
+            if (c->mode == 1 || c->mode == 2) { /* position, idle: no brachiation sequence */
                 enter(fw, BRA_ST_TRACK);
             } else {
                 enter(fw, BRA_ST_DELAY);
@@ -220,7 +220,7 @@ static void fsm(bra_fw_t *fw, const brp_sensors_t *in, const bra_q_t *q, float d
         }
         break;
     case BRA_ST_TRACK:
-        if (c->mode == 1)
+        if (c->mode == 1 || c->mode == 2)
             break;
         fw->st.t_ref += dt;
         if (fw->st.t_ref >= c->ir_arm_s) {
@@ -252,8 +252,9 @@ static void control(bra_fw_t *fw, const bra_q_t *q, float dt)
 {
     const bra_config_t *c = &fw->cfg;
     bra_fw_status_t *s = &fw->st;
-    int on = s->state == BRA_ST_RELEASE || s->state == BRA_ST_DETECT_FALL ||
-             s->state == BRA_ST_TRACK || s->state == BRA_ST_CATCH;
+    /* idle (mode 2): estimate and report, never drive the motor */
+    int on = c->mode != 2 && (s->state == BRA_ST_RELEASE || s->state == BRA_ST_DETECT_FALL ||
+                              s->state == BRA_ST_TRACK || s->state == BRA_ST_CATCH);
     float tau = 0.0f, t_end = fw->traj->points[fw->traj->n - 1].t;
     s->ncpfl_active = 0;
     if (c->mode == 1) {
@@ -317,7 +318,7 @@ static void control(bra_fw_t *fw, const bra_q_t *q, float dt)
     case BRA_ST_INIT:
     case BRA_ST_WAIT_SWITCH:
     case BRA_ST_DELAY:
-        s->gripper_cmd = c->mode == 1 ? 0.0f : 1.0f;
+        s->gripper_cmd = c->mode == 0 ? 1.0f : 0.0f;
         break;
     case BRA_ST_FAULT:
         break; /* keep the gripper where it is */
