@@ -1,23 +1,42 @@
-"""Sensor models: plant outputs (SI) -> raw counts, seeded and vectorised (docs/sensors.md)."""
+"""Sensor models: plant outputs (SI) -> raw counts, seeded and vectorised (docs/sensors.md).
 
-from bench.sensors.calibration import (AccelCalibration, GyroTempCalibration,
-                                       calibrate_accelerometer, fit_gyro_temperature,
-                                       simulate_calibration, six_pose_calibration, SIX_POSES)
-from bench.sensors.current_monitor import CurrentMonitor, CurrentMonitorParams
-from bench.sensors.encoder import Encoder, EncoderParams
-from bench.sensors.imu import AccelParams, GyroParams, Imu, ImuParams, MagParams, TempParams
-from bench.sensors.ir_line import IrLineSensor, IrParams
-from bench.sensors.potentiometer import Potentiometer, PotParams
-from bench.sensors.scale import Scale
-from bench.sensors.signals import ALL_SIGNALS, TARGET_GROUPS
-from bench.sensors.suite import SensorSuite, SuiteParams, override, signal_units
-from bench.sensors.vibration import ServoVibrationParams
+The names below are loaded on first use (PEP 562), so importing one module of the package (e.g.
+bench.sensors.signals, which bench.faults reads) does not import the suite, which uses the faults:
+no import cycle.
+"""
 
-__all__ = [
-    "AccelCalibration", "AccelParams", "ALL_SIGNALS", "calibrate_accelerometer", "CurrentMonitor",
-    "CurrentMonitorParams", "Encoder", "EncoderParams", "fit_gyro_temperature", "GyroParams",
-    "GyroTempCalibration", "Imu", "ImuParams", "IrLineSensor", "IrParams", "MagParams",
-    "override", "Potentiometer", "PotParams", "Scale", "SensorSuite", "ServoVibrationParams",
-    "signal_units", "simulate_calibration", "SIX_POSES", "six_pose_calibration", "SuiteParams", "TARGET_GROUPS",
-    "TempParams",
-]
+from __future__ import annotations
+
+import importlib
+
+_WHERE = {
+    "AccelCalibration": "calibration", "GyroTempCalibration": "calibration",
+    "calibrate_accelerometer": "calibration", "fit_gyro_temperature": "calibration",
+    "simulate_calibration": "calibration", "six_pose_calibration": "calibration",
+    "SIX_POSES": "calibration",
+    "CurrentMonitor": "current_monitor", "CurrentMonitorParams": "current_monitor",
+    "Encoder": "encoder", "EncoderParams": "encoder",
+    "AccelParams": "imu", "GyroParams": "imu", "Imu": "imu", "ImuParams": "imu",
+    "MagParams": "imu", "TempParams": "imu",
+    "IrLineSensor": "ir_line", "IrParams": "ir_line",
+    "Potentiometer": "potentiometer", "PotParams": "potentiometer",
+    "Scale": "scale",
+    "ALL_SIGNALS": "signals", "TARGET_GROUPS": "signals",
+    "SensorSuite": "suite", "SuiteParams": "suite", "override": "suite", "signal_units": "suite",
+    "ServoVibrationParams": "vibration",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'bench.sensors' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"bench.sensors.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))

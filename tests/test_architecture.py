@@ -1,0 +1,109 @@
+"""The module map's rules: no import cycles in bench/ (module-level imports, packages included),
+and no library module imports the CLI layer."""
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "bench"
+CLI_MODULES = {"bench.cli", "bench.cli_docs", "bench.__main__"}
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def modules() -> dict[str, Path]:
+    return {module_name(p): p for p in PKG.rglob("*.py")}
+
+
+def _top_level_imports(tree: ast.Module):
+    """Import nodes executed at import time (module body, and if/try blocks in it)."""
+    stack = list(tree.body)
+    while stack:
+        node = stack.pop()
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        elif isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            continue  # annotations only: never executed
+        elif isinstance(node, (ast.If, ast.Try)):
+            stack.extend(node.body + node.orelse + getattr(node, "finalbody", [])
+                         + [h for x in getattr(node, "handlers", []) for h in x.body])
+
+
+def edges(mods: dict[str, Path]) -> dict[str, set[str]]:
+    out = {m: set() for m in mods}
+    for m, path in mods.items():
+        tree = ast.parse(path.read_text())
+        is_pkg = path.name == "__init__.py"
+        for node in _top_level_imports(tree):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            else:
+                base = node.module or ""
+                if node.level:
+                    anchor = m.split(".") if is_pkg else m.split(".")[:-1]
+                    anchor = anchor[:len(anchor) - node.level + 1]
+                    base = ".".join(anchor + ([base] if base else []))
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
+            for t in targets:
+                # importing a.b.c runs a and a.b first
+                parts = t.split(".")
+                for i in range(1, len(parts) + 1):
+                    dep = ".".join(parts[:i])
+                    if dep in mods and dep != m and not m.startswith(dep + "."):
+                        out[m].add(dep)
+    return out
+
+
+def find_cycle(graph):
+    color, stack = {}, []
+
+    def visit(n):
+        color[n] = 1
+        stack.append(n)
+        for d in sorted(graph[n]):
+            if color.get(d) == 1:
+                return stack[stack.index(d):] + [d]
+            if d not in color:
+                found = visit(d)
+                if found:
+                    return found
+        stack.pop()
+        color[n] = 2
+        return None
+
+    for n in sorted(graph):
+        if n not in color:
+            found = visit(n)
+            if found:
+                return found
+    return None
+
+
+def test_no_import_cycles_in_bench():
+    cycle = find_cycle(edges(modules()))
+    assert cycle is None, " -> ".join(cycle)
+
+
+def test_no_library_module_imports_the_cli():
+    mods = modules()
+    offenders = []
+    for m, path in mods.items():
+        if m in CLI_MODULES or m.endswith("_cli") or m.endswith(".cli"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            if any(n == "bench.cli" or n.startswith("bench.cli.") for n in names):
+                offenders.append(m)
+    assert not offenders, offenders
+
+
+def test_the_checker_finds_a_cycle():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set()}) is None
