@@ -169,6 +169,13 @@ def solve_nlp(pb: Problem, N: int, guess: Guess, *, T: float | None = None,
         z = ca.sum2(h / 6 * (Sn[:, :-1] + 4 * Sm + Sn[:, 1:]))
         group("i2t", z / mo.i2t_budget - 1)
     along, dist, gap, jaw = pts_f.map(na)(Xa)
+    # poses the data fix (a given start pose; both ends when d is given) are not the
+    # optimiser's to change: their rows are checked before the solve (solve.check_geometry),
+    # and kept out of the NLP, where a row active there would be degenerate or violated by
+    # rounding (columns 0 and N of the node/midpoint matrices are the first and last nodes)
+    keep = [k for k in range(na)
+            if not ((k == 0 and fixed_start(pb)) or (k == N and pb.catch_distance is not None))]
+    along, dist, gap = along[:, keep], dist[:, keep], gap[:, keep]
     if lim.hold_force:
         forth, _ = force_f.map(N + 1)(X, U)
         group("hold_force", ca.fabs(forth) / pb.F_hold_max - 1)
@@ -211,6 +218,25 @@ def solve_nlp(pb: Problem, N: int, guess: Guess, *, T: float | None = None,
         else float(d), T=Tn, cost=float(val(cost)), success=success,
         status=str(stats.get("return_status")), iterations=int(stats.get("iter_count", -1)),
         slacks={k: float(np.max(val(s))) for k, s in slacks.items()} if elastic else None)
+
+
+def fixed_start(pb: Problem) -> bool:
+    return pb.start_pose is not None or pb.catch_distance is not None
+
+
+def pose_rows(pb: Problem, q) -> dict[str, float]:
+    """The smallest clearance (m) of a pose at rest: to the line and to the damper's box."""
+    _, pts_f, _, _, _ = _functions(pb)
+    along, dist, gap, _ = (np.asarray(v).ravel() for v in pts_f(np.r_[q, 0.0, 0.0]))
+    out = {"line": float(np.min(gap - 0.5 * pb.d_line - pb.limits.line_margin))}
+    ob = pb.obstacle
+    if ob is not None and ob.length > 0 and ob.height > 0:
+        inside = ((along > ob.a0 - pb.limits.obstacle_margin)
+                  & (along < ob.a1 + pb.limits.obstacle_margin)
+                  & (dist > -pb.limits.obstacle_margin)
+                  & (dist < ob.height + pb.limits.obstacle_margin))
+        out["obstacle"] = -1.0 if inside.any() else 1.0
+    return out
 
 
 def _target(pb: Problem, along):

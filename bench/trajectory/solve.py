@@ -72,6 +72,13 @@ def check_geometry(pb: Problem) -> None:
         if d > pb.reach:
             raise InfeasibleSwing(pb.name, [f"reach: catch distance {d:.3f} m beyond the arm's "
                                             f"{pb.reach:.3f} m (l1 + l2)"])
+        poses = {"catch pose": ik(pb, d, pb.catch_elbow_sign),
+                 "start pose": pb.start_pose or ik(pb, -d, -1)}
+        for what, q in poses.items():
+            for group, margin in co.pose_rows(pb, q).items():
+                if margin < -1e-6:
+                    raise InfeasibleSwing(pb.name, [f"{co.GROUPS[group]} at the {what} "
+                                                    f"(d = {d:.3f} m)"])
         return
     if pb.d_min > pb.reach:
         ob = pb.obstacle
