@@ -1,0 +1,91 @@
+"""Replay: a recorded run's sensor frames fed to a firmware open-loop, its answers compared with
+the recording frame by frame — a firmware regression check for CI (docs/replay.md).
+
+    result = replay(Path("runs/damper"), "process", ["firmware.gains.kp=30"])
+    result.matches, result.first.describe(), result.to_json()
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+from bench.replay.compare import Difference
+from bench.replay.player import Player, Timeouts, differences
+from bench.replay.source import Recording, RecordedFrame, ReplayInputError, load_recording
+
+KINDS = ("actuators", "telemetry")
+
+
+@dataclass
+class ReplayResult:
+    run_dir: str
+    source: str
+    rung: str
+    kinds: tuple[str, ...]
+    frames: int                    # sensor frames in the recording
+    replayed: int                  # sensor frames sent to the firmware
+    differences: list[Difference] = field(default_factory=list)
+    lost: str = ""                 # why the replay stopped early ("" = it ran to the end)
+    overrides: tuple[str, ...] = ()
+
+    @property
+    def first(self) -> Optional[Difference]:
+        return self.differences[0] if self.differences else None
+
+    @property
+    def matches(self) -> bool:
+        return not self.lost and not self.differences and self.replayed == self.frames
+
+    def summary(self) -> str:
+        what = "+".join(self.kinds)
+        if self.matches:
+            return (f"replay matches: {self.replayed} frames at {self.rung}, {what} identical "
+                    f"to {self.source}")
+        parts = []
+        if self.first:
+            n = len({d.seq for d in self.differences})
+            parts.append(f"replay differs: {self.first.describe()} ({n} of {self.replayed} "
+                         f"frames differ)")
+        if self.lost:
+            parts.append(f"replay stopped: {self.lost}")
+        return "; ".join(parts) or f"replay incomplete: {self.replayed} of {self.frames} frames"
+
+    def to_json(self) -> dict:
+        return {"matches": self.matches, "run_dir": self.run_dir, "source": self.source,
+                "rung": self.rung, "compared": list(self.kinds), "frames": self.frames,
+                "replayed": self.replayed, "overrides": list(self.overrides),
+                "lost": self.lost, "differing_frames": len({d.seq for d in self.differences}),
+                "first_difference": self.first.to_json() if self.first else None,
+                "summary": self.summary()}
+
+
+def replay(run_dir, rung: str, overrides=(), *, kinds=("actuators",)) -> ReplayResult:
+    """Replay the run folder `run_dir` against the firmware at `rung` (bench.loop.rungs names)
+    with its recorded [firmware] settings changed by `overrides` (firmware.KEY=VALUE)."""
+    from bench.loop.rungs import open_rung, parse_rung
+    bad = [k for k in kinds if k not in KINDS]
+    if bad or not kinds:
+        raise ReplayInputError(f"compare: {', '.join(bad) or 'nothing'}; choose from {', '.join(KINDS)}")
+    parse_rung(rung)
+    rec = load_recording(run_dir, overrides)
+    loop = rec.scenario.values.get("loop", {})
+    timeouts = Timeouts(answer=loop.get("answer_timeout", 0.5),
+                        handshake=loop.get("handshake_timeout", 3.0),
+                        babble=loop.get("babble_limit", 50))
+    # a rung may write beside the firmware (firmware.stderr): never into the recorded run folder
+    with tempfile.TemporaryDirectory(prefix="bench-replay-") as work:
+        link = open_rung(rung, rec.firmware_config, Path(work))
+        try:
+            out = Player(link, timeouts).play(rec)
+        finally:
+            link.close()
+    return ReplayResult(str(run_dir), rec.source, rung, tuple(kinds), len(rec.sensors),
+                        out.frames_sent, differences(rec, out, kinds), out.lost,
+                        tuple(str(o) for o in overrides))
+
+
+__all__ = ["Difference", "Recording", "RecordedFrame", "ReplayInputError", "ReplayResult",
+           "load_recording", "replay"]

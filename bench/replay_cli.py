@@ -1,0 +1,45 @@
+"""`bench replay DIR --firmware RUNG`: a recorded run's sensor frames fed to a firmware open-loop,
+its answers compared with the recording frame by frame (docs/replay.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "replay", help="feed a run's recorded sensor frames to a firmware and compare its answers",
+        description="Replay the SENSORS frames of a run folder (run.mcap, else record.npz) to the "
+                    "firmware at RUNG, open-loop and in lockstep, and compare its ACTUATORS frames "
+                    "with the recorded ones, frame by frame. Exit 0 when they match, 1 when they "
+                    "differ (the first difference is named), 2 for bad input. A firmware "
+                    "regression check for CI.")
+    p.add_argument("run_dir", type=Path, metavar="DIR", help="a run folder written by bench run")
+    p.add_argument("--firmware", required=True, metavar="RUNG",
+                   help="sil | process | zenoh | serial:PORT | can:INTERFACE[:CHANNEL]")
+    p.add_argument("--set", action="append", default=[], metavar="firmware.KEY=VALUE",
+                   help="change one of the recorded firmware settings (repeatable), e.g. "
+                        "--set firmware.gains.kp=30")
+    p.add_argument("--telemetry", action="store_true",
+                   help="compare the TELEMETRY frames too (estimates, references, state)")
+    p.add_argument("--json", type=Path, metavar="FILE", help="write the comparison as JSON")
+    p.set_defaults(func=cmd_replay)
+
+
+def cmd_replay(args) -> int:
+    from bench.files import check_output_file, write_json
+    from bench.loop.rungs import parse_rung
+    from bench.replay import replay
+    from bench.replay.source import ARCHIVE_FILE, RECORD_FILE
+
+    parse_rung(args.firmware)
+    if args.json:
+        check_output_file(args.json, flag="--json",
+                          inputs=[args.run_dir / ARCHIVE_FILE, args.run_dir / RECORD_FILE])
+    kinds = ("actuators", "telemetry") if args.telemetry else ("actuators",)
+    result = replay(args.run_dir, args.firmware, args.set, kinds=kinds)
+    if args.json:
+        write_json(args.json, result.to_json())
+    print(result.summary())
+    return 0 if result.matches else 1
