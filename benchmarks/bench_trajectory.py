@@ -23,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.trajectory import collocation as co  # noqa: E402
 from bench.trajectory import openloop, scenarios, shooting, solve  # noqa: E402
 
 
@@ -46,8 +47,9 @@ def main() -> int:
     T, d = full.T, full.d
     start = (float(full.x[0, 0]), float(full.x[1, 0]))
     fixed = replace(pb, time=T, catch_distance=d, start_pose=start)
-    t0 = time.perf_counter()
-    same = solve.solve(fixed)
+    t0 = time.perf_counter()   # one cold solve on the 10 ms grid from the straight guess
+    same = co.solve_nlp(fixed, len(full.t) - 1, solve.straight_guess(fixed, T, d), T=T,
+                        max_iter=3000)
     rows.append(("collocation, same fixed-T, fixed-d problem", time.perf_counter() - t0,
                  same.cost, 0.0, same.status, len(same.t) - 1, same))
     for knots in (10, 15):

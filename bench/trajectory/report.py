@@ -56,7 +56,9 @@ class Trajectory:
         root = dict(zip(COLUMNS, (t, x[0], x[1], x[2], x[3], tau)))
         derived = _derived(pb, x, tau)
         if pb.chain.rooted_at == "B":
-            cols = {"t": t, "theta1": np.unwrap(x[0] + x[1] - math.pi), "theta2": -x[1],
+            th1 = np.unwrap(x[0] + x[1] - math.pi)
+            th1 -= 2 * math.pi * round(th1[0] / (2 * math.pi))   # start in (−π, π]
+            cols = {"t": t, "theta1": th1, "theta2": -x[1],
                     "omega1": x[2] + x[3], "omega2": -x[3], "tau": -tau}
         else:
             cols = dict(root)
