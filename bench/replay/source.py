@@ -22,6 +22,8 @@ from bench.errors import UserInputError
 ARCHIVE_FILE = "run.mcap"     # bench.loop.runner.ARCHIVE_FILE
 RECORD_FILE = "record.npz"    # bench.loop.record.RECORD_FILE
 SCENARIO_FILE = "scenario.toml"
+# the loop's waits may change too: they decide when a firmware is lost, not what it is sent
+REPLAY_LOOP_KEYS = ("loop.answer_timeout", "loop.handshake_timeout")
 
 
 class ReplayInputError(UserInputError):
@@ -84,10 +86,10 @@ def _scenario(run_dir: Path, overrides):
     items = list(overrides or ())
     for item in items:
         key = str(item).partition("=")[0].strip()
-        if not key.startswith("firmware."):
+        if not (key.startswith("firmware.") or key in REPLAY_LOOP_KEYS):
             raise ReplayInputError(f"--set {key}: a replay feeds recorded frames to the firmware; "
-                                   "only firmware.* settings can change (e.g. --set "
-                                   "firmware.gains.kp=30)")
+                                   "only firmware.* settings (e.g. --set firmware.gains.kp=30) and "
+                                   f"{', '.join(REPLAY_LOOP_KEYS)} can change")
     scn = scn.with_overrides(items) if items else scn
     moved = sorted({f.kind for f in scn.faults if f.layer == "transport"})
     if moved:
