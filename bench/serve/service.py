@@ -22,7 +22,7 @@ from typing import Callable, Optional
 
 import zenoh
 
-from bench.errors import BenchError
+from bench.errors import UserInputError
 from bench.files import make_dir
 from bench.serve import keys as K
 from bench.serve.publisher import Counter, TelemetryPublisher
@@ -53,7 +53,10 @@ def service_config(endpoint: str, config_file: Optional[Path] = None) -> "zenoh.
     (a lab network: router, TLS), that file, with multicast scouting still forced off."""
     if config_file is None:
         return make_config([endpoint], [])
-    conf = zenoh.Config.from_file(str(config_file))
+    try:
+        conf = zenoh.Config.from_file(str(config_file))
+    except zenoh.ZError as exc:
+        raise UserInputError(f"--zenoh-config {config_file}: {exc}") from None
     conf.insert_json5("scouting/multicast/enabled", "false")
     return conf
 
@@ -80,7 +83,8 @@ class Service:
         try:
             self.session = zenoh.open(service_config(endpoint, config_file))
         except zenoh.ZError as exc:
-            raise BenchError(f"serve: cannot open a Zenoh session on {endpoint}: {exc}") from None
+            raise UserInputError(f"serve: cannot open a Zenoh session on "
+                                 f"{config_file or endpoint}: {exc}") from None
         self._pubs = {s: self.session.declare_publisher(
                           K.stream_key(bench_id, s), congestion_control=zenoh.CongestionControl.BLOCK)
                       for s in K.STREAMS}
