@@ -1,0 +1,56 @@
+"""`bench view DIR`: open a finished run in rerun with the dashboard's blueprint."""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+from bench.errors import UserInputError
+
+
+def register(sub) -> None:
+    from bench.values import int_arg
+    p = sub.add_parser("view", help="open a finished run in the rerun dashboard",
+                       description="Open a run folder in rerun with the live dashboard's blueprint "
+                                   "(docs/dashboard.md): the native viewer (needs a display) or, "
+                                   "with --serve, the web viewer on 127.0.0.1 only. The run's "
+                                   "run.rrd is written from its record first when it has none.")
+    p.add_argument("run_dir", type=Path, metavar="DIR", help="a run folder (bench run --out DIR)")
+    p.add_argument("--serve", action="store_true",
+                   help="serve the web viewer on 127.0.0.1 and print its URL (Ctrl-C stops it)")
+    p.add_argument("--web-port", type=int_arg("--web-port", low=0, high=65535), default=None,
+                   metavar="N", help="the web viewer's HTTP port with --serve (default 9090; 0 = any free)")
+    p.add_argument("--regenerate", action="store_true",
+                   help="write run.rrd again from the record (e.g. after a dashboard change)")
+    p.set_defaults(func=cmd_view)
+
+
+def cmd_view(args) -> int:
+    import dashboards
+    from dashboards import viewer as V
+    from dashboards.replay import run_parameters
+    run_dir: Path = args.run_dir
+    if not run_dir.is_dir():
+        raise UserInputError(f"{run_dir}: no such run folder")
+    if args.web_port is not None and not args.serve:
+        raise UserInputError("--web-port: only with --serve")
+    if not args.serve:
+        V.require_display()          # before any work: a clear error without a display
+    rrd = run_dir / dashboards.RRD_FILE
+    if args.regenerate or not rrd.is_file():
+        dashboards.log_run(run_dir)
+        print(f"{rrd}: written from the record")
+    with tempfile.TemporaryDirectory(prefix="bench-view-") as tmp:
+        rbl = Path(tmp) / "dashboard.rbl"
+        dashboards.blueprint(run_parameters(run_dir)).save(dashboards.APP_ID, str(rbl))
+        files = [rrd, rbl]
+        if args.serve:
+            proc = V.start_web(files, web_port=args.web_port, log_path=Path(tmp) / "rerun.log")
+            print(f"serving {rrd} on 127.0.0.1 only; Ctrl-C stops")
+            V.announce(proc, sys.stdout)
+        else:
+            proc = V.start_native(files, log_path=Path(tmp) / "rerun.log")
+            print(f"{rrd}: opened in the native viewer")
+        status = proc.wait()
+    return 0 if status in (0, 130, -15) else 1

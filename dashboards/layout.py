@@ -1,0 +1,142 @@
+"""What the dashboard shows and where: entity paths, the time-series table, colours, and the rerun
+blueprint (as data) built from them. One source for the live listener and `bench view`.
+
+Every plotted series is one row of SERIES: (entity path, source group, signal, scale, label,
+colour). Limits (current, torque, line-force capacity) are DERIVED series the listener computes
+from the plant's own outputs and parameters, so a plot shows a value against the limit that
+applied at that instant (the I2t current limit moves).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+APP_ID = "brachiator-bench"
+TIMELINE = "bench_time"          # seconds of bench time (a duration timeline)
+DEG = 180.0 / math.pi
+
+# -- entity paths -------------------------------------------------------------------------------
+ROBOT = "robot"
+LINE = f"{ROBOT}/line"
+DAMPER = f"{ROBOT}/damper"
+LINKS = f"{ROBOT}/links"
+JOINTS = f"{ROBOT}/joints"
+GRIPPER_A = f"{ROBOT}/gripper_a"
+GRIPPER_B = f"{ROBOT}/gripper_b"
+IR_BEAM = f"{ROBOT}/ir_beam"
+STATE = "state"
+FSM = f"{STATE}/firmware"
+HOLD_A = f"{STATE}/gripper_a"
+HOLD_B = f"{STATE}/gripper_b"
+EVENTS = "events"
+VERDICT = "verdict"
+
+# -- colours (RGB) ------------------------------------------------------------------------------
+LINK_COLOUR = (200, 90, 10)        # dark orange links: the test looks for this colour in a screenshot
+JOINT_COLOUR = (40, 40, 40)
+LINE_COLOUR = (90, 90, 110)
+DAMPER_COLOUR = (120, 70, 160)
+OPEN_COLOUR = (40, 170, 70)        # a gripper open (green) ...
+CLOSED_COLOUR = (200, 40, 40)      # ... closed, not on the line (red) ...
+HOLDING_COLOUR = (30, 90, 200)     # ... holding the line (blue)
+BEAM_CLEAR = (60, 200, 60)
+BEAM_BLOCKED = (230, 0, 0)
+TRUTH, ESTIMATE, REFERENCE = (31, 119, 180), (255, 127, 14), (44, 160, 44)
+ACTUAL, LIMIT, OTHER = (31, 119, 180), (214, 39, 40), (148, 103, 189)
+
+
+@dataclass(frozen=True)
+class Series:
+    path: str
+    group: str            # record group (plant | sensors | actuators | telemetry) or "derived"
+    signal: str           # signal in the group, or the derived series' name
+    scale: float = 1.0    # display unit per SI unit (DEG for angles)
+    label: str = ""
+    colour: tuple = ACTUAL
+
+
+SERIES: tuple[Series, ...] = (
+    # angles (deg): truth, firmware estimate, reference
+    Series("angles/theta1/truth", "plant", "theta1", DEG, "θ1 truth", TRUTH),
+    Series("angles/theta1/estimate", "telemetry", "est_theta1", DEG, "θ1 firmware estimate", ESTIMATE),
+    Series("angles/theta2/truth", "plant", "theta2", DEG, "θ2 truth", TRUTH),
+    Series("angles/theta2/estimate", "telemetry", "est_theta2", DEG, "θ2 firmware estimate", ESTIMATE),
+    Series("angles/theta2/reference", "telemetry", "ref_theta2", DEG, "θ2 reference", REFERENCE),
+    # motor: duty (applied, firmware's), current and torque against their limits
+    Series("motor/duty/applied", "actuators", "motor_duty", 1.0, "duty applied", ACTUAL),
+    Series("motor/duty/firmware", "telemetry", "ctrl_duty", 1.0, "duty (firmware)", ESTIMATE),
+    Series("motor/duty/limit_high", "derived", "duty_high", 1.0, "duty limit", LIMIT),
+    Series("motor/duty/limit_low", "derived", "duty_low", 1.0, "duty limit", LIMIT),
+    Series("motor/current/actual", "plant", "motor_current", 1.0, "current (A)", ACTUAL),
+    Series("motor/current/limit_high", "derived", "current_high", 1.0, "current limit (I2t)", LIMIT),
+    Series("motor/current/limit_low", "derived", "current_low", 1.0, "current limit (I2t)", LIMIT),
+    Series("motor/torque/actual", "plant", "motor_torque", 1.0, "torque (N m)", ACTUAL),
+    Series("motor/torque/firmware", "telemetry", "ctrl_torque", 1.0, "torque command (N m)", ESTIMATE),
+    Series("motor/torque/limit_high", "derived", "torque_high", 1.0, "torque limit", LIMIT),
+    Series("motor/torque/limit_low", "derived", "torque_low", 1.0, "torque limit", LIMIT),
+    # line forces against the grippers' capacity (F_hold_max, 180 N)
+    Series("forces/gripper_a_orthogonal", "plant", "F_orthogonal", 1.0, "gripper A across line (N)", ACTUAL),
+    Series("forces/gripper_a_parallel", "plant", "F_parallel", 1.0, "gripper A along line (N)", OTHER),
+    Series("forces/gripper_b_orthogonal", "plant", "FB_orthogonal", 1.0, "gripper B across line (N)", ESTIMATE),
+    Series("forces/capacity_high", "derived", "capacity_high", 1.0, "capacity ±F_hold_max", LIMIT),
+    Series("forces/capacity_low", "derived", "capacity_low", 1.0, "capacity ±F_hold_max", LIMIT),
+    # raw sensors (counts)
+    *(Series(f"sensors/imu{i}/{s}", "sensors", f"imu{i}_{s}", 1.0, f"imu{i} {s}", c)
+      for i in (1, 2) for s, c in (("gx", TRUTH), ("gy", ESTIMATE), ("gz", REFERENCE),
+                                    ("ax", LIMIT), ("ay", OTHER), ("az", JOINT_COLOUR))),
+    Series("sensors/encoder/enc_counts", "sensors", "enc_counts", 1.0, "encoder (counts)", TRUTH),
+    Series("sensors/adc/pot_adc", "sensors", "pot_adc", 1.0, "pot ADC", TRUTH),
+    Series("sensors/adc/motor_current_adc", "sensors", "motor_current_adc", 1.0, "current ADC", ESTIMATE),
+    Series("sensors/adc/ir_adc", "sensors", "ir_adc", 1.0, "IR ADC", LIMIT),
+)
+
+ROBOT_VIEW_NAME = "Robot (side view, m)"
+
+
+def robot_bounds(parameters: Mapping[str, float]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """x and y ranges (m) holding every pose the robot can reach and the damper."""
+    reach = float(parameters["l1"]) + float(parameters["l2"])
+    ox, ol = float(parameters["obstacle_x"]), float(parameters["obstacle_length"])
+    line_y = float(parameters["line_y"])
+    x0 = min(-reach, ox - ol / 2) - 0.15
+    x1 = max(reach, ox + ol / 2) + 0.15
+    return (x0, x1), (-reach - 0.15, line_y + 0.35)
+
+
+def blueprint(parameters: Mapping[str, float] | None = None):
+    """The dashboard's rerun blueprint. `parameters` (plant name -> value, defaults filled from
+    the FMU's variable table) only sets the robot view's bounds."""
+    import rerun.blueprint as rrb
+    from dashboards.geometry import plant_parameters
+    (x0, x1), (y0, y1) = robot_bounds(plant_parameters(parameters))
+
+    def plot(origin: str, name: str, **kw):
+        return rrb.TimeSeriesView(origin=origin, name=name, **kw)
+
+    robot = rrb.Spatial2DView(origin=ROBOT, name=ROBOT_VIEW_NAME,
+                              visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1], y_range=[-y1, -y0]))
+    left = rrb.Vertical(
+        robot,
+        rrb.StateTimelineView(origin=STATE, name="State machine and grippers"),
+        rrb.TextLogView(origin=EVENTS, name="Events"),
+        row_shares=[5, 2, 2])
+    middle = rrb.Vertical(
+        plot("angles/theta1", "θ1 (deg): truth, estimate"),
+        plot("angles/theta2", "θ2 (deg): truth, estimate, reference"),
+        plot("motor/duty", "Motor duty"),
+    )
+    right = rrb.Vertical(
+        plot("motor/current", "Motor current (A) vs limit"),
+        plot("motor/torque", "Motor torque (N m) vs limit"),
+        plot("forces", "Line forces (N) vs 180 N capacity"),
+    )
+    raw = rrb.Vertical(
+        rrb.Tabs(plot("sensors/imu1", "IMU 1 (counts)"), plot("sensors/imu2", "IMU 2 (counts)"),
+                 plot("sensors/encoder", "Encoder (counts)"), plot("sensors/adc", "ADCs (counts)"),
+                 name="Raw sensors"),
+        rrb.TextDocumentView(origin=VERDICT, name="Verdict"),
+        row_shares=[1, 1])
+    return rrb.Blueprint(rrb.Horizontal(left, middle, right, raw, column_shares=[4, 3, 3, 3]),
+                         collapse_panels=True)

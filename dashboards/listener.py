@@ -1,0 +1,281 @@
+"""RerunListener: the loop listener (start/frame/row/event/end, bench/loop/engine.py) that logs a
+run to a rerun RecordingStream as it happens, and saves it as DIR/run.rrd.
+
+    lst = RerunListener("runs/x", serve=True)        # or spawn=True, or a RecordingStream
+    run_scenario(scn, "sil", Path("runs/x"), listeners=[lst])
+    lst.verdict(verdict.to_json()); lst.close()
+
+Rows are buffered per group and sent as columns (`send_columns`, one call per series per batch)
+every `batch_s` of bench time or `batch_wall_s` of wall time, whichever comes first: a 1 kHz plant
+costs the same number of rerun calls per second as a 100 Hz one. The robot's drawing is one row
+per plant frame inside those columns, so scrubbing the timeline shows every frame.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from dashboards import geometry as G
+from dashboards import layout as L
+from dashboards import viewer as V
+from dashboards.verdict_panel import verdict_markdown
+
+RRD_FILE = "run.rrd"
+BATCH_S = 0.05         # bench seconds per batch of columns
+BATCH_WALL_S = 0.1     # wall seconds: a slow (real-time) run still shows within this
+HOLD_NAMES = {0: "open", 1: "closed (off the line)", 2: "holding the line"}
+
+
+def _rrd_path(target) -> Path:
+    p = Path(target)
+    return p if p.suffix == ".rrd" else p / RRD_FILE
+
+
+class RerunListener:
+    """Loop listener logging to rerun. `target`: a RecordingStream (used as is: its sinks are the
+    caller's) or a path (a run folder, whose run.rrd is written, or a .rrd file)."""
+
+    name = "dashboard"
+
+    def __init__(self, target, *, spawn: bool = False, serve: bool = False,
+                 web_port: int | None = None, parameters: Mapping | None = None, scales=None,
+                 title: str | None = None, batch_s: float = BATCH_S,
+                 batch_wall_s: float = BATCH_WALL_S, close_on_end: bool = False,
+                 viewer_log: Path | None = None, optimize: bool = True):
+        import rerun as rr
+        self._rr = rr
+        if spawn and serve:
+            raise V.ViewerError("choose one of the native viewer (spawn) and the web viewer (serve)")
+        self.params = G.plant_parameters(parameters)
+        self._scales = scales
+        self.batch_s, self.batch_wall_s = batch_s, batch_wall_s
+        self.close_on_end = close_on_end
+        self.optimize = optimize
+        self.viewer: V.ViewerProcess | None = None
+        self.path: Path | None = None
+        self._blueprint = L.blueprint(self.params)
+        if isinstance(target, rr.RecordingStream):
+            if spawn or serve:
+                raise V.ViewerError("spawn/serve need a path: a given RecordingStream keeps its own sinks")
+            self.rec = target
+        else:
+            self.path = _rrd_path(target)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            # The viewer first: no display or a taken port fails before the run starts.
+            if spawn:
+                self.viewer = V.start_native(log_path=viewer_log)
+            elif serve:
+                self.viewer = V.start_web(web_port=web_port, log_path=viewer_log)
+            self.rec = rr.RecordingStream(L.APP_ID)
+            sinks = [rr.FileSink(str(self.path))]
+            if self.viewer is not None:
+                sinks.append(rr.GrpcSink(self.viewer.grpc_url))
+            self.rec.set_sinks(*sinks, default_blueprint=self._blueprint)
+        if title:
+            self.rec.send_recording_name(title)
+        self._buf: dict[str, tuple[list, list]] = {}
+        self._names: dict[str, tuple[str, ...]] = {}
+        self._series = {}
+        for s in L.SERIES:
+            self._series.setdefault(s.group, []).append(s)
+        self._fsm_names: dict[int, str] = {}
+        self._fsm_last = None
+        self._hold_last = {L.HOLD_A: None, L.HOLD_B: None}
+        self._last_t = -np.inf
+        self._last_wall = time.monotonic()
+        self._closed = False
+        self.frames = 0
+
+    # -- listener interface -------------------------------------------------------------------------
+    def start(self, groups: dict, units: dict, choices: dict) -> None:
+        rr = self._rr
+        self._names = {g: tuple(n) for g, n in groups.items()}
+        self._buf = {g: ([], []) for g in self._names}
+        self._fsm_names = {int(k): v for k, v in choices.get("telemetry.fsm_state", {}).items()}
+        scene = G.static_scene(self.params)
+        self.rec.log(L.LINE, rr.LineStrips2D([scene["line"]], colors=[L.LINE_COLOUR], radii=0.006,
+                                             labels=["line"]), static=True)
+        if "damper" in scene:
+            self.rec.log(L.DAMPER, rr.LineStrips2D([scene["damper"]], colors=[L.DAMPER_COLOUR],
+                                                   radii=0.006, labels=["damper"]), static=True)
+        for s in L.SERIES:
+            self.rec.log(s.path, rr.SeriesLines(names=[s.label], colors=[s.colour], widths=[1.5]),
+                         static=True)
+        self.rec.log(L.VERDICT, rr.TextDocument("*The run is in progress: the verdict comes at its end.*",
+                                                media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
+        pass   # the wire's bytes are the recorder's; the dashboard shows what they carried
+
+    def row(self, group: str, t_bench: float, row) -> None:
+        buf = self._buf.get(group)
+        if buf is None:
+            return
+        buf[0].append(t_bench)
+        buf[1].append(np.array(row, dtype=np.float64))
+        if group == "plant":
+            self.frames += 1
+            now = time.monotonic()
+            if t_bench - self._last_t >= self.batch_s or now - self._last_wall >= self.batch_wall_s:
+                self.flush()
+                self._last_t, self._last_wall = t_bench, now
+
+    def event(self, t_bench: float, kind: str, info: dict) -> None:
+        detail = ", ".join(f"{k}={v}" for k, v in info.items())
+        level = "ERROR" if kind in ("run_failed",) or kind.startswith("collided") else "INFO"
+        self.rec.set_time(L.TIMELINE, duration=float(t_bench))
+        self.rec.log(L.EVENTS, self._rr.TextLog(f"{kind}{': ' + detail if detail else ''}", level=level))
+
+    def end(self, result) -> None:
+        self.flush()
+        reason = getattr(result, "reason", "") or "ran to its end"
+        self.event(float(getattr(result, "bench_s", self._last_t)), "run_end", {"reason": reason})
+        if self.close_on_end:
+            self.close()
+
+    # -- after the run ------------------------------------------------------------------------------
+    def verdict(self, verdict: dict) -> None:
+        """Show the verdict's measurements (verdict.json's content) in the Verdict panel."""
+        self.rec.log(L.VERDICT, self._rr.TextDocument(verdict_markdown(verdict),
+                                                      media_type=self._rr.MediaType.MARKDOWN),
+                     static=True)
+
+    def close(self) -> None:
+        """Flush and finish the .rrd (its footer), then compact it (`rerun rrd optimize`: the
+        live batches are many small chunks, slow to load). A viewer we started keeps running: a
+        person is looking at it (see `stop_viewer`)."""
+        if self._closed:
+            return
+        self._closed = True
+        self.flush()
+        self.rec.flush()
+        if self.path is not None:
+            self.rec.disconnect()
+            if self.optimize:
+                V.optimize_rrd(self.path)
+
+    def stop_viewer(self) -> None:
+        if self.viewer is not None:
+            self.viewer.stop()
+
+    # -- columns ------------------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Send every buffered row as columns."""
+        blocks = {}
+        for g, (ts, rows) in self._buf.items():
+            if ts:
+                blocks[g] = (np.asarray(ts, dtype=np.float64),
+                             dict(zip(self._names[g], np.asarray(rows, dtype=np.float64).T)))
+                ts.clear()
+                rows.clear()
+        if blocks:
+            self.log_blocks(blocks)
+
+    def log_blocks(self, blocks: dict) -> None:
+        """blocks: group -> (t array, {signal: array}); the plant's and the sensors' of the same
+        frames together (the IR beam needs both)."""
+        for g, (t, cols) in blocks.items():
+            self._scalars(g, t, cols)
+        if "plant" in blocks:
+            t, cols = blocks["plant"]
+            self._derived(t, cols)
+            self._robot(t, cols, blocks.get("sensors"))
+            self._holds(t, cols)
+        if "telemetry" in blocks:
+            self._fsm(*blocks["telemetry"])
+
+    def _send(self, path: str, t: np.ndarray, values: np.ndarray) -> None:
+        rr = self._rr
+        self.rec.send_columns(path, indexes=[rr.TimeColumn(L.TIMELINE, duration=t)],
+                              columns=rr.Scalars.columns(scalars=values))
+
+    def _scalars(self, group: str, t: np.ndarray, cols: dict) -> None:
+        for s in self._series.get(group, ()):
+            if s.signal in cols:
+                self._send(s.path, t, cols[s.signal] * s.scale)
+
+    def _derived(self, t: np.ndarray, cols: dict) -> None:
+        p = self.params
+        one = np.ones_like(t)
+        values = {"duty_high": one, "duty_low": -one,
+                  "capacity_high": one * p["F_hold_max"], "capacity_low": -one * p["F_hold_max"]}
+        if "I_limit" in cols:
+            i_lim = cols["I_limit"]
+            tau = p["eta_gear"] * p["N_gear"] * p["k_m"] * i_lim   # tau = eta N k_m I (plant_fmu.md)
+            values.update(current_high=i_lim, current_low=-i_lim, torque_high=tau, torque_low=-tau)
+        for s in self._series.get("derived", ()):
+            if s.signal in values:
+                self._send(s.path, t, values[s.signal])
+
+    def _transmission(self, counts: np.ndarray) -> np.ndarray:
+        """IR beam transmission 0 (blocked) .. 1 (clear) from the ADC counts the firmware reads."""
+        from bench.sensors.ir_line import IrParams
+        if self._scales is None:
+            from bench.record.recorder import default_scales
+            self._scales = default_scales()
+        s, ir = self._scales["ir_adc"], IrParams()
+        volts = (counts - s.zero) * s.lsb + s.si_zero          # Scale.to_si
+        return (volts - ir.v_blocked) / (ir.v_clear - ir.v_blocked)
+
+    def _robot(self, t: np.ndarray, cols: dict, sensors) -> None:
+        rr, p, n = self._rr, self.params, len(t)
+        if not all(k in cols for k in ("gripperA_x", "elbow_x", "ee_x")):
+            return
+        idx = [rr.TimeColumn(L.TIMELINE, duration=t)]
+        link_pts = G.links(cols)
+        self.rec.send_columns(L.LINKS, indexes=idx, columns=rr.LineStrips2D.columns(
+            strips=list(link_pts), colors=np.tile(np.array(L.LINK_COLOUR, np.uint8), (n, 1)),
+            radii=np.full(n, 0.018, np.float32)))
+        self.rec.send_columns(L.JOINTS, indexes=idx, columns=rr.Points2D.columns(
+            positions=link_pts.reshape(-1, 2), radii=np.full(3 * n, 0.03, np.float32),
+            colors=np.tile(np.array(L.JOINT_COLOUR, np.uint8), (3 * n, 1))).partition([3] * n))
+        ca, cb = G.jaw_centres(cols, p)
+        zeros = np.zeros(n)
+        for path, centre, pos, hold in ((L.GRIPPER_A, ca, cols.get("gripperA_pos", zeros),
+                                         cols.get("holding_a", zeros)),
+                                        (L.GRIPPER_B, cb, cols.get("gripper_pos", zeros),
+                                         cols.get("holding_b", zeros))):
+            strips, colours = G.gripper(centre, pos, hold, p)
+            self.rec.send_columns(path, indexes=idx, columns=rr.LineStrips2D.columns(
+                strips=list(strips), colors=colours,
+                radii=np.full(2 * n, 0.008, np.float32)).partition([2] * n))
+        if sensors is not None and "ir_adc" in sensors[1]:
+            ts, scols = sensors
+            # B's jaw centre at the sensor samples' times (the same frames in lockstep)
+            cb_s = np.stack([np.interp(ts, t, cb[:, 0]), np.interp(ts, t, cb[:, 1])], -1)
+            from bench.sensors.ir_line import IrParams
+            strips, colours = G.ir_beam(cb_s, self._transmission(scols["ir_adc"]), p,
+                                        IrParams().beam_height)
+            self.rec.send_columns(L.IR_BEAM, indexes=[rr.TimeColumn(L.TIMELINE, duration=ts)],
+                                  columns=rr.LineStrips2D.columns(
+                                      strips=list(strips), colors=colours,
+                                      radii=np.full(len(ts), 0.005, np.float32)))
+
+    def _state_changes(self, path: str, t: np.ndarray, codes: np.ndarray, names) -> None:
+        last = self._hold_last.get(path) if path in self._hold_last else self._fsm_last
+        for i in np.flatnonzero(np.diff(np.concatenate([[np.nan if last is None else last], codes])) != 0):
+            self.rec.set_time(L.TIMELINE, duration=float(t[i]))
+            self.rec.log(path, self._rr.StateChange(state=str(names(int(codes[i])))))
+        if len(codes):
+            if path in self._hold_last:
+                self._hold_last[path] = codes[-1]
+            else:
+                self._fsm_last = codes[-1]
+
+    def _holds(self, t: np.ndarray, cols: dict) -> None:
+        p_c = 1.0 - self.params["d_line"] / self.params["jaw_opening"]
+        for path, pos, hold in ((L.HOLD_A, "gripperA_pos", "holding_a"), (L.HOLD_B, "gripper_pos", "holding_b")):
+            if pos not in cols:
+                continue
+            code = np.where(cols.get(hold, np.zeros_like(t)) > 0.5, 2,
+                            np.where(cols[pos] >= p_c - 1e-9, 1, 0)).astype(float)
+            self._state_changes(path, t, code, HOLD_NAMES.get)
+
+    def _fsm(self, t: np.ndarray, cols: dict) -> None:
+        if "fsm_state" not in cols:
+            return
+        self._state_changes(L.FSM, t, cols["fsm_state"], lambda c: self._fsm_names.get(c, c))

@@ -1,0 +1,44 @@
+"""log_run: a finished run folder (record.npz, events.jsonl, verdict.json, scenario.toml) written
+as DIR/run.rrd with the dashboard's blueprint, through the same listener code as a live run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from dashboards.listener import RRD_FILE, RerunListener
+
+
+def run_parameters(run_dir: Path) -> dict:
+    """The run's plant parameters from its resolved scenario.toml ({} if it has none)."""
+    path = Path(run_dir) / "scenario.toml"
+    if not path.is_file():
+        return {}
+    from bench.scenario import load
+    return load(path).plant_parameters
+
+
+def log_run(run_dir, out=None, **listener_options) -> Path:
+    """Write the run's .rrd (default DIR/run.rrd; never over its inputs) and return its path.
+    Extra keywords go to RerunListener (spawn=, serve=, web_port=, ...)."""
+    from bench.files import check_output_file
+    from bench.loop.record import RunRecord
+    run_dir = Path(run_dir)
+    rec = RunRecord.load(run_dir)        # RecordError (exit 2) when it is not a run folder
+    out = Path(out) if out is not None else run_dir / RRD_FILE
+    inputs = [run_dir / n for n in ("record.npz", "events.jsonl", "verdict.json", "scenario.toml")]
+    check_output_file(out, flag="--out", inputs=[p for p in inputs if p.exists()])
+    verdict_path = run_dir / "verdict.json"
+    verdict = json.loads(verdict_path.read_text()) if verdict_path.is_file() else None
+    title = f"{verdict['scenario']} @ {verdict['firmware']}" if verdict else run_dir.name
+    lst = RerunListener(out, parameters=run_parameters(run_dir), title=title, **listener_options)
+    groups = {g: rec.group_names(g) for g in rec.groups()}
+    lst.start(groups, dict(rec.units), {"telemetry.fsm_state": rec.choices("telemetry.fsm_state")})
+    lst.log_blocks({g: rec.group(g) for g in groups})
+    for e in rec.events:
+        if e["kind"] != "state":     # the listener draws the state machine from the telemetry
+            lst.event(e["t"], e["kind"], {k: v for k, v in e.items() if k not in ("t", "kind")})
+    if verdict is not None:
+        lst.verdict(verdict)
+    lst.close()
+    return out
