@@ -54,6 +54,15 @@ def _items(value, where: str) -> list[str]:
     return items
 
 
+def _key(item: str) -> str:
+    """The dotted key of a SECTION.KEY=VALUE item (as bench.scenario reads it)."""
+    from bench.scenario import ScenarioError, parse_override
+    try:
+        return parse_override(item).key
+    except ScenarioError as exc:
+        raise RequestError(str(exc)) from None
+
+
 def _load(name, overrides):
     from bench.run_cli import load_scenario
     if not isinstance(name, str) or not name:
@@ -79,8 +88,8 @@ def parse_start(doc: dict, settings: list[str]) -> StartRequest:
     if "scenario" not in doc:
         raise RequestError("start: 'scenario' is required (a built-in name or a .toml path)")
     own = _items(doc.get("set", []), "start: 'set'")
-    own_keys = {i.partition("=")[0].strip() for i in own}
-    items = [s for s in settings if s.partition("=")[0].strip() not in own_keys] + own
+    own_keys = {_key(i) for i in own}
+    items = [s for s in settings if _key(s) not in own_keys] + own
     scn = _load(doc["scenario"], items)
     realtime = doc.get("realtime")
     if realtime is not None and not isinstance(realtime, bool):
@@ -102,7 +111,7 @@ def parse_start(doc: dict, settings: list[str]) -> StartRequest:
 def parse_set(doc: dict, settings: list[str], base_scenario: str | None) -> list[str]:
     """The service's settings after a `set` request, each checked against the request's
     'scenario' (or `base_scenario`, the last one started, or an empty scenario)."""
-    from bench.scenario import ScenarioError, from_tables, parse_override
+    from bench.scenario import ScenarioError, from_tables
     _known(doc, SET_KEYS, "set")
     if doc.get("clear") is True:
         if "set" in doc:
@@ -113,13 +122,10 @@ def parse_set(doc: dict, settings: list[str], base_scenario: str | None) -> list
     if "set" not in doc:
         raise RequestError("set: 'set' is required (SECTION.KEY=VALUE or a list of them)")
     new = _items(doc["set"], "set: 'set'")
-    try:
-        keys = [parse_override(i).key for i in new]
-    except ScenarioError as exc:
-        raise RequestError(str(exc)) from None
+    keys = [_key(i) for i in new]
     if len(set(keys)) != len(keys):
         raise RequestError("set: a key is given twice")
-    merged = [s for s in settings if s.partition("=")[0].strip() not in keys] + new
+    merged = [s for s in settings if _key(s) not in keys] + new
     name = doc.get("scenario", base_scenario)
     if name is not None:
         _load(name, merged)
