@@ -30,6 +30,12 @@ BATCH_WALL_S = 0.1     # wall seconds: a slow (real-time) run still shows within
 HOLD_NAMES = {0: "open", 1: "closed (off the line)", 2: "holding the line"}
 
 
+def bench_ns(t) -> np.ndarray:
+    """Bench seconds as the timeline's integer nanoseconds, rounded (rerun would truncate
+    2.05 s to 2.049999999 s)."""
+    return np.round(np.asarray(t, dtype=np.float64) * 1e9).astype("timedelta64[ns]")
+
+
 def _rrd_path(target) -> Path:
     p = Path(target)
     return p if p.suffix == ".rrd" else p / RRD_FILE
@@ -127,7 +133,7 @@ class RerunListener:
     def event(self, t_bench: float, kind: str, info: dict) -> None:
         detail = ", ".join(f"{k}={v}" for k, v in info.items())
         level = "ERROR" if kind in ("run_failed",) or kind.startswith("collided") else "INFO"
-        self.rec.set_time(L.TIMELINE, duration=float(t_bench))
+        self.rec.set_time(L.TIMELINE, duration=bench_ns(t_bench)[()])
         self.rec.log(L.EVENTS, self._rr.TextLog(f"{kind}{': ' + detail if detail else ''}", level=level))
 
     def end(self, result) -> None:
@@ -190,7 +196,7 @@ class RerunListener:
 
     def _send(self, path: str, t: np.ndarray, values: np.ndarray) -> None:
         rr = self._rr
-        self.rec.send_columns(path, indexes=[rr.TimeColumn(L.TIMELINE, duration=t)],
+        self.rec.send_columns(path, indexes=[rr.TimeColumn(L.TIMELINE, duration=bench_ns(t))],
                               columns=rr.Scalars.columns(scalars=values))
 
     def _scalars(self, group: str, t: np.ndarray, cols: dict) -> None:
@@ -225,7 +231,7 @@ class RerunListener:
         rr, p, n = self._rr, self.params, len(t)
         if not all(k in cols for k in ("gripperA_x", "elbow_x", "ee_x")):
             return
-        idx = [rr.TimeColumn(L.TIMELINE, duration=t)]
+        idx = [rr.TimeColumn(L.TIMELINE, duration=bench_ns(t))]
         link_pts = G.links(cols)
         self.rec.send_columns(L.LINKS, indexes=idx, columns=rr.LineStrips2D.columns(
             strips=list(link_pts), colors=np.tile(np.array(L.LINK_COLOUR, np.uint8), (n, 1)),
@@ -250,7 +256,7 @@ class RerunListener:
             from bench.sensors.ir_line import IrParams
             strips, colours = G.ir_beam(cb_s, self._transmission(scols["ir_adc"]), p,
                                         IrParams().beam_height)
-            self.rec.send_columns(L.IR_BEAM, indexes=[rr.TimeColumn(L.TIMELINE, duration=ts)],
+            self.rec.send_columns(L.IR_BEAM, indexes=[rr.TimeColumn(L.TIMELINE, duration=bench_ns(ts))],
                                   columns=rr.LineStrips2D.columns(
                                       strips=list(strips), colors=colours,
                                       radii=np.full(len(ts), 0.005, np.float32)))
@@ -258,7 +264,7 @@ class RerunListener:
     def _state_changes(self, path: str, t: np.ndarray, codes: np.ndarray, names) -> None:
         last = self._hold_last.get(path) if path in self._hold_last else self._fsm_last
         for i in np.flatnonzero(np.diff(np.concatenate([[np.nan if last is None else last], codes])) != 0):
-            self.rec.set_time(L.TIMELINE, duration=float(t[i]))
+            self.rec.set_time(L.TIMELINE, duration=bench_ns(t[i])[()])
             self.rec.log(path, self._rr.StateChange(state=str(names(int(codes[i])))))
         if len(codes):
             if path in self._hold_last:

@@ -1,0 +1,225 @@
+"""The live dashboard (dashboards/): a sil run logged through RerunListener, its run.rrd verified
+by the rerun CLI and read back chunk by chunk; the robot's drawing; the blueprint; log_run of a
+finished run folder; the viewers' loopback binding; `bench view` without a display."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dashboards
+from dashboards import geometry as G
+from dashboards import layout as L
+from dashboards import viewer as V
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _run(name: str, out: Path, **listener_kw):
+    from bench.loop.runner import run_scenario
+    from bench.scenario import load
+    scn = load(REPO / "scenarios" / f"{name}.toml")
+    lst = dashboards.RerunListener(out, parameters=scn.plant_parameters, title=f"{name} @ sil",
+                                   **listener_kw)
+    verdict = run_scenario(scn, "sil", out, listeners=[lst])
+    lst.verdict(verdict.to_json())
+    lst.close()
+    return verdict
+
+
+@pytest.fixture(scope="module")
+def damper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("damper")
+    _run("damper", out)
+    return out
+
+
+def read_series(rrd: Path) -> dict[str, tuple[np.ndarray, list]]:
+    """entity path -> (bench time s, [row values]) of every temporal chunk, time-sorted."""
+    from rerun.chunk import RrdReader
+    got: dict[str, tuple[list, list]] = {}
+    for c in RrdReader(rrd).stream():
+        if c.is_static:
+            continue
+        rb = c.to_record_batch()
+        names = rb.schema.names
+        if L.TIMELINE not in names:
+            continue
+        t = rb.column(names.index(L.TIMELINE)).cast("int64").to_numpy() * 1e-9
+        data = [n for n in names if ":" in n]     # component columns; other timelines have none
+        data.sort(key=lambda n: not n.endswith((":text", ":scalars", ":state", ":strips")))
+        col = rb.column(names.index(data[0])).to_pylist() if data else [None] * len(t)
+        ts, vs = got.setdefault(c.entity_path.lstrip("/"), ([], []))
+        ts.extend(t.tolist())
+        vs.extend(col)
+    out = {}
+    for k, (ts, vs) in got.items():
+        order = np.argsort(ts, kind="stable")
+        out[k] = (np.asarray(ts)[order], [vs[i] for i in order])
+    return out
+
+
+def test_damper_rrd_verifies_clean_with_the_rerun_cli(damper_run):
+    rrd = damper_run / dashboards.RRD_FILE
+    assert rrd.is_file() and rrd.stat().st_size > 0
+    done = subprocess.run([V.rerun_program(), "rrd", "verify", str(rrd)], capture_output=True,
+                          text=True, env=V.child_env(), timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "verified without error" in (done.stdout + done.stderr)
+
+
+def test_damper_rrd_holds_the_runs_channels_on_bench_time(damper_run):
+    from bench.loop.record import RunRecord
+    rec = RunRecord.load(damper_run)
+    series = read_series(damper_run / dashboards.RRD_FILE)
+    t_plant, theta1 = rec.channel("plant.theta1")
+    t, v = series["angles/theta1/truth"]
+    np.testing.assert_array_equal(t, np.round(t_plant * 1e9) * 1e-9)   # every frame, ns timeline
+    np.testing.assert_allclose([x[0] for x in v], theta1 * 180 / math.pi, rtol=0, atol=1e-12)
+    t_tel, est = rec.channel("telemetry.est_theta2")
+    t, v = series["angles/theta2/estimate"]
+    assert len(t) == len(t_tel)
+    np.testing.assert_allclose([x[0] for x in v], est * 180 / math.pi, atol=1e-12)
+    # every declared series and the robot's parts are there, one drawing per plant frame
+    for s in L.SERIES:
+        assert s.path in series, s.path
+    for path in (L.LINKS, L.JOINTS, L.GRIPPER_A, L.GRIPPER_B, L.IR_BEAM):
+        assert len(series[path][0]) == len(t_plant), path
+    # the current limit is the plant's own I2t limit at each frame
+    _, i_lim = rec.channel("plant.I_limit")
+    np.testing.assert_allclose([x[0] for x in series["motor/current/limit_high"][1]], i_lim)
+
+
+def test_damper_rrd_carries_the_state_machine_events_and_blueprint(damper_run):
+    from rerun.chunk import RrdReader
+    from bench.loop.record import RunRecord
+    rec = RunRecord.load(damper_run)
+    series = read_series(damper_run / dashboards.RRD_FILE)
+    states = [e for e in rec.events if e["kind"] == "state"]
+    t, v = series[L.FSM]
+    assert [x[0] for x in v] == [e["state"] for e in states]
+    np.testing.assert_allclose(t, [e["t"] for e in states], atol=1e-9)
+    texts = [x[0] for x in series[L.EVENTS][1]]
+    assert any(s.startswith("run_end") for s in texts)
+    for e in rec.events:
+        if e["kind"] != "state":
+            assert any(s.startswith(e["kind"]) for s in texts), e
+    assert RrdReader(damper_run / dashboards.RRD_FILE).blueprints(), "no blueprint in the .rrd"
+
+
+def test_verdict_panel_shows_every_measurement(damper_run):
+    from rerun.chunk import RrdReader
+    verdict = json.loads((damper_run / "verdict.json").read_text())
+    docs = []
+    for c in RrdReader(damper_run / dashboards.RRD_FILE).stream():
+        if c.entity_path.lstrip("/") == L.VERDICT:
+            rb = c.to_record_batch()
+            for n in rb.schema.names:
+                if n.endswith("TextDocument:text"):
+                    docs += [x[0] for x in rb.column(rb.schema.names.index(n)).to_pylist()]
+    text = docs[-1]     # the last one written: the verdict, not the "in progress" note
+    assert ("PASSED" if verdict["passed"] else "FAILED") in text
+    for m in verdict["measurements"]:
+        assert f"| {m['name']} |" in text
+
+
+def test_log_run_rewrites_the_same_channels_from_the_record(damper_run, tmp_path):
+    out = dashboards.log_run(damper_run, tmp_path / "again.rrd")
+    live = read_series(damper_run / dashboards.RRD_FILE)
+    again = read_series(out)
+    for path in ("angles/theta1/truth", "motor/current/actual", "sensors/adc/ir_adc", L.FSM):
+        np.testing.assert_array_equal(live[path][0], again[path][0])
+        assert live[path][1] == again[path][1], path
+    np.testing.assert_allclose(np.asarray(live[L.LINKS][1][-1]), np.asarray(again[L.LINKS][1][-1]))
+
+
+def test_log_run_refuses_a_folder_that_is_not_a_run(tmp_path):
+    from bench.errors import UserInputError
+    with pytest.raises(UserInputError, match="record.npz"):
+        dashboards.log_run(tmp_path)
+
+
+# -- the drawing ------------------------------------------------------------------------------------
+def _cols(**kw):
+    return {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in kw.items()}
+
+
+def test_links_are_drawn_through_the_plants_joint_positions_mirrored_for_the_screen():
+    cols = _cols(gripperA_x=0.0, gripperA_y=0.0, elbow_x=0.3, elbow_y=-0.7, ee_x=1.1, ee_y=-0.2)
+    pts = G.links(cols)
+    np.testing.assert_array_equal(pts[0], [[0.0, 0.0], [0.3, 0.7], [1.1, 0.2]])
+
+
+def test_gripper_fingers_open_by_the_servo_position_and_colour_by_state():
+    p = G.plant_parameters()
+    centre = np.array([[1.0, 0.05], [1.0, 0.05], [1.0, 0.05]])
+    pos = np.array([0.0, 1.0, 1.0 - p["d_line"] / p["jaw_opening"]])
+    strips, colours = G.gripper(centre, pos, np.array([0.0, 0.0, 1.0]), p)
+    gaps = strips[1::2, 0, 0] - strips[0::2, 0, 0]
+    np.testing.assert_allclose(gaps, p["jaw_opening"] * (1 - pos))
+    assert [tuple(c) for c in colours[::2]] == [L.OPEN_COLOUR, L.CLOSED_COLOUR, L.HOLDING_COLOUR]
+
+
+def test_ir_beam_goes_from_clear_to_blocked_colour_with_the_adc_level():
+    p = G.plant_parameters()
+    strips, colours = G.ir_beam(np.zeros((2, 2)), np.array([1.0, 0.0]), p, 0.03)
+    assert tuple(colours[0]) == L.BEAM_CLEAR and tuple(colours[1]) == L.BEAM_BLOCKED
+    np.testing.assert_allclose(strips[0, :, 1], [-0.03, -0.03])      # beam_height above, mirrored
+
+
+def test_scenario_parameters_override_the_fmu_defaults_and_move_the_damper():
+    p = G.plant_parameters({"obstacle_x": 1.5, "obstacle_length": 0.2, "file": "x.toml"})
+    scene = G.static_scene(p)
+    xs = scene["damper"][:, 0]
+    assert xs.min() == pytest.approx(1.4) and xs.max() == pytest.approx(1.6)
+    (x0, x1), _ = L.robot_bounds(p)
+    assert x0 < -p["l1"] - p["l2"] and x1 > 1.6
+
+
+def test_blueprint_is_data_and_saves_as_rbl(tmp_path):
+    import rerun.blueprint as rrb
+    bp = dashboards.blueprint()
+    assert isinstance(bp, rrb.Blueprint)
+    bp.save(dashboards.APP_ID, str(tmp_path / "d.rbl"))
+    assert (tmp_path / "d.rbl").stat().st_size > 0
+
+
+# -- viewers: loopback only, clear errors ------------------------------------------------------------
+def _listening_addresses(port: int) -> set[str]:
+    text = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
+    return {line.split()[3].rsplit(":", 1)[0] for line in text.splitlines()
+            if line.split() and line.split()[3].endswith(f":{port}")}
+
+
+def test_web_viewer_binds_loopback_only(tmp_path):
+    proc = V.start_web([], web_port=0, log_path=tmp_path / "rerun.log")
+    try:
+        assert _listening_addresses(proc.web_port) == {"127.0.0.1"}
+        assert _listening_addresses(proc.grpc_port) == {"127.0.0.1"}
+        assert proc.url.startswith(f"http://127.0.0.1:{proc.web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1")
+    finally:
+        proc.stop()
+    assert not proc.alive()
+
+
+def test_native_viewer_without_a_display_is_a_clear_error_before_any_work(tmp_path, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(V.ViewerError, match="no display"):
+        dashboards.RerunListener(tmp_path / "x", spawn=True)
+    assert not (tmp_path / "x" / dashboards.RRD_FILE).exists()
+
+
+def test_bench_view_without_a_display_exits_2(damper_run, monkeypatch, capsys):
+    from bench import cli
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if "bench.view_cli" not in cli.COMMAND_MODULES:     # until the coordinator registers it
+        monkeypatch.setattr(cli, "COMMAND_MODULES", [*cli.COMMAND_MODULES, "bench.view_cli"])
+    assert cli.main(["view", str(damper_run)]) == 2
+    assert "no display" in capsys.readouterr().err
