@@ -20,6 +20,8 @@ COMMAND_MODULES = [
     "bench.run_cli",
     "bench.trajectory.cli",
     "bench.record.cli",
+    "bench.replay_cli",
+    "bench.serve_cli",
 ]
 
 

@@ -167,7 +167,8 @@ def test_ir_beam_is_blocked_by_an_obstacle_under_the_line():
     p = dict(obstacle_x=0.9, obstacle_length=0.673, obstacle_height=0.099)
     ir = IrLineSensor(IrParams(noise_v=0.0, **p), seed=0)
     along = np.array([0.0, 0.9, 0.9, 0.9, 1.3])
-    dist = np.array([0.1, 0.1, 0.2, 0.13, 0.1])  # beam 70 mm, 170 mm, 100 mm below the line
+    # the beam 70 mm, 170 mm and on the damper's lower edge (99 mm) below the line
+    dist = ir.p.beam_height + np.array([0.07, 0.07, 0.17, 0.099, 0.07])
     c = ir.measure({"line_dist": dist, "line_along": along, "gripper_pos": 0.0},
                    np.zeros(5))["ir_adc"]
     assert c[0] > 3400 and c[4] > 3400  # beside the damper: clear

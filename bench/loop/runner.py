@@ -23,8 +23,18 @@ FIRMWARE_MODES = {"brachiate": 0, "position": 1, "idle": 2}
 SCENARIO_FILE = "scenario.toml"
 
 
-def firmware_config(firmware: dict) -> dict:
-    """The core's configuration fields (bra_config_t names) from a scenario's [firmware] table."""
+def preactuation_lead(plant: dict, frame_rate: float) -> float:
+    """The pre-actuation lead for the gripper the firmware drives: the time its servo takes to
+    close onto the conductor (t_close x (1 - d_line/jaw_opening)) plus one frame of reaction."""
+    return plant["t_close"] * (1.0 - plant["d_line"] / plant["jaw_opening"]) + 1.0 / frame_rate
+
+
+def firmware_config(firmware: dict, plant: dict | None = None, frame_rate: float = 100.0) -> dict:
+    """The core's configuration fields (bra_config_t names) from a scenario's [firmware] table.
+
+    `plant` (the run's full parameter set) configures the firmware for its own gripper: with
+    pre-actuation on, its lead comes from the gripper's closing time unless the table sets it.
+    """
     out: dict = {}
     mode = firmware.get("mode")
     if mode is not None:
@@ -35,6 +45,18 @@ def firmware_config(firmware: dict) -> dict:
         out[f"pid_{k}"] = v
     for k, v in (firmware.get("config") or {}).items():
         out[k] = v
+    if out.get("preact_enable") and "preact_lead_s" not in out and plant is not None:
+        out["preact_lead_s"] = preactuation_lead(plant, frame_rate)
+    return out
+
+
+def _plant_events(plant) -> list[str]:
+    """The FMU's event log (catches, collisions, let-gos), as 't = ... s: what'."""
+    out = []
+    for line in plant.log:
+        text = str(line)
+        if "logEvents" in text:
+            out.append(text.split("logEvents:", 1)[1].strip())
     return out
 
 
@@ -84,20 +106,30 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                                 "mode": "realtime" if cfg.realtime else "lockstep"},
                                scales=suite.scales, close_on_end=False)
             lst.insert(0, rec)
-        link = open_rung(rung, firmware_config(scn.firmware), out_dir, link_faults, clock=clock,
+        from bench.plant import parameter_defaults
+        plant_full = {**parameter_defaults(), **scn.plant_parameters}
+        link = open_rung(rung, firmware_config(scn.firmware, plant_full, scn.frame_rate), out_dir,
+                         link_faults, clock=clock,
                          seed=scn.seed)
         try:
             result = Loop(side, link, cfg, fw_faults, progress, listeners=lst, clock=clock).run()
         finally:
             link.close()
+        plant_events = _plant_events(plant)
     finally:
         plant.close()
     result.record.save(out_dir)
     measured = evaluate(scn.measurements, result.record)
-    verdict = Verdict(scn.name, rung, scn.seed, measured, reason=result.reason, run_failed=result.lost,
+    reason = result.reason
+    if not result.lost and not all(m.passed for m in measured):
+        # say what happened to the robot, in the plant's own words (a collision, a miss, a fall)
+        bad = [e for e in plant_events if any(w in e for w in ("collision", "miss", "lets go of the line: overload", "detach"))]
+        if bad:
+            reason = "plant: " + "; ".join(bad[:2])
+    verdict = Verdict(scn.name, rung, scn.seed, measured, reason=reason, run_failed=result.lost,
                       bench_s=result.bench_s, wall_s=time.monotonic() - wall0,
                       answers=result.answers.to_json(),
-                      extra={"record_sha256": result.record.digest(),
+                      extra={"record_sha256": result.record.digest(), "plant_events": plant_events,
                              "mode": "realtime" if cfg.realtime else "lockstep",
                              "frames": result.frames, "link_errors": {}})
     verdict.write(out_dir)

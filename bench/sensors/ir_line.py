@@ -24,7 +24,10 @@ from bench.sensors.signals import IR
 
 @dataclass
 class IrParams:
-    beam_height: float = 0.030  # m above the jaw centre (towards the line when approaching)
+    # m above the jaw centre (towards the line when approaching). §5.2: mounted in the jaw slot the
+    # sensor triggered the gripper too late, so it was moved up, above the half-pulleys: between
+    # the seat (0) and the jaw mouth (jaw_opening/2 = 54 mm); assumed 45 mm.
+    beam_height: float = 0.045
     beam_width: float = 0.004  # m, effective aperture of LED + phototransistor
     conductor_diameter: float = 0.0386  # Bull conductor (ROBOT.md §1)
     v_clear: float = 2.8  # V at the ADC with the beam clear

@@ -112,6 +112,7 @@ extern "C" {
     X(F, catch_hold_s, 0.2f, "s", "time in CATCH (gripper closing) before DONE") \
     X(I, preact_enable, 0, "0/1", "close the gripper early from the estimated height and time-to-line") \
     X(F, preact_lead_s, 0.133f, "s", "pre-actuation: close when the time to the line is below this") \
+    X(F, preact_window_m, 0.3f, "m", "pre-actuation acts only once the gripper is this close to the line") \
     X(I, wd_periods, 5, "periods", "frames missing for this many periods while running -> FAULT watchdog")
 
 #define BRA_CFG_TYPE_F float

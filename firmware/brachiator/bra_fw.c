@@ -176,6 +176,19 @@ static int running(const bra_fw_t *fw)
     return fw->st.state >= BRA_ST_DELAY && fw->st.state <= BRA_ST_CATCH;
 }
 
+
+/* Pre-actuation's time to the line: the table's (the reference time was fast-forwarded to the
+ * measured height, so t_end - t_ref is the plan's time left), never less than the gripper's
+ * distance over its measured upward speed would say near the line (at speed, far out, that
+ * kinematic guess ignores the deceleration the table knows about). */
+static float preact_time_to_line(const bra_fw_t *fw, float to_go)
+{
+    float t_end = fw->traj->points[fw->traj->n - 1].t;
+    float table = t_end - fw->st.t_ref;
+    float kinematic = to_go / fw->st.ee_vy;
+    return table > kinematic ? table : kinematic;
+}
+
 static void fsm(bra_fw_t *fw, const brp_sensors_t *in, const bra_q_t *q, float dt)
 {
     const bra_config_t *c = &fw->cfg;
@@ -227,8 +240,8 @@ static void fsm(bra_fw_t *fw, const brp_sensors_t *in, const bra_q_t *q, float d
             float to_go = fw->traj->catch_y - fw->st.ee_y;
             if (ir_edge)
                 enter(fw, BRA_ST_CATCH);
-            else if (c->preact_enable && fw->st.ee_vy > 1e-3f &&
-                     to_go / fw->st.ee_vy < c->preact_lead_s)
+            else if (c->preact_enable && fw->st.ee_vy > 1e-3f && to_go < c->preact_window_m &&
+                     preact_time_to_line(fw, to_go) < c->preact_lead_s)
                 enter(fw, BRA_ST_CATCH);
         }
         break;
