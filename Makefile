@@ -4,12 +4,12 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 FMUS    := plant_fmu/dist/brachiator_plant.fmu plant_fmu/dist/brachiator_plant_fmi2.fmu
-OUT     ?= runs/swing
+OUT     ?= runs/damper
 
 .PHONY: run test fmu firmware setup benchmarks mutation clean
 
 run: setup fmu firmware
-	$(BIN)/bench plant swing --theta1 30 --duration 10 --out $(OUT)
+	$(BIN)/bench run damper --firmware process --out $(OUT)
 
 test: setup fmu firmware
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
@@ -26,7 +26,8 @@ fmu: setup
 	$(BIN)/python -m plant_fmu.build
 
 firmware: setup
-	$(BIN)/python -m firmware.build > /dev/null
+	@mkdir -p build
+	@$(BIN)/python -m firmware.build > build/firmware.log 2>&1 || { cat build/firmware.log; exit 1; }
 
 mutation: setup fmu firmware
 	$(BIN)/python -m mutation.run
