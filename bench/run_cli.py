@@ -8,39 +8,7 @@ from pathlib import Path
 
 from bench.errors import UserInputError
 
-REPO = Path(__file__).resolve().parents[1]
-SCENARIO_DIR = REPO / "scenarios"
-
-
-def builtin_scenarios() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
-
-
-def resolve_scenario_path(text: str) -> Path:
-    p = Path(text)
-    if p.suffix == ".toml" or p.exists() or "/" in text:
-        if not p.exists():
-            raise UserInputError(f"{text}: no such scenario file")
-        return p
-    q = SCENARIO_DIR / f"{text}.toml"
-    if q.is_file():
-        return q
-    import difflib
-    close = difflib.get_close_matches(text, builtin_scenarios(), n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    raise UserInputError(f"{text}: not a built-in scenario{hint} nor a file; built in: "
-                         f"{', '.join(builtin_scenarios())}")
-
-
-def load_scenario(text: str, overrides=(), faults_files=(), seed=None):
-    from bench.scenario import load
-    scn = load(resolve_scenario_path(text))
-    for f in faults_files or ():
-        scn = scn.add_faults_from(f)
-    items = list(overrides or ())
-    if seed is not None:
-        items.append(f"scenario.seed={seed}")
-    return scn.with_overrides(items) if items else scn
+from bench.scenario.builtin import builtin_scenarios, load_scenario  # noqa: F401 (re-export)
 
 
 def _progress(prefix: str):
@@ -83,12 +51,16 @@ def register(sub) -> None:
     p.add_argument("--junit", type=Path, metavar="FILE", help="write all verdicts as one JUnit XML file")
     p.set_defaults(func=cmd_run_suite)
 
-    p = sub.add_parser("export", help="a run's channel as CSV",
-                       description="Write one channel group of a run folder as CSV: t first, then "
-                                   "the group's signals, one row per frame.")
+    p = sub.add_parser("export", help="a run's channel as CSV or Parquet",
+                       description="Write one channel group of a run folder as a table: t first, "
+                                   "then the group's signals, one row per frame. Reads the run's "
+                                   "MCAP archive (run.mcap) when it has one, else its record.npz.")
     p.add_argument("run_dir", type=Path, metavar="DIR")
-    p.add_argument("--channel", default="plant", help="plant | sensors | actuators | telemetry (default %(default)s)")
-    p.add_argument("--csv", required=True, type=Path, metavar="FILE")
+    p.add_argument("--channel", default="plant",
+                   help="plant | sensors | sensors_si | actuators | telemetry (default %(default)s)")
+    out = p.add_mutually_exclusive_group(required=True)
+    out.add_argument("--csv", type=Path, metavar="FILE", help="write CSV")
+    out.add_argument("--parquet", type=Path, metavar="FILE", help="write Parquet (units in the field metadata)")
     p.set_defaults(func=cmd_export)
 
 
@@ -151,13 +123,28 @@ def cmd_run_suite(args) -> int:
 
 def cmd_export(args) -> int:
     from bench.files import check_output_file, write_csv
-    from bench.loop.record import RunRecord
-    check_output_file(args.csv, flag="--csv", inputs=[args.run_dir / "record.npz"])
-    rec = RunRecord.load(args.run_dir)
-    if args.channel not in rec.groups():
-        raise UserInputError(f"--channel {args.channel}: not in {args.run_dir} (it has "
-                             f"{', '.join(rec.groups())})")
-    t, cols = rec.group(args.channel)
-    write_csv(args.csv, {"t": t, **cols}, float_format="%.17g")
-    print(f"{args.csv}: {len(t)} rows, {len(cols)} columns")
+    from bench.loop.record import RECORD_FILE, RunRecord
+    from bench.loop.runner import ARCHIVE_FILE
+    out = args.csv or args.parquet
+    archive = args.run_dir / ARCHIVE_FILE
+    check_output_file(out, flag="--csv" if args.csv else "--parquet",
+                      inputs=[archive, args.run_dir / RECORD_FILE])
+    if archive.is_file():
+        from bench.record import export
+        if args.parquet and out.suffix.lower() != ".parquet":
+            raise UserInputError(f"--parquet {out}: give a .parquet file name")
+        if args.csv and out.suffix.lower() != ".csv":
+            raise UserInputError(f"--csv {out}: give a .csv file name")
+        export(archive, args.channel, out)
+    else:
+        if args.parquet:
+            raise UserInputError(f"{args.run_dir}: no {ARCHIVE_FILE}; Parquet is written from the "
+                                 "archive (runs record one unless recording was off)")
+        rec = RunRecord.load(args.run_dir)
+        if args.channel not in rec.groups():
+            raise UserInputError(f"--channel {args.channel}: not in {args.run_dir} (it has "
+                                 f"{', '.join(rec.groups())})")
+        t, cols = rec.group(args.channel)
+        write_csv(out, {"t": t, **cols}, float_format="%.17g")
+    print(f"{out}: channel {args.channel} of {args.run_dir}")
     return 0

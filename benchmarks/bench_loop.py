@@ -33,7 +33,7 @@ from bench.loop.plant_side import PlantSide  # noqa: E402
 from bench.loop.rungs import open_rung  # noqa: E402
 from bench.loop.runner import firmware_config  # noqa: E402
 from bench.plant import Plant, default_fmu_path  # noqa: E402
-from bench.run_cli import load_scenario  # noqa: E402
+from bench.scenario.builtin import load_scenario  # noqa: E402
 from protocols import codec, frames, serial_framing  # noqa: E402
 
 RATE = 100.0

@@ -15,7 +15,7 @@ import pytest
 
 from bench.loop.record import RunRecord
 from bench.loop.runner import run_scenario
-from bench.run_cli import load_scenario
+from bench.scenario.builtin import load_scenario
 from bench.scenario import load
 from bench.transports.pty import LinkedPty
 

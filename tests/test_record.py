@@ -174,7 +174,7 @@ def test_recorded_damper_run_opens_with_the_mcap_reader(tmp_path, fmu3_path):
     from bench.loop.runner import firmware_config
     from bench.plant import Plant
     from bench.record import McapRecorder
-    from bench.run_cli import load_scenario
+    from bench.scenario.builtin import load_scenario
     scn = load_scenario("damper", [], None, None)
     plant = Plant(fmu3_path, step=scn.plant_step, parameters=scn.plant_parameters,
                   inputs={"gripper_cmd": True})

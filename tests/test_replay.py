@@ -10,7 +10,7 @@ import pytest
 from bench import cli
 from bench.loop.runner import firmware_config, run_scenario
 from bench.record import open_archive
-from bench.run_cli import load_scenario
+from bench.scenario.builtin import load_scenario
 from bench.scenario import load
 from protocols import codec, frames
 

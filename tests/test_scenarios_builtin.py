@@ -4,7 +4,7 @@ process and zenoh rungs with the same record; the catch depends on the gripper's
 import pytest
 
 from bench.loop.runner import run_scenario
-from bench.run_cli import builtin_scenarios, load_scenario
+from bench.scenario.builtin import builtin_scenarios, load_scenario
 
 NAMES = builtin_scenarios()
 

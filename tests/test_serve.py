@@ -149,7 +149,7 @@ def test_a_second_start_while_running_is_refused_and_stop_ends_the_run(service, 
     st = wait_idle(client, 30)
     assert st["state"] == "stopped" and st["run_id"] == run["run_id"]
     assert 0 < st["samples"] < 500
-    assert "stop request" in st["reason"]
+    assert "stopped by request" in st["reason"]
 
 
 def test_set_applies_to_the_next_runs(service, client):

@@ -14,7 +14,7 @@ import pytest
 
 from bench.loop.record import RunRecord
 from bench.loop.runner import run_scenario
-from bench.run_cli import load_scenario
+from bench.scenario.builtin import load_scenario
 from bench.serve.publisher import PLANT_SUBSET, Counter, TelemetryPublisher
 
 REPO = Path(__file__).resolve().parents[1]

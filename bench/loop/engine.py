@@ -98,8 +98,10 @@ class Loop:
     def __init__(self, side: PlantSide, link: FirmwareLink, config: LoopConfig,
                  firmware_faults: list[FirmwareFault] | None = None,
                  progress: Callable[[int, int], None] | None = None,
-                 listeners: list | None = None, clock: BenchClock | None = None):
+                 listeners: list | None = None, clock: BenchClock | None = None,
+                 stop: threading.Event | None = None):
         self.side, self.link, self.cfg = side, link, config
+        self.stop = stop   # set from another thread (a service's stop request): ends the run
         self.clock = clock or BenchClock()
         self.listeners = list(listeners or [])
         self._abort: Optional[str] = None
@@ -281,6 +283,7 @@ class Loop:
                 k, reason, lost = runner()
             except _Aborted as exc:
                 k, reason, lost = len(self.record._groups["plant"].t), f"run stopped: {exc}", True
+                self._event(k * self.cfg.frame_dt, "stopped", reason=str(exc))
             self.loop_s = time.monotonic() - loop0
         stop = "FAULT" if lost else "NORMAL"
         try:
@@ -308,6 +311,8 @@ class Loop:
     def _frame_out(self, k: int) -> None:
         if self._abort:
             raise _Aborted(self._abort)
+        if self.stop is not None and self.stop.is_set():
+            raise _Aborted("stopped by request")
         t = k * self.cfg.frame_dt
         self.clock.t = t
         self._fire_faults(t)

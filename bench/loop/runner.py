@@ -73,7 +73,7 @@ ARCHIVE_FILE = "run.mcap"
 def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  loop_options: dict | None = None, record: bool = True,
-                 listeners: list | None = None) -> Verdict:
+                 listeners: list | None = None, stop=None) -> Verdict:
     from bench.plant import Plant, default_fmu_path
 
     rung_def, _ = parse_rung(rung)
@@ -112,7 +112,8 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                          link_faults, clock=clock,
                          seed=scn.seed)
         try:
-            result = Loop(side, link, cfg, fw_faults, progress, listeners=lst, clock=clock).run()
+            result = Loop(side, link, cfg, fw_faults, progress, listeners=lst, clock=clock,
+                          stop=stop).run()
         finally:
             link.close()
         plant_events = _plant_events(plant)

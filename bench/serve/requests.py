@@ -64,7 +64,7 @@ def _key(item: str) -> str:
 
 
 def _load(name, overrides):
-    from bench.run_cli import load_scenario
+    from bench.scenario.builtin import load_scenario
     if not isinstance(name, str) or not name:
         raise RequestError("start: 'scenario' must be a built-in scenario name or a .toml path")
     try:

@@ -30,21 +30,12 @@ from bench.serve.requests import RequestError, parse_payload, parse_set, parse_s
 from bench.transports.options import DEFAULT_ENDPOINT
 from bench.transports.zenohlink import make_config
 
-STOP_MESSAGE = "stopped by a stop request"
-
-
 class _StopSwitch:
-    """A loop listener that ends the run at the next frame once `requested` is set: the loop
-    ends a run whose listener fails, keeping the record so far (bench.loop.engine)."""
-
-    name = "service"
+    """The stop request of the running run: the loop checks `requested` at every frame and ends
+    the run there, keeping the record so far (bench.loop.engine.Loop's `stop`)."""
 
     def __init__(self) -> None:
         self.requested = threading.Event()
-
-    def row(self, group, t, row) -> None:
-        if self.requested.is_set():
-            raise RuntimeError(STOP_MESSAGE)
 
 
 def service_config(endpoint: str, config_file: Optional[Path] = None) -> "zenoh.Config":
@@ -161,7 +152,7 @@ class Service:
         pub, stop = self._publisher, self._stop
         try:
             verdict = run_scenario(req.scenario, req.rung, out, realtime=req.realtime,
-                                   listeners=[pub, stop])
+                                   listeners=[pub], stop=stop.requested)
             stopped = stop.requested.is_set()
             self._set_status(state="stopped" if stopped else "done", passed=verdict.passed,
                              reason=verdict.full_reason(), samples=pub.published,
