@@ -25,8 +25,8 @@ from dashboards import viewer as V
 from dashboards.verdict_panel import verdict_markdown
 
 RRD_FILE = "run.rrd"
-BATCH_S = 0.05         # bench seconds per batch of columns
-BATCH_WALL_S = 0.1     # wall seconds: a slow (real-time) run still shows within this
+BATCH_S = 0.1          # bench seconds per batch of columns
+BATCH_WALL_S = 0.2     # wall seconds: a slow (real-time) run still shows within this
 HOLD_NAMES = {0: "open", 1: "closed (off the line)", 2: "holding the line"}
 
 
@@ -234,7 +234,7 @@ class RerunListener:
         idx = [rr.TimeColumn(L.TIMELINE, duration=bench_ns(t))]
         link_pts = G.links(cols)
         self.rec.send_columns(L.LINKS, indexes=idx, columns=rr.LineStrips2D.columns(
-            strips=list(link_pts), colors=np.tile(np.array(L.LINK_COLOUR, np.uint8), (n, 1)),
+            strips=link_pts, colors=np.tile(np.array(L.LINK_COLOUR, np.uint8), (n, 1)),
             radii=np.full(n, 0.018, np.float32)))
         self.rec.send_columns(L.JOINTS, indexes=idx, columns=rr.Points2D.columns(
             positions=link_pts.reshape(-1, 2), radii=np.full(3 * n, 0.03, np.float32),
@@ -247,7 +247,7 @@ class RerunListener:
                                          cols.get("holding_b", zeros))):
             strips, colours = G.gripper(centre, pos, hold, p)
             self.rec.send_columns(path, indexes=idx, columns=rr.LineStrips2D.columns(
-                strips=list(strips), colors=colours,
+                strips=strips, colors=colours,
                 radii=np.full(2 * n, 0.008, np.float32)).partition([2] * n))
         if sensors is not None and "ir_adc" in sensors[1]:
             ts, scols = sensors
@@ -258,7 +258,7 @@ class RerunListener:
                                         IrParams().beam_height)
             self.rec.send_columns(L.IR_BEAM, indexes=[rr.TimeColumn(L.TIMELINE, duration=bench_ns(ts))],
                                   columns=rr.LineStrips2D.columns(
-                                      strips=list(strips), colors=colours,
+                                      strips=strips, colors=colours,
                                       radii=np.full(len(ts), 0.005, np.float32)))
 
     def _state_changes(self, path: str, t: np.ndarray, codes: np.ndarray, names) -> None:
