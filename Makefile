@@ -17,6 +17,8 @@ test: setup fmu firmware
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@# Debian's Chromium for the dashboard's browser test (Playwright drives it; it never downloads one)
+	command -v chromium >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium)
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip==25.3
 	$(BIN)/python -m pip install --quiet -e '.[test]'

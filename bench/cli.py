@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "bench.record.cli",
     "bench.replay_cli",
     "bench.serve_cli",
+    "bench.view_cli",
 ]
 
 

@@ -41,6 +41,13 @@ def register(sub) -> None:
     p.add_argument("scenario", help=f"built in: {', '.join(builtin_scenarios()) or '(none yet)'}; or a .toml path")
     _add_common(p)
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="the run folder to write")
+    view = p.add_mutually_exclusive_group()
+    view.add_argument("--viewer", action="store_true", help="watch live in rerun's native viewer")
+    view.add_argument("--serve", action="store_true",
+                      help="serve rerun's web viewer on 127.0.0.1 (loopback only) and print its URL")
+    from bench.values import int_arg as _int_arg
+    p.add_argument("--web-port", type=_int_arg("--web-port", low=0, high=65535), default=None,
+                   metavar="N", help="the web viewer's port with --serve (default: a free one)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("run-suite", help="run several scenarios (a CI job) and write one JUnit file",
@@ -84,11 +91,29 @@ def cmd_run(args) -> int:
     rung = args.firmware or scn["loop"]["rung"]
     parse_rung(rung)
     _check_out(args.out, [scn.path])
+    dashboard = None
+    if args.viewer or args.serve:
+        dashboard = {"spawn": args.viewer, "serve": args.serve, "web_port": args.web_port}
+    elif args.web_port is not None:
+        raise UserInputError("--web-port is for --serve")
+    served = []
+
+    def started(dash):
+        if args.serve and dash.viewer is not None:
+            served.append(dash)
+            print(f"web viewer: {dash.viewer.url}", flush=True)
+
     verdict = run_scenario(scn, rung, args.out, realtime=True if args.realtime else None,
-                           progress=_progress(scn.name))
+                           progress=_progress(scn.name), dashboard=dashboard, on_start=started)
     if sys.stderr.isatty():
         print(file=sys.stderr)
     _print_summary(verdict, args.out)
+    if served:
+        print("serving the web viewer until Ctrl-C", flush=True)
+        try:
+            served[0].viewer.wait()
+        except KeyboardInterrupt:
+            served[0].stop_viewer()
     return 0 if verdict.passed else 1
 
 

@@ -20,16 +20,11 @@ from dashboards import viewer as V
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _run(name: str, out: Path, **listener_kw):
+def _run(name: str, out: Path):
+    """A run the way `bench run` makes it: the runner logs run.rrd through its RerunListener."""
     from bench.loop.runner import run_scenario
     from bench.scenario import load
-    scn = load(REPO / "scenarios" / f"{name}.toml")
-    lst = dashboards.RerunListener(out, parameters=scn.plant_parameters, title=f"{name} @ sil",
-                                   **listener_kw)
-    verdict = run_scenario(scn, "sil", out, listeners=[lst])
-    lst.verdict(verdict.to_json())
-    lst.close()
-    return verdict
+    return run_scenario(load(REPO / "scenarios" / f"{name}.toml"), "sil", out)
 
 
 @pytest.fixture(scope="module")

@@ -58,10 +58,7 @@ def recorded_run(tmp_path_factory):
     from bench.scenario import load
     out = tmp_path_factory.mktemp("position_step")
     scn = load(REPO / "scenarios" / "position-step-20.toml")   # hangs from A: the robot stays in view
-    lst = dashboards.RerunListener(out, parameters=scn.plant_parameters, title="position-step-20 @ sil")
-    verdict = run_scenario(scn, "sil", out, listeners=[lst])
-    lst.verdict(verdict.to_json())
-    lst.close()
+    run_scenario(scn, "sil", out)   # the runner logs run.rrd through its RerunListener
     return out
 
 

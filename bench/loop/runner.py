@@ -73,8 +73,15 @@ ARCHIVE_FILE = "run.mcap"
 def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  loop_options: dict | None = None, record: bool = True,
-                 listeners: list | None = None, stop=None) -> Verdict:
-    from bench.plant import Plant, default_fmu_path
+                 listeners: list | None = None, stop=None, dashboard: dict | None = None,
+                 on_start: Callable | None = None) -> Verdict:
+    """Run `scn` at `rung` into `out_dir` and judge it.
+
+    record: write the MCAP archive and the rerun .rrd (every run does by default); dashboard:
+    options of the live viewer (spawn / serve / web_port); listeners: more loop listeners;
+    stop: a threading.Event that ends the run at the next frame; on_start(dashboard_listener).
+    """
+    from bench.plant import Plant, default_fmu_path, parameter_defaults
 
     rung_def, _ = parse_rung(rung)
     fw_faults, link_faults = _split_faults(scn.faults)
@@ -84,59 +91,92 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                         f"freeze only a firmware whose process it owns (process, zenoh), not {rung}")
     out_dir = make_dir(out_dir)
     write_text(out_dir / SCENARIO_FILE, scn.to_toml())
-    opts = dict(loop_options or {})
-    loop_section = scn.values.get("loop", {}) if hasattr(scn, "values") else {}
-    cfg = LoopConfig(frame_rate=scn.frame_rate, duration=scn.duration,
-                     realtime=scn.realtime if realtime is None else realtime,
-                     **{k: v for k, v in {**loop_section, **opts}.items()
-                        if k in ("answer_timeout", "handshake_timeout", "lost_after", "babble_limit")})
+    cfg = _loop_config(scn, realtime, loop_options)
     wall0 = time.monotonic()
     plant = Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters,
                   inputs={"gripper_cmd": True})
+    sinks: list = []
     try:
         suite = scn.sensor_suite()
-        side = PlantSide(plant, suite, 1.0 / scn.frame_rate)
-        clock = BenchClock()
-        lst = list(listeners or [])
-        rec = None
-        if record:
-            from bench.record import McapRecorder
-            rec = McapRecorder(out_dir / ARCHIVE_FILE,
-                               {"scenario": scn.name, "seed": scn.seed, "rung": rung,
-                                "mode": "realtime" if cfg.realtime else "lockstep"},
-                               scales=suite.scales, close_on_end=False)
-            lst.insert(0, rec)
-        from bench.plant import parameter_defaults
+        sinks = _sinks(scn, rung, cfg, out_dir, plant, suite, record, dashboard)
+        if on_start is not None and len(sinks) > 1:
+            on_start(sinks[1])
         plant_full = {**parameter_defaults(), **scn.plant_parameters}
+        clock = BenchClock()
         link = open_rung(rung, firmware_config(scn.firmware, plant_full, scn.frame_rate), out_dir,
-                         link_faults, clock=clock,
-                         seed=scn.seed)
+                         link_faults, clock=clock, seed=scn.seed)
         try:
-            result = Loop(side, link, cfg, fw_faults, progress, listeners=lst, clock=clock,
+            result = Loop(PlantSide(plant, suite, 1.0 / scn.frame_rate), link, cfg, fw_faults,
+                          progress, listeners=[*sinks, *(listeners or [])], clock=clock,
                           stop=stop).run()
         finally:
             link.close()
         plant_events = _plant_events(plant)
+    except BaseException:
+        for sink in sinks:   # the archive and the .rrd stay readable up to the failure
+            _close_quietly(sink)
+        raise
     finally:
         plant.close()
     result.record.save(out_dir)
+    verdict = _judge(scn, rung, result, plant_events, cfg, wall0)
+    verdict.write(out_dir)
+    for sink in sinks:
+        try:
+            sink.verdict(verdict.to_json())
+        finally:
+            sink.close()
+    return verdict
+
+
+def _loop_config(scn, realtime, loop_options) -> LoopConfig:
+    loop_section = scn.values.get("loop", {})
+    given = {**loop_section, **dict(loop_options or {})}
+    return LoopConfig(frame_rate=scn.frame_rate, duration=scn.duration,
+                      realtime=scn.realtime if realtime is None else realtime,
+                      **{k: v for k, v in given.items()
+                         if k in ("answer_timeout", "handshake_timeout", "lost_after", "babble_limit")})
+
+
+def _sinks(scn, rung, cfg, out_dir, plant, suite, record, dashboard) -> list:
+    """[MCAP recorder, rerun dashboard] as asked; the viewer (if any) starts here, before the
+    run, so a missing display is an error before any work."""
+    if not (record or dashboard):
+        return []
+    from bench.record import McapRecorder
+    from dashboards import RerunListener
+    rec = McapRecorder(out_dir / ARCHIVE_FILE,
+                       {"scenario": scn.name, "seed": scn.seed, "rung": rung,
+                        "mode": "realtime" if cfg.realtime else "lockstep"},
+                       scales=suite.scales, close_on_end=False)
+    try:
+        dash = RerunListener(out_dir, parameters=plant.parameters, scales=suite.scales,
+                             title=f"{scn.name} @ {rung}", **(dashboard or {}))
+    except BaseException:
+        _close_quietly(rec)
+        raise
+    return [rec, dash]
+
+
+def _close_quietly(sink) -> None:
+    try:
+        sink.close()
+    except Exception:  # noqa: BLE001 - closing after a failure must not hide the failure
+        pass
+
+
+def _judge(scn, rung, result, plant_events, cfg, wall0) -> Verdict:
     measured = evaluate(scn.measurements, result.record)
     reason = result.reason
     if not result.lost and not all(m.passed for m in measured):
         # say what happened to the robot, in the plant's own words (a collision, a miss, a fall)
-        bad = [e for e in plant_events if any(w in e for w in ("collision", "miss", "lets go of the line: overload", "detach"))]
+        bad = [e for e in plant_events
+               if any(w in e for w in ("collision", "miss", "overload", "detach"))]
         if bad:
             reason = "plant: " + "; ".join(bad[:2])
-    verdict = Verdict(scn.name, rung, scn.seed, measured, reason=reason, run_failed=result.lost,
-                      bench_s=result.bench_s, wall_s=time.monotonic() - wall0,
-                      answers=result.answers.to_json(),
-                      extra={"record_sha256": result.record.digest(), "plant_events": plant_events,
-                             "mode": "realtime" if cfg.realtime else "lockstep",
-                             "frames": result.frames, "link_errors": {}})
-    verdict.write(out_dir)
-    if rec is not None:
-        try:
-            rec.verdict(verdict.to_json())
-        finally:
-            rec.close()
-    return verdict
+    return Verdict(scn.name, rung, scn.seed, measured, reason=reason, run_failed=result.lost,
+                   bench_s=result.bench_s, wall_s=time.monotonic() - wall0,
+                   answers=result.answers.to_json(),
+                   extra={"record_sha256": result.record.digest(), "plant_events": plant_events,
+                          "mode": "realtime" if cfg.realtime else "lockstep",
+                          "frames": result.frames})
