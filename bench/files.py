@@ -42,20 +42,24 @@ def _check_not_input(path: Path, flag: str, inputs: Iterable) -> None:
                                   f"choose another output path")
 
 
-def check_output_file(path, *, flag: str = "output", inputs: Iterable = ()) -> Path:
-    """`path` can be written as a file: not a folder, its folder exists or can be made, not an input."""
-    path = Path(path)
-    _check_not_input(path, flag, inputs)
-    if path.is_dir():
-        raise OutputPathError(f"{flag} {path}: is a folder; give a file name")
-    parent = path.parent
-    existing = parent
+def _check_makeable(folder: Path, path: Path, flag: str) -> None:
+    """`folder` exists as a writable folder, or can be made in its nearest existing ancestor."""
+    existing = folder
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir():
         raise OutputPathError(f"{flag} {path}: {existing} is a file, not a folder")
     if not os.access(existing, os.W_OK):
         raise OutputPathError(f"{flag} {path}: cannot write in {existing}")
+
+
+def check_output_file(path, *, flag: str = "output", inputs: Iterable = ()) -> Path:
+    """`path` can be written as a file: not a folder, its folder exists or can be made, not an input."""
+    path = Path(path)
+    _check_not_input(path, flag, inputs)
+    if path.is_dir():
+        raise OutputPathError(f"{flag} {path}: is a folder; give a file name")
+    _check_makeable(path.parent, path, flag)
     if path.exists() and not os.access(path, os.W_OK):
         raise OutputPathError(f"{flag} {path}: the file is not writable")
     return path
@@ -72,13 +76,7 @@ def check_output_dir(path, *, flag: str = "--out", inputs: Iterable = ()) -> Pat
         src = Path(src).resolve()
         if path.resolve() == src:
             raise OutputPathError(f"{flag} {path}: is an input of this command")
-    existing = path
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir():
-        raise OutputPathError(f"{flag} {path}: {existing} is a file, not a folder")
-    if not os.access(existing, os.W_OK):
-        raise OutputPathError(f"{flag} {path}: cannot write in {existing}")
+    _check_makeable(path, path, flag)
     return path
 
 

@@ -91,61 +91,47 @@ def _last_gap(t, v, t0=None, t1=None):
     return float(t[r] - t[falls[-1]]) if len(falls) else math.nan
 
 
-def _step_parts(t, v, t_step):
-    """The response after a step at t_step: start value, final value (mean of the last 10 %)."""
+def _step_response(t, v, t_step):
+    """(times from t_step on, the response as a fraction of the step) or None.
+
+    The step goes from the last value before t_step (or the first after it) to the mean of the
+    last 10 % of the run; a step too small to normalise gives None.
+    """
     t = np.asarray(t, dtype=float)
     v = np.asarray(v, dtype=float)
     before = v[t < t_step]
-    after_mask = t >= t_step
-    ta, va = t[after_mask], v[after_mask]
+    after = t >= t_step
+    ta, va = t[after], v[after]
     if len(va) < 10:
         return None
     start = float(before[-1]) if len(before) else float(va[0])
-    tail = max(1, len(va) // 10)
-    final = float(np.mean(va[-tail:]))
-    return ta, va, start, final
+    final = float(np.mean(va[-max(1, len(va) // 10):]))
+    if abs(final - start) < 1e-12:
+        return None
+    return ta, (va - start) / (final - start)
+
+
+def _first_reaching(ta, frac, level):
+    hit = np.flatnonzero(frac >= level)
+    return float(ta[hit[0]]) if len(hit) else math.nan
 
 
 def _rise_time(t, v, t_step=0.0):
     """10-90 % rise time of a step response that starts at t_step (s)."""
-    parts = _step_parts(t, v, t_step)
-    if parts is None:
-        return math.nan
-    ta, va, start, final = parts
-    span = final - start
-    if abs(span) < 1e-12:
-        return math.nan
-    frac = (va - start) / span
-    i10 = np.flatnonzero(frac >= 0.1)
-    i90 = np.flatnonzero(frac >= 0.9)
-    if not len(i10) or not len(i90):
-        return math.nan
-    return float(ta[i90[0]] - ta[i10[0]])
+    r = _step_response(t, v, t_step)
+    return math.nan if r is None else _first_reaching(*r, 0.9) - _first_reaching(*r, 0.1)
 
 
 def _overshoot(t, v, t_step=0.0):
     """Peak overshoot past the final value, as a fraction of the step (0.1 = 10 %)."""
-    parts = _step_parts(t, v, t_step)
-    if parts is None:
-        return math.nan
-    _, va, start, final = parts
-    span = final - start
-    if abs(span) < 1e-12:
-        return math.nan
-    return float(max(0.0, np.max((va - start) / span) - 1.0))
+    r = _step_response(t, v, t_step)
+    return math.nan if r is None else float(max(0.0, np.max(r[1]) - 1.0))
 
 
 def _time_constant(t, v, t_step=0.0):
     """Time from the step to 63.2 % of the final change (s)."""
-    parts = _step_parts(t, v, t_step)
-    if parts is None:
-        return math.nan
-    ta, va, start, final = parts
-    span = final - start
-    if abs(span) < 1e-12:
-        return math.nan
-    hit = np.flatnonzero((va - start) / span >= 1 - math.exp(-1))
-    return float(ta[hit[0]] - t_step) if len(hit) else math.nan
+    r = _step_response(t, v, t_step)
+    return math.nan if r is None else _first_reaching(*r, 1 - math.exp(-1)) - t_step
 
 
 def _settled_error(t, v, target, t0=None):
