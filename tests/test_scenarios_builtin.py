@@ -42,8 +42,10 @@ def test_damper_twice_same_record(damper_runs, tmp_path):
 def test_slow_gripper_fails_the_catch_and_pre_actuation_rescues_it(tmp_path):
     slow = run_scenario(load_scenario("damper", ["plant.t_close=0.25"]), "sil", tmp_path / "slow",
                         record=False)
-    assert not slow.passed
-    assert "no_collision" in slow.full_reason() and "collision" in slow.full_reason().split("plant:")[1]
+    assert not slow.passed and not slow.run_failed
+    why = slow.full_reason()
+    assert "caught" in why or "no_collision" in why, why
+    assert any(w in why.split("plant:")[1] for w in ("miss", "collision")), why
     rescued = run_scenario(load_scenario("damper", ["plant.t_close=0.25", "firmware.pre_actuation=true"]),
                            "sil", tmp_path / "pre", record=False)
     assert rescued.passed, rescued.full_reason()

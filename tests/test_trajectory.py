@@ -52,7 +52,7 @@ def test_damper_table_is_level_line_mirror_catch(table):
     assert (x1, y1) == pytest.approx((d, p["line_y"]), abs=1e-6)
     assert (s["catch_point"]["x"], s["catch_point"]["y"]) == pytest.approx((d, p["line_y"]))
     assert d > p["obstacle_x"] + 0.5 * p["obstacle_length"] + 0.5 * p["jaw_opening"]
-    assert cols["omega1"][0] == 0 and abs(cols["omega2"][0]) < 1e-9
+    assert abs(cols["omega1"][0]) < 1e-9 and abs(cols["omega2"][0]) < 1e-9  # at rest
     assert np.allclose(np.diff(cols["t"]), 0.01)
 
 

@@ -178,7 +178,7 @@ def solve_nlp(pb: Problem, N: int, guess: Guess, *, T: float | None = None,
     along, dist, gap = along[:, keep], dist[:, keep], gap[:, keep]
     if lim.hold_force:
         forth, _ = force_f.map(N + 1)(X, U)
-        group("hold_force", ca.fabs(forth) / pb.F_hold_max - 1)
+        group("hold_force", ca.fabs(forth) / (lim.hold_fraction * pb.F_hold_max) - 1)
     ob = pb.obstacle
     if ob is not None and ob.length > 0 and ob.height > 0:
         p = SUPERELLIPSE_P

@@ -36,7 +36,8 @@ class Limits:
     motor_voltage: bool = True      # |u| <= 1: the torque-speed line
     peak_current: bool = True       # |I| <= I_peak
     i2t: bool = True                # the ESCON's I²t budget from cold
-    hold_force: bool = True         # |F_orthogonal| <= F_hold_max at the root gripper
+    hold_force: bool = True         # |F_orthogonal| <= hold_fraction x F_hold_max at the root
+    hold_fraction: float = 0.95     # the plant lets go just past F_hold_max: keep a margin
     obstacle_margin: float = 0.02   # m, clearance kept from the damper's rectangle
     line_margin: float = 0.005      # m, beyond the plant's own line-contact test
 

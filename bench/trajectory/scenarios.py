@@ -72,7 +72,9 @@ def build(name: str, p: dict, *, time: float | None = None, catch_distance: floa
     elif slope_deg is not None:
         slope = math.radians(slope_deg)
     if name == "swing-up":
-        start, t_bounds = (0.0, 0.0), (1.5, 8.0)
+        # the recovery after a failed catch: pump up from hanging at rest and catch the line on a
+        # clear span (Table 8.2's 265 N swing-up, like its jumper, has no damper in the way)
+        start, t_bounds, obstacle = (0.0, 0.0), (1.5, 8.0), None
     jaw = p["jaw_opening"]
     lim = limits or Limits()
     d_min = 0.5 * (chain.l1 + chain.l2)  # a brachiation step, not a shuffle
