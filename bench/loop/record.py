@@ -24,6 +24,7 @@ from bench.files import write_text
 GROUPS = ("plant", "sensors", "actuators", "telemetry")
 DIRECTIONS = {"to_firmware": 0, "from_firmware": 1}
 RECORD_FILE = "record.npz"
+ARCHIVE_FILE = "run.mcap"
 TIMING_FILE = "timing.npz"
 EVENTS_FILE = "events.jsonl"
 
@@ -160,8 +161,12 @@ class RunRecord:
         run_dir = Path(run_dir)
         path = run_dir / RECORD_FILE
         if not path.is_file():
-            raise RecordError(f"{run_dir}: no {RECORD_FILE} (not a run folder, or the run did not "
-                              f"get as far as recording)")
+            archive = run_dir / ARCHIVE_FILE
+            if archive.is_file():   # an imported robot log, or a run whose record.npz is gone
+                from bench.record import open_archive
+                return open_archive(archive).to_run_record()
+            raise RecordError(f"{run_dir}: no {RECORD_FILE} nor {ARCHIVE_FILE} (not a run folder, "
+                              f"or the run did not get as far as recording)")
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}

@@ -16,6 +16,7 @@ from typing import Callable
 from bench.files import make_dir, write_text
 from bench.loop.engine import BenchClock, FirmwareFault, Loop, LoopConfig
 from bench.loop.plant_side import PlantSide
+from bench.loop.record import ARCHIVE_FILE
 from bench.loop.rungs import open_rung, parse_rung
 from bench.verdict import Verdict, evaluate
 
@@ -66,8 +67,6 @@ def _split_faults(faults):
           for f in faults if f.layer == "firmware"]
     return fw, [f for f in faults if f.layer == "transport"]
 
-
-ARCHIVE_FILE = "run.mcap"
 
 
 def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,

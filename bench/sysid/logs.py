@@ -177,8 +177,15 @@ def _read_csv(path: Path) -> RawTable:
     return header, rows, lines
 
 
+def _read_mcap(path: Path) -> RawTable:
+    """A run archive (a simulated run, or an imported robot log): its sensor counts."""
+    from bench.record.reader import sysid_table
+    return sysid_table(path)
+
+
 register_reader(".csv", _read_csv)
 register_reader(".txt", _read_csv)
+register_reader(".mcap", _read_mcap)
 
 
 def read_log(path: str | Path, channels: list[Channel], *, min_duration: float = 1.0,

@@ -1,0 +1,45 @@
+"""A closed-loop run's archive feeds the rest of the bench: the record reads back from run.mcap
+alone, and system identification fits the plant's friction from the run's own sensor counts."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench.loop.record import RunRecord
+from bench.loop.runner import run_scenario
+from bench.scenario.builtin import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def release_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("release") / "run"
+    v = run_scenario(load_scenario("free-release"), "sil", out)
+    assert v.passed, v.full_reason()
+    return out, v
+
+
+def test_the_record_reads_back_from_the_archive_alone(release_run, tmp_path):
+    out, v = release_run
+    only = tmp_path / "only_mcap"
+    only.mkdir()
+    shutil.copy(out / "run.mcap", only / "run.mcap")
+    assert RunRecord.load(only).digest() == v.extra["record_sha256"]
+
+
+def test_sysid_fits_friction_from_a_closed_loop_run(release_run, tmp_path):
+    out, _ = release_run
+    r = subprocess.run([sys.executable, "-m", "bench", "sysid", "double-pendulum-release",
+                        "--log", str(out / "run.mcap"), "--json", str(tmp_path / "est.json")],
+                       capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    est = json.loads((tmp_path / "est.json").read_text())
+    got = {k: v["value"] for k, v in est["estimates"].items()} if "estimates" in est else est
+    truth = {"Fc1": 0.255, "fv1": 0.15, "Fc2": 0.3, "fv2": 0.25}   # the plant's defaults
+    for name, value in truth.items():
+        assert got[name] == pytest.approx(value, rel=0.15), (name, got[name])
