@@ -180,3 +180,13 @@ def test_firmware_faults_need_an_owned_process(tmp_path):
     bad = _faults_file(tmp_path, '[[faults]]\nkind = "freeze_firmware"\nstart = 1.0\n')
     r = bench("run", "position-step-10", "--firmware", "process", "--faults", bad, "--out", tmp_path / "y")
     assert r.returncode == 2 and "duration" in r.stderr
+
+
+def test_faults_starting_and_ending_are_events(tmp_path):
+    f = _faults_file(tmp_path, '[[faults]]\nkind = "bias"\ntarget = "pot"\ncounts = 30\n'
+                               'start = 0.5\nduration = 0.5\n')
+    run_scenario(load_scenario("position-step-10", ["scenario.duration=1.2"]).add_faults_from(f), "sil", tmp_path / "r",
+                 record=False)
+    ev = [e for e in RunRecord.load(tmp_path / "r").events if e["kind"].startswith("fault_")]
+    assert [(e["kind"], e["t"], e["fault"], e["target"]) for e in ev] == [
+        ("fault_start", 0.5, "bias", "pot"), ("fault_end", 1.0, "bias", "pot")]

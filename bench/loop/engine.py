@@ -99,8 +99,12 @@ class Loop:
                  firmware_faults: list[FirmwareFault] | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  listeners: list | None = None, clock: BenchClock | None = None,
-                 stop: threading.Event | None = None):
+                 stop: threading.Event | None = None, fault_windows=()):
         self.side, self.link, self.cfg = side, link, config
+        # (start, end, kind, target) of the scenario's sensor and transport faults, for events
+        self._windows = [{"start": a, "end": b, "kind": k, "target": tg, "on": False, "done": False}
+                         for a, b, k, tg in sorted(fault_windows)]
+        self._thawed: list = []
         self.stop = stop   # set from another thread (a service's stop request): ends the run
         self.clock = clock or BenchClock()
         self.listeners = list(listeners or [])
@@ -255,6 +259,16 @@ class Loop:
 
     # -- firmware faults -----------------------------------------------------------------------------
     def _fire_faults(self, t: float) -> None:
+        for w in self._windows:   # sensor and transport faults: when they start and end
+            if not w["on"] and not w["done"] and w["start"] <= t + 1e-12:
+                w["on"] = True
+                self._event(t, "fault_start", fault=w["kind"], target=w["target"])
+            if w["on"] and w["end"] <= t + 1e-12:
+                w["on"], w["done"] = False, True
+                self._event(t, "fault_end", fault=w["kind"], target=w["target"])
+        while self._thawed:
+            self._thawed.pop()
+            self._event(t, "fault_end", fault="freeze_firmware")
         while self.faults and self.faults[0].start <= t + 1e-12:
             f = self.faults.pop(0)
             if f.kind == "kill_firmware":
@@ -263,10 +277,14 @@ class Loop:
             elif f.kind == "freeze_firmware":
                 self._event(t, "fault_start", fault="freeze_firmware", duration=f.duration)
                 self.link.freeze()
-                timer = threading.Timer(f.duration, self.link.thaw)
+                timer = threading.Timer(f.duration, self._thaw)
                 timer.daemon = True
                 timer.start()
                 self._timers.append(timer)
+
+    def _thaw(self) -> None:
+        self.link.thaw()
+        self._thawed.append(True)   # the loop logs the fault's end at its next frame
 
     # -- the run ------------------------------------------------------------------------------------
     def run(self) -> LoopResult:

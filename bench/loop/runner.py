@@ -107,7 +107,9 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
         try:
             result = Loop(PlantSide(plant, suite, 1.0 / scn.frame_rate), link, cfg, fw_faults,
                           progress, listeners=[*sinks, *(listeners or [])], clock=clock,
-                          stop=stop).run()
+                          stop=stop, fault_windows=[(f.start, f.end, f.kind, f.target)
+                                                    for f in scn.faults if f.layer != "firmware"]
+                          ).run()
         finally:
             link.close()
         plant_events = _plant_events(plant)
