@@ -63,15 +63,16 @@ def frame_payload() -> bytes:
 
 
 def bare_pty_rate(n: int) -> float:
-    """Ping-pong messages/s over a LinkedPty (thread relay, as the process rung uses) to a bare
-    byte echo in its own process; messages the size of an encoded sensor packet."""
+    """Ping-pong messages/s over a LinkedPty (its relay as the process rung's, in its own process)
+    to a bare byte echo in its own process; messages the size of an encoded sensor packet."""
     import serial
 
     from bench.transports.linktest import EchoProcess, echo_command
     from bench.transports.pty import LinkedPty
     size = len(serial_framing.encode_packet(frame_payload()))
     msg = bytes(range(1, size + 1))
-    with LinkedPty() as link:
+    from bench.loop.rungs import PTY_RELAY
+    with LinkedPty(relay=PTY_RELAY) as link:
         echo = EchoProcess(echo_command("serial", {"port": link.b_path}, bare=True))
         port = serial.serial_for_url(link.a_path, baudrate=1_000_000, timeout=0.5)
         try:

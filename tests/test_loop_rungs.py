@@ -190,3 +190,36 @@ def test_faults_starting_and_ending_are_events(tmp_path):
     ev = [e for e in RunRecord.load(tmp_path / "r").events if e["kind"].startswith("fault_")]
     assert [(e["kind"], e["t"], e["fault"], e["target"]) for e in ev] == [
         ("fault_start", 0.5, "bias", "pot"), ("fault_end", 1.0, "bias", "pot")]
+
+
+def test_can_rung_with_a_firmware_on_the_bus(tmp_path):
+    """can:INTERFACE:CHANNEL: a firmware the bench does not own, here a Python one on python-can's
+    virtual bus in this process (the slcan path is the transport tests' job)."""
+    from bench.transports import open_transport
+    from tests.loop_firmware import PyFirmware
+    channel = f"rung-{os.getpid()}-{time.monotonic_ns()}"
+    fw = PyFirmware(open_transport("can", role="firmware", interface="virtual", channel=channel))
+    fw.start()
+    try:
+        scn = load_scenario("position-step-10", ["scenario.duration=0.5",
+                                                 "measurements.steady_state_error.high=90"])
+        v = run_scenario(scn, f"can:virtual:{channel}", tmp_path / "can", record=False)
+    finally:
+        fw.stopped.set()
+        fw.join(2)
+    assert not v.run_failed, v.reason
+    assert v.answers["answered"] == 50 and v.answers["missing"] == 0
+
+
+def test_run_suite_writes_one_junit_for_all(tmp_path):
+    junit = tmp_path / "all.xml"
+    r = bench("run-suite", "position-step-10", "dither-2", "--out", tmp_path / "suite",
+              "--junit", junit, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 passed, 0 failed" in r.stdout
+    suites = ET.parse(junit).getroot().findall("testsuite")
+    assert [s.get("name") for s in suites] == ["position-step-10@sil", "dither-2@sil"]
+    assert (tmp_path / "suite" / "dither-2" / "verdict.json").is_file()
+    r = bench("run-suite", "position-step-10", "--set", "measurements.time_constant.high=1",
+              "--out", tmp_path / "suite2", "--junit", tmp_path / "b.xml", timeout=300)
+    assert r.returncode == 1 and "0 passed, 1 failed" in r.stdout
