@@ -103,7 +103,8 @@ def number_arg(flag: str, *, low: float | None = None, high: float | None = None
         try:
             return finite(parse_number(text, flag), flag, low=low, high=high, low_open=low_open)
         except ValueTextError as exc:
-            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{flag} ")) from None
+            raise argparse.ArgumentTypeError(
+                str(exc).removeprefix(f"{flag}: ").removeprefix(f"{flag} ")) from None
     convert.__name__ = "number"
     return convert
 
