@@ -165,3 +165,23 @@ def test_the_documented_mapping_example_loads(tmp_path):
     assert m["columns"]["pot"] == ("sensors", "pot_adc", 1.0, 0.0)
     assert m["columns"]["duty"][:2] == ("actuators", "motor_duty")
     assert m["current"]["period_s"] == 0.0157
+
+
+def test_the_dashboard_shows_an_imported_robot_log(tmp_path):
+    """A robot log imported as DIR/run.mcap opens like a run: the record reads back and the
+    dashboard writes its .rrd (bench view DIR), drawing the robot from the measured angles."""
+    import subprocess
+
+    import dashboards
+    from bench.loop.record import RunRecord
+    log, mp, cur, x = _logs(tmp_path)
+    run = tmp_path / "robot_run"
+    run.mkdir()
+    import_robot(log, mp, run / "run.mcap", current=cur)
+    rec = RunRecord.load(run)
+    assert np.array_equal(rec.channel("sensors.pot_adc")[1], x["pot"])
+    rrd = dashboards.log_run(run)
+    from dashboards import viewer
+    verify = subprocess.run([viewer.rerun_program(), "rrd", "verify", str(rrd)],
+                            capture_output=True, text=True, timeout=120)
+    assert verify.returncode == 0, verify.stderr
