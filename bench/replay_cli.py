@@ -3,7 +3,6 @@ its answers compared with the recording frame by frame (docs/replay.md)."""
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 

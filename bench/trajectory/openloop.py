@@ -14,7 +14,6 @@ to the tick) — a miss below it is a catch on the robot.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,7 +60,6 @@ def run(table: dict, params: dict, catch_xy: tuple[float, float], catch_speed: f
                         omega1_0=0.0, omega2_0=0.0)
     p_c = 1.0 - params["d_line"] / params["jaw_opening"]
     t_cmd = T - p_c * params["t_close"]
-    n = int(round(T / step))
     with Plant(default_fmu_path(fmi=3), step=step, parameters=plant_params) as plant:
         plant.set_inputs({"motor_enable": True, "motor_duty": 0.0})
         state = {"w2": 0.0}

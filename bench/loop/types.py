@@ -1,0 +1,67 @@
+"""The loop's plain types: its configuration, its result, bench time, the firmware faults it does."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from bench.loop.answers import AnswerCounts
+from bench.loop.record import RunRecord
+
+# Held until the firmware's first answer: motor off, gripper closed (as the robot starts).
+SAFE_ACTUATORS = {"motor_duty": 0.0, "drive_cmd": 0.0, "gripper_cmd": 1.0, "motor_enable": 0.0}
+
+
+class BenchClock:
+    """Bench time as the loop advances it, for parts built before the loop (the fault wrapper
+    of a transport, whose windows are in bench seconds)."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@dataclass
+class LoopConfig:
+    frame_rate: float = 100.0
+    duration: float = 5.0
+    realtime: bool = False
+    answer_timeout: float = 0.5      # lockstep: wall seconds to wait for each answer
+    handshake_timeout: float = 3.0   # wall seconds for the firmware's HELLO
+    lost_after: int = 3              # real time: frames in a row without an answer
+    babble_limit: int = 50           # frames from the firmware per bench frame before "babbling"
+    initial_actuators: dict = field(default_factory=lambda: dict(SAFE_ACTUATORS))
+
+    @property
+    def frame_dt(self) -> float:
+        return 1.0 / self.frame_rate
+
+    @property
+    def n_frames(self) -> int:
+        return int(math.floor(self.duration * self.frame_rate + 1e-9))
+
+
+@dataclass
+class LoopResult:
+    record: RunRecord
+    answers: AnswerCounts
+    reason: str = ""            # why the run ended early ("" = ran to the end)
+    lost: bool = False          # the firmware was lost (verdict fails whatever the measurements)
+    bench_s: float = 0.0
+    wall_s: float = 0.0
+    frames: int = 0
+    profile: dict = field(default_factory=dict)   # wall s per phase (plant, sensors, codec, ...)
+    loop_s: float = 0.0                            # wall s of the frames alone
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.bench_s / self.loop_s if self.loop_s > 0 else math.nan
+
+
+@dataclass
+class FirmwareFault:
+    kind: str        # kill_firmware | freeze_firmware
+    start: float
+    duration: float = 0.0
