@@ -76,8 +76,9 @@ class TransportLink(FirmwareLink):
         self._frozen = False
 
     def send(self, kind, msgs):
-        self.transport.send(kind, msgs)
-        return frames.pack(msgs)
+        payload = frames.pack(msgs)
+        self.transport.send_payload(kind, payload)   # packed once: sent and recorded as is
+        return payload
 
     def recv(self, timeout):
         return self.transport.recv(timeout)

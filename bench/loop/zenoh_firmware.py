@@ -53,10 +53,10 @@ def main(argv=None) -> int:
                 replies = core.idle(int((now - last) * 1e6))
             else:
                 last = now
-                payload = frames.pack(f.msgs)
+                payload = getattr(f, "payload", None) or frames.pack(f.msgs)
                 replies = core.control(payload) if f.kind == "control" else core.step(payload)
             for kind, out in replies:
-                t.send(kind, frames.unpack(out))
+                t.send_payload(kind, out)   # the core's packed reply, as it is
     except KeyboardInterrupt:
         return 0
     finally:

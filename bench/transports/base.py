@@ -71,6 +71,11 @@ class Transport:
         self._send_frame(kind, msgs)
         self._count("frames_sent")
 
+    def send_payload(self, kind: str, payload: bytes) -> None:
+        """Send a frame already packed (``frames.pack`` form): a relay that received it packed
+        need not unpack and pack again. Payload transports write it as it is."""
+        self.send(kind, frames.unpack(payload))
+
     def recv(self, timeout: Optional[float] = None) -> Optional[Frame]:
         """The next frame, waiting at most ``timeout`` s (None: wait for ever)."""
         if self.closed:
@@ -149,6 +154,19 @@ class PayloadTransport(Transport):
         """The wire bytes of one frame for a medium that carries bare payloads."""
         return self._wire_out(frames.pack(msgs))
 
+    def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
+        self._send_packed(kind, frames.pack(msgs))
+
+    def send_payload(self, kind: str, payload: bytes) -> None:
+        if self.closed:
+            raise TransportIOError(f"{self.name}: send on a closed transport")
+        self._send_packed(kind, payload)
+        self._count("frames_sent")
+
+    def _send_packed(self, kind: str, payload: bytes) -> None:
+        """Write one packed frame (subclasses: frame it for the medium, through _wire_out)."""
+        raise NotImplementedError
+
     def _next_from(self, inbox: "queue.SimpleQueue[tuple[float, bytes]]",
                    timeout: Optional[float]) -> Optional[Frame]:
         """The next (arrival time, payload) in ``inbox`` that unpacks, within ``timeout`` s."""
@@ -171,7 +189,9 @@ class PayloadTransport(Transport):
             msgs = frames.unpack(payload)
             if not msgs:
                 raise ValueError("empty frame")
-            return Frame(frames.kind_of(msgs[0][0]), msgs, t_recv)
+            frame = Frame(frames.kind_of(msgs[0][0]), msgs, t_recv)
+            frame.payload = payload   # the packed frame, for relays and recorders
+            return frame
         except Exception:  # FrameError, or anything a damaged payload provokes: never crash
             self._count("frames_rejected")
             return None

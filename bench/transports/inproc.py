@@ -41,8 +41,8 @@ class InprocTransport(PayloadTransport):
         self._inbox = self._queues[role]
         self._outbox = self._queues[other_role(role)]
 
-    def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
-        data = self._payload(msgs)
+    def _send_packed(self, kind: str, payload: bytes) -> None:
+        data = self._wire_out(payload)
         self._outbox.put((time.monotonic(), data))  # it arrives as it is put
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:

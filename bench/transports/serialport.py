@@ -50,8 +50,8 @@ class SerialTransport(PayloadTransport):
         except (AttributeError, OSError, ValueError, serial.SerialException):
             self._fd = None   # a pyserial URL without a file descriptor
 
-    def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
-        packet = self._wire_out(encode_packet(frames.pack(msgs)))
+    def _send_packed(self, kind: str, payload: bytes) -> None:
+        packet = self._wire_out(encode_packet(payload))
         with self._write_lock:
             try:
                 self._port.write(packet)

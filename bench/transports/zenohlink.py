@@ -92,13 +92,13 @@ class ZenohTransport(PayloadTransport):
             lambda sample: self._inbox.put((time.monotonic(), sample.payload.to_bytes())))
         atexit.register(self.close)  # an unclosed session can hang the interpreter's exit
 
-    def _send_frame(self, kind: str, msgs: list[Msg]) -> None:
+    def _send_packed(self, kind: str, payload: bytes) -> None:
         try:
             pub = self._publishers[kind]
         except KeyError:
             raise TransportIOError(f"zenoh: unknown frame kind {kind!r}; kinds: "
                                    f"{', '.join(KINDS)}") from None
-        data = self._payload(msgs)
+        data = self._wire_out(payload)
         try:
             pub.put(data)
         except zenoh.ZError as exc:
