@@ -10,11 +10,12 @@ from protocols import codec
 
 class PyFirmware(threading.Thread):
     def __init__(self, transport, behaviour: str = "good", after: int = 0, duty: float = 0.0,
-                 version: int | None = None):
+                 version: int | None = None, delay: float = 0.0):
         super().__init__(daemon=True)
         self.t, self.behaviour, self.after, self.duty = transport, behaviour, after, duty
         self.version = codec.PROTOCOL_VERSION if version is None else version
         self.stopped = threading.Event()
+        self.delay = delay   # s before each answer (a slow firmware)
         self.frames = 0
 
     def _send(self, kind, values):
@@ -50,6 +51,9 @@ class PyFirmware(threading.Thread):
                         for _ in range(100):
                             self._send("control", {"message": "RESET", "reset_flags": 0})
                         continue
+                if self.delay:
+                    import time
+                    time.sleep(self.delay)
                 act = {"motor_duty": self.duty, "drive_cmd": 0.0, "gripper_cmd": 1.0,
                        "motor_enable": 1, "seq": seq}
                 self._send("actuators", act)

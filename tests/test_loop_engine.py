@@ -12,16 +12,16 @@ from tests.loop_firmware import PyFirmware
 
 
 def run_loop(make_plant, behaviour="good", after=0, duration=0.5, seed=0, duty=0.0, version=None,
-             realtime=False, **cfg):
+             realtime=False, delay=0.0, listeners=(), **cfg):
     plant = make_plant(parameters={"theta1_0": 0.3})
     bench_end, fw_end = inproc_pair()
-    fw = PyFirmware(fw_end, behaviour, after, duty, version)
+    fw = PyFirmware(fw_end, behaviour, after, duty, version, delay)
     fw.start()
     side = PlantSide(plant, SensorSuite(seed=seed), 0.01)
     config = LoopConfig(duration=duration, realtime=realtime, answer_timeout=cfg.pop("answer_timeout", 0.2),
                         handshake_timeout=cfg.pop("handshake_timeout", 0.5), **cfg)
     with TransportLink("inproc", bench_end) as link:
-        result = Loop(side, link, config).run()
+        result = Loop(side, link, config, listeners=list(listeners)).run()
     fw.stopped.set()
     fw.join(2)
     return result
@@ -120,3 +120,36 @@ def test_a_failing_listener_ends_the_run_cleanly(make_plant):
     assert r.frames == 20  # stopped at the frame after the failure, the record up to it kept
     assert len(r.record.channel("plant.theta1")[0]) == 20
     assert lst.frames > 0
+
+
+def test_realtime_late_answers_still_drive_the_plant(make_plant):
+    """A firmware answering 13 ms late (1.3 frames) is slow, not lost: its answers are held."""
+    r = run_loop(make_plant, duty=0.3, duration=0.5, realtime=True, delay=0.013, lost_after=3)
+    assert not r.lost, r.reason
+    assert r.answers.late > 20
+    t, duty = r.record.channel("actuators.motor_duty")
+    assert duty.max() == pytest.approx(0.3, abs=1e-3)
+    _, cur = r.record.channel("plant.motor_current")
+    assert abs(cur).max() > 0.1
+
+
+def test_a_listener_failing_in_the_last_frame_fails_the_run(make_plant):
+    class FailsLate:
+        name = "recorder"
+
+        def __init__(self):
+            self.rows = 0
+
+        def row(self, group, t, row):
+            if group == "actuators":
+                self.rows += 1
+                if self.rows == 50:   # the last frame's answer
+                    raise OSError(28, "No space left on device")
+
+    r = run_loop(make_plant, duration=0.5, listeners=[FailsLate()])
+    assert r.lost and "recorder failed" in r.reason
+
+
+def test_realtime_records_how_late_the_bench_ran(make_plant):
+    r = run_loop(make_plant, duration=0.3, realtime=True)
+    assert 0 <= r.record.scalar("run.max_tick_lateness_s") < 0.5

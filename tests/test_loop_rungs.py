@@ -223,3 +223,16 @@ def test_run_suite_writes_one_junit_for_all(tmp_path):
     r = bench("run-suite", "position-step-10", "--set", "measurements.time_constant.high=1",
               "--out", tmp_path / "suite2", "--junit", tmp_path / "b.xml", timeout=300)
     assert r.returncode == 1 and "0 passed, 1 failed" in r.stdout
+
+
+def test_a_freeze_in_lockstep_leaves_the_record_the_same_at_both_owned_rungs(tmp_path):
+    """The firmware's only clock in lockstep is the frames' bench time: a 0.3 s stall of its
+    process (shorter than the answer timeout) must not change what it does, at either rung."""
+    f = _faults_file(tmp_path, '[[faults]]\nkind = "freeze_firmware"\nstart = 0.5\nduration = 0.3\n')
+    digests = {}
+    for rung in ("process", "zenoh"):
+        v = run_scenario(load_scenario("position-step-10", ["scenario.duration=1.0"]).add_faults_from(f),
+                         rung, tmp_path / rung, record=False)
+        assert not v.run_failed, (rung, v.reason)
+        digests[rung] = v.extra["record_sha256"]
+    assert digests["process"] == digests["zenoh"]

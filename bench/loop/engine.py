@@ -73,6 +73,7 @@ class Loop:
         self._order = 0
         self._act = dict(config.initial_actuators)
         self._answer: Optional[dict] = None
+        self._late: Optional[dict] = None
         self._fsm_last: Optional[int] = None
         self._flags_last: dict[str, float] = {}
         self._timers: list[threading.Timer] = []
@@ -135,7 +136,8 @@ class Loop:
                 self._answer = values
                 return "answer"
             if what == "late" and self.cfg.realtime:
-                self._answer = values   # real time: a late answer still updates the hold
+                self._late = values   # real time: a late answer still updates the hold
+                return "late"
             return None
         if kind == "telemetry":
             seq = int(values["seq"])
@@ -259,8 +261,16 @@ class Loop:
         bench_s = k * self.cfg.frame_dt
         self.record.scalars.update({f"answers.{n}": float(v) for n, v in self.answers.to_json().items()})
         self.record.scalars["run.bench_s"] = bench_s
+        late = self.record.timing.get("tick_lateness_s")
+        if late:   # real time: how far behind the clock the bench ran (for measurements)
+            self.record.scalars["run.max_tick_lateness_s"] = float(max(late))
+            self.record.scalars["run.p99_tick_lateness_s"] = float(np.percentile(late, 99))
         self.record.scalars["run.lost"] = float(lost)
         if lost:
+            self._event(bench_s, "run_failed", reason=reason)
+        if self._abort and not lost:   # a listener failed in the last frame or at the drain
+            reason, lost = f"run stopped: {self._abort}", True
+            self.record.scalars["run.lost"] = 1.0
             self._event(bench_s, "run_failed", reason=reason)
         fw = getattr(self.link, "firmware_time", 0.0)
         self.profile["firmware"] = fw
@@ -268,6 +278,8 @@ class Loop:
         result = LoopResult(self.record, self.answers, reason or "", lost, bench_s,
                             time.monotonic() - wall0, k, dict(self.profile), self.loop_s)
         self._emit("end", result)
+        if self._abort and not result.lost:   # the recorder could not finish its archive
+            result.reason, result.lost = f"run stopped: {self._abort}", True
         return result
 
     def _frame_out(self, k: int) -> None:
@@ -357,7 +369,8 @@ class Loop:
                 time.sleep(tick - now)
             self.record.time("tick_lateness_s", time.monotonic() - tick)
             self._frame_out(k)
-            answered = False
+            answered = heard = False
+            count = 0
             for j in range(sub):
                 sub_deadline = tick + (j + 1) * h
                 while True:
@@ -365,20 +378,28 @@ class Loop:
                     f = self.link.recv(max(0.0, left))
                     if f is None:
                         break
-                    if self._take(f, k) == "answer":
-                        answered = True
-                        self.side.apply(self._answer_to_act(self._answer))
-                        self._act = self._answer_to_act(self._answer)
+                    count += 1
+                    if count > self.cfg.babble_limit:
+                        return k, f"firmware babbling: {count} frames in frame {k}'s period", True
+                    took = self._take(f, k)
+                    if took in ("answer", "late"):
+                        # zero-order hold: the newest answer acts from this sub-step on, a late
+                        # one too (it is still the firmware's latest command)
+                        self._act = self._answer_to_act(self._answer if took == "answer"
+                                                        else self._late)
+                        answered |= took == "answer"
+                        heard = True
                 bad = self._bad_answers(k)
                 if bad:
                     return k, bad, True
                 self.side.apply(self._act)
                 self.side.plant.step(1)
             self._record_actuators(k, answered)
-            if answered:
-                missing_run = 0
-            else:
+            if not answered:
                 self.answers.missing += 1
+            if heard:
+                missing_run = 0   # a firmware that answers, even late, is not lost
+            else:
                 missing_run += 1
                 dead = self.link.dead()
                 if dead or missing_run >= self.cfg.lost_after:
@@ -386,6 +407,7 @@ class Loop:
                     return k + 1, f"firmware lost at t = {(k + 1) * dt:.3f} s: {why}", True
             if self.progress and k % 100 == 0:
                 self.progress(k, n)
+        self._drain(0.02)   # the last frame's telemetry
         return n, "", False
 
     def _answer_to_act(self, values: dict) -> dict:

@@ -41,26 +41,44 @@ def main(argv=None) -> int:
     except BenchError as exc:
         print(f"zenoh_firmware: error: {exc}", file=sys.stderr)
         return 2
-    from protocols import frames
+    from protocols import codec, frames
     last = time.monotonic()
-    try:
+    realtime = False   # the wall-clock watchdog acts only in a real-time run, as on the MCU HAL:
+    try:               # in lockstep the firmware's only clock is the frames' bench time
         while True:
             f = t.recv(0.01)
             now = time.monotonic()
             if f is None:
                 if now - last > args.idle_exit:
                     return 0
-                replies = core.idle(int((now - last) * 1e6))
+                replies = core.idle(int((now - last) * 1e6)) if realtime else []
             else:
                 last = now
                 payload = getattr(f, "payload", None) or frames.pack(f.msgs)
-                replies = core.control(payload) if f.kind == "control" else core.step(payload)
+                if f.kind == "control":
+                    realtime = _start_mode(codec, f.msgs, realtime)
+                    replies = core.control(payload)
+                else:
+                    replies = core.step(payload)
             for kind, out in replies:
                 t.send_payload(kind, out)   # the core's packed reply, as it is
     except KeyboardInterrupt:
         return 0
     finally:
         t.close()
+
+
+def _start_mode(codec, msgs, realtime: bool) -> bool:
+    """START says lockstep (0) or real time (1); STOP and RESET end a real-time run."""
+    try:
+        _, v = codec.decode(msgs)
+    except Exception:  # noqa: BLE001 - the core refuses a bad frame itself
+        return realtime
+    if v.get("message") == "START":
+        return int(v.get("start_mode", 0)) == 1
+    if v.get("message") in ("STOP", "RESET"):
+        return False
+    return realtime
 
 
 if __name__ == "__main__":
