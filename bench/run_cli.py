@@ -72,8 +72,15 @@ def register(sub) -> None:
 
 
 def _check_out(out: Path, inputs) -> None:
-    from bench.files import check_output_dir
+    """The run folder: usable, and no input of the run inside it where the run writes a file."""
+    from bench.files import OutputPathError, check_output_dir
+    from bench.loop.runner import RUN_FILES
     check_output_dir(out, flag="--out", inputs=inputs)
+    for src in inputs:
+        if src is not None and Path(src).resolve().parent == out.resolve() \
+                and Path(src).name in RUN_FILES:
+            raise OutputPathError(f"--out {out}: the run would write over its input {src}; "
+                                  f"choose another folder")
 
 
 def _print_summary(verdict, out: Path) -> None:
@@ -84,17 +91,17 @@ def _print_summary(verdict, out: Path) -> None:
 
 def cmd_run(args) -> int:
     from bench.loop.rungs import parse_rung
-    from bench.loop.runner import run_scenario
+    from bench.loop.runner import preflight, run_scenario
     if args.firmware:
         parse_rung(args.firmware)
     scn = load_scenario(args.scenario, args.set, args.faults, args.seed)
     rung = args.firmware or scn["loop"]["rung"]
-    parse_rung(rung)
+    preflight(scn, rung)
     _check_out(args.out, [scn.path])
     dashboard = None
     if args.viewer or args.serve:
         dashboard = {"spawn": args.viewer, "serve": args.serve, "web_port": args.web_port}
-    elif args.web_port is not None:
+    if args.web_port is not None and not args.serve:
         raise UserInputError("--web-port is for --serve")
     served = []
 
@@ -120,7 +127,7 @@ def cmd_run(args) -> int:
 def cmd_run_suite(args) -> int:
     from bench.files import check_output_file
     from bench.loop.rungs import parse_rung
-    from bench.loop.runner import run_scenario
+    from bench.loop.runner import preflight, run_scenario
     from bench.verdict import write_junit
     if args.firmware:
         parse_rung(args.firmware)
@@ -128,6 +135,8 @@ def cmd_run_suite(args) -> int:
     names = [s.name for s in scns]
     if len(set(names)) != len(names):
         raise UserInputError(f"run-suite: scenario names repeat ({', '.join(names)}); each gets its own folder")
+    for scn in scns:   # every scenario checked before the first run: a typo costs no suite
+        preflight(scn, args.firmware or scn["loop"]["rung"])
     _check_out(args.out, [s.path for s in scns])
     if args.junit:
         check_output_file(args.junit, flag="--junit", inputs=[s.path for s in scns])

@@ -236,3 +236,29 @@ def test_a_freeze_in_lockstep_leaves_the_record_the_same_at_both_owned_rungs(tmp
         assert not v.run_failed, (rung, v.reason)
         digests[rung] = v.extra["record_sha256"]
     assert digests["process"] == digests["zenoh"]
+
+
+def test_bad_input_is_found_before_any_run(tmp_path):
+    bad = tmp_path / "badch.toml"
+    bad.write_text('[scenario]\nduration = 1\n[[measurements]]\nname = "x"\nfrom = "max(plant.F_nope)"\nhigh = 1\n')
+    r = bench("run", bad, "--out", tmp_path / "a")
+    assert r.returncode == 2 and "plant.F_nope" in r.stderr and str(bad) in r.stderr
+    assert not (tmp_path / "a").exists()                  # no half-written run folder
+    r = bench("run-suite", "dither-2", bad, "--out", tmp_path / "s", "--junit", tmp_path / "j.xml")
+    assert r.returncode == 2 and "plant.F_nope" in r.stderr
+    assert not (tmp_path / "s").exists()                  # dither-2 did not run first
+    for args, what in ((["--set", "scenario.duration=0.001"], "shorter than one frame"),
+                       (["--set", "scenario.name=../x"], "names the run's folder"),
+                       (["--firmware", "sil:"], "takes no argument"),
+                       (["--viewer", "--web-port", "9000"], "--web-port is for --serve")):
+        r = bench("run", "position-step-10", *args, "--out", tmp_path / "b")
+        assert r.returncode == 2 and what in r.stderr, (args, r.stderr)
+
+
+def test_a_run_never_writes_over_its_own_scenario(tmp_path):
+    v = run_scenario(load_scenario("position-step-10", SHORT), "sil", tmp_path / "r", record=False)
+    src = tmp_path / "r" / "scenario.toml"
+    before = src.read_text()
+    r = bench("run", src, "--set", "scenario.duration=0.5", "--out", tmp_path / "r")
+    assert r.returncode == 2 and "over its input" in r.stderr
+    assert src.read_text() == before

@@ -57,13 +57,8 @@ class Loop:
         self.faults = sorted(firmware_faults or [], key=lambda f: f.start)
         self.progress = progress
         self.answers = AnswerCounts()
-        units, choices = _units_and_choices(side)
-        self.record = RunRecord(units, choices)
-        self.record.declare("plant", side.output_names)
-        self.record.declare("sensors", codec.signals("sensors"))
-        self.record.declare("actuators", (*ACTUATOR_FIELDS, "answered"))
-        self.telemetry_names = tuple(codec.signals("telemetry"))
-        self.record.declare("telemetry", self.telemetry_names)
+        self.record = empty_record(side.output_names, side.plant.variables)
+        self.telemetry_names = self.record.group_names("telemetry")
         self._telemetry: dict[int, tuple] = {}
         self._sensor_names = self.record.group_names("sensors")
         # Where a frame's wall time goes (s, summed over the run); the firmware's own time is
@@ -261,10 +256,10 @@ class Loop:
         bench_s = k * self.cfg.frame_dt
         self.record.scalars.update({f"answers.{n}": float(v) for n, v in self.answers.to_json().items()})
         self.record.scalars["run.bench_s"] = bench_s
-        late = self.record.timing.get("tick_lateness_s")
-        if late:   # real time: how far behind the clock the bench ran (for measurements)
-            self.record.scalars["run.max_tick_lateness_s"] = float(max(late))
-            self.record.scalars["run.p99_tick_lateness_s"] = float(np.percentile(late, 99))
+        late = self.record.timing.get("tick_lateness_s")   # real time: how far behind the clock
+        self.record.scalars["run.max_tick_lateness_s"] = float(max(late)) if late else float("nan")
+        self.record.scalars["run.p99_tick_lateness_s"] = \
+            float(np.percentile(late, 99)) if late else float("nan")
         self.record.scalars["run.lost"] = float(lost)
         if lost:
             self._event(bench_s, "run_failed", reason=reason)
@@ -466,16 +461,25 @@ def _has_choices() -> bool:
         return False
 
 
-def _units_and_choices(side: PlantSide):
-    units = {}
-    for n in side.output_names:
-        var = side.plant.variables.get(n)
-        units[f"plant.{n}"] = (getattr(var, "unit", "") or "") if var is not None else ""
+# The run's counters (RunRecord.scalars) a measurement may name, known before the run.
+RUN_SCALARS = ("answers.answered", "answers.late", "answers.missing", "answers.duplicated",
+               "answers.out_of_order", "answers.unexpected", "run.bench_s", "run.lost",
+               "run.max_tick_lateness_s", "run.p99_tick_lateness_s")
+
+
+def empty_record(output_names, variables) -> RunRecord:
+    """A record with every channel declared (and its unit and named values), no rows yet: what
+    the loop fills, and what a scenario's measurements are checked against before a run."""
+    units = {f"plant.{n}": (getattr(variables.get(n), "unit", "") or "") for n in output_names}
     for name in codec.KIND_MESSAGES["telemetry"]:
         for sig in codec.MESSAGES[name][4]:
             units[f"telemetry.{sig[0]}"] = sig[1].replace("N.m", "N m")
-    units["actuators.motor_duty"] = ""
     choices = {}
     if _has_choices():
         choices["telemetry.fsm_state"] = codec.choices("TELEM_STATE", "fsm_state")
-    return units, choices
+    rec = RunRecord(units, choices)
+    rec.declare("plant", output_names)
+    rec.declare("sensors", codec.signals("sensors"))
+    rec.declare("actuators", (*ACTUATOR_FIELDS, "answered"))
+    rec.declare("telemetry", tuple(codec.signals("telemetry")))
+    return rec

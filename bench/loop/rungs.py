@@ -67,6 +67,18 @@ def _set_args(config: dict) -> list[str]:
     return out
 
 
+def _spawn(cmd: list[str], err: Path, env=None) -> subprocess.Popen:
+    with open(err, "wb") as fh:
+        return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=fh, env=env)
+
+
+def _reap(proc: subprocess.Popen | None) -> None:
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait(5)
+
+
 def _open_process(arg, config, workdir, faults) -> FirmwareLink:
     from bench.firmware import firmware_paths
     from bench.transports import open_transport
@@ -74,17 +86,18 @@ def _open_process(arg, config, workdir, faults) -> FirmwareLink:
 
     program = firmware_paths()["brachiator_fw"]
     pty = LinkedPty(relay=PTY_RELAY)
-    err = Path(workdir) / "firmware.stderr"
-    with open(err, "wb") as fh:
-        proc = subprocess.Popen([str(program), "--port", pty.a_path, *_set_args(config)],
-                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh)
-    try:
+    proc = t = None
+    try:   # nothing is left running or open if any step fails
+        err = Path(workdir) / "firmware.stderr"
+        proc = _spawn([str(program), "--port", pty.a_path, *_set_args(config)], err)
         t = open_transport("serial", role="bench", port=pty.b_path)
-    except Exception:
-        proc.kill()
+        link = TransportLink("process", _wrap_faults(t, faults), proc, err)
+    except BaseException:
+        _reap(proc)
+        if t is not None:
+            t.close()
         pty.close()
         raise
-    link = TransportLink("process", _wrap_faults(t, faults), proc, err)
     _close_also(link, pty)
     return link
 
@@ -95,13 +108,16 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     t = open_transport("zenoh", role="bench", endpoint=endpoint, mode="listen")
-    err = Path(workdir) / "firmware.stderr"
-    with open(err, "wb") as fh:
-        proc = subprocess.Popen([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint",
-                                 endpoint, *_set_args(config)],
-                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh,
-                                env=_child_env())
-    return TransportLink("zenoh", _wrap_faults(t, faults), proc, err)
+    proc = None
+    try:
+        err = Path(workdir) / "firmware.stderr"
+        proc = _spawn([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint", endpoint,
+                       *_set_args(config)], err, env=_child_env())
+        return TransportLink("zenoh", _wrap_faults(t, faults), proc, err)
+    except BaseException:
+        _reap(proc)
+        t.close()
+        raise
 
 
 def _open_serial(arg, config, workdir, faults) -> FirmwareLink:
@@ -153,7 +169,7 @@ RUNGS: dict[str, Rung] = {r.name: r for r in (
 
 
 def parse_rung(spec: str) -> tuple[Rung, str]:
-    name, _, arg = spec.partition(":")
+    name, sep, arg = spec.partition(":")
     rung = RUNGS.get(name)
     if rung is None:
         import difflib
@@ -163,9 +179,9 @@ def parse_rung(spec: str) -> tuple[Rung, str]:
                         + ", ".join(("serial:PORT" if r.name == "serial" else
                                      "can:INTERFACE[:CHANNEL]" if r.name == "can" else r.name)
                                     for r in RUNGS.values()))
-    if rung.takes_argument and not arg:
-        rung.open(arg, {}, ".", None)  # raises the rung's own message
-    if not rung.takes_argument and arg:
+    if rung.takes_argument and not arg.strip(":"):
+        raise RungError(f"--firmware {spec!r}: {rung.help}")
+    if not rung.takes_argument and sep:
         raise RungError(f"--firmware {spec!r}: {name} takes no argument")
     return rung, arg
 
@@ -174,9 +190,6 @@ def open_rung(spec: str, firmware_config: dict, workdir, transport_faults=None, 
               seed: int = 0) -> FirmwareLink:
     """The link to the firmware at rung `spec`; `transport_faults` (parsed) act on its transport
     on their bench-time windows read from `clock`."""
-    rung, arg = parse_rung(spec)
-    if transport_faults and not rung.takes_argument and rung.name == "sil":
-        raise RungError("transport faults need a transport: the sil rung has none (use process, "
-                        "zenoh, serial:PORT or can:...)")
+    rung, arg = parse_rung(spec)   # (bench.loop.runner.preflight checks faults against it)
     faults = (list(transport_faults or ()), clock, seed)
     return rung.open(arg, _firmware_config(firmware_config), workdir, faults)

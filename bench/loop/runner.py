@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
+from bench.errors import RunFailure, UserInputError
 from bench.files import make_dir, write_text
 from bench.loop.engine import BenchClock, FirmwareFault, Loop, LoopConfig
 from bench.loop.plant_side import PlantSide
@@ -22,6 +23,9 @@ from bench.verdict import Verdict, evaluate
 
 FIRMWARE_MODES = {"brachiate": 0, "position": 1, "idle": 2}
 SCENARIO_FILE = "scenario.toml"
+# What a run writes into its folder (a command must not write over its own input there).
+RUN_FILES = (SCENARIO_FILE, "verdict.json", "junit.xml", "record.npz", "timing.npz",
+             "events.jsonl", "run.mcap", "run.rrd", "firmware.stderr")
 
 
 def preactuation_lead(plant: dict, frame_rate: float) -> float:
@@ -82,12 +86,8 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
     """
     from bench.plant import Plant, default_fmu_path, parameter_defaults
 
-    rung_def, _ = parse_rung(rung)
+    preflight(scn, rung)
     fw_faults, link_faults = _split_faults(scn.faults)
-    if fw_faults and not rung_def.owns_process:
-        from bench.loop.rungs import RungError
-        raise RungError(f"{', '.join(sorted({f.kind for f in fw_faults}))}: the bench can kill or "
-                        f"freeze only a firmware whose process it owns (process, zenoh), not {rung}")
     out_dir = make_dir(out_dir)
     write_text(out_dir / SCENARIO_FILE, scn.to_toml())
     cfg = _loop_config(scn, realtime, loop_options)
@@ -119,15 +119,56 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
         raise
     finally:
         plant.close()
-    result.record.save(out_dir)
-    verdict = _judge(scn, rung, result, plant_events, cfg, wall0)
-    verdict.write(out_dir)
-    for sink in sinks:
-        try:
-            sink.verdict(verdict.to_json())
-        finally:
-            sink.close()
+    try:
+        result.record.save(out_dir)
+        verdict = _judge(scn, rung, result, plant_events, cfg, wall0)
+        closing = None
+        for sink in sinks:   # every sink gets the verdict and is closed, whatever fails
+            try:
+                sink.verdict(verdict.to_json())
+                sink.close()
+            except Exception as exc:  # noqa: BLE001 - reported as the run's failure below
+                closing = closing or f"{getattr(sink, 'name', type(sink).__name__)}: {exc}"
+                _close_quietly(sink)
+        if closing and not verdict.run_failed:   # an archive that did not close is no pass
+            verdict.run_failed, verdict.reason = True, f"run stopped: {closing}"
+        verdict.write(out_dir)
+    except OSError as exc:
+        for sink in sinks:
+            _close_quietly(sink)
+        raise RunFailure(f"{out_dir}: cannot write the run folder: "
+                         f"{exc.strerror or exc}") from None
     return verdict
+
+
+def preflight(scn, rung: str) -> None:
+    """What can be checked before a run, so a typo costs no run (and no half-written folder): the
+    rung, the faults it can do, and every measurement's channels, units and named values."""
+    from bench.loop.engine import RUN_SCALARS, empty_record
+    from bench.loop.rungs import RungError
+    from bench.plant import plant_variables
+    from bench.verdict.measurements import check, resolve_equals
+    rung_def, _ = parse_rung(rung)
+    fw_faults, link_faults = _split_faults(scn.faults)
+    where = f"{scn.path}: " if scn.path else ""
+    if fw_faults and not rung_def.owns_process:
+        raise RungError(f"{where}{', '.join(sorted({f.kind for f in fw_faults}))}: the bench can "
+                        f"kill or freeze only a firmware whose process it owns (process, zenoh), "
+                        f"not {rung}")
+    if link_faults and rung_def.name == "sil":
+        raise RungError(f"{where}{', '.join(sorted({f.kind for f in link_faults}))}: transport "
+                        f"faults need a transport; the sil rung has none (use process, zenoh, "
+                        f"serial:PORT or can:...)")
+    variables = plant_variables()
+    rec = empty_record([n for n, v in variables.items() if v.causality == "output"], variables)
+    rec.scalars = {k: 0.0 for k in RUN_SCALARS}
+    for i, m in enumerate(scn.measurements):
+        try:
+            check(m, rec, f"measurements[{i}] ({m.name})")
+            if isinstance(m.equals, str):
+                resolve_equals(m, rec)
+        except UserInputError as exc:
+            raise type(exc)(f"{where}{exc}") from None
 
 
 def _loop_config(scn, realtime, loop_options) -> LoopConfig:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -263,7 +264,22 @@ def _resolve(origin: _Origin) -> Scenario:
         ctx.resolved[name] = (section.resolve(raw[name], ctx) if name in raw
                               else section.default(ctx))
     _check_frame_rate(ctx, raw)
+    _check_duration_and_name(ctx)
     return Scenario(values=ctx.resolved, origin=origin, notes=ctx.notes)
+
+
+_RUN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+
+
+def _check_duration_and_name(ctx: Context) -> None:
+    """At least one frame; a name that is one folder name (run-suite makes a folder of it)."""
+    sc = ctx.resolved["scenario"]
+    if sc["duration"] * sc["frame_rate"] < 1 - 1e-9:
+        raise ctx.error(("scenario", "duration"), f"{sc['duration']:g} s is shorter than one frame "
+                                                  f"({1 / sc['frame_rate']:g} s at {sc['frame_rate']:g} Hz)")
+    if not _RUN_NAME.fullmatch(sc["name"]) or ".." in sc["name"]:
+        raise ctx.error(("scenario", "name"), f"{sc['name']!r}: letters, digits and _ . + - only "
+                                              f"(it names the run's folder)")
 
 
 def _check_top_level(raw: dict, locator: Locator) -> None:

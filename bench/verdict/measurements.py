@@ -219,7 +219,7 @@ def _value(m: Measurement, source: ChannelSource):
     return METRICS[m.metric].fn(t, v, *m.args)
 
 
-def _resolve_equals(m: Measurement, source: ChannelSource):
+def resolve_equals(m: Measurement, source: ChannelSource):
     eq = m.equals
     if isinstance(eq, str):
         choices = getattr(source, "choices", None)
@@ -241,7 +241,7 @@ def evaluate(measurements: list[Measurement], source: ChannelSource) -> list[Mea
         check(m, source, where)
         raw = _value(m, source)
         if m.equals is not None:
-            want, names = _resolve_equals(m, source)
+            want, names = resolve_equals(m, source)
             ok = raw is not None and math.isfinite(float(raw)) and float(raw) == want
             shown = names.get(int(raw), raw) if names and math.isfinite(float(raw)) else raw
             if isinstance(m.equals, bool) and math.isfinite(float(raw)):
