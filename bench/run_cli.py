@@ -163,7 +163,11 @@ def cmd_export(args) -> int:
     archive = args.run_dir / ARCHIVE_FILE
     check_output_file(out, flag="--csv" if args.csv else "--parquet",
                       inputs=[archive, args.run_dir / RECORD_FILE])
-    if archive.is_file():
+    use_archive = archive.is_file()
+    if use_archive and (args.run_dir / RECORD_FILE).is_file():
+        from bench.record import open_archive
+        use_archive = open_archive(archive).complete   # a cut-short archive: the full record
+    if use_archive:
         from bench.record import export
         if args.parquet and out.suffix.lower() != ".parquet":
             raise UserInputError(f"--parquet {out}: give a .parquet file name")
