@@ -28,6 +28,7 @@ from bench.serve import keys as K
 from bench.serve.publisher import Counter, TelemetryPublisher
 from bench.serve.requests import RequestError, parse_payload, parse_set, parse_start
 from bench.transports.options import DEFAULT_ENDPOINT
+from bench.transports.options import endpoint_host, is_all_interfaces
 from bench.transports.zenohlink import make_config
 
 class _StopSwitch:
@@ -49,6 +50,17 @@ def service_config(endpoint: str, config_file: Optional[Path] = None) -> "zenoh.
     except zenoh.ZError as exc:
         raise UserInputError(f"--zenoh-config {config_file}: {exc}") from None
     conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    if "listen" not in Path(config_file).read_text(errors="replace"):
+        # no listen section: Zenoh's own default listens on every interface; here, nowhere
+        conf.insert_json5("listen/endpoints", "[]")
+    listen = json.loads(conf.get_json("listen/endpoints") or "null") or []
+    eps = listen if isinstance(listen, list) else [e for v in listen.values() for e in v]
+    for ep in eps:
+        host = endpoint_host(str(ep))
+        if host is not None and is_all_interfaces(host):
+            raise UserInputError(f"--zenoh-config {config_file}: listen endpoint {ep} is on all "
+                                 f"interfaces; give the lab interface's address")
     return conf
 
 

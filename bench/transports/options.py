@@ -53,14 +53,44 @@ def _key_chunk(v: str) -> Optional[str]:
     return None
 
 
-_ALL_INTERFACES = ("0.0.0.0", "[::]", "::")
+def endpoint_host(v: str) -> Optional[str]:
+    """The host of a Zenoh endpoint `proto/host:port[#...]` (brackets stripped), or None."""
+    _, sep, rest = v.partition("/")
+    if not sep:
+        return None
+    rest = rest.split("#", 1)[0].split("?", 1)[0]
+    if rest.startswith("["):
+        host, _, _ = rest[1:].partition("]")
+        return host
+    host, _, _ = rest.rpartition(":")
+    return host if host or ":" in rest else rest
+
+
+def is_all_interfaces(host: str) -> bool:
+    """True for every spelling of "any address": 0.0.0.0, 0, ::, ::0, ::ffff:0.0.0.0, ..."""
+    import ipaddress
+    import socket
+    if host == "":
+        return True
+    try:
+        ip = ipaddress.ip_address(host.split("%", 1)[0])
+    except ValueError:
+        try:   # the legacy IPv4 forms the resolver also takes ("0", "0.0", "127.1")
+            ip = ipaddress.IPv4Address(socket.inet_aton(host))
+        except OSError:
+            return False   # a host name: resolved by Zenoh, never "any"
+    mapped = getattr(ip, "ipv4_mapped", None)
+    return ip.is_unspecified or bool(mapped and mapped.is_unspecified)
 
 
 def _loopback_endpoint(v: str) -> Optional[str]:
-    if any(f"/{host}:" in v for host in _ALL_INTERFACES):
+    host = endpoint_host(v)
+    if host is None:
+        return f"expected PROTOCOL/HOST:PORT such as {DEFAULT_ENDPOINT}"
+    if is_all_interfaces(host):
         return "refusing an endpoint on all interfaces; give an explicit address such as " \
                f"{DEFAULT_ENDPOINT}"
-    return None if "/" in v else f"expected PROTOCOL/HOST:PORT such as {DEFAULT_ENDPOINT}"
+    return None
 
 
 def _can_interface(v: str) -> Optional[str]:
