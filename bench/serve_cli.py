@@ -44,6 +44,8 @@ def cmd_serve(args) -> int:
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise UserInputError(f"--zenoh-config {args.zenoh_config}: no such file")
     log = None if args.quiet else (lambda line: print(f"bench serve: {line}", file=sys.stderr, flush=True))
+    from bench.files import check_output_dir
+    check_output_dir(args.runs, flag="--runs")   # a bad runs folder: exit 2 now, not per request
     svc = Service(args.endpoint, args.bench_id, args.runs, config_file=args.zenoh_config, log=log)
     signal.signal(signal.SIGTERM, lambda *_: svc.close())
     where = args.zenoh_config or args.endpoint

@@ -27,3 +27,13 @@ def test_a_zenoh_config_without_listen_listens_nowhere(tmp_path):
     bad.write_text('{ listen: { endpoints: ["tcp/[::]:17481"] } }\n')
     with pytest.raises(UserInputError, match="all interfaces"):
         service_config("unused", bad)
+
+
+def test_a_restarted_service_numbers_its_runs_on(tmp_path):
+    from bench.serve.service import _last_run_number
+    runs = tmp_path / "runs"
+    assert _last_run_number(runs) == 0
+    (runs / "r0007-damper").mkdir(parents=True)
+    (runs / "r0002-dither-2").mkdir()
+    (runs / "notes").mkdir()
+    assert _last_run_number(runs) == 7

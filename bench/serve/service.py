@@ -64,6 +64,18 @@ def service_config(endpoint: str, config_file: Optional[Path] = None) -> "zenoh.
     return conf
 
 
+def _last_run_number(runs_dir: Path) -> int:
+    """The highest rNNNN of the run folders already there (a restarted service goes on)."""
+    import re
+    best = 0
+    if runs_dir.is_dir():
+        for p in runs_dir.iterdir():
+            m = re.match(r"r(\d+)-", p.name)
+            if m:
+                best = max(best, int(m.group(1)))
+    return best
+
+
 class Service:
     def __init__(self, endpoint: str = DEFAULT_ENDPOINT, bench_id: str = "default",
                  runs_dir: Path = Path("runs/service"), *, config_file: Optional[Path] = None,
@@ -139,8 +151,8 @@ class Service:
             if self._running():
                 raise RequestError(f"start: run {self.status['run_id']} is running; stop it first")
             req = parse_start(doc, self.settings)
-            self._runs += 1
-            run_id = f"r{self._runs:04d}-{req.scenario.name}"
+            self._runs = max(self._runs, _last_run_number(self.runs_dir)) + 1
+            run_id = f"r{self._runs:04d}-{req.scenario.name}"   # never an earlier run's folder
             out = make_dir(self.runs_dir) / run_id
             self._stop = _StopSwitch()
             self._publisher = TelemetryPublisher(self.put, run_id, req.scenario.frame_rate,
