@@ -185,3 +185,17 @@ def test_the_dashboard_shows_an_imported_robot_log(tmp_path):
     verify = subprocess.run([viewer.rerun_program(), "rrd", "verify", str(rrd)],
                             capture_output=True, text=True, timeout=120)
     assert verify.returncode == 0, verify.stderr
+
+
+def test_a_failed_import_leaves_the_old_archive(tmp_path):
+    import hashlib
+    log, mp, cur, _ = _logs(tmp_path)
+    out = tmp_path / "keep.mcap"
+    import_robot(log, mp, out, current=cur)
+    before = hashlib.md5(out.read_bytes()).hexdigest()
+    bad = tmp_path / "bad_map.toml"
+    bad.write_text(MAPPING.replace("start_s = 0.25", "start_s = nan"))
+    with pytest.raises(MappingError, match="current.start_s"):
+        import_robot(log, bad, out, current=cur)
+    assert hashlib.md5(out.read_bytes()).hexdigest() == before
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".importing")]

@@ -25,6 +25,8 @@ row (t = 0); a message's log_time is that time too (the robot's wall clock is no
 
 from __future__ import annotations
 
+import os
+
 import csv
 import io
 from pathlib import Path
@@ -114,10 +116,17 @@ def load_mapping(path) -> dict:
                 raise err(f"current.{k}", f"unknown key ({', '.join(sorted(allowed))})")
         if not isinstance(cur.get("column"), str) or not cur["column"]:
             raise err("current.column", "required: the export's current column")
+        def number(key, default):
+            v = cur.get(key, default)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v \
+                    or abs(v) == float("inf"):
+                raise err(f"current.{key}", f"must be a finite number, got {v!r}")
+            return float(v)
+        if not isinstance(cur.get("time_column", ""), str):
+            raise err("current.time_column", "must be a column name")
         cur = {"column": cur["column"], "time_column": cur.get("time_column", "") or "",
-               "time_scale": float(cur.get("time_scale", 1.0)),
-               "period_s": float(cur.get("period_s", ESCON_PERIOD_S)),
-               "start_s": float(cur.get("start_s", 0.0)), "scale": float(cur.get("scale", 1.0))}
+               "time_scale": number("time_scale", 1.0), "period_s": number("period_s", ESCON_PERIOD_S),
+               "start_s": number("start_s", 0.0), "scale": number("scale", 1.0)}
         if not cur["period_s"] > 0 or not cur["time_scale"] > 0:
             raise err("current.period_s", "period_s and time_scale must be positive")
     return {"time_column": lg["time_column"], "time_scale": float(scale), "columns": cols,
@@ -218,7 +227,11 @@ def import_robot(log_path, mapping_path, out_path, *, current=None) -> dict:
     choices = {"telemetry.fsm_state": codec.choices("TELEM_STATE", "fsm_state")}
     meta = {"source": "robot", "logger_csv": str(log_path), "mapping": str(mapping_path),
             "current_csv": str(current or ""), "logger_t0": repr(t0)}
-    rec = McapRecorder(out_path, meta, scales=scales, log_time=lambda tb: max(0, int(round(tb * 1e9))))
+    # written beside the target and renamed at the end: a failed import leaves the old file
+    out_path = Path(out_path)
+    tmp = out_path.with_name(f".{out_path.name}.importing")
+    rec = McapRecorder(tmp, meta, scales=scales, log_time=lambda tb: max(0, int(round(tb * 1e9))))
+    ok = False
     try:
         rec.start(layout, units, choices)
         mats = {g: np.column_stack([v for _, v in groups[g]]) for g in order}
@@ -230,8 +243,13 @@ def import_robot(log_path, mapping_path, out_path, *, current=None) -> dict:
         for tb, _, g, i in events:
             row = [float(cur[1][i])] if g == CURRENT_GROUP else mats[g][i].tolist()
             rec.row(g, float(t[i]) if g != CURRENT_GROUP else tb, row)
+        ok = True
     finally:
         rec.close()
+        if ok:
+            os.replace(tmp, out_path)
+        else:
+            tmp.unlink(missing_ok=True)
     return {"out": str(out_path), "rows": int(len(t)), "groups": order,
             "current_samples": 0 if cur is None else int(len(cur[0])), "duration_s": float(t[-1])}
 
