@@ -34,8 +34,9 @@ def cmd_replay(args) -> int:
 
     parse_rung(args.firmware)
     if args.json:
+        from bench.loop.runner import RUN_FILES   # every file of the run folder is an input
         check_output_file(args.json, flag="--json",
-                          inputs=[args.run_dir / ARCHIVE_FILE, args.run_dir / RECORD_FILE])
+                          inputs=[args.run_dir / n for n in (*RUN_FILES, ARCHIVE_FILE, RECORD_FILE)])
     kinds = ("actuators", "telemetry") if args.telemetry else ("actuators",)
     result = replay(args.run_dir, args.firmware, args.set, kinds=kinds)
     if args.json:

@@ -161,23 +161,23 @@ def cmd_export(args) -> int:
     from bench.loop.runner import ARCHIVE_FILE
     out = args.csv or args.parquet
     archive = args.run_dir / ARCHIVE_FILE
-    check_output_file(out, flag="--csv" if args.csv else "--parquet",
-                      inputs=[archive, args.run_dir / RECORD_FILE])
+    from bench.loop.runner import RUN_FILES
+    flag, suffix = ("--csv", ".csv") if args.csv else ("--parquet", ".parquet")
+    if out.suffix.lower() != suffix:
+        raise UserInputError(f"{flag} {out}: give a {suffix} file name")
+    check_output_file(out, flag=flag, inputs=[args.run_dir / n for n in RUN_FILES])
     use_archive = archive.is_file()
     if use_archive and (args.run_dir / RECORD_FILE).is_file():
         from bench.record import open_archive
         use_archive = open_archive(archive).complete   # a cut-short archive: the full record
     if use_archive:
         from bench.record import export
-        if args.parquet and out.suffix.lower() != ".parquet":
-            raise UserInputError(f"--parquet {out}: give a .parquet file name")
-        if args.csv and out.suffix.lower() != ".csv":
-            raise UserInputError(f"--csv {out}: give a .csv file name")
         export(archive, args.channel, out)
     else:
         if args.parquet:
-            raise UserInputError(f"{args.run_dir}: no {ARCHIVE_FILE}; Parquet is written from the "
-                                 "archive (runs record one unless recording was off)")
+            why = "is cut short (`bench record recover` it)" if archive.is_file() else "is missing"
+            raise UserInputError(f"{args.run_dir}: its {ARCHIVE_FILE} {why}; Parquet is written "
+                                 "from the archive")
         rec = RunRecord.load(args.run_dir)
         if args.channel not in rec.groups():
             raise UserInputError(f"--channel {args.channel}: not in {args.run_dir} (it has "
