@@ -98,7 +98,7 @@ def _atomic_write(path: Path, write) -> Path:
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; an output is an ordinary file
+        ordinary_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -113,6 +113,11 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def ordinary_mode(path) -> None:
+    """mkstemp makes 0600; an output is an ordinary file (0666 less the umask)."""
+    os.chmod(path, 0o666 & ~_umask())
 
 
 def write_text(path, text: str) -> Path:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.errors import UserInputError
-from bench.files import write_text
+from bench.files import ordinary_mode, write_text
 
 GROUPS = ("plant", "sensors", "actuators", "telemetry")
 DIRECTIONS = {"to_firmware": 0, "from_firmware": 1}
@@ -172,7 +172,10 @@ class RunRecord:
                 data = {k: z[k] for k in z.files}
         except (OSError, ValueError) as exc:
             raise RecordError(f"{path}: unreadable record: {exc}") from None
-        meta = json.loads(bytes(data.pop("meta")).decode())
+        try:
+            meta = json.loads(bytes(data.pop("meta")).decode())
+        except (KeyError, ValueError, UnicodeDecodeError) as exc:
+            raise RecordError(f"{path}: not a bench record (its metadata: {exc})") from None
         rec = cls(meta.get("units"), {k: {int(c): n for c, n in v.items()}
                                       for k, v in meta.get("choices", {}).items()})
         rec.scalars = meta.get("scalars", {})
@@ -189,7 +192,10 @@ class RunRecord:
         rec.frames_bytes = [blob[offs[i]:offs[i + 1]] for i in range(len(lens))]
         ev = run_dir / EVENTS_FILE
         if ev.is_file():
-            rec.events = [json.loads(line) for line in ev.read_text().splitlines() if line.strip()]
+            try:
+                rec.events = [json.loads(line) for line in ev.read_text().splitlines() if line.strip()]
+            except (ValueError, UnicodeDecodeError) as exc:
+                raise RecordError(f"{ev}: not an events file ({exc})") from None
         tf = run_dir / TIMING_FILE
         if tf.is_file():
             with np.load(tf, allow_pickle=False) as z:
@@ -213,9 +219,7 @@ def _atomic_npz(path: Path, arrays: dict) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, **arrays)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
+        ordinary_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

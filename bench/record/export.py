@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bench.errors import UserInputError
-from bench.files import check_output_file, write_csv
+from bench.files import check_output_file, ordinary_mode, write_csv
 from bench.record.reader import open_archive
 
 SUFFIXES = (".csv", ".parquet")
@@ -46,6 +46,7 @@ def _write_parquet(path: Path, t, cols, units, meta) -> Path:
     os.close(fd)
     try:
         pq.write_table(table, tmp)
+        ordinary_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
-from bench.files import check_output_file
+from bench.files import check_output_file, ordinary_mode
 from bench.record.reader import scan
 
 RECOVERED = "bench.recovered"
@@ -45,6 +45,7 @@ def recover(in_path, out_path) -> dict:
             w.finish()
             fh.flush()
             os.fsync(fh.fileno())
+        ordinary_mode(tmp)
         os.replace(tmp, out_path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
