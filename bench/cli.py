@@ -42,7 +42,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum, frame):
+    """SIGTERM and SIGHUP unwind like Ctrl-C, so every `finally` runs: viewers, firmware
+    processes, Zenoh sessions and archives are closed, not orphaned."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, _terminate)
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
