@@ -145,7 +145,10 @@ class Archive:
         md = s["metadata"]
         self.metadata: dict[str, str] = md.get(RUN, {})
         lay = md.get(LAYOUT, {})
-        self.layout = {k: json.loads(v) for k, v in lay.items()}
+        try:
+            self.layout = {k: json.loads(v) for k, v in lay.items()}
+        except ValueError as exc:
+            raise ArchiveError(f"{self.path}: its layout metadata is damaged ({exc})") from None
         self.result = {k: _maybe_json(v) for k, v in md.get(RESULT, {}).items()}
         self.verdict = {k: _maybe_json(v) for k, v in md.get(VERDICT, {}).items()} or None
         self._topics = s["topics"]
@@ -154,12 +157,16 @@ class Archive:
         for topic, tp in self._topics.items():
             if topic in (S.WIRE_TOPIC, S.EVENTS_TOPIC) or tp.schema is None:
                 continue
-            schema = json.loads(tp.schema.data)
-            g = S.topic_group(topic)
-            names = S.schema_signals(schema)
+            try:   # a channel this bench did not write, or damaged metadata: say so, once
+                schema = json.loads(tp.schema.data)
+                g = S.topic_group(topic)
+                names = S.schema_signals(schema)
+                units = {n: schema["properties"][n].get("description", "") for n in names}
+            except (ValueError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
+                raise ArchiveError(f"{self.path}: {topic}: not a bench archive channel "
+                                   f"({type(exc).__name__}: {exc})") from None
             self._names[g] = names
-            for n in names:
-                unit = schema["properties"][n].get("description", "")
+            for n, unit in units.items():
                 self.units[f"{g}.{n}"] = unit
         self._cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -182,8 +189,12 @@ class Archive:
             data = self._topics[S.group_topic(group)].data
             t = np.empty(len(data))
             m = np.empty((len(data), len(names)))
-            for i, d in enumerate(data):
-                t[i], m[i] = S.decode_row(d, names)
+            try:
+                for i, d in enumerate(data):
+                    t[i], m[i] = S.decode_row(d, names)
+            except (ValueError, UnicodeDecodeError, KeyError, TypeError) as exc:
+                raise ArchiveError(f"{self.path}: {group} row {i} is damaged "
+                                   f"({type(exc).__name__}: {exc})") from None
             self._cache[group] = (t, m)
         return self._cache[group]
 
