@@ -63,6 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `bench ... | head`: the reader left; not an error of ours
         sys.stderr.close()
         return 0
+    except OSError as exc:   # a disk, a device or a file system that failed under the work
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"bench: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("bench: interrupted", file=sys.stderr)
         return 130
