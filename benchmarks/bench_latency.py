@@ -44,7 +44,7 @@ from bench.transports.echo import BARE_ZENOH_KEYS  # noqa: E402
 from bench.transports.linktest import (EchoProcess, echo_command, free_tcp_port,  # noqa: E402
                                        run_link_test, sensor_frame)
 from bench.transports.pty import LinkedPty  # noqa: E402
-from bench.transports.zenohlink import make_config  # noqa: E402
+from bench.transports.zenohlink import open_session  # noqa: E402
 from protocols.frames import pack  # noqa: E402
 from protocols.serial_framing import encode_packet  # noqa: E402
 
@@ -205,8 +205,8 @@ def protocol_serial(link: LinkedPty, n: int, rate: float) -> tuple[Run, Run]:
 
 def bare_zenoh(n: int, rate: float, size: int) -> tuple[Run, Run]:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    # make_config: explicit loopback endpoints, multicast scouting and gossip off
-    session = zenoh.open(make_config([endpoint], []))
+    # open_session: explicit loopback endpoints, multicast scouting and gossip off
+    session = open_session([endpoint], [])
     echo = EchoProcess(echo_command("zenoh", {"endpoint": endpoint, "mode": "connect"},
                                     bare=True))
     received: dict = {}

@@ -16,7 +16,6 @@ Figures are medians over rounds; a markdown table is printed (docs/PERFORMANCE.m
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import tempfile
@@ -101,9 +100,9 @@ def bare_zenoh_rate(n: int) -> float:
     from bench.transports.echo import BARE_ZENOH_KEYS
     from bench.transports.linktest import EchoProcess, echo_command
     from bench.transports.options import free_tcp_port
-    from bench.transports.zenohlink import make_config
+    from bench.transports.zenohlink import open_session
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    session = zenoh.open(make_config([endpoint], []))
+    session = open_session([endpoint], [])
     echo = EchoProcess(echo_command("zenoh", {"endpoint": endpoint, "mode": "connect"}, bare=True))
     got = threading.Event()
     pub = session.declare_publisher(BARE_ZENOH_KEYS[0], congestion_control=zenoh.CongestionControl.BLOCK,

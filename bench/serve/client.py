@@ -7,7 +7,7 @@
 
 An error reply raises ServiceError with the service's message; no reply within the timeout
 raises ServiceTimeout. The session connects to the service's endpoint (peer mode, scouting and
-gossip off, bench.transports.zenohlink.make_config).
+gossip off, bench.transports.zenohlink.open_session).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import zenoh
 from bench.errors import RunFailure
 from bench.serve import keys as K
 from bench.transports.options import DEFAULT_ENDPOINT
-from bench.transports.zenohlink import make_config
+from bench.transports.zenohlink import open_session
 
 
 class ServiceError(RunFailure):
@@ -36,7 +36,7 @@ class ServiceClient:
     def __init__(self, endpoint: str = DEFAULT_ENDPOINT, bench_id: str = "default",
                  connect_timeout: float = 5.0):
         self.bench_id = bench_id
-        self.session = zenoh.open(make_config([], [endpoint]))
+        self.session = open_session([], [endpoint])
         self._subs: list = []
         deadline = time.monotonic() + connect_timeout
         while not list(self.session.info.peers_zid()):

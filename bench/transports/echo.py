@@ -76,12 +76,12 @@ def echo_bare_zenoh(args, opts) -> int:
 
     import zenoh
 
-    from bench.transports.zenohlink import make_config
+    from bench.transports.zenohlink import open_session
 
     endpoint = opts.endpoint or DEFAULT_ENDPOINT
     listen = opts.mode == "listen"
-    # make_config: explicit loopback endpoints, multicast scouting and gossip off
-    session = zenoh.open(make_config([endpoint] if listen else [], [] if listen else [endpoint]))
+    # open_session: explicit loopback endpoints, multicast scouting and gossip off
+    session = open_session([endpoint] if listen else [], [] if listen else [endpoint])
     pub = session.declare_publisher(BARE_ZENOH_KEYS[1],
                                     congestion_control=zenoh.CongestionControl.BLOCK, express=True)
     seen = threading.Event()

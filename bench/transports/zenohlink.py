@@ -27,7 +27,7 @@ from typing import Optional
 
 import zenoh
 
-from bench.transports.base import (Frame, Msg, PayloadTransport, TransportIOError,
+from bench.transports.base import (Frame, PayloadTransport, TransportIOError,
                                    TransportOpenError, other_role)
 from bench.transports.options import DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT, \
     ZenohOptions, _loopback_endpoint, resolve
@@ -36,6 +36,12 @@ KINDS = ("sensors", "actuators", "telemetry", "control")
 
 def key_for(bench_id: str, kind: str, sender: str) -> str:
     return f"{KEY_ROOT}/{bench_id}/{kind}/{sender}"
+
+
+def open_session(listen: list[str], connect: list[str]) -> "zenoh.Session":
+    """A Zenoh session on make_config: explicit loopback endpoints, multicast scouting and
+    gossip off. Every session the bench, its tools and benchmarks open goes through here."""
+    return zenoh.open(make_config(listen, connect))
 
 
 def make_config(listen: list[str], connect: list[str]) -> "zenoh.Config":
@@ -74,7 +80,7 @@ class ZenohTransport(PayloadTransport):
         self.endpoint, self.mode, self.bench_id = endpoint, mode, bench_id
         listen, connect = ([endpoint], []) if mode == "listen" else ([], [endpoint])
         try:
-            self._session = zenoh.open(make_config(listen, connect))
+            self._session = open_session(listen, connect)
         except zenoh.ZError as exc:
             raise TransportOpenError(f"zenoh: cannot open a session ({mode} {endpoint}): "
                                      f"{exc}") from None
