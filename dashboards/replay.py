@@ -22,9 +22,9 @@ def log_run(run_dir, out=None, **listener_options) -> Path:
     """Write the run's .rrd (default DIR/run.rrd; never over its inputs) and return its path.
     Extra keywords go to RerunListener (spawn=, serve=, web_port=, ...)."""
     from bench.files import check_output_file
-    from bench.loop.record import RunRecord
+    from bench.record import load_run
     run_dir = Path(run_dir)
-    rec = RunRecord.load(run_dir)        # RecordError (exit 2) when it is not a run folder
+    rec = load_run(run_dir)              # RecordError (exit 2) when it is not a run folder
     out = Path(out) if out is not None else run_dir / RRD_FILE
     inputs = [run_dir / n for n in ("record.npz", "events.jsonl", "verdict.json", "scenario.toml")]
     check_output_file(out, flag="--out", inputs=[p for p in inputs if p.exists()])

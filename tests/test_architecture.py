@@ -1,5 +1,5 @@
-"""The module map's rules: no import cycles in bench/ (module-level imports, packages included),
-and no library module imports the CLI layer."""
+"""The module map's rules: no import cycles in bench/ (any import, in functions too, packages
+included), and no library module imports the CLI layer."""
 
 import ast
 from pathlib import Path
@@ -22,17 +22,16 @@ def modules() -> dict[str, Path]:
 
 
 def _top_level_imports(tree: ast.Module):
-    """Import nodes executed at import time (module body, and if/try blocks in it)."""
-    stack = list(tree.body)
+    """Every import the module can execute, inside functions too (a lazy import still ties the
+    two modules together); annotation-only imports under `if TYPE_CHECKING:` never run."""
+    stack = [tree]
     while stack:
         node = stack.pop()
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            continue
         if isinstance(node, (ast.Import, ast.ImportFrom)):
             yield node
-        elif isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            continue  # annotations only: never executed
-        elif isinstance(node, (ast.If, ast.Try)):
-            stack.extend(node.body + node.orelse + getattr(node, "finalbody", [])
-                         + [h for x in getattr(node, "handlers", []) for h in x.body])
+        stack.extend(ast.iter_child_nodes(node))
 
 
 def edges(mods: dict[str, Path]) -> dict[str, set[str]]:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.loop.record import RunRecord
+from bench.record import load_run
 from bench.loop.runner import run_scenario
 from bench.scenario.builtin import load_scenario
 
@@ -29,7 +29,7 @@ def test_the_record_reads_back_from_the_archive_alone(release_run, tmp_path):
     only = tmp_path / "only_mcap"
     only.mkdir()
     shutil.copy(out / "run.mcap", only / "run.mcap")
-    assert RunRecord.load(only).digest() == v.extra["record_sha256"]
+    assert load_run(only).digest() == v.extra["record_sha256"]
 
 
 def test_sysid_fits_friction_from_a_closed_loop_run(release_run, tmp_path):

@@ -173,12 +173,12 @@ def test_the_dashboard_shows_an_imported_robot_log(tmp_path):
     import subprocess
 
     import dashboards
-    from bench.loop.record import RunRecord
+    from bench.record import load_run
     log, mp, cur, x = _logs(tmp_path)
     run = tmp_path / "robot_run"
     run.mkdir()
     import_robot(log, mp, run / "run.mcap", current=cur)
-    rec = RunRecord.load(run)
+    rec = load_run(run)
     assert np.array_equal(rec.channel("sensors.pot_adc")[1], x["pot"])
     rrd = dashboards.log_run(run)
     from dashboards import viewer

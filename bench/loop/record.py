@@ -160,13 +160,9 @@ class RunRecord:
     def load(cls, run_dir) -> "RunRecord":
         run_dir = Path(run_dir)
         path = run_dir / RECORD_FILE
-        if not path.is_file():
-            archive = run_dir / ARCHIVE_FILE
-            if archive.is_file():   # an imported robot log, or a run whose record.npz is gone
-                from bench.record import open_archive
-                return open_archive(archive).to_run_record()
-            raise RecordError(f"{run_dir}: no {RECORD_FILE} nor {ARCHIVE_FILE} (not a run folder, "
-                              f"or the run did not get as far as recording)")
+        if not path.is_file():   # (bench.record.load_run also reads a folder holding only run.mcap)
+            raise RecordError(f"{run_dir}: no {RECORD_FILE} (not a run folder, or the run did not "
+                              f"get as far as recording)")
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}

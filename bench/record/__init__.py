@@ -10,7 +10,7 @@
 """
 
 from bench.record.recorder import McapRecorder
-from bench.record.reader import Archive, ArchiveError, open_archive
+from bench.record.reader import Archive, ArchiveError, load_run, open_archive
 from bench.record.sink import ArchiveWriteError
 
 
@@ -29,5 +29,5 @@ def import_robot(log_path, mapping_path, out_path, current=None):
     return _imp(log_path, mapping_path, out_path, current=current)
 
 
-__all__ = ["McapRecorder", "Archive", "ArchiveError", "ArchiveWriteError", "open_archive",
+__all__ = ["McapRecorder", "Archive", "ArchiveError", "ArchiveWriteError", "load_run", "open_archive",
            "export", "recover", "import_robot"]

@@ -321,3 +321,14 @@ def sysid_table(path, group: str = "sensors"):
     t, m = a._rows(group)
     rows = np.column_stack([t, m]).tolist()
     return ["t", *a.group_names(group)], rows, list(range(1, len(rows) + 1))
+
+
+def load_run(run_dir):
+    """A run folder's record (bench.loop.record.RunRecord): its record.npz, or, in a folder that
+    holds only an archive (an imported robot log, a run whose record.npz is gone), its run.mcap."""
+    from bench.loop.record import ARCHIVE_FILE, RECORD_FILE, RunRecord
+    run_dir = Path(run_dir)
+    archive = run_dir / ARCHIVE_FILE
+    if not (run_dir / RECORD_FILE).is_file() and archive.is_file():
+        return open_archive(archive).to_run_record()
+    return RunRecord.load(run_dir)
