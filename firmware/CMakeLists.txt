@@ -38,9 +38,12 @@ target_include_directories(echo_core PUBLIC echo)
 target_link_libraries(echo_core PUBLIC brp_protocol)
 target_compile_options(echo_core PRIVATE ${STRICT_FLAGS})
 
-# POSIX HAL: a tty or pty in raw mode.
+# POSIX HAL: a tty or pty in raw mode (the port and clock shared by both host firmwares).
+add_library(posix_port STATIC posix/posix_port.c)
+target_include_directories(posix_port PUBLIC posix)
+target_compile_options(posix_port PRIVATE ${STRICT_FLAGS})
 add_executable(echo_posix echo/echo_posix.c)
-target_link_libraries(echo_posix PRIVATE echo_core)
+target_link_libraries(echo_posix PRIVATE echo_core posix_port)
 target_compile_options(echo_posix PRIVATE ${STRICT_FLAGS})
 
 # The core's own test (the only C here that prints): byte-at-a-time feeding, back-pressure,
@@ -86,7 +89,7 @@ target_compile_options(brachiator PRIVATE ${STRICT_FLAGS})
 # POSIX HAL: the protocol over a serial device.
 add_executable(brachiator_fw brachiator/posix/brachiator_posix.c)
 set_target_properties(brachiator_fw PROPERTIES C_STANDARD 11)
-target_link_libraries(brachiator_fw PRIVATE bra_core)
+target_link_libraries(brachiator_fw PRIVATE bra_core posix_port)
 target_compile_options(brachiator_fw PRIVATE ${STRICT_FLAGS})
 
 # The core's own C tests and its per-frame timing benchmark.

@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include "echo_core.h"
+#include "posix_port.h"
 
 static volatile sig_atomic_t stop_signal;
 
@@ -28,18 +29,6 @@ static void on_signal(int sig)
 {
     stop_signal = sig;
 }
-
-static const struct {
-    long baud;
-    speed_t speed;
-} bauds[] = {
-    {9600, B9600},       {19200, B19200},     {38400, B38400},     {57600, B57600},
-    {115200, B115200},   {230400, B230400},   {460800, B460800},   {500000, B500000},
-    {576000, B576000},   {921600, B921600},   {1000000, B1000000}, {1152000, B1152000},
-    {1500000, B1500000}, {2000000, B2000000}, {2500000, B2500000}, {3000000, B3000000},
-    {3500000, B3500000}, {4000000, B4000000},
-};
-#define NBAUDS (sizeof bauds / sizeof bauds[0])
 
 static echo_core_t core; /* static, as on the MCU */
 
@@ -71,65 +60,6 @@ static int fail_usage(const char *msg, const char *arg)
     fprintf(stderr, "echo_posix: error: %s%s%s\n", msg, arg ? ": " : "", arg ? arg : "");
     fprintf(stderr, "try 'echo_posix --help'\n");
     return 2;
-}
-
-static int open_port(const char *path, long baud, int rtscts)
-{
-    struct termios tio;
-    speed_t speed = B0;
-    size_t i;
-    int fd;
-    for (i = 0; i < NBAUDS; i++)
-        if (bauds[i].baud == baud)
-            speed = bauds[i].speed;
-    if (speed == B0) {
-        fprintf(stderr, "echo_posix: error: --baud %ld is not a supported rate; rates are:", baud);
-        for (i = 0; i < NBAUDS; i++)
-            fprintf(stderr, " %ld", bauds[i].baud);
-        fprintf(stderr, "\n");
-        return -1;
-    }
-    /* O_NONBLOCK so that open() does not wait for carrier on a modem-control line; blocking
-     * again once CLOCAL is set */
-    fd = open(path, O_RDWR | O_NOCTTY | O_CLOEXEC | O_NONBLOCK);
-    if (fd < 0) {
-        fprintf(stderr, "echo_posix: error: cannot open %s: %s\n", path, strerror(errno));
-        return -1;
-    }
-    if (tcgetattr(fd, &tio) != 0) {
-        fprintf(stderr, "echo_posix: error: %s is not a tty: %s\n", path, strerror(errno));
-        close(fd);
-        return -1;
-    }
-    cfmakeraw(&tio); /* no echo, no CR/LF translation, no XON/XOFF, 8N1 */
-    tio.c_cflag |= CLOCAL | CREAD;
-    if (rtscts)
-        tio.c_cflag |= CRTSCTS;
-    else
-        tio.c_cflag &= (tcflag_t)~CRTSCTS;
-    tio.c_cc[VMIN] = 1;
-    tio.c_cc[VTIME] = 0;
-    if (cfsetispeed(&tio, speed) != 0 || cfsetospeed(&tio, speed) != 0 ||
-        tcsetattr(fd, TCSANOW, &tio) != 0) {
-        fprintf(stderr, "echo_posix: error: cannot configure %s at %ld baud: %s\n", path, baud,
-                strerror(errno));
-        close(fd);
-        return -1;
-    }
-    if (fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) & ~O_NONBLOCK) != 0) {
-        fprintf(stderr, "echo_posix: error: %s: %s\n", path, strerror(errno));
-        close(fd);
-        return -1;
-    }
-    tcflush(fd, TCIOFLUSH); /* drop what arrived before we were ready, as pyserial does */
-    return fd;
-}
-
-static double now_s(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
 static void print_stats(FILE *f, const echo_core_t *c)
@@ -171,7 +101,7 @@ static int drain(int fd)
 static int run(int fd, const char *path, double idle_exit)
 {
     uint8_t buf[4096];
-    double last_rx = now_s();
+    double last_rx = posix_now_s();
     int hung_up = 0;
     while (!stop_signal) {
         struct pollfd pfd = {fd, POLLIN, 0};
@@ -185,7 +115,7 @@ static int run(int fd, const char *path, double idle_exit)
             return 1;
         }
         if (rc == 0 || !(pfd.revents & (POLLIN | POLLHUP | POLLERR))) {
-            if (idle_exit > 0 && now_s() - last_rx > idle_exit)
+            if (idle_exit > 0 && posix_now_s() - last_rx > idle_exit)
                 return 0;
             continue;
         }
@@ -197,7 +127,7 @@ static int run(int fd, const char *path, double idle_exit)
                 fprintf(stderr, "echo_posix: %s hung up; waiting\n", path);
             hung_up = 1;
             usleep(100000);
-            if (idle_exit > 0 && now_s() - last_rx > idle_exit)
+            if (idle_exit > 0 && posix_now_s() - last_rx > idle_exit)
                 return 0;
             continue;
         }
@@ -207,7 +137,7 @@ static int run(int fd, const char *path, double idle_exit)
             return 1;
         }
         hung_up = 0;
-        last_rx = now_s();
+        last_rx = posix_now_s();
         while (off < (size_t)got) {
             off += echo_core_feed(&core, buf + off, (size_t)got - off);
             if (drain(fd) != 0) {
@@ -274,7 +204,7 @@ int main(int argc, char **argv)
     sigaction(SIGTERM, &sa, NULL);
 
     echo_core_init(&core, validate);
-    fd = open_port(port, baud, rtscts);
+    fd = posix_open_port("echo_posix", port, baud, rtscts);
     if (fd < 0)
         return 2;
     fprintf(stderr, "echo_posix: ready on %s at %ld baud%s\n", port, baud,

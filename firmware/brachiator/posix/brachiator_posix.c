@@ -23,24 +23,13 @@
 #include <unistd.h>
 
 #include "bra_fw.h"
+#include "posix_port.h"
 
 static volatile sig_atomic_t stop_signal;
 static void on_signal(int sig) { stop_signal = sig; }
 
 static bra_fw_t fw; /* static, as on the MCU */
 static bra_config_t cfg;
-
-static const struct {
-    long baud;
-    speed_t speed;
-} bauds[] = {
-    {9600, B9600},       {19200, B19200},     {38400, B38400},     {57600, B57600},
-    {115200, B115200},   {230400, B230400},   {460800, B460800},   {500000, B500000},
-    {576000, B576000},   {921600, B921600},   {1000000, B1000000}, {1152000, B1152000},
-    {1500000, B1500000}, {2000000, B2000000}, {2500000, B2500000}, {3000000, B3000000},
-    {3500000, B3500000}, {4000000, B4000000},
-};
-#define NBAUDS (sizeof bauds / sizeof bauds[0])
 
 static struct {
     unsigned long bytes_in, bytes_out, sensor_frames, control_frames, other_frames, bad_frames,
@@ -185,52 +174,6 @@ static void print_config(FILE *out)
     }
 }
 
-static int open_port(const char *path, long baud)
-{
-    struct termios tio;
-    speed_t speed = B0;
-    size_t i;
-    int fd;
-    for (i = 0; i < NBAUDS; i++)
-        if (bauds[i].baud == baud)
-            speed = bauds[i].speed;
-    if (speed == B0) {
-        fprintf(stderr, "brachiator_fw: error: --baud %ld is not a supported rate\n", baud);
-        return -1;
-    }
-    fd = open(path, O_RDWR | O_NOCTTY | O_CLOEXEC | O_NONBLOCK);
-    if (fd < 0) {
-        fprintf(stderr, "brachiator_fw: error: cannot open %s: %s\n", path, strerror(errno));
-        return -1;
-    }
-    if (tcgetattr(fd, &tio) != 0) {
-        fprintf(stderr, "brachiator_fw: error: %s is not a tty: %s\n", path, strerror(errno));
-        close(fd);
-        return -1;
-    }
-    cfmakeraw(&tio);
-    tio.c_cflag |= CLOCAL | CREAD;
-    tio.c_cflag &= (tcflag_t)~CRTSCTS;
-    tio.c_cc[VMIN] = 1;
-    tio.c_cc[VTIME] = 0;
-    if (cfsetispeed(&tio, speed) != 0 || cfsetospeed(&tio, speed) != 0 ||
-        tcsetattr(fd, TCSANOW, &tio) != 0 ||
-        fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) & ~O_NONBLOCK) != 0) {
-        fprintf(stderr, "brachiator_fw: error: cannot configure %s: %s\n", path, strerror(errno));
-        close(fd);
-        return -1;
-    }
-    tcflush(fd, TCIOFLUSH);
-    return fd;
-}
-
-static double now_s(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
-}
-
 static int write_all(int fd, const uint8_t *p, size_t n)
 {
     while (n) {
@@ -282,7 +225,7 @@ static int on_payload(int fd, const uint8_t *p, size_t n, int *realtime, double 
             return 0;
         }
         stats.sensor_frames++;
-        *last_frame = now_s();
+        *last_frame = posix_now_s();
         break;
     case BRP_KIND_CONTROL:
         if (id == BRP_START_ID && n >= 5u)
@@ -305,7 +248,7 @@ static int run(int fd, const char *path, double idle_exit)
 {
     static brp_decoder_t dec;
     uint8_t buf[4096];
-    double last_rx = now_s(), last_frame = now_s();
+    double last_rx = posix_now_s(), last_frame = posix_now_s();
     int realtime = 0, hung_up = 0;
     brp_decoder_init(&dec, 1, (uint8_t)BRP_PROTOCOL_VERSION);
     while (!stop_signal) {
@@ -321,7 +264,7 @@ static int run(int fd, const char *path, double idle_exit)
         if (realtime) { /* wall-clock watchdog: frames stopped coming while running */
             uint8_t out[64];
             size_t out_len;
-            double since = now_s() - last_frame;
+            double since = posix_now_s() - last_frame;
             uint32_t us = since > 4000.0 ? 4000000000u : (uint32_t)(since * 1e6);
             if (bra_fw_idle_wire(&fw, us, out, sizeof out, &out_len) > 0) {
                 stats.watchdog_frames++;
@@ -330,7 +273,7 @@ static int run(int fd, const char *path, double idle_exit)
             }
         }
         if (rc == 0 || !(pfd.revents & (POLLIN | POLLHUP | POLLERR))) {
-            if (idle_exit > 0 && now_s() - last_rx > idle_exit)
+            if (idle_exit > 0 && posix_now_s() - last_rx > idle_exit)
                 return 0;
             continue;
         }
@@ -342,7 +285,7 @@ static int run(int fd, const char *path, double idle_exit)
                 fprintf(stderr, "brachiator_fw: %s hung up; waiting\n", path);
             hung_up = 1;
             usleep(100000);
-            if (idle_exit > 0 && now_s() - last_rx > idle_exit)
+            if (idle_exit > 0 && posix_now_s() - last_rx > idle_exit)
                 return 0;
             continue;
         }
@@ -352,7 +295,7 @@ static int run(int fd, const char *path, double idle_exit)
         }
         hung_up = 0;
         if (got > 0)
-            last_rx = now_s();
+            last_rx = posix_now_s();
         stats.bytes_in += (unsigned long)got;
         for (i = 0; i < got; i++)
             if (brp_decoder_push(&dec, buf[i]) == 1 &&
@@ -427,7 +370,7 @@ int main(int argc, char **argv)
         return fail("--port DEV is required", NULL);
     if (bra_fw_init(&fw, &cfg) != 0)
         return fail("configuration refused", NULL);
-    fd = open_port(port, baud);
+    fd = posix_open_port("brachiator_fw", port, baud, 0);
     if (fd < 0)
         return 2;
     signal(SIGINT, on_signal);
