@@ -63,3 +63,18 @@ def make_plant(fmu_paths):
     yield make
     for plant in made:
         plant.close()
+
+
+@pytest.fixture(scope="session")
+def fw(tmp_path_factory):
+    """The host firmwares (echo and brachiator), built once per session from clean."""
+    from tests.firmware_builds import plain_build
+    return plain_build(tmp_path_factory.mktemp("firmware-build"))
+
+
+@pytest.fixture(scope="session")
+def fw_asan(tmp_path_factory):
+    """The same under ASan + UBSan."""
+    from tests.firmware_builds import sanitized_build
+    return sanitized_build(tmp_path_factory.mktemp("asan-probe"),
+                           tmp_path_factory.mktemp("firmware-asan"))

@@ -24,41 +24,17 @@ from bench.firmware import FirmwareCore, FirmwareError, config_fields
 from bench.firmware.core import load_library
 from bench.sensors import SensorSuite
 from bench.transports.pty import LinkedPty
-from firmware.build import BuildError, build
+from tests.firmware_builds import SAN_ENV
 from protocols import codec, frames
 from protocols.serial_framing import PacketDecoder, encode_packet
 from tests.test_firmware_brachiator_plant import (P, control_payload, decode, imu_outputs,
                                                   sensor_payload)
 
 REPO = Path(__file__).resolve().parents[1]
-SAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1",
-           "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
 STATES = ["INIT", "WAIT_SWITCH", "DELAY", "RELEASE", "DETECT_FALL", "TRACK", "CATCH", "DONE",
           "FAULT"]
 
 pytestmark = pytest.mark.timeout(300)
-
-
-@pytest.fixture(scope="module")
-def fw(tmp_path_factory) -> dict[str, Path]:
-    try:
-        return build(tmp_path_factory.mktemp("bra-build"))
-    except BuildError as exc:
-        pytest.fail(str(exc), pytrace=False)
-
-
-@pytest.fixture(scope="module")
-def fw_asan(tmp_path_factory) -> dict[str, Path]:
-    tmp = tmp_path_factory.mktemp("asan-probe")
-    (tmp / "p.c").write_text("int main(void){return 0;}\n")
-    probe = subprocess.run(["gcc", "-fsanitize=address,undefined", str(tmp / "p.c"), "-o",
-                            str(tmp / "p")], capture_output=True, text=True)
-    if probe.returncode != 0 or subprocess.run([str(tmp / "p")]).returncode != 0:
-        pytest.skip(f"gcc cannot build ASan programs here: {probe.stderr.strip()[:200]}")
-    try:
-        return build(tmp_path_factory.mktemp("bra-asan"), sanitize=True)
-    except BuildError as exc:
-        pytest.fail(str(exc), pytrace=False)
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ import serial
 
 from bench.transports.linktest import sensor_frame
 from bench.transports.pty import LinkedPty
-from firmware.build import BuildError, build
+from tests.firmware_builds import SAN_ENV
 from protocols import codec, frames
 from protocols.serial_framing import encode_packet
 
@@ -35,31 +35,6 @@ DECODER_KINDS = ERROR_KINDS[:5]
 pytestmark = pytest.mark.timeout(120)
 
 
-SAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1",
-           "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
-
-
-@pytest.fixture(scope="module")
-def fw(tmp_path_factory) -> dict[str, Path]:
-    try:
-        return build(tmp_path_factory.mktemp("firmware-build"))
-    except BuildError as exc:
-        pytest.fail(str(exc), pytrace=False)
-
-
-@pytest.fixture(scope="module")
-def fw_asan(tmp_path_factory) -> dict[str, Path]:
-    """The same firmware under ASan + UBSan; skipped only if gcc has no sanitizer runtime."""
-    tmp = tmp_path_factory.mktemp("asan-probe")
-    (tmp / "p.c").write_text("int main(void){return 0;}\n")
-    probe = subprocess.run(["gcc", "-fsanitize=address,undefined", str(tmp / "p.c"), "-o",
-                            str(tmp / "p")], capture_output=True, text=True)
-    if probe.returncode != 0 or subprocess.run([str(tmp / "p")]).returncode != 0:
-        pytest.skip(f"gcc cannot build ASan programs here: {probe.stderr.strip()[:200]}")
-    try:
-        return build(tmp_path_factory.mktemp("firmware-asan"), sanitize=True)
-    except BuildError as exc:
-        pytest.fail(str(exc), pytrace=False)
 
 
 @pytest.fixture(params=["plain", "asan"])
