@@ -16,7 +16,6 @@ import argparse
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,38 +23,16 @@ sys.path.insert(0, str(ROOT))
 
 
 def loop_run(rate: float, duration: float, rrd_dir: Path | None = None, serve: bool = False):
-    from bench.loop.engine import Loop, LoopConfig
-    from bench.loop.links import TransportLink
-    from bench.loop.plant_side import PlantSide
-    from bench.plant import Plant, default_fmu_path
-    from bench.sensors.suite import SensorSuite
-    from bench.transports.inproc import inproc_pair
+    from benchmarks.loop_timing import timed_loop
     from dashboards import RerunListener
-    from tests.loop_firmware import PyFirmware
-    plant = Plant(default_fmu_path(), step=min(1e-3, 1.0 / rate), parameters={"theta1_0": 0.3})
-    b, f = inproc_pair()
-    fw = PyFirmware(f, duty=0.1)
-    fw.start()
-    suite = SensorSuite(seed=0)
-    lst = RerunListener(rrd_dir, serve=serve, web_port=0 if serve else None,
-                        scales=suite.scales) if rrd_dir else None
-    try:
-        with TransportLink("inproc", b) as link:
-            r = Loop(PlantSide(plant, suite, 1.0 / rate), link,
-                     LoopConfig(frame_rate=rate, duration=duration),
-                     listeners=[lst] if lst else []).run()
-    finally:
-        fw.stopped.set()
-        fw.join(2)
-        plant.close()
-    assert not r.lost, r.reason
-    close_s = 0.0
+
+    def dashboard(suite):
+        return RerunListener(rrd_dir, serve=serve, web_port=0 if serve else None,
+                             scales=suite.scales)
+    per_frame, close_s, lst = timed_loop(rate, duration, dashboard if rrd_dir else None)
     if lst:
-        t0 = time.perf_counter()
-        lst.close()
-        close_s = time.perf_counter() - t0
         lst.stop_viewer()
-    return r.wall_s / r.frames, close_s
+    return per_frame, close_s
 
 
 def main() -> None:

@@ -130,37 +130,14 @@ def bare_run(path, groups, msgs, seconds):
 
 
 def loop_run(rate, duration, record_path=None):
-    from bench.loop.engine import Loop, LoopConfig
-    from bench.loop.links import TransportLink
-    from bench.loop.plant_side import PlantSide
-    from bench.plant import Plant, default_fmu_path
-    from bench.sensors.suite import SensorSuite
-    from bench.transports.inproc import inproc_pair
-    from tests.loop_firmware import PyFirmware
-    plant = Plant(default_fmu_path(), step=min(1e-3, 1.0 / rate), parameters={"theta1_0": 0.3})
-    b, f = inproc_pair()
-    fw = PyFirmware(f, duty=0.1)
-    fw.start()
-    suite = SensorSuite(seed=0)
-    # as the runner would: the suite's scales, the archive closed after the run (summary + fsync,
-    # timed apart: a once-per-run cost, not a per-frame one)
-    rec = McapRecorder(record_path, {}, scales=suite.scales, close_on_end=False) if record_path else None
-    try:
-        with TransportLink("inproc", b) as link:
-            r = Loop(PlantSide(plant, suite, 1.0 / rate), link,
-                     LoopConfig(frame_rate=rate, duration=duration),
-                     listeners=[rec] if rec else []).run()
-    finally:
-        fw.stopped.set()
-        fw.join(2)
-        plant.close()
-    assert not r.lost, r.reason
-    close_s = 0.0
-    if rec:
-        t0 = time.perf_counter()
-        rec.close()
-        close_s = time.perf_counter() - t0
-    return r.wall_s / r.frames, close_s
+    """As the runner records: the suite's scales, the archive closed after the run (summary +
+    fsync, timed apart: a once-per-run cost, not a per-frame one)."""
+    from benchmarks.loop_timing import timed_loop
+
+    def recorder(suite):
+        return McapRecorder(record_path, {}, scales=suite.scales, close_on_end=False)
+    per_frame, close_s, _ = timed_loop(rate, duration, recorder if record_path else None)
+    return per_frame, close_s
 
 
 def main() -> None:
