@@ -489,6 +489,16 @@ static int put_frame(uint8_t *out, size_t cap, size_t *used, const brp_msg_t *ms
     return BRP_OK;
 }
 
+/* One actuator frame, encoded and appended as a reply record. */
+static int put_actuators(const brp_actuators_t *act, uint8_t *out, size_t cap, size_t *used)
+{
+    brp_msg_t msgs[BRP_ACTUATORS_NMSG];
+    int rc = brp_actuators_encode(act, msgs);
+    if (rc < 0)
+        return rc;
+    return put_frame(out, cap, used, msgs, (size_t)rc);
+}
+
 static int unpack(bra_fw_t *fw, const uint8_t *payload, size_t n, size_t *count)
 {
     return brp_frame_unpack((uint8_t)BRP_PROTOCOL_VERSION, payload, n, fw->msgs,
@@ -515,10 +525,7 @@ int bra_fw_step_wire(void *st, const uint8_t *payload, size_t n, uint8_t *out, s
     if (rc != BRP_OK)
         return rc;
     bra_fw_step(fw, &in, &act, &tel);
-    rc = brp_actuators_encode(&act, msgs);
-    if (rc < 0)
-        return rc;
-    rc = put_frame(out, cap, &used, msgs, (size_t)rc);
+    rc = put_actuators(&act, out, cap, &used);
     if (rc != BRP_OK)
         return rc;
     rc = brp_telemetry_encode(&tel, msgs);
@@ -566,16 +573,12 @@ int bra_fw_idle_wire(void *st, uint32_t us_since_frame, uint8_t *out, size_t cap
 {
     bra_fw_t *fw = (bra_fw_t *)st;
     brp_actuators_t act;
-    brp_msg_t msgs[BRP_ACTUATORS_NMSG];
     size_t used = 0;
     int rc;
     *out_len = 0;
     if (!bra_fw_idle(fw, us_since_frame, &act))
         return 0;
-    rc = brp_actuators_encode(&act, msgs);
-    if (rc < 0)
-        return rc;
-    rc = put_frame(out, cap, &used, msgs, (size_t)rc);
+    rc = put_actuators(&act, out, cap, &used);
     if (rc != BRP_OK)
         return rc;
     *out_len = used;
