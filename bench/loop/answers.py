@@ -18,6 +18,8 @@ class AnswerCounts:
 
     def classify(self, seq: int, current: int) -> str:
         """'current' | 'late' | 'duplicated' | 'out_of_order' for an actuator answer with `seq`."""
+        if len(self._seen) > 4096:   # bounded memory on long runs: old frames are settled
+            self._seen = {x for x in self._seen if x >= current - 1024}
         if seq in self._seen:
             self.duplicated += 1
             return "duplicated"
@@ -31,11 +33,6 @@ class AnswerCounts:
             return "late"
         self.out_of_order += 1
         return "out_of_order"
-
-    def forget_before(self, seq: int) -> None:
-        """Drop seqs older than a window, so a long run's memory stays bounded."""
-        if len(self._seen) > 4096:
-            self._seen = {s for s in self._seen if s >= seq - 1024}
 
     def to_json(self) -> dict[str, int]:
         return {"answered": self.answered, "late": self.late, "missing": self.missing,

@@ -18,15 +18,14 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from protocols import codec
+from protocols import codec, frames
 from protocols.errors import ProtocolError
 
 from bench.loop.answers import AnswerCounts
 from bench.loop.links import FirmwareLink
 from bench.loop.plant_side import PlantSide
 from bench.loop.record import RunRecord
-from bench.loop.types import (SAFE_ACTUATORS, BenchClock, FirmwareFault,  # noqa: F401 (API)
-                              LoopConfig, LoopResult)
+from bench.loop.types import BenchClock, FirmwareFault, LoopConfig, LoopResult  # noqa: F401 (API)
 
 ACTUATOR_FIELDS = ("motor_duty", "drive_cmd", "gripper_cmd", "motor_enable")
 STOP_REASONS = {"NORMAL": 0, "FAULT": 1, "TIMEOUT": 2, "USER": 3}
@@ -115,13 +114,12 @@ class Loop:
 
     def _take(self, frame, k: int) -> Optional[str]:
         """Handle one frame from the firmware; returns 'answer' when it answers frame k."""
-        from protocols import frames as _frames
         try:
             kind, values = codec.decode(frame.msgs)
         except ProtocolError:
             self.answers.unexpected += 1
             return None
-        payload = getattr(frame, "payload", None) or _frames.pack(frame.msgs)
+        payload = getattr(frame, "payload", None) or frames.pack(frame.msgs)
         if kind == "actuators":
             seq = int(values["seq"])
             self._keep_frame(seq, 1, kind, seq * self.cfg.frame_dt, payload)
@@ -181,7 +179,7 @@ class Loop:
                 other += 1
                 continue
             if kind == "control" and values.get("message") == "HELLO" and int(values["role"]) == 1:
-                self._keep_frame(0, 1, kind, 0.0, __import__("protocols.frames").frames.pack(f.msgs))
+                self._keep_frame(0, 1, kind, 0.0, getattr(f, "payload", None) or frames.pack(f.msgs))
                 v = int(values["protocol_version"])
                 if v != codec.PROTOCOL_VERSION:
                     return (f"firmware speaks protocol version {v}; the bench speaks "
@@ -340,7 +338,7 @@ class Loop:
             self.profile["plant"] += perf_counter() - w0
             if self.progress and k % 100 == 0:
                 self.progress(k, n)
-        self._drain(0.05 if not hasattr(self.link, "core") else 0.0)
+        self._drain(self.link.drain_wait)
         return n, "", False
 
     def _bad_answers(self, k: int) -> Optional[str]:

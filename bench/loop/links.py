@@ -7,7 +7,6 @@ or to a board it did not (`serial:PORT`, `can:IFACE`). The loop never asks which
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import time
@@ -28,6 +27,7 @@ class FirmwareLost(RunFailure):
 class FirmwareLink:
     rung = "?"
     owns_process = False
+    drain_wait = 0.05   # s to wait for the telemetry that follows the last answer
 
     def send(self, kind: str, msgs: list) -> bytes:
         """Send one frame; returns its wire payload (frames.pack form) for the record."""
@@ -155,6 +155,7 @@ class CoreLink(FirmwareLink):
     its answers unpacked — the same codec as every wire, with no transport in between."""
 
     rung = "sil"
+    drain_wait = 0.0   # the core answers within send(): nothing is still on its way
 
     def __init__(self, core):
         self.core = core
@@ -189,11 +190,3 @@ class CoreLink(FirmwareLink):
         close = getattr(self.core, "close", None)
         if close:
             close()
-
-
-def pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-        return True
-    except OSError:
-        return False

@@ -40,10 +40,6 @@ class PlantSide:
         self._last = self._reader.read().copy()
         return self._last
 
-    def outputs(self) -> dict[str, float]:
-        row = self._last if self._last is not None else self.truth()
-        return {n: float(row[i]) for n, i in self._idx.items()}
-
     def sensor_values(self, t: float, seq: int) -> dict:
         row = (self._last if self._last is not None else self.truth()).tolist()
         counts = self.suite.sample({n: row[i] for n, i in self._sensor_inputs}, t)

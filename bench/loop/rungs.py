@@ -35,10 +35,6 @@ class Rung:
     open: Callable  # (argument, firmware_config: dict, workdir: Path, transport_faults) -> FirmwareLink
 
 
-def _firmware_config(scenario_firmware: dict) -> dict:
-    return dict(scenario_firmware)
-
-
 def _open_sil(arg, config, workdir, faults) -> FirmwareLink:
     from bench.firmware import FirmwareCore
     return CoreLink(FirmwareCore(config))
@@ -192,4 +188,4 @@ def open_rung(spec: str, firmware_config: dict, workdir, transport_faults=None, 
     on their bench-time windows read from `clock`."""
     rung, arg = parse_rung(spec)   # (bench.loop.runner.preflight checks faults against it)
     faults = (list(transport_faults or ()), clock, seed)
-    return rung.open(arg, _firmware_config(firmware_config), workdir, faults)
+    return rung.open(arg, dict(firmware_config), workdir, faults)

@@ -10,12 +10,14 @@ measurements say; the measurements are still computed on the record up to that m
 from __future__ import annotations
 
 import time
+from dataclasses import fields
 from pathlib import Path
 from typing import Callable
 
 from bench.errors import RunFailure, UserInputError
 from bench.files import make_dir, write_text
-from bench.loop.engine import BenchClock, FirmwareFault, Loop, LoopConfig
+from bench.loop.engine import Loop
+from bench.loop.types import BenchClock, FirmwareFault, LoopConfig
 from bench.loop.plant_side import PlantSide
 from bench.loop.record import ARCHIVE_FILE
 from bench.loop.rungs import open_rung, parse_rung
@@ -174,10 +176,10 @@ def preflight(scn, rung: str) -> None:
 def _loop_config(scn, realtime, loop_options) -> LoopConfig:
     loop_section = scn.values.get("loop", {})
     given = {**loop_section, **dict(loop_options or {})}
+    tunable = {f.name for f in fields(LoopConfig)} - {"frame_rate", "duration", "realtime"}
     return LoopConfig(frame_rate=scn.frame_rate, duration=scn.duration,
                       realtime=scn.realtime if realtime is None else realtime,
-                      **{k: v for k, v in given.items()
-                         if k in ("answer_timeout", "handshake_timeout", "lost_after", "babble_limit")})
+                      **{k: v for k, v in given.items() if k in tunable})
 
 
 def _sinks(scn, rung, cfg, out_dir, plant, suite, record, dashboard) -> list:
