@@ -68,7 +68,6 @@ class Loop:
         self._act = dict(config.initial_actuators)
         self._answer: Optional[dict] = None
         self._late: Optional[dict] = None
-        self._fsm_last: Optional[int] = None
         self._flags_last: dict[str, float] = {}
         self._timers: list[threading.Timer] = []
 
@@ -124,8 +123,8 @@ class Loop:
             seq = int(values["seq"])
             self._keep_frame(seq, 1, kind, seq * self.cfg.frame_dt, payload)
             what = self.answers.classify(seq, k)
-            self.record.time("answer_latency_s", frame.t_recv - self._sent_at) if what == "current" else None
             if what == "current":
+                self.record.time("answer_latency_s", frame.t_recv - self._sent_at)
                 self._answer = values
                 return "answer"
             if what == "late" and self.cfg.realtime:
