@@ -91,13 +91,12 @@ def _print_summary(verdict, out: Path) -> None:
 
 def cmd_run(args) -> int:
     from bench.loop.rungs import parse_rung
-    from bench.loop.runner import preflight, run_scenario
+    from bench.loop.runner import run_scenario
     if args.firmware:
         parse_rung(args.firmware)
     scn = load_scenario(args.scenario, args.set, args.faults, args.seed)
     rung = args.firmware or scn["loop"]["rung"]
-    preflight(scn, rung)
-    _check_out(args.out, [scn.path])
+    _check_out(args.out, [scn.path])   # run_scenario checks the rest before it makes the folder
     dashboard = None
     if args.viewer or args.serve:
         dashboard = {"spawn": args.viewer, "serve": args.serve, "web_port": args.web_port}
