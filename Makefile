@@ -6,13 +6,17 @@ STAMP   := $(VENV)/.installed
 FMUS    := plant_fmu/dist/brachiator_plant.fmu plant_fmu/dist/brachiator_plant_fmi2.fmu
 OUT     ?= runs/damper
 
-.PHONY: run test fmu firmware setup benchmarks mutation clean
+.PHONY: run test test-loaded fmu firmware setup benchmarks mutation clean
 
 run: setup fmu firmware
 	$(BIN)/bench run damper --firmware process --out $(OUT)
 
 test: setup fmu firmware
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+# The suite beside three busy processes per core, as on a shared CI runner (docs/testing.md).
+test-loaded: setup fmu firmware
+	$(BIN)/python -m tests.busy --per-core 3 -- $(BIN)/python -m pytest $(PYTEST_ARGS)
 
 setup: $(STAMP)
 

@@ -1,21 +1,24 @@
 """A small Python firmware for the loop's own tests: it speaks the protocol over any transport and
-can misbehave on purpose (silent, wrong seq, duplicates, wrong version, dies, babbles)."""
+can misbehave on purpose (silent, wrong seq, duplicates, RESETs, telemetry for frames never sent,
+wrong version, dies, babbles, slow)."""
 
 from __future__ import annotations
 
 import threading
+import time
 
 from protocols import codec
 
 
 class PyFirmware(threading.Thread):
     def __init__(self, transport, behaviour: str = "good", after: int = 0, duty: float = 0.0,
-                 version: int | None = None, delay: float = 0.0):
+                 version: int | None = None, delay: float = 0.0, tel_delay: float = 0.0):
         super().__init__(daemon=True)
         self.t, self.behaviour, self.after, self.duty = transport, behaviour, after, duty
         self.version = codec.PROTOCOL_VERSION if version is None else version
         self.stopped = threading.Event()
         self.delay = delay   # s before each answer (a slow firmware)
+        self.tel_delay = tel_delay   # s between an answer and its telemetry
         self.frames = 0
 
     def _send(self, kind, values):
@@ -47,20 +50,29 @@ class PyFirmware(threading.Thread):
                         continue
                     if b == "wrong_seq":
                         seq += 5
-                    if b == "babble":
-                        for _ in range(100):
-                            self._send("control", {"message": "RESET", "reset_flags": 0})
+                    if b == "babble":   # HEARTBEATs are legal; a hundred instead of an answer are not
+                        for i in range(100):
+                            self._send("control", {"message": "HEARTBEAT", "hb_counter": i,
+                                                   "role": 1})
                         continue
                 if self.delay:
-                    import time
                     time.sleep(self.delay)
                 act = {"motor_duty": self.duty, "drive_cmd": 0.0, "gripper_cmd": 1.0,
                        "motor_enable": 1, "seq": seq}
                 self._send("actuators", act)
-                if self.behaviour == "duplicate" and self.frames > self.after:
+                late = self.frames > self.after
+                if self.behaviour == "duplicate" and late:
                     self._send("actuators", act)
+                if self.behaviour == "reset" and late:
+                    self._send("control", {"message": "RESET", "reset_flags": 0})
                 tel = {n: 0.0 for n in codec.signals("telemetry")}
                 tel.update(seq=seq, fsm_state=5, ctrl_duty=self.duty)
+                if self.tel_delay:
+                    time.sleep(self.tel_delay)
                 self._send("telemetry", tel)
+                if self.behaviour == "unsent_telemetry" and late:
+                    self._send("telemetry", {**tel, "seq": 4_000_000_000, "fsm_state": 7})
+                if self.behaviour == "duplicate_telemetry" and late:
+                    self._send("telemetry", tel)
         finally:
             self.t.close()

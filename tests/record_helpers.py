@@ -49,6 +49,7 @@ class ShuffledTelemetry:
 def recorded_run(make_plant, path, behaviour="good", after=0, duration=1.0, seed=0, duty=0.2,
                  frame_rate=100.0, verdict=None, **rec_kw):
     plant = make_plant(parameters={"theta1_0": 0.3}, step=min(1e-3, 1.0 / frame_rate))
+    tolerate = behaviour in ("duplicate", "shuffled")   # the archive of a tolerated abuse
     bench_end, fw_end = inproc_pair()
     if behaviour == "shuffled":
         fw_end, behaviour = ShuffledTelemetry(fw_end), "good"
@@ -56,7 +57,7 @@ def recorded_run(make_plant, path, behaviour="good", after=0, duration=1.0, seed
     fw.start()
     rec = McapRecorder(path, {"scenario": "test", "seed": seed}, **rec_kw)
     cfg = LoopConfig(frame_rate=frame_rate, duration=duration, answer_timeout=0.3,
-                     handshake_timeout=1.0)
+                     handshake_timeout=1.0, allow_duplicates=tolerate)
     with TransportLink("inproc", bench_end) as link:
         result = Loop(PlantSide(plant, SensorSuite(seed=seed), 1.0 / frame_rate), link, cfg,
                       listeners=[rec]).run()

@@ -11,16 +11,29 @@ from bench.transports.inproc import inproc_pair
 from tests.loop_firmware import PyFirmware
 
 
+class WatchedLink(TransportLink):
+    """A link that knows whether its firmware (a thread here) is alive, as the bench knows of a
+    process it started: lockstep then waits for a slow firmware instead of timing out."""
+    def __init__(self, transport, fw):
+        super().__init__("watched", transport)
+        self.knows_liveness = True
+        self.fw = fw
+
+    def dead(self):
+        return None if self.fw.is_alive() else "the firmware thread ended"
+
+
 def run_loop(make_plant, behaviour="good", after=0, duration=0.5, seed=0, duty=0.0, version=None,
-             realtime=False, delay=0.0, listeners=(), **cfg):
+             realtime=False, delay=0.0, listeners=(), watched=False, tel_delay=0.0, **cfg):
     plant = make_plant(parameters={"theta1_0": 0.3})
     bench_end, fw_end = inproc_pair()
-    fw = PyFirmware(fw_end, behaviour, after, duty, version, delay)
+    fw = PyFirmware(fw_end, behaviour, after, duty, version, delay, tel_delay)
     fw.start()
     side = PlantSide(plant, SensorSuite(seed=seed), 0.01)
     config = LoopConfig(duration=duration, realtime=realtime, answer_timeout=cfg.pop("answer_timeout", 0.2),
                         handshake_timeout=cfg.pop("handshake_timeout", 0.5), **cfg)
-    with TransportLink("inproc", bench_end) as link:
+    link = WatchedLink(bench_end, fw) if watched else TransportLink("inproc", bench_end)
+    with link:
         result = Loop(side, link, config, listeners=list(listeners)).run()
     fw.stopped.set()
     fw.join(2)
@@ -67,15 +80,71 @@ def test_wrong_protocol_version(make_plant):
     assert r.lost and "protocol version 99" in r.reason
 
 
-def test_duplicates_are_counted_not_fatal(make_plant):
-    r = run_loop(make_plant, "duplicate", 40)
-    assert not r.lost
-    assert r.answers.duplicated == 10
+@pytest.mark.parametrize("behaviour,match", [
+    ("duplicate", "a second answer to frame 40"),
+    ("duplicate_telemetry", "a second telemetry frame for frame 40"),
+    ("reset", "an unexpected RESET from the firmware mid-run"),
+    ("unsent_telemetry", "telemetry for frame 4000000000, which the bench never sent"),
+])
+def test_protocol_abuse_fails_the_run_naming_it(make_plant, behaviour, match):
+    r = run_loop(make_plant, behaviour, 40)
+    assert r.lost and "abuses the protocol" in r.reason and match in r.reason, r.reason
+    assert r.frames in (40, 41)   # the answer to frame 40 may come before or after its abuse
+    t, _ = r.record.channel("telemetry.fsm_state")
+    assert len(t) <= 41 and (len(t) == 0 or t.max() < 0.5)   # nothing of frame 4e9 stored
+
+
+@pytest.mark.parametrize("behaviour,key,counter", [
+    ("duplicate", "allow_duplicates", "duplicated"),
+    ("unsent_telemetry", "allow_unsent_seq", None),
+    ("reset", "allow_unexpected_control", None),
+])
+def test_a_scenario_may_tolerate_one_kind_of_abuse(make_plant, behaviour, key, counter):
+    r = run_loop(make_plant, behaviour, 40, **{key: True})
+    assert not r.lost, r.reason
+    assert r.answers.answered == 50
+    if counter:
+        assert getattr(r.answers, counter) == 10
+    t, state = r.record.channel("telemetry.fsm_state")
+    assert len(t) == 50 and t.max() < 0.5 and np.all(state == 5)   # the bogus frames are not data
+
+
+def test_lockstep_waits_for_a_slow_firmware_it_knows_is_alive(make_plant):
+    """0.3 s per answer, beyond the 0.2 s answer timeout: a firmware whose liveness the bench
+    knows is slow, not lost, and the record is the one a fast firmware gives."""
+    slow = run_loop(make_plant, "good", duration=0.05, delay=0.3, watched=True, seed=3)
+    assert not slow.lost, slow.reason
+    fast = run_loop(make_plant, "good", duration=0.05, watched=True, seed=3)
+    assert slow.record.digest() == fast.record.digest()
+    unwatched = run_loop(make_plant, "good", duration=0.05, delay=0.3)
+    assert unwatched.lost and "cannot tell whether" in unwatched.reason, unwatched.reason
+
+
+def test_lockstep_keeps_the_last_telemetry_of_a_slow_firmware(make_plant):
+    """Telemetry 0.15 s after each answer (a loaded machine): the last frame's is still kept."""
+    r = run_loop(make_plant, "good", duration=0.05, watched=True, tel_delay=0.15)
+    assert not r.lost, r.reason
+    t, _ = r.record.channel("telemetry.fsm_state")
+    assert len(t) == 5
+
+
+def test_a_stalled_firmware_ends_the_run_at_the_stall_limit(make_plant):
+    r = run_loop(make_plant, "good", duration=0.1, delay=1.0, watched=True, stall_limit=0.3)
+    assert r.lost and "firmware stalled" in r.reason and "loop.stall_limit" in r.reason, r.reason
+    assert r.frames == 0
+
+
+def test_a_dead_firmware_is_lost_at_once_without_a_timeout(make_plant):
+    r = run_loop(make_plant, "dies", 7, duration=0.5, watched=True, stall_limit=10)
+    assert r.lost and "the firmware thread ended" in r.reason and r.frames == 7, r.reason
 
 
 def test_realtime_paces_and_counts(make_plant):
     r = run_loop(make_plant, duration=0.3, realtime=True)
-    assert not r.lost and r.answers.answered == 30
+    assert not r.lost, r.reason
+    a = r.answers
+    assert a.answered + a.missing == 30   # every frame answered in its period, or not
+    assert a.answered + a.late <= 30 and a.duplicated == a.out_of_order == 0
     lat = np.asarray(r.record.timing["tick_lateness_s"])
     assert len(lat) == 30 and np.all(lat >= 0)
     assert r.wall_s >= 0.29   # it did not run faster than the clock

@@ -164,13 +164,18 @@ def test_kill_firmware_mid_run_loses_it_with_the_record_up_to_then(tmp_path, run
 
 
 def test_freeze_firmware(tmp_path):
-    short = _faults_file(tmp_path, '[[faults]]\nkind = "freeze_firmware"\nstart = 1.0\nduration = 0.2\n')
-    v = run_scenario(load_scenario("position-step-10").add_faults_from(short), "process", tmp_path / "a")
-    assert not v.run_failed, v.reason          # lockstep waits out a freeze shorter than the timeout
-    rt = run_scenario(load_scenario("position-step-10", ["scenario.duration=2.0"]).add_faults_from(short),
-                      "process", tmp_path / "b", realtime=True)
-    assert rt.run_failed and "no answer for 3 frames" in rt.reason
-    assert 1.0 < rt.bench_s < 1.2
+    """Lockstep waits out a frozen firmware it knows is alive (bench time stands still); real
+    time does not (its deadlines are its point). Limits are generous: a loaded machine may skip
+    a few frames of real time, but not 50 in a row, and the freeze lasts far longer than that."""
+    short = _faults_file(tmp_path, '[[faults]]\nkind = "freeze_firmware"\nstart = 1.0\nduration = 1.5\n')
+    v = run_scenario(load_scenario("position-step-10", ["scenario.duration=1.5"]).add_faults_from(short),
+                     "process", tmp_path / "a", record=False)
+    assert not v.run_failed, v.reason          # 1.5 s frozen: far beyond the answer timeout
+    rt = run_scenario(load_scenario("position-step-10", ["scenario.duration=3.0", "loop.lost_after=50"]
+                                    ).add_faults_from(short), "process", tmp_path / "b", realtime=True,
+                      record=False)
+    assert rt.run_failed and "no answer for 50 frames" in rt.reason, rt.reason
+    assert 1.0 < rt.bench_s <= 2.5
 
 
 def test_firmware_faults_need_an_owned_process(tmp_path):

@@ -38,8 +38,10 @@ def test_archive_gives_back_the_loops_record(make_plant, tmp_path, behaviour, af
         assert r.lost and back.events[-1]["kind"] == "run_failed"
     if behaviour == "shuffled":   # the archive kept arrival order; the record is rebuilt from it
         t_arrival, _ = a.channel("telemetry.seq")
-        assert len(t_arrival) > len(back.group("telemetry")[0])
+        assert len(t_arrival) == len(back.group("telemetry")[0]) == 100
         assert np.any(np.diff(t_arrival) < 0)
+        _, torque = back.channel("telemetry.ctrl_torque")   # second copies (0.5 N m) never data
+        assert not np.any(np.isclose(torque, 0.5)) and r.answers.duplicated == 0
         assert sum(e["kind"] == "state" for e in back.events) >= 5
 
 

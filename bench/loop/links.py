@@ -27,7 +27,9 @@ class FirmwareLost(RunFailure):
 class FirmwareLink:
     rung = "?"
     owns_process = False
-    drain_wait = 0.05   # s to wait for the telemetry that follows the last answer
+    knows_liveness = False   # dead() tells a dead firmware from a slow one (then no timeouts)
+    synchronous = False      # every answer is in by the time send() returns (the in-process core)
+    drain_wait = 0.05        # s to wait for stray frames after the last frame's telemetry
 
     def send(self, kind: str, msgs: list) -> bytes:
         """Send one frame; returns its wire payload (frames.pack form) for the record."""
@@ -71,7 +73,7 @@ class TransportLink(FirmwareLink):
         self.rung = rung
         self.transport = transport
         self.process = process
-        self.owns_process = process is not None
+        self.owns_process = self.knows_liveness = process is not None
         self.stderr_path = stderr_path
         self._frozen = False
 
@@ -123,6 +125,10 @@ class TransportLink(FirmwareLink):
         if self.process is None:
             return super().kill()
         self.process.send_signal(signal.SIGKILL)
+        try:   # dead before the next frame leaves: what it answers does not depend on timing
+            self.process.wait(10)
+        except subprocess.TimeoutExpired:
+            pass
 
     def freeze(self):
         if self.process is None:
@@ -155,6 +161,7 @@ class CoreLink(FirmwareLink):
     its answers unpacked — the same codec as every wire, with no transport in between."""
 
     rung = "sil"
+    knows_liveness = synchronous = True
     drain_wait = 0.0   # the core answers within send(): nothing is still on its way
 
     def __init__(self, core):

@@ -92,7 +92,7 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
     fw_faults, link_faults = _split_faults(scn.faults)
     out_dir = make_dir(out_dir)
     write_text(out_dir / SCENARIO_FILE, scn.to_toml())
-    cfg = _loop_config(scn, realtime, loop_options)
+    cfg = loop_config(scn, realtime, loop_options)
     wall0 = time.monotonic()
     plant = Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters,
                   inputs={"gripper_cmd": True})
@@ -109,7 +109,7 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
         try:
             result = Loop(PlantSide(plant, suite, 1.0 / scn.frame_rate), link, cfg, fw_faults,
                           progress, listeners=[*sinks, *(listeners or [])], clock=clock,
-                          stop=stop, fault_windows=[(f.start, f.end, f.kind, f.target)
+                          stop=stop, fault_windows=[(f.start, f.end, f.kind, f.target, f.layer)
                                                     for f in scn.faults if f.layer != "firmware"]
                           ).run()
         finally:
@@ -173,7 +173,8 @@ def preflight(scn, rung: str) -> None:
             raise type(exc)(f"{where}{exc}") from None
 
 
-def _loop_config(scn, realtime, loop_options) -> LoopConfig:
+def loop_config(scn, realtime: bool | None = None, loop_options: dict | None = None) -> LoopConfig:
+    """The loop's configuration from the scenario's [scenario] and [loop] tables."""
     loop_section = scn.values.get("loop", {})
     given = {**loop_section, **dict(loop_options or {})}
     tunable = {f.name for f in fields(LoopConfig)} - {"frame_rate", "duration", "realtime"}

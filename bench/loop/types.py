@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from bench.loop.answers import AnswerCounts
+from bench.loop.conversation import ABUSE_KEYS, Patience
 from bench.loop.record import RunRecord
 
 # Held until the firmware's first answer: motor off, gripper closed (as the robot starts).
@@ -28,11 +29,21 @@ class LoopConfig:
     frame_rate: float = 100.0
     duration: float = 5.0
     realtime: bool = False
-    answer_timeout: float = 0.5      # lockstep: wall seconds to wait for each answer
-    handshake_timeout: float = 3.0   # wall seconds for the firmware's HELLO
+    answer_timeout: float = 0.5      # lockstep, liveness unknown: wall s to wait for each answer
+    handshake_timeout: float = 3.0   # liveness unknown: wall s for the firmware's HELLO
+    stall_limit: float = 60.0        # lockstep, liveness known: wall s an alive firmware may take
+    startup_timeout: float = 60.0    # liveness known: wall s a starting program may take to HELLO
     lost_after: int = 3              # real time: frames in a row without an answer
     babble_limit: int = 50           # frames from the firmware per bench frame before "babbling"
+    allow_duplicates: bool = False          # abuse counted, not fatal (bench/loop/conversation.py)
+    allow_unsent_seq: bool = False
+    allow_unexpected_control: bool = False
     initial_actuators: dict = field(default_factory=lambda: dict(SAFE_ACTUATORS))
+
+    def patience(self) -> Patience:
+        return Patience(self.answer_timeout, self.handshake_timeout, self.stall_limit,
+                        self.startup_timeout, self.babble_limit,
+                        frozenset(k for k, key in ABUSE_KEYS.items() if getattr(self, key)))
 
     @property
     def frame_dt(self) -> float:

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Optional
 
 from bench.replay.compare import Difference
-from bench.replay.player import Player, Timeouts, differences
+from bench.replay.player import Player, differences
 from bench.replay.source import Recording, RecordedFrame, ReplayInputError, load_recording
 
 KINDS = ("actuators", "telemetry")
@@ -66,20 +66,19 @@ def replay(run_dir, rung: str, overrides=(), *, kinds=("actuators",)) -> ReplayR
     """Replay the run folder `run_dir` against the firmware at `rung` (bench.loop.rungs names)
     with its recorded [firmware] settings changed by `overrides` (firmware.KEY=VALUE)."""
     from bench.loop.rungs import open_rung, parse_rung
+    from bench.loop.runner import loop_config
     bad = [k for k in kinds if k not in KINDS]
     if bad or not kinds:
         raise ReplayInputError(f"compare: {', '.join(bad) or 'nothing'}; choose from {', '.join(KINDS)}")
     parse_rung(rung)
     rec = load_recording(run_dir, overrides)
-    loop = rec.scenario.values.get("loop", {})
-    timeouts = Timeouts(answer=loop.get("answer_timeout", 0.5),
-                        handshake=loop.get("handshake_timeout", 3.0),
-                        babble=loop.get("babble_limit", 50))
+    # the recorded scenario's [loop] patience and tolerances, as the loop had them
+    patience = loop_config(rec.scenario, False, None).patience()
     # a rung may write beside the firmware (firmware.stderr): never into the recorded run folder
     with tempfile.TemporaryDirectory(prefix="bench-replay-") as work:
         link = open_rung(rung, rec.firmware_config, Path(work))
         try:
-            out = Player(link, timeouts).play(rec)
+            out = Player(link, patience).play(rec)
         finally:
             link.close()
     return ReplayResult(str(run_dir), rec.source, rung, tuple(kinds), len(rec.sensors),

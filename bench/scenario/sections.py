@@ -362,11 +362,23 @@ FIRMWARE = register_section(TableSection("firmware", "the firmware under test an
 LOOP = register_section(TableSection("loop", "how the bench drives the firmware (docs/loop.md)", (
     Key("rung", "string", "sil", doc="the default --firmware rung for this scenario"),
     Key("answer_timeout", "number", 0.5, unit="s", low=0.0, low_open=True, high=60.0,
-        doc="lockstep: wall time to wait for each actuator answer before the firmware is lost"),
+        doc="lockstep, where the bench cannot tell whether the firmware is alive (serial:PORT, "
+            "can:, a transport fault active): wall time to wait for each answer"),
     Key("handshake_timeout", "number", 3.0, unit="s", low=0.0, low_open=True, high=60.0,
-        doc="wall time to wait for the firmware's HELLO"),
+        doc="wall time to wait for the HELLO of a firmware the bench did not start"),
+    Key("stall_limit", "number", 60.0, unit="s", low=0.0, low_open=True, high=3600.0,
+        doc="lockstep, a firmware whose liveness the bench knows (sil, process, zenoh): wall "
+            "time an alive firmware may take over one answer before the run ends as stalled"),
+    Key("startup_timeout", "number", 60.0, unit="s", low=0.0, low_open=True, high=3600.0,
+        doc="wall time a firmware program the bench started may take to say HELLO while alive"),
     Key("lost_after", "integer", 3, low=1, high=1000,
         doc="real time: frames in a row without an answer before the firmware is lost"),
+    Key("allow_duplicates", "bool", False,
+        doc="count a second answer or telemetry frame for one frame instead of failing the run"),
+    Key("allow_unsent_seq", "bool", False,
+        doc="count telemetry for a frame the bench never sent (never stored) instead of failing"),
+    Key("allow_unexpected_control", "bool", False,
+        doc="count control frames the firmware sends mid-run (RESET, START, ...) instead of failing"),
 )))
 
 

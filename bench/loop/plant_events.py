@@ -1,0 +1,24 @@
+"""Events from the plant's flags: a catch, a let-go, a collision, the hand-over, as they change."""
+
+from __future__ import annotations
+
+FLAGS = ("caught", "detached", "collided", "holding_b")
+
+
+class FlagEvents:
+    """Watches the plant's flag outputs frame by frame; `changes(truth)` gives the events
+    ("caught_on", "collided_off", ...) of the flags that changed since the last frame."""
+
+    def __init__(self, output_index: dict[str, int]):
+        self._watch = [(f, output_index[f]) for f in FLAGS if f in output_index]
+        self._last: dict[str, float] = {}
+
+    def changes(self, truth) -> list[str]:
+        out = []
+        for flag, i in self._watch:
+            v = float(truth[i])
+            last = self._last.get(flag)
+            if last is not None and v != last:
+                out.append(f"{flag}_{'on' if v > 0.5 else 'off'}")
+            self._last[flag] = v
+        return out
