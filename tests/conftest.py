@@ -78,3 +78,13 @@ def fw_asan(tmp_path_factory):
     from tests.firmware_builds import sanitized_build
     return sanitized_build(tmp_path_factory.mktemp("asan-probe"),
                            tmp_path_factory.mktemp("firmware-asan"))
+
+
+def pytest_addoption(parser):
+    parser.addoption("--reverse", action="store_true",
+                     help="run the tests in reverse order (no test may depend on the order)")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--reverse"):
+        items.reverse()

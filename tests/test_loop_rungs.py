@@ -48,6 +48,25 @@ def test_every_host_rung_gives_the_same_record(step_runs):
         assert v.answers["answered"] == 100 and v.answers["missing"] == 0
 
 
+def test_a_busy_machine_gives_the_same_record(step_runs, tmp_path):
+    """Three busy processes per core beside the run: the lockstep record (and so the verdict)
+    is the one the other runs gave, at the rungs whose firmware is a process of its own."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(3 * (os.cpu_count() or 1))]
+    try:
+        loaded = {rung: run_scenario(load_scenario("position-step-10", SHORT), rung,
+                                     tmp_path / rung, record=False)
+                  for rung in ("process", "zenoh")}
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    want = step_runs["sil"][0].extra["record_sha256"]
+    for rung, v in loaded.items():
+        assert not v.run_failed, (rung, v.reason)
+        assert v.extra["record_sha256"] == want, rung
+
+
 def test_a_different_seed_gives_a_different_record(step_runs, tmp_path):
     v = run_scenario(load_scenario("position-step-10", SHORT, seed=7), "sil", tmp_path / "s7")
     assert v.extra["record_sha256"] != step_runs["sil"][0].extra["record_sha256"]

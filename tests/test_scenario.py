@@ -32,7 +32,9 @@ def test_an_empty_file_gives_the_seeded_defaults(tmp_path):
     assert scn.firmware == {"mode": "brachiate", "gains": {}, "pre_actuation": False,
                             "trajectory": "damper", "config": {}}
     assert scn["loop"] == {"rung": "sil", "answer_timeout": 0.5, "handshake_timeout": 3.0,
-                           "lost_after": 3}
+                           "stall_limit": 60.0, "startup_timeout": 60.0, "lost_after": 3,
+                           "allow_duplicates": False, "allow_unsent_seq": False,
+                           "allow_unexpected_control": False}
     assert issubclass(ScenarioError, UserInputError)
 
 
