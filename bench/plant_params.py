@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import json
 import math
+import re
+from functools import cache
 from pathlib import Path
 
 from bench.errors import UserInputError
 from bench.files import dumps_json, write_text
-from bench.textfiles import key_line, read_json, read_text, read_toml
+from bench.textfiles import key_line, parse_json, parse_toml, read_text
 
 SUFFIXES = (".toml", ".json")
 
@@ -42,6 +44,41 @@ def known_parameters(fmu: str | Path | None = None) -> frozenset[str]:
     from bench.plant.variables import parameter_names
 
     return parameter_names(3, fmu)
+
+
+@cache
+def _plant_table() -> dict[str, dict]:
+    """Type and accepted bounds of each plant parameter (plant_fmu/variables.py, their one source)."""
+    try:
+        from plant_fmu.variables import rows
+    except ImportError:  # an installed bench without the FMU sources: the FMU still checks
+        return {}
+    return {r["name"]: r for r in rows() if r["causality"] == "parameter"}
+
+
+def is_boolean(name: str) -> bool:
+    row = _plant_table().get(name)
+    return row is not None and row["type"] == "Boolean"
+
+
+def plant_value_error(name: str, value) -> str | None:
+    """Why `value` is not a value the plant accepts for parameter `name`, or None."""
+    row = _plant_table().get(name)
+    if row is not None and row["type"] == "Boolean":
+        return None if isinstance(value, bool) else f"must be true or false, got {value!r}"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"must be a number, got {value!r}"
+    if not math.isfinite(value):
+        return f"must be a finite number, got {value!r}"
+    bounds = row and row["bounds"]
+    if bounds:
+        lo, hi, flags = bounds
+        unit = f" {row['unit']}" if row.get("unit") not in (None, "1") else ""
+        if value < lo or ("l" in flags and value == lo):
+            return f"must be {'>' if 'l' in flags else '>='} {lo:g}{unit}, got {value!r}"
+        if value > hi or ("h" in flags and value == hi):
+            return f"must be {'<' if 'h' in flags else '<='} {hi:g}{unit}, got {value!r}"
+    return None
 
 
 def _kind(path: Path) -> str:
@@ -72,9 +109,8 @@ def load(path: str | Path, fmu: str | Path | None = None) -> dict[str, float]:
 def load_full(path: str | Path, fmu: str | Path | None = None) -> dict[str, dict]:
     path = Path(path)
     kind = _kind(path)
-    if not path.is_file() and not path.is_dir():
-        raise ParameterFileError(f"{path}: no such parameter file")
-    data = read_json(path, "parameter file") if kind == ".json" else read_toml(path, "parameter file")
+    text = read_text(path, "parameter file")  # once, bounded: a FIFO or a device is refused
+    data = parse_json(path, text) if kind == ".json" else parse_toml(path, text)
     if not isinstance(data, dict):
         raise ParameterFileError(f"{path}: expected a table of parameters")
     if "parameters" not in data:
@@ -82,23 +118,34 @@ def load_full(path: str | Path, fmu: str | Path | None = None) -> dict[str, dict
     params = data["parameters"]
     if not isinstance(params, dict):
         raise ParameterFileError(f"{path}: [parameters] must be a table of name = value")
-    text = read_text(path, "parameter file") if kind == ".toml" else None
     out: dict[str, float] = {}
     for k, v in params.items():
         if isinstance(v, bool):
             v = float(v)
         if not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-            line = key_line(text, f"parameters.{k}") or key_line(text, k) if text else None
-            where = f"{path}:{line}" if line else str(path)
-            raise ParameterFileError(f"{where}: parameter {k!r} = {_short(v)} is not a finite "
-                                     "number")
+            raise ParameterFileError(f"{_where(path, text, k)}: parameter {k!r} = {_short(v)} is "
+                                     "not a finite number")
         out[k] = float(v)
     _check_names(out, str(path), fmu)
+    for k, v in out.items():  # the plant's accepted range, before any run uses the file
+        value = bool(v) if is_boolean(k) and v in (0.0, 1.0) else v
+        if (reason := plant_value_error(k, value)):
+            raise ParameterFileError(f"{_where(path, text, k)}: {k} {reason}")
     for table in ("uncertainty", "meta"):
         if not isinstance(data.get(table, {}), dict):
             raise ParameterFileError(f"{path}: [{table}] must be a table of name = value")
     return {"parameters": out, "uncertainty": dict(data.get("uncertainty", {})),
             "meta": dict(data.get("meta", {}))}
+
+
+def _where(path: Path, text: str, name: str) -> str:
+    """`FILE:LINE` of parameter `name` in the file's text (FILE alone when it cannot tell)."""
+    if path.suffix.lower() == ".json":
+        m = re.search(rf'"{re.escape(name)}"\s*:', text)
+        line = text.count("\n", 0, m.start()) + 1 if m else None
+    else:
+        line = key_line(text, f"parameters.{name}") or key_line(text, name)
+    return f"{path}:{line}" if line else str(path)
 
 
 def _short(v) -> str:

@@ -239,7 +239,7 @@ def test_load_faults_from_a_toml_scenario(tmp_path):
     path.write_text("[[faults]\n")
     with pytest.raises(FaultSpecError, match="not valid TOML"):
         load_faults(path)
-    with pytest.raises(FaultSpecError, match="cannot read"):
+    with pytest.raises(FaultSpecError, match="missing.toml: no such scenario file"):
         load_faults(tmp_path / "missing.toml")
     assert load_faults(_write(tmp_path, "[plant]\nFc1 = 0.2\n")) == []
 

@@ -126,6 +126,27 @@ def test_params_file_given_with_set_is_relative_to_the_cwd(base, tmp_path, monke
         base.with_overrides(["plant.params_file=nope.toml"])
 
 
+def test_a_set_value_replaces_the_files_before_the_file_is_checked(tmp_path):
+    """`--set plant.t_close=0.25` over a file's bad t_close is what the run uses: file, --set and
+    --faults are resolved once, so the file's value is never checked on its own (and an error
+    names the source that holds the value the run would use)."""
+    import argparse
+
+    from bench.scenario import scenario_from_args
+    from bench.scenario.builtin import load_scenario
+
+    path = tmp_path / "s.toml"
+    path.write_text("[plant]\nt_close = -1\nparams_file = 'missing.toml'\n")
+    good = tmp_path / "p.toml"
+    good.write_text("[parameters]\nFc1 = 0.2\n")
+    items = ["plant.t_close=0.25", f"plant.params_file={good}"]
+    args = argparse.Namespace(set=items, faults=[])
+    for scn in (scenario_from_args(path, args), load_scenario(str(path), items)):
+        assert scn.plant_parameters["t_close"] == 0.25 and scn.plant_parameters["Fc1"] == 0.2
+    with pytest.raises(ScenarioError, match=r"^--set plant.t_close: must be > 0 s, got -2"):
+        scenario_from_args(path, argparse.Namespace(set=["plant.t_close=-2"], faults=[]))
+
+
 def test_faults_from_another_file_are_appended(base, tmp_path):
     extra = tmp_path / "link.toml"
     extra.write_text('[[faults]]\nkind = "latency"\ntarget = "link"\ndelay = 0.002\n'

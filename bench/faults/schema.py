@@ -10,13 +10,13 @@ Every mistake is reported with the table's index and the field's name.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from bench.errors import UserInputError
 from bench.sensors.signals import SIGNAL_UNITS, TARGET_GROUPS
+from bench.textfiles import InputFileError, read_toml
 from bench.transports.options import BYTE_TRANSPORTS, TRANSPORT_NAMES
 
 
@@ -269,16 +269,12 @@ def parse_faults(tables) -> list[Fault]:
 
 
 def read_scenario(path: str | Path) -> dict:
-    """A TOML scenario file's tables; an unreadable or malformed file says so, naming it."""
-    path = Path(path)
+    """A TOML scenario file's tables, read through bench.textfiles (a regular file, size bounded);
+    an unreadable or malformed file says so, naming it."""
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise FaultSpecError(f"{path}: cannot read scenario: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise FaultSpecError(f"{path}: not valid TOML: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise FaultSpecError(f"{path}: not valid TOML: {exc}") from None
+        return read_toml(path, "scenario file")
+    except InputFileError as exc:
+        raise FaultSpecError(str(exc)) from None
 
 
 def load_faults(path: str | Path) -> list[Fault]:

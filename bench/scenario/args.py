@@ -16,12 +16,7 @@ def add_override_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def scenario_from_args(path, args: argparse.Namespace):
-    """load(path), then the --set overrides, then each --faults file's faults, in that order."""
+    """load(path) with the --set overrides and each --faults file's faults, resolved once."""
     from bench.scenario.model import load
 
-    scn = load(path)
-    if getattr(args, "set", None):
-        scn = scn.with_overrides(args.set)
-    for extra in getattr(args, "faults", None) or ():
-        scn = scn.add_faults_from(extra)
-    return scn
+    return load(path, getattr(args, "set", None) or (), getattr(args, "faults", None) or ())

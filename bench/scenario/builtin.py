@@ -32,12 +32,9 @@ def resolve_scenario_path(text: str) -> Path:
 
 
 def load_scenario(text: str, overrides=(), faults_files=(), seed=None):
-    """Load a built-in or a file, add `--faults` files, then apply `--set` overrides (and seed)."""
+    """Load a built-in or a file with `--faults` files and `--set` overrides (and seed), at once."""
     from bench.scenario.model import load
-    scn = load(resolve_scenario_path(text))
-    for f in faults_files or ():
-        scn = scn.add_faults_from(f)
     items = list(overrides or ())
     if seed is not None:
         items.append(f"scenario.seed={seed}")
-    return scn.with_overrides(items) if items else scn
+    return load(resolve_scenario_path(text), items, faults_files or ())

@@ -1,6 +1,7 @@
 """`Scenario`: one test's resolved description, the one input every runner takes.
 
     scn = load("swing.toml")                              # ScenarioError: FILE:LINE: key: reason
+    scn = load("swing.toml", ["plant.t_close=0.25"], ["lossy_link.toml"])  # --set, --faults at once
     scn = scn.with_overrides(["plant.t_close=0.25"])      # --set, checked like the file
     scn = scn.add_faults_from("lossy_link.toml")          # --faults FILE: its [[faults]] appended
     Plant(fmu, step=scn.plant_step, parameters=scn.plant_parameters)
@@ -24,7 +25,7 @@ from bench.scenario import sections as _sections  # noqa: F401  (registers the b
 from bench.scenario.errors import Locator, ScenarioError, SourceFile, closest, suggest
 from bench.scenario.schema import SECTIONS, Context
 from bench.scenario.toml_writer import dumps
-from bench.textfiles import read_text, read_toml
+from bench.textfiles import parse_toml, read_text
 from bench.values import ValueTextError, parse_assignment, parse_literal
 
 SET_FLAG = "--set"
@@ -193,19 +194,11 @@ class Scenario:
     # --- changes ------------------------------------------------------------------------
     def with_overrides(self, items: Iterable[str | Override]) -> "Scenario":
         """A new Scenario with `section.key=value` overrides (later calls win over earlier ones)."""
-        given = [i if isinstance(i, Override) else parse_override(i) for i in items]
-        keys = [o.key for o in given]
-        if len(set(keys)) != len(keys):
-            twice = next(k for k in keys if keys.count(k) > 1)
-            raise ScenarioError(f"{SET_FLAG} {twice} given twice")
-        merged = [o for o in self.origin.overrides if o.key not in keys] + given
-        return _resolve(_replace(self.origin, overrides=tuple(merged)))
+        return _resolve(_with_overrides(self.origin, items))
 
     def add_faults_from(self, path) -> "Scenario":
         """A new Scenario with the [[faults]] tables of another file appended (--faults FILE)."""
-        source, tables = _read(path)
-        _check_top_level(tables, Locator(source=source))  # a misspelt [[fault]] is no silent no-op
-        return _resolve(_replace(self.origin, fault_files=(*self.origin.fault_files, source)))
+        return _resolve(_with_fault_file(self.origin, path))
 
     # --- output -------------------------------------------------------------------------
     def dump(self) -> dict:
@@ -235,15 +228,36 @@ def _replace(origin: _Origin, **changes) -> _Origin:
 def _read(path) -> tuple[SourceFile, dict]:
     """The file's text (for line numbers) and its tables, through bench.textfiles' checks."""
     path = Path(path)
-    text = read_text(path, "scenario file")
-    return SourceFile(path, text), read_toml(path, "scenario file")
+    text = read_text(path, "scenario file")  # once: the tables and the line numbers agree
+    return SourceFile(path, text), parse_toml(path, text)
 
 
-def load(path) -> Scenario:
-    """Read and check a scenario file; every mistake is a ScenarioError naming file, line, key."""
+def load(path, overrides: Iterable[str | Override] = (), faults: Iterable = ()) -> Scenario:
+    """Read and check a scenario file with its --set overrides and --faults files, resolved once:
+    an overridden value is never checked as the file wrote it, and every mistake is a
+    ScenarioError naming its source (file, line and key, or the --set flag)."""
     source, tables = _read(path)
-    return _resolve(_Origin(source=source, tables=tables,
-                            base_dir=source.path.resolve().parent, default_name=source.path.stem))
+    origin = _Origin(source=source, tables=tables, base_dir=source.path.resolve().parent,
+                     default_name=source.path.stem)
+    for extra in faults or ():
+        origin = _with_fault_file(origin, extra)
+    return _resolve(_with_overrides(origin, overrides or ()))
+
+
+def _with_overrides(origin: _Origin, items) -> _Origin:
+    given = [i if isinstance(i, Override) else parse_override(i) for i in items]
+    keys = [o.key for o in given]
+    if len(set(keys)) != len(keys):
+        twice = next(k for k in keys if keys.count(k) > 1)
+        raise ScenarioError(f"{SET_FLAG} {twice} given twice")
+    merged = [o for o in origin.overrides if o.key not in keys] + given
+    return _replace(origin, overrides=tuple(merged))
+
+
+def _with_fault_file(origin: _Origin, path) -> _Origin:
+    source, tables = _read(path)
+    _check_top_level(tables, Locator(source=source))  # a misspelt [[fault]] is no silent no-op
+    return _replace(origin, fault_files=(*origin.fault_files, source))
 
 
 def from_tables(tables: dict, *, base_dir=None, name: str = "scenario") -> Scenario:

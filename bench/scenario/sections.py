@@ -9,9 +9,9 @@ import copy
 import math
 import re
 from dataclasses import fields, is_dataclass
-from functools import cache
 from pathlib import Path
 
+from bench.plant_params import is_boolean, plant_value_error
 from bench.scenario.errors import ScenarioError, suggest
 from bench.scenario.schema import (REQUIRED, ArraySection, Key, TableSection,
                                    register_section)
@@ -44,36 +44,6 @@ SCENARIO = register_section(ScenarioSection("scenario", "what the run is and how
 
 POSE_PARAMETERS = {"theta1_0": "theta1", "theta2_0": "theta2",
                    "omega1_0": "omega1", "omega2_0": "omega2"}
-
-
-@cache
-def _plant_table() -> dict[str, dict]:
-    """Type and accepted bounds of each plant parameter (plant_fmu/variables.py, their one source)."""
-    try:
-        from plant_fmu.variables import rows
-    except ImportError:  # an installed bench without the FMU sources: the FMU still checks
-        return {}
-    return {r["name"]: r for r in rows() if r["causality"] == "parameter"}
-
-
-def plant_value_error(name: str, value) -> str | None:
-    """Why `value` is not a value the plant accepts for parameter `name`, or None."""
-    row = _plant_table().get(name)
-    if row is not None and row["type"] == "Boolean":
-        return None if isinstance(value, bool) else f"must be true or false, got {value!r}"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f"must be a number, got {value!r}"
-    if not math.isfinite(value):
-        return f"must be a finite number, got {value!r}"
-    bounds = row and row["bounds"]
-    if bounds:
-        lo, hi, flags = bounds
-        unit = f" {row['unit']}" if row.get("unit") not in (None, "1") else ""
-        if value < lo or ("l" in flags and value == lo):
-            return f"must be {'>' if 'l' in flags else '>='} {lo:g}{unit}, got {value!r}"
-        if value > hi or ("h" in flags and value == hi):
-            return f"must be {'<' if 'h' in flags else '<='} {hi:g}{unit}, got {value!r}"
-    return None
 
 
 def _known_parameters(ctx, path) -> frozenset[str]:
@@ -120,17 +90,15 @@ class PlantSection(TableSection):
         resolved = (base / Path(file).expanduser()).resolve()
         from bench.plant import FmuNotFoundError
         from bench.plant_params import ParameterFileError, load
+        from bench.textfiles import InputFileError
 
         try:
             loaded = load(resolved)
-        except (ParameterFileError, FmuNotFoundError) as exc:
+        except (ParameterFileError, InputFileError, FmuNotFoundError) as exc:
             raise ctx.error(path, str(exc)) from None
-        for name, value in loaded.items():
-            row = _plant_table().get(name)
-            if row is not None and row["type"] == "Boolean" and value in (0.0, 1.0):
-                loaded[name] = value = bool(value)  # parameter files hold numbers only
-            if (reason := plant_value_error(name, value)):
-                raise ctx.error(path, f"{resolved}: {name} {reason}")
+        for name, value in loaded.items():  # values checked by load(), naming file and line
+            if is_boolean(name) and value in (0.0, 1.0):
+                loaded[name] = bool(value)  # parameter files hold numbers only
         ctx.notes["plant.params_file"] = resolved
         # the file's pose values are [start]'s business; explicit keys win over the file
         merged = {k: v for k, v in loaded.items() if k not in POSE_PARAMETERS}

@@ -27,6 +27,7 @@ import numpy as np
 from bench import files
 from bench.sysid import sensing
 from bench.sysid.errors import SysidError
+from bench.textfiles import InputFileError, check_regular, read_bytes
 from bench.values import MAX_NUMBER_CHARS, ValueTextError, parse_number
 
 # A log may be long (the recorder writes every sample), but not without limit: past this the
@@ -135,18 +136,13 @@ def register_reader(suffix: str, reader: Callable[[Path], RawTable]) -> None:
 
 def _read_csv(path: Path) -> RawTable:
     try:
-        size = path.stat().st_size
-    except OSError as exc:
-        raise SysidError(f"{path}: cannot read the log: {exc.strerror}") from None
-    if size > MAX_LOG_BYTES:
-        raise SysidError(f"{path}: {size / 2**20:.0f} MiB is larger than a log the bench reads "
-                         f"(at most {MAX_LOG_BYTES / 2**20:.0f} MiB); split or decimate it")
+        data = read_bytes(path, "log file", max_bytes=MAX_LOG_BYTES)
+    except InputFileError as exc:  # a FIFO, a device, a folder, too large: one line
+        raise SysidError(str(exc)) from None
     try:
-        text = path.read_bytes().decode("utf-8-sig")      # a spreadsheet's BOM is fine
+        text = data.decode("utf-8-sig")      # a spreadsheet's BOM is fine
     except UnicodeDecodeError as exc:
         raise SysidError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise SysidError(f"{path}: cannot read the log: {exc.strerror}") from None
     if "\x00" in text:
         raise SysidError(f"{path}: line {text.count(chr(10), 0, text.index(chr(0))) + 1}: "
                          "holds a NUL byte: not a text CSV file")
@@ -192,10 +188,10 @@ def read_log(path: str | Path, channels: list[Channel], *, min_duration: float =
              min_samples: int = 50, max_gap_factor: float = 3.0) -> Log:
     """Read ``path`` and return the channels in SI, or raise SysidError naming the problem."""
     path = Path(path)
-    if path.is_dir():
-        raise SysidError(f"{path}: is a folder, not a log file")
-    if not path.is_file():
-        raise SysidError(f"{path}: no such log file")
+    try:  # every format's reader opens a regular file only: a FIFO or a device never blocks
+        check_regular(path, "log file")
+    except InputFileError as exc:
+        raise SysidError(str(exc)) from None
     reader = _READERS.get(path.suffix.lower())
     if reader is None:
         raise SysidError(f"{path}: unknown log format {path.suffix!r} "
