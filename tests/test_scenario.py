@@ -140,7 +140,7 @@ MISTAKES = [
      "unknown sensor parameter; did you mean gyro?"),
     ("[sensors.pot]\nnoise_lsb = 'x'\n", 2, "sensors.pot.noise_lsb", "must be a number"),
     ("[sensors.imu1.gyro]\n\nfull_scale_dps = 300\n", 3, "sensors.imu1.gyro.full_scale_dps",
-     "full_scale_dps must be one of"),
+     "must be one of 125, 250, 500, 1000, 2000, got 300"),
     ("[[faults]]\nkind = 'bias'\ntarget = 'pot'\ncounts = 1\n\n[[faults]]\nkind = 'jitter'\n"
      "target = 'serial'\nstd = -1\n", 9, "faults[1].std", "must be >= 0, got -1"),
     ("[[faults]]\nkind = 'bias'\ntarget = 'pot'\n", 1, "faults[0]",

@@ -41,7 +41,7 @@ def test_check_reports_mistakes_with_exit_2(tmp_path, capsys):
     assert main(["sensors", "check", str(path)]) == 2
     err = capsys.readouterr().err
     assert f"{path}:2: sensors.imu1.gyro.full_scale_dps:" in err
-    assert "full_scale_dps must be one of" in err
+    assert "full_scale_dps: must be one of 125, 250, 500, 1000, 2000, got 300" in err
     path = write(tmp_path, "[sensors.vibration]\nlevel_is_rms = 1\n")
     assert main(["sensors", "check", str(path)]) == 2
     assert f"{path}:2: sensors.vibration.level_is_rms: must be true or false" \

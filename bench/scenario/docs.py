@@ -56,6 +56,13 @@ def key_tables() -> str:
         if section.extra_doc:
             out.append(("Other keys: " if section.keys else "Keys: ") + section.extra_doc + ".")
             out.append("")
+        if hasattr(section, "doc_rows"):  # [sensors]: bench.sensors.ranges' table
+            out.append(section.doc_rows_intro)
+            out.append("")
+            out.append("| parameter | default | unit | accepted |")
+            out.append("|---|---|---|---|")
+            out.extend(f"| {a} | {b} | {c} | {d} |" for a, b, c, d in section.doc_rows())
+            out.append("")
     return "\n".join(out).rstrip("\n") + "\n"
 
 

@@ -178,6 +178,7 @@ class SensorsSection(TableSection):
     def resolve(self, raw, ctx):
         if not isinstance(raw, dict):
             raise ctx.error((self.name,), "must be a table ([sensors]), not an array")
+        from bench.sensors.ranges import SensorParamError
         from bench.sensors.suite import SensorSuite, SuiteParams, override
 
         self._check_names(raw, SuiteParams(), (self.name,), ctx)
@@ -186,14 +187,32 @@ class SensorsSection(TableSection):
                 override(SuiteParams(), _nest(path, value), self.name)
             except ValueError as exc:
                 raise ctx.error((self.name, *path), _strip(str(exc), (self.name, *path))) from None
-        try:
+        try:  # every value in its range, and the rules between them (bench.sensors.ranges)
             SensorSuite.from_scenario({"sensors": raw}, seed=0,
                                       plant_parameters=ctx.resolved.get("plant", {}))
-        except ValueError as exc:  # a rule between values (e.g. full_scale_dps choices)
-            text = str(exc)
-            named = [p for p, _ in _leaves(raw, ()) if re.search(rf"\b{re.escape(p[-1])}\b", text)]
-            raise ctx.error((self.name, *named[0]) if named else (self.name,), text) from None
+        except SensorParamError as exc:
+            raise ctx.error(self._blame(exc.path, raw), exc.reason) from None
         return copy.deepcopy(raw)
+
+    doc_rows_intro = ("Every parameter, its default and the values it accepts (the one table, "
+                      "bench/sensors/ranges.py; checked before any run, by `bench sensors check` "
+                      "too, and by SensorSuite itself). A value outside is an error naming the key "
+                      "and its source: `FILE:LINE: sensors.pot.noise_lsb: must be >= 0 LSB, got "
+                      "-1` or `--set sensors.encoder.lines_per_rev: must be >= 1, got 0`. A rule "
+                      "between two values (noted below) blames the one the scenario gave.")
+
+    def doc_rows(self):
+        from bench.sensors.ranges import doc_rows
+        from bench.sensors.suite import SuiteParams
+
+        return doc_rows(SuiteParams())
+
+    def _blame(self, path: tuple, raw: dict) -> tuple:
+        """The key to name: the parameter if it was given, else a given key of its table (a rule
+        between values: `pot.bits = 8` leaves the default zero_counts outside the register)."""
+        given = [p for p, _ in _leaves(raw, ())]
+        near = [p for p in given if p[:len(path) - 1] == path[:-1]]
+        return (self.name, *(path if path in given or not near else near[0]))
 
     def _check_names(self, table, params, path, ctx):
         if not isinstance(table, dict):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.sensors.base import Plant, SensorModel, plant_value, spawn_generators
+from bench.sensors.ranges import check
 from bench.sensors.scale import Scale
 from bench.sensors.signals import CURRENT
 
@@ -38,6 +39,7 @@ class CurrentMonitorParams:
 class CurrentMonitor(SensorModel):
     def __init__(self, params: CurrentMonitorParams | None = None, seed=0):
         self.p = params or CurrentMonitorParams()
+        check(self.p, ("current",))
         self.scales = {CURRENT: self.p.scale()}
         (self._rng,) = spawn_generators(seed, 1)
 

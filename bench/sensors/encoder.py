@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.sensors.base import Plant, SensorModel, plant_value
+from bench.sensors.ranges import check
 from bench.sensors.scale import Scale
 from bench.sensors.signals import ENCODER
 
@@ -40,8 +41,7 @@ class EncoderParams:
 class Encoder(SensorModel):
     def __init__(self, params: EncoderParams | None = None, seed=0):
         self.p = params or EncoderParams()
-        if self.p.sign not in (1, -1):
-            raise ValueError(f"encoder sign must be 1 or -1, got {self.p.sign!r}")
+        check(self.p, ("encoder",))  # before a zero count per revolution divides
         self.scales = {ENCODER: Scale.signed(self.p.bits, self.p.sign * self.p.resolution_rad,
                                              "rad", wrap=True)}
         self.reset()

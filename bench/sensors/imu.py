@@ -23,6 +23,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bench.sensors.base import Plant, SensorModel, plant_value, spawn_generators
+from bench.sensors.ranges import check
+from bench.sensors.registers import (ACCEL_MG_PER_LSB, GYRO_MDPS_PER_LSB, MAG_LSB_PER_GAUSS,
+                                     TEMP_LSB_PER_C, TEMP_ZERO_C)
 from bench.sensors.scale import Scale
 from bench.sensors.signals import imu_signals
 from bench.sensors.vibration import (ServoVibrationParams, servo_holding, servo_vibration,
@@ -31,13 +34,6 @@ from bench.sensors.vibration import (ServoVibrationParams, servo_holding, servo_
 G0 = 9.80665  # m/s² per g (standard gravity, as the datasheets use)
 GAUSS = 1e-4  # T per gauss
 
-# LSM6DSO datasheet, Table 2 (mechanical characteristics): sensitivity per full-scale setting.
-GYRO_MDPS_PER_LSB = {125: 4.375, 250: 8.75, 500: 17.5, 1000: 35.0, 2000: 70.0}
-ACCEL_MG_PER_LSB = {2: 0.061, 4: 0.122, 8: 0.244, 16: 0.488}
-TEMP_LSB_PER_C = 256.0  # LSM6DSO Table 4; output 0 at 25 °C
-TEMP_ZERO_C = 25.0
-# LIS3MDL datasheet, Table 3: sensitivity per full-scale setting.
-MAG_LSB_PER_GAUSS = {4: 6842.0, 8: 3421.0, 12: 2281.0, 16: 1711.0}
 
 
 def _pick(table: dict, key, what: str):
@@ -165,9 +161,9 @@ class Imu(SensorModel):
                  vibration: ServoVibrationParams | None = None, seed=0):
         self.name = name
         self.p = params or ImuParams()
-        if self.p.link not in (1, 2):
-            raise ValueError(f"{name}: link must be 1 or 2, got {self.p.link!r}")
         self.vib = vibration or ServoVibrationParams()
+        check(self.p, (name,))
+        check(self.vib, ("vibration",))
         self.R = rotation_rpy(*self.p.mount_rpy_deg)
         self.M = np.asarray(self.p.accel.matrix, dtype=float).reshape(3, 3)
         self.S = np.asarray(self.p.mag.soft_iron, dtype=float).reshape(3, 3)

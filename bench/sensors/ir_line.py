@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.sensors.base import Plant, SensorModel, plant_value, spawn_generators
+from bench.sensors.ranges import check
 from bench.sensors.scale import Scale
 from bench.sensors.signals import IR
 
@@ -77,8 +78,7 @@ def alignment(p: IrParams, gripper_pos) -> np.ndarray:
 class IrLineSensor(SensorModel):
     def __init__(self, params: IrParams | None = None, seed=0):
         self.p = params or IrParams()
-        if not self.p.align_full_below < self.p.align_lost_at:
-            raise ValueError("ir align_full_below must be below align_lost_at")
+        check(self.p, ("ir",))
         self.scales = {IR: Scale.unsigned(self.p.adc_bits, self.p.adc_vref / (1 << self.p.adc_bits),
                                           "V")}
         (self._rng,) = spawn_generators(seed, 1)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.sensors.base import Plant, SensorModel, plant_value, spawn_generators
+from bench.sensors.ranges import check
 from bench.sensors.scale import Scale
 from bench.sensors.signals import POT
 
@@ -33,8 +34,7 @@ class PotParams:
 class Potentiometer(SensorModel):
     def __init__(self, params: PotParams | None = None, seed=0):
         self.p = params or PotParams()
-        if self.p.sign not in (1, -1):
-            raise ValueError(f"pot sign must be 1 or -1, got {self.p.sign!r}")
+        check(self.p, ("pot",))
         self.lsb = np.radians(self.p.deg_per_bit)
         self.scales = {POT: Scale.unsigned(self.p.bits, self.p.sign * self.lsb, "rad",
                                            zero=self.p.zero_counts)}

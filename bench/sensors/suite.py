@@ -32,8 +32,9 @@ from bench.sensors.encoder import Encoder, EncoderParams
 from bench.sensors.imu import Imu, ImuParams
 from bench.sensors.ir_line import IrLineSensor, IrParams
 from bench.sensors.potentiometer import Potentiometer, PotParams
+from bench.sensors.ranges import SensorParamError, check
 from bench.sensors.scale import Scale, ScaleSet
-from bench.sensors.signals import IR, SIGNAL_UNITS
+from bench.sensors.signals import CURRENT, ENCODER, IR, POT, SIGNAL_UNITS
 from bench.sensors.vibration import ServoVibrationParams
 
 
@@ -71,13 +72,18 @@ def override(params, values: Mapping, where: str = "sensors"):
         elif isinstance(current, (int, float)) and (isinstance(value, bool)
                                                     or not isinstance(value, (int, float))):
             raise ValueError(f"{where}.{key}: must be a number, got {value!r}")
-        setattr(params, key, value)
+        elif isinstance(current, int) and isinstance(value, float) and value.is_integer():
+            value = int(value)  # `bits = 12.0`: a whole number, as the scenario's integers
+        setattr(params, key, value)  # ranges: bench.sensors.ranges, when the suite is built
     return params
 
 
 def _as_tuple(value, like: tuple, where: str):
     if not isinstance(value, (list, tuple)) or len(value) != len(like):
         raise ValueError(f"{where}: must be a list of {len(like)}, got {value!r}")
+    if any(not isinstance(l, tuple) and (isinstance(v, bool) or not isinstance(v, (int, float)))
+           for v, l in zip(value, like)):
+        raise ValueError(f"{where}: must be a list of {len(like)} numbers, got {value!r}")
     return tuple(_as_tuple(v, l, where) if isinstance(l, tuple) else float(v)
                  for v, l in zip(value, like))
 
@@ -138,6 +144,7 @@ class SensorSuite:
     def __init__(self, params: SuiteParams | None = None, seed=0, faults=()):
         self.params = params or SuiteParams()
         p = self.params
+        check(p)  # every parameter in its range (bench.sensors.ranges), named by its path
         ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         model_ss, fault_ss = ss.spawn(2)
         s = model_ss.spawn(6)
@@ -149,6 +156,7 @@ class SensorSuite:
         self.current = CurrentMonitor(p.current, s[5])
         self.models = (self.imu1, self.imu2, self.encoder, self.pot, self.ir, self.current)
         self.scales: dict[str, Scale] = {n: sc for m in self.models for n, sc in m.scales.items()}
+        _check_wire(self.scales)  # and every register within the wire's range
         self._scaleset = ScaleSet(self.scales)
         faults = list(faults)
         if faults and isinstance(faults[0], Mapping):
@@ -458,6 +466,16 @@ def _si_delta_counts(sc: Scale, delta: float) -> int:
     span = sc.hi - sc.lo + 1
     n = int(np.clip(np.round(delta / sc.lsb), 1 - span, span - 1))
     return n if n != 0 else (1 if delta / sc.lsb > 0 else -1)
+
+
+def _check_wire(scales: Mapping[str, Scale]) -> None:
+    """Every register within the protocol's raw range of its signal (else the encoding to the wire
+    fails mid-run), blamed on the width parameter that made it."""
+    width = {ENCODER: ("encoder", "bits"), POT: ("pot", "bits"), IR: ("ir", "adc_bits"),
+             CURRENT: ("current", "adc_bits")}
+    for problem in protocol_mismatches(scales):
+        signal, _, reason = problem.partition(": ")
+        raise SensorParamError(width.get(signal, (signal,)), f"{signal} {reason}")
 
 
 def signal_units() -> dict[str, str]:

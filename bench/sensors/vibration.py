@@ -39,10 +39,7 @@ def servo_holding(p: ServoVibrationParams, gripper_pos, holding_b=None) -> np.nd
 
 def unit_axis(p: ServoVibrationParams) -> np.ndarray:
     axis = np.asarray(p.axis_link, float)
-    norm = np.linalg.norm(axis)
-    if not norm > 0:
-        raise ValueError("vibration axis_link must not be the zero vector")
-    return axis / norm
+    return axis / np.linalg.norm(axis)  # not zero: bench.sensors.ranges' rule
 
 
 def servo_vibration(p: ServoVibrationParams, t, holding, mount_damping: float) -> np.ndarray:
