@@ -284,3 +284,86 @@ def test_any_table_is_a_fault_or_a_clear_error(table, kind):
         SensorSuite(seed=0, faults=[f]).measure(plant(), T)  # and it runs
     else:
         transport_faults([f])
+
+
+# --- fault windows against the run (issue 13): a fault that would never act is an error -------
+
+RUN = "[scenario]\nduration = 1.0\nframe_rate = 100\n\n"  # frames at 0, 0.01, ..., 0.99 s
+
+
+def _scenario(tmp_path, faults: str, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(RUN + faults)
+    return path
+
+
+WINDOWS = [
+    ('kind = "stuck"\ntarget = "pot"\nstart = 0.99\n', True),        # the last frame
+    ('kind = "stuck"\ntarget = "pot"\nstart = 0.995\n', False),      # after it, before the end
+    ('kind = "stuck"\ntarget = "pot"\nstart = 1.0\n', False),        # at the end
+    ('kind = "latency"\ntarget = "link"\ndelay = 0.01\nstart = 7\n', False),
+    ('kind = "kill_firmware"\nstart = 0.99\n', True),
+    ('kind = "kill_firmware"\nstart = 1.5\n', False),
+    ('kind = "freeze_firmware"\nstart = 0.5\nduration = 0.001\n', True),  # wall time: no frame needed
+    ('kind = "stuck"\ntarget = "pot"\nstart = 0.5\nduration = 100\n', True),  # outlasts the run
+    ('kind = "stuck"\ntarget = "pot"\nstart = 0.501\nduration = 0.008\n', False),  # between frames
+    ('kind = "stuck"\ntarget = "pot"\nstart = 0.5\nduration = 0\n', False),
+    ('kind = "stuck"\ntarget = "pot"\nstart = 0.501\nduration = 0.009\n', False),  # ends at 0.51
+    ('kind = "stuck"\ntarget = "pot"\nstart = 0.501\nduration = 0.0095\n', True),  # holds 0.51
+]
+WINDOW_IDS = ["last-frame", "after-last-frame", "at-end", "latency-late", "kill-last-frame",
+              "kill-late", "freeze-short", "outlasts-run", "between-frames", "zero-length",
+              "ends-at-a-frame", "holds-a-frame"]
+
+
+@pytest.mark.parametrize("table, ok", WINDOWS, ids=WINDOW_IDS)
+def test_a_fault_must_act_on_at_least_one_frame(tmp_path, table, ok):
+    from bench.scenario import ScenarioError, load
+
+    path = _scenario(tmp_path, "[[faults]]\n" + table)
+    if ok:
+        assert len(load(path).faults) == 1
+        return
+    with pytest.raises(ScenarioError) as info:
+        load(path)
+    key = "duration" if "duration = " in table else "start"
+    line = RUN.count("\n") + 1 + table.splitlines().index(next(
+        t for t in table.splitlines() if t.startswith(key))) + 1
+    assert str(info.value).startswith(f"{path}:{line}: faults[0].{key}: "), str(info.value)
+    assert "the fault would never act" in str(info.value)
+
+
+def test_a_fault_window_error_names_its_file_line_and_the_runs_length(tmp_path):
+    from bench.scenario import ScenarioError, load
+
+    scn = _scenario(tmp_path, '[[faults]]\nkind = "stuck"\ntarget = "pot"\nstart = 0.5\n')
+    extra = tmp_path / "late.toml"
+    extra.write_text('[[faults]]\nkind = "bias"\ntarget = "pot"\ncounts = 3\n\n'
+                     '[[faults]]\nkind = "drop_messages"\ntarget = "link"\nprobability = 0.1\n'
+                     'start = 3\n')
+    with pytest.raises(ScenarioError) as info:
+        load(scn, faults=[extra])
+    assert str(info.value) == (f"{extra}:10: faults[2].start: 3 s is after the run's last frame "
+                               "(t = 0.99 s of a 1 s run, scenario.duration): the fault would "
+                               "never act")
+    with pytest.raises(ScenarioError) as info:  # the run shortened from the command line
+        load(scn, ["scenario.duration=0.4"])
+    assert str(info.value).startswith(f"{scn}:8: faults[0].start: 0.5 s is after the run's last "
+                                      "frame (t = 0.39 s of a 0.4 s run, --set scenario.duration)")
+
+
+def test_bench_run_refuses_a_fault_after_the_run_ends(tmp_path):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    late = tmp_path / "late.toml"
+    late.write_text('[[faults]]\nkind = "stuck"\ntarget = "pot"\nstart = 60\n')
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "bench", "run", "free-release", "--out", str(out),
+                           "--faults", str(late)], cwd=root, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert proc.stderr.startswith(f"bench: error: {late}:4: faults[0].start: 60 s is after the "
+                                  "run's last frame"), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not out.exists()

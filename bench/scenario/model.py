@@ -279,16 +279,44 @@ def _resolve(origin: _Origin) -> Scenario:
                               else section.default(ctx))
     _check_frame_rate(ctx, raw)
     _check_duration_and_name(ctx)
+    _check_fault_windows(ctx)
     return Scenario(values=ctx.resolved, origin=origin, notes=ctx.notes)
 
 
 _RUN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+_EPS = 1e-9  # s: a frame time, a fault's start or end this close count as equal
+
+
+def frame_count(duration: float, frame_rate: float) -> int:
+    """Frames in a run: at t = k / frame_rate for k = 0 .. n - 1 (the loop's LoopConfig.n_frames)."""
+    return int(math.floor(duration * frame_rate + _EPS))
+
+
+def _check_fault_windows(ctx: Context) -> None:
+    """Every fault acts on at least one frame: it starts no later than the run's last frame and
+    (sensor and transport kinds) its window holds a frame time. A window may outlast the run (the
+    default duration, inf, is "to the end"): it is cut at the run's end."""
+    sc = ctx.resolved["scenario"]
+    rate, duration = sc["frame_rate"], sc["duration"]
+    last = (frame_count(duration, rate) - 1) / rate
+    length = "--set scenario.duration" if ctx.overridden(("scenario", "duration")) \
+        else "scenario.duration"
+    for f in ctx.resolved["faults"]:
+        if f.start > last + _EPS:
+            raise ctx.error(("faults", f.index, "start"),
+                            f"{f.start:g} s is after the run's last frame (t = {last:g} s of a "
+                            f"{duration:g} s run, {length}): the fault would never act")
+        first = math.ceil(f.start * rate - _EPS) / rate  # the first frame at or after start
+        if f.layer != "firmware" and not first < f.end - _EPS:  # firmware kinds act at start
+            raise ctx.error(("faults", f.index, "duration"),
+                            f"the window {f.start:g} .. {f.end:g} s holds no frame (one every "
+                            f"{1 / rate:g} s, the next at {first:g} s): the fault would never act")
 
 
 def _check_duration_and_name(ctx: Context) -> None:
     """At least one frame; a name that is one folder name (run-suite makes a folder of it)."""
     sc = ctx.resolved["scenario"]
-    if sc["duration"] * sc["frame_rate"] < 1 - 1e-9:
+    if frame_count(sc["duration"], sc["frame_rate"]) < 1:
         raise ctx.error(("scenario", "duration"), f"{sc['duration']:g} s is shorter than one frame "
                                                   f"({1 / sc['frame_rate']:g} s at {sc['frame_rate']:g} Hz)")
     if not _RUN_NAME.fullmatch(sc["name"]) or ".." in sc["name"]:
