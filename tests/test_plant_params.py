@@ -1,6 +1,7 @@
 """Parameter files: identified parameters flow back into the plant."""
 
 import csv
+import re
 
 import pytest
 
@@ -106,3 +107,23 @@ def test_names_are_checked_against_the_fmu_in_use(tmp_path, fmu3_path):
     declared = {v.name for v in md.modelVariables if v.causality == "parameter"}
     assert params_file.known_parameters() == declared
     assert params_file.known_parameters(fmu3_path) == declared
+
+
+def test_a_value_out_of_the_plants_range_names_the_file_and_line(tmp_path, capsys):
+    """The plant's accepted ranges (plant_fmu/variables.py) are checked when the file is read,
+    for every reader: `bench plant swing --params` and a scenario's plant.params_file."""
+    toml = tmp_path / "p.toml"
+    toml.write_text("[parameters]\nFc1 = 0.1\nfv1 = -1\n")
+    js = tmp_path / "p.json"
+    js.write_text('{"parameters": {"Fc1": 0.1,\n "eta_gear": 0}}')
+    assert main(["plant", "swing", "--params", str(toml), "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"bench: error: {toml}:3: fv1 must be >= 0 N.m.s/rad, got -1.0")
+    with pytest.raises(ParameterFileError, match=rf"^{re.escape(str(js))}:2: eta_gear must be > 0"):
+        params_file.load(js)
+    scn = tmp_path / "s.toml"
+    scn.write_text("[scenario]\nduration = 1\n\n[plant]\nparams_file = 'p.toml'\n")
+    assert main(["sensors", "check", str(scn)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"bench: error: {scn}:5: plant.params_file: {toml}:3: fv1 must be >= 0 N.m.s/rad, got -1.0")
+    assert not (tmp_path / "o").exists()

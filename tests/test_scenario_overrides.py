@@ -216,3 +216,11 @@ def test_a_registered_section_is_read_checked_and_written(tmp_path):
             register_section(TableSection("rungs", "again"))
     finally:
         SECTIONS.pop("rungs")
+
+
+def test_a_faults_file_that_is_not_an_array_names_its_file_and_line(base, tmp_path):
+    extra = tmp_path / "link.toml"
+    extra.write_text("# no tables\n\nfaults = 3\n")
+    with pytest.raises(ScenarioError) as info:
+        base.add_faults_from(extra)
+    assert str(info.value) == f"{extra}:3: faults: must be an array of tables ([[faults]])"

@@ -58,8 +58,14 @@ def test_a_file_value_out_of_range_names_file_line_and_key(tmp_path, capsys):
     path.write_text("[sensors.pot]\nbits = 8\n")
     assert main(["sensors", "check", str(path)]) == 2
     assert capsys.readouterr().err.strip() == (
-        f"bench: error: {path}:2: sensors.pot.bits: zero_counts = 2048 is outside the 8-bit "
-        "register [0, 255]")
+        f"bench: error: {path}:2: sensors.pot.bits: zero_counts = 2048 is outside the register "
+        "of bits = 8, [0, 255]")
+    # ... and of two given, the --set one: the file's zero_counts was fine until bits changed
+    path.write_text("[sensors.pot]\nnoise_lsb = 2\nzero_counts = 100\n")
+    assert main(["sensors", "check", str(path), "--set", "sensors.pot.bits=6"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "bench: error: --set sensors.pot.bits: zero_counts = 100 is outside the register of "
+        "bits = 6, [0, 63]")
     # a register wider than the wire's signal would fail its encoding mid-run
     assert main(["sensors", "check", str(SCENARIO), "--set", "sensors.ir.adc_bits=16"]) == 2
     assert capsys.readouterr().err.strip() == (

@@ -360,7 +360,8 @@ def _merge_fault_files(raw: dict, origin: _Origin, locator: Locator) -> None:
     for source in origin.fault_files:
         tables = tomllib.loads(source.text).get("faults", [])
         if not isinstance(tables, list):
-            raise ScenarioError(f"{source.path}: faults: must be an array of tables ([[faults]])")
+            raise Locator(source=source).error(("faults",), "must be an array of tables "
+                                                            "([[faults]])")
         for i, table in enumerate(tables):
             locator.items[("faults", len(own))] = (source, i)
             own.append(table)

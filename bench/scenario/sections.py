@@ -191,7 +191,7 @@ class SensorsSection(TableSection):
             SensorSuite.from_scenario({"sensors": raw}, seed=0,
                                       plant_parameters=ctx.resolved.get("plant", {}))
         except SensorParamError as exc:
-            raise ctx.error(self._blame(exc.path, raw), exc.reason) from None
+            raise ctx.error(self._blame(exc, raw, ctx), exc.reason) from None
         return copy.deepcopy(raw)
 
     doc_rows_intro = ("Every parameter, its default and the values it accepts (the one table, "
@@ -207,12 +207,14 @@ class SensorsSection(TableSection):
 
         return doc_rows(SuiteParams())
 
-    def _blame(self, path: tuple, raw: dict) -> tuple:
-        """The key to name: the parameter if it was given, else a given key of its table (a rule
-        between values: `pot.bits = 8` leaves the default zero_counts outside the register)."""
-        given = [p for p, _ in _leaves(raw, ())]
-        near = [p for p in given if p[:len(path) - 1] == path[:-1]]
-        return (self.name, *(path if path in given or not near else near[0]))
+    def _blame(self, exc, raw: dict, ctx) -> tuple:
+        """The key to name: of the parameters a broken rule reads, one the scenario gave (an
+        override first: the user's latest change), else the parameter itself. `pot.bits = 8`
+        leaves the default zero_counts outside the register: the error names pot.bits."""
+        given = {p for p, _ in _leaves(raw, ())}
+        named = [p for p in exc.involved if p in given]
+        named.sort(key=lambda p: not ctx.overridden((self.name, *p)))
+        return (self.name, *(named[0] if named else exc.path))
 
     def _check_names(self, table, params, path, ctx):
         if not isinstance(table, dict):

@@ -26,11 +26,12 @@ from bench.sensors.registers import ACCEL_MG_PER_LSB, GYRO_MDPS_PER_LSB, MAG_LSB
 
 
 class SensorParamError(UserInputError):
-    """A sensor parameter out of its range; `path` is its place in SuiteParams, `reason` why."""
+    """A sensor parameter out of its range; `path` is its place in SuiteParams, `reason` why,
+    `involved` the paths of every parameter a broken rule reads (the path alone for a range)."""
 
-    def __init__(self, path: tuple[str, ...], reason: str):
+    def __init__(self, path: tuple[str, ...], reason: str, involved: tuple = ()):
         super().__init__(f"{'.'.join(path)}: {reason}")
-        self.path, self.reason = path, reason
+        self.path, self.reason, self.involved = path, reason, involved or (path,)
 
 
 @dataclass(frozen=True)
@@ -188,22 +189,24 @@ RANGES: dict[str, dict[str, Range]] = {
 }
 
 
-# Rules between one dataclass's fields: class name -> [(field blamed, test, reason)]; a reason
-# names its fields, since a scenario may blame another of them (the one the user gave).
+# Rules between one dataclass's fields: class name -> [(fields it reads, the first blamed; test;
+# reason)]. A reason names its fields, since a scenario blames the one of them the user gave.
 RULES = {
-    "EncoderParams": [("gear_ratio", lambda p: p.counts_per_rev >= 1,
+    "EncoderParams": [(("gear_ratio", "lines_per_rev", "decoding"),
+                       lambda p: p.counts_per_rev >= 1,
                        lambda p: f"lines_per_rev × decoding × gear_ratio = "
                                  f"{p.counts_per_rev:g} counts per revolution; must be >= 1")],
-    "PotParams": [("zero_counts", lambda p: p.zero_counts < 1 << p.bits,
-                   lambda p: f"zero_counts = {p.zero_counts!r} is outside the {p.bits}-bit "
-                             f"register [0, {(1 << p.bits) - 1}]")],
-    "IrParams": [("align_full_below", lambda p: p.align_full_below < p.align_lost_at,
+    "PotParams": [(("zero_counts", "bits"), lambda p: p.zero_counts < 1 << p.bits,
+                   lambda p: f"zero_counts = {p.zero_counts!r} is outside the register of "
+                             f"bits = {p.bits!r}, [0, {(1 << p.bits) - 1}]")],
+    "IrParams": [(("align_full_below", "align_lost_at"),
+                  lambda p: p.align_full_below < p.align_lost_at,
                   lambda p: f"align_full_below = {p.align_full_below!r} must be below "
                             f"align_lost_at = {p.align_lost_at!r}")],
-    "CurrentMonitorParams": [("adc_mid_v", lambda p: p.adc_mid_v <= p.adc_vref,
+    "CurrentMonitorParams": [(("adc_mid_v", "adc_vref"), lambda p: p.adc_mid_v <= p.adc_vref,
                               lambda p: f"adc_mid_v = {p.adc_mid_v!r} V must be at most "
                                         f"adc_vref = {p.adc_vref!r} V")],
-    "ServoVibrationParams": [("axis_link", lambda p: np.any(np.asarray(p.axis_link) != 0),
+    "ServoVibrationParams": [(("axis_link",), lambda p: np.any(np.asarray(p.axis_link) != 0),
                               lambda p: "axis_link must not be the zero vector")],
 }
 
@@ -231,9 +234,10 @@ def check(params, path: tuple[str, ...] = ()) -> None:
             _check_array(value, like, rng, where)
         elif (reason := rng.problem(value)):
             raise SensorParamError(where, reason)
-    for name, ok, reason in RULES.get(type(params).__name__, ()):
+    for names, ok, reason in RULES.get(type(params).__name__, ()):
         if not ok(params):
-            raise SensorParamError((*path, name), reason(params))
+            raise SensorParamError((*path, names[0]), reason(params),
+                                   tuple((*path, n) for n in names))
 
 
 def _check_array(value, like: tuple, rng: Range, where: tuple[str, ...]) -> None:
