@@ -155,6 +155,8 @@ MISTAKES = [
     ("[firmware]\ngains = {kp = 'high'}\n", 2, "firmware.gains.kp", "must be a number"),
     ("[firmware]\npre_actuation = 'yes'\n", 2, "firmware.pre_actuation", "must be true or false"),
     ("[firmware]\ngain = 1\n", 2, "firmware.gain", "unknown key in [firmware]; did you mean gains?"),
+    ("[loop]\n\nrung = 'procss'\n", 3, "loop.rung",
+     "'procss': unknown rung (did you mean 'process'?); rungs are: sil, process"),
     ("[[measurements]]\nname = 'a'\nunit = 'N'\nhigh = 1\n", 1, "measurements[0].from",
      "missing (required)"),
     ("[[measurements]]\nname = 'a'\nfrom = 'max(plant.F_x)'\nhihg = 1\n", 4,

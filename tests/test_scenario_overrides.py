@@ -94,6 +94,7 @@ OVERRIDE_MISTAKES = [
                                  "[[measurements]]; did you mean high?"),
     ("start.theta1_deg=1e9", "--set start.theta1_deg: must be <= 1000 rad"),
     ("transport.name=seriall", "--set transport.name: must be one of"),
+    ("loop.rung=zzz", "--set loop.rung: 'zzz': unknown rung; rungs are: sil"),  # not --firmware
     ("duration=3", "--set 'duration=3': expected SECTION.KEY=VALUE"),
     ("plant.t_close", "--set 'plant.t_close': expected SECTION.KEY=VALUE"),
 ]

@@ -348,8 +348,24 @@ FIRMWARE = register_section(TableSection("firmware", "the firmware under test an
 
 # --- [loop] -----------------------------------------------------------------------------------
 
-LOOP = register_section(TableSection("loop", "how the bench drives the firmware (docs/loop.md)", (
-    Key("rung", "string", "sil", doc="the default --firmware rung for this scenario"),
+class LoopSection(TableSection):
+    """`rung` is a rung of the ladder (bench.loop.rungs' names), checked here so that a bad one
+    is named as the scenario key (or --set loop.rung) it came from, not as a --firmware flag."""
+
+    def finish(self, out, ctx):
+        from bench.loop.rungs import parse_rung
+
+        try:
+            parse_rung(out["rung"])
+        except ValueError as exc:  # RungError, a UserInputError: "--firmware 'x': reason"
+            reason = str(exc).partition(": ")[2] or str(exc)
+            raise ctx.error((self.name, "rung"), f"{out['rung']!r}: {reason}") from None
+        return out
+
+
+LOOP = register_section(LoopSection("loop", "how the bench drives the firmware (docs/loop.md)", (
+    Key("rung", "string", "sil", doc="the default --firmware rung for this scenario, a rung of "
+                                    "the ladder (`sil`, `serial:PORT`, ...)"),
     Key("answer_timeout", "number", 0.5, unit="s", low=0.0, low_open=True, high=60.0,
         doc="lockstep: wall time to wait for each actuator answer before the firmware is lost"),
     Key("handshake_timeout", "number", 3.0, unit="s", low=0.0, low_open=True, high=60.0,
