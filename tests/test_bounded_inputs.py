@@ -90,6 +90,7 @@ def test_a_fifo_scenario_without_a_writer_exits_2_without_hanging(fifo, tmp_path
     (("sensors", "check", SCENARIO, "--set", "plant.params_file={}"), "params.toml"),
     (("plant", "swing", "--params", "{}", "--out", "{out}"), "params.toml"),
     (("sysid", "pendulum-release", "--log", "{}"), "release.csv"),
+    (("sysid", "pendulum-release", "--log", "{}"), "run.mcap"),  # a binary log: its own reader
 ])
 def test_every_text_input_refuses_a_fifo(fifo, tmp_path, argv, name):
     path = fifo(name)

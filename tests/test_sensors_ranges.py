@@ -181,3 +181,19 @@ def test_no_accepted_value_breaks_the_encoding(path):
             frame = suite.sample(PLANT, t)
             codec.encode("sensors", {**frame, "bench_time_us": int(t * 1e6), "seq": 1})
 
+
+
+@pytest.mark.parametrize("path, ok, bad", [
+    (("pot", "zero_counts"), 4095, 4096),                  # the 12-bit register's top
+    (("current", "adc_mid_v"), 3.3, 3.31),                 # at most adc_vref
+    (("ir", "align_full_below"), 0.599, 0.6),              # strictly below align_lost_at
+    (("encoder", "gear_ratio"), 1 / 2000, 0.99 / 2000),    # 2000 counts/rev × gear >= 1
+    (("vibration", "axis_link"), (0.0, 0.0, 1e-3), (0.0, 0.0, 0.0)),
+])
+def test_rules_between_values_hold_at_their_boundaries(path, ok, bad):
+    from bench.sensors.ranges import SensorParamError
+
+    SensorSuite(_with(path, ok))
+    with pytest.raises(SensorParamError) as info:
+        SensorSuite(_with(path, bad))
+    assert info.value.path == path and path in info.value.involved
