@@ -35,7 +35,6 @@ G0 = 9.80665  # m/s² per g (standard gravity, as the datasheets use)
 GAUSS = 1e-4  # T per gauss
 
 
-
 def _pick(table: dict, key, what: str):
     try:
         return table[key]
