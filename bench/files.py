@@ -1,18 +1,25 @@
 """Output files: checked before any work, written whole (never half a file), never over an input.
 
-Every command that writes checks its output paths first (`check_output_file`, `check_output_dir`)
-and writes through `write_json` / `write_csv` / `write_text`, which write a temporary file beside
-the target and rename it, so a crash mid-write leaves the old file or the new one, never a torn one.
+Every command that writes checks its output paths first (`check_output_file`, `check_output_dir`;
+`output_arg` refuses an empty path at the flag) and writes through `write_json` / `write_csv` /
+`write_text`, which write a temporary file beside the target and rename it, so a crash mid-write
+leaves the old file or the new one, never a torn one.
+
+A folder one writer fills (a run folder) is `check_owned_dir`-ed before any work and used through
+`owned_dir`: locked while it is written (`FolderLock`), empty, or emptied of an earlier run's
+files on request — never of anything else.
 """
 
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import json
 import math
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Mapping
 
@@ -78,6 +85,126 @@ def check_output_dir(path, *, flag: str = "--out", inputs: Iterable = ()) -> Pat
             raise OutputPathError(f"{flag} {path}: is an input of this command")
     _check_makeable(path, path, flag)
     return path
+
+
+def output_arg(flag: str):
+    """An argparse `type=` for an output path: "" is refused, since Path("") is the current
+    folder and `--out ""` would write into wherever the command was started."""
+    import argparse
+
+    def convert(text: str) -> Path:
+        if not text.strip():
+            raise argparse.ArgumentTypeError("an empty path (it would mean the current folder); give a path")
+        return Path(text)
+    convert.__name__ = "path"
+    return convert
+
+
+class FolderBusyError(OutputPathError):
+    """A folder another writer holds (FolderLock)."""
+
+
+class FolderLock:
+    """An exclusive lock on a folder while one writer fills it: flock on the folder's own
+    descriptor, so it leaves no file behind and dies with the process (a SIGKILLed run never
+    leaves its folder locked). A second FolderLock on the folder, from any process, is refused."""
+
+    def __init__(self, path, flag: str = "--out"):
+        self.path = Path(path)
+        try:
+            self._fd = os.open(self.path, os.O_RDONLY | os.O_DIRECTORY)
+        except OSError as exc:
+            raise OutputPathError(f"{flag} {path}: cannot open the folder ({exc.strerror})") from None
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self._fd)
+            raise FolderBusyError(f"{flag} {path}: a run is writing this folder (another bench "
+                                  f"process holds its lock); wait for it to end or choose "
+                                  f"another folder") from None
+
+    def release(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)    # closing the descriptor drops the lock
+            self._fd = -1
+
+    def __enter__(self) -> "FolderLock":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def _own(entry: os.DirEntry, own_files: Iterable[str]) -> bool:
+    """An entry a writer of `own_files` leaves: one of them, or a hidden file named after one
+    (`.NAME.*`: a temporary file of an atomic write, the recorder's `.run.mcap.reserve`)."""
+    if entry.is_dir(follow_symlinks=False):
+        return False
+    return any(entry.name == n or entry.name.startswith(f".{n}.") for n in own_files)
+
+
+def _listing(names: list[str], most: int = 4) -> str:
+    more = f" and {len(names) - most} more" if len(names) > most else ""
+    return ", ".join(names[:most]) + more
+
+
+def _replaceable(path: Path, flag: str, own_files, replace: bool) -> list[Path]:
+    """What `owned_dir` removes from an existing folder: nothing when it is empty; with
+    `replace`, an earlier run's files; anything else is refused, with or without it."""
+    with os.scandir(path) as it:
+        entries = sorted(it, key=lambda e: e.name)
+    if not entries:
+        return []
+    names = [e.name + ("/" if e.is_dir(follow_symlinks=False) else "") for e in entries]
+    foreign = [n for e, n in zip(entries, names) if not _own(e, own_files)]
+    if replace and foreign:
+        raise OutputPathError(f"{flag} {path}: --replace deletes only a run's files, and this "
+                              f"folder holds others ({_listing(foreign)}); choose another folder")
+    if not replace:
+        if foreign:
+            raise OutputPathError(f"{flag} {path}: the folder is not empty ({_listing(names)}); "
+                                  f"a run writes into an empty folder (or, with --replace, over "
+                                  f"an earlier run)")
+        raise OutputPathError(f"{flag} {path}: holds an earlier run ({_listing(names)}); give "
+                              f"--replace to replace it, or choose another folder")
+    return [Path(e.path) for e in entries]
+
+
+def check_owned_dir(path, *, flag: str = "--out", inputs: Iterable = (),
+                    own_files: Iterable[str] = (), replace: bool = False) -> Path:
+    """Before any work: `path` can be filled by one writer — a usable output folder with no
+    input inside, not being written (FolderLock), and empty or, with `replace`, holding only
+    `own_files` (an earlier run's, which owned_dir then deletes)."""
+    path = check_output_dir(path, flag=flag, inputs=inputs)
+    inputs = [Path(p) for p in inputs if p is not None]
+    for src in inputs:
+        if src.resolve().is_relative_to(path.resolve()):
+            raise OutputPathError(f"{flag} {path}: holds {src}, an input of this run; a run "
+                                  f"would write over its input (or, with --replace, delete "
+                                  f"it); choose another folder")
+    if path.is_dir():
+        FolderLock(path, flag).release()     # a folder being written: say so now
+        _replaceable(path, flag, own_files, replace)
+    return path
+
+
+@contextmanager
+def owned_dir(path, *, flag: str = "--out", inputs: Iterable = (),
+              own_files: Iterable[str] = (), replace: bool = False):
+    """The folder `path` for the block: checked (check_owned_dir), made, locked, and with
+    `replace` emptied of an earlier run's files (checked again under the lock: no stale file
+    of the earlier run survives, and nothing else is ever deleted)."""
+    inputs = list(inputs)
+    check_owned_dir(path, flag=flag, inputs=inputs, own_files=own_files, replace=replace)
+    path = make_dir(path, flag=flag)
+    with FolderLock(path, flag):
+        for old in _replaceable(path, flag, own_files, replace):
+            try:
+                old.unlink()
+            except OSError as exc:
+                raise OutputPathError(f"{flag} {path}: cannot delete {old.name} of the earlier "
+                                      f"run ({exc.strerror})") from None
+        yield path
 
 
 def make_dir(path, *, flag: str = "--out") -> Path:

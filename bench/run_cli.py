@@ -32,15 +32,21 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="override a scenario value (repeatable), e.g. --set plant.t_close=0.25")
     p.add_argument("--faults", action="append", default=[], metavar="FILE",
                    help="add the [[faults]] tables of another file (repeatable)")
+    p.add_argument("--replace", action="store_true",
+                   help="replace an earlier run in the run folder(s): its files are deleted first "
+                        "(refused for a folder that holds anything else)")
 
 
 def register(sub) -> None:
+    from bench.files import output_arg
     p = sub.add_parser("run", help="run one scenario against a firmware and judge it",
                        description="Run a scenario (a built-in name or a path) at one rung of the "
                                    "ladder; exit 0 when the verdict passes, 1 when it fails, 2 for bad input.")
     p.add_argument("scenario", help=f"built in: {', '.join(builtin_scenarios()) or '(none yet)'}; or a .toml path")
     _add_common(p)
-    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="the run folder to write")
+    p.add_argument("--out", required=True, type=output_arg("--out"), metavar="DIR",
+                   help="the run folder to write: a new or empty folder (or, with --replace, an "
+                        "earlier run's)")
     view = p.add_mutually_exclusive_group()
     view.add_argument("--viewer", action="store_true", help="watch live in rerun's native viewer")
     view.add_argument("--serve", action="store_true",
@@ -54,33 +60,28 @@ def register(sub) -> None:
                        description="Run each scenario at the given rung; exit 0 only when every verdict passes.")
     p.add_argument("scenarios", nargs="+", help="built-in names or .toml paths")
     _add_common(p)
-    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="one run folder per scenario inside")
-    p.add_argument("--junit", type=Path, metavar="FILE", help="write all verdicts as one JUnit XML file")
+    p.add_argument("--out", required=True, type=output_arg("--out"), metavar="DIR",
+                   help="one run folder per scenario inside (DIR/NAME)")
+    p.add_argument("--junit", type=output_arg("--junit"), metavar="FILE",
+                   help="write all verdicts as one JUnit XML file (also when interrupted: the "
+                        "finished runs, and an error for the interrupted one)")
     p.set_defaults(func=cmd_run_suite)
 
     p = sub.add_parser("export", help="a run's channel as CSV or Parquet",
                        description="Write one channel group of a run folder as a table: t first, "
                                    "then the group's signals, one row per frame. Reads the run's "
-                                   "MCAP archive (run.mcap) when it has one, else its record.npz.")
+                                   "MCAP archive (run.mcap) when it is whole, else its record.npz.")
     p.add_argument("run_dir", type=Path, metavar="DIR")
     p.add_argument("--channel", default="plant",
                    help="plant | sensors | sensors_si | actuators | telemetry (default %(default)s)")
     out = p.add_mutually_exclusive_group(required=True)
-    out.add_argument("--csv", type=Path, metavar="FILE", help="write CSV")
-    out.add_argument("--parquet", type=Path, metavar="FILE", help="write Parquet (units in the field metadata)")
+    out.add_argument("--csv", type=output_arg("--csv"), metavar="FILE", help="write CSV")
+    out.add_argument("--parquet", type=output_arg("--parquet"), metavar="FILE",
+                     help="write Parquet (units in the field metadata)")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="export a partial archive (cut short, or of a run that did not end) when "
+                        "the run has nothing whole; without it that is an error (exit 1)")
     p.set_defaults(func=cmd_export)
-
-
-def _check_out(out: Path, inputs) -> None:
-    """The run folder: usable, and no input of the run inside it where the run writes a file."""
-    from bench.files import OutputPathError, check_output_dir
-    from bench.loop.runner import RUN_FILES
-    check_output_dir(out, flag="--out", inputs=inputs)
-    for src in inputs:
-        if src is not None and Path(src).resolve().parent == out.resolve() \
-                and Path(src).name in RUN_FILES:
-            raise OutputPathError(f"--out {out}: the run would write over its input {src}; "
-                                  f"choose another folder")
 
 
 def _print_summary(verdict, out: Path) -> None:
@@ -91,12 +92,12 @@ def _print_summary(verdict, out: Path) -> None:
 
 def cmd_run(args) -> int:
     from bench.loop.rungs import parse_rung
-    from bench.loop.runner import run_scenario
+    from bench.loop.runner import check_run_folder, run_scenario, scenario_inputs
     if args.firmware:
         parse_rung(args.firmware)
     scn = load_scenario(args.scenario, args.set, args.faults, args.seed)
     rung = args.firmware or scn["loop"]["rung"]
-    _check_out(args.out, [scn.path])   # run_scenario checks the rest before it makes the folder
+    check_run_folder(args.out, scenario_inputs(scn), replace=args.replace)   # before any work
     dashboard = None
     if args.viewer or args.serve:
         dashboard = {"spawn": args.viewer, "serve": args.serve, "web_port": args.web_port}
@@ -109,7 +110,8 @@ def cmd_run(args) -> int:
             served.append(dash)
             print(f"web viewer: {dash.viewer.url}", flush=True)
 
-    verdict = run_scenario(scn, rung, args.out, realtime=True if args.realtime else None,
+    verdict = run_scenario(scn, rung, args.out, replace=args.replace,
+                           realtime=True if args.realtime else None,
                            progress=_progress(scn.name), dashboard=dashboard, on_start=started)
     if sys.stderr.isatty():
         print(file=sys.stderr)
@@ -123,8 +125,23 @@ def cmd_run(args) -> int:
     return 0 if verdict.passed else 1
 
 
+def _check_suite_outputs(args, scns) -> None:
+    """Every scenario's run folder and the JUnit file, before the first run: a clash costs no
+    suite. The JUnit file is no input, and not inside a run folder (a run writes its own files
+    there, and --replace deletes them)."""
+    from bench.files import OutputPathError, check_output_file
+    from bench.loop.runner import check_run_folder, scenario_inputs
+    inputs = [p for scn in scns for p in scenario_inputs(scn)]
+    folders = [check_run_folder(args.out / scn.name, inputs, replace=args.replace) for scn in scns]
+    if args.junit:
+        check_output_file(args.junit, flag="--junit", inputs=inputs)
+        inside = [f for f in folders if args.junit.resolve().is_relative_to(f.resolve())]
+        if inside:
+            raise OutputPathError(f"--junit {args.junit}: inside the run folder {inside[0]}; "
+                                  f"put it beside the run folders (e.g. {args.out / 'junit.xml'})")
+
+
 def cmd_run_suite(args) -> int:
-    from bench.files import check_output_file
     from bench.loop.rungs import parse_rung
     from bench.loop.runner import preflight, run_scenario
     from bench.verdict import write_junit
@@ -136,15 +153,20 @@ def cmd_run_suite(args) -> int:
         raise UserInputError(f"run-suite: scenario names repeat ({', '.join(names)}); each gets its own folder")
     for scn in scns:   # every scenario checked before the first run: a typo costs no suite
         preflight(scn, args.firmware or scn["loop"]["rung"])
-    _check_out(args.out, [s.path for s in scns])
-    if args.junit:
-        check_output_file(args.junit, flag="--junit", inputs=[s.path for s in scns])
+    _check_suite_outputs(args, scns)
     verdicts = []
     for i, scn in enumerate(scns, 1):
         rung = args.firmware or scn["loop"]["rung"]
         print(f"[{i}/{len(scns)}] {scn.name} @ {rung}", flush=True)
-        v = run_scenario(scn, rung, args.out / scn.name,
-                         realtime=True if args.realtime else None)
+        try:
+            v = run_scenario(scn, rung, args.out / scn.name, replace=args.replace,
+                             realtime=True if args.realtime else None)
+        except KeyboardInterrupt:   # Ctrl-C or SIGTERM: CI still gets what finished
+            if args.junit:
+                write_junit(args.junit, verdicts, interrupted=(scn.name, rung))
+                print(f"{args.junit}: {len(verdicts)} finished, {scn.name} interrupted",
+                      file=sys.stderr)
+            raise
         verdicts.append(v)
         print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)
     if args.junit:
@@ -155,33 +177,21 @@ def cmd_run_suite(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from bench.files import check_output_file, write_csv
-    from bench.loop.record import RECORD_FILE, RunRecord
-    from bench.loop.runner import ARCHIVE_FILE
-    out = args.csv or args.parquet
-    archive = args.run_dir / ARCHIVE_FILE
+    from bench.files import check_output_file
     from bench.loop.runner import RUN_FILES
+    from bench.record.export import write_group
+    from bench.record.reader import open_run
+    out = args.csv or args.parquet
     flag, suffix = ("--csv", ".csv") if args.csv else ("--parquet", ".parquet")
     if out.suffix.lower() != suffix:
         raise UserInputError(f"{flag} {out}: give a {suffix} file name")
     check_output_file(out, flag=flag, inputs=[args.run_dir / n for n in RUN_FILES])
-    use_archive = archive.is_file()
-    if use_archive and (args.run_dir / RECORD_FILE).is_file():
-        from bench.record import open_archive
-        use_archive = open_archive(archive).complete   # a cut-short archive: the full record
-    if use_archive:
-        from bench.record import export
-        export(archive, args.channel, out)
-    else:
-        if args.parquet:
-            why = "is cut short (`bench record recover` it)" if archive.is_file() else "is missing"
-            raise UserInputError(f"{args.run_dir}: its {ARCHIVE_FILE} {why}; Parquet is written "
-                                 "from the archive")
-        rec = RunRecord.load(args.run_dir)
-        if args.channel not in rec.groups():
-            raise UserInputError(f"--channel {args.channel}: not in {args.run_dir} (it has "
-                                 f"{', '.join(rec.groups())})")
-        t, cols = rec.group(args.channel)
-        write_csv(out, {"t": t, **cols}, float_format="%.17g")
-    print(f"{out}: channel {args.channel} of {args.run_dir}")
+    run = open_run(args.run_dir, allow_partial=args.allow_partial)
+    if run.partial:
+        print(f"bench: warning: {run.partial}; exporting what there is", file=sys.stderr)
+    if args.channel not in run.record.groups():
+        raise UserInputError(f"--channel {args.channel}: not in {run.path} (it has "
+                             f"{', '.join(run.record.groups())})")
+    write_group(run.record, run.path, args.channel, out)
+    print(f"{out}: channel {args.channel} of {args.run_dir}" + (" (partial)" if run.partial else ""))
     return 0

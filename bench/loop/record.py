@@ -13,6 +13,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,11 +165,7 @@ class RunRecord:
         if not path.is_file():   # (bench.record.load_run also reads a folder holding only run.mcap)
             raise RecordError(f"{run_dir}: no {RECORD_FILE} (not a run folder, or the run did not "
                               f"get as far as recording)")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise RecordError(f"{path}: unreadable record: {exc}") from None
+        data = _read_npz(path, "record")
         try:
             meta = json.loads(bytes(data.pop("meta")).decode())
         except (KeyError, ValueError, UnicodeDecodeError) as exc:
@@ -194,9 +192,20 @@ class RunRecord:
                 raise RecordError(f"{ev}: not an events file ({exc})") from None
         tf = run_dir / TIMING_FILE
         if tf.is_file():
-            with np.load(tf, allow_pickle=False) as z:
-                rec.timing = {k: z[k].tolist() for k in z.files}
+            rec.timing = {k: v.tolist() for k, v in _read_npz(tf, "timing file").items()}
         return rec
+
+
+# what a damaged .npz raises: a cut-short or overwritten zip, a bad member, a pickle in disguise
+_NPZ_ERRORS = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error)
+
+
+def _read_npz(path: Path, what: str) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except _NPZ_ERRORS as exc:
+        raise RecordError(f"{path}: unreadable {what} ({type(exc).__name__}: {exc})") from None
 
 
 def _jsonable(o):

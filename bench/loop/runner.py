@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Callable
 
 from bench.errors import RunFailure, UserInputError
-from bench.files import make_dir, write_text
+from bench.files import check_owned_dir, owned_dir, write_text
 from bench.loop.engine import Loop
 from bench.loop.types import BenchClock, FirmwareFault, LoopConfig
 from bench.loop.plant_side import PlantSide
@@ -75,11 +75,36 @@ def _split_faults(faults):
 
 
 
-def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
-                 progress: Callable[[int, int], None] | None = None,
-                 loop_options: dict | None = None, record: bool = True,
-                 listeners: list | None = None, stop=None, dashboard: dict | None = None,
-                 on_start: Callable | None = None) -> Verdict:
+def scenario_inputs(scn) -> list[Path]:
+    """The files a scenario was read from (its own, its --faults files, its plant.params_file):
+    a run folder holds none of them."""
+    files = (scn.path, *(f.path for f in scn.origin.fault_files), scn.notes.get("plant.params_file"))
+    return [Path(f) for f in files if f is not None]
+
+
+def check_run_folder(out_dir, inputs, *, replace: bool = False, flag: str = "--out") -> Path:
+    """Before any work: `out_dir` can take a run (bench.files.check_owned_dir with RUN_FILES)."""
+    return check_owned_dir(out_dir, flag=flag, inputs=inputs, own_files=RUN_FILES, replace=replace)
+
+
+def run_scenario(scn, rung: str, out_dir: Path, *, replace: bool = False, **options) -> Verdict:
+    """Run `scn` at `rung` into the run folder `out_dir` and judge it (options: _run_in's).
+
+    The folder is locked while the run writes it (bench.files.owned_dir: a second run on it is
+    refused), and must be empty, or with `replace` hold only an earlier run's files (RUN_FILES),
+    which are deleted first; it may hold none of the scenario's files."""
+    preflight(scn, rung)   # before the folder is made: a typo leaves no folder behind
+    with owned_dir(out_dir, inputs=scenario_inputs(scn), own_files=RUN_FILES,
+                   replace=replace) as out_dir:
+        write_text(out_dir / SCENARIO_FILE, scn.to_toml())
+        return _run_in(scn, rung, out_dir, **options)
+
+
+def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
+            progress: Callable[[int, int], None] | None = None,
+            loop_options: dict | None = None, record: bool = True,
+            listeners: list | None = None, stop=None, dashboard: dict | None = None,
+            on_start: Callable | None = None) -> Verdict:
     """Run `scn` at `rung` into `out_dir` and judge it.
 
     record: write the MCAP archive and the rerun .rrd (every run does by default); dashboard:
@@ -88,10 +113,7 @@ def run_scenario(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
     """
     from bench.plant import Plant, default_fmu_path, parameter_defaults
 
-    preflight(scn, rung)
     fw_faults, link_faults = _split_faults(scn.faults)
-    out_dir = make_dir(out_dir)
-    write_text(out_dir / SCENARIO_FILE, scn.to_toml())
     cfg = _loop_config(scn, realtime, loop_options)
     wall0 = time.monotonic()
     plant = Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters,

@@ -3,20 +3,22 @@
     from bench.record import McapRecorder, open_archive, export, recover, import_robot
     McapRecorder(path, metadata)          # a bench.loop listener (docs/recording.md)
     open_archive(path)                    # -> Archive: channels(), channel(ref), frames(), events(),
-                                          #    metadata, to_run_record()
+                                          #    metadata, to_run_record(), partial
+    open_run(run_dir, allow_partial=False)  # -> RunData: a run folder's whole record, or refused
     export(archive, group, out.csv|.parquet)
     recover(broken.mcap, out.mcap)        # a cut-short archive -> a whole, indexed one
     import_robot(log.csv, mapping.toml, out.mcap, current=escon.csv)
 """
 
 from bench.record.recorder import McapRecorder
-from bench.record.reader import Archive, ArchiveError, load_run, open_archive
+from bench.record.reader import (Archive, ArchiveError, PartialDataError, RunData, load_run,
+                                 open_archive, open_run)
 from bench.record.sink import ArchiveWriteError
 
 
-def export(archive_path, channel_group: str, out_path):
+def export(archive_path, channel_group: str, out_path, *, allow_partial: bool = False):
     from bench.record.export import export as _export
-    return _export(archive_path, channel_group, out_path)
+    return _export(archive_path, channel_group, out_path, allow_partial=allow_partial)
 
 
 def recover(in_path, out_path):
@@ -29,5 +31,6 @@ def import_robot(log_path, mapping_path, out_path, current=None):
     return _imp(log_path, mapping_path, out_path, current=current)
 
 
-__all__ = ["McapRecorder", "Archive", "ArchiveError", "ArchiveWriteError", "load_run", "open_archive",
+__all__ = ["McapRecorder", "Archive", "ArchiveError", "ArchiveWriteError", "PartialDataError",
+           "RunData", "load_run", "open_archive", "open_run",
            "export", "recover", "import_robot"]

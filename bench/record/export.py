@@ -15,20 +15,27 @@ from bench.record.reader import open_archive
 SUFFIXES = (".csv", ".parquet")
 
 
-def export(archive_path, channel_group: str, out_path) -> Path:
+def export(archive_path, channel_group: str, out_path, *, allow_partial: bool = False) -> Path:
     archive_path, out_path = Path(archive_path), Path(out_path)
     if out_path.suffix.lower() not in SUFFIXES:
         raise UserInputError(f"{out_path}: give a .csv or .parquet file name")
     check_output_file(out_path, flag="output", inputs=[archive_path])
     a = open_archive(archive_path)
-    if channel_group not in a.groups():
-        raise UserInputError(f"{channel_group}: not a channel group of {archive_path} (it has "
-                             f"{', '.join(a.groups())})")
-    t, cols = a.group(channel_group)
+    a.require_whole(allow_partial)
+    return write_group(a, archive_path, channel_group, out_path)
+
+
+def write_group(record, source: Path, channel_group: str, out_path: Path) -> Path:
+    """One group of a record (an Archive or a bench.loop.record.RunRecord: both give group()
+    and unit()) as the table out_path's suffix names; `source` is the file it was read from."""
+    if channel_group not in record.groups():
+        raise UserInputError(f"{channel_group}: not a channel group of {source} (it has "
+                             f"{', '.join(record.groups())})")
+    t, cols = record.group(channel_group)
     if out_path.suffix.lower() == ".csv":
         return write_csv(out_path, {"t": t, **cols}, float_format="%.17g")
-    return _write_parquet(out_path, t, cols, {n: a.unit(f"{channel_group}.{n}") for n in cols},
-                          {"source": str(archive_path), "group": channel_group})
+    return _write_parquet(out_path, t, cols, {n: record.unit(f"{channel_group}.{n}") for n in cols},
+                          {"source": str(source), "group": channel_group})
 
 
 def _write_parquet(path: Path, t, cols, units, meta) -> Path:

@@ -7,8 +7,13 @@
 
 The file is read record by record (mcap's StreamReader, chunk CRCs checked), so an archive cut
 short (a SIGKILLed recorder, a full disk) reads up to its last whole chunk: `complete` is then
-False and `damage` says where the reading stopped. Group layouts come from the channels' own JSON
+False and `damage` says where the reading stopped. No length field decides an allocation: a
+record or chunk that declares more bytes than the file has left (or a chunk more than
+MAX_CHUNK_BYTES uncompressed) is damage too. Group layouts come from the channels' own JSON
 Schemas, so any archive in this format reads, whoever wrote it (the loop, the robot-log import).
+
+`Archive.partial` says why an archive holds only part of a run; `open_run(DIR)` picks a run
+folder's whole record (run.mcap, else record.npz) and gives a partial archive only when asked.
 """
 
 from __future__ import annotations
@@ -24,15 +29,42 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from bench.errors import UserInputError
+from bench.errors import RunFailure, UserInputError
 from bench.record import schemas as S
-from bench.record.recorder import LAYOUT, RESULT, RUN, VERDICT
+from bench.record.recorder import LAYOUT, RECOVERED, RESULT, RUN, VERDICT
 
 ROW_GROUP_ORDER = ("plant", "sensors", "sensors_si", "actuators", "telemetry")
+# A chunk decompresses into at most this many bytes: far above any writer's chunk (the
+# recorder's are 1 MiB), far below what a damaged size field can claim (2^40).
+MAX_CHUNK_BYTES = 256 << 20
 
 
 class ArchiveError(UserInputError):
     """An archive that cannot be opened at all (not MCAP, not this bench's layout)."""
+
+
+class PartialDataError(RunFailure):
+    """A run folder whose only readable record is part of the run (exit 1): the reader says
+    what is missing instead of handing on part of a run as if it were all of it."""
+
+
+class _TooLong(McapError):
+    """A length field claiming more bytes than the file (or a chunk) can hold."""
+
+
+class _Bounded:
+    """The file as mcap's StreamReader reads it, each read checked against what is left, so a
+    length field of 2^40 is damage named in one line, not a 1 TiB allocation (MemoryError)."""
+
+    def __init__(self, fh, size: int):
+        self._fh, self._size = fh, size
+
+    def read(self, n: int) -> bytes:
+        at = self._fh.tell()
+        if n > self._size - at:
+            raise _TooLong(f"{n} bytes declared at byte {at}, past the end of the file "
+                           f"({self._size - at} bytes left)")
+        return self._fh.read(n)
 
 
 @dataclass
@@ -75,7 +107,9 @@ def scan(path) -> dict:
         if head[:5] != b"\x89MCAP":
             raise ArchiveError(f"{path}: not an MCAP file")
         fh.seek(0)
-        reader = StreamReader(fh, validate_crcs=True, emit_chunks=True)
+        size = path.stat().st_size
+        reader = StreamReader(_Bounded(fh, size), validate_crcs=True, emit_chunks=True,
+                              record_size_limit=size)
         it = reader.records
         topics: dict[int, _Topic] = {}
         while True:
@@ -107,8 +141,48 @@ def scan(path) -> dict:
 
 
 def _chunk_records(chunk: Chunk):
+    """The records of a chunk, decompressed into no more than the size it declares (itself at
+    most MAX_CHUNK_BYTES): mcap's own breakup would allocate whatever a size field says."""
+    from dataclasses import replace
+
     from mcap.stream_reader import breakup_chunk
-    return breakup_chunk(chunk, validate_crc=True)
+    size = chunk.uncompressed_size
+    if size > MAX_CHUNK_BYTES:
+        raise _TooLong(f"the chunk declares {size} bytes uncompressed (more than "
+                       f"{MAX_CHUNK_BYTES}, the most this reader accepts)")
+    data = _decompress(chunk.compression, chunk.data, size)
+    if len(data) > size:
+        raise _TooLong(f"the chunk holds more than the {size} bytes it declares")
+    return breakup_chunk(replace(chunk, compression="", data=data), validate_crc=True)
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    """At most size + 1 bytes of the chunk's records, 1 MiB at a time (one more than declared
+    is enough to know the declaration is false)."""
+    if compression == "":
+        return data
+    step = 1 << 20
+    pieces, total = [], 0
+    if compression == "zstd":
+        import zstandard
+        with zstandard.ZstdDecompressor().stream_reader(data) as r:
+            while total <= size and (piece := r.read(min(step, size + 1 - total))):
+                pieces.append(piece)
+                total += len(piece)
+    elif compression == "lz4":
+        import lz4.frame
+        d = lz4.frame.LZ4FrameDecompressor()
+        src = data
+        while total <= size and not d.eof:
+            piece = d.decompress(src, max_length=min(step, size + 1 - total))
+            src = b""
+            if not piece:
+                break
+            pieces.append(piece)
+            total += len(piece)
+    else:
+        raise ValueError(f"unknown chunk compression {compression!r}")
+    return b"".join(pieces)
 
 
 def _take(rec, out, topics) -> None:
@@ -215,6 +289,42 @@ class Archive:
 
     def unit(self, ref: str) -> str:
         return self.units.get(ref, "")
+
+    # -- whole or part of a run -------------------------------------------------------------------
+    @property
+    def partial(self) -> str | None:
+        """Why the archive holds only part of its run, or None when it holds all of it. Part of
+        a run: cut short (no footer), recovered from a cut-short file, or never told how the
+        run ended (no bench.result record: the run was interrupted, or its recorder failed)."""
+        md = self._scan["metadata"]
+        if not self.complete:
+            return f"cut short ({self.damage or 'no footer'})"
+        recovered = md.get(RECOVERED, {})
+        if recovered.get("was_complete") == "false":
+            return f"recovered from a cut-short archive ({recovered.get('damage') or 'no footer'})"
+        if RESULT not in md:
+            return "the run did not reach its end (no bench.result record: interrupted, or " \
+                   "its recorder failed)"
+        return None
+
+    def require_whole(self, allow_partial: bool = False, *, also: str = "") -> str | None:
+        """PartialDataError (exit 1) for an archive that holds part of a run, unless allowed;
+        returns what is missing (None when nothing is). `also`: more to say in the message."""
+        if self.partial is None:
+            return None
+        what = f"{self.path} is partial: {self.partial}; it holds {self.extent()}{also}"
+        if not allow_partial:
+            raise PartialDataError(f"{what}; --allow-partial reads what there is")
+        return what
+
+    def extent(self) -> str:
+        """What the archive holds, for a message: its rows and their bench-time span."""
+        group = next((g for g in ROW_GROUP_ORDER if g in self._names), None)
+        if group is None:
+            return f"{self.message_count} messages"
+        t = self._rows(group)[0]
+        span = f", t {t[0]:.3f} .. {t[-1]:.3f} s" if len(t) else ""
+        return f"{len(t)} {group} rows{span}"
 
     # -- wire and events ----------------------------------------------------------------------------
     def wire(self) -> list[tuple[float, int, str, str, bytes]]:
@@ -323,12 +433,45 @@ def sysid_table(path, group: str = "sensors"):
     return ["t", *a.group_names(group)], rows, list(range(1, len(rows) + 1))
 
 
-def load_run(run_dir):
-    """A run folder's record (bench.loop.record.RunRecord): its record.npz, or, in a folder that
-    holds only an archive (an imported robot log, a run whose record.npz is gone), its run.mcap."""
-    from bench.loop.record import ARCHIVE_FILE, RECORD_FILE, RunRecord
+@dataclass
+class RunData:
+    """A run folder's record as open_run found it: `record` is an Archive or a RunRecord (both
+    give groups(), group(), channel(), frames()); `partial` says what is missing, if anything."""
+    path: Path
+    record: object
+    partial: str | None = None
+
+    def run_record(self):
+        """The record as a bench.loop.record.RunRecord."""
+        return self.record.to_run_record() if isinstance(self.record, Archive) else self.record
+
+
+def open_run(run_dir, *, allow_partial: bool = False) -> RunData:
+    """A run folder's whole record: run.mcap when it is whole, else record.npz (written whole at
+    the run's end), else a partial run.mcap, and that only with `allow_partial`; without it,
+    PartialDataError (exit 1) names what is missing. A record.npz that does not read is a
+    RecordError (exit 2) when there is no archive to say more about."""
+    from bench.loop.record import ARCHIVE_FILE, RECORD_FILE, RecordError, RunRecord
     run_dir = Path(run_dir)
-    archive = run_dir / ARCHIVE_FILE
-    if not (run_dir / RECORD_FILE).is_file() and archive.is_file():
-        return open_archive(archive).to_run_record()
-    return RunRecord.load(run_dir)
+    archive_path, npz = run_dir / ARCHIVE_FILE, run_dir / RECORD_FILE
+    archive = open_archive(archive_path) if archive_path.is_file() else None
+    if archive is not None and archive.partial is None:
+        return RunData(archive_path, archive)
+    npz_trouble = f"there is no {RECORD_FILE}"
+    if npz.is_file():
+        try:
+            return RunData(npz, RunRecord.load(run_dir))
+        except RecordError as exc:
+            if archive is None:
+                raise
+            npz_trouble = str(exc)
+    elif archive is None:
+        raise RecordError(f"{run_dir}: no {ARCHIVE_FILE} or {RECORD_FILE} (not a run folder, or "
+                          f"the run did not get as far as recording)")
+    return RunData(archive_path, archive,
+                   archive.require_whole(allow_partial, also=f", and {npz_trouble}"))
+
+
+def load_run(run_dir, *, allow_partial: bool = False):
+    """A run folder's record as a bench.loop.record.RunRecord (open_run's choice of file)."""
+    return open_run(run_dir, allow_partial=allow_partial).run_record()

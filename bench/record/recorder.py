@@ -37,6 +37,7 @@ LAYOUT = "bench.layout"     # metadata record: groups, units, choices, scales, f
 RUN = "bench.run"           # metadata record: the caller's metadata (text values)
 RESULT = "bench.result"     # metadata record: how the run ended
 VERDICT = "bench.verdict"   # metadata record: the verdict, when given
+RECOVERED = "bench.recovered"   # metadata record: in a recovered copy, what the source had lost
 
 
 def _text(v) -> str:
@@ -192,11 +193,14 @@ class McapRecorder:
         info = {"reason": result.reason, "lost": bool(result.lost), "bench_s": result.bench_s,
                 "frames": result.frames, "answers": result.answers.to_json()}
         self._write_event(result.bench_s, "run_end", "recorder", info)
-        scalars = getattr(result.record, "scalars", {})
-        self._guard(self.writer.add_metadata, RESULT,
-                    {k: _text(v) for k, v in {**info, "scalars": scalars}.items()})
+        self.write_result({**info, "scalars": getattr(result.record, "scalars", {})})
         if self.close_on_end:
             self.close()
+
+    def write_result(self, info: dict) -> None:
+        """How the recording ended (bench.result): a reader takes an archive without it for
+        part of a run (bench.record.reader.Archive.partial)."""
+        self._guard(self.writer.add_metadata, RESULT, {k: _text(v) for k, v in info.items()})
 
     def verdict(self, verdict: dict) -> None:
         """Keep the verdict (call before close(); give the recorder close_on_end=False)."""

@@ -14,8 +14,7 @@ from mcap.writer import CompressionType, Writer
 
 from bench.files import check_output_file, ordinary_mode
 from bench.record.reader import scan
-
-RECOVERED = "bench.recovered"
+from bench.record.recorder import RECOVERED
 
 
 def recover(in_path, out_path) -> dict:

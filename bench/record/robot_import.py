@@ -243,6 +243,8 @@ def import_robot(log_path, mapping_path, out_path, *, current=None) -> dict:
         for tb, _, g, i in events:
             row = [float(cur[1][i])] if g == CURRENT_GROUP else mats[g][i].tolist()
             rec.row(g, float(t[i]) if g != CURRENT_GROUP else tb, row)
+        rec.write_result({"reason": "imported robot log", "lost": False, "bench_s": float(t[-1]),
+                    "frames": int(len(t))})
         ok = True
     finally:
         rec.close()

@@ -60,7 +60,10 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def junit_text(verdicts: list[Verdict], suite_name: str = "bench") -> str:
+def junit_text(verdicts: list[Verdict], suite_name: str = "bench",
+               interrupted: tuple[str, str] | None = None) -> str:
+    """One testsuite per verdict; `interrupted` (scenario, rung): the run a Ctrl-C or SIGTERM
+    stopped, one more testsuite whose testcase is an error."""
     root = ET.Element("testsuites", name=suite_name)
     for v in verdicts:
         cases = v.measurements or []
@@ -84,12 +87,20 @@ def junit_text(verdicts: list[Verdict], suite_name: str = "bench") -> str:
                 ET.SubElement(case, "failure", message=text).text = m.note or text
             else:
                 ET.SubElement(case, "system-out").text = text
+    if interrupted is not None:
+        name, rung = interrupted
+        suite = ET.SubElement(root, "testsuite", name=f"{name}@{rung}", tests="1", failures="0",
+                              errors="1")
+        case = ET.SubElement(suite, "testcase", classname=name, name="run")
+        ET.SubElement(case, "error", message="interrupted").text = \
+            "the suite was interrupted (Ctrl-C or SIGTERM) while this scenario ran"
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def write_junit(path, verdicts: list[Verdict], suite_name: str = "bench") -> Path:
-    return write_text(path, junit_text(verdicts, suite_name))
+def write_junit(path, verdicts: list[Verdict], suite_name: str = "bench",
+                interrupted: tuple[str, str] | None = None) -> Path:
+    return write_text(path, junit_text(verdicts, suite_name, interrupted))
 
 
 def summary_lines(v: Verdict, out_dir: Path | None = None) -> list[str]:
