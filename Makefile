@@ -9,7 +9,7 @@ OUT     ?= runs/damper
 .PHONY: run test fmu firmware setup benchmarks mutation clean
 
 run: setup fmu firmware
-	$(BIN)/bench run damper --firmware process --out $(OUT)
+	$(BIN)/bench run damper --firmware process --replace --out $(OUT)
 
 test: setup fmu firmware
 	$(BIN)/python -m pytest $(PYTEST_ARGS)

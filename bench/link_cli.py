@@ -20,6 +20,7 @@ EXIT_DEGRADED = 3
 
 
 def register(subparsers) -> None:
+    from bench.files import output_arg
     from bench.transports.options import add_transport_arguments
 
     link = subparsers.add_parser("link", help="check a transport link (serial, Zenoh, CAN)",
@@ -33,7 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--frames", type=int_arg("--frames", low=1, high=10_000_000), default=1000,
                    metavar="N",
                    help="sensor frames to send (default %(default)s)")
-    p.add_argument("--json", required=True, metavar="OUT", help="write the results here")
+    p.add_argument("--json", required=True, type=output_arg("--json"), metavar="OUT", help="write the results here")
     p.add_argument("--rate", type=number_arg("--rate", low=0, high=1e6, low_open=True),
                    default=None, metavar="HZ",
                    help="pace the frames at HZ (default: as fast as the link takes them)")

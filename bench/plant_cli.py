@@ -29,6 +29,7 @@ def _duty_step(text: str) -> tuple[float, float]:
 
 
 def register(subparsers) -> None:
+    from bench.files import output_arg
     plant = subparsers.add_parser(
         "plant", help="simulate the robot plant FMU on its own",
         description="Run the robot plant FMU (plant_fmu/dist, or $BENCH_PLANT_FMU_DIR, or "
@@ -70,7 +71,7 @@ def register(subparsers) -> None:
     _fmu_options(swing)
     swing.add_argument("--every", type=int_arg("--every", low=1), default=10, metavar="N",
                        help="write every N-th communication step to the CSV")
-    swing.add_argument("--out", type=Path, default=Path("runs/swing"), metavar="DIR",
+    swing.add_argument("--out", type=output_arg("--out"), default=Path("runs/swing"), metavar="DIR",
                        help="output folder")
     swing.add_argument("--no-plot", action="store_true", help="write the CSV only")
     swing.set_defaults(func=cmd_swing)

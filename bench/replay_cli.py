@@ -7,13 +7,14 @@ from pathlib import Path
 
 
 def register(sub) -> None:
+    from bench.files import output_arg
     p = sub.add_parser(
         "replay", help="feed a run's recorded sensor frames to a firmware and compare its answers",
-        description="Replay the SENSORS frames of a run folder (run.mcap, else record.npz) to the "
-                    "firmware at RUNG, open-loop and in lockstep, and compare its ACTUATORS frames "
-                    "with the recorded ones, frame by frame. Exit 0 when they match, 1 when they "
-                    "differ (the first difference is named), 2 for bad input. A firmware "
-                    "regression check for CI.")
+        description="Replay the SENSORS frames of a run folder (run.mcap when whole, else "
+                    "record.npz) to the firmware at RUNG, open-loop and in lockstep, and compare "
+                    "its ACTUATORS frames with the recorded ones, frame by frame. Exit 0 when "
+                    "they match, 1 when they differ (the first difference is named) or the run's "
+                    "record is partial, 2 for bad input. A firmware regression check for CI.")
     p.add_argument("run_dir", type=Path, metavar="DIR", help="a run folder written by bench run")
     p.add_argument("--firmware", required=True, metavar="RUNG",
                    help="sil | process | zenoh | serial:PORT | can:INTERFACE[:CHANNEL]")
@@ -22,7 +23,11 @@ def register(sub) -> None:
                         "--set firmware.gains.kp=30")
     p.add_argument("--telemetry", action="store_true",
                    help="compare the TELEMETRY frames too (estimates, references, state)")
-    p.add_argument("--json", type=Path, metavar="FILE", help="write the comparison as JSON")
+    p.add_argument("--json", type=output_arg("--json"), metavar="FILE",
+                   help="write the comparison as JSON")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="replay a partial archive (cut short, or of a run that did not end) when "
+                        "the run has nothing whole; without it that is an error (exit 1)")
     p.set_defaults(func=cmd_replay)
 
 
@@ -30,15 +35,14 @@ def cmd_replay(args) -> int:
     from bench.files import check_output_file, write_json
     from bench.loop.rungs import parse_rung
     from bench.replay import replay
-    from bench.replay.source import ARCHIVE_FILE, RECORD_FILE
 
     parse_rung(args.firmware)
     if args.json:
         from bench.loop.runner import RUN_FILES   # every file of the run folder is an input
-        check_output_file(args.json, flag="--json",
-                          inputs=[args.run_dir / n for n in (*RUN_FILES, ARCHIVE_FILE, RECORD_FILE)])
+        check_output_file(args.json, flag="--json", inputs=[args.run_dir / n for n in RUN_FILES])
     kinds = ("actuators", "telemetry") if args.telemetry else ("actuators",)
-    result = replay(args.run_dir, args.firmware, args.set, kinds=kinds)
+    result = replay(args.run_dir, args.firmware, args.set, kinds=kinds,
+                    allow_partial=args.allow_partial)
     if args.json:
         write_json(args.json, result.to_json())
     print(result.summary())

@@ -8,6 +8,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
+    from bench.files import output_arg
     from bench.transports.options import DEFAULT_ENDPOINT
     p = sub.add_parser(
         "serve", help="a long-running service: runs on request, telemetry on Zenoh",
@@ -22,7 +23,7 @@ def register(sub) -> None:
                         "interfaces is refused)")
     p.add_argument("--bench-id", default="default", metavar="ID",
                    help="the <bench_id> chunk of the key space (default %(default)s)")
-    p.add_argument("--runs", type=Path, default=Path("runs/service"), metavar="DIR",
+    p.add_argument("--runs", type=output_arg("--runs"), default=Path("runs/service"), metavar="DIR",
                    help="where each run's folder goes (default %(default)s)")
     p.add_argument("--zenoh-config", type=Path, metavar="FILE",
                    help="a Zenoh JSON5 config (router, TLS, access control) instead of the "

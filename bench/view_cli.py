@@ -23,6 +23,10 @@ def register(sub) -> None:
                    metavar="N", help="the web viewer's HTTP port with --serve (default 9090; 0 = any free)")
     p.add_argument("--regenerate", action="store_true",
                    help="write run.rrd again from the record (e.g. after a dashboard change)")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="write run.rrd from a partial archive (cut short, or of a run that did "
+                        "not end) when the run has nothing whole; without it that is an error "
+                        "(exit 1)")
     p.set_defaults(func=cmd_view)
 
 
@@ -39,7 +43,7 @@ def cmd_view(args) -> int:
         V.require_display()          # before any work: a clear error without a display
     rrd = run_dir / dashboards.RRD_FILE
     if args.regenerate or not rrd.is_file():
-        dashboards.log_run(run_dir)
+        dashboards.log_run(run_dir, allow_partial=args.allow_partial)
         print(f"{rrd}: written from the record")
     with tempfile.TemporaryDirectory(prefix="bench-view-") as tmp:
         rbl = Path(tmp) / "dashboard.rbl"

@@ -18,13 +18,14 @@ def run_parameters(run_dir: Path) -> dict:
     return load(path).plant_parameters
 
 
-def log_run(run_dir, out=None, **listener_options) -> Path:
+def log_run(run_dir, out=None, *, allow_partial: bool = False, **listener_options) -> Path:
     """Write the run's .rrd (default DIR/run.rrd; never over its inputs) and return its path.
-    Extra keywords go to RerunListener (spawn=, serve=, web_port=, ...)."""
+    A partial record is refused unless allow_partial (bench.record.open_run). Extra keywords go
+    to RerunListener (spawn=, serve=, web_port=, ...)."""
     from bench.files import check_output_file
     from bench.record import load_run
     run_dir = Path(run_dir)
-    rec = load_run(run_dir)              # RecordError (exit 2) when it is not a run folder
+    rec = load_run(run_dir, allow_partial=allow_partial)   # RecordError (exit 2): not a run folder
     out = Path(out) if out is not None else run_dir / RRD_FILE
     inputs = [run_dir / n for n in ("record.npz", "events.jsonl", "verdict.json", "scenario.toml")]
     check_output_file(out, flag="--out", inputs=[p for p in inputs if p.exists()])

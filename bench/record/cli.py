@@ -8,6 +8,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
+    from bench.files import output_arg
     p = sub.add_parser("record", help="run archives (MCAP): info, recover, import-robot",
                        description="Look into, repair and make run archives (MCAP files, "
                                    "docs/recording.md).")
@@ -25,7 +26,7 @@ def register(sub) -> None:
                       description="Copy every whole record of an archive cut short (SIGKILL, "
                                   "full disk) into a new, indexed archive. Never writes its input.")
     q.add_argument("file", type=Path, metavar="IN.mcap")
-    q.add_argument("--out", type=Path, required=True, metavar="OUT.mcap")
+    q.add_argument("--out", type=output_arg("--out"), required=True, metavar="OUT.mcap")
     q.set_defaults(func=cmd_recover)
 
     q = rs.add_parser("import-robot", help="the real robot's logs as an archive",
@@ -37,7 +38,7 @@ def register(sub) -> None:
     q.add_argument("--mapping", type=Path, required=True, metavar="MAP.toml")
     q.add_argument("--current", type=Path, metavar="ESCON.csv",
                    help="the controller's current export (one sample per 15.7 ms)")
-    q.add_argument("--out", type=Path, required=True, metavar="OUT.mcap")
+    q.add_argument("--out", type=output_arg("--out"), required=True, metavar="OUT.mcap")
     q.set_defaults(func=cmd_import_robot)
 
 

@@ -48,7 +48,7 @@ class PartialDataError(RunFailure):
     what is missing instead of handing on part of a run as if it were all of it."""
 
 
-class _TooLong(McapError):
+class DeclaredLengthError(McapError):
     """A length field claiming more bytes than the file (or a chunk) can hold."""
 
 
@@ -62,7 +62,7 @@ class _Bounded:
     def read(self, n: int) -> bytes:
         at = self._fh.tell()
         if n > self._size - at:
-            raise _TooLong(f"{n} bytes declared at byte {at}, past the end of the file "
+            raise DeclaredLengthError(f"{n} bytes declared at byte {at}, past the end of the file "
                            f"({self._size - at} bytes left)")
         return self._fh.read(n)
 
@@ -148,11 +148,11 @@ def _chunk_records(chunk: Chunk):
     from mcap.stream_reader import breakup_chunk
     size = chunk.uncompressed_size
     if size > MAX_CHUNK_BYTES:
-        raise _TooLong(f"the chunk declares {size} bytes uncompressed (more than "
+        raise DeclaredLengthError(f"the chunk declares {size} bytes uncompressed (more than "
                        f"{MAX_CHUNK_BYTES}, the most this reader accepts)")
     data = _decompress(chunk.compression, chunk.data, size)
     if len(data) > size:
-        raise _TooLong(f"the chunk holds more than the {size} bytes it declares")
+        raise DeclaredLengthError(f"the chunk holds more than the {size} bytes it declares")
     return breakup_chunk(replace(chunk, compression="", data=data), validate_crc=True)
 
 

@@ -30,6 +30,7 @@ class ReplayResult:
     differences: list[Difference] = field(default_factory=list)
     lost: str = ""                 # why the replay stopped early ("" = it ran to the end)
     overrides: tuple[str, ...] = ()
+    partial: str | None = None     # what the recording was missing (replayed with allow_partial)
 
     @property
     def first(self) -> Optional[Difference]:
@@ -43,7 +44,7 @@ class ReplayResult:
         what = "+".join(self.kinds)
         if self.matches:
             return (f"replay matches: {self.replayed} frames at {self.rung}, {what} identical "
-                    f"to {self.source}")
+                    f"to {self.source}" + (f"; note: {self.partial}" if self.partial else ""))
         parts = []
         if self.first:
             n = len({d.seq for d in self.differences})
@@ -59,18 +60,20 @@ class ReplayResult:
                 "replayed": self.replayed, "overrides": list(self.overrides),
                 "lost": self.lost, "differing_frames": len({d.seq for d in self.differences}),
                 "first_difference": self.first.to_json() if self.first else None,
-                "summary": self.summary()}
+                "partial": self.partial, "summary": self.summary()}
 
 
-def replay(run_dir, rung: str, overrides=(), *, kinds=("actuators",)) -> ReplayResult:
+def replay(run_dir, rung: str, overrides=(), *, kinds=("actuators",),
+           allow_partial: bool = False) -> ReplayResult:
     """Replay the run folder `run_dir` against the firmware at `rung` (bench.loop.rungs names)
-    with its recorded [firmware] settings changed by `overrides` (firmware.KEY=VALUE)."""
+    with its recorded [firmware] settings changed by `overrides` (firmware.KEY=VALUE). A run
+    whose only record is partial is refused (PartialDataError) unless `allow_partial`."""
     from bench.loop.rungs import open_rung, parse_rung
     bad = [k for k in kinds if k not in KINDS]
     if bad or not kinds:
         raise ReplayInputError(f"compare: {', '.join(bad) or 'nothing'}; choose from {', '.join(KINDS)}")
     parse_rung(rung)
-    rec = load_recording(run_dir, overrides)
+    rec = load_recording(run_dir, overrides, allow_partial=allow_partial)
     loop = rec.scenario.values.get("loop", {})
     timeouts = Timeouts(answer=loop.get("answer_timeout", 0.5),
                         handshake=loop.get("handshake_timeout", 3.0),
@@ -84,7 +87,7 @@ def replay(run_dir, rung: str, overrides=(), *, kinds=("actuators",)) -> ReplayR
             link.close()
     return ReplayResult(str(run_dir), rec.source, rung, tuple(kinds), len(rec.sensors),
                         out.frames_sent, differences(rec, out, kinds), out.lost,
-                        tuple(str(o) for o in overrides))
+                        tuple(str(o) for o in overrides), rec.partial)
 
 
 __all__ = ["Difference", "Recording", "RecordedFrame", "ReplayInputError", "ReplayResult",

@@ -5,8 +5,9 @@
     rec.answers[k]       # the recorded ACTUATORS frame answering seq k (and rec.telemetry[k])
     rec.firmware_config  # the core's configuration (bench.loop.runner.firmware_config)
 
-Frames come from run.mcap when it is whole (bench.record.open_archive), else from record.npz
-(RunRecord.load), else from a cut-short run.mcap; both give the loop record's order.
+Frames come from the run's whole record as bench.record.open_run finds it: run.mcap when it is
+whole, else record.npz; a partial run.mcap (cut short, or a run that did not end) only with
+allow_partial. Both give the loop record's order.
 """
 
 from __future__ import annotations
@@ -19,8 +20,6 @@ from protocols.errors import ProtocolError
 
 from bench.errors import UserInputError
 
-ARCHIVE_FILE = "run.mcap"     # bench.loop.runner.ARCHIVE_FILE
-RECORD_FILE = "record.npz"    # bench.loop.record.RECORD_FILE
 SCENARIO_FILE = "scenario.toml"
 # the loop's waits may change too: they decide when a firmware is lost, not what it is sent
 REPLAY_LOOP_KEYS = ("loop.answer_timeout", "loop.handshake_timeout")
@@ -59,22 +58,10 @@ class Recording:
     answers: dict[int, RecordedFrame] = field(default_factory=dict)
     telemetry: dict[int, RecordedFrame] = field(default_factory=dict)
     undecodable: int = 0
+    partial: str | None = None                    # what the recording is missing, if allowed
 
     def control_frame(self, message: str) -> RecordedFrame | None:
         return next((f for f in self.control if f.values.get("message") == message), None)
-
-
-def _raw_frames(run_dir: Path) -> tuple[str, list[tuple[float, str, bytes]]]:
-    archive, npz = run_dir / ARCHIVE_FILE, run_dir / RECORD_FILE
-    if archive.is_file():
-        from bench.record import open_archive
-        a = open_archive(archive)
-        if a.complete or not npz.is_file():   # a cut-short archive only when there is nothing else
-            return str(archive), a.frames()
-    if npz.is_file():
-        from bench.loop.record import RunRecord
-        return str(npz), RunRecord.load(run_dir).frames()
-    raise ReplayInputError(f"{run_dir}: no {ARCHIVE_FILE} or {RECORD_FILE} (not a run folder)")
 
 
 def _scenario(run_dir: Path, overrides):
@@ -100,16 +87,18 @@ def _scenario(run_dir: Path, overrides):
     return scn
 
 
-def load_recording(run_dir, overrides=()) -> Recording:
+def load_recording(run_dir, overrides=(), *, allow_partial: bool = False) -> Recording:
     """Read and decode a run folder's frames; `overrides` are --set firmware.KEY=VALUE items."""
     from bench.loop.runner import firmware_config
+    from bench.record import open_run
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ReplayInputError(f"{run_dir}: no such run folder")
     scn = _scenario(run_dir, overrides)
-    source, raw = _raw_frames(run_dir)
-    rec = Recording(run_dir, source, scn, firmware_config(scn.firmware))
-    for i, (t, direction, payload) in enumerate(raw):
+    run = open_run(run_dir, allow_partial=allow_partial)
+    source = str(run.path)
+    rec = Recording(run_dir, source, scn, firmware_config(scn.firmware), partial=run.partial)
+    for i, (t, direction, payload) in enumerate(run.record.frames()):
         try:
             kind, values = codec.decode(frames.unpack(payload))
         except ProtocolError:

@@ -13,6 +13,7 @@ from bench.scenario.args import add_override_arguments, scenario_from_args
 
 
 def register(subparsers) -> None:
+    from bench.files import output_arg
     p = subparsers.add_parser(
         "sensors", help="sensor models: scales and scenario checks",
         description="The bench's sensor models (docs/sensors.md) and fault tables (docs/faults.md).")
@@ -46,7 +47,7 @@ def register(subparsers) -> None:
                      help="logging time per static pose")
     cal.add_argument("--gyro-seconds", type=float, default=600.0, metavar="S",
                      help="logging time of the heating run")
-    cal.add_argument("--out", type=Path, metavar="JSON", help="write here (default: stdout)")
+    cal.add_argument("--out", type=output_arg("--out"), metavar="JSON", help="write here (default: stdout)")
     cal.set_defaults(func=cmd_calibrate)
 
     check = sub.add_parser(

@@ -24,6 +24,7 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def register(subparsers) -> None:
+    from bench.files import output_arg
     from bench.sysid.registry import EXPERIMENTS
     from bench.sysid.run import MAX_STARTS
     sysid = subparsers.add_parser(
@@ -41,9 +42,12 @@ def register(subparsers) -> None:
                        help="what to do")
         g = p.add_argument_group("estimate")
         g.add_argument("--log", type=Path, metavar="FILE", help="log to estimate from (CSV)")
-        g.add_argument("--json", type=Path, metavar="OUT", help="write the estimates as JSON here")
+        g.add_argument("--json", type=output_arg("--json"), metavar="OUT", help="write the estimates as JSON here")
         g.add_argument("--params", type=Path, metavar="FILE",
                        help="plant parameter file (TOML/JSON) applied before fitting")
+        g.add_argument("--allow-partial", action="store_true",
+                       help="fit a partial run archive (.mcap cut short, or of a run that did "
+                            "not end); without it that is an error (exit 1)")
         g.add_argument("--accept-poor-fit", action="store_true",
                        help="exit 0 and write params.toml even when the fit fails its quality "
                             "check (the failure is still reported)")
@@ -52,7 +56,7 @@ def register(subparsers) -> None:
                            default=3, metavar="N",
                            help=f"multi-start count (1..{MAX_STARTS}; each start is a full fit)")
         c = p.add_argument_group("both")
-        c.add_argument("--out", type=Path, metavar="DIR",
+        c.add_argument("--out", type=output_arg("--out"), metavar="DIR",
                        help="output folder: estimate writes estimates.json, report.md, PNGs and "
                             "params.toml; simulate writes the log and truth.json (required there)")
         c.add_argument("--seed", type=int_arg("--seed", low=0, high=2**32 - 1), default=None,

@@ -85,9 +85,21 @@ def simulate(exp: Experiment, opts, *, seed: int) -> Outcome:
                    info)
 
 
+def check_archives(exp: Experiment, opts, progress: Progress) -> None:
+    """A run archive (.mcap) among the logs that holds only part of its run is refused
+    (bench.record PartialDataError, exit 1) unless opts.allow_partial."""
+    from bench.record import open_archive
+    for path in exp.input_files(opts):
+        if path.suffix.lower() == ".mcap" and path.is_file():
+            note = open_archive(path).require_whole(getattr(opts, "allow_partial", False))
+            if note:
+                progress(f"warning: {note}; fitting what there is")
+
+
 def estimate(exp: Experiment, opts, *, seed: int, progress: Progress,
              accept_poor_fit: bool = False) -> Outcome:
     check_outputs(exp, opts, "estimate")
+    check_archives(exp, opts, progress)
     ov = overrides(getattr(opts, "params", None), getattr(opts, "param", []))
     logs = exp.read(opts)
     secs = exp.predicted_seconds(opts, logs)

@@ -23,13 +23,14 @@ GATED_SWING_S = 2.0
 
 
 def register(subparsers) -> None:
+    from bench.files import output_arg
     from bench.trajectory.scenarios import SCENARIOS
 
     p = subparsers.add_parser("trajectory", help="optimal swing trajectories (direct collocation)",
                               description=HELP,
                               formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("manoeuvre", choices=SCENARIOS, help="which swing")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=output_arg("--out"), required=True, metavar="DIR", help="output folder")
     p.add_argument("--params", type=Path, metavar="FILE",
                    help="plant parameter file (.toml/.json, e.g. an identified params.toml)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -44,7 +45,7 @@ def register(subparsers) -> None:
                    help="designed speed of the free jaw across the line at the catch")
     p.add_argument("--slope", type=number_arg("--slope", low=-80.0, high=80.0), metavar="DEG",
                    help="line slope (default: the plant's line_slope; jumper: 45)")
-    p.add_argument("--c-dir", type=Path, metavar="DIR",
+    p.add_argument("--c-dir", type=output_arg("--c-dir"), metavar="DIR",
                    help="damper only: also write the firmware's traj_damper.c / traj_tables.h")
     p.add_argument("--no-check", action="store_true", help="skip the open-loop plant check")
     p.add_argument("--no-plot", action="store_true", help="write CSV and JSON only")
