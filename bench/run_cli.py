@@ -154,21 +154,25 @@ def cmd_run_suite(args) -> int:
     for scn in scns:   # every scenario checked before the first run: a typo costs no suite
         preflight(scn, args.firmware or scn["loop"]["rung"])
     _check_suite_outputs(args, scns)
-    verdicts = []
-    for i, scn in enumerate(scns, 1):
-        rung = args.firmware or scn["loop"]["rung"]
-        print(f"[{i}/{len(scns)}] {scn.name} @ {rung}", flush=True)
-        try:
-            v = run_scenario(scn, rung, args.out / scn.name, replace=args.replace,
-                             realtime=True if args.realtime else None)
-        except KeyboardInterrupt:   # Ctrl-C or SIGTERM: CI still gets what finished
-            if args.junit:
-                write_junit(args.junit, verdicts, interrupted=(scn.name, rung))
-                print(f"{args.junit}: {len(verdicts)} finished, {scn.name} interrupted",
-                      file=sys.stderr)
-            raise
-        verdicts.append(v)
-        print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)
+    rungs = [args.firmware or scn["loop"]["rung"] for scn in scns]
+    verdicts: list = []
+    started = 0
+    try:
+        for i, scn in enumerate(scns):
+            started = i + 1
+            print(f"[{i + 1}/{len(scns)}] {scn.name} @ {rungs[i]}", flush=True)
+            verdicts.append(run_scenario(scn, rungs[i], args.out / scn.name, replace=args.replace,
+                                         realtime=True if args.realtime else None))
+            v = verdicts[-1]
+            print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)
+    except KeyboardInterrupt:   # Ctrl-C or SIGTERM: CI still gets what finished
+        if args.junit:
+            k = len(verdicts)    # the scenario started and not finished, if any
+            cut = (scns[k].name, rungs[k]) if started > k else None
+            write_junit(args.junit, verdicts, interrupted=cut)
+            print(f"{args.junit}: {k} finished" + (f", {cut[0]} interrupted" if cut else ""),
+                  file=sys.stderr)
+        raise
     if args.junit:
         write_junit(args.junit, verdicts)
     passed = sum(v.passed for v in verdicts)
