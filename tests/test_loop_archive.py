@@ -43,3 +43,21 @@ def test_sysid_fits_friction_from_a_closed_loop_run(release_run, tmp_path):
     truth = {"Fc1": 0.255, "fv1": 0.15, "Fc2": 0.3, "fv2": 0.25}   # the plant's defaults
     for name, value in truth.items():
         assert got[name] == pytest.approx(value, rel=0.15), (name, got[name])
+
+
+def test_sysid_refuses_a_cut_short_archive_unless_allowed(release_run, tmp_path):
+    out, _ = release_run
+    cut = tmp_path / "run.mcap"
+    data = (out / "run.mcap").read_bytes()
+    cut.write_bytes(data[:int(len(data) * 0.8)])
+    args = [sys.executable, "-m", "bench", "sysid", "double-pendulum-release", "--log", str(cut),
+            "--json", str(tmp_path / "est.json")]
+    r = subprocess.run(args, capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert f"{cut} is partial: cut short" in r.stderr and "--allow-partial" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "est.json").exists()
+    r = subprocess.run([*args, "--allow-partial"], capture_output=True, text=True, cwd=REPO,
+                       timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "warning:" in r.stderr and "is partial" in r.stderr
+    assert (tmp_path / "est.json").is_file()
