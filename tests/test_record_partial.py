@@ -117,16 +117,12 @@ def test_a_recovered_cut_short_archive_is_still_partial(half, tmp_path):
     assert open_run(fixed, allow_partial=True).partial
 
 
-def test_a_whole_record_npz_is_read_beside_a_cut_short_archive(whole, tmp_path):
-    run = _copy(whole, tmp_path / "npz")
-    _cut(run / "run.mcap")
+def test_a_damaged_record_npz_is_one_line(whole, tmp_path):
+    run = _copy(whole, tmp_path / "bad", npz=True)
+    _cut(run / "run.mcap")              # a whole record.npz beside a cut-short archive is read
     got = open_run(run)
     assert got.path == run / "record.npz" and got.partial is None
     assert len(got.record.group("plant")[0]) == ROWS
-
-
-def test_a_damaged_record_npz_is_one_line(whole, tmp_path):
-    run = _copy(whole, tmp_path / "bad", npz=True)
     _cut(run / "record.npz", 0.3)               # BadZipFile: its directory is gone
     (run / "run.mcap").unlink()
     r = bench("export", run, "--csv", tmp_path / "x.csv")
