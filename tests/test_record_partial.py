@@ -3,7 +3,9 @@ archive is refused by every reader of a run folder unless --allow-partial; a dam
 and an archive whose length fields claim 2^40 bytes are one line each, never a traceback or a
 MemoryError (issue 13)."""
 
+import os
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -84,9 +86,18 @@ def test_replay_refuses_half_an_archive_unless_allowed(half):
 
 
 def test_view_refuses_to_draw_half_an_archive(half):
-    r = bench("view", half, "--serve", "--regenerate", timeout=120)
-    assert r.returncode == 1, r.stdout + r.stderr
-    assert "is partial: cut short" in _one_line(r.stderr)
+    # its own session: were it to draw and serve the run, nothing of it outlives the test
+    proc = subprocess.Popen([*BENCH, "view", str(half), "--serve", "--regenerate"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 1, stdout + stderr
+    assert "is partial: cut short" in _one_line(stderr)
 
 
 def test_a_run_that_did_not_end_is_partial(whole, tmp_path):
