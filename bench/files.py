@@ -94,7 +94,8 @@ def output_arg(flag: str):
 
     def convert(text: str) -> Path:
         if not text.strip():
-            raise argparse.ArgumentTypeError("an empty path (it would mean the current folder); give a path")
+            raise argparse.ArgumentTypeError("an empty path (it would mean the current folder); "
+                                             "give a path")
         return Path(text)
     convert.__name__ = "path"
     return convert
@@ -114,7 +115,8 @@ class FolderLock:
         try:
             self._fd = os.open(self.path, os.O_RDONLY | os.O_DIRECTORY)
         except OSError as exc:
-            raise OutputPathError(f"{flag} {path}: cannot open the folder ({exc.strerror})") from None
+            raise OutputPathError(f"{flag} {path}: cannot open the folder "
+                                  f"({exc.strerror})") from None
         try:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

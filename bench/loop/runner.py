@@ -78,7 +78,8 @@ def _split_faults(faults):
 def scenario_inputs(scn) -> list[Path]:
     """The files a scenario was read from (its own, its --faults files, its plant.params_file):
     a run folder holds none of them."""
-    files = (scn.path, *(f.path for f in scn.origin.fault_files), scn.notes.get("plant.params_file"))
+    files = (scn.path, *(f.path for f in scn.origin.fault_files),
+             scn.notes.get("plant.params_file"))
     return [Path(f) for f in files if f is not None]
 
 
