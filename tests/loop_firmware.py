@@ -63,6 +63,8 @@ class PyFirmware(threading.Thread):
                 late = self.frames > self.after
                 if self.behaviour == "duplicate" and late:
                     self._send("actuators", act)
+                if self.behaviour == "watchdog" and late:   # as bra_fw_idle's motor-off frame
+                    self._send("actuators", {**act, "motor_enable": 0})
                 if self.behaviour == "reset" and late:
                     self._send("control", {"message": "RESET", "reset_flags": 0})
                 tel = {n: 0.0 for n in codec.signals("telemetry")}

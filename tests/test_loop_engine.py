@@ -109,6 +109,16 @@ def test_a_scenario_may_tolerate_one_kind_of_abuse(make_plant, behaviour, key, c
     assert len(t) == 50 and t.max() < 0.5 and np.all(state == 5)   # the bogus frames are not data
 
 
+def test_a_watchdog_motor_off_is_a_command_in_real_time_and_abuse_in_lockstep(make_plant):
+    """The firmware's wall-clock watchdog repeats the last answer with the motor off (real time
+    only): real time applies it as the newest command; in lockstep no watchdog may act."""
+    rt = run_loop(make_plant, "watchdog", 10, duration=0.3, realtime=True, lost_after=30)
+    assert not rt.lost, rt.reason
+    assert rt.answers.duplicated > 0
+    ls = run_loop(make_plant, "watchdog", 10, duration=0.3)
+    assert ls.lost and "a second answer to frame 10" in ls.reason, ls.reason
+
+
 def test_lockstep_waits_for_a_slow_firmware_it_knows_is_alive(make_plant):
     """0.3 s per answer, beyond the 0.2 s answer timeout: a firmware whose liveness the bench
     knows is slow, not lost, and the record is the one a fast firmware gives."""

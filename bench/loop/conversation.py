@@ -14,6 +14,8 @@ Frames from the firmware are classified once, here (`Incoming.what`):
     hello       its HELLO in the handshake (the first kept; answers to repeated HELLOs ignored)
     answer      the ACTUATORS answer to the frame awaited
     late        an answer to an earlier, unanswered frame (real time)
+    watchdog    real time only: a repeated answer that turns the motor off — the firmware's
+                wall-clock watchdog speaking (docs/firmware.md), applied as its newest command
     telemetry   TELEMETRY for a frame that was sent, once
     heartbeat   a HEARTBEAT (kept, never fatal)
     malformed   a frame that does not decode (counted; transport faults make these on purpose)
@@ -92,8 +94,9 @@ class Conversation:
 
     def __init__(self, link, patience: Patience | None = None, *,
                  on_receive: Callable[[Incoming], None] | None = None,
-                 lossy: Callable[[], bool] | None = None):
+                 lossy: Callable[[], bool] | None = None, realtime: bool = False):
         self.link = link
+        self.realtime = realtime
         self.p = patience or Patience()
         self.on_receive = on_receive
         self.lossy = lossy or (lambda: False)   # True while a transport fault may eat frames
@@ -206,6 +209,9 @@ class Conversation:
                     f"frame {seq}, which the bench has not sent)")
             if seq in self._seen.answers:
                 self.counts.duplicated += 1
+                if self.realtime and not values["motor_enable"]:
+                    inc.what = "watchdog"   # its wall-clock watchdog's motor-off command
+                    return inc
                 return self._abuse(inc, "duplicate", f"a second answer to frame {seq}")
             self._seen.answers.add(seq)
             inc.what = "answer" if seq == self.awaited else "late"

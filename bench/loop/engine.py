@@ -52,7 +52,7 @@ class Loop:
         self.side, self.link, self.cfg = side, link, config
         self.faults = FaultTimers(link, fault_windows, firmware_faults or ())
         self.conv = Conversation(link, config.patience(), on_receive=self._received,
-                                 lossy=self.faults.transport_fault_on)
+                                 lossy=self.faults.transport_fault_on, realtime=config.realtime)
         self.answers = self.conv.counts
         self.stop = stop   # set from another thread (a service's stop request): ends the run
         self.clock = clock or BenchClock()
@@ -92,7 +92,7 @@ class Loop:
     def _received(self, inc: Incoming) -> None:
         """Every frame the conversation accepted from the firmware: into the record."""
         dt = self.cfg.frame_dt
-        if inc.what in ("answer", "late"):
+        if inc.what in ("answer", "late", "watchdog"):
             self._keep_frame(inc.seq, 1, inc.kind, inc.seq * dt, inc.payload)
             if inc.what == "answer":
                 self.record.time("answer_latency_s", inc.t_recv - self._sent_at)
@@ -263,9 +263,9 @@ class Loop:
                     count += 1
                     if count > self.cfg.babble_limit:
                         return k, f"firmware babbling: {count} frames in frame {k}'s period", True
-                    if inc.what in ("answer", "late"):
+                    if inc.what in ("answer", "late", "watchdog"):
                         # zero-order hold: the newest answer acts from this sub-step on, a late
-                        # one too (it is still the firmware's latest command)
+                        # one or the watchdog's motor-off too (the firmware's latest command)
                         self._act = self._answer_to_act(inc.values)
                         answered |= inc.what == "answer"
                         heard = True
