@@ -121,9 +121,9 @@ class FolderLock:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             os.close(self._fd)
-            raise FolderBusyError(f"{flag} {path}: a run is writing this folder (another bench "
-                                  f"process holds its lock); wait for it to end or choose "
-                                  f"another folder") from None
+            raise FolderBusyError(f"{flag} {path}: a run is writing this folder (its lock is "
+                                  f"held); wait for that run to end or choose another "
+                                  f"folder") from None
 
     def release(self) -> None:
         if self._fd >= 0:

@@ -126,6 +126,8 @@ def test_a_recovered_cut_short_archive_is_still_partial(half, tmp_path):
     with pytest.raises(PartialDataError, match="recovered from a cut-short archive"):
         open_run(fixed)
     assert open_run(fixed, allow_partial=True).partial
+    r = bench("record", "info", fixed / "run.mcap")
+    assert r.returncode == 0 and "whole, but PARTIAL: recovered" in r.stdout, r.stdout + r.stderr
 
 
 def test_a_damaged_record_npz_is_one_line(whole, tmp_path):

@@ -51,7 +51,8 @@ def summary(path: Path) -> dict:
         groups[g] = {"rows": int(len(t)), "signals": len(a.group_names(g)),
                      "t_first": float(t[0]) if len(t) else None,
                      "t_last": float(t[-1]) if len(t) else None}
-    return {"file": str(path), "complete": a.complete, "indexed": a.indexed, "damage": a.damage, "chunks": a.chunks,
+    return {"file": str(path), "complete": a.complete, "indexed": a.indexed, "damage": a.damage,
+            "partial": a.partial, "chunks": a.chunks,
             "messages": a.message_count, "groups": groups, "frames": len(a.wire()),
             "events": len(a.events()), "metadata": a.metadata, "result": a.result}
 
@@ -64,6 +65,8 @@ def cmd_info(args) -> int:
         return 0
     if s["complete"]:
         state = "whole" + ("" if s["indexed"] else " (no index: `bench record recover` adds one)")
+        if s["partial"]:
+            state += f", but PARTIAL: {s['partial']}"
     else:
         state = (f"CUT SHORT ({s['damage'] or 'no footer'}); `bench record recover` makes it "
                  f"whole")
