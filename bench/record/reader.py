@@ -62,8 +62,8 @@ class _Bounded:
     def read(self, n: int) -> bytes:
         at = self._fh.tell()
         if n > self._size - at:
-            raise DeclaredLengthError(f"{n} bytes declared at byte {at}, past the end of the file "
-                           f"({self._size - at} bytes left)")
+            raise DeclaredLengthError(f"{n} bytes declared at byte {at}, past the end of the "
+                                      f"file ({self._size - at} bytes left)")
         return self._fh.read(n)
 
 
@@ -149,7 +149,7 @@ def _chunk_records(chunk: Chunk):
     size = chunk.uncompressed_size
     if size > MAX_CHUNK_BYTES:
         raise DeclaredLengthError(f"the chunk declares {size} bytes uncompressed (more than "
-                       f"{MAX_CHUNK_BYTES}, the most this reader accepts)")
+                                  f"{MAX_CHUNK_BYTES}, the most this reader accepts)")
     data = _decompress(chunk.compression, chunk.data, size)
     if len(data) > size:
         raise DeclaredLengthError(f"the chunk holds more than the {size} bytes it declares")
