@@ -48,7 +48,8 @@ def register(subparsers) -> None:
     p.add_argument("--connect-timeout", type=number_arg("--connect-timeout", low=0, high=3600,
                                                         low_open=True),
                    default=10.0, metavar="S",
-                   help="give up if the peer has not answered after S seconds (default 10)")
+                   help="give up if the peer has not answered after S seconds, or once a send "
+                        "has blocked that long with nothing received (default 10)")
     p.add_argument("--drain-timeout", type=number_arg("--drain-timeout", low=0, high=3600,
                                                       low_open=True),
                    default=1.0, metavar="S",
@@ -106,11 +107,12 @@ def run(args) -> int:
         try:
             result = run_link_test(transport, args.frames, rate_hz=args.rate, seed=args.seed,
                                    connect_timeout=args.connect_timeout,
-                                   drain_timeout=args.drain_timeout, progress=_say)
+                                   drain_timeout=args.drain_timeout, progress=_say,
+                                   peer_gone=peer.gone if peer else None)
             error = None
         except LinkBroken as exc:
             result = exc.result if isinstance(exc, LinkBrokenWith) else None
-            error = str(exc) + (peer.describe_failure() if peer else "")
+            error = str(exc)
         except TransportError as exc:
             if transport is None:
                 raise
@@ -123,8 +125,8 @@ def run(args) -> int:
 
     if result is None:
         result = {"transport": args.transport, "frames": args.frames, "rate_hz": args.rate,
-                  "sent": 0, "received": 0, "lost": 0, "reordered": 0, "duplicated": 0,
-                  "corrupt": 0}
+                  "sent": 0, "received": 0, "lost": 0, "in_flight": 0, "reordered": 0,
+                  "duplicated": 0, "corrupt": 0}
     passed = error is None and _passes(result, args.max_loss)
     result.update(peer="external" if external else "started", ok=passed, error=error,
                   max_loss=args.max_loss,

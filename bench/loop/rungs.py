@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -64,9 +63,12 @@ def _set_args(config: dict) -> list[str]:
 
 
 def _spawn(cmd: list[str], err: Path, env=None) -> subprocess.Popen:
+    """A firmware process on the bench's lifeline: it exits when the bench does, however."""
+    from bench import lifeline
+
     with open(err, "wb") as fh:
-        return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                stderr=fh, env=env)
+        return lifeline.spawn(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              stderr=fh, env=env)
 
 
 def _reap(proc: subprocess.Popen | None) -> None:
@@ -99,6 +101,7 @@ def _open_process(arg, config, workdir, faults) -> FirmwareLink:
 
 
 def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.lifeline import python_env
     from bench.transports import open_transport
     from bench.transports.options import free_tcp_port
 
@@ -108,7 +111,7 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
     try:
         err = Path(workdir) / "firmware.stderr"
         proc = _spawn([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint", endpoint,
-                       *_set_args(config)], err, env=_child_env())
+                       *_set_args(config)], err, env=python_env())
         return TransportLink("zenoh", _wrap_faults(t, faults), proc, err)
     except BaseException:
         _reap(proc)
@@ -133,13 +136,6 @@ def _open_can(arg, config, workdir, faults) -> FirmwareLink:
     if channel:
         opts["channel"] = channel
     return TransportLink(f"can:{arg}", _wrap_faults(open_transport("can", role="bench", **opts), faults))
-
-
-def _child_env() -> dict:
-    env = dict(os.environ)
-    root = str(Path(__file__).resolve().parents[2])
-    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    return env
 
 
 def _close_also(link: TransportLink, resource) -> None:

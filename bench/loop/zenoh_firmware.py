@@ -5,15 +5,25 @@ loads the same core (libbrachiator.so) and speaks Zenoh through the bench's own 
 separate process, a real Zenoh session, the firmware's own clock from the frames.
 
     python -m bench.loop.zenoh_firmware --endpoint tcp/127.0.0.1:7447 [--set key=value ...]
+                                        [--lifeline FD]
+
+It exits when the bench's lifeline closes (bench/lifeline.py), so a killed bench leaves no host
+behind; on SIGTERM it closes its session first.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 
+from bench import lifeline
 from bench.errors import BenchError
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def main(argv=None) -> int:
@@ -24,7 +34,9 @@ def main(argv=None) -> int:
                     help="a field of the core's configuration (repeatable)")
     ap.add_argument("--idle-exit", type=float, default=30.0,
                     help="exit after this many seconds without a frame (default %(default)s)")
+    lifeline.add_argument(ap)
     args = ap.parse_args(argv)
+    lifeline.watch(args.lifeline, "zenoh_firmware")
     from bench.firmware import FirmwareCore
     from bench.transports import open_transport
     from bench.values import parse_assignments, parse_number
@@ -42,6 +54,7 @@ def main(argv=None) -> int:
         print(f"zenoh_firmware: error: {exc}", file=sys.stderr)
         return 2
     from protocols import codec, frames
+    signal.signal(signal.SIGTERM, _interrupt)   # unwind from here on: the session is closed
     last = time.monotonic()
     realtime = False   # the wall-clock watchdog acts only in a real-time run, as on the MCU HAL:
     try:               # in lockstep the firmware's only clock is the frames' bench time

@@ -11,9 +11,9 @@ from bench.transports.errors import (TransportError, TransportIOError, Transport
                                      TransportOptionError, TransportTimeoutError)
 from protocols import frames
 
-__all__ = ["ByteFilter", "Frame", "Msg", "PayloadTransport", "ROLES", "Transport",
+__all__ = ["ByteFilter", "CLOSE_WAIT_S", "Frame", "Msg", "PayloadTransport", "ROLES", "Transport",
            "TransportError", "TransportIOError", "TransportOpenError", "TransportOptionError",
-           "TransportTimeoutError", "other_role"]
+           "TransportTimeoutError", "close_within", "other_role"]
 
 Msg = tuple[int, bytes]
 ByteFilter = Callable[[bytes], bytes]
@@ -42,6 +42,22 @@ class Frame(_KindMsgs):
 
 def other_role(role: str) -> str:
     return "firmware" if role == "bench" else "bench"
+
+
+CLOSE_WAIT_S = 1.0  # how long a close may wait on a peer that stopped reading
+
+
+def close_within(fn: Callable[[], None], seconds: float = CLOSE_WAIT_S) -> None:
+    """Run ``fn``, a close that can block in C on a stuck peer (python-can's slcan writes a
+    command and flushes; a Zenoh session flushes its queue), for at most ``seconds``. Past that it
+    goes on in a daemon thread nobody waits for, so a command still ends on time (SIGTERM)."""
+    th = threading.Thread(target=fn, name="transport-close", daemon=True)
+    try:
+        th.start()
+    except RuntimeError:   # at interpreter shutdown no thread starts: close here, as before
+        fn()
+        return
+    th.join(seconds)
 
 
 class Transport:

@@ -14,9 +14,12 @@ from typing import Optional
 
 import can
 
-from bench.transports.base import Frame, Msg, Transport, TransportIOError, TransportOpenError
+from bench.transports.base import (Frame, Msg, Transport, TransportIOError, TransportOpenError,
+                                   close_within)
 from bench.transports.options import CanOptions, resolve
 from protocols.frames import FrameAssembler
+
+SEND_TIMEOUT_S = 5.0  # a bus that takes no frame for this long is broken: an error, not a hang
 
 
 class CanTransport(Transport):
@@ -40,7 +43,7 @@ class CanTransport(Transport):
             message = can.Message(arbitration_id=can_id, data=data,
                                   is_extended_id=can_id > 0x7FF)
             try:
-                self._bus.send(message)
+                self._bus.send(message, timeout=SEND_TIMEOUT_S)
             except can.CanError as exc:
                 raise TransportIOError(f"can: send on {self.interface} {self.channel!r} failed: "
                                      f"{exc}") from None
@@ -72,10 +75,12 @@ class CanTransport(Transport):
                     return Frame(done[0], list(done[1]), time.monotonic())
 
     def _close(self) -> None:
-        try:
-            self._bus.shutdown()
-        except (can.CanError, OSError):
-            pass
+        def shutdown() -> None:
+            try:
+                self._bus.shutdown()
+            except (can.CanError, OSError):
+                pass
+        close_within(shutdown)   # slcan's shutdown writes to the adapter, which may not read
 
     def _extra_stats(self) -> dict:
         return {"interface": self.interface, "channel": self.channel,

@@ -6,7 +6,8 @@
 
 It plays the firmware role. ``--bare`` echoes raw bytes (serial) or raw samples (zenoh) without
 the protocol layers: the baseline of benchmarks/bench_latency.py. Runs until SIGTERM / SIGINT,
-or until ``--idle-exit`` seconds pass without traffic.
+until ``--idle-exit`` seconds pass without traffic, or until its ``--lifeline`` closes (the
+process that started it is gone: bench/lifeline.py).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import signal
 import sys
 import time
 
+from bench import lifeline
 from bench.errors import BenchError
 from bench.values import number_arg
 from bench.transports import open_transport
@@ -108,8 +110,10 @@ def main(argv=None) -> int:
     parser.add_argument("--idle-exit", type=number_arg("--idle-exit", low=0), default=0.0,
                         metavar="S",
                         help="exit after S seconds without traffic (default: never)")
+    lifeline.add_argument(parser)
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _on_signal)
+    lifeline.watch(args.lifeline, "echo")
     try:
         opts = options_from_args(args)
         if args.bare:

@@ -8,8 +8,8 @@ in-process transports). Result keys are documented in docs/transports.md.
 
 from __future__ import annotations
 
-import os
 import random
+import signal
 import subprocess
 import sys
 import tempfile
@@ -19,6 +19,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from bench import lifeline
 from bench.transports import (Transport, TransportIOError, TransportOptions,
                               TransportTimeoutError, open_transport, parse_options)
 from bench.transports.options import free_tcp_port, option_argv
@@ -30,8 +31,8 @@ __all__ = ["EchoPeer", "EchoProcess", "LinkBroken", "LinkBrokenWith", "RESULT_KE
 
 PROBE_SEQ0 = 0xFFFF0000  # probes are numbered far above the test frames, so never mistaken
 RESULT_KEYS = ("transport", "peer", "frames", "rate_hz", "frame_bytes", "sent", "received",
-               "lost", "reordered", "duplicated", "corrupt", "corrupt_undetected", "other_frames",
-               "loss_ratio", "rtt_min_ms",
+               "lost", "in_flight", "dropped", "reordered", "duplicated", "corrupt",
+               "corrupt_undetected", "other_frames", "loss_ratio", "rtt_min_ms",
                "rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "rtt_mean_ms", "duration_s",
                "frames_per_s", "bench_cpu_s", "faults", "max_loss", "ok", "error", "transport_stats")
 
@@ -66,17 +67,27 @@ def _damage_count(stats: dict) -> int:
     return n
 
 
+def _dropped(stats: dict) -> int:
+    """Frames an injected fault dropped (either direction), 0 without a fault wrapper."""
+    return stats.get("faults", {}).get("dropped_messages", 0)
+
+
 def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: int = 0,
                   connect_timeout: float = 10.0, drain_timeout: float = 1.0,
                   progress: Optional[Callable[[str], None]] = None,
-                  rtt_sink: Optional[list] = None) -> dict:
+                  rtt_sink: Optional[list] = None,
+                  peer_gone: Optional[Callable[[], Optional[str]]] = None) -> dict:
     """Send ``n`` sensor frames over ``t`` to an echo peer; count what comes back.
 
     Raises LinkBroken if no probe is answered within ``connect_timeout`` s. Frames are sent as
     fast as the link takes them, or paced at ``rate_hz``; the run ends when all are back or
-    none has arrived for ``drain_timeout`` s after the last was sent. ``rtt_sink``, if given,
-    receives every round-trip time (ms) in send order.
+    none has arrived for ``drain_timeout`` s after the last was sent. It ends early, raising
+    LinkBrokenWith (the counts so far in ``result``), when ``peer_gone()`` (None while the peer
+    lives, else why it is gone) says the peer died, or when a send has blocked for
+    ``connect_timeout`` s with nothing received meanwhile (a peer that stopped reading).
+    ``rtt_sink``, if given, receives every round-trip time (ms) in send order.
     """
+    gone = peer_gone or (lambda: None)
     say = progress or (lambda msg: None)
     rng = random.Random(seed)
     test_frames = [sensor_frame(i, rng) for i in range(n)]
@@ -90,6 +101,8 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
     answered = False
     k = 0
     while time.monotonic() < t_end and not answered:
+        if why := gone():
+            raise LinkBroken(f"{why} before it answered ({k} probe frames sent over {t.name})")
         probe = sensor_frame(PROBE_SEQ0 + k, rng)
         probes.add(_key(probe))
         k += 1
@@ -101,18 +114,21 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
                 answered = True
                 break
     if not answered:
+        why = gone()
         raise LinkBroken(f"no answer from the echo peer within {connect_timeout:g} s "
-                         f"({k} probe frames sent over {t.name})")
+                         f"({k} probe frames sent over {t.name})" + (f"; {why}" if why else ""))
     while t.recv(0.05) is not None:  # late answers to earlier probes
         pass
 
     # -- the test --------------------------------------------------------------------------------
     base = t.stats
-    base_dropped = base.get("faults", {}).get("dropped_messages", 0)
+    base_dropped = _dropped(base)
     sent_at = np.full(n, np.nan)
     rtt = np.full(n, np.nan)
     sent = [0]
+    sending = [None]   # when the send under way began (None between sends): a stall shows here
     send_error: list[BaseException] = []
+    stop = threading.Event()
 
     def sender() -> None:
         t0 = time.monotonic()
@@ -121,15 +137,19 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
                 if rate_hz:
                     delay = t0 + i / rate_hz - time.monotonic()
                     if delay > 0:
-                        time.sleep(delay)
-                sent_at[i] = time.monotonic()
+                        stop.wait(delay)
+                if stop.is_set():
+                    return
+                sent_at[i] = sending[0] = time.monotonic()
                 t.send("sensors", msgs)
+                sending[0] = None
                 sent[0] = i + 1
         except Exception as exc:  # reported by the main thread
             send_error.append(exc)
 
     received = reordered = duplicated = mismatched = other = 0
     highest = -1
+    broken = None   # why the test ended before its drain: the peer died, the link stalled
     th = threading.Thread(target=sender, name="link-test-sender", daemon=True)
     cpu_start = time.process_time()
     t_start = time.monotonic()
@@ -161,20 +181,35 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
             next_report = now + 1.0
         if received == n or send_error:
             break
+        if why := gone():
+            broken = f"{why} after {sent[0]} of {n} frames were sent and {received} came back"
+            break
+        began = sending[0]
+        if began is not None and now - max(began, last_rx) > connect_timeout:
+            broken = (f"the link stalled: a send has blocked for {now - began:.1f} s with nothing "
+                      f"received (the peer stopped reading?) after {sent[0]} of {n} frames")
+            break
         if got is None and not th.is_alive():
             if now - max(last_rx, sent_at[n - 1] if n else t_start) > drain_timeout:
                 break
             # every frame either back or dropped by an injected fault (exactly one frame each)?
-            gone = t.stats.get("faults", {}).get("dropped_messages", 0) - base_dropped
-            if gone and received + gone >= sent[0]:
+            dropped = _dropped(t.stats) - base_dropped
+            if dropped and received + dropped >= sent[0]:
                 break
-    th.join(timeout=5)
+    stop.set()
+    th.join(timeout=5 if broken is None else 0.5)   # a stalled sender is freed by close()
     duration = time.monotonic() - t_start
     cpu = time.process_time() - cpu_start
-    if send_error:
+    if send_error and broken is None:
         raise TransportIOError(f"sending failed after {sent[0]} frames: {send_error[0]}")
     stats = t.stats
     corrupt = mismatched + _damage_count(stats) - _damage_count(base)
+    dropped = _dropped(stats) - base_dropped
+    # every frame sent is back, lost or in flight. A drained test waited for each frame long
+    # enough, so what is missing is lost; one that ended early knows only the injected drops
+    # are lost, and the rest were still on their way
+    missing = sent[0] - received
+    in_flight = 0 if broken is None else max(0, missing - dropped)
     rtts = rtt[~np.isnan(rtt)] * 1e3
     if rtt_sink is not None:
         rtt_sink.extend(rtts.tolist())
@@ -184,10 +219,11 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
 
     result = {
         "transport": t.name, "frames": n, "rate_hz": rate_hz, "frame_bytes": frame_bytes,
-        "sent": sent[0], "received": received, "lost": sent[0] - received,
+        "sent": sent[0], "received": received, "lost": missing - in_flight,
+        "in_flight": in_flight, "dropped": dropped if "faults" in stats else None,
         "reordered": reordered, "duplicated": duplicated, "corrupt": corrupt,
         "corrupt_undetected": mismatched, "other_frames": other,
-        "loss_ratio": round((sent[0] - received) / sent[0], 6) if sent[0] else None,
+        "loss_ratio": round((missing - in_flight) / sent[0], 6) if sent[0] else None,
         "rtt_min_ms": ms(rtts.min()) if rtts.size else None,
         "rtt_p50_ms": ms(np.percentile(rtts, 50)) if rtts.size else None,
         "rtt_p99_ms": ms(np.percentile(rtts, 99)) if rtts.size else None,
@@ -198,19 +234,23 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
         "bench_cpu_s": round(cpu, 4),
         "transport_stats": stats,
     }
-    say(f"{result['sent']} sent, {received} back, {result['lost']} lost, {reordered} reordered, "
-        f"{corrupt} corrupt, rtt p50 {result['rtt_p50_ms']} ms p99 {result['rtt_p99_ms']} ms")
+    say(f"{result['sent']} sent, {received} back, {result['lost']} lost, {in_flight} in flight, "
+        f"{reordered} reordered, {corrupt} corrupt, rtt p50 {result['rtt_p50_ms']} ms "
+        f"p99 {result['rtt_p99_ms']} ms")
+    if broken is not None:
+        raise LinkBrokenWith(result, broken)
     if n and received == 0:
         raise LinkBrokenWith(result)
     return result
 
 
 class LinkBrokenWith(LinkBroken):
-    """Probes were answered, then no test frame came back; ``result`` holds the counts."""
+    """Probes were answered, then the test broke off (``why``) or no test frame came back;
+    ``result`` holds the counts."""
 
-    def __init__(self, result: dict) -> None:
-        super().__init__(f"the echo peer answered the probes, then none of {result['sent']} "
-                         "frames came back")
+    def __init__(self, result: dict, why: Optional[str] = None) -> None:
+        super().__init__(why or f"the echo peer answered the probes, then none of "
+                                f"{result['sent']} frames came back")
         self.result = result
 
 
@@ -230,17 +270,15 @@ def echo_command(transport: str, options, bare: bool = False) -> list[str]:
 
 
 class EchoProcess:
-    """A bench.transports.echo child process; its stderr is kept for error messages."""
+    """A bench.transports.echo child process on the bench's lifeline (it exits when we do,
+    however); its stderr is kept for error messages."""
 
     def __init__(self, cmd: list[str]) -> None:
         self.cmd = cmd
         self._err = tempfile.TemporaryFile()
         # the child imports bench and protocols from where this process did, installed or not
-        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=self._err, env=env)
+        self.proc = lifeline.spawn(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                   stderr=self._err, env=lifeline.python_env())
 
     def stderr(self) -> str:
         self._err.seek(0)
@@ -249,12 +287,28 @@ class EchoProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def gone(self) -> Optional[str]:
+        """None while the peer runs, else how it ended (and its last word on stderr)."""
+        rc = self.proc.poll()
+        if rc is None:
+            return None
+        if rc < 0:
+            try:
+                how = f"died ({signal.Signals(-rc).name})"
+            except ValueError:
+                how = f"died (signal {-rc})"
+        else:
+            how = f"exited with code {rc}"
+        err = self.stderr().splitlines() if rc > 0 and not self._err.closed else []
+        return f"the echo peer {how}" + (f": {err[-1]}" if err else "")
+
     def stop(self, kill: bool = False) -> None:
         if self.proc.poll() is None:
             if kill:
                 self.proc.kill()
             else:
                 self.proc.terminate()
+                self.proc.send_signal(signal.SIGCONT)   # a frozen peer acts on the SIGTERM too
             try:
                 self.proc.wait(timeout=5)
             except subprocess.TimeoutExpired:
@@ -284,6 +338,9 @@ class _EchoThread:
 
     def alive(self) -> bool:
         return self._th.is_alive()
+
+    def gone(self) -> Optional[str]:
+        return None if self._th.is_alive() else "the echo thread ended"
 
     def stderr(self) -> str:
         return ""
@@ -324,11 +381,9 @@ class EchoPeer:
         if self.peer is not None:
             self.peer.stop(kill=kill)
 
-    def describe_failure(self) -> str:
-        if self.peer is None or self.peer.alive():
-            return ""
-        err = self.peer.stderr()
-        return f"; the echo peer exited: {err.splitlines()[-1] if err else 'no message'}"
+    def gone(self) -> Optional[str]:
+        """None while the echo peer runs, else why it does not (run_link_test's peer_gone)."""
+        return None if self.peer is None else self.peer.gone()
 
     def close(self) -> None:
         self.stop_peer()

@@ -24,6 +24,7 @@ from __future__ import annotations
 import errno
 import os
 import select
+import signal
 import subprocess
 import sys
 import threading
@@ -136,13 +137,12 @@ class LinkedPty:
         if relay == "thread":
             self._relay = _Relay(masters, mode, self._stop_r).start()
         else:
-            root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-            env = dict(os.environ)
-            env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+            from bench.lifeline import python_env
+
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "bench.transports.pty", mode, str(masters[0]),
                  str(masters[1]), str(self._stop_r)],
-                pass_fds=(*masters, self._stop_r), stdin=subprocess.DEVNULL, env=env)
+                pass_fds=(*masters, self._stop_r), stdin=subprocess.DEVNULL, env=python_env())
 
     def __enter__(self) -> "LinkedPty":
         return self
@@ -171,7 +171,10 @@ class LinkedPty:
 
 
 def _main(argv: list[str]) -> int:
-    """Child-process relay: ``MODE MASTER_A MASTER_B STOP_FD`` (inherited descriptors)."""
+    """Child-process relay: ``MODE MASTER_A MASTER_B STOP_FD`` (inherited descriptors). The
+    stop descriptor is its lifeline: it ends when the parent closes the link or dies, never on a
+    Ctrl-C meant for the parent (its terminal's SIGINT reaches the whole process group)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     mode, a, b, stop = argv[0], int(argv[1]), int(argv[2]), int(argv[3])
     relay = _Relay([a, b], mode, stop).start()
     relay.join()

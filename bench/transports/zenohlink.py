@@ -28,7 +28,7 @@ from typing import Optional
 import zenoh
 
 from bench.transports.base import (Frame, PayloadTransport, TransportIOError,
-                                   TransportOpenError, other_role)
+                                   TransportOpenError, close_within, other_role)
 from bench.transports.options import DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT, \
     ZenohOptions, _loopback_endpoint, resolve
 KINDS = ("sensors", "actuators", "telemetry", "control")
@@ -119,13 +119,16 @@ class ZenohTransport(PayloadTransport):
 
     def _close(self) -> None:
         atexit.unregister(self.close)
-        try:
-            self._subscriber.undeclare()
-            for pub in self._publishers.values():
-                pub.undeclare()
-            self._session.close()
-        except zenoh.ZError:
-            pass
+
+        def close() -> None:
+            try:
+                self._subscriber.undeclare()
+                for pub in self._publishers.values():
+                    pub.undeclare()
+                self._session.close()
+            except zenoh.ZError:
+                pass
+        close_within(close)   # a session with a frozen peer flushes its queue first (seconds)
 
     def _extra_stats(self) -> dict:
         return {"endpoint": self.endpoint, "mode": self.mode, "bench_id": self.bench_id}

@@ -2,9 +2,11 @@
  * mode, read -> echo_core_feed -> write. All protocol work is in echo_core.c; this file is the
  * part an STM32 build replaces with a UART ISR and a main loop.
  *
- *   echo_posix [--baud N] [--rtscts] [--no-validate] [--idle-exit S] [--stats FILE] PORT
+ *   echo_posix [--baud N] [--rtscts] [--no-validate] [--idle-exit S] [--lifeline FD]
+ *              [--stats FILE] PORT
  *
- * Exit status: 0 on SIGINT/SIGTERM or --idle-exit, 1 when the port fails while running,
+ * Exit status: 0 on SIGINT/SIGTERM, --idle-exit or the lifeline's end, 1 when the port fails
+ * while running,
  * 2 on bad arguments or a port that does not open. Prints its counters as one JSON line on
  * stderr when it exits (and to --stats FILE). */
 #define _DEFAULT_SOURCE /* cfmakeraw, B1000000.. */
@@ -36,7 +38,7 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: echo_posix [--baud N] [--rtscts] [--no-validate] [--idle-exit S]\n"
-            "                  [--stats FILE] PORT\n"
+            "                  [--lifeline FD] [--stats FILE] PORT\n"
             "\n"
             "Echo firmware (host build): sends every protocol frame received on PORT straight\n"
             "back, as bench/transports/echo.py does; `bench link test --port` checks it.\n"
@@ -49,6 +51,7 @@ static void usage(FILE *f)
             "  --no-validate   echo any frame that unpacks and whose first id is known, without\n"
             "                  the whole-frame codec check (exactly the Python echo's rule)\n"
             "  --idle-exit S   exit 0 after S seconds without receiving a byte (default: never)\n"
+            "  --lifeline FD   exit 0 when FD (a pipe the bench holds open) reaches end of file\n"
             "  --stats FILE    write the counters as JSON to FILE on exit\n"
             "  -h, --help      this help\n"
             "\n"
@@ -98,23 +101,30 @@ static int drain(int fd)
 }
 
 /* 0 stopped by a signal or idle, 1 the port failed. */
-static int run(int fd, const char *path, double idle_exit)
+static int run(int fd, const char *path, double idle_exit, int lifeline)
 {
     uint8_t buf[4096];
     double last_rx = posix_now_s();
     int hung_up = 0;
     while (!stop_signal) {
-        struct pollfd pfd = {fd, POLLIN, 0};
-        int rc = poll(&pfd, 1, 200);
+        struct pollfd pfd[2];
+        int rc;
         ssize_t got;
         size_t off = 0;
+        pfd[0].fd = fd;
+        pfd[0].events = POLLIN;
+        pfd[0].revents = 0;
+        pfd[1] = posix_lifeline_pollfd(lifeline);
+        rc = poll(pfd, 2, 200);
         if (rc < 0) {
             if (errno == EINTR)
                 continue;
             fprintf(stderr, "echo_posix: error: poll on %s: %s\n", path, strerror(errno));
             return 1;
         }
-        if (rc == 0 || !(pfd.revents & (POLLIN | POLLHUP | POLLERR))) {
+        if (posix_lifeline_cut("echo_posix", &pfd[1]))
+            return 0;
+        if (rc == 0 || !(pfd[0].revents & (POLLIN | POLLHUP | POLLERR))) {
             if (idle_exit > 0 && posix_now_s() - last_rx > idle_exit)
                 return 0;
             continue;
@@ -156,7 +166,7 @@ int main(int argc, char **argv)
     const char *port = NULL, *stats_path = NULL;
     long baud = 1000000;
     double idle_exit = 0;
-    int rtscts = 0, validate = 1, i, fd, rc;
+    int rtscts = 0, validate = 1, lifeline = -1, i, fd, rc;
     struct sigaction sa;
 
     for (i = 1; i < argc; i++) {
@@ -165,11 +175,18 @@ int main(int argc, char **argv)
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
             usage(stdout);
             return 0;
-        } else if (!strcmp(a, "--baud") || !strcmp(a, "--idle-exit") || !strcmp(a, "--stats")) {
+        } else if (!strcmp(a, "--baud") || !strcmp(a, "--idle-exit") || !strcmp(a, "--stats") ||
+                   !strcmp(a, "--lifeline")) {
             if (i + 1 >= argc)
                 return fail_usage("missing value after", a);
             if (!strcmp(a, "--stats")) {
                 stats_path = argv[++i];
+                continue;
+            }
+            if (!strcmp(a, "--lifeline")) {
+                lifeline = posix_lifeline_open("echo_posix", argv[++i]);
+                if (lifeline < 0)
+                    return 2;
                 continue;
             }
             errno = 0;
@@ -209,7 +226,7 @@ int main(int argc, char **argv)
         return 2;
     fprintf(stderr, "echo_posix: ready on %s at %ld baud%s\n", port, baud,
             validate ? "" : " (no codec check)");
-    rc = run(fd, port, idle_exit);
+    rc = run(fd, port, idle_exit, lifeline);
     close(fd);
     print_stats(stderr, &core);
     if (stats_path) {

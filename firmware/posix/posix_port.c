@@ -5,7 +5,10 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <limits.h>
+#include <poll.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <termios.h>
 #include <time.h>
@@ -80,4 +83,39 @@ double posix_now_s(void)
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+int posix_lifeline_open(const char *prog, const char *text)
+{
+    char *end;
+    long fd;
+    errno = 0;
+    fd = strtol(text, &end, 10);
+    if (errno || *end || end == text || fd < 0 || fd > INT_MAX) {
+        fprintf(stderr, "%s: error: --lifeline needs a file descriptor number, got '%s'\n", prog,
+                text);
+        return -1;
+    }
+    if (fcntl((int)fd, F_GETFD) < 0) {
+        fprintf(stderr, "%s: error: --lifeline %ld: %s\n", prog, fd, strerror(errno));
+        return -1;
+    }
+    return (int)fd;
+}
+
+struct pollfd posix_lifeline_pollfd(int fd)
+{
+    struct pollfd p;
+    p.fd = fd; /* a negative fd: poll ignores the entry */
+    p.events = POLLIN;
+    p.revents = 0;
+    return p;
+}
+
+int posix_lifeline_cut(const char *prog, const struct pollfd *entry)
+{
+    if (entry->fd < 0 || entry->revents == 0) /* POLLIN or POLLHUP: end of file */
+        return 0;
+    fprintf(stderr, "%s: the bench is gone (lifeline closed); exiting\n", prog);
+    return 1;
 }

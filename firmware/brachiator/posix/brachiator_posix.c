@@ -4,10 +4,10 @@
  * moves bytes, parses the configuration and keeps the wall-clock watchdog.
  *
  *   brachiator_fw --port DEV [--baud N] [--config FILE] [--set key=value]... [--idle-exit S]
- *                 [--print-config]
+ *                 [--lifeline FD] [--print-config]
  *
- * Exit status: 0 on SIGINT/SIGTERM or --idle-exit, 1 when the port fails while running, 2 on bad
- * arguments, a bad configuration or a port that does not open. */
+ * Exit status: 0 on SIGINT/SIGTERM, --idle-exit or the lifeline's end, 1 when the port fails while
+ * running, 2 on bad arguments, a bad configuration or a port that does not open. */
 #define _DEFAULT_SOURCE /* cfmakeraw, B1000000.. */
 
 #include <errno.h>
@@ -40,7 +40,7 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: brachiator_fw --port DEV [--baud N] [--config FILE] [--set key=value]...\n"
-            "                     [--idle-exit S] [--print-config]\n"
+            "                     [--idle-exit S] [--lifeline FD] [--print-config]\n"
             "\n"
             "Reference brachiator firmware (host build): EKF, PFL + PID control and the\n"
             "brachiation state machine, speaking the bench protocol on DEV. Answers each sensor\n"
@@ -52,6 +52,7 @@ static void usage(FILE *f)
             "  --config FILE    'key = value' lines (arrays: comma-separated), '#' comments\n"
             "  --set key=value  one configuration field (after --config; repeatable)\n"
             "  --idle-exit S    exit 0 after S seconds without receiving a byte\n"
+            "  --lifeline FD    exit 0 when FD (a pipe the bench holds open) reaches end of file\n"
             "  --print-config   print the effective configuration as key = value and exit\n"
             "  -h, --help       this help\n"
             "\n"
@@ -244,7 +245,7 @@ static int on_payload(int fd, const uint8_t *p, size_t n, int *realtime, double 
     return send_frames(fd, out, out_len);
 }
 
-static int run(int fd, const char *path, double idle_exit)
+static int run(int fd, const char *path, double idle_exit, int lifeline)
 {
     static brp_decoder_t dec;
     uint8_t buf[4096];
@@ -252,15 +253,22 @@ static int run(int fd, const char *path, double idle_exit)
     int realtime = 0, hung_up = 0;
     brp_decoder_init(&dec, 1, (uint8_t)BRP_PROTOCOL_VERSION);
     while (!stop_signal) {
-        struct pollfd pfd = {fd, POLLIN, 0};
-        int rc = poll(&pfd, 1, 2);
+        struct pollfd pfd[2];
+        int rc;
         ssize_t got, i;
+        pfd[0].fd = fd;
+        pfd[0].events = POLLIN;
+        pfd[0].revents = 0;
+        pfd[1] = posix_lifeline_pollfd(lifeline);
+        rc = poll(pfd, 2, 2);
         if (rc < 0) {
             if (errno == EINTR)
                 continue;
             fprintf(stderr, "brachiator_fw: error: poll on %s: %s\n", path, strerror(errno));
             return 1;
         }
+        if (posix_lifeline_cut("brachiator_fw", &pfd[1]))
+            return 0;
         if (realtime) { /* wall-clock watchdog: frames stopped coming while running */
             uint8_t out[64];
             size_t out_len;
@@ -272,7 +280,7 @@ static int run(int fd, const char *path, double idle_exit)
                     return 1;
             }
         }
-        if (rc == 0 || !(pfd.revents & (POLLIN | POLLHUP | POLLERR))) {
+        if (rc == 0 || !(pfd[0].revents & (POLLIN | POLLHUP | POLLERR))) {
             if (idle_exit > 0 && posix_now_s() - last_rx > idle_exit)
                 return 0;
             continue;
@@ -312,7 +320,7 @@ int main(int argc, char **argv)
     const char *port = NULL;
     long baud = 1000000;
     double idle_exit = 0;
-    int i, fd, rc, print = 0;
+    int i, fd, rc, print = 0, lifeline = -1;
     bra_config_default(&cfg);
     /* --config first, then --set in order, whatever their position */
     for (i = 1; i < argc; i++)
@@ -353,6 +361,12 @@ int main(int argc, char **argv)
             idle_exit = strtod(argv[++i], &end);
             if (*end || !(idle_exit > 0) || !isfinite(idle_exit))
                 return fail("--idle-exit is not a positive number", argv[i]);
+        } else if (strcmp(a, "--lifeline") == 0) {
+            if (i + 1 >= argc)
+                return fail("--lifeline needs a file descriptor", NULL);
+            lifeline = posix_lifeline_open("brachiator_fw", argv[++i]);
+            if (lifeline < 0)
+                return 2;
         } else if (strcmp(a, "--print-config") == 0) {
             print = 1;
         } else {
@@ -378,7 +392,7 @@ int main(int argc, char **argv)
     signal(SIGPIPE, SIG_IGN);
     fprintf(stderr, "brachiator_fw: ready on %s (protocol %u)\n", port,
             (unsigned)BRP_PROTOCOL_VERSION);
-    rc = run(fd, port, idle_exit);
+    rc = run(fd, port, idle_exit, lifeline);
     close(fd);
     fprintf(stderr,
             "{\"bytes_in\": %lu, \"bytes_out\": %lu, \"sensor_frames\": %lu, "
