@@ -10,13 +10,15 @@ them. So the bench starts the `rerun` program itself, always with `--bind 127.0.
 
 A live run streams to the process's gRPC server (`rerun+http://127.0.0.1:P/proxy`). The child runs
 with CI=1 in its own environment: rerun's viewer then sends no usage analytics (re_analytics turns
-them off on CI); nothing leaves the machine.
+them off on CI); nothing leaves the machine. rerun knows no lifeline, so it runs under the bench's
+lifeline guard (bench/lifeline.py), in a session of its own: a killed bench leaves no viewer behind.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -24,6 +26,7 @@ import time
 from pathlib import Path
 from urllib.parse import quote
 
+from bench import lifeline
 from bench.errors import UserInputError
 
 HOST = "127.0.0.1"
@@ -90,9 +93,9 @@ class ViewerProcess:
                     if web_port is not None else None)
         self._log = open(log_path, "wb") if log_path else subprocess.DEVNULL
         self.log_path = log_path
-        self.proc = subprocess.Popen(args, env=child_env(), stdin=subprocess.DEVNULL,
-                                     stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+        self.proc = lifeline.spawn(args, guard=True, env=child_env(), stdin=subprocess.DEVNULL,
+                                   stdout=self._log, stderr=subprocess.STDOUT,
+                                   start_new_session=True)
         self._wait_ready()
 
     def _tail(self) -> str:
@@ -133,7 +136,7 @@ class ViewerProcess:
             try:
                 self.proc.wait(timeout=5)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
+                os.killpg(self.proc.pid, signal.SIGKILL)   # the guard and rerun: its session
                 self.proc.wait(timeout=5)
         if self._log is not subprocess.DEVNULL:
             self._log.close()
