@@ -1,0 +1,107 @@
+"""Nothing left behind: a bench killed with SIGKILL takes every process it started with it (the
+lifeline, bench/lifeline.py and docs/firmware.md), whatever it was running."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from tests.procs import (GONE_WITHIN_S, ROOT, bench, descendants, left_behind, sigkill_and_reap,
+                         wait_for_descendant)
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def _kill_and_check(proc: subprocess.Popen) -> None:
+    kids = descendants(proc.pid)
+    assert kids, "the bench had started nothing"
+    sigkill_and_reap(proc)
+    left = left_behind(kids)
+    assert not left, f"still running {GONE_WITHIN_S:g} s after the bench was killed: {left}"
+
+
+@pytest.mark.parametrize("rung, program", [("process", "brachiator_fw"),
+                                           ("zenoh", "bench.loop.zenoh_firmware")])
+def test_a_killed_run_takes_its_firmware_with_it(tmp_path, rung, program):
+    proc = bench("run", "damper", "--firmware", rung, "--set", "scenario.duration=600",
+                 "--out", str(tmp_path / "run"), stdout=subprocess.DEVNULL,
+                 stderr=subprocess.DEVNULL)
+    try:
+        wait_for_descendant(proc, program)
+        time.sleep(1.0)   # well into the run: the firmware answering frames
+        _kill_and_check(proc)
+    finally:
+        if proc.poll() is None:
+            sigkill_and_reap(proc)
+
+
+def test_a_killed_link_test_takes_its_echo_peer_with_it(tmp_path):
+    """A Zenoh echo peer reconnects for ever; the serial and CAN ones end when their pty relay
+    (whose stop pipe is a lifeline of its own) goes with the bench."""
+    proc = bench("link", "test", "--transport", "zenoh", "--frames", "20000", "--rate", "200",
+                 "--json", str(tmp_path / "link.json"), stdout=subprocess.DEVNULL,
+                 stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_descendant(proc, "bench.transports.echo")
+        for line in proc.stderr:   # frames going both ways
+            if " back" in line and not line.rstrip().endswith(" 0 back"):
+                break
+        _kill_and_check(proc)
+    finally:
+        if proc.poll() is None:
+            sigkill_and_reap(proc)
+
+
+def test_a_killed_viewer_command_takes_rerun_with_it(tmp_path):
+    run = tmp_path / "run"
+    done = subprocess.run([sys.executable, "-m", "bench", "run", "damper", "--out", str(run)],
+                          cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    proc = bench("view", str(run), "--serve", "--web-port", "0", stdout=subprocess.PIPE,
+                 stderr=subprocess.DEVNULL, text=True)
+    try:
+        for line in proc.stdout:   # printed once rerun listens
+            if line.startswith("web viewer:"):
+                break
+        wait_for_descendant(proc, "rerun")
+        _kill_and_check(proc)
+    finally:
+        if proc.poll() is None:
+            sigkill_and_reap(proc)
+
+
+# A parent that starts the `process` rung from a worker thread which then ends (as bench serve
+# and tests do), prints the firmware's pid, and waits to be killed.
+_THREAD_PARENT = textwrap.dedent("""
+    import os, sys, tempfile, threading, time
+    from bench.loop.rungs import open_rung
+    links = []
+    th = threading.Thread(target=lambda: links.append(open_rung("process", {}, tempfile.mkdtemp())))
+    th.start(); th.join()
+    print(links[0].process.pid, flush=True)
+    time.sleep(600)
+""")
+
+
+def test_a_firmware_outlives_the_thread_that_started_it_not_the_process():
+    """PR_SET_PDEATHSIG would fire when the starting thread ends; the lifeline is the process."""
+    proc = subprocess.Popen([sys.executable, "-c", _THREAD_PARENT], cwd=ROOT,
+                            stdout=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    try:
+        pid = int(proc.stdout.readline())
+        time.sleep(1.0)
+        kids = descendants(proc.pid)
+        assert pid in kids, "the firmware died with the thread that started it"
+        sigkill_and_reap(proc)
+        left = left_behind(kids)
+        assert not left, f"still running after the process that started them died: {left}"
+    finally:
+        if proc.poll() is None:
+            sigkill_and_reap(proc)
