@@ -2,8 +2,11 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -11,6 +14,7 @@ import pytest
 from bench.cli import main
 from bench.transports.linktest import RESULT_KEYS
 from bench.transports.pty import LinkedPty
+from tests import procs
 
 pytestmark = pytest.mark.timeout(120)
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,3 +138,81 @@ def test_help(capsys):
     out = capsys.readouterr().out
     for word in ("--transport", "--frames", "--json", "--rate", "--port", "--fault"):
         assert word in out
+
+
+# -- peers that die or freeze mid-test -----------------------------------------------------------
+class _Running:
+    """A `bench link test` of many paced frames, its echo peer's pid, and its progress seen."""
+
+    def __init__(self, tmp_path, transport, *args):
+        self.out = tmp_path / f"{transport}.json"
+        self.proc = procs.bench("link", "test", "--transport", transport, "--frames", "20000",
+                                "--rate", "200", "--json", str(self.out), *args,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        self.err: list[str] = []
+        self.peer = procs.wait_for_descendant(self.proc, "bench.transports.echo")
+        for line in self.proc.stderr:   # until frames go both ways
+            self.err.append(line)
+            if " back" in line and not line.rstrip().endswith(" 0 back"):
+                break
+        self.kids = procs.descendants(self.proc.pid)
+        self._rest = threading.Thread(target=lambda: self.err.extend(self.proc.stderr),
+                                      daemon=True)
+        self._rest.start()
+
+    def wait(self, within: float) -> int:
+        """Its exit code; fails the test if it is still running ``within`` s from now."""
+        try:
+            return self.proc.wait(timeout=within)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"bench link test still running {within:g} s later", pytrace=False)
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            procs.sigkill_and_reap(self.proc)
+        procs.left_behind(self.kids, within=0)
+        self._rest.join(timeout=5)
+
+
+@pytest.mark.parametrize("transport", ["serial", "can", "zenoh"])
+def test_a_peer_that_dies_mid_test_fails_the_link_with_the_reason(tmp_path, transport):
+    run = _Running(tmp_path, transport)
+    try:
+        os.kill(run.peer, signal.SIGKILL)
+        assert run.wait(within=procs.GONE_WITHIN_S) == 1, "".join(run.err)
+    finally:
+        run.close()
+    data = json.loads(run.out.read_text())
+    assert data["ok"] is False
+    assert "the echo peer died (SIGKILL)" in data["error"]
+    assert "link broken: the echo peer died" in "".join(run.err)
+    assert 0 < data["received"] < data["sent"] < 20000
+    assert data["sent"] == data["received"] + data["lost"] + data["in_flight"]
+
+
+@pytest.mark.parametrize("transport", ["serial", "can", "zenoh"])
+def test_sigterm_ends_a_link_test_stuck_on_a_frozen_peer_within_seconds(tmp_path, transport):
+    run = _Running(tmp_path, transport, "--connect-timeout", "300")   # no stall verdict first
+    try:
+        os.kill(run.peer, signal.SIGSTOP)   # alive, reading nothing: the sends back up
+        time.sleep(2.0)
+        run.proc.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        code = run.wait(within=procs.GONE_WITHIN_S)
+        assert code == 130 and "interrupted" in "".join(run.err)
+        assert time.monotonic() - t0 < 4.0, "SIGTERM took more than a few seconds"
+        assert not procs.left_behind(run.kids), "the frozen peer was left behind"
+    finally:
+        run.close()
+
+
+def test_a_peer_that_stops_reading_fails_the_link_as_stalled(tmp_path):
+    run = _Running(tmp_path, "serial", "--connect-timeout", "5")
+    try:
+        os.kill(run.peer, signal.SIGSTOP)
+        assert run.wait(within=5 + procs.GONE_WITHIN_S) == 1, "".join(run.err)
+    finally:
+        run.close()
+    data = json.loads(run.out.read_text())
+    assert data["ok"] is False and data["error"].startswith("the link stalled")
+    assert data["sent"] == data["received"] + data["lost"] + data["in_flight"]
