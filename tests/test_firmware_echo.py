@@ -45,10 +45,10 @@ def any_fw(request) -> dict[str, Path]:
 class EchoFirmware:
     """echo_posix running on ``port``; ``stop()`` sends a signal and returns its counters."""
 
-    def __init__(self, exe: Path, port: str, *args: str) -> None:
+    def __init__(self, exe: Path, port: str, *args: str, pass_fds: tuple = ()) -> None:
         self.proc = subprocess.Popen([str(exe), *args, port], stdin=subprocess.DEVNULL,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                     text=True, env={**os.environ, **SAN_ENV})
+                                     text=True, env={**os.environ, **SAN_ENV}, pass_fds=pass_fds)
         self.lines: list[str] = []
         ready = threading.Event()
 
@@ -335,6 +335,8 @@ def test_command_line_help_and_bad_input(fw, tmp_path):
         (["--baud", "12345", "/dev/null"], "--baud 12345 is not a supported rate"),
         (["--baud", "fast", "/dev/null"], "--baud needs a positive integer, got: fast"),
         (["--frobnicate", "/dev/null"], "unknown option: --frobnicate"),
+        (["--lifeline", "x", "/dev/null"], "--lifeline needs a file descriptor number, got 'x'"),
+        (["--lifeline", "987", "/dev/null"], "--lifeline 987: Bad file descriptor"),
     ]
     for args, message in cases:
         res = subprocess.run([exe, *args], capture_output=True, text=True, timeout=10)
@@ -345,3 +347,24 @@ def test_command_line_help_and_bad_input(fw, tmp_path):
                               link.a_path], capture_output=True, text=True, timeout=10)
         assert res.returncode == 0, res.stderr
         assert json.loads((tmp_path / "s.json").read_text())["packets"] == 0
+
+
+def test_the_firmware_exits_when_its_lifeline_closes(any_fw):
+    """The bench's end of the lifeline closes (the bench died, however): the firmware exits 0
+    with its counters, though its port is still open, and says why."""
+    r, w = os.pipe()
+    try:
+        with LinkedPty() as link, EchoFirmware(any_fw["echo_posix"], link.a_path, "--lifeline",
+                                               str(r), pass_fds=(r,)) as echo:
+            time.sleep(0.3)
+            assert echo.alive()   # the lifeline holds while the bench does
+            os.close(w)
+            w = -1
+            assert echo.proc.wait(timeout=10) == 0
+            echo._reader.join(timeout=5)
+            assert "the bench is gone (lifeline closed)" in "\n".join(echo.lines)
+            assert json.loads(echo.lines[-1])["packets"] == 0
+    finally:
+        os.close(r)
+        if w >= 0:
+            os.close(w)

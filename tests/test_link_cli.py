@@ -216,3 +216,18 @@ def test_a_peer_that_stops_reading_fails_the_link_as_stalled(tmp_path):
     data = json.loads(run.out.read_text())
     assert data["ok"] is False and data["error"].startswith("the link stalled")
     assert data["sent"] == data["received"] + data["lost"] + data["in_flight"]
+
+
+def test_stopping_a_frozen_echo_peer_ends_it_by_its_own_sigterm():
+    """A SIGSTOPped peer acts on nothing; stop() wakes it to act on its SIGTERM (exit 0, its
+    clean-up done) instead of killing it after a timeout."""
+    from bench.transports.linktest import EchoProcess, echo_command
+
+    with LinkedPty() as link:
+        echo = EchoProcess(echo_command("serial", {"port": link.b_path}))
+        deadline = time.monotonic() + 60
+        while "ready" not in echo.stderr() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        os.kill(echo.proc.pid, signal.SIGSTOP)
+        echo.stop()
+    assert echo.proc.returncode == 0

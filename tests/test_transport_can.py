@@ -2,12 +2,14 @@
 
 import math
 import random
+import time
 
 import can
 import pytest
 import serial
 
 from bench.transports import TransportError, open_transport
+from bench.transports.base import CLOSE_WAIT_S
 from bench.faults.injector import FaultyTransport
 from bench.transports.linktest import sensor_frame
 from bench.transports.pty import LinkedPty
@@ -106,7 +108,9 @@ def test_dropped_messages_are_counted_as_lost():
     n, p = 2000, 0.05
     r = echo_link_test("can", {"interface": "virtual"}, n, recv={"drop_messages": p}, seed=9,
                        drain_timeout=2.0)
-    assert r["lost"] == r["transport_stats"]["faults"]["dropped_messages"]
+    assert r["sent"] == r["received"] + r["lost"] + r["in_flight"] == n  # the counts add up
+    # the test's own drops (not those of answers to handshake probes) are all its losses
+    assert r["lost"] == r["dropped"] <= r["transport_stats"]["faults"]["dropped_messages"]
     assert abs(r["lost"] - n * p) < 5 * math.sqrt(n * p * (1 - p))
 
 
@@ -117,3 +121,21 @@ def test_byte_faults_are_refused_on_can():
             FaultyTransport(t, send={"corrupt_bytes": 0.01})
     finally:
         t.close()
+
+
+@pytest.mark.timeout(120)
+def test_a_bus_that_takes_no_frame_fails_the_send_and_still_closes_at_once():
+    """slcan on a pty whose far end reads nothing: once the buffers are full a send waits
+    SEND_TIMEOUT_S and fails (not for ever), and close(), whose slcan shutdown writes to the
+    same full port, waits CLOSE_WAIT_S at most."""
+    with LinkedPty("slcan") as link:
+        t = open_transport("can", role="bench", interface="slcan", channel=link.a_path,
+                           bus_options={"sleep_after_open": 0})
+        msgs = sensor_frame(0, random.Random(0))
+        t0 = time.monotonic()
+        with pytest.raises(TransportError, match="send on slcan"):
+            while time.monotonic() - t0 < 60:
+                t.send("sensors", msgs)
+        t0 = time.monotonic()
+        t.close()
+        assert time.monotonic() - t0 < CLOSE_WAIT_S + 3.0

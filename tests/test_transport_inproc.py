@@ -41,3 +41,33 @@ def test_ten_thousand_frames_each_way():
     assert r["sent"] == r["received"] == 10_000
     assert r["lost"] == r["reordered"] == r["duplicated"] == r["corrupt"] == 0
     assert r["transport_stats"]["bytes_received"] >= 10_000 * r["frame_bytes"]
+
+
+def test_a_link_test_cut_short_counts_the_frames_still_on_their_way():
+    """The peer echoes 50 frames and dies: the test ends at once, naming why, and every frame
+    sent is back, lost (an injected drop) or in flight: the counts add up whenever it ends."""
+    import threading
+
+    from bench.faults.injector import FaultyTransport
+    from bench.transports.linktest import LinkBrokenWith, run_link_test
+
+    bench, fw = inproc_pair()
+    echoed = []
+
+    def peer() -> None:
+        while len(echoed) < 50:
+            frame = fw.recv(1.0)
+            if frame is not None:
+                fw.send(frame.kind, frame.msgs)
+                echoed.append(frame)
+
+    th = threading.Thread(target=peer, daemon=True)
+    th.start()
+    t = FaultyTransport(bench, send={"drop_messages": 0.2}, seed=1)
+    with t, fw, pytest.raises(LinkBrokenWith, match="the peer died") as broken:
+        run_link_test(t, 5000, rate_hz=2000,
+                      peer_gone=lambda: None if th.is_alive() else "the peer died")
+    r = broken.value.result
+    assert r["sent"] < 5000 and 0 < r["received"] < 50   # (the probes were echoed too)
+    assert r["sent"] == r["received"] + r["lost"] + r["in_flight"]
+    assert r["lost"] == r["dropped"] > 0 and r["in_flight"] > 0

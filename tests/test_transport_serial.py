@@ -99,8 +99,10 @@ def _faulty_link_test(n, send=None, recv=None, seed=5):
 def test_dropped_messages_are_counted_as_lost():
     n, p = 2000, 0.05
     r = _faulty_link_test(n, send={"drop_messages": p})
-    dropped = r["transport_stats"]["faults"]["dropped_messages"]
-    assert r["lost"] == dropped  # every injected drop shows, and nothing else is lost
+    assert r["sent"] == r["received"] + r["lost"] + r["in_flight"] == n  # the counts add up
+    # every drop during the test shows, and nothing else is lost; drops of handshake probes
+    # (how many probes went out depends on how fast the peer came up) are not the test's
+    assert r["lost"] == r["dropped"] <= r["transport_stats"]["faults"]["dropped_messages"]
     sigma = math.sqrt(n * p * (1 - p))
     assert abs(r["lost"] - n * p) < 5 * sigma
     assert r["corrupt"] == 0 and r["reordered"] == 0
@@ -110,9 +112,11 @@ def test_corrupted_bytes_are_counted_as_corrupt():
     n, p = 2000, 1e-3
     r = _faulty_link_test(n, recv={"corrupt_bytes": p})
     errors = sum(r["transport_stats"]["decoder_errors"].values())
+    assert r["sent"] == r["received"] + r["lost"] + r["in_flight"] == n  # the counts add up
     assert r["transport_stats"]["faults"]["corrupted_bytes"] > 0
-    assert r["corrupt"] == errors > 0  # the CRC caught every damaged packet ...
-    assert r["corrupt_undetected"] == 0  # ... so none reached us with wrong content
+    # the test's corrupt frames are decoder errors (the handshake's damaged probes add more) ...
+    assert 0 < r["corrupt"] <= errors
+    assert r["corrupt_undetected"] == 0  # ... the CRC caught each: none had wrong content
     # Each damaged packet is one decoder error, plus one per 0x00 the corruption made inside it
     # (a split), minus one per delimiter it destroyed (a merge). Damaged packets are the lost test
     # frames plus any damaged replies to the link test's handshake probes.

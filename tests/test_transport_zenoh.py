@@ -2,11 +2,18 @@
 
 import json
 import math
+import os
+import random
+import signal
+import threading
+import time
 
 import pytest
 
 from bench.transports import TransportError, open_transport
-from bench.transports.linktest import EchoPeer, LinkBroken, free_tcp_port, run_link_test
+from bench.transports.base import CLOSE_WAIT_S
+from bench.transports.linktest import (EchoPeer, LinkBroken, free_tcp_port, run_link_test,
+                                       sensor_frame)
 from bench.transports.zenohlink import key_for, make_config
 from tests.link_helpers import echo_link_test
 
@@ -85,7 +92,9 @@ def test_traffic_resumes_after_the_peer_is_killed_and_restarted(bench_mode):
 def test_dropped_messages_are_counted_as_lost():
     n, p = 2000, 0.05
     r = echo_link_test("zenoh", {}, n, send={"drop_messages": p}, seed=2, drain_timeout=2.0)
-    assert r["lost"] == r["transport_stats"]["faults"]["dropped_messages"]
+    assert r["sent"] == r["received"] + r["lost"] + r["in_flight"] == n  # the counts add up
+    # the test's own drops (not the handshake probes') are all its losses
+    assert r["lost"] == r["dropped"] <= r["transport_stats"]["faults"]["dropped_messages"]
     assert abs(r["lost"] - n * p) < 5 * math.sqrt(n * p * (1 - p))
 
 
@@ -96,3 +105,33 @@ def test_corrupted_payloads_are_counted_as_corrupt():
     assert r["corrupt"] > 0
     assert r["corrupt"] == r["lost"]
     assert r["transport_stats"]["faults"]["corrupted_bytes"] > 0
+
+
+def _flood_until_blocked(t, msgs, still_s: float = 1.0) -> None:
+    """Send ``msgs`` from a thread until a send has not returned for ``still_s`` s."""
+    last = [time.monotonic()]
+
+    def flood():
+        try:
+            while True:
+                t.send("sensors", msgs)
+                last[0] = time.monotonic()
+        except TransportError:   # closed under it
+            pass
+
+    threading.Thread(target=flood, daemon=True).start()
+    while time.monotonic() - last[0] < still_s:
+        time.sleep(0.05)
+
+
+def test_a_link_to_a_frozen_peer_still_closes_at_once():
+    """Once a frozen peer's buffers are full a put blocks (congestion "block"), and the session
+    then takes many seconds to close (17 s here): close() waits CLOSE_WAIT_S at most."""
+    with EchoPeer("zenoh", {}) as peer:
+        t = open_transport("zenoh", role="bench", options=peer.bench)
+        assert run_link_test(t, 10)["received"] == 10
+        os.kill(peer.peer.proc.pid, signal.SIGSTOP)
+        _flood_until_blocked(t, sensor_frame(0, random.Random(0)))
+        t0 = time.monotonic()
+        t.close()   # no "Already borrowed" from the publisher busy in its put, either
+        assert time.monotonic() - t0 < CLOSE_WAIT_S + 3.0
