@@ -2,8 +2,8 @@
 
 Sends N numbered sensor frames to an echo peer (started here over a medium set up here, or with
 --port a board running an echo firmware) and writes what came back to a JSON file.
-Exit codes: 0 the link works, 1 the link is broken (no answer), 2 bad input, 3 more frames
-lost than --max-loss allows (default 0: any lost or corrupt frame).
+Exit codes: 0 the link works, 1 the link is broken (no answer, the peer died, the link stalled),
+2 bad input, 3 more frames lost than --max-loss allows (default 0: any lost or corrupt frame).
 """
 
 from __future__ import annotations
