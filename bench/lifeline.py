@@ -8,9 +8,10 @@ forked ends, so a run started from a worker thread (bench serve, tests) would lo
 early; a pipe belongs to the process. A bench that died before its child got going leaves the pipe
 at end of file already, so there is no window in which the death is missed.
 
-    spawn(cmd, ...)                     Popen(cmd + ["--lifeline", FD]): a child that takes the flag
-    spawn(cmd, guard=True, ...)         a program that knows no lifeline, under `python -m bench.lifeline`
-    add_argument(parser); watch(fd)     the child side, in a Python child
+    spawn(cmd, ...)                  Popen(cmd + ["--lifeline", FD]): a child that takes the flag
+    spawn(cmd, guard=True, ...)      a program that knows no lifeline, under its guard
+                                     (python -m bench.lifeline --lifeline FD -- PROGRAM ...)
+    add_argument(parser); watch(fd)  the child side, in a Python child
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ _pipe: tuple[int, int] | None = None   # (read, write), kept open for this proce
 
 def lifeline_fd() -> int:
     """The read end to hand a child (the pipe is made on first use). os.pipe's descriptors are
-    not inheritable, so only pass_fds hands on the read end and no child ever holds the write end."""
+    not inheritable: only pass_fds hands on the read end, and no child ever holds the write end."""
     global _pipe
     with _lock:
         if _pipe is None:
@@ -102,7 +103,7 @@ def watch(fd: int | None, prog: str) -> None:
     threading.Thread(target=wait, name="lifeline", daemon=True).start()
 
 
-# -- the guard: `python -m bench.lifeline --lifeline FD -- PROGRAM ARGS...` ----------------------------
+# -- the guard: `python -m bench.lifeline --lifeline FD -- PROGRAM ARGS...` ----------------------
 def _stop(child: subprocess.Popen) -> None:
     child.terminate()
     try:
@@ -124,7 +125,8 @@ def _guard(argv: list[str]) -> int:
     try:
         child = subprocess.Popen(cmd)
     except OSError as exc:
-        print(f"bench.lifeline: error: cannot start {cmd[0]}: {exc.strerror or exc}", file=sys.stderr)
+        print(f"bench.lifeline: error: cannot start {cmd[0]}: {exc.strerror or exc}",
+              file=sys.stderr)
         return 127
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):   # passed on, not acted on
         signal.signal(sig, lambda signum, frame: child.send_signal(signum))

@@ -156,47 +156,50 @@ def run_link_test(t: Transport, n: int, rate_hz: Optional[float] = None, seed: i
     th.start()
     last_rx = time.monotonic()
     next_report = t_start + 1.0
-    while True:
-        got = t.recv(0.05)
-        now = time.monotonic()
-        if got is not None:
-            last_rx = now
-            i = index.get(_key(got[1]))
-            if got[0] != "sensors":
-                other += 1  # a board may send heartbeats or telemetry besides its echoes
-            elif i is None:
-                if _key(got[1]) not in probes:
-                    mismatched += 1
-            elif not np.isnan(rtt[i]):
-                duplicated += 1
-            else:
-                # from the send to when the frame arrived, not to when this loop got to it
-                rtt[i] = getattr(got, "t_recv", now) - sent_at[i]
-                received += 1
-                if i < highest:
-                    reordered += 1
-                highest = max(highest, i)
-        if now >= next_report:
-            say(f"{sent[0]}/{n} sent, {received} back")
-            next_report = now + 1.0
-        if received == n or send_error:
-            break
-        if why := gone():
-            broken = f"{why} after {sent[0]} of {n} frames were sent and {received} came back"
-            break
-        began = sending[0]
-        if began is not None and now - max(began, last_rx) > connect_timeout:
-            broken = (f"the link stalled: a send has blocked for {now - began:.1f} s with nothing "
-                      f"received (the peer stopped reading?) after {sent[0]} of {n} frames")
-            break
-        if got is None and not th.is_alive():
-            if now - max(last_rx, sent_at[n - 1] if n else t_start) > drain_timeout:
+    try:   # however it ends (KeyboardInterrupt too), the sender stops
+        while True:
+            got = t.recv(0.05)
+            now = time.monotonic()
+            if got is not None:
+                last_rx = now
+                i = index.get(_key(got[1]))
+                if got[0] != "sensors":
+                    other += 1  # a board may send heartbeats or telemetry besides its echoes
+                elif i is None:
+                    if _key(got[1]) not in probes:
+                        mismatched += 1
+                elif not np.isnan(rtt[i]):
+                    duplicated += 1
+                else:
+                    # from the send to when the frame arrived, not to when this loop got to it
+                    rtt[i] = getattr(got, "t_recv", now) - sent_at[i]
+                    received += 1
+                    if i < highest:
+                        reordered += 1
+                    highest = max(highest, i)
+            if now >= next_report:
+                say(f"{sent[0]}/{n} sent, {received} back")
+                next_report = now + 1.0
+            if received == n or send_error:
                 break
-            # every frame either back or dropped by an injected fault (exactly one frame each)?
-            dropped = _dropped(t.stats) - base_dropped
-            if dropped and received + dropped >= sent[0]:
+            if why := gone():
+                broken = f"{why} after {sent[0]} of {n} frames were sent and {received} came back"
                 break
-    stop.set()
+            began = sending[0]
+            if began is not None and now - max(began, last_rx) > connect_timeout:
+                broken = (f"the link stalled: a send has blocked for {now - began:.1f} s with "
+                          f"nothing received (the peer stopped reading?) after {sent[0]} of {n} "
+                          "frames")
+                break
+            if got is None and not th.is_alive():
+                if now - max(last_rx, sent_at[n - 1] if n else t_start) > drain_timeout:
+                    break
+                # every frame either back or dropped by an injected fault (exactly one frame each)?
+                dropped = _dropped(t.stats) - base_dropped
+                if dropped and received + dropped >= sent[0]:
+                    break
+    finally:
+        stop.set()
     th.join(timeout=5 if broken is None else 0.5)   # a stalled sender is freed by close()
     duration = time.monotonic() - t_start
     cpu = time.process_time() - cpu_start
