@@ -105,3 +105,33 @@ def test_a_firmware_outlives_the_thread_that_started_it_not_the_process():
     finally:
         if proc.poll() is None:
             sigkill_and_reap(proc)
+
+
+def _cpu_s(pid: int) -> float:
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_a_hung_up_firmware_waits_without_spinning():
+    """brachiator_fw run by hand (no lifeline) on a pty whose far side is gone waits for it to
+    come back: it used to spin on the end of file at a third of a core."""
+    from bench.firmware import firmware_paths
+    from bench.transports.pty import LinkedPty
+
+    link = LinkedPty()
+    proc = subprocess.Popen([str(firmware_paths()["brachiator_fw"]), "--port", link.a_path],
+                            stdin=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "ready on" in proc.stderr.readline()
+        link.close()   # the relay and our ends of the pair: nobody on the far side
+        time.sleep(0.5)
+        before = _cpu_s(proc.pid)
+        time.sleep(3.0)
+        assert _cpu_s(proc.pid) - before < 0.1, "it spins while the port is hung up"
+        proc.terminate()
+        assert proc.wait(timeout=10) == 0
+        assert "hung up; waiting" in proc.stderr.read()
+    finally:
+        link.close()
+        if proc.poll() is None:
+            sigkill_and_reap(proc)

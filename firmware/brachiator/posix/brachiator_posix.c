@@ -288,7 +288,7 @@ static int run(int fd, const char *path, double idle_exit, int lifeline)
         got = read(fd, buf, sizeof buf);
         if (got < 0 && errno == EINTR)
             continue;
-        if (got < 0 && errno == EIO) {
+        if (got == 0 || (got < 0 && errno == EIO)) { /* hung up (no writer): wait, not spin */
             if (!hung_up)
                 fprintf(stderr, "brachiator_fw: %s hung up; waiting\n", path);
             hung_up = 1;
@@ -302,8 +302,7 @@ static int run(int fd, const char *path, double idle_exit, int lifeline)
             return 1;
         }
         hung_up = 0;
-        if (got > 0)
-            last_rx = posix_now_s();
+        last_rx = posix_now_s();
         stats.bytes_in += (unsigned long)got;
         for (i = 0; i < got; i++)
             if (brp_decoder_push(&dec, buf[i]) == 1 &&
