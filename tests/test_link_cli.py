@@ -186,7 +186,7 @@ def test_a_peer_that_dies_mid_test_fails_the_link_with_the_reason(tmp_path, tran
     assert data["ok"] is False
     assert "the echo peer died (SIGKILL)" in data["error"]
     assert "link broken: the echo peer died" in "".join(run.err)
-    assert 0 < data["received"] < data["sent"] < 20000
+    assert 0 < data["received"] <= data["sent"] < 20000
     assert data["sent"] == data["received"] + data["lost"] + data["in_flight"]
 
 

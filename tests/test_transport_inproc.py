@@ -44,30 +44,33 @@ def test_ten_thousand_frames_each_way():
 
 
 def test_a_link_test_cut_short_counts_the_frames_still_on_their_way():
-    """The peer echoes 50 frames and dies: the test ends at once, naming why, and every frame
-    sent is back, lost (an injected drop) or in flight: the counts add up whenever it ends."""
+    """The peer echoes 50 frames, swallows 20 more and dies: the test ends, naming why, and every
+    frame sent is back, lost (an injected drop) or in flight: the counts add up however it ends."""
     import threading
 
     from bench.faults.injector import FaultyTransport
     from bench.transports.linktest import LinkBrokenWith, run_link_test
 
     bench, fw = inproc_pair()
-    echoed = []
+    died = threading.Event()
 
     def peer() -> None:
-        while len(echoed) < 50:
+        seen = 0
+        while seen < 70:
             frame = fw.recv(1.0)
             if frame is not None:
-                fw.send(frame.kind, frame.msgs)
-                echoed.append(frame)
+                seen += 1
+                if seen <= 50:   # (the handshake's probes among them)
+                    fw.send(frame.kind, frame.msgs)
+        died.set()
 
-    th = threading.Thread(target=peer, daemon=True)
-    th.start()
+    threading.Thread(target=peer, daemon=True).start()
     t = FaultyTransport(bench, send={"drop_messages": 0.2}, seed=1)
     with t, fw, pytest.raises(LinkBrokenWith, match="the peer died") as broken:
         run_link_test(t, 5000, rate_hz=2000,
-                      peer_gone=lambda: None if th.is_alive() else "the peer died")
+                      peer_gone=lambda: "the peer died" if died.is_set() else None)
     r = broken.value.result
-    assert r["sent"] < 5000 and 0 < r["received"] < 50   # (the probes were echoed too)
+    assert r["sent"] < 5000 and 0 < r["received"] < 50
     assert r["sent"] == r["received"] + r["lost"] + r["in_flight"]
-    assert r["lost"] == r["dropped"] > 0 and r["in_flight"] > 0
+    assert r["lost"] == r["dropped"] > 0
+    assert r["in_flight"] >= 20   # swallowed by the peer: sent, not dropped, never back
