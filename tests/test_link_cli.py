@@ -155,6 +155,7 @@ class _Running:
             self.err.append(line)
             if " back" in line and not line.rstrip().endswith(" 0 back"):
                 break
+        assert self.proc.poll() is None, "".join(self.err)
         self.kids = procs.descendants(self.proc.pid)
         self._rest = threading.Thread(target=lambda: self.err.extend(self.proc.stderr),
                                       daemon=True)
@@ -205,10 +206,10 @@ def test_sigterm_ends_a_link_test_stuck_on_a_frozen_peer_within_seconds(tmp_path
 
 
 def test_a_peer_that_stops_reading_fails_the_link_as_stalled(tmp_path):
-    run = _Running(tmp_path, "serial", "--connect-timeout", "5")
+    run = _Running(tmp_path, "serial")   # a send blocked for --connect-timeout (10 s) is a stall
     try:
         os.kill(run.peer, signal.SIGSTOP)
-        assert run.wait(within=5 + procs.GONE_WITHIN_S) == 1, "".join(run.err)
+        assert run.wait(within=10 + procs.GONE_WITHIN_S) == 1, "".join(run.err)
     finally:
         run.close()
     data = json.loads(run.out.read_text())
