@@ -70,9 +70,11 @@ def _fd_arg(text: str) -> int:
     try:
         fd = int(text)
         os.fstat(fd)
-    except (ValueError, OSError) as exc:
-        raise argparse.ArgumentTypeError(f"{FLAG} {text!r}: not an open file descriptor "
-                                         f"({exc})") from None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a file descriptor number: {text!r}") from None
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{text} is not an open file descriptor "
+                                         f"({exc.strerror})") from None
     return fd
 
 
@@ -134,7 +136,8 @@ def _guard(argv: list[str]) -> int:
         if gone(args.lifeline, 0.2):
             _stop(child)
     if child.returncode < 0:   # die of the same signal, so our parent sees what the program saw
-        signal.signal(-child.returncode, signal.SIG_DFL)
+        if -child.returncode != signal.SIGKILL:
+            signal.signal(-child.returncode, signal.SIG_DFL)
         os.kill(os.getpid(), -child.returncode)
     return child.returncode & 0xFF
 
