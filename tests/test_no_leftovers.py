@@ -135,3 +135,33 @@ def test_a_hung_up_firmware_waits_without_spinning():
         link.close()
         if proc.poll() is None:
             sigkill_and_reap(proc)
+
+
+def test_the_guard_stops_its_program_when_the_lifeline_closes():
+    """`python -m bench.lifeline` runs a program that knows no lifeline (rerun): it passes a
+    SIGTERM on and dies as its program did, and stops the program once the lifeline closes."""
+    def guarded(r):
+        return subprocess.Popen([sys.executable, "-m", "bench.lifeline", "--lifeline", str(r),
+                                 "--", "sleep", "60"], cwd=ROOT, pass_fds=(r,),
+                                env=dict(os.environ, PYTHONPATH=str(ROOT)))
+
+    r, w = os.pipe()
+    guard = None
+    try:
+        guard = guarded(r)
+        sleeper = wait_for_descendant(guard, "sleep 60")
+        guard.terminate()   # passed on: sleep dies of it, and the guard of the same
+        assert guard.wait(timeout=GONE_WITHIN_S) == -15
+        guard = guarded(r)
+        sleeper = wait_for_descendant(guard, "sleep 60")
+        kids = descendants(guard.pid)
+        os.close(w)
+        w = -1
+        assert guard.wait(timeout=GONE_WITHIN_S) == -15
+        assert not left_behind(kids), f"sleep {sleeper} outlived the lifeline"
+    finally:
+        os.close(r)
+        if w >= 0:
+            os.close(w)
+        if guard is not None and guard.poll() is None:
+            sigkill_and_reap(guard)
