@@ -25,6 +25,15 @@ def _kill_and_check(proc: subprocess.Popen) -> None:
     assert not left, f"still running {GONE_WITHIN_S:g} s after the bench was killed: {left}"
 
 
+def _wait_for_frames(proc: subprocess.Popen, mcap, timeout: float = 60.0) -> None:
+    """Until the run's archive grows: the firmware is up and answering frames (a firmware
+    killed at its start would end for want of a port, lifeline or not)."""
+    deadline = time.monotonic() + timeout
+    while not (mcap.is_file() and mcap.stat().st_size > 100_000):
+        assert proc.poll() is None and time.monotonic() < deadline, "the run did not get going"
+        time.sleep(0.05)
+
+
 @pytest.mark.parametrize("rung, program", [("process", "brachiator_fw"),
                                            ("zenoh", "bench.loop.zenoh_firmware")])
 def test_a_killed_run_takes_its_firmware_with_it(tmp_path, rung, program):
@@ -33,7 +42,7 @@ def test_a_killed_run_takes_its_firmware_with_it(tmp_path, rung, program):
                  stderr=subprocess.DEVNULL)
     try:
         wait_for_descendant(proc, program)
-        time.sleep(1.0)   # well into the run: the firmware answering frames
+        _wait_for_frames(proc, tmp_path / "run" / "run.mcap")
         _kill_and_check(proc)
     finally:
         if proc.poll() is None:
@@ -79,11 +88,13 @@ def test_a_killed_viewer_command_takes_rerun_with_it(tmp_path):
 # A parent that starts the `process` rung from a worker thread which then ends (as bench serve
 # and tests do), prints the firmware's pid, and waits to be killed.
 _THREAD_PARENT = textwrap.dedent("""
-    import os, sys, tempfile, threading, time
+    import pathlib, tempfile, threading, time
     from bench.loop.rungs import open_rung
-    links = []
-    th = threading.Thread(target=lambda: links.append(open_rung("process", {}, tempfile.mkdtemp())))
+    links, work = [], pathlib.Path(tempfile.mkdtemp())
+    th = threading.Thread(target=lambda: links.append(open_rung("process", {}, work)))
     th.start(); th.join()
+    while "ready on" not in (work / "firmware.stderr").read_text():   # its port is open
+        time.sleep(0.05)
     print(links[0].process.pid, flush=True)
     time.sleep(600)
 """)
