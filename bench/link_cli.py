@@ -2,8 +2,8 @@
 
 Sends N numbered sensor frames to an echo peer (started here over a medium set up here, or with
 --port a board running an echo firmware) and writes what came back to a JSON file.
-Exit codes: 0 the link works, 1 the link is broken (no answer), 2 bad input, 3 more frames
-lost than --max-loss allows (default 0: any lost or corrupt frame).
+Exit codes: 0 the link works, 1 the link is broken (no answer, the peer died, the link stalled),
+2 bad input, 3 more frames lost than --max-loss allows (default 0: any lost or corrupt frame).
 """
 
 from __future__ import annotations
@@ -49,7 +49,8 @@ def register(subparsers) -> None:
     p.add_argument("--connect-timeout", type=number_arg("--connect-timeout", low=0, high=3600,
                                                         low_open=True),
                    default=10.0, metavar="S",
-                   help="give up if the peer has not answered after S seconds (default 10)")
+                   help="give up if the peer has not answered after S seconds, or once a send "
+                        "has blocked that long with nothing received (default 10)")
     p.add_argument("--drain-timeout", type=number_arg("--drain-timeout", low=0, high=3600,
                                                       low_open=True),
                    default=1.0, metavar="S",
@@ -107,11 +108,12 @@ def run(args) -> int:
         try:
             result = run_link_test(transport, args.frames, rate_hz=args.rate, seed=args.seed,
                                    connect_timeout=args.connect_timeout,
-                                   drain_timeout=args.drain_timeout, progress=_say)
+                                   drain_timeout=args.drain_timeout, progress=_say,
+                                   peer_gone=peer.gone if peer else None)
             error = None
         except LinkBroken as exc:
             result = exc.result if isinstance(exc, LinkBrokenWith) else None
-            error = str(exc) + (peer.describe_failure() if peer else "")
+            error = str(exc)
         except TransportError as exc:
             if transport is None:
                 raise
@@ -124,8 +126,8 @@ def run(args) -> int:
 
     if result is None:
         result = {"transport": args.transport, "frames": args.frames, "rate_hz": args.rate,
-                  "sent": 0, "received": 0, "lost": 0, "reordered": 0, "duplicated": 0,
-                  "corrupt": 0}
+                  "sent": 0, "received": 0, "lost": 0, "in_flight": 0, "reordered": 0,
+                  "duplicated": 0, "corrupt": 0}
     passed = error is None and _passes(result, args.max_loss)
     result.update(peer="external" if external else "started", ok=passed, error=error,
                   max_loss=args.max_loss,
