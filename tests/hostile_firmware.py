@@ -2,7 +2,7 @@
 what a firmware team's buggy HAL might do. The control itself is the reference's, so the robot
 swings and catches: only the protocol check can fail the run.
 
-    python -m tests.hostile_firmware --port /dev/pts/N --abuse duplicate|reset|unsent_telemetry|good
+    python -m tests.hostile_firmware --port /dev/pts/N --abuse duplicate|reset|unsent_telemetry|garbage|good
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-ABUSES = ("good", "duplicate", "reset", "unsent_telemetry")
+ABUSES = ("good", "duplicate", "reset", "unsent_telemetry", "garbage")
 
 
 def main(argv=None) -> int:
@@ -45,6 +45,8 @@ def main(argv=None) -> int:
                     t.send_payload(kind, out)        # every answer twice
                 if kind == "actuators" and args.abuse == "reset":
                     t.send_payload("control", reset)  # a RESET after every answer
+                if kind == "actuators" and args.abuse == "garbage":   # no closing message
+                    t.send_payload(kind, frames.pack(frames.unpack(out)[:1]))
                 if kind == "telemetry" and args.abuse == "unsent_telemetry":
                     _, v = codec.decode(frames.unpack(out))
                     v.update(seq=4_000_000_000, fsm_state=7)   # DONE, for a frame never sent

@@ -49,3 +49,25 @@ def test_a_tolerated_abuse_is_counted_and_passes(tmp_path):
     r, v = run_against("duplicate", tmp_path / "dup", "--set", "loop.allow_duplicates=true")
     assert r.returncode == 0 and v["passed"], r.stdout + r.stderr
     assert v["answers"]["duplicated"] == v["answers"]["answered"] == 400
+
+
+def test_replay_reports_frames_that_do_not_decode(tmp_path):
+    """The replay's conversation is the loop's: frames that do not decode are counted and said."""
+    run = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "bench", "run", "damper", "--set",
+                        "scenario.duration=0.5", "--out", run], cwd=REPO, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode in (0, 1), r.stderr   # a half-second damper run need not pass
+    with LinkedPty() as link:
+        fw = subprocess.Popen([sys.executable, "-m", "tests.hostile_firmware", "--port", link.b_path,
+                               "--abuse", "garbage"], cwd=REPO)
+        try:
+            rp = subprocess.run([sys.executable, "-m", "bench", "replay", run, "--firmware",
+                                 f"serial:{link.a_path}", "--json", tmp_path / "replay.json"],
+                                cwd=REPO, capture_output=True, text=True, timeout=300)
+        finally:
+            fw.kill()
+            fw.wait(10)
+    out = json.loads((tmp_path / "replay.json").read_text())
+    assert out["malformed"] == 50, out
+    assert "did not decode" in rp.stdout, rp.stdout

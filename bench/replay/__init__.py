@@ -31,6 +31,7 @@ class ReplayResult:
     lost: str = ""                 # why the replay stopped early ("" = it ran to the end)
     overrides: tuple[str, ...] = ()
     partial: str | None = None     # what the recording was missing (replayed with allow_partial)
+    malformed: int = 0             # frames from the firmware that did not decode
 
     @property
     def first(self) -> Optional[Difference]:
@@ -44,7 +45,9 @@ class ReplayResult:
         what = "+".join(self.kinds)
         if self.matches:
             return (f"replay matches: {self.replayed} frames at {self.rung}, {what} identical "
-                    f"to {self.source}" + (f"; note: {self.partial}" if self.partial else ""))
+                    f"to {self.source}" + (f"; note: {self.partial}" if self.partial else "")
+                    + (f"; {self.malformed} frame(s) from the firmware did not decode"
+                       if self.malformed else ""))
         parts = []
         if self.first:
             n = len({d.seq for d in self.differences})
@@ -52,13 +55,15 @@ class ReplayResult:
                          f"frames differ)")
         if self.lost:
             parts.append(f"replay stopped: {self.lost}")
+        if self.malformed:
+            parts.append(f"{self.malformed} frame(s) from the firmware did not decode")
         return "; ".join(parts) or f"replay incomplete: {self.replayed} of {self.frames} frames"
 
     def to_json(self) -> dict:
         return {"matches": self.matches, "run_dir": self.run_dir, "source": self.source,
                 "rung": self.rung, "compared": list(self.kinds), "frames": self.frames,
                 "replayed": self.replayed, "overrides": list(self.overrides),
-                "lost": self.lost, "differing_frames": len({d.seq for d in self.differences}),
+                "lost": self.lost, "malformed": self.malformed, "differing_frames": len({d.seq for d in self.differences}),
                 "first_difference": self.first.to_json() if self.first else None,
                 "partial": self.partial, "summary": self.summary()}
 
@@ -86,7 +91,7 @@ def replay(run_dir, rung: str, overrides=(), *, kinds=("actuators",),
             link.close()
     return ReplayResult(str(run_dir), rec.source, rung, tuple(kinds), len(rec.sensors),
                         out.frames_sent, differences(rec, out, kinds), out.lost,
-                        tuple(str(o) for o in overrides), rec.partial)
+                        tuple(str(o) for o in overrides), rec.partial, out.malformed)
 
 
 __all__ = ["Difference", "Recording", "RecordedFrame", "ReplayInputError", "ReplayResult",

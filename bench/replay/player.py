@@ -27,6 +27,7 @@ class Replayed:
     frames_sent: int = 0
     lost: str = ""            # why the replay stopped early ("" = every frame was answered)
     other: int = 0            # frames that were neither an answer nor telemetry
+    malformed: int = 0        # frames from the firmware that did not decode
 
 
 class Player:
@@ -70,6 +71,7 @@ class Player:
             why = self.conv.drain(rec.sensors[-1].seq if rec.sensors else -1, self.link.drain_wait)
             if why:
                 self.out.lost = why
+        self.out.malformed = self.conv.counts.unexpected
         stop = rec.control_frame("STOP")
         self.conv.stop(stop.msgs if stop else codec.encode(
             "control", {"message": "STOP", "stop_reason": 0}))
