@@ -31,7 +31,11 @@ def descendants(pid: int) -> dict[int, tuple[str, str]]:
     """{pid: (start time, command line)} of every living descendant of ``pid``."""
     out, todo = {}, [pid]
     while todo:
-        for task in Path(f"/proc/{todo.pop()}/task").glob("*"):
+        try:
+            tasks = list(Path(f"/proc/{todo.pop()}/task").iterdir())
+        except OSError:   # gone meanwhile
+            continue
+        for task in tasks:
             try:
                 kids = [int(k) for k in (task / "children").read_text().split()]
             except OSError:

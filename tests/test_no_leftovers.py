@@ -25,28 +25,32 @@ def _kill_and_check(proc: subprocess.Popen) -> None:
     assert not left, f"still running {GONE_WITHIN_S:g} s after the bench was killed: {left}"
 
 
-def _wait_for_frames(proc: subprocess.Popen, mcap, timeout: float = 60.0) -> None:
+def _wait_for_frames(proc: subprocess.Popen, mcap, stderr, timeout: float = 60.0) -> None:
     """Until the run's archive grows: the firmware is up and answering frames (a firmware
     killed at its start would end for want of a port, lifeline or not)."""
     deadline = time.monotonic() + timeout
     while not (mcap.is_file() and mcap.stat().st_size > 100_000):
-        assert proc.poll() is None and time.monotonic() < deadline, "the run did not get going"
+        assert proc.poll() is None and time.monotonic() < deadline, \
+            f"the run did not get going: {stderr.read_text()[-2000:]}"
         time.sleep(0.05)
 
 
 @pytest.mark.parametrize("rung, program", [("process", "brachiator_fw"),
                                            ("zenoh", "bench.loop.zenoh_firmware")])
 def test_a_killed_run_takes_its_firmware_with_it(tmp_path, rung, program):
+    err = open(tmp_path / "bench.stderr", "w")
+    # a loaded runner must not lose the firmware before the kill: generous answer timeouts
     proc = bench("run", "damper", "--firmware", rung, "--set", "scenario.duration=600",
-                 "--out", str(tmp_path / "run"), stdout=subprocess.DEVNULL,
-                 stderr=subprocess.DEVNULL)
+                 "--set", "loop.answer_timeout=30", "--set", "loop.handshake_timeout=30",
+                 "--out", str(tmp_path / "run"), stdout=subprocess.DEVNULL, stderr=err)
     try:
         wait_for_descendant(proc, program)
-        _wait_for_frames(proc, tmp_path / "run" / "run.mcap")
+        _wait_for_frames(proc, tmp_path / "run" / "run.mcap", tmp_path / "bench.stderr")
         _kill_and_check(proc)
     finally:
         if proc.poll() is None:
             sigkill_and_reap(proc)
+        err.close()
 
 
 def test_a_killed_link_test_takes_its_echo_peer_with_it(tmp_path):
