@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "bench.replay_cli",
     "bench.serve_cli",
     "bench.view_cli",
+    "bench.campaign.cli",
 ]
 
 

@@ -1,0 +1,120 @@
+"""Plots a person reads: pass/fail against each varied parameter, and the worst runs' θ1/θ2
+against the reference trajectory (the dissertation's Figs 7.9-7.10)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from bench.campaign.samples import PASSED
+
+PASS_FAIL_PNG = "pass_fail.png"
+WORST_PNG = "worst_cases.png"
+
+
+def _figure(**kw):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt, plt.subplots(**kw)
+
+
+def _save(plt, fig, path: Path) -> Path:
+    import os
+    import tempfile
+    from bench.files import ordinary_mode
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        ordinary_mode(tmp)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        Path(tmp).unlink(missing_ok=True)
+    return path
+
+
+def _shown(key: str, values: np.ndarray) -> tuple[str, np.ndarray]:
+    """Start angles in degrees (the thesis's unit for them), the rest in SI."""
+    if key.startswith("start.theta"):
+        return f"{key} (deg)", np.degrees(values)
+    return key, values
+
+
+def pass_fail(path: Path, rows: list[dict], box, title: str) -> Path:
+    """A stacked histogram per varied key: passing samples green, failing red, nominal dashed."""
+    dims = box.varied()
+    ncols = min(4, max(1, len(dims)))
+    nrows = max(1, math.ceil(len(dims) / ncols))
+    plt, (fig, axes) = _figure(nrows=nrows, ncols=ncols, figsize=(3.6 * ncols, 2.8 * nrows),
+                               squeeze=False)
+    ok = np.array([bool(r[PASSED]) for r in rows])
+    for ax, d in zip(axes.flat, dims):
+        label, vals = _shown(d.key, np.array([r[d.key] for r in rows], dtype=float))
+        _, lo_hi = _shown(d.key, np.array([d.low, d.high, d.nominal]))
+        bins = np.linspace(lo_hi[0], lo_hi[1], 11)
+        ax.hist([vals[ok], vals[~ok]], bins=bins, stacked=True, color=["tab:green", "tab:red"],
+                label=[f"pass ({ok.sum()})", f"fail ({(~ok).sum()})"])
+        ax.axvline(lo_hi[2], color="k", ls="--", lw=1)
+        ax.set_xlabel(label)
+        ax.set_ylabel("samples")
+    for ax in list(axes.flat)[len(dims):]:
+        ax.axis("off")
+    if dims:
+        axes.flat[0].legend(fontsize=8)
+    fig.suptitle(f"{title}: pass/fail against each parameter (dashed: nominal)")
+    fig.tight_layout()
+    return _save(plt, fig, path)
+
+
+def reference_trajectory(scn) -> dict[str, np.ndarray] | None:
+    """The firmware's reference (bench/trajectory/tables/NAME) for a brachiating scenario."""
+    if scn.firmware.get("mode") != "brachiate":
+        return None
+    from bench.trajectory.export_c import TABLES_DIR
+    path = TABLES_DIR / str(scn.firmware.get("trajectory")) / "trajectory.csv"
+    if not path.is_file():
+        return None
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    return {n: np.asarray(data[n], dtype=float) for n in data.dtype.names}
+
+
+def _release_time(t: np.ndarray, holding_b: np.ndarray) -> float:
+    """When gripper B let go (the reference starts there); 0 when it never held."""
+    held = np.flatnonzero(holding_b > 0.5)
+    if not len(held) or held[0] != 0:
+        return 0.0
+    gone = np.flatnonzero(holding_b < 0.5)
+    return float(t[gone[0]]) if len(gone) else 0.0
+
+
+def worst_cases(path: Path, runs: list[tuple[str, Path]], scn, title: str) -> Path:
+    """θ1 and θ2 of each worst run (label, run folder) over time, with the reference shifted to
+    start at the run's release."""
+    from bench.loop.record import RunRecord
+    plt, (fig, axes) = _figure(nrows=2, ncols=1, figsize=(9, 6.5), sharex=True)
+    ref = reference_trajectory(scn)
+    released = []
+    for label, folder in runs:
+        rec = RunRecord.load(folder)
+        t, cols = rec.group("plant")
+        t0 = _release_time(t, cols["holding_b"]) if "holding_b" in cols else 0.0
+        released.append(t0)
+        for ax, name in zip(axes, ("theta1", "theta2")):
+            ax.plot(t, np.degrees(cols[name]), lw=1.2, label=label)
+    if ref is not None:
+        t0 = float(np.median(released)) if released else 0.0
+        for ax, name in zip(axes, ("theta1", "theta2")):
+            ax.plot(ref["t"] + t0, np.degrees(ref[name]), "k--", lw=1.5,
+                    label="reference (from the release)")
+    for ax, name in zip(axes, ("θ1 (deg)", "θ2 (deg)")):
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[1].set_xlabel("bench time (s)")
+    fig.suptitle(f"{title}: worst cases" + ("" if ref is not None else " (no reference trajectory)"))
+    fig.tight_layout()
+    return _save(plt, fig, path)

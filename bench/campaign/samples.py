@@ -1,0 +1,135 @@
+"""One sample: the scenario at a point of the box, run and judged, as one table row.
+
+A `SampleRunner` is made once per worker process (it loads the scenario and resolves the box
+once); `run(index)` runs sample `index` at its seeded point, `run(index, values)` at a given
+point (the search's). Runs go to `run_scenario(..., record=False)` in a scratch folder that is
+deleted after each sample; only the row is kept.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shlex
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+from bench.campaign.sampling import sample_point
+from bench.campaign.uncertainty import Uncertainty, resolve_box
+from bench.errors import BenchError
+
+# The table's own columns; a measurement may not take one of these names.
+SAMPLE, PASSED, REASON, RERUN = "sample", "passed", "reason", "rerun"
+RESERVED = (SAMPLE, PASSED, REASON, RERUN)
+MARGIN_SUFFIX = ".margin"
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """What every worker needs to run any sample (picklable, hashable: Ray caches by it)."""
+
+    scenario: str                 # as given: a built-in name or a path
+    sets: tuple[str, ...]         # the campaign's own --set items (the nominal scenario)
+    faults: tuple[str, ...]       # --faults files
+    seed: int                     # sampling seed, and every run's scenario seed
+    rung: str
+    uncertainty: Uncertainty
+    scratch: str                  # where runs write while they run
+    out: str                      # the campaign's folder (for the rerun command lines)
+
+
+def load_base(spec: CampaignSpec):
+    """The nominal scenario: the file or built-in with the campaign's --faults, --set and seed."""
+    from bench.scenario.builtin import load_scenario
+    return load_scenario(spec.scenario, spec.sets, spec.faults, spec.seed)
+
+
+def overrides(values: dict[str, float]) -> list[str]:
+    """`--set` items for a point; repr() round-trips a float exactly."""
+    return [f"{k}={float(v)!r}" for k, v in values.items()]
+
+
+def sample_dir_name(index: int) -> str:
+    return f"sample-{index:06d}"
+
+
+def rerun_command(spec: CampaignSpec, values: dict[str, float], out: str) -> str:
+    """The `bench run` command line that runs this point alone (from the campaign's folder of
+    origin: the scenario and files as the campaign was given them)."""
+    args = ["bench", "run", spec.scenario, "--firmware", spec.rung, "--seed", str(spec.seed)]
+    for f in spec.faults:
+        args += ["--faults", f]
+    keys = set(values)
+    for item in spec.sets:
+        if item.partition("=")[0].strip() not in keys:
+            args += ["--set", item]
+    for item in overrides(values):
+        args += ["--set", item]
+    return shlex.join(args + ["--out", out])
+
+
+def _cell(value):
+    """A measured value as a table cell: bool, text (a named value) or float."""
+    if isinstance(value, (bool, str)) or value is None:
+        return value
+    return float(value)
+
+
+class SampleRunner:
+    def __init__(self, spec: CampaignSpec):
+        self.spec = spec
+        self.base = load_base(spec)
+        self.box = resolve_box(spec.uncertainty, self.base)
+        self.measurements = self.base.measurements
+        self.scratch = Path(spec.scratch) / f"worker-{os.getpid()}"
+
+    def using(self, spec: CampaignSpec) -> "SampleRunner":
+        """This runner under a spec that differs in rung, scratch or out only (no reload)."""
+        import copy
+        new = copy.copy(self)
+        new.spec, new.scratch = spec, Path(spec.scratch) / f"worker-{os.getpid()}"
+        return new
+
+    def point(self, index: int) -> dict[str, float]:
+        return sample_point(self.box, self.spec.seed, index)
+
+    def scenario_at(self, values: dict[str, float]):
+        return self.base.with_overrides(overrides(values))
+
+    def run(self, index: int, values: dict[str, float] | None = None, *,
+            out_dir: Path | None = None, record: bool = False) -> dict:
+        """Sample `index` (at `values`, else at its seeded point) as a row. `out_dir` keeps the
+        run folder (with `record`, its archive too); otherwise the run's files are removed."""
+        from bench.loop.runner import run_scenario
+        values = self.point(index) if values is None else dict(values)
+        rerun = rerun_command(self.spec, values, str(Path(self.spec.out) / "rerun"
+                                                     / sample_dir_name(index)))
+        folder = Path(out_dir) if out_dir is not None else self.scratch / sample_dir_name(index)
+        try:
+            verdict = run_scenario(self.scenario_at(values), self.spec.rung, folder, record=record)
+        except BenchError as exc:   # the plant refused the point, the firmware could not start...
+            return self.row(index, values, None, f"bench error: {exc}", rerun)
+        finally:
+            if out_dir is None:
+                shutil.rmtree(folder, ignore_errors=True)
+        return self.row(index, values, verdict, verdict.full_reason(), rerun)
+
+    def row(self, index: int, values: dict[str, float], verdict, reason: str, rerun: str) -> dict:
+        row: dict = {SAMPLE: index, **values}
+        measured = {m.measurement.name: m for m in verdict.measurements} if verdict else {}
+        for m in self.measurements:
+            got = measured.get(m.name)
+            row[m.name] = _cell(got.value) if got else None
+            row[m.name + MARGIN_SUFFIX] = got.margin if got else -math.inf
+        row[PASSED] = bool(verdict is not None and verdict.passed)
+        row[REASON] = reason
+        row[RERUN] = rerun
+        return row
+
+
+def measurement_columns(measurements) -> list[str]:
+    out = []
+    for m in measurements:
+        out += [m.name, m.name + MARGIN_SUFFIX]
+    return out

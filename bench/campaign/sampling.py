@@ -1,0 +1,30 @@
+"""Seeded sampling: sample i's point depends only on (seed, i) and the box.
+
+Each sample has its own random stream, numpy's SeedSequence(seed, spawn_key=(i,)): no state is
+shared between samples, so the worker count, the engine and the order samples run in cannot
+change a sample's values. One uniform per box key, in the box's key order, through that key's
+inverse CDF (bench.campaign.uncertainty.Dimension.value).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def uniforms(seed: int, index: int, n: int) -> np.ndarray:
+    """n uniforms in [0, 1) for sample `index` of a campaign seeded `seed`."""
+    rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(index,)))
+    return rng.random(n)
+
+
+def sample_point(box, seed: int, index: int) -> dict[str, float]:
+    """Sample `index`'s value for every key of the box."""
+    return box.values(uniforms(seed, index, len(box.dimensions)))
+
+
+def chunks(indices, workers: int, per_worker: int = 4) -> list[list[int]]:
+    """Indices cut into about `per_worker` chunks per worker (fewer round trips than one task
+    per sample, and still a balanced finish); which chunk a sample lands in changes nothing."""
+    indices = list(indices)
+    size = max(1, min(16, len(indices) // max(1, workers * per_worker)))
+    return [indices[k:k + size] for k in range(0, len(indices), size)]
