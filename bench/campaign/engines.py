@@ -72,9 +72,18 @@ class LocalEngine:
 
 class RayEngine:
     """Ray tasks of a chunk each. Local: a private Ray on 127.0.0.1 (no dashboard, `workers`
-    CPUs); `address`: join that cluster (bench must be installed on its nodes)."""
+    CPUs); `address`: join that cluster (bench must be installed on its nodes).
+
+    Local Ray needs two settings before it is imported: `_node_ip_address="127.0.0.1"` alone is
+    turned back into the machine's address, and its servers then listen on every interface;
+    with RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 the node's address is the loopback one and every
+    server listens there only. Usage statistics (sent over the network) are off either way.
+    """
 
     def __init__(self, spec: CampaignSpec, workers: int, address: str | None):
+        os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
+        if not address:
+            os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
         import ray
         self.ray = ray
         self.spec, self.workers = spec, workers

@@ -21,7 +21,7 @@ from bench.files import OutputPathError, check_output_dir
 # What a campaign writes into its folder: a folder holding these (or nothing) may be reused.
 OUTPUT_NAMES = ("campaign.json", "samples.parquet", "samples.csv", "pass_fail.png",
                 "worst_cases.png", "worst", "search.json", "search.parquet", "search.csv",
-                "falsified.toml", "falsified", "rerun")
+                "falsified.toml", "falsified")
 MIN_SEARCH_BUDGET = 6        # the nominal point and a population of 5
 
 
@@ -109,7 +109,7 @@ def prepare(*, scenario: str, uncertainty: str, samples: int, seed: int, out: Pa
         parse_rung(firmware)
     unc = load_uncertainty(uncertainty)
     spec = CampaignSpec(scenario, tuple(sets), tuple(str(f) for f in faults), seed,
-                        firmware or "sil", unc, scratch="", out=str(out))
+                        firmware or "sil", unc, scratch="")
     runner = SampleRunner(spec)           # loads the scenario and resolves the box: may refuse
     if firmware is None:
         spec = _with(spec, rung=runner.base["loop"]["rung"])

@@ -36,7 +36,6 @@ class CampaignSpec:
     rung: str
     uncertainty: Uncertainty
     scratch: str                  # where runs write while they run
-    out: str                      # the campaign's folder (for the rerun command lines)
 
 
 def load_base(spec: CampaignSpec):
@@ -55,8 +54,9 @@ def sample_dir_name(index: int) -> str:
 
 
 def rerun_command(spec: CampaignSpec, values: dict[str, float], out: str) -> str:
-    """The `bench run` command line that runs this point alone (from the campaign's folder of
-    origin: the scenario and files as the campaign was given them)."""
+    """The `bench run` command line that runs this point alone, from the folder the campaign
+    was started in (the scenario and files as the campaign was given them) into `out`; it does
+    not name the campaign's folder, so the table depends on the scenario, box and seed alone."""
     args = ["bench", "run", spec.scenario, "--firmware", spec.rung, "--seed", str(spec.seed)]
     for f in spec.faults:
         args += ["--faults", f]
@@ -103,8 +103,7 @@ class SampleRunner:
         run folder (with `record`, its archive too); otherwise the run's files are removed."""
         from bench.loop.runner import run_scenario
         values = self.point(index) if values is None else dict(values)
-        rerun = rerun_command(self.spec, values, str(Path(self.spec.out) / "rerun"
-                                                     / sample_dir_name(index)))
+        rerun = rerun_command(self.spec, values, f"{self.base.name}-{sample_dir_name(index)}")
         folder = Path(out_dir) if out_dir is not None else self.scratch / sample_dir_name(index)
         try:
             verdict = run_scenario(self.scenario_at(values), self.spec.rung, folder, record=record)
