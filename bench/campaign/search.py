@@ -30,6 +30,7 @@ SEARCH_FILE = "search.json"
 FALSIFIED_TOML, FALSIFIED_DIR = "falsified.toml", "falsified"
 TABLE_PARQUET, TABLE_CSV = "search.parquet", "search.csv"
 MIN_POPULATION = 5
+BOUNDS = (-1.0, 1.0)        # the box in spread units: the optimiser's bounds, and its start
 
 
 def limit_scale(m) -> float:
@@ -75,7 +76,7 @@ class Evaluator:
         return {d.key: at.get(d.key, d.nominal) for d in self.plan.box.dimensions}
 
     def evaluate(self, xs) -> list[float]:
-        xs = [np.clip(np.asarray(x, dtype=float), -1.0, 1.0) for x in xs]
+        xs = [np.asarray(x, dtype=float) for x in xs]
         first = len(self.rows)
         tasks = [(first + k, self.values(x)) for k, x in enumerate(xs)]
         rows = run_rows(self.engine, tasks, f"search {self.plan.runner.base.name} "
@@ -113,8 +114,9 @@ def run_search(plan: Plan, stream=None) -> dict:
         ev.evaluate([np.zeros(n)])                  # evaluation 0: the nominal point
         if ev.rows[0][PASSED]:                      # (a failing nominal is at distance 0)
             rng = np.random.default_rng(plan.spec.seed)
-            init = 2.0 * qmc.LatinHypercube(d=n, rng=rng).random(size) - 1.0
-            differential_evolution(lambda x: ev.evaluate([x])[0], [(-1.0, 1.0)] * n, init=init,
+            lo, hi = BOUNDS
+            init = lo + (hi - lo) * qmc.LatinHypercube(d=n, rng=rng).random(size)
+            differential_evolution(lambda x: ev.evaluate([x])[0], [BOUNDS] * n, init=init,
                                    maxiter=maxiter, polish=False, updating="deferred",
                                    workers=ev, rng=rng)
     failing = [k for k, r in enumerate(ev.rows) if not r[PASSED]]

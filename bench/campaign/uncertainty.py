@@ -152,7 +152,7 @@ def _spreads_of(name: str, table, where: str) -> list[Spread]:
 def parse_uncertainty(tables: dict, name: str, description_default: str = "") -> Uncertainty:
     """Tables -> Uncertainty. A key's own table wins over its group's, wherever it is written."""
     by_key: dict[str, Spread] = {}
-    own: set[str] = set()
+    own: set[str] = set()       # keys set by their own table (TOML allows no table twice)
     description = description_default
     for tname, table in tables.items():
         where = f"{name}: [{tname}]"
@@ -162,13 +162,10 @@ def parse_uncertainty(tables: dict, name: str, description_default: str = "") ->
             description = table
             continue
         for spread in _spreads_of(tname, table, where):
-            mine = tname not in GROUPS
-            if spread.key in own and mine:
-                raise _err(where, f"{spread.key} is declared twice")
-            if spread.key in own and not mine:
+            if spread.key in own:
                 continue          # its own table already set it
             by_key[spread.key] = spread
-            if mine:
+            if tname not in GROUPS:
                 own.add(spread.key)
     if not by_key:
         raise _err(name, "declares no spread: add a table such as [masses] relative = 0.02")
