@@ -35,7 +35,7 @@ def _runner(spec: CampaignSpec) -> SampleRunner:
 def run_tasks(spec: CampaignSpec, tasks: list[tuple[int, dict | None]]) -> list[dict]:
     """One chunk, in a worker: each task's row."""
     runner = _runner(spec)
-    return [runner.run(index, values) for index, values in tasks]
+    return [runner.run(index, values) for index, values in tasks]   # values None: sample index's point
 
 
 def default_workers() -> int:
