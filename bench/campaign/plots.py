@@ -92,29 +92,29 @@ def _release_time(t: np.ndarray, holding_b: np.ndarray) -> float:
 
 
 def worst_cases(path: Path, runs: list[tuple[str, Path]], scn, title: str) -> Path:
-    """θ1 and θ2 of each worst run (label, run folder) over time, with the reference shifted to
-    start at the run's release."""
+    """θ1 and θ2 of each worst run (label, run folder) over time against the reference
+    trajectory, every run's time counted from its own release (in position mode: bench time,
+    against the θ2 set-point)."""
     from bench.loop.record import RunRecord
     plt, (fig, axes) = _figure(nrows=2, ncols=1, figsize=(9, 6.5), sharex=True)
     ref = reference_trajectory(scn)
-    released = []
     for label, folder in runs:
-        rec = RunRecord.load(folder)
-        t, cols = rec.group("plant")
-        t0 = _release_time(t, cols["holding_b"]) if "holding_b" in cols else 0.0
-        released.append(t0)
+        t, cols = RunRecord.load(folder).group("plant")
+        t0 = _release_time(t, cols["holding_b"]) if ref is not None else 0.0
         for ax, name in zip(axes, ("theta1", "theta2")):
-            ax.plot(t, np.degrees(cols[name]), lw=1.2, label=label)
+            ax.plot(t - t0, np.degrees(cols[name]), lw=1.2, label=label)
     if ref is not None:
-        t0 = float(np.median(released)) if released else 0.0
         for ax, name in zip(axes, ("theta1", "theta2")):
-            ax.plot(ref["t"] + t0, np.degrees(ref[name]), "k--", lw=1.5,
-                    label="reference (from the release)")
+            ax.plot(ref["t"], np.degrees(ref[name]), "k--", lw=1.5, label="reference trajectory")
+    setpoint = (scn.firmware.get("config") or {}).get("pos_theta2_ref")
+    if scn.firmware.get("mode") == "position" and setpoint is not None:
+        axes[1].axhline(math.degrees(setpoint), color="k", ls="--", lw=1.5, label="set-point")
+        axes[1].legend(fontsize=8)
     for ax, name in zip(axes, ("θ1 (deg)", "θ2 (deg)")):
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    axes[1].set_xlabel("bench time (s)")
-    fig.suptitle(f"{title}: worst cases" + ("" if ref is not None else " (no reference trajectory)"))
+    axes[1].set_xlabel("time since the release (s)" if ref is not None else "bench time (s)")
+    fig.suptitle(f"{title}: worst cases")
     fig.tight_layout()
     return _save(plt, fig, path)
