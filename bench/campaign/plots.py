@@ -82,13 +82,13 @@ def reference_trajectory(scn) -> dict[str, np.ndarray] | None:
     return {n: np.asarray(data[n], dtype=float) for n in data.dtype.names}
 
 
-def _release_time(t: np.ndarray, holding_b: np.ndarray) -> float:
-    """When gripper B let go (the reference starts there); 0 when it never held."""
-    held = np.flatnonzero(holding_b > 0.5)
-    if not len(held) or held[0] != 0:
-        return 0.0
-    gone = np.flatnonzero(holding_b < 0.5)
-    return float(t[gone[0]]) if len(gone) else 0.0
+def _release_time(rec) -> float:
+    """When the firmware opened the gripper (its state machine entered RELEASE): the reference
+    trajectory's time 0. 0 when it never did."""
+    names = {name: code for code, name in rec.choices("telemetry.fsm_state").items()}
+    t, state = rec.channel("telemetry.fsm_state")
+    at = np.flatnonzero(np.asarray(state) >= names.get("RELEASE", np.inf))
+    return float(t[at[0]]) if len(at) else 0.0
 
 
 def worst_cases(path: Path, runs: list[tuple[str, Path]], scn, title: str) -> Path:
@@ -99,8 +99,9 @@ def worst_cases(path: Path, runs: list[tuple[str, Path]], scn, title: str) -> Pa
     plt, (fig, axes) = _figure(nrows=2, ncols=1, figsize=(9, 6.5), sharex=True)
     ref = reference_trajectory(scn)
     for label, folder in runs:
-        t, cols = RunRecord.load(folder).group("plant")
-        t0 = _release_time(t, cols["holding_b"]) if ref is not None else 0.0
+        rec = RunRecord.load(folder)
+        t, cols = rec.group("plant")
+        t0 = _release_time(rec) if ref is not None else 0.0
         for ax, name in zip(axes, ("theta1", "theta2")):
             ax.plot(t - t0, np.degrees(cols[name]), lw=1.2, label=label)
     if ref is not None:
