@@ -9,7 +9,7 @@ import pytest
 from bench.campaign.sampling import chunks, sample_point
 from bench.campaign.stats import clopper_pearson
 from bench.errors import UserInputError
-from bench.campaign.uncertainty import (UncertaintyError, load_uncertainty, parse_uncertainty,
+from bench.campaign.uncertainty import (UncertaintyError, load_uncertainty,
                                         resolve_box)
 from bench.scenario.builtin import load_scenario
 from bench.verdict.measurements import equals_margin, limit_margin, parse_measurement

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from bench.campaign.engines import ENGINES, RAY_HINT, default_workers, ray_available
@@ -35,7 +35,6 @@ class Plan:
     address: str | None
     out: Path
     search: bool = False
-    inputs: list[Path] = field(default_factory=list)
 
     @property
     def box(self):
@@ -130,7 +129,7 @@ def prepare(*, scenario: str, uncertainty: str, samples: int, seed: int, out: Pa
     inputs = _inputs(runner.base, uncertainty, faults)
     check_out(Path(out), inputs)
     _check_corners(runner)
-    return Plan(spec, runner, samples, engine, workers, address, Path(out), search, inputs)
+    return Plan(spec, runner, samples, engine, workers, address, Path(out), search)
 
 
 def _with(spec: CampaignSpec, **changes) -> CampaignSpec:

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 import shutil
 import time
-from pathlib import Path
 
 from bench.campaign import plots, table
 from bench.campaign.engines import open_engine
