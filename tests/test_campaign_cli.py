@@ -253,3 +253,75 @@ def test_bad_input_is_one_line_exit_2_before_any_work(files, tmp_path, case):
     if case not in ("out_holds_input", "out_is_a_file", "foreign_out"):
         assert not out.exists()                                 # nothing written
     assert "campaign step1:" not in proc.stderr                 # no sample ran
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _descendants(pid: int) -> set[int]:
+    out, todo = set(), [pid]
+    while todo:
+        kids = _children(todo.pop())
+        out |= kids
+        todo += kids
+    return out
+
+
+def _alive(pids) -> set[int]:
+    live = set()
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            live.add(p)
+    return live
+
+
+def test_a_killed_campaign_takes_its_workers_with_it(files, tmp_path):
+    """SIGKILL leaves the bench no chance to clean up: each worker's lifeline ends it (and
+    removes the scratch folder) instead of letting it run its chunk of samples for nobody."""
+    import os
+    import signal
+    import time
+    long = files / "step_long.toml"
+    long.write_text(STEP.replace("duration = 1.0", "duration = 6.0"))
+    args = ["campaign", long, "--samples", 64, "--workers", 2, "--out", tmp_path / "c"]
+    proc = subprocess.Popen([*BENCH, *map(str, args)], cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    workers = set()
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and len(workers) < 2:
+            workers = {p for p in _descendants(proc.pid)
+                       if "forkserver" in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")
+                       and _children(p) == set()}
+            time.sleep(0.2)
+        assert len(workers) >= 2, "the campaign started no workers"
+        scratch = [d for d in Path("/dev/shm").glob("bench-campaign-*")
+                   if any((d / f"worker-{w}").exists() for w in workers)]
+        time.sleep(1.0)                                   # into a chunk of samples
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        end = time.monotonic() + 5.0                      # a chunk of 16 samples takes longer
+        while _alive(workers) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not _alive(workers), f"workers still running after the bench was killed: {_alive(workers)}"
+        time.sleep(0.5)
+        assert not any(d.exists() for d in scratch)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for p in _alive(workers):                         # only when the test failed
+            os.kill(p, signal.SIGKILL)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from functools import partial
 
 from bench.campaign.sampling import chunks
 from bench.campaign.samples import CampaignSpec, SampleRunner
@@ -47,27 +47,46 @@ def ray_available() -> bool:
     return importlib.util.find_spec("ray") is not None
 
 
+def _lifeline(bench_pid: int, scratch: str) -> None:
+    """In a pool worker: end this process when the bench ends, however it ends (SIGKILL too),
+    instead of running its chunk on for nobody, and remove the scratch folder the bench could
+    not. A pidfd turns readable when the process exits."""
+    import select
+    import shutil
+    import threading
+    try:
+        fd = os.pidfd_open(bench_pid)
+    except ProcessLookupError:
+        os._exit(1)
+
+    def watch():
+        select.select([fd], [], [])
+        shutil.rmtree(scratch, ignore_errors=True)
+        os._exit(1)
+    threading.Thread(target=watch, name="campaign-lifeline", daemon=True).start()
+
+
 class LocalEngine:
-    """A process pool of `workers` processes (forkserver: no state of this process is copied)."""
+    """A multiprocessing pool of `workers` processes (forkserver: no state of this process is
+    copied), each tied to this process by a lifeline."""
 
     def __init__(self, spec: CampaignSpec, workers: int):
         self.spec, self.workers = spec, workers
-        self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("forkserver"))
+        self.pool = multiprocessing.get_context("forkserver").Pool(
+            workers, initializer=_lifeline, initargs=(os.getpid(), spec.scratch))
 
     def map(self, tasks):
-        pending = {self.pool.submit(run_tasks, self.spec, chunk)
-                   for chunk in chunks(tasks, self.workers)}
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    yield f.result()
-        finally:
-            for f in pending:
-                f.cancel()
+        yield from self.pool.imap_unordered(partial(run_tasks, self.spec),
+                                            chunks(tasks, self.workers))
 
-    def close(self) -> None:
-        self.pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, finished: bool = True) -> None:
+        """After a finished run the workers are idle and leave; after an interrupt or an error
+        they are ended at once, not left to finish their chunks."""
+        if finished:
+            self.pool.close()
+        else:
+            self.pool.terminate()
+        self.pool.join()
 
 
 class RayEngine:
@@ -105,7 +124,7 @@ class RayEngine:
             for ref in pending:
                 self.ray.cancel(ref)
 
-    def close(self) -> None:
+    def close(self, finished: bool = True) -> None:
         self.ray.shutdown()
 
 
@@ -124,6 +143,6 @@ class open_engine:
             self.engine = LocalEngine(self.spec, self.workers)
         return self.engine
 
-    def __exit__(self, *exc):
-        self.engine.close()
+    def __exit__(self, exc_type, exc, tb):
+        self.engine.close(finished=exc_type is None)
         return False
