@@ -23,6 +23,13 @@ from bench.errors import BenchError
 SAMPLE, PASSED, REASON, RERUN = "sample", "passed", "reason", "rerun"
 RESERVED = (SAMPLE, PASSED, REASON, RERUN)
 MARGIN_SUFFIX = ".margin"
+BENCH_ERROR = "bench error: "     # a reason's start when the point could not be run at all
+
+
+def is_bench_error(row: dict) -> bool:
+    """The sample did not run (the plant refused the point, the firmware did not start): it
+    failed, but it says nothing about the scenario."""
+    return row[REASON].startswith(BENCH_ERROR)
 
 
 @dataclass(frozen=True)
@@ -108,7 +115,7 @@ class SampleRunner:
         try:
             verdict = run_scenario(self.scenario_at(values), self.spec.rung, folder, record=record)
         except BenchError as exc:   # the plant refused the point, the firmware could not start...
-            return self.row(index, values, None, f"bench error: {exc}", rerun)
+            return self.row(index, values, None, f"{BENCH_ERROR}{exc}", rerun)
         finally:
             if out_dir is None:
                 shutil.rmtree(folder, ignore_errors=True)

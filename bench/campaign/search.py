@@ -22,7 +22,7 @@ import numpy as np
 
 from bench.campaign.engines import open_engine
 from bench.campaign.plan import Plan
-from bench.campaign.samples import MARGIN_SUFFIX, PASSED, SAMPLE
+from bench.campaign.samples import MARGIN_SUFFIX, PASSED, SAMPLE, is_bench_error
 from bench.campaign.study import describe, run_rows, write_table
 from bench.files import make_dir, write_json, write_text
 
@@ -52,7 +52,12 @@ def distance(x: np.ndarray) -> float:
     return float(np.linalg.norm(x))
 
 
+UNRUNNABLE = 1e9            # a point the bench could not run: neither passing nor failing
+
+
 def objective(row: dict, x: np.ndarray, measurements) -> float:
+    if is_bench_error(row):
+        return UNRUNNABLE
     if row[PASSED]:
         return passing_score(row, measurements)
     return -1.0 + distance(x) / (2.0 * math.sqrt(len(x)))
@@ -119,7 +124,7 @@ def run_search(plan: Plan, stream=None) -> dict:
             differential_evolution(lambda x: ev.evaluate([x])[0], [BOUNDS] * n, init=init,
                                    maxiter=maxiter, polish=False, updating="deferred",
                                    workers=ev, rng=rng)
-    failing = [k for k, r in enumerate(ev.rows) if not r[PASSED]]
+    failing = [k for k, r in enumerate(ev.rows) if not r[PASSED] and not is_bench_error(r)]
     best = min(failing, key=lambda k: (distance(ev.xs[k]), k)) if failing else None
     result = {**describe(plan), "found": best is not None, "evaluations": len(ev.rows),
               "budget": plan.samples,
@@ -143,8 +148,10 @@ def run_search(plan: Plan, stream=None) -> dict:
 
 def write_falsified(plan: Plan, row: dict) -> dict:
     """The failing point as a scenario file anyone replays with `bench run FILE`, and its run."""
+    import shutil
     values = {k: row[k] for k in plan.box.keys()}
     scn = plan.runner.scenario_at(values)
+    shutil.rmtree(plan.out / FALSIFIED_DIR, ignore_errors=True)   # an earlier search's
     write_text(plan.out / FALSIFIED_TOML, scn.to_toml())
     again = plan.runner.run(row[SAMPLE], values, out_dir=plan.out / FALSIFIED_DIR, record=True)
     return {"scenario_file": FALSIFIED_TOML, "run": FALSIFIED_DIR,
