@@ -2,8 +2,8 @@
 
 Sends N numbered sensor frames to an echo peer (started here over a medium set up here, or with
 --port a board running an echo firmware) and writes what came back to a JSON file.
-Exit codes: 0 the link works, 1 the link is broken (no answer), 2 bad input, 3 more frames
-lost than --max-loss allows (default 0: any lost or corrupt frame).
+Exit codes: 0 the link works, 1 the link is broken (no answer, the peer died, the link stalled),
+2 bad input, 3 more frames lost than --max-loss allows (default 0: any lost or corrupt frame).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ EXIT_DEGRADED = 3
 
 
 def register(subparsers) -> None:
+    from bench.files import output_arg
     from bench.transports.options import add_transport_arguments
 
     link = subparsers.add_parser("link", help="check a transport link (serial, Zenoh, CAN)",
@@ -33,7 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--frames", type=int_arg("--frames", low=1, high=10_000_000), default=1000,
                    metavar="N",
                    help="sensor frames to send (default %(default)s)")
-    p.add_argument("--json", required=True, metavar="OUT", help="write the results here")
+    p.add_argument("--json", required=True, type=output_arg("--json"), metavar="OUT", help="write the results here")
     p.add_argument("--rate", type=number_arg("--rate", low=0, high=1e6, low_open=True),
                    default=None, metavar="HZ",
                    help="pace the frames at HZ (default: as fast as the link takes them)")
@@ -48,7 +49,8 @@ def register(subparsers) -> None:
     p.add_argument("--connect-timeout", type=number_arg("--connect-timeout", low=0, high=3600,
                                                         low_open=True),
                    default=10.0, metavar="S",
-                   help="give up if the peer has not answered after S seconds (default 10)")
+                   help="give up if the peer has not answered after S seconds, or once a send "
+                        "has blocked that long with nothing received (default 10)")
     p.add_argument("--drain-timeout", type=number_arg("--drain-timeout", low=0, high=3600,
                                                       low_open=True),
                    default=1.0, metavar="S",
@@ -106,11 +108,12 @@ def run(args) -> int:
         try:
             result = run_link_test(transport, args.frames, rate_hz=args.rate, seed=args.seed,
                                    connect_timeout=args.connect_timeout,
-                                   drain_timeout=args.drain_timeout, progress=_say)
+                                   drain_timeout=args.drain_timeout, progress=_say,
+                                   peer_gone=peer.gone if peer else None)
             error = None
         except LinkBroken as exc:
             result = exc.result if isinstance(exc, LinkBrokenWith) else None
-            error = str(exc) + (peer.describe_failure() if peer else "")
+            error = str(exc)
         except TransportError as exc:
             if transport is None:
                 raise
@@ -123,8 +126,8 @@ def run(args) -> int:
 
     if result is None:
         result = {"transport": args.transport, "frames": args.frames, "rate_hz": args.rate,
-                  "sent": 0, "received": 0, "lost": 0, "reordered": 0, "duplicated": 0,
-                  "corrupt": 0}
+                  "sent": 0, "received": 0, "lost": 0, "in_flight": 0, "reordered": 0,
+                  "duplicated": 0, "corrupt": 0}
     passed = error is None and _passes(result, args.max_loss)
     result.update(peer="external" if external else "started", ok=passed, error=error,
                   max_loss=args.max_loss,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
+    from bench.files import output_arg
     p = sub.add_parser("record", help="run archives (MCAP): info, recover, import-robot",
                        description="Look into, repair and make run archives (MCAP files, "
                                    "docs/recording.md).")
@@ -25,7 +26,7 @@ def register(sub) -> None:
                       description="Copy every whole record of an archive cut short (SIGKILL, "
                                   "full disk) into a new, indexed archive. Never writes its input.")
     q.add_argument("file", type=Path, metavar="IN.mcap")
-    q.add_argument("--out", type=Path, required=True, metavar="OUT.mcap")
+    q.add_argument("--out", type=output_arg("--out"), required=True, metavar="OUT.mcap")
     q.set_defaults(func=cmd_recover)
 
     q = rs.add_parser("import-robot", help="the real robot's logs as an archive",
@@ -37,7 +38,7 @@ def register(sub) -> None:
     q.add_argument("--mapping", type=Path, required=True, metavar="MAP.toml")
     q.add_argument("--current", type=Path, metavar="ESCON.csv",
                    help="the controller's current export (one sample per 15.7 ms)")
-    q.add_argument("--out", type=Path, required=True, metavar="OUT.mcap")
+    q.add_argument("--out", type=output_arg("--out"), required=True, metavar="OUT.mcap")
     q.set_defaults(func=cmd_import_robot)
 
 
@@ -50,7 +51,8 @@ def summary(path: Path) -> dict:
         groups[g] = {"rows": int(len(t)), "signals": len(a.group_names(g)),
                      "t_first": float(t[0]) if len(t) else None,
                      "t_last": float(t[-1]) if len(t) else None}
-    return {"file": str(path), "complete": a.complete, "indexed": a.indexed, "damage": a.damage, "chunks": a.chunks,
+    return {"file": str(path), "complete": a.complete, "indexed": a.indexed, "damage": a.damage,
+            "partial": a.partial, "chunks": a.chunks,
             "messages": a.message_count, "groups": groups, "frames": len(a.wire()),
             "events": len(a.events()), "metadata": a.metadata, "result": a.result}
 
@@ -63,6 +65,8 @@ def cmd_info(args) -> int:
         return 0
     if s["complete"]:
         state = "whole" + ("" if s["indexed"] else " (no index: `bench record recover` adds one)")
+        if s["partial"]:
+            state += f", but PARTIAL: {s['partial']}"
     else:
         state = (f"CUT SHORT ({s['damage'] or 'no footer'}); `bench record recover` makes it "
                  f"whole")
