@@ -50,7 +50,8 @@ def ray_available() -> bool:
 def _lifeline(bench_pid: int, scratch: str) -> None:
     """In a pool worker: end this process when the bench ends, however it ends (SIGKILL too),
     instead of running its chunk on for nobody, and remove the scratch folder the bench could
-    not. A pidfd turns readable when the process exits."""
+    not. bench.lifeline's pipe cannot reach a forkserver worker (it inherits no descriptor from
+    the bench), so the worker opens a pidfd of the bench, which turns readable when it exits."""
     import select
     import shutil
     import threading
