@@ -7,6 +7,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
+    from bench.files import output_arg
     from bench.values import int_arg, number_arg
     p = sub.add_parser(
         "campaign", help="a scenario over an uncertainty box: pass rate, worst cases, falsification",
@@ -24,7 +25,7 @@ def register(sub) -> None:
                         "(docs/campaign.md) (default %(default)s)")
     p.add_argument("--seed", type=int_arg("--seed", low=0, high=2**63 - 1), default=0,
                    help="sampling seed; also every run's scenario seed (default %(default)s)")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR",
+    p.add_argument("--out", required=True, type=output_arg("--out"), metavar="DIR",
                    help="the campaign folder: new, empty, or an earlier campaign's")
     p.add_argument("--engine", choices=("local", "ray"), default="local",
                    help="local: a process pool; ray: Ray, local or --address (default %(default)s)")
