@@ -124,6 +124,7 @@ def _flood_until_blocked(t, msgs, still_s: float = 1.0) -> None:
         time.sleep(0.05)
 
 
+@pytest.mark.filterwarnings("error::pytest.PytestUnhandledThreadExceptionWarning")
 def test_a_link_to_a_frozen_peer_still_closes_at_once():
     """Once a frozen peer's buffers are full a put blocks (congestion "block"), and the session
     then takes many seconds to close (17 s here): close() waits CLOSE_WAIT_S at most."""

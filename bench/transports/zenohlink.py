@@ -121,14 +121,14 @@ class ZenohTransport(PayloadTransport):
         atexit.unregister(self.close)
 
         def close() -> None:
-            try:
-                self._subscriber.undeclare()
-                for pub in self._publishers.values():
-                    pub.undeclare()
-                self._session.close()
-            except zenoh.ZError:
-                pass
-        close_within(close)   # a session with a frozen peer flushes its queue first (seconds)
+            # a publisher busy in a put that blocks on a frozen peer cannot be undeclared
+            # ("Already borrowed"); closing the session ends it all the same
+            for entity in (self._subscriber, *self._publishers.values(), self._session):
+                try:
+                    entity.close() if entity is self._session else entity.undeclare()
+                except (zenoh.ZError, RuntimeError):
+                    pass
+        close_within(close)   # a session whose peer stopped reading waits for its queue
 
     def _extra_stats(self) -> dict:
         return {"endpoint": self.endpoint, "mode": self.mode, "bench_id": self.bench_id}
