@@ -92,9 +92,6 @@ class SerialTransport(PayloadTransport):
 
     def _close(self) -> None:
         try:
-            cancel = getattr(self._port, "cancel_write", None)   # a POSIX port has it
-            if cancel is not None:
-                cancel()   # frees a send blocked on a peer that stopped reading
             self._port.close()
         except (serial.SerialException, OSError):
             pass
