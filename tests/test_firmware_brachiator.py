@@ -216,6 +216,39 @@ def follow_table(d: "Driver", t_s: float) -> None:
     d.theta1, d.theta2, d.rates = th1, th2, tuple(rates)
 
 
+def fall_into_track(d: "Driver", limit=100) -> int:
+    """Released: the robot falls along the table until the firmware sees it (TRACK)."""
+    d.until("DETECT_FALL")
+    for k in range(limit):
+        follow_table(d, 0.01 * k)
+        if d.step() == "TRACK":
+            return k
+    raise AssertionError(f"the fall was never seen: {d.core.status()}")
+
+
+def test_motor_stays_off_from_the_release_until_the_fall_is_seen(lib):
+    """Ch. 9: the fall detection exists so that no torque swings the robot before the gripper
+    has let go; the motor is driven from TRACK on, never in RELEASE or DETECT_FALL."""
+    d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, fall_threshold_m=0.02)
+    d.until("WAIT_SWITCH")
+    d.control("START", start_mode=0)
+    d.until("RELEASE")
+    seen = [(STATES[d.tel["fsm_state"]], d.act["motor_enable"], d.act["motor_duty"])]
+    for _ in range(20):  # still held (friction): the fall is not seen
+        d.step()
+        seen.append((STATES[d.tel["fsm_state"]], d.act["motor_enable"], d.act["motor_duty"]))
+    assert {s for s, _, _ in seen} == {"RELEASE", "DETECT_FALL"}
+    assert all(on == 0 and duty == 0.0 for _, on, duty in seen), seen
+    k = 0
+    for k in range(60):
+        follow_table(d, 0.01 * k)
+        state = d.step()
+        if state == "TRACK":
+            break
+        assert d.act["motor_enable"] == 0 and d.act["motor_duty"] == 0.0, (state, d.act)
+    assert state == "TRACK" and d.act["motor_enable"] == 1
+
+
 def start_pose_driver(lib, **cfg):
     th1, th2 = _table_pose(0.0)
     return Driver(core_of(lib, dither_amp=0.0, **cfg), th1, th2)
@@ -257,10 +290,10 @@ def test_brachiation_sequence_every_transition(lib):
     assert d.act["motor_enable"] == 0 and d.act["gripper_cmd"] == 1.0
     k_release = d.until("RELEASE")
     assert (k_release - k_delay) * 0.01 == pytest.approx(0.5, abs=0.011)
-    assert d.act["gripper_cmd"] == 0.0 and d.act["motor_enable"] == 1
+    assert d.act["gripper_cmd"] == 0.0 and d.act["motor_enable"] == 0  # no torque until it falls
     assert d.step() == "DETECT_FALL"
     for _ in range(30):  # held by friction: no fall, the reference waits at the table start
-        assert d.step() == "DETECT_FALL"
+        assert d.step() == "DETECT_FALL" and d.act["motor_enable"] == 0
     assert d.core.status()["t_ref"] == 0.0
     # released late (friction): the robot falls along the table 0.3 s after the release
     k = 0
@@ -268,6 +301,7 @@ def test_brachiation_sequence_every_transition(lib):
         follow_table(d, 0.01 * k)
         if d.step() == "TRACK":
             break
+    assert d.act["motor_enable"] == 1, "the fall is seen: the motor takes over"
     t_fall, t_ref = 0.01 * k, d.core.status()["t_ref"]
     assert 0.06 < t_fall < 0.4 and abs(t_ref - t_fall) < 0.03, \
         f"fall seen at table time {t_fall:.2f} s, reference fast-forwarded to {t_ref:.3f} s"
@@ -322,10 +356,10 @@ def test_watchdog_turns_the_motor_off(lib, gap):
     d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, wd_periods=5)
     d.until("WAIT_SWITCH")
     d.control("START", start_mode=0)
-    d.until("DETECT_FALL")
+    fall_into_track(d)
     assert d.act["motor_enable"] == 1
     d.step(seq_skip=4) if gap == "seq" else d.step(time_skip_us=40000)  # 4 missing: tolerated
-    assert STATES[d.tel["fsm_state"]] == "DETECT_FALL" and d.act["motor_enable"] == 1
+    assert STATES[d.tel["fsm_state"]] == "TRACK" and d.act["motor_enable"] == 1
     d.step(seq_skip=6) if gap == "seq" else d.step(time_skip_us=60000)
     assert STATES[d.tel["fsm_state"]] == "FAULT" and d.act["motor_enable"] == 0
     assert d.act["motor_duty"] == 0.0 and d.core.status()["fault_name"] == "watchdog"
@@ -363,10 +397,10 @@ def test_fault_overcurrent(lib):
     d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, oc_frames=5, oc_limit_a=14.5)
     d.until("WAIT_SWITCH")
     d.control("START", start_mode=0)
-    d.until("DETECT_FALL")
+    fall_into_track(d)
     d.current_adc = 4095  # +15 A, the monitor's ceiling
     states = [d.step() for _ in range(6)]
-    assert states[:4] == ["DETECT_FALL"] * 4 and states[4] == "FAULT"
+    assert states[:4] == ["TRACK"] * 4 and states[4] == "FAULT"
     assert d.core.status()["fault_name"] == "overcurrent" and d.act["motor_enable"] == 0
 
 

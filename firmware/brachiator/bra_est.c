@@ -112,37 +112,55 @@ static void unit_row(float H[BRA_NX], int a, int b)
         H[b] = 1.0f;
 }
 
+/* The specific-force model at the present estimate: the point each update linearises about. */
+typedef struct { float t1, w1, a1, t2, w2, a2, s1, c1, s2, c2, sp, cp, W, A; } acc_point_t;
+
+static void acc_point(const bra_est_t *e, acc_point_t *p)
+{
+    p->t1 = e->x[BRA_X_T1], p->w1 = e->x[BRA_X_W1], p->a1 = e->x[BRA_X_A1];
+    p->t2 = e->x[BRA_X_T2], p->w2 = e->x[BRA_X_W2], p->a2 = e->x[BRA_X_A2];
+    p->s1 = sinf(p->t1), p->c1 = cosf(p->t1), p->s2 = sinf(p->t2), p->c2 = cosf(p->t2);
+    p->sp = sinf(p->t1 + p->t2), p->cp = cosf(p->t1 + p->t2);
+    p->W = p->w1 + p->w2, p->A = p->a1 + p->a2;
+}
+
+/* Four sequential scalar updates: each one's innovation and row are taken at the estimate the
+ * previous one left (a sequential EKF; the state before the first would count the same
+ * correction again in every later update). */
 static void update_accel(bra_est_t *e, const bra_config_t *c, const bra_meas_t *m)
 {
     float H[BRA_NX], r = c->est_r_acc * c->est_r_acc, g = c->g;
-    float t1 = e->x[BRA_X_T1], w1 = e->x[BRA_X_W1], a1 = e->x[BRA_X_A1];
-    float t2 = e->x[BRA_X_T2], w2 = e->x[BRA_X_W2], a2 = e->x[BRA_X_A2];
-    float s1 = sinf(t1), c1 = cosf(t1), s2 = sinf(t2), c2 = cosf(t2);
-    float sp = sinf(t1 + t2), cp = cosf(t1 + t2), W = w1 + w2, A = a1 + a2;
+    acc_point_t p;
     /* link 1 at its COM: fx = -lc1 w1^2 - g cos t1, fy = lc1 a1 + g sin t1 */
+    acc_point(e, &p);
     memset(H, 0, sizeof H);
-    H[BRA_X_T1] = g * s1;
-    H[BRA_X_W1] = -2.0f * c->lc1 * w1;
-    update(e, H, m->acc1[0] - (-c->lc1 * w1 * w1 - g * c1), r);
+    H[BRA_X_T1] = g * p.s1;
+    H[BRA_X_W1] = -2.0f * c->lc1 * p.w1;
+    update(e, H, m->acc1[0] - (-c->lc1 * p.w1 * p.w1 - g * p.c1), r);
+    acc_point(e, &p);
     memset(H, 0, sizeof H);
-    H[BRA_X_T1] = g * c1;
+    H[BRA_X_T1] = g * p.c1;
     H[BRA_X_A1] = c->lc1;
-    update(e, H, m->acc1[1] - (c->lc1 * a1 + g * s1), r);
+    update(e, H, m->acc1[1] - (c->lc1 * p.a1 + g * p.s1), r);
     /* link 2 at its COM (phi = t1 + t2): the elbow's acceleration plus the COM's about it */
+    acc_point(e, &p);
     memset(H, 0, sizeof H);
-    H[BRA_X_T1] = g * sp;
-    H[BRA_X_T2] = c->l1 * (a1 * c2 + w1 * w1 * s2) + g * sp;
-    H[BRA_X_W1] = -2.0f * c->l1 * w1 * c2 - 2.0f * c->lc2 * W;
-    H[BRA_X_W2] = -2.0f * c->lc2 * W;
-    H[BRA_X_A1] = c->l1 * s2;
-    update(e, H, m->acc2[0] - (c->l1 * (a1 * s2 - w1 * w1 * c2) - c->lc2 * W * W - g * cp), r);
+    H[BRA_X_T1] = g * p.sp;
+    H[BRA_X_T2] = c->l1 * (p.a1 * p.c2 + p.w1 * p.w1 * p.s2) + g * p.sp;
+    H[BRA_X_W1] = -2.0f * c->l1 * p.w1 * p.c2 - 2.0f * c->lc2 * p.W;
+    H[BRA_X_W2] = -2.0f * c->lc2 * p.W;
+    H[BRA_X_A1] = c->l1 * p.s2;
+    update(e, H, m->acc2[0] - (c->l1 * (p.a1 * p.s2 - p.w1 * p.w1 * p.c2) - c->lc2 * p.W * p.W -
+                               g * p.cp), r);
+    acc_point(e, &p);
     memset(H, 0, sizeof H);
-    H[BRA_X_T1] = g * cp;
-    H[BRA_X_T2] = c->l1 * (-a1 * s2 + w1 * w1 * c2) + g * cp;
-    H[BRA_X_W1] = 2.0f * c->l1 * w1 * s2;
-    H[BRA_X_A1] = c->l1 * c2 + c->lc2;
+    H[BRA_X_T1] = g * p.cp;
+    H[BRA_X_T2] = c->l1 * (-p.a1 * p.s2 + p.w1 * p.w1 * p.c2) + g * p.cp;
+    H[BRA_X_W1] = 2.0f * c->l1 * p.w1 * p.s2;
+    H[BRA_X_A1] = c->l1 * p.c2 + c->lc2;
     H[BRA_X_A2] = c->lc2;
-    update(e, H, m->acc2[1] - (c->l1 * (a1 * c2 + w1 * w1 * s2) + c->lc2 * A + g * sp), r);
+    update(e, H, m->acc2[1] - (c->l1 * (p.a1 * p.c2 + p.w1 * p.w1 * p.s2) + c->lc2 * p.A +
+                               g * p.sp), r);
 }
 
 void bra_est_step(bra_est_t *e, const bra_config_t *c, const bra_meas_t *m, float dt)

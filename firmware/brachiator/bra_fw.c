@@ -265,9 +265,10 @@ static void control(bra_fw_t *fw, const bra_q_t *q, float dt)
 {
     const bra_config_t *c = &fw->cfg;
     bra_fw_status_t *s = &fw->st;
-    /* idle (mode 2): estimate and report, never drive the motor */
-    int on = c->mode != 2 && (s->state == BRA_ST_RELEASE || s->state == BRA_ST_DETECT_FALL ||
-                              s->state == BRA_ST_TRACK || s->state == BRA_ST_CATCH);
+    /* idle (mode 2): estimate and report, never drive the motor. Off from the release until the
+     * fall is seen (Ch. 9): a torque there would swing the robot before the gripper has let go,
+     * the very thing the fall detection waits for. */
+    int on = c->mode != 2 && (s->state == BRA_ST_TRACK || s->state == BRA_ST_CATCH);
     float tau = 0.0f, t_end = fw->traj->points[fw->traj->n - 1].t;
     s->ncpfl_active = 0;
     if (c->mode == 1) {

@@ -138,6 +138,85 @@ static void test_ekf(void)
            err_w1, err_w2, x[BRA_X_B1], x[BRA_X_B2]);
 }
 
+/* Specific forces at the two COMs in their link frames (x along, y normal), from ROBOT.md's
+ * kinematics: what the accelerometers read, as frame_at writes them. */
+static void specific_forces(double th1, double th2, double w1, double w2, double a1, double a2,
+                            double out[4])
+{
+    const double l1 = 0.798, lc1 = 0.379, lc2 = 0.634, g = 9.81;
+    double u1[2] = {sin(th1), -cos(th1)}, n1[2] = {cos(th1), sin(th1)};
+    double phi = th1 + th2, u2[2] = {sin(phi), -cos(phi)}, n2[2] = {cos(phi), sin(phi)};
+    double f1[2], f2[2];
+    int k;
+    for (k = 0; k < 2; k++) {
+        double elbow = l1 * (a1 * n1[k] - w1 * w1 * u1[k]);
+        f1[k] = lc1 * (a1 * n1[k] - w1 * w1 * u1[k]) + (k ? g : 0.0);
+        f2[k] = elbow + lc2 * ((a1 + a2) * n2[k] - (w1 + w2) * (w1 + w2) * u2[k]) + (k ? g : 0.0);
+    }
+    out[0] = f1[0] * u1[0] + f1[1] * u1[1];
+    out[1] = f1[0] * n1[0] + f1[1] * n1[1];
+    out[2] = f2[0] * u2[0] + f2[1] * u2[1];
+    out[3] = f2[0] * n2[0] + f2[1] * n2[1];
+}
+
+/* The accelerometer updates are sequential: each starts from the estimate the previous one
+ * left. With only the angular accelerations uncertain, the specific forces are linear in what
+ * the updates move, so four sequential updates must equal one batch Kalman update (computed
+ * here in double); innovations taken at the state before the first update count the first
+ * correction again in every later one. */
+static void test_ekf_sequential_accel_updates(void)
+{
+    bra_config_t c;
+    bra_est_t e;
+    bra_meas_t m;
+    const double t1 = 0.4, w1 = 0.5, a1 = 1.0, t2 = -0.3, w2 = 0.8, a2 = -0.5, var = 4.0;
+    const double a1_true = 4.0, a2_true = -2.5;
+    double z[4], h0[4], H[4][2], info[2][2], rhs[2], det, post[2], r;
+    int i;
+    bra_config_default(&c);
+    r = (double)c.est_r_acc * (double)c.est_r_acc;
+    bra_est_reset(&e);
+    e.initialised = 1;
+    e.x[BRA_X_T1] = (float)t1, e.x[BRA_X_W1] = (float)w1, e.x[BRA_X_A1] = (float)a1;
+    e.x[BRA_X_T2] = (float)t2, e.x[BRA_X_W2] = (float)w2, e.x[BRA_X_A2] = (float)a2;
+    e.P[BRA_X_A1][BRA_X_A1] = e.P[BRA_X_A2][BRA_X_A2] = (float)var;
+    m.theta1_pot = (float)t1, m.theta2_enc = (float)t2;
+    m.gyro1_z = (float)w1, m.gyro2_z = (float)(w1 + w2);
+    specific_forces(t1, t2, w1, w2, a1_true, a2_true, z);
+    m.acc1[0] = (float)z[0], m.acc1[1] = (float)z[1], m.acc2[0] = (float)z[2], m.acc2[1] = (float)z[3];
+    /* batch: rows by differences (exact: linear in a1, a2), information form */
+    specific_forces(t1, t2, w1, w2, a1, a2, h0);
+    for (i = 0; i < 4; i++) {
+        double h1[4], h2[4];
+        specific_forces(t1, t2, w1, w2, a1 + 1.0, a2, h1);
+        specific_forces(t1, t2, w1, w2, a1, a2 + 1.0, h2);
+        H[i][0] = h1[i] - h0[i];
+        H[i][1] = h2[i] - h0[i];
+    }
+    info[0][0] = info[1][1] = 1.0 / var;
+    info[0][1] = info[1][0] = 0.0;
+    rhs[0] = rhs[1] = 0.0;
+    for (i = 0; i < 4; i++) {
+        int a, b;
+        for (a = 0; a < 2; a++) {
+            for (b = 0; b < 2; b++)
+                info[a][b] += H[i][a] * H[i][b] / r;
+            rhs[a] += H[i][a] * (z[i] - h0[i]) / r;
+        }
+    }
+    det = info[0][0] * info[1][1] - info[0][1] * info[1][0];
+    post[0] = a1 + (info[1][1] * rhs[0] - info[0][1] * rhs[1]) / det;
+    post[1] = a2 + (info[0][0] * rhs[1] - info[1][0] * rhs[0]) / det;
+    bra_est_step(&e, &c, &m, 0.0f);
+    CHECK(fabs(e.x[BRA_X_A1] - post[0]) < 1e-3 * (1 + fabs(post[0])) &&
+              fabs(e.x[BRA_X_A2] - post[1]) < 1e-3 * (1 + fabs(post[1])),
+          "sequential accel updates %.4f %.4f, batch update %.4f %.4f", e.x[BRA_X_A1],
+          e.x[BRA_X_A2], post[0], post[1]);
+    CHECK(e.x[BRA_X_T1] == (float)t1 && e.x[BRA_X_W2] == (float)w2, "certain states unmoved");
+    printf("ok ekf sequential updates: alpha %.4f %.4f (batch %.4f %.4f)\n", e.x[BRA_X_A1],
+           e.x[BRA_X_A2], post[0], post[1]);
+}
+
 /* With the nominal model, the PFL torque gives theta2'' = v (solved here independently). */
 static void test_pfl(void)
 {
@@ -289,6 +368,7 @@ int main(void)
 {
     test_config();
     test_ekf();
+    test_ekf_sequential_accel_updates();
     test_pfl();
     test_fsm_and_watchdog();
     test_wire();
