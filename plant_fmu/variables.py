@@ -29,6 +29,14 @@ FRICTION = (0.0, 1e6, "")            # N m, N m s/rad
 ANGLE = (-1e3, 1e3, "")              # rad (any pose; bounded so that sin/cos stay accurate)
 RATE = (-1e3, 1e3, "")               # rad/s
 
+# The gripper (ROBOT.md §6, thesis §4.1.2): the servo takes 133 ms (Fig 4.13) "from a fully open
+# to a semi-closed position to catch onto a conductor" -- to the jaw gap of the Bull conductor,
+# not the full stroke. The servo moves at one speed whatever it grips, so t_close (the full
+# stroke) is that time over the fraction of the stroke it covers, 1 - d_line / jaw_opening.
+JAW_OPENING, D_LINE = 0.108, 0.0386              # m (Table 4.1; §4.1.2 Bull conductor)
+T_SEMI_CLOSED = 0.133                             # s, open -> closed on the conductor
+T_CLOSE = T_SEMI_CLOSED / (1.0 - D_LINE / JAW_OPENING)   # s, open -> fully closed (0.207)
+
 VARIABLES: list[tuple] = [
     # --- ROBOT.md §3 link parameters (Table 3.4) -------------------------------------------
     ("m1", "Float64", "parameter", 4.071, "kg", (0.0, 1e4, "l"), "mass of link 1 (pivot link)"),
@@ -66,14 +74,14 @@ VARIABLES: list[tuple] = [
     # --- extensions (docs/CONTRACTS.md) --------------------------------------------------------
     ("omega_th", "Float64", "parameter", 0.01, "rad/s", (0.0, 1e3, "l"), "friction ramp threshold speed"),
     ("line_slope", "Float64", "parameter", 0.0, "rad", (-math.pi / 2, math.pi / 2, "lh"), "line slope"),
-    ("t_close", "Float64", "parameter", 0.133, "s", (0.0, 1e3, "l"), "gripper servo full-stroke closing (and opening) time, both grippers"),
-    ("jaw_opening", "Float64", "parameter", 0.108, "m", (0.0, 10.0, "l"), "gripper maximum jaw opening, both grippers"),
+    ("t_close", "Float64", "parameter", T_CLOSE, "s", (0.0, 1e3, "l"), "gripper servo full-stroke (open to fully closed, and back) time, both grippers; default: 133 ms open to closed on the conductor (thesis 4.1.2) / (1 - d_line/jaw_opening)"),
+    ("jaw_opening", "Float64", "parameter", JAW_OPENING, "m", (0.0, 10.0, "l"), "gripper maximum jaw opening, both grippers"),
     ("obstacle_x", "Float64", "parameter", 0.9, "m", (-1e3, 1e3, ""), "obstacle centre, along the line from the pivot"),
     ("obstacle_length", "Float64", "parameter", 0.673, "m", (0.0, 1e3, ""), "obstacle length along the line (0 = none)"),
     ("obstacle_height", "Float64", "parameter", 0.099, "m", (0.0, 1e3, ""), "obstacle height below the line axis"),
     ("elbow_locked", "Boolean", "parameter", False, None, None, "hold theta2 at theta2_0 (one rigid body)"),
     ("T_ambient", "Float64", "parameter", 293.15, "K", (0.0, 1e4, "l"), "ambient temperature (for sensor models; unused by the physics)"),
-    ("d_line", "Float64", "parameter", 0.0386, "m", (0.0, 10.0, "l"), "conductor diameter (< jaw_opening)"),
+    ("d_line", "Float64", "parameter", D_LINE, "m", (0.0, 10.0, "l"), "conductor diameter (< jaw_opening)"),
     ("t_peak", "Float64", "parameter", 0.75, "s", (0.0, 1e6, "l"), "time the controller sustains I_peak from cold (I2t budget)"),
     ("h_internal", "Float64", "parameter", 0.25e-3, "s", (1e-6, 0.1, ""), "internal RK4 sub-step (upper bound)"),
     # --- inputs -----------------------------------------------------------------------------------
@@ -129,6 +137,7 @@ VARIABLES: list[tuple] = [
     ("gripperA_pos", "Float64", "output", None, "1", None, "gripper A position, 0 open .. 1 closed"),
     ("gripperA_line_dist", "Float64", "output", None, "m", None, "gripper A jaw centre distance from the line axis (below +)"),
     ("gripperA_line_along", "Float64", "output", None, "m", None, "gripper A jaw centre position along the line"),
+    ("start_held", "Boolean", "parameter", False, None, None, "gripper B closed at the start holds the robot at its start pose even off the line (the start clamp, Ch. 9): the start pose is the pose at release"),
 ]
 
 # Direct feedthrough: outputs that change at once when these inputs change (through the motor

@@ -22,7 +22,10 @@ ROBOT_DEFAULTS = {
     "I1": 0.1085, "I2": 0.1829, "g": 9.81,
     "Fc1": 0.255, "fv1": 0.15, "Fc2": 0.3, "fv2": 0.25,
     "k_m": 0.0277, "N_gear": 74.0, "V_supply": 48.0, "I_peak": 15.0, "I_cont": 3.7,
-    "line_y": 0.05, "F_hold_max": 180.0, "t_close": 0.133, "jaw_opening": 0.108,
+    "line_y": 0.05, "F_hold_max": 180.0, "jaw_opening": 0.108,
+    # §6: 133 ms from open to the semi-closed catch on the 38.6 mm conductor (thesis §4.1.2);
+    # t_close is the servo's full stroke, of which that is the part 1 - 38.6/108
+    "t_close": 0.133 / (1.0 - 0.0386 / 0.108),
 }
 
 # Forms ROBOT.md leaves open; defaults only for running this module alone (tests pass the FMU's).

@@ -322,6 +322,52 @@ def test_gripper_closes_in_its_closing_time_and_catches_only_the_line_in_the_jaw
         assert t_closed == pytest.approx(m.t_close, abs=1.5e-3)
 
 
+def test_default_gripper_reaches_the_conductor_in_the_thesis_133_ms(make_plant):
+    """§4.1.2: 133 ms "from a fully open to a semi-closed position to catch onto a conductor" --
+    the default servo closes on the Bull conductor 133 ms after the command (not its full
+    stroke, which is longer)."""
+    probe = make_plant()
+    m = model_of(probe)
+    th1, th2 = _pose_for_jaw_at(m, -1.2, m.line_y)
+    p = make_plant(parameters={"g": 0.0, "theta1_0": th1, "theta2_0": th2,
+                               "obstacle_length": 0.0})
+    p.step(n=10)
+    t0 = p.time
+    p.set_inputs({"gripper_cmd": True})
+    run = p.simulate(0.3, outputs=["gripper_pos", "caught"])
+    t_caught = run["t"][np.argmax(run["caught"] > 0.5)] - t0
+    assert np.any(run["caught"]) and t_caught == pytest.approx(0.133, abs=1.5e-3)
+    assert p.parameters["t_close"] > 0.2  # the full stroke: 0.133 s / (1 - 38.6/108)
+
+
+def _held_start(make_plant, held: bool, d_theta1: float):
+    """The damper's start pose turned by d_theta1: gripper B's jaw is off the line."""
+    start = {"theta1_0": -1.0457502206550155 + d_theta1, "theta2_0": -0.9918112379244101}
+    return make_plant(parameters={**start, "start_held": held}, inputs={"gripper_cmd": True})
+
+
+@pytest.mark.parametrize("d_theta1", [math.radians(4.0), math.radians(-0.5)])
+def test_start_held_keeps_the_start_pose_until_the_release(make_plant, d_theta1):
+    """start_held: B holds at its start pose even with the line 11 cm from its jaw (the clamp
+    of Ch. 9); opening it releases the robot from rest at exactly that pose."""
+    p = _held_start(make_plant, True, d_theta1)
+    first = p.get(["theta1", "theta2", "caught", "holding_b", "line_dist"])
+    assert first["caught"] and first["holding_b"]
+    held = p.simulate(0.5, outputs=["theta1", "theta2", "omega1", "collided"])
+    assert np.all(held["theta1"] == first["theta1"]) and np.all(held["omega1"] == 0.0)
+    assert not np.any(held["collided"])
+    p.set_inputs({"gripper_cmd": False})
+    after = p.simulate(0.3, outputs=["theta1", "holding_b", "omega1"])
+    assert not after["holding_b"][-1] and abs(after["theta1"][-1] - first["theta1"]) > 1e-3
+    assert abs(after["omega1"][0]) < 0.05   # from rest: the release, not a swing under way
+    if d_theta1 > 0:
+        assert first["line_dist"] > 0.1
+        loose = _held_start(make_plant, False, d_theta1)  # without the clamp: not held at all
+        assert not loose.get(["holding_b"])["holding_b"]
+        swing = loose.simulate(0.5, outputs=["theta1"])
+        assert abs(swing["theta1"][-1] - first["theta1"]) > 0.01
+
+
 def test_caught_robot_hangs_from_both_grippers(make_plant):
     probe = make_plant()
     m = model_of(probe)

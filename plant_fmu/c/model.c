@@ -253,7 +253,8 @@ void plant_initialize(Plant *m, double start_time) {
     s->hold[PLANT_GRIP_A] = m->v.u.gripperA_cmd;
     s->grip[PLANT_GRIP_A] = m->v.u.gripperA_cmd ? pc : 0.0;
     s->grip[PLANT_GRIP_B] = m->v.u.gripper_cmd ? 1.0 : 0.0;
-    if (m->v.u.gripper_cmd && in_jaw(m, PLANT_GRIP_B)) {
+    /* start_held: the clamp that holds the robot at its start pose until the release (Ch. 9) */
+    if (m->v.u.gripper_cmd && (p->start_held || in_jaw(m, PLANT_GRIP_B))) {
         s->hold[PLANT_GRIP_B] = true;
         s->grip[PLANT_GRIP_B] = pc;
     }
