@@ -91,7 +91,8 @@ def gen_header(rows: list[dict]) -> str:
     for caus, struct in (("parameter", "PlantParams"), ("input", "PlantInputs"),
                          ("output", "PlantOutputs")):
         out.append("typedef struct {")
-        for r in rows:
+        # doubles before bools: no padding between them (a serialised state has no holes)
+        for r in sorted(rows, key=lambda r: r["type"] != "Float64"):
             if r["causality"] == caus:
                 ctype = "double" if r["type"] == "Float64" else "bool"
                 unit = f" [{r['unit']}]" if r["unit"] else ""

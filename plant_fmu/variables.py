@@ -37,11 +37,18 @@ JAW_OPENING, D_LINE = 0.108, 0.0386              # m (Table 4.1; §4.1.2 Bull co
 T_SEMI_CLOSED = 0.133                             # s, open -> closed on the conductor
 T_CLOSE = T_SEMI_CLOSED / (1.0 - D_LINE / JAW_OPENING)   # s, open -> fully closed (0.207)
 
+# The elbow's mechanical stop. The links are coplanar (the planar robot of §2.1; both grippers
+# ride one conductor), so link 2 cannot fold through link 1; folding onto it, link 2 (1.0 m,
+# longer than link 1) first meets gripper A at link 1's end, whose body reaches at least the
+# jaw's half-opening (Table 4.1: 108 mm) from link 1's axis: |theta2| <= pi - asin(0.054/0.798).
+L1 = 0.798                                         # m (Table 3.4)
+THETA2_MAX = math.pi - math.asin(0.5 * JAW_OPENING / L1)   # rad (176.1 deg)
+
 VARIABLES: list[tuple] = [
     # --- ROBOT.md §3 link parameters (Table 3.4) -------------------------------------------
     ("m1", "Float64", "parameter", 4.071, "kg", (0.0, 1e4, "l"), "mass of link 1 (pivot link)"),
     ("m2", "Float64", "parameter", 2.188, "kg", (0.0, 1e4, ""), "mass of link 2 (0 allowed with elbow_locked)"),
-    ("l1", "Float64", "parameter", 0.798, "m", (0.0, 100.0, "l"), "length of link 1, pivot to elbow"),
+    ("l1", "Float64", "parameter", L1, "m", (0.0, 100.0, "l"), "length of link 1, pivot to elbow"),
     ("l2", "Float64", "parameter", 1.0, "m", (0.0, 100.0, "l"), "length of link 2, elbow to gripper B jaw centre"),
     ("lc1", "Float64", "parameter", 0.379, "m", (0.0, 100.0, "l"), "pivot to COM of link 1, in (0, l1]"),
     ("lc2", "Float64", "parameter", 0.634, "m", (0.0, 100.0, "l"), "elbow to COM of link 2, in (0, l2]"),
@@ -138,6 +145,10 @@ VARIABLES: list[tuple] = [
     ("gripperA_line_dist", "Float64", "output", None, "m", None, "gripper A jaw centre distance from the line axis (below +)"),
     ("gripperA_line_along", "Float64", "output", None, "m", None, "gripper A jaw centre position along the line"),
     ("start_held", "Boolean", "parameter", False, None, None, "gripper B closed at the start holds the robot at its start pose even off the line (the start clamp, Ch. 9): the start pose is the pose at release"),
+    ("mu_line", "Float64", "parameter", 0.0, "1", (0.0, 1e6, ""), "friction coefficient (static = kinetic) of a holding gripper along the line: it slides when abs(F_parallel) > mu_line abs(F_orthogonal); 0 = clamped, never slides (the thesis's pivot)"),
+    ("theta2_max", "Float64", "parameter", THETA2_MAX, "rad", (0.0, 1e3, "l"), "elbow's mechanical stop: abs(theta2) <= theta2_max (default: link 2 meets gripper A folding onto link 1); >= pi: links that pass each other, no stop"),
+    ("elbow_stop", "Boolean", "output", None, None, None, "the elbow rests against its mechanical stop"),
+    ("sliding", "Boolean", "output", None, None, None, "the holding gripper slides along the line"),
 ]
 
 # Direct feedthrough: outputs that change at once when these inputs change (through the motor

@@ -111,7 +111,8 @@ def test_catch_only_within_the_jaw_distance_limit(make_plant, offset, catches):
                                "obstacle_length": 0.0})
     assert p.get("line_dist")["line_dist"] == pytest.approx(offset, abs=1e-9)
     p.set_inputs({"gripper_cmd": True})
-    run = p.simulate(0.2, outputs=["caught", "gripper_pos", "holding_b", "collided"])
+    run = p.simulate(p.parameters["t_close"] + 0.05, outputs=["caught", "gripper_pos", "holding_b",
+                                                              "collided"])
     assert bool(run["caught"][-1]) is catches and bool(run["holding_b"][-1]) is catches
     pc = 1 - p.parameters["d_line"] / p.parameters["jaw_opening"]
     assert run["gripper_pos"][-1] == pytest.approx(pc if catches else 1.0, abs=1e-12)
@@ -129,6 +130,6 @@ def test_an_open_jaw_does_not_catch_and_closing_far_below_misses(make_plant):
     assert not np.any(run["caught"]) and run["line_dist"][-1] > 0.05
     # closing now, far below the line: a miss
     p.set_inputs({"gripper_cmd": True})
-    run = p.simulate(0.2, outputs=["caught", "gripper_pos"])
+    run = p.simulate(p.parameters["t_close"] + 0.05, outputs=["caught", "gripper_pos"])
     assert not np.any(run["caught"]) and run["gripper_pos"][-1] == 1.0
     assert math.isfinite(p.get("E_kin")["E_kin"])

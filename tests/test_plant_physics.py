@@ -56,7 +56,9 @@ DRIFT_CLAIMED = {(30.0, 0.0): 1e-13, (60.0, 30.0): 2e-10, (-120.0, 90.0): 2e-10}
 def test_frictionless_free_swing_conserves_energy(make_plant, pose):
     th1, th2 = map(math.radians, pose)
     omega = 0.0 if pose == (30.0, 0.0) else 0.5
-    p = make_plant(parameters=dict(FRICTIONLESS, theta1_0=th1, theta2_0=th2, omega1_0=omega))
+    # the ideal double pendulum: no elbow stop either (the chaotic swings wind theta2 past it)
+    p = make_plant(parameters=dict(FRICTIONLESS, theta1_0=th1, theta2_0=th2, omega1_0=omega,
+                                   theta2_max=1e3))
     run = p.simulate(10.0, outputs=["E_kin", "E_pot", "theta1", "theta2", "omega2"])
     e = run["E_kin"] + run["E_pot"]
     m = model_of(p)

@@ -91,7 +91,8 @@ def test_fmu_matches_adaptive_scipy_solution(make_plant):
 
 def test_fmu_matches_reference_through_the_current_limit(make_plant):
     """Peak current until the I2t budget is spent, the continuous limit, re-arming: 2.5 s."""
-    params = dict(START, theta2_0=0.0)
+    # the motor winds the elbow round and round: no elbow stop here (the reference has none)
+    params = dict(START, theta2_0=0.0, theta2_max=1e3)
     p = make_plant(parameters=params)
     p.set_inputs({"motor_enable": True, "motor_duty": 0.8})
     ref = RK4Plant(Model(dict(p.parameters)), step=1e-3)

@@ -120,22 +120,67 @@ static void motor(const Plant *m, double w2, double i_limit, double *I, double *
     *P = (p->R_m * i + emf) * i;                            /* terminal voltage x current */
 }
 
-bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[2], int i) {
+bool dyn_slides(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK]) {
+    return mode == PLANT_MODE_HANG && p->mu_line > 0.0 && !stuck[DYN_LOCK_LINE];
+}
+
+bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK], int i) {
     switch (mode) {
     case PLANT_MODE_HANG:
-        if (i == DYN_QX || i == DYN_QY) return true;
-        if (i == DYN_QT1) return stuck[0];
-        return stuck[1] || p->elbow_locked;
+        if (i == DYN_QX || i == DYN_QY) return !dyn_slides(p, mode, stuck);
+        if (i == DYN_QT1) return stuck[DYN_LOCK_T1];
+        return stuck[DYN_LOCK_T2] || p->elbow_locked;
     case PLANT_MODE_FLIGHT:
-        if (i == DYN_QT2) return stuck[1] || p->elbow_locked;
+        if (i == DYN_QT2) return stuck[DYN_LOCK_T2] || p->elbow_locked;
         return false;
     default:
         return true;
     }
 }
 
+/* Sliding: the free coordinates (x, y among them) under M a = Q + W lambda_n, where the line's
+ * force on the root is lambda_n n plus kinetic friction mu |lambda_n| along t, against the
+ * slide; and n . a_xy = 0 (the gripper stays on the line). The slide's direction is that of the
+ * sub-step's start (m->s.v, frozen over the sub-step like the mode), or from rest the way the
+ * held robot pushes. With lambda_n's sign unknown both are tried; neither consistent (the
+ * Painlevé case) holds the gripper instead. Returns false to evaluate as held. */
+static bool slide_solve(const Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK],
+                        const double q[DYN_NQ], const double v[DYN_NQ], double i_limit,
+                        int nf, const int fi[DYN_NQ], const double Mf[DYN_NQ][DYN_NQ],
+                        const double bf[DYN_NQ], double af[DYN_NQ]) {
+    const PlantParams *p = &m->v.p;
+    const double tx = cos(p->line_slope), ty = sin(p->line_slope), nx = -ty, ny = tx;
+    const double vt0 = m->s.v[DYN_QX] * tx + m->s.v[DYN_QY] * ty;
+    double dir;  /* sign of the friction force on the robot along t */
+    if (vt0 != 0.0) {
+        dir = vt0 > 0.0 ? -1.0 : 1.0;
+    } else {
+        bool held[DYN_NLOCK] = {stuck[0], stuck[1], true};
+        PlantEval h;
+        dyn_evaluate(m, mode, held, q, v, i_limit, &h);
+        const double ft = h.lamR[0] * tx + h.lamR[1] * ty;
+        dir = ft > 0.0 ? 1.0 : (ft < 0.0 ? -1.0 : 0.0);
+    }
+    double a0[DYN_NQ] = {0};
+    if (!chol_solve(nf, Mf, bf, a0)) return false;
+    for (int sn = 1; sn >= -1; sn -= 2) {
+        const double wx = nx + p->mu_line * dir * sn * tx, wy = ny + p->mu_line * dir * sn * ty;
+        double w[DYN_NQ] = {0}, b[DYN_NQ] = {0};
+        for (int a = 0; a < nf; a++) w[a] = fi[a] == DYN_QX ? wx : (fi[a] == DYN_QY ? wy : 0.0);
+        if (!chol_solve(nf, Mf, w, b)) return false;
+        /* x and y are the first two free coordinates (fi is ascending) */
+        const double den = nx * b[0] + ny * b[1], num = -(nx * a0[0] + ny * a0[1]);
+        if (!(den > 0.0)) continue;
+        const double lam = num / den;
+        if (lam * sn < 0.0) continue;
+        for (int a = 0; a < nf; a++) af[a] = a0[a] + lam * b[a];
+        return true;
+    }
+    return false;
+}
+
 /* The dynamics M qdd = Q + lambda with lambda the constraint forces of the locked coordinates. */
-void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double q[DYN_NQ],
+void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
                      const double v[DYN_NQ], double i_limit, PlantEval *e) {
     const PlantParams *p = &m->v.p;
     const PlantGeo *G = &m->s.geo;
@@ -184,13 +229,21 @@ void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const dou
         bf[a] = Q[fi[a]];
         for (int b = 0; b < nf; b++) Mf[a][b] = M[fi[a]][fi[b]];
     }
-    if (nf > 0 && !chol_solve(nf, (const double (*)[DYN_NQ])Mf, bf, af)) { e->ok = false; return; }
+    const bool sliding = dyn_slides(p, mode, stuck);
+    if (sliding && !slide_solve(m, mode, stuck, q, v, i_limit, nf, fi,
+                                (const double (*)[DYN_NQ])Mf, bf, af)) {
+        bool held[DYN_NLOCK] = {stuck[0], stuck[1], true};
+        dyn_evaluate(m, mode, held, q, v, i_limit, e);
+        return;
+    }
+    if (!sliding && nf > 0 && !chol_solve(nf, (const double (*)[DYN_NQ])Mf, bf, af)) { e->ok = false; return; }
     for (int a = 0; a < nf; a++) e->acc[fi[a]] = af[a];
     double lam[DYN_NQ];
     for (int i = 0; i < DYN_NQ; i++) {
         double s = -Q[i];
         for (int j = 0; j < DYN_NQ; j++) s += M[i][j] * e->acc[j];
-        lam[i] = dyn_coord_locked(&m->v.p, mode, stuck, i) ? s : 0.0;
+        /* sliding, rows x, y carry the line's force on the root: normal force and friction */
+        lam[i] = dyn_coord_locked(&m->v.p, mode, stuck, i) || (sliding && i <= DYN_QY) ? s : 0.0;
     }
     e->lamR[0] = lam[DYN_QX];
     e->lamR[1] = lam[DYN_QY];
@@ -199,26 +252,44 @@ void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const dou
 }
 
 
-/* Impulsive locking of coordinate j: the velocity change that zeroes v_j with an impulse on
- * coordinate j alone, i.e. the momenta of the other free coordinates are conserved. */
-bool dyn_lock_velocity(const Plant *m, int j, double v[DYN_NQ]) {
+/* Impulsive locking of the coordinates in `zero`: the velocity change that zeroes them with
+ * impulses on those coordinates alone, i.e. the momenta of the other free coordinates are
+ * conserved (one coordinate: a stick; x and y together: the root gripper stops on the line). */
+bool dyn_lock_velocity(const Plant *m, const bool zero[DYN_NQ], double v[DYN_NQ]) {
     DynKin k;
     double M[DYN_NQ][DYN_NQ];
     dyn_kinematics(&m->s.geo, m->s.q, v, &k);
     dyn_mass_matrix(&m->s.geo, &k, M);
-    int fi[DYN_NQ], nf = 0, jj = -1;
+    int fi[DYN_NQ], nf = 0, jj[2] = {-1, -1}, nz = 0;
     for (int i = 0; i < DYN_NQ; i++)
-        if (!dyn_coord_locked(&m->v.p, m->s.mode, m->s.stuck, i) || i == j) {
-            if (i == j) jj = nf;
+        if (!dyn_coord_locked(&m->v.p, m->s.mode, m->s.stuck, i) || zero[i]) {
+            if (zero[i]) {
+                if (nz == 2) return false;
+                jj[nz++] = nf;
+            }
             fi[nf++] = i;
         }
-    double Mf[DYN_NQ][DYN_NQ], b[DYN_NQ] = {0}, w[DYN_NQ] = {0};
+    if (nz == 0) return true;
+    double Mf[DYN_NQ][DYN_NQ], w[2][DYN_NQ] = {{0}};
     for (int a = 0; a < nf; a++)
         for (int c = 0; c < nf; c++) Mf[a][c] = M[fi[a]][fi[c]];
-    b[jj] = 1.0;
-    if (!chol_solve(nf, (const double (*)[DYN_NQ])Mf, b, w)) return false;
-    const double scale = -v[j] / w[jj];
-    for (int a = 0; a < nf; a++) v[fi[a]] += scale * w[a];
-    v[j] = 0.0;
+    for (int z = 0; z < nz; z++) {
+        double b[DYN_NQ] = {0};
+        b[jj[z]] = 1.0;
+        if (!chol_solve(nf, (const double (*)[DYN_NQ])Mf, b, w[z])) return false;
+    }
+    if (nz == 1) {
+        const double scale = -v[fi[jj[0]]] / w[0][jj[0]];
+        for (int a = 0; a < nf; a++) v[fi[a]] += scale * w[0][a];
+    } else {  /* impulses P solving W_zz P = -v_z (2 x 2) */
+        const double a11 = w[0][jj[0]], a12 = w[1][jj[0]], a21 = w[0][jj[1]], a22 = w[1][jj[1]];
+        const double det = a11 * a22 - a12 * a21;
+        if (!(fabs(det) > 0.0)) return false;
+        const double r1 = -v[fi[jj[0]]], r2 = -v[fi[jj[1]]];
+        const double P1 = (a22 * r1 - a12 * r2) / det, P2 = (a11 * r2 - a21 * r1) / det;
+        for (int a = 0; a < nf; a++) v[fi[a]] += P1 * w[0][a] + P2 * w[1][a];
+    }
+    for (int i = 0; i < DYN_NQ; i++)
+        if (zero[i]) v[i] = 0.0;
     return true;
 }

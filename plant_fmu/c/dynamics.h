@@ -8,6 +8,8 @@
 
 #define DYN_NQ 4
 enum { DYN_QX = 0, DYN_QY = 1, DYN_QT1 = 2, DYN_QT2 = 3 };  /* (x, y) of the root gripper, theta1', theta2' */
+/* What PlantState.stuck[] holds by static friction */
+enum { DYN_LOCK_T1 = 0, DYN_LOCK_T2 = 1, DYN_LOCK_LINE = 2, DYN_NLOCK = 3 };
 
 typedef struct {
     double s1, c1, s12, c12;
@@ -21,11 +23,15 @@ void dyn_geo_for_root(const PlantParams *p, int root, PlantGeo *g);
 void dyn_to_physical(const PlantState *s, const double r[2], double out[2], bool angles);
 void dyn_kinematics(const PlantGeo *p, const double q[DYN_NQ], const double v[DYN_NQ], DynKin *k);
 void dyn_mass_matrix(const PlantGeo *p, const DynKin *k, double M[DYN_NQ][DYN_NQ]);
-bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[2], int i);
-/* M qdd = Q + lambda with lambda the constraint forces of the locked coordinates. */
-void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[2], const double q[DYN_NQ],
+bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK], int i);
+/* Does the root gripper slide along the line (hanging, mu_line > 0, not held)? */
+bool dyn_slides(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK]);
+/* M qdd = Q + lambda with lambda the constraint forces of the locked coordinates (and, sliding,
+ * the line's normal force and kinetic friction on the root). */
+void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
               const double v[DYN_NQ], double i_limit, PlantEval *e);
-/* Zero v[j] by an impulse on coordinate j alone (other free momenta conserved). */
-bool dyn_lock_velocity(const Plant *m, int j, double v[DYN_NQ]);
+/* Zero v at the coordinates in `zero` by impulses on those coordinates alone (the other free
+ * coordinates' momenta conserved), with the present mode's locks. */
+bool dyn_lock_velocity(const Plant *m, const bool zero[DYN_NQ], double v[DYN_NQ]);
 
 #endif

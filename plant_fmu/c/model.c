@@ -30,6 +30,12 @@ static void log_text(Plant *m, const char *what, const char *who) {
     m->log_event(m->log_ctx, buf);
 }
 
+/* The line's force on the root gripper along and across the line. */
+static void line_force(const PlantParams *p, const double lam[2], double *along, double *across) {
+    *along = lam[0] * cos(p->line_slope) + lam[1] * sin(p->line_slope);
+    *across = geom_orthogonal(p, lam);
+}
+
 static void check_collisions(Plant *m) {
     PlantState *s = &m->s;
     if (s->collided || s->mode == PLANT_MODE_FROZEN) return;
@@ -59,6 +65,11 @@ bool plant_check_parameters(const PlantParams *p, char *msg, size_t n) {
     if (p->d_line >= p->jaw_opening) {
         snprintf(msg, n, "d_line = %g must be smaller than jaw_opening = %g", p->d_line,
                  p->jaw_opening);
+        return false;
+    }
+    if (!p->elbow_locked && fabs(p->theta2_0) > p->theta2_max) {
+        snprintf(msg, n, "theta2_0 = %g is beyond the elbow's stop theta2_max = %g", p->theta2_0,
+                 p->theta2_max);
         return false;
     }
     if (!p->elbow_locked && !(p->I2 + p->m2 * p->lc2 * p->lc2 > 0.0)) {
@@ -163,7 +174,9 @@ void plant_update_outputs(Plant *m) {
     y->detached = s->detached;
     y->collided = s->collided;
     y->stuck1 = s->stuck[0];
-    y->stuck2 = s->stuck[1] || p->elbow_locked;
+    y->stuck2 = (s->stuck[1] && !s->at_stop) || p->elbow_locked;
+    y->elbow_stop = s->at_stop;
+    y->sliding = dyn_slides(p, s->mode, s->stuck);
 }
 
 const char *plant_nonfinite_output(const Plant *m) {
@@ -263,9 +276,11 @@ void plant_initialize(Plant *m, double start_time) {
         memset(s->v, 0, sizeof s->v);
     } else if (s->hold[PLANT_GRIP_A]) {
         s->mode = PLANT_MODE_HANG;
+        s->stuck[DYN_LOCK_LINE] = p->mu_line > 0.0;
     } else if (s->hold[PLANT_GRIP_B]) {
         set_root(m, PLANT_GRIP_B);
         s->mode = PLANT_MODE_HANG;
+        s->stuck[DYN_LOCK_LINE] = p->mu_line > 0.0;
         s->v[DYN_QX] = s->v[DYN_QY] = 0.0;
     } else {
         s->mode = PLANT_MODE_FLIGHT;
@@ -273,6 +288,13 @@ void plant_initialize(Plant *m, double start_time) {
     }
     const double zero[DYN_NQ] = {0};
     stick_capture(m, zero);  /* a joint at rest under less than its stiction starts stuck */
+    if (s->stuck[DYN_LOCK_LINE]) {  /* and the gripper slides from the start if it must */
+        PlantEval e;
+        double fa, fo;
+        dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+        line_force(p, e.lamR, &fa, &fo);
+        if (fabs(fa) > p->mu_line * fabs(fo)) s->stuck[DYN_LOCK_LINE] = false;
+    }
     check_collisions(m);
     plant_update_outputs(m);
 }
@@ -311,9 +333,11 @@ static void stick_capture(Plant *m, const double v_before[DYN_NQ]) {
         const double w = s->v[qi];
         if (!(fabs(w) < p->omega_th || w * v_before[qi] < 0.0)) continue;
         double v_new[DYN_NQ];
+        bool zero[DYN_NQ] = {false, false, false, false};
+        zero[qi] = true;
         memcpy(v_new, s->v, sizeof v_new);
-        if (!dyn_lock_velocity(m, qi, v_new)) continue;
-        bool stuck_try[2] = {s->stuck[0], s->stuck[1]};
+        if (!dyn_lock_velocity(m, zero, v_new)) continue;
+        bool stuck_try[DYN_NLOCK] = {s->stuck[0], s->stuck[1], s->stuck[2]};
         stuck_try[j] = true;
         PlantEval e;
         dyn_evaluate(m, s->mode, stuck_try, s->q, v_new, s->i_limit, &e);
@@ -327,6 +351,59 @@ static void stick_capture(Plant *m, const double v_before[DYN_NQ]) {
     }
 }
 
+static double along_speed(const PlantParams *p, const double v[DYN_NQ]) {
+    return v[DYN_QX] * cos(p->line_slope) + v[DYN_QY] * sin(p->line_slope);
+}
+
+/* A sliding root gripper whose slide reverses over the last sub-step stops on the line (x, y
+ * zeroed by an impulse on them alone) if friction can then hold it: |F_par| <= mu |F_orth|.
+ * Not on the sub-step that began from rest (just broke away: it would stick again at once). */
+static void line_capture(Plant *m, const double v_before[DYN_NQ]) {
+    const PlantParams *p = &m->v.p;
+    PlantState *s = &m->s;
+    if (!dyn_slides(p, s->mode, s->stuck)) return;
+    const double vt = along_speed(p, s->v), vt0 = along_speed(p, v_before);
+    if (vt0 == 0.0 || vt * vt0 > 0.0) return;
+    double v_new[DYN_NQ];
+    const bool zero[DYN_NQ] = {true, true, false, false};
+    memcpy(v_new, s->v, sizeof v_new);
+    if (!dyn_lock_velocity(m, zero, v_new)) return;
+    bool held[DYN_NLOCK] = {s->stuck[0], s->stuck[1], true};
+    PlantEval e;
+    double fa, fo;
+    dyn_evaluate(m, s->mode, held, s->q, v_new, s->i_limit, &e);
+    line_force(p, e.lamR, &fa, &fo);
+    if (e.ok && fabs(fa) <= p->mu_line * fabs(fo)) {
+        memcpy(s->v, v_new, sizeof v_new);
+        s->stuck[DYN_LOCK_LINE] = true;
+        log_event(m, "the gripper stops on the line (|F_parallel| %.4g N <= mu_line |F_orthogonal| %.4g N)",
+                  fabs(fa), p->mu_line * fabs(fo));
+    }
+}
+
+/* The elbow's mechanical stop: reaching |theta2| = theta2_max moving outwards, link 2 stops
+ * there (an inelastic stop: theta2's velocity zeroed by an impulse on theta2 alone) and stays
+ * until the torque on it pulls it away (events_before). A collision: the links meet. */
+static void elbow_stop(Plant *m) {
+    const PlantParams *p = &m->v.p;
+    PlantState *s = &m->s;
+    if (p->elbow_locked || s->at_stop) return;
+    if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_FLIGHT) return;
+    const double sg = s->geo.sgn, th2 = sg * s->q[DYN_QT2], w2 = sg * s->v[DYN_QT2];
+    if (fabs(th2) < p->theta2_max || th2 * w2 < 0.0) return;
+    const double side = th2 > 0.0 ? 1.0 : -1.0;
+    s->q[DYN_QT2] = sg * side * p->theta2_max;
+    const bool zero[DYN_NQ] = {false, false, false, true};
+    double v_new[DYN_NQ];
+    memcpy(v_new, s->v, sizeof v_new);
+    if (!dyn_lock_velocity(m, zero, v_new)) v_new[DYN_QT2] = 0.0;  /* degenerate inertia */
+    memcpy(s->v, v_new, sizeof v_new);
+    s->stuck[DYN_LOCK_T2] = true;
+    s->at_stop = true;
+    log_event(m, "collision: the elbow hits its stop (theta2 %.4g rad, at %.4g rad/s)", th2, w2);
+    s->collided = true;
+}
+
 /* A gripper lets go: what the robot hangs from next. */
 static void let_go(Plant *m, int g, const char *why) {
     PlantState *s = &m->s;
@@ -338,11 +415,12 @@ static void let_go(Plant *m, int g, const char *why) {
         if (other != s->root) set_root(m, other);  /* hand-over */
         memset(s->v, 0, sizeof s->v);
         s->mode = PLANT_MODE_HANG;
-        s->stuck[0] = s->stuck[1] = false;
+        s->stuck[0] = s->stuck[1] = s->at_stop = false;
+        s->stuck[DYN_LOCK_LINE] = m->v.p.mu_line > 0.0;
         log_text(m, " now holds the robot alone", grip_name(other));
     } else {
         s->mode = PLANT_MODE_FLIGHT;
-        s->stuck[0] = false;
+        s->stuck[0] = s->stuck[DYN_LOCK_LINE] = false;
         s->detached = true;
         log_text(m, "the robot is in free flight", NULL);
     }
@@ -354,20 +432,41 @@ static void events_before(Plant *m) {
     PlantState *s = &m->s;
     PlantEval e;
     if (s->mode == PLANT_MODE_HANG || s->mode == PLANT_MODE_FLIGHT) {
-        for (int iter = 0; iter < 2; iter++) {
+        if (s->at_stop) {  /* the stop only pushes: it lets go when the elbow is pulled away */
+            dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+            const double side = s->geo.sgn * s->q[DYN_QT2] > 0.0 ? 1.0 : -1.0;
+            if (side * s->geo.sgn * e.hold[1] > 0.0) {
+                s->at_stop = s->stuck[DYN_LOCK_T2] = false;
+                log_event(m, "the elbow leaves its stop (torque %.4g N m away from it, theta2 %.4g rad)",
+                          fabs(e.hold[1]), s->geo.sgn * s->q[DYN_QT2]);
+            }
+        }
+        for (int iter = 0; iter < 3; iter++) {
             dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
             int worst = -1;
             double worst_ratio = 1.0;
             for (int j = 0; j < 2; j++) {
-                if (!s->stuck[j]) continue;
+                if (!s->stuck[j] || (j == DYN_LOCK_T2 && s->at_stop)) continue;
                 const double r = fabs(e.hold[j]) / stiction(p, j);
                 if (r > worst_ratio) { worst_ratio = r; worst = j; }
             }
+            double fa = 0.0, fo = 0.0;
+            if (s->mode == PLANT_MODE_HANG && p->mu_line > 0.0 && s->stuck[DYN_LOCK_LINE]) {
+                line_force(p, e.lamR, &fa, &fo);
+                const double r = fabs(fa) > p->mu_line * fabs(fo)
+                                     ? (fo != 0.0 ? fabs(fa) / (p->mu_line * fabs(fo)) : HUGE_VAL)
+                                     : 0.0;
+                if (r > worst_ratio) { worst_ratio = r; worst = DYN_LOCK_LINE; }
+            }
             if (worst < 0) break;
             s->stuck[worst] = false;
-            log_event(m, worst == 0 ? "line joint breaks away (holding torque %.4g N m > Fs1 %.4g)"
-                                    : "elbow breaks away (holding torque %.4g N m > Fs2 %.4g)",
-                      fabs(e.hold[worst]), stiction(p, worst));
+            if (worst == DYN_LOCK_LINE)
+                log_event(m, "the gripper slides along the line (|F_parallel| %.4g N > mu_line |F_orthogonal| %.4g N)",
+                          fabs(fa), p->mu_line * fabs(fo));
+            else
+                log_event(m, worst == 0 ? "line joint breaks away (holding torque %.4g N m > Fs1 %.4g)"
+                                        : "elbow breaks away (holding torque %.4g N m > Fs2 %.4g)",
+                          fabs(e.hold[worst]), stiction(p, worst));
         }
     }
     if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_CAUGHT) return;
@@ -390,7 +489,7 @@ static void events_before(Plant *m) {
         s->hold[PLANT_GRIP_A] = s->hold[PLANT_GRIP_B] = false;
         s->leaving[PLANT_GRIP_A] = s->leaving[PLANT_GRIP_B] = true;
         s->mode = PLANT_MODE_FLIGHT;
-        s->stuck[0] = false;
+        s->stuck[0] = s->stuck[DYN_LOCK_LINE] = false;
         s->detached = true;
         log_text(m, "both grippers let go: the robot is in free flight", NULL);
     } else {
@@ -419,7 +518,7 @@ static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
             s->mode = PLANT_MODE_CAUGHT;
             s->grip[g] = pc;
             memset(s->v, 0, sizeof s->v);
-            s->stuck[0] = s->stuck[1] = false;
+            s->stuck[0] = s->stuck[1] = s->stuck[DYN_LOCK_LINE] = s->at_stop = false;
             log_event(m, "catch: the jaw closes on the line (jaw centre %.4g m from the axis, "
                       "at %.4g m along)", dist, along);
         } else {
@@ -428,6 +527,8 @@ static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
         }
     }
     stick_capture(m, v_before);
+    line_capture(m, v_before);
+    elbow_stop(m);
     check_collisions(m);
 }
 
@@ -464,6 +565,16 @@ static bool substep(Plant *m, double h) {
         }
         for (int i = 0; i < 4; i++)
             if (!(fabs(yt[i]) <= PLANT_POSITION_MAX && fabs(yt[4 + i]) <= PLANT_SPEED_MAX)) return false;
+        if (dyn_slides(p, s->mode, s->stuck)) {
+            /* the root stays on the line: only the along-line parts of the step are kept */
+            const double tx = cos(p->line_slope), ty = sin(p->line_slope);
+            const double da = (yt[DYN_QX] - y0[DYN_QX]) * tx + (yt[DYN_QY] - y0[DYN_QY]) * ty;
+            const double va = yt[4 + DYN_QX] * tx + yt[4 + DYN_QY] * ty;
+            yt[DYN_QX] = y0[DYN_QX] + da * tx;
+            yt[DYN_QY] = y0[DYN_QY] + da * ty;
+            yt[4 + DYN_QX] = va * tx;
+            yt[4 + DYN_QY] = va * ty;
+        }
         memcpy(s->q, yt, sizeof s->q);
         memcpy(s->v, yt + 4, sizeof s->v);
         s->E_elec = yt[8];
@@ -554,7 +665,8 @@ bool plant_check_state(const PlantParams *p, const PlantState *s, char *msg, siz
         STATE_FAIL("s.mode = %d is not a mode (0 .. 3)", mode);
     if (!check_bools(s->hold, 2, "s.hold", msg, n) ||
         !check_bools(s->leaving, 2, "s.leaving", msg, n) ||
-        !check_bools(s->stuck, 2, "s.stuck", msg, n) ||
+        !check_bools(s->stuck, DYN_NLOCK, "s.stuck", msg, n) ||
+        !check_bools(&s->at_stop, 1, "s.at_stop", msg, n) ||
         !check_bools(&s->detached, 1, "s.detached", msg, n) ||
         !check_bools(&s->collided, 1, "s.collided", msg, n))
         return false;
@@ -598,10 +710,29 @@ bool plant_check_state(const PlantParams *p, const PlantState *s, char *msg, siz
     default:
         break;
     }
-    /* locked coordinates do not move */
+    /* the line lock exists only for a gripper hanging alone that can slide */
+    if (s->stuck[DYN_LOCK_LINE] && !(s->mode == PLANT_MODE_HANG && p->mu_line > 0.0))
+        STATE_FAIL("s.stuck[2] = 1: only a gripper hanging alone with mu_line > 0 is held on the line");
+    if (s->at_stop) {
+        const double th2 = s->geo.sgn * s->q[DYN_QT2];
+        if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_FLIGHT)
+            STATE_FAIL("s.at_stop = 1 with s.mode = %d: the elbow's stop acts only while it can move",
+                       (int)s->mode);
+        if (!s->stuck[DYN_LOCK_T2]) STATE_FAIL("s.at_stop = 1 but s.stuck[1] = 0: the stop locks the elbow");
+        if (fabs(th2) != p->theta2_max)
+            STATE_FAIL("s.at_stop = 1 at theta2 = %.17g, not at the stop theta2_max = %.17g", th2,
+                       p->theta2_max);
+    }
+    /* locked coordinates do not move; a sliding gripper moves along the line only */
     for (int i = 0; i < DYN_NQ; i++)
         if (dyn_coord_locked(p, s->mode, s->stuck, i) &&
             s->v[i] != 0.0)
             STATE_FAIL("s.v[%d] = %g: that coordinate is locked in this mode", i, s->v[i]);
+    if (dyn_slides(p, s->mode, s->stuck)) {
+        const double vn = -s->v[DYN_QX] * sin(p->line_slope) + s->v[DYN_QY] * cos(p->line_slope);
+        if (!(fabs(vn) <= 1e-9 * (1.0 + fabs(s->v[DYN_QX]) + fabs(s->v[DYN_QY]))))
+            STATE_FAIL("s.v = (%g, %g): a sliding gripper moves along the line, not off it",
+                       s->v[DYN_QX], s->v[DYN_QY]);
+    }
     return true;
 }

@@ -56,7 +56,9 @@ typedef struct {
     PlantGeo geo;
     double time;
     PlantMode mode;
-    bool stuck[2];     /* line joint of the root gripper, elbow */
+    bool stuck[3];     /* held by static friction: the root gripper's line joint, the elbow (or its
+                        * stop), the root gripper along the line (HANG with mu_line > 0 only) */
+    bool at_stop;      /* the elbow rests against its mechanical stop (stuck[1] is its lock) */
     bool detached, collided;
     double i_limit;    /* current limit for the present sub-step */
 } PlantState;

@@ -9,7 +9,7 @@
 
 #include "instance.h"
 
-#define SNAP_MAGIC 0x32415242u  /* "BRA2" in memory: layout 2 (phases as bits, checked fields) */
+#define SNAP_MAGIC 0x33415242u  /* "BRA3" in memory: layout 3 (+ the line lock, the elbow stop) */
 
 typedef struct {
     uint32_t magic;

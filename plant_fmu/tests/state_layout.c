@@ -55,6 +55,7 @@ int main(void) {
     FIELD("s.time", s.time, "f64");
     FIELD("s.mode", s.mode, "int");
     ARRAY("s.stuck", s.stuck, "bool");
+    FIELD("s.at_stop", s.at_stop, "bool");
     FIELD("s.detached", s.detached, "bool");
     FIELD("s.collided", s.collided, "bool");
     FIELD("s.i_limit", s.i_limit, "f64");
