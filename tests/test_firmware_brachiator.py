@@ -340,6 +340,39 @@ def test_pre_actuation_closes_before_the_ir_edge(lib):
     assert st["ee_vy"] > 0 and 0.0 < (0.05 - st["ee_y"]) / st["ee_vy"] < 0.133 + 0.02
 
 
+def _close_time(lib, aim):
+    """Table time at which pre-actuation closes the gripper, following the table exactly."""
+    d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, preact_enable=1,
+                          preact_lead_s=0.133, ir_arm_s=0.5, preact_aim_m=aim,
+                          preact_window_m=0.6)  # open early enough for both aims
+    d.until("WAIT_SWITCH")
+    d.control("START", start_mode=0)
+    d.until("DETECT_FALL")
+    for k in range(150):
+        follow_table(d, 0.01 * k)
+        if d.step() == "CATCH":
+            return d.core.status()["t_ref"]
+    raise AssertionError("never closed")
+
+
+def test_pre_actuation_aims_below_the_line(lib):
+    """preact_aim_m: the close comes when the table's time left to the point that far below the
+    line drops under the lead, so the jaw meets the conductor there, not at the axis."""
+    tb = _table()
+    y = -(P["l1"] * np.cos(tb["theta1"]) + P["l2"] * np.cos(tb["theta1"] + tb["theta2"]))
+    catch_y = tb["catch"][1]
+
+    def t_below(aim):  # the table's last crossing of catch_y - aim on the way up
+        i = np.flatnonzero(y <= catch_y - aim)[-1]
+        return float(np.interp(catch_y - aim, y[i:i + 2], tb["t"][i:i + 2]))
+
+    t0, t30 = _close_time(lib, 0.0), _close_time(lib, 0.03)
+    for aim, t in ((0.0, t0), (0.03, t30)):
+        # the first frame (10 ms) at which the time left is below the lead
+        assert t_below(aim) - 0.133 - 0.001 <= t <= t_below(aim) - 0.133 + 0.011, (aim, t)
+    assert t0 - t30 > 0.02  # 30 mm below the line is reached that much earlier on the table
+
+
 def test_fault_no_catch_by_the_deadline(lib):
     d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, catch_deadline_s=0.8)
     d.until("WAIT_SWITCH")

@@ -17,7 +17,7 @@ from bench.errors import RunFailure, UserInputError
 
 STATES = ("INIT", "WAIT_SWITCH", "DELAY", "RELEASE", "DETECT_FALL", "TRACK", "CATCH", "DONE",
           "FAULT")
-FAULTS = ("none", "no_catch", "watchdog", "estimator", "overcurrent")
+FAULTS = ("none", "no_catch", "watchdog", "estimator", "overcurrent", "control")
 STATE_X = ("theta1", "omega1", "alpha1", "theta2", "omega2", "alpha2", "bias1", "bias2")
 _KINDS = {1: "actuators", 3: "telemetry"}  # first message id >> 8 (ids < 0x100: control)
 _OUT_CAP = 512
@@ -83,6 +83,7 @@ def load_library(path: str | Path | None = None) -> ctypes.CDLL:
         "bra_shared_traj_n": (ctypes.c_uint32, [vp]),
         "bra_shared_traj_point": (ctypes.c_int, [vp, ctypes.c_uint32, ctypes.POINTER(f)]),
         "bra_shared_traj_catch": (None, [vp, ctypes.POINTER(f)]),
+        "bra_shared_lqr_gains": (ctypes.c_int, [vp, vp, ctypes.POINTER(f), ctypes.c_uint32]),
         "bra_pid_size": (sz, []), "bra_pid_reset": (None, [vp]),
         "bra_pid_step": (f, [vp, vp, f, f]),
         "bra_motor_size": (sz, []), "bra_motor_reset": (None, [vp, vp]),
@@ -229,6 +230,18 @@ class FirmwareCore:
                                                      "omega2", "tau"))}
         out["catch"] = (float(catch[0]), float(catch[1]))
         return out
+
+    def lqr_gains(self):
+        """ctrl_mode 1's gains along the table for this configuration (what START designs): an
+        (n, 4) array, row k the gain on (theta1, theta2, omega1, omega2) errors at point k."""
+        import numpy as np
+
+        n = self.lib.bra_shared_traj_n(self._state)
+        out = (ctypes.c_float * (4 * n))()
+        got = self.lib.bra_shared_lqr_gains(self._state, self.config.buf, out, 4 * n)
+        if got != n:
+            raise FirmwareError("no finite LQR design for this table and configuration")
+        return np.array(out, dtype=float).reshape(n, 4)
 
     def estimate(self) -> tuple[dict, dict]:
         """(state estimate, its variances) by name: theta1, omega1, alpha1, theta2, ... bias2."""

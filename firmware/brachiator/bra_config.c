@@ -136,6 +136,15 @@ int bra_config_check(const bra_config_t *c)
     BRA_REQ(c->est_diverge_frames >= 1, est_diverge_frames);
     BRA_REQ(c->mode >= 0 && c->mode <= 2, mode);
     BRA_REQ(c->pid_tf > 0.0f, pid_tf);
+    BRA_REQ(c->ctrl_mode == 0 || c->ctrl_mode == 1, ctrl_mode);
+    BRA_REQ(c->lqr_q_theta1 >= 0.0f, lqr_q_theta1);
+    BRA_REQ(c->lqr_q_theta2 >= 0.0f, lqr_q_theta2);
+    BRA_REQ(c->lqr_q_omega1 >= 0.0f, lqr_q_omega1);
+    BRA_REQ(c->lqr_q_omega2 >= 0.0f, lqr_q_omega2);
+    BRA_REQ(c->lqr_r > 0.0f, lqr_r);
+    BRA_REQ(c->lqr_qf_height >= 0.0f, lqr_qf_height);
+    BRA_REQ(c->lqr_v_max >= 0.0f, lqr_v_max);
+    BRA_REQ(c->lqr_ff == 0 || c->lqr_ff == 1, lqr_ff);
     BRA_REQ(c->dither_amp >= 0.0f, dither_amp);
     BRA_REQ(c->dither_hz >= 0.0f, dither_hz);
     BRA_REQ(c->ncpfl_window_s >= 0.0f, ncpfl_window_s);
@@ -146,6 +155,7 @@ int bra_config_check(const bra_config_t *c)
     BRA_REQ(c->ir_threshold >= 0 && c->ir_threshold <= 4096, ir_threshold);
     BRA_REQ(c->catch_hold_s >= 0.0f, catch_hold_s);
     BRA_REQ(c->preact_lead_s >= 0.0f, preact_lead_s);
+    BRA_REQ(c->preact_aim_m >= 0.0f && c->preact_aim_m < c->preact_window_m, preact_aim_m);
     BRA_REQ(c->wd_periods >= 1, wd_periods);
 #undef BRA_REQ
     return 0;

@@ -96,6 +96,15 @@ extern "C" {
     X(F, pid_gain, 10.0f, "1", "factor on eq 7.19 (1 = as extracted: ~200 ms rise; 10 = the text's ~60 ms)") \
     X(F, pid_kv, 20.0f, "1/s", "rate feedback v += kv (omega2_ref - omega2_est) (bench addition: eq 7.19 alone is nearly undamped; 0 = the thesis's law)") \
     X(I, ff_enable, 1, "0/1", "feed-forward theta2'' of the table") \
+    X(I, ctrl_mode, 1, "0/1", "brachiation law: 0 the thesis's (eq 7.19 PID on theta2, fast-forward by height), 1 time-varying LQR on the whole state along the table") \
+    X(F, lqr_q_theta1, 40.0f, "1/rad^2", "ctrl_mode 1: weight of the theta1 error (the passive joint)") \
+    X(F, lqr_q_theta2, 400.0f, "1/rad^2", "ctrl_mode 1: weight of the theta2 error") \
+    X(F, lqr_q_omega1, 0.4f, "s^2/rad^2", "ctrl_mode 1: weight of the omega1 error") \
+    X(F, lqr_q_omega2, 4.0f, "s^2/rad^2", "ctrl_mode 1: weight of the omega2 error") \
+    X(F, lqr_r, 1e-4f, "s^4/rad^2", "ctrl_mode 1: weight of the feedback theta2'' (v)") \
+    X(F, lqr_qf_height, 1e6f, "1/m^2", "ctrl_mode 1: terminal weight of the free gripper's height error at the table's end") \
+    X(F, lqr_v_max, 300.0f, "rad/s^2", "ctrl_mode 1: bound on the feedback part of theta2''") \
+    X(I, lqr_ff, 0, "0/1", "ctrl_mode 1: where the reference starts once the fall is seen: 0 the time since the release, 1 the table time of the gripper's height (the thesis's fast-forward)") \
     X(F, dither_amp, 2.5f, "N m", "10 Hz dither torque amplitude (Table 7.2; 0 = off)") \
     X(F, dither_hz, 10.0f, "Hz", "dither frequency") \
     X(I, ncpfl_enable, 0, "0/1", "non-collocated PFL on the gripper height at the end of the swing (eq 7.13-7.17)") \
@@ -113,6 +122,7 @@ extern "C" {
     X(I, preact_enable, 0, "0/1", "close the gripper early from the estimated height and time-to-line") \
     X(F, preact_lead_s, 0.133f, "s", "pre-actuation: close when the time to the line is below this") \
     X(F, preact_window_m, 0.3f, "m", "pre-actuation acts only once the gripper is this close to the line") \
+    X(F, preact_aim_m, 0.008f, "m", "pre-actuation times the jaw to reach the conductor this far below the line (within the catch radius)") \
     X(I, wd_periods, 5, "periods", "frames missing for this many periods while running -> FAULT watchdog")
 
 #define BRA_CFG_TYPE_F float

@@ -37,6 +37,123 @@ float bra_pfl_torque(const bra_config_t *c, const bra_q_t *q, float v)
     return M[1][0] * a1 + M[1][1] * v + h[1];
 }
 
+float bra_pfl_accel1(const bra_config_t *c, const bra_q_t *q, float v)
+{
+    float M[2][2], h[2];
+    bra_model(c, q, M, h);
+    return -(M[0][1] * v + h[0]) / M[0][0];
+}
+
+/* ---- time-varying LQR ------------------------------------------------------------------ */
+
+#define NS 4 /* theta1, theta2, omega1, omega2 */
+
+static void mat_mul(float a[NS][NS], float b[NS][NS], float out[NS][NS])
+{
+    int i, j, k;
+    for (i = 0; i < NS; i++)
+        for (j = 0; j < NS; j++) {
+            float s = 0.0f;
+            for (k = 0; k < NS; k++)
+                s += a[i][k] * b[k][j];
+            out[i][j] = s;
+        }
+}
+
+/* The PFL'd robot linearised at table point (q, v): continuous A (rows theta, omega) and B.
+ * Only theta1'' depends on the state beyond the kinematic rows; central differences of the
+ * model (affine in v, so its v-derivative is exact). */
+static void linearise(const bra_config_t *c, const bra_q_t *q, float v, float A[NS][NS],
+                      float B[NS])
+{
+    static const float step[NS] = {1e-3f, 1e-3f, 1e-2f, 1e-2f};
+    int j;
+    memset(A, 0, sizeof(float) * NS * NS);
+    A[0][2] = A[1][3] = 1.0f;
+    for (j = 0; j < NS; j++) {
+        bra_q_t hi = *q, lo = *q;
+        float *ph = j == 0 ? &hi.th1 : j == 1 ? &hi.th2 : j == 2 ? &hi.w1 : &hi.w2;
+        float *pl = j == 0 ? &lo.th1 : j == 1 ? &lo.th2 : j == 2 ? &lo.w1 : &lo.w2;
+        *ph += step[j];
+        *pl -= step[j];
+        A[2][j] = (bra_pfl_accel1(c, &hi, v) - bra_pfl_accel1(c, &lo, v)) / (2.0f * step[j]);
+    }
+    B[0] = B[1] = 0.0f;
+    B[2] = bra_pfl_accel1(c, q, v + 1.0f) - bra_pfl_accel1(c, q, v);
+    B[3] = 1.0f;
+}
+
+int bra_lqr_design(const bra_config_t *c, const bra_traj_t *tr, bra_lqr_t *lqr)
+{
+    const bra_traj_point_t *p = tr->points;
+    const float q[NS] = {c->lqr_q_theta1, c->lqr_q_theta2, c->lqr_q_omega1, c->lqr_q_omega2};
+    float P[NS][NS];
+    uint32_t n = tr->n, k;
+    int i, j;
+    lqr->n = 0;
+    if (n < 2 || n > BRA_LQR_MAX)
+        return -1;
+    /* terminal cost: the state weights plus the jaw's height y = -(l1 c1 + l2 c12), through
+     * its angle gradient (the catch needs the line in the jaw, wherever along it) */
+    {
+        float t1 = p[n - 1].theta1, t12 = p[n - 1].theta1 + p[n - 1].theta2;
+        float dy[NS] = {c->l1 * sinf(t1) + c->l2 * sinf(t12), c->l2 * sinf(t12), 0.0f, 0.0f};
+        for (i = 0; i < NS; i++)
+            for (j = 0; j < NS; j++)
+                P[i][j] = (i == j ? q[i] : 0.0f) + c->lqr_qf_height * dy[i] * dy[j];
+    }
+    for (k = n - 1; k-- > 0;) {
+        float dt = p[k + 1].t - p[k].t, A[NS][NS], A2[NS][NS], B[NS], Ad[NS][NS], Bd[NS];
+        float PA[NS][NS], BPA[NS], g, S[NS][NS];
+        float v = (p[k + 1].omega2 - p[k].omega2) / dt;
+        bra_q_t x;
+        x.th1 = p[k].theta1, x.th2 = p[k].theta2, x.w1 = p[k].omega1, x.w2 = p[k].omega2;
+        linearise(c, &x, v, A, B);
+        mat_mul(A, A, A2);
+        /* zero-order hold to second order: Ad = I + A dt + A^2 dt^2/2, Bd = (I dt + A dt^2/2) B */
+        for (i = 0; i < NS; i++) {
+            float ab = 0.0f;
+            for (j = 0; j < NS; j++) {
+                Ad[i][j] = (i == j ? 1.0f : 0.0f) + A[i][j] * dt + 0.5f * A2[i][j] * dt * dt;
+                ab += A[i][j] * B[j];
+            }
+            Bd[i] = B[i] * dt + 0.5f * ab * dt * dt;
+        }
+        /* K = (r + Bd' P Bd)^-1 Bd' P Ad;  P <- Q + Ad' P Ad - Ad' P Bd K */
+        mat_mul(P, Ad, PA);
+        g = c->lqr_r;
+        for (i = 0; i < NS; i++)
+            for (j = 0; j < NS; j++)
+                g += Bd[i] * P[i][j] * Bd[j];
+        for (j = 0; j < NS; j++) {
+            float s = 0.0f;
+            for (i = 0; i < NS; i++)
+                s += Bd[i] * PA[i][j];
+            BPA[j] = s;
+            lqr->K[k][j] = s / g;
+        }
+        for (i = 0; i < NS; i++)
+            for (j = 0; j < NS; j++) {
+                int m;
+                float s = 0.0f;
+                for (m = 0; m < NS; m++)
+                    s += Ad[m][i] * PA[m][j];
+                S[i][j] = s - BPA[i] * BPA[j] / g + (i == j ? q[i] : 0.0f);
+            }
+        for (i = 0; i < NS; i++)
+            for (j = 0; j < NS; j++)
+                P[i][j] = 0.5f * (S[i][j] + S[j][i]);
+    }
+    for (j = 0; j < NS; j++)
+        lqr->K[n - 1][j] = lqr->K[n - 2][j];
+    for (k = 0; k < n; k++)
+        for (j = 0; j < NS; j++)
+            if (!isfinite(lqr->K[k][j]))
+                return -1;
+    lqr->n = n;
+    return 0;
+}
+
 float bra_ee_y(const bra_config_t *c, float th1, float th2)
 {
     return -(c->l1 * cosf(th1) + c->l2 * cosf(th1 + th2));

@@ -4,7 +4,10 @@
 #ifndef BRA_CTRL_H
 #define BRA_CTRL_H
 
+#include <stdint.h>
+
 #include "bra_config.h"
+#include "traj.h"
 
 typedef struct { float th1, th2, w1, w2; } bra_q_t;
 
@@ -13,6 +16,23 @@ void bra_model(const bra_config_t *c, const bra_q_t *q, float M[2][2], float h[2
 
 /* Collocated PFL: the elbow torque that makes theta2'' = v (eq 7.5-7.12). */
 float bra_pfl_torque(const bra_config_t *c, const bra_q_t *q, float v);
+
+/* Under collocated PFL (theta2'' = v) the passive joint's acceleration the model predicts:
+ * theta1'' = -(M12 v + h1) / M11 (eq 7.8). */
+float bra_pfl_accel1(const bra_config_t *c, const bra_q_t *q, float v);
+
+/* Time-varying LQR along a table (ctrl_mode 1, docs/firmware.md): the PFL'd robot, state
+ * e = (theta1, theta2, omega1, omega2) - table, input v = theta2'', linearised about every table
+ * point with the model of c, discretised over each interval, and the discrete Riccati equation
+ * run backwards from the terminal cost (lqr_q_* and the jaw-height weight lqr_qf_height).
+ * K[k] is the gain at point k: v = v_table - K[k] e. */
+#define BRA_LQR_MAX 512u /* 5.1 s at 100 Hz */
+typedef struct {
+    float K[BRA_LQR_MAX][4];
+    uint32_t n; /* points designed (the table's n); 0: not designed */
+} bra_lqr_t;
+/* 0, or -1 if the table is longer than BRA_LQR_MAX or a gain is not finite (lqr->n = 0). */
+int bra_lqr_design(const bra_config_t *c, const bra_traj_t *tr, bra_lqr_t *lqr);
 
 /* Free gripper height y = -(l1 cos th1 + l2 cos(th1 + th2)), its rate, and x. */
 float bra_ee_y(const bra_config_t *c, float th1, float th2);

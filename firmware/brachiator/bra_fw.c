@@ -8,8 +8,8 @@
 
 #define BRA_PI 3.14159265f
 
-const char *const bra_fault_names[BRA_FAULT_NKINDS] = {"none", "no_catch", "watchdog",
-                                                       "estimator", "overcurrent"};
+const char *const bra_fault_names[BRA_FAULT_NKINDS] = {"none",      "no_catch",    "watchdog",
+                                                       "estimator", "overcurrent", "control"};
 const char *const bra_state_names[9] = {"INIT",  "WAIT_SWITCH", "DELAY", "RELEASE", "DETECT_FALL",
                                         "TRACK", "CATCH",       "DONE",  "FAULT"};
 
@@ -36,7 +36,7 @@ void bra_fw_reset(bra_fw_t *fw)
 int bra_fw_set_trajectory(bra_fw_t *fw, const bra_traj_t *traj)
 {
     uint32_t i;
-    if (!traj || traj->n < 2 || !traj->points)
+    if (!traj || traj->n < 2 || traj->n > BRA_LQR_MAX || !traj->points)
         return -1;
     for (i = 1; i < traj->n; i++)
         if (!(traj->points[i].t > traj->points[i - 1].t))
@@ -100,22 +100,21 @@ static float table_y(const bra_fw_t *fw, uint32_t i)
     return bra_ee_y(&fw->cfg, p->theta1, p->theta2);
 }
 
-/* theta2, omega2, alpha2 (finite difference of omega2) of the table at time t. */
-static void reference(bra_fw_t *fw, float t, float *th2, float *w2, float *a2)
+/* The table at time t: angles and rates interpolated, alpha2 the finite difference of omega2
+ * over the interval, and where t falls (interval i, fraction u); at rest before and after it. */
+typedef struct { float th1, th2, w1, w2, a2, u; uint32_t i; } bra_ref_t;
+
+static void reference(bra_fw_t *fw, float t, bra_ref_t *r)
 {
     const bra_traj_point_t *p = fw->traj->points;
     uint32_t n = fw->traj->n, i;
     float u;
-    if (t <= p[0].t) {
-        *th2 = p[0].theta2;
-        *w2 = 0.0f;
-        *a2 = 0.0f;
-        return;
-    }
-    if (t >= p[n - 1].t) {
-        *th2 = p[n - 1].theta2;
-        *w2 = 0.0f;
-        *a2 = 0.0f;
+    memset(r, 0, sizeof *r);
+    if (t <= p[0].t || t >= p[n - 1].t) {
+        const bra_traj_point_t *q = t <= p[0].t ? &p[0] : &p[n - 1];
+        r->th1 = q->theta1;
+        r->th2 = q->theta2;
+        r->i = t <= p[0].t ? 0u : n - 1u;
         return;
     }
     if (fw->cursor >= n - 1 || p[fw->cursor].t > t)
@@ -125,9 +124,13 @@ static void reference(bra_fw_t *fw, float t, float *th2, float *w2, float *a2)
         i++;
     fw->cursor = i;
     u = (t - p[i].t) / (p[i + 1].t - p[i].t);
-    *th2 = p[i].theta2 + u * (p[i + 1].theta2 - p[i].theta2);
-    *w2 = p[i].omega2 + u * (p[i + 1].omega2 - p[i].omega2);
-    *a2 = (p[i + 1].omega2 - p[i].omega2) / (p[i + 1].t - p[i].t);
+    r->th1 = p[i].theta1 + u * (p[i + 1].theta1 - p[i].theta1);
+    r->th2 = p[i].theta2 + u * (p[i + 1].theta2 - p[i].theta2);
+    r->w1 = p[i].omega1 + u * (p[i + 1].omega1 - p[i].omega1);
+    r->w2 = p[i].omega2 + u * (p[i + 1].omega2 - p[i].omega2);
+    r->a2 = (p[i + 1].omega2 - p[i].omega2) / (p[i + 1].t - p[i].t);
+    r->i = i;
+    r->u = u;
 }
 
 /* Fast-forward: the time of the table point, on the way down, whose gripper height matches y. */
@@ -155,6 +158,8 @@ static float fast_forward(const bra_fw_t *fw, float y)
     return p[imin].t;
 }
 
+static int lqr_mode(const bra_config_t *c) { return c->mode == 0 && c->ctrl_mode == 1; }
+
 /* ---- state machine ------------------------------------------------------------------- */
 
 static void enter(bra_fw_t *fw, bra_state_t s)
@@ -177,15 +182,34 @@ static int running(const bra_fw_t *fw)
 }
 
 
-/* Pre-actuation's time to the line: the table's (the reference time was fast-forwarded to the
- * measured height, so t_end - t_ref is the plan's time left), never less than the gripper's
- * distance over its measured upward speed would say near the line (at speed, far out, that
- * kinematic guess ignores the deceleration the table knows about). */
+/* The table's time at which its jaw, rising to the catch, is `below` under the catch height
+ * (the last crossing; the end if it never is). */
+static float table_time_below_catch(const bra_fw_t *fw, float below)
+{
+    const bra_traj_point_t *p = fw->traj->points;
+    float y_aim = fw->traj->catch_y - below;
+    uint32_t i = fw->traj->n - 1;
+    while (i > 0 && table_y(fw, i) > y_aim)
+        i--;
+    if (i == fw->traj->n - 1)
+        return p[i].t;
+    {
+        float y0 = table_y(fw, i), y1 = table_y(fw, i + 1);
+        float u = y1 > y0 ? (y_aim - y0) / (y1 - y0) : 0.0f;
+        return p[i].t + u * (p[i + 1].t - p[i].t);
+    }
+}
+
+/* Pre-actuation's time to the aim point, preact_aim_m below the line (the jaw should meet the
+ * conductor there: inside the catch radius, and clear of link 2 grazing the conductor above
+ * it): the table's (the reference runs on the plan's clock, so that is the plan's time left),
+ * never less than the gripper's distance over its measured upward speed would say near the
+ * line (at speed, far out, that kinematic guess ignores the deceleration the table knows). */
 static float preact_time_to_line(const bra_fw_t *fw, float to_go)
 {
-    float t_end = fw->traj->points[fw->traj->n - 1].t;
-    float table = t_end - fw->st.t_ref;
-    float kinematic = to_go / fw->st.ee_vy;
+    float aim = fw->cfg.preact_aim_m;
+    float table = table_time_below_catch(fw, aim) - fw->st.t_ref;
+    float kinematic = (to_go - aim) / fw->st.ee_vy;
     return table > kinematic ? table : kinematic;
 }
 
@@ -212,6 +236,8 @@ static void fsm(bra_fw_t *fw, const brp_sensors_t *in, const bra_q_t *q, float d
                 enter(fw, BRA_ST_TRACK);
             } else {
                 enter(fw, BRA_ST_DELAY);
+                if (lqr_mode(c) && bra_lqr_design(c, fw->traj, &fw->lqr) != 0)
+                    fault(fw, BRA_FAULT_CONTROL);
             }
         }
         break;
@@ -228,7 +254,10 @@ static void fsm(bra_fw_t *fw, const brp_sensors_t *in, const bra_q_t *q, float d
         break;
     case BRA_ST_DETECT_FALL:
         if (fw->y_release - fw->st.ee_y > c->fall_threshold_m) {
-            fw->st.t_ref = fast_forward(fw, fw->st.ee_y);
+            /* ctrl_mode 1: the plan began when the gripper was told to open; the thesis jumps
+             * to the table's point at the measured height */
+            fw->st.t_ref = lqr_mode(c) && c->lqr_ff == 0 ? fw->st.t - fw->t_release
+                                                          : fast_forward(fw, fw->st.ee_y);
             enter(fw, BRA_ST_TRACK);
         }
         break;
@@ -270,16 +299,33 @@ static void control(bra_fw_t *fw, const bra_q_t *q, float dt)
      * the very thing the fall detection waits for. */
     int on = c->mode != 2 && (s->state == BRA_ST_TRACK || s->state == BRA_ST_CATCH);
     float tau = 0.0f, t_end = fw->traj->points[fw->traj->n - 1].t;
+    bra_ref_t r;
     s->ncpfl_active = 0;
+    reference(fw, s->t_ref, &r);
     if (c->mode == 1) {
         s->ref_theta2 = c->pos_theta2_ref;
         s->ref_omega2 = s->ref_alpha2 = 0.0f;
     } else {
-        reference(fw, s->t_ref, &s->ref_theta2, &s->ref_omega2, &s->ref_alpha2);
+        s->ref_theta2 = r.th2;
+        s->ref_omega2 = r.w2;
+        s->ref_alpha2 = r.a2;
     }
     if (on) {
-        float v = bra_pid_step(&fw->pid, c, s->ref_theta2 - q->th2, dt) +
-                  c->pid_kv * (s->ref_omega2 - q->w2);
+        float v;
+        if (lqr_mode(c)) {
+            /* v = theta2''_table - K e on the whole state, K interpolated along the table */
+            const float e[4] = {q->th1 - r.th1, q->th2 - r.th2, q->w1 - r.w1, q->w2 - r.w2};
+            uint32_t j = r.i + 1 < fw->lqr.n ? r.i + 1 : r.i;
+            float fb = 0.0f;
+            int k;
+            for (k = 0; k < 4; k++)
+                fb -= (fw->lqr.K[r.i][k] + r.u * (fw->lqr.K[j][k] - fw->lqr.K[r.i][k])) * e[k];
+            fb = fb > c->lqr_v_max ? c->lqr_v_max : fb < -c->lqr_v_max ? -c->lqr_v_max : fb;
+            v = fb;
+        } else {
+            v = bra_pid_step(&fw->pid, c, s->ref_theta2 - q->th2, dt) +
+                c->pid_kv * (s->ref_omega2 - q->w2);
+        }
         if (c->ff_enable)
             v += s->ref_alpha2;
         s->v = v;

@@ -46,6 +46,7 @@ typedef enum {
     BRA_FAULT_WATCHDOG,    /* frames missing for wd_periods periods while running */
     BRA_FAULT_ESTIMATOR,   /* EKF non-finite, or pot/encoder innovations persistently large */
     BRA_FAULT_OVERCURRENT, /* measured |current| > oc_limit_a for oc_frames frames */
+    BRA_FAULT_CONTROL,     /* ctrl_mode 1: no finite LQR design for the table (at START) */
     BRA_FAULT_NKINDS
 } bra_fault_t;
 
@@ -66,6 +67,7 @@ typedef struct {
     bra_est_t est;
     bra_pid_t pid;
     bra_motor_t motor;
+    bra_lqr_t lqr; /* ctrl_mode 1: gains along the table, designed at START */
     bra_fw_status_t st;
     int start_pending;
     int have_last;
@@ -87,7 +89,8 @@ size_t bra_fw_state_size(void);
 int bra_fw_init(void *st, const bra_config_t *cfg);
 /* Power-up state again (RESET), keeping the configuration and trajectory. */
 void bra_fw_reset(bra_fw_t *fw);
-/* Track another table (n >= 2, t ascending); -1 if it is not usable. */
+/* Track another table (n >= 2, t ascending, at most BRA_LQR_MAX points); -1 if it is not
+ * usable. */
 int bra_fw_set_trajectory(bra_fw_t *fw, const bra_traj_t *traj);
 
 /* One sensor frame -> one actuator frame + one telemetry frame. */

@@ -58,3 +58,18 @@ void bra_shared_traj_catch(const void *st, float out[2])
     out[0] = t->catch_x;
     out[1] = t->catch_y;
 }
+
+/* ctrl_mode 1's gains for the instance's table under configuration c (what START designs):
+ * K row-major [n][4] into out (cap floats); returns n, or -1 (no design, or cap too small). */
+int bra_shared_lqr_gains(const void *st, const bra_config_t *c, float *out, uint32_t cap)
+{
+    bra_lqr_t lqr; /* 8 kB of host stack: a binding helper, not the core */
+    uint32_t k;
+    int j;
+    if (bra_lqr_design(c, ((const bra_fw_t *)st)->traj, &lqr) != 0 || cap < 4u * lqr.n)
+        return -1;
+    for (k = 0; k < lqr.n; k++)
+        for (j = 0; j < 4; j++)
+            out[4u * k + (uint32_t)j] = lqr.K[k][j];
+    return (int)lqr.n;
+}
