@@ -107,17 +107,25 @@ def test_ekf_rates_beat_finite_differences_during_a_swing(lib):
     assert ekf1 < 0.5 * f1 and ekf2 < 0.5 * f2
 
 
-def test_swing_tracks_the_table(lib):
-    """Release, fall, fast-forward and tracking of theta2 on the plant (no line: no catch)."""
-    core, log, tb = run_swing(lib, seconds=2.5)
+@pytest.mark.parametrize("ctrl_mode", [0, 1])
+def test_swing_tracks_the_table(lib, ctrl_mode):
+    """Release, fall, start of the reference and tracking of theta2 on the plant (no line: no
+    catch), with the thesis's law (0) and the LQR on the whole state (1). After the table's
+    end, with no line to catch, the thesis's law holds theta2 and the LQR the whole final
+    pose, which it cannot: only the thesis's is judged there."""
+    core, log, tb = run_swing(lib, seconds=2.5, ctrl_mode=ctrl_mode)
     states = list(log["state"])
     for s in (2, 3, 4, 5):
         assert s in states, f"state {s} never reached: {sorted(set(states))}"
     track = np.flatnonzero(log["state"] == 5)
     err = np.degrees(np.abs(log["ref_theta2"][track] - log["theta2"][track]))
-    print(f"\nswing: TRACK for {len(track) * 0.01:.2f} s, |theta2 - ref| mean {err.mean():.2f} "
-          f"deg, max {err.max():.2f} deg; peak |duty| {np.abs(log['duty']).max():.2f}")
-    assert err.mean() < 5.0
+    during = err[:int(round(tb["t"][-1] / 0.01))]
+    print(f"\nswing (ctrl_mode {ctrl_mode}): TRACK for {len(track) * 0.01:.2f} s, |theta2 - ref| "
+          f"mean {err.mean():.2f} deg, max {err.max():.2f} deg (along the table: mean "
+          f"{during.mean():.2f}, max {during.max():.2f}); peak |duty| {np.abs(log['duty']).max():.2f}")
+    assert during.mean() < 2.0 and during.max() < 5.0
+    if ctrl_mode == 0:
+        assert err.mean() < 5.0
 
 
 def test_pfl_makes_theta2_follow_v_exactly(lib):

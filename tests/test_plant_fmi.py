@@ -9,7 +9,9 @@ import pytest
 
 from bench.plant import Plant
 
-DRIVEN = {"theta1_0": 0.7, "theta2_0": -0.4, "omega2_0": 1.0, "Fs2": 0.4}
+# the duty drives the elbow round: without its stop (an event there turns the last bit of the
+# importers' sub-steps, which differ, into 1e-12 of alpha1)
+DRIVEN = {"theta1_0": 0.7, "theta2_0": -0.4, "omega2_0": 1.0, "Fs2": 0.4, "theta2_max": 1e3}
 COMPARED = ["theta1", "theta2", "omega1", "omega2", "alpha1", "alpha2", "motor_current",
             "motor_torque", "F_parallel", "F_orthogonal", "ee_x", "ee_y", "E_kin", "E_pot",
             "E_elec", "imu1_fx", "imu1_fy", "imu2_fx", "imu2_fy", "gripper_pos", "line_dist"]

@@ -40,12 +40,15 @@ def test_damper_twice_same_record(damper_runs, tmp_path):
 
 
 def test_slow_gripper_fails_the_catch_and_pre_actuation_rescues_it(tmp_path):
-    slow = run_scenario(load_scenario("damper", ["plant.t_close=0.25"]), "sil", tmp_path / "slow",
-                        record=False)
+    # the thesis's law (ctrl_mode 0): the robust one (the default) holds the jaw at the line
+    # after the table's end and catches even so; closing on the IR beam alone
+    thesis = ["firmware.config.ctrl_mode=0"]
+    slow = run_scenario(load_scenario("damper", ["plant.t_close=0.25", "firmware.pre_actuation=false",
+                                                 *thesis]), "sil", tmp_path / "slow", record=False)
     assert not slow.passed and not slow.run_failed
     why = slow.full_reason()
     assert "caught" in why or "no_collision" in why, why
     assert any(w in why.split("plant:")[1] for w in ("miss", "collision")), why
-    rescued = run_scenario(load_scenario("damper", ["plant.t_close=0.25", "firmware.pre_actuation=true"]),
-                           "sil", tmp_path / "pre", record=False)
+    rescued = run_scenario(load_scenario("damper", ["plant.t_close=0.25", "firmware.pre_actuation=true",
+                                                    *thesis]), "sil", tmp_path / "pre", record=False)
     assert rescued.passed, rescued.full_reason()

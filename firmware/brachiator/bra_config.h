@@ -104,7 +104,7 @@ extern "C" {
     X(F, lqr_r, 1e-4f, "s^4/rad^2", "ctrl_mode 1: weight of the feedback theta2'' (v)") \
     X(F, lqr_qf_height, 1e6f, "1/m^2", "ctrl_mode 1: terminal weight of the free gripper's height error at the table's end") \
     X(F, lqr_v_max, 300.0f, "rad/s^2", "ctrl_mode 1: bound on the feedback part of theta2''") \
-    X(I, lqr_ff, 0, "0/1", "ctrl_mode 1: where the reference starts once the fall is seen: 0 the time since the release, 1 the table time of the gripper's height (the thesis's fast-forward)") \
+    X(I, lqr_ff, 0, "0/1", "ctrl_mode 1: fast-forward once the fall is seen to the table time of 0 the gripper's drop since the release, 1 its height (the thesis's)") \
     X(F, dither_amp, 2.5f, "N m", "10 Hz dither torque amplitude (Table 7.2; 0 = off)") \
     X(F, dither_hz, 10.0f, "Hz", "dither frequency") \
     X(I, ncpfl_enable, 0, "0/1", "non-collocated PFL on the gripper height at the end of the swing (eq 7.13-7.17)") \

@@ -254,10 +254,13 @@ static void fsm(bra_fw_t *fw, const brp_sensors_t *in, const bra_q_t *q, float d
         break;
     case BRA_ST_DETECT_FALL:
         if (fw->y_release - fw->st.ee_y > c->fall_threshold_m) {
-            /* ctrl_mode 1: the plan began when the gripper was told to open; the thesis jumps
-             * to the table's point at the measured height */
-            fw->st.t_ref = lqr_mode(c) && c->lqr_ff == 0 ? fw->st.t - fw->t_release
-                                                          : fast_forward(fw, fw->st.ee_y);
+            /* the thesis jumps to the table's point at the measured height; ctrl_mode 1 to
+             * the point as far below the table's start as the robot has fallen since the
+             * release (a start off the plan keeps the plan's start, at rest like the robot) */
+            float y_ff = lqr_mode(c) && c->lqr_ff == 0
+                             ? table_y(fw, 0) - (fw->y_release - fw->st.ee_y)
+                             : fw->st.ee_y;
+            fw->st.t_ref = fast_forward(fw, y_ff);
             enter(fw, BRA_ST_TRACK);
         }
         break;
