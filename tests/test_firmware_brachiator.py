@@ -216,6 +216,39 @@ def follow_table(d: "Driver", t_s: float) -> None:
     d.theta1, d.theta2, d.rates = th1, th2, tuple(rates)
 
 
+def fall_into_track(d: "Driver", limit=100) -> int:
+    """Released: the robot falls along the table until the firmware sees it (TRACK)."""
+    d.until("DETECT_FALL")
+    for k in range(limit):
+        follow_table(d, 0.01 * k)
+        if d.step() == "TRACK":
+            return k
+    raise AssertionError(f"the fall was never seen: {d.core.status()}")
+
+
+def test_motor_stays_off_from_the_release_until_the_fall_is_seen(lib):
+    """Ch. 9: the fall detection exists so that no torque swings the robot before the gripper
+    has let go; the motor is driven from TRACK on, never in RELEASE or DETECT_FALL."""
+    d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, fall_threshold_m=0.02)
+    d.until("WAIT_SWITCH")
+    d.control("START", start_mode=0)
+    d.until("RELEASE")
+    seen = [(STATES[d.tel["fsm_state"]], d.act["motor_enable"], d.act["motor_duty"])]
+    for _ in range(20):  # still held (friction): the fall is not seen
+        d.step()
+        seen.append((STATES[d.tel["fsm_state"]], d.act["motor_enable"], d.act["motor_duty"]))
+    assert {s for s, _, _ in seen} == {"RELEASE", "DETECT_FALL"}
+    assert all(on == 0 and duty == 0.0 for _, on, duty in seen), seen
+    k = 0
+    for k in range(60):
+        follow_table(d, 0.01 * k)
+        state = d.step()
+        if state == "TRACK":
+            break
+        assert d.act["motor_enable"] == 0 and d.act["motor_duty"] == 0.0, (state, d.act)
+    assert state == "TRACK" and d.act["motor_enable"] == 1
+
+
 def start_pose_driver(lib, **cfg):
     th1, th2 = _table_pose(0.0)
     return Driver(core_of(lib, dither_amp=0.0, **cfg), th1, th2)
@@ -257,10 +290,10 @@ def test_brachiation_sequence_every_transition(lib):
     assert d.act["motor_enable"] == 0 and d.act["gripper_cmd"] == 1.0
     k_release = d.until("RELEASE")
     assert (k_release - k_delay) * 0.01 == pytest.approx(0.5, abs=0.011)
-    assert d.act["gripper_cmd"] == 0.0 and d.act["motor_enable"] == 1
+    assert d.act["gripper_cmd"] == 0.0 and d.act["motor_enable"] == 0  # no torque until it falls
     assert d.step() == "DETECT_FALL"
     for _ in range(30):  # held by friction: no fall, the reference waits at the table start
-        assert d.step() == "DETECT_FALL"
+        assert d.step() == "DETECT_FALL" and d.act["motor_enable"] == 0
     assert d.core.status()["t_ref"] == 0.0
     # released late (friction): the robot falls along the table 0.3 s after the release
     k = 0
@@ -268,6 +301,7 @@ def test_brachiation_sequence_every_transition(lib):
         follow_table(d, 0.01 * k)
         if d.step() == "TRACK":
             break
+    assert d.act["motor_enable"] == 1, "the fall is seen: the motor takes over"
     t_fall, t_ref = 0.01 * k, d.core.status()["t_ref"]
     assert 0.06 < t_fall < 0.4 and abs(t_ref - t_fall) < 0.03, \
         f"fall seen at table time {t_fall:.2f} s, reference fast-forwarded to {t_ref:.3f} s"
@@ -306,6 +340,39 @@ def test_pre_actuation_closes_before_the_ir_edge(lib):
     assert st["ee_vy"] > 0 and 0.0 < (0.05 - st["ee_y"]) / st["ee_vy"] < 0.133 + 0.02
 
 
+def _close_time(lib, aim):
+    """Table time at which pre-actuation closes the gripper, following the table exactly."""
+    d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, preact_enable=1,
+                          preact_lead_s=0.133, ir_arm_s=0.5, preact_aim_m=aim,
+                          preact_window_m=0.6)  # open early enough for both aims
+    d.until("WAIT_SWITCH")
+    d.control("START", start_mode=0)
+    d.until("DETECT_FALL")
+    for k in range(150):
+        follow_table(d, 0.01 * k)
+        if d.step() == "CATCH":
+            return d.core.status()["t_ref"]
+    raise AssertionError("never closed")
+
+
+def test_pre_actuation_aims_below_the_line(lib):
+    """preact_aim_m: the close comes when the table's time left to the point that far below the
+    line drops under the lead, so the jaw meets the conductor there, not at the axis."""
+    tb = _table()
+    y = -(P["l1"] * np.cos(tb["theta1"]) + P["l2"] * np.cos(tb["theta1"] + tb["theta2"]))
+    catch_y = tb["catch"][1]
+
+    def t_below(aim):  # the table's last crossing of catch_y - aim on the way up
+        i = np.flatnonzero(y <= catch_y - aim)[-1]
+        return float(np.interp(catch_y - aim, y[i:i + 2], tb["t"][i:i + 2]))
+
+    t0, t30 = _close_time(lib, 0.0), _close_time(lib, 0.03)
+    for aim, t in ((0.0, t0), (0.03, t30)):
+        # the first frame (10 ms) at which the time left is below the lead
+        assert t_below(aim) - 0.133 - 0.001 <= t <= t_below(aim) - 0.133 + 0.011, (aim, t)
+    assert t0 - t30 > 0.02  # 30 mm below the line is reached that much earlier on the table
+
+
 def test_fault_no_catch_by_the_deadline(lib):
     d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, catch_deadline_s=0.8)
     d.until("WAIT_SWITCH")
@@ -322,10 +389,10 @@ def test_watchdog_turns_the_motor_off(lib, gap):
     d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, wd_periods=5)
     d.until("WAIT_SWITCH")
     d.control("START", start_mode=0)
-    d.until("DETECT_FALL")
+    fall_into_track(d)
     assert d.act["motor_enable"] == 1
     d.step(seq_skip=4) if gap == "seq" else d.step(time_skip_us=40000)  # 4 missing: tolerated
-    assert STATES[d.tel["fsm_state"]] == "DETECT_FALL" and d.act["motor_enable"] == 1
+    assert STATES[d.tel["fsm_state"]] == "TRACK" and d.act["motor_enable"] == 1
     d.step(seq_skip=6) if gap == "seq" else d.step(time_skip_us=60000)
     assert STATES[d.tel["fsm_state"]] == "FAULT" and d.act["motor_enable"] == 0
     assert d.act["motor_duty"] == 0.0 and d.core.status()["fault_name"] == "watchdog"
@@ -363,10 +430,10 @@ def test_fault_overcurrent(lib):
     d = start_pose_driver(lib, init_frames=2, op_delay_s=0.0, oc_frames=5, oc_limit_a=14.5)
     d.until("WAIT_SWITCH")
     d.control("START", start_mode=0)
-    d.until("DETECT_FALL")
+    fall_into_track(d)
     d.current_adc = 4095  # +15 A, the monitor's ceiling
     states = [d.step() for _ in range(6)]
-    assert states[:4] == ["DETECT_FALL"] * 4 and states[4] == "FAULT"
+    assert states[:4] == ["TRACK"] * 4 and states[4] == "FAULT"
     assert d.core.status()["fault_name"] == "overcurrent" and d.act["motor_enable"] == 0
 
 
