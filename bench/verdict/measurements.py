@@ -72,6 +72,10 @@ class MeasuredValue:
     value: Any
     passed: bool
     note: str = ""
+    # signed distance to the nearest limit in the measurement's unit: >= 0 inside, < 0 outside;
+    # -inf when there is no value. `equals`: 0 when it holds; else -1 for a true/false or named
+    # value (it has no distance), -|value - target| for a number.
+    margin: float = math.nan
 
     def to_json(self) -> dict:
         m = self.measurement
@@ -79,7 +83,8 @@ class MeasuredValue:
         if isinstance(v, float) and not math.isfinite(v):
             v = None
         return {"name": m.name, "value": v, "unit": m.unit, "low": m.low, "high": m.high,
-                "equals": m.equals, "passed": self.passed, "from": m.source, "note": self.note}
+                "equals": m.equals, "passed": self.passed, "from": m.source, "note": self.note,
+                "margin": self.margin if math.isfinite(self.margin) else None}
 
 
 def _err(where: str, msg: str) -> MeasurementError:
@@ -234,6 +239,28 @@ def resolve_equals(m: Measurement, source: ChannelSource):
     return float(eq), {}
 
 
+def limit_margin(m: Measurement, value: float) -> float:
+    """Signed distance from `value` to the nearest of m's low/high limits (positive inside)."""
+    if not math.isfinite(value):
+        return -math.inf
+    sides = [value - m.low] if m.low is not None else []
+    if m.high is not None:
+        sides.append(m.high - value)
+    return min(sides)
+
+
+def equals_margin(m: Measurement, ok: bool, raw, want: float) -> float:
+    """0 when m's `equals` holds; -1 for a true/false or named value that does not (it has no
+    distance), -|raw - want| for a number."""
+    if ok:
+        return 0.0
+    if raw is None or not math.isfinite(float(raw)):
+        return -math.inf
+    if isinstance(m.equals, (bool, str)):
+        return -1.0
+    return -abs(float(raw) - want)
+
+
 def evaluate(measurements: list[Measurement], source: ChannelSource) -> list[MeasuredValue]:
     out = []
     for i, m in enumerate(measurements):
@@ -247,12 +274,13 @@ def evaluate(measurements: list[Measurement], source: ChannelSource) -> list[Mea
             if isinstance(m.equals, bool) and math.isfinite(float(raw)):
                 shown = bool(raw > 0.5)
                 ok = shown == m.equals
-            out.append(MeasuredValue(m, shown, bool(ok)))
+            out.append(MeasuredValue(m, shown, bool(ok), margin=equals_margin(m, bool(ok), raw, want)))
             continue
         value = float(raw) * _unit_factor(m, result_unit(m, source), where)
         if not math.isfinite(value):
-            out.append(MeasuredValue(m, value, False, "no value (the event never happened)"))
+            out.append(MeasuredValue(m, value, False, "no value (the event never happened)",
+                                     margin=-math.inf))
             continue
         ok = (m.low is None or value >= m.low) and (m.high is None or value <= m.high)
-        out.append(MeasuredValue(m, value, ok))
+        out.append(MeasuredValue(m, value, ok, margin=limit_margin(m, value)))
     return out

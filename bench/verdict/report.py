@@ -60,6 +60,11 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _margin(m: MeasuredValue) -> str:
+    """The margin with its sign, so a pass by a hair reads as one (+0.1); -inf: no value."""
+    return "n/a" if math.isnan(m.margin) else f"{m.margin:+.4g}"
+
+
 def junit_text(verdicts: list[Verdict], suite_name: str = "bench") -> str:
     root = ET.Element("testsuites", name=suite_name)
     for v in verdicts:
@@ -78,8 +83,10 @@ def junit_text(verdicts: list[Verdict], suite_name: str = "bench") -> str:
             ET.SubElement(case, "failure", message=v.full_reason()).text = v.full_reason()
         for m in cases:
             case = ET.SubElement(suite, "testcase", classname=v.scenario, name=m.measurement.name)
+            ET.SubElement(ET.SubElement(case, "properties"), "property", name="margin",
+                          value=_margin(m))
             text = (f"{m.measurement.source} = {_fmt(m.value)} {m.measurement.unit} "
-                    f"(limits {m.measurement.limits_text()})")
+                    f"(limits {m.measurement.limits_text()}, margin {_margin(m)})")
             if not m.passed:
                 ET.SubElement(case, "failure", message=text).text = m.note or text
             else:
@@ -101,8 +108,8 @@ def summary_lines(v: Verdict, out_dir: Path | None = None) -> list[str]:
     for m in v.measurements:
         mark = "pass" if m.passed else "FAIL"
         lines.append(f"  {mark}  {m.measurement.name:<{width}}  {_fmt(m.value):>10} "
-                     f"{m.measurement.unit:<5} {m.measurement.limits_text()}"
-                     + (f"  ({m.note})" if m.note else ""))
+                     f"{m.measurement.unit:<5} {m.measurement.limits_text():<16} margin "
+                     f"{_margin(m):>9}" + (f"  ({m.note})" if m.note else ""))
     lines.append(("PASSED" if v.passed else "FAILED") + f": {v.full_reason()}")
     if out_dir is not None:
         lines.append(f"run folder: {out_dir}")
