@@ -39,11 +39,11 @@ def first_order_step(tau=0.1, amp=0.2, t_step=0.5):
 def test_step_metrics_on_a_known_response():
     t, y = first_order_step()
     src = Source(t, {"plant.theta2": y}, {"plant.theta2": "rad"})
-    ms = [parse_measurement({"name": "tc", "from": "time_constant(plant.theta2, 0.5)", "unit": "ms",
+    ms = [parse_measurement({"name": "tc", "from": "time_constant(plant.theta2, 0.5, 0.2)", "unit": "ms",
                              "low": 95, "high": 105}),
-          parse_measurement({"name": "rise", "from": "rise_time(plant.theta2, 0.5)", "unit": "s",
+          parse_measurement({"name": "rise", "from": "rise_time(plant.theta2, 0.5, 0.2)", "unit": "s",
                              "low": 0.21, "high": 0.23}),  # ln(9) tau = 0.2197
-          parse_measurement({"name": "os", "from": "overshoot(plant.theta2, 0.5)", "unit": "%",
+          parse_measurement({"name": "os", "from": "overshoot(plant.theta2, 0.5, 0.2)", "unit": "%",
                              "high": 0.01}),
           parse_measurement({"name": "err", "from": "settled_error(plant.theta2, 0.2)", "unit": "deg",
                              "high": 0.01})]
@@ -97,7 +97,7 @@ def test_equals_state_name():
     ({"name": "a", "from": "max plant.x", "high": 1}, "neither"),
     ({"name": "a", "from": "max(plant.x, abc)", "high": 1}, "not a number"),
     ({"name": "a", "form": "max(plant.x)", "high": 1}, "did you mean 'from'"),
-    ({"name": "a", "from": "rise_time(plant.x, 1, 2)", "high": 1}, "takes a channel"),
+    ({"name": "a", "from": "rise_time(plant.x, 1, 2, 3)", "high": 1}, "takes a channel"),
 ])
 def test_bad_declarations(table, match):
     with pytest.raises(MeasurementError, match=match):

@@ -176,7 +176,12 @@ class Scenario:
 
     @property
     def firmware(self) -> dict[str, Any]:
-        return copy.deepcopy(self.values["firmware"])
+        """[firmware], with the set-point the scenario requires as the firmware's command unless
+        `config` commands another (the one source of both; docs/scenarios.md)."""
+        out = copy.deepcopy(self.values["firmware"])
+        if "set_point" in out:
+            out["config"].setdefault("pos_theta2_ref", out["set_point"])
+        return out
 
     @property
     def measurements(self) -> list:

@@ -76,6 +76,18 @@ def plant_value_error(name: str, value) -> str | None:
     return None
 
 
+def plant_rule_error(values: dict) -> tuple[str, str] | None:
+    """(parameter, why) when accepted values could never act together, or None: a setting that is
+    accepted must act. Elbow stiction (Fs2 > 0; 0 = off) on a locked elbow, which never slips."""
+    def value(name):  # as given, else the FMU's default
+        return values[name] if name in values else _plant_table().get(name, {}).get("start")
+
+    if value("elbow_locked") and (value("Fs2") or 0.0) > 0.0:
+        return "Fs2", (f"elbow stiction {value('Fs2'):g} N.m cannot act while elbow_locked = true "
+                       f"(the locked elbow never slips): give Fs2 = 0 or unlock the elbow")
+    return None
+
+
 def _known_parameters(ctx, path) -> frozenset[str]:
     from bench.plant import FmuNotFoundError
     from bench.plant_params import known_parameters
@@ -112,6 +124,16 @@ class PlantSection(TableSection):
         return " (a plant parameter by its FMU name, or params_file / step)"
 
     def finish(self, out, ctx):
+        merged = self._merge_file(out, ctx)
+        if (rule := plant_rule_error(merged)):
+            name, reason = rule
+            # blame a key of this table, the one a --set changed first
+            given = sorted((k for k in (name, "elbow_locked") if k in out),
+                           key=lambda k: not ctx.overridden((self.name, k)))
+            raise ctx.error((self.name, given[0] if given else "params_file"), reason)
+        return merged
+
+    def _merge_file(self, out, ctx):
         file = out.pop("params_file", None)
         if file is None:
             return out
@@ -342,10 +364,22 @@ TRANSPORT = register_section(TransportSection("transport", "the medium to the fi
 
 FIRMWARE_MODES = ("brachiate", "position", "idle")
 
-FIRMWARE = register_section(TableSection("firmware", "the firmware under test and its settings", (
+class FirmwareSection(TableSection):
+    def finish(self, out, ctx):
+        if "set_point" in out and out["mode"] != "position":  # it would do nothing: refused
+            raise ctx.error((self.name, "set_point"), f"only position mode has a set-point "
+                                                      f"(mode is {out['mode']})")
+        return out
+
+
+FIRMWARE = register_section(FirmwareSection("firmware", "the firmware under test and its settings", (
     Key("mode", "string", "brachiate", choices=FIRMWARE_MODES,
-        doc="brachiate (the Fig 9.3 sequence), position (hold θ2 at `config.pos_theta2_ref`), "
+        doc="brachiate (the Fig 9.3 sequence), position (hold θ2 at `set_point`), "
             "idle (motor off)"),
+    Key("set_point", "number", unit="rad",
+        doc="position mode: the θ2 set-point the scenario requires (a measurement names it: "
+            "`firmware.set_point`); the firmware is commanded it as `pos_theta2_ref` unless "
+            "`config` gives that (a set-up that commands something else)"),
     Key("gains", "numbers", {}, doc="PID gains by name: kp, ki, kd, tf, gain (the core's pid_* "
                                    "fields, docs/firmware.md)"),
     Key("pre_actuation", "bool", False,
@@ -403,7 +437,7 @@ class MeasurementsSection(ArraySection):
                 raise ctx.error((self.name, i), "must be a table")
             self.resolve_item(i, table, ctx)  # declared keys: names, types, finite values
             try:
-                m = parse_measurement(table, f"{self.name}[{i}]")
+                m = parse_measurement(table, f"{self.name}[{i}]", ctx.resolved)
             except ValueError as exc:  # MeasurementError (a UserInputError)
                 found = _MEASUREMENT_MSG.match(str(exc))
                 if not found:

@@ -17,6 +17,8 @@ _REF_TEXT = r"[A-Za-z_]\w*\.[A-Za-z_]\w*"
 _CALL = re.compile(r"^\s*([a-z_]+)\s*\(\s*(%s)\s*((?:,\s*[^,()]+\s*)*)\)\s*$" % _REF_TEXT)
 _IS_REF = re.compile(_REF_TEXT)
 _REF = re.compile(r"^\s*([A-Za-z_][\w]*\.[A-Za-z_][\w]*)\s*$")
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+_VALUE_NAME = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)+")   # a scenario value: section.key
 
 # Display units a measurement may use instead of its metric's SI unit: (SI, display) -> factor.
 UNIT_FACTORS = {
@@ -91,7 +93,9 @@ def _err(where: str, msg: str) -> MeasurementError:
     return MeasurementError(f"{where}: {msg}")
 
 
-def parse_source(text: str, where: str) -> tuple[str | None, str, tuple]:
+def parse_source(text: str, where: str, values: dict | None = None) -> tuple[str | None, str, tuple]:
+    """(metric or None, channel ref(s), numeric arguments); `values`: the scenario's resolved
+    sections, which a numeric argument may name (`settled_error(plant.theta2, firmware.set_point)`)."""
     m = _CALL.match(text)
     if m:
         fn, ref, rest = m.group(1), m.group(2), m.group(3)
@@ -99,7 +103,6 @@ def parse_source(text: str, where: str) -> tuple[str | None, str, tuple]:
             close = difflib.get_close_matches(fn, METRICS, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise _err(where, f"unknown function {fn!r}{hint}; known: {', '.join(METRICS)}")
-        args = []
         parts = [x.strip() for x in rest.split(",") if x.strip()]
         n_ch = METRICS[fn].channels
         refs = [ref]
@@ -108,15 +111,13 @@ def parse_source(text: str, where: str) -> tuple[str | None, str, tuple]:
         if len(refs) != n_ch:
             raise _err(where, f"{fn}() takes {n_ch} channels (group.signal), got {len(refs)}")
         ref = ",".join(refs)
-        for a in parts:
-            try:
-                args.append(float(a) if re.fullmatch(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", a)
-                            else _raise())
-            except ValueError:
-                raise _err(where, f"argument {a!r} of {fn}() is not a number") from None
+        args = [_argument(a, fn, values, where) for a in parts]
         lo, hi = METRICS[fn].n_numbers
         if not lo <= len(args) <= hi:
-            raise _err(where, f"{fn}() takes a channel and {lo}..{hi} number(s), got {len(args)}")
+            count = f"{lo}" if lo == hi else f"{lo}..{hi}"
+            names = f" ({METRICS[fn].numbers})" if METRICS[fn].numbers else ""
+            raise _err(where, f"{fn}() takes a channel and {count} number(s){names}, "
+                              f"got {len(args)}")
         return fn, ref, tuple(args)
     m = _REF.match(text)
     if m:
@@ -125,11 +126,36 @@ def parse_source(text: str, where: str) -> tuple[str | None, str, tuple]:
                       f"(e.g. 'max(plant.F_orthogonal)', 'answers.missing')")
 
 
-def _raise():
-    raise ValueError
+def _argument(text: str, fn: str, values: dict | None, where: str) -> float:
+    """A number, or a scenario value by its dotted name: a measurement compares with the value the
+    scenario declares (firmware.set_point) instead of repeating it as a literal."""
+    if _NUMBER.fullmatch(text):
+        return float(text)
+    if not _VALUE_NAME.fullmatch(text):
+        raise _err(where, f"argument {text!r} of {fn}() is not a number or a scenario value "
+                          f"(section.key, e.g. firmware.set_point)")
+    if values is None:
+        raise _err(where, f"argument {text} of {fn}() names a scenario value: only a scenario "
+                          f"file gives it")
+    return scenario_value(values, text, where)
 
 
-def parse_measurement(table: dict, where: str = "measurements[0]") -> Measurement:
+def scenario_value(values: dict, name: str, where: str) -> float:
+    """The number `section.key[.key]` of a resolved scenario (SI, as the scenario holds it)."""
+    node = values
+    for part in name.split("."):
+        if not isinstance(node, dict) or part not in node:
+            raise _err(where, f"{name} is not set in this scenario (a measurement can name only a "
+                              f"number the scenario gives)")
+        node = node[part]
+    if isinstance(node, bool) or not isinstance(node, (int, float)) or not math.isfinite(node):
+        raise _err(where, f"{name} is {node!r}, not a number")
+    return float(node)
+
+
+def parse_measurement(table: dict, where: str = "measurements[0]",
+                      values: dict | None = None) -> Measurement:
+    """A checked Measurement; `values`: the scenario's resolved sections its arguments may name."""
     if not isinstance(table, dict):
         raise _err(where, "must be a table with name, from, unit and limits")
     unknown = [k for k in table if k not in KEYS]
@@ -158,7 +184,7 @@ def parse_measurement(table: dict, where: str = "measurements[0]") -> Measuremen
         raise _err(where, "needs limits: low and/or high, or equals")
     if "low" in limits and "high" in limits and limits["low"] > limits["high"]:
         raise _err(f"{where}.low", f"low {limits['low']:g} is above high {limits['high']:g}")
-    fn, ref, args = parse_source(table["from"], f"{where}.from")
+    fn, ref, args = parse_source(table["from"], f"{where}.from", values)
     return Measurement(table["name"], table["from"], unit, limits.get("low"), limits.get("high"),
                        equals, table.get("description", ""), fn, ref, args)
 

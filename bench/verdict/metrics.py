@@ -33,6 +33,7 @@ class Metric:
     unit: Callable[[str], str]      # result unit from the (first) channel's unit
     doc: str
     channels: int = 1               # 2: fn(t, a, b_on_t, *numbers), b interpolated onto a's times
+    numbers: str = ""               # what the numeric arguments are, for the error message
 
 
 def _same(u: str) -> str:
@@ -91,11 +92,12 @@ def _last_gap(t, v, t0=None, t1=None):
     return float(t[r] - t[falls[-1]]) if len(falls) else math.nan
 
 
-def _step_response(t, v, t_step):
-    """(times from t_step on, the response as a fraction of the step) or None.
+def _step_response(t, v, t_step, target):
+    """(times from t_step on, the response as a fraction of the commanded step) or None.
 
-    The step goes from the last value before t_step (or the first after it) to the mean of the
-    last 10 % of the run; a step too small to normalise gives None.
+    The step goes from the last value before t_step (or the first after it) to `target`, the
+    value commanded: a response that stops short is a fraction below 1, not a complete step.
+    A step too small to normalise gives None.
     """
     t = np.asarray(t, dtype=float)
     v = np.asarray(v, dtype=float)
@@ -105,10 +107,9 @@ def _step_response(t, v, t_step):
     if len(va) < 10:
         return None
     start = float(before[-1]) if len(before) else float(va[0])
-    final = float(np.mean(va[-max(1, len(va) // 10):]))
-    if abs(final - start) < 1e-12:
+    if abs(target - start) < 1e-12:
         return None
-    return ta, (va - start) / (final - start)
+    return ta, (va - start) / (target - start)
 
 
 def _first_reaching(ta, frac, level):
@@ -116,21 +117,21 @@ def _first_reaching(ta, frac, level):
     return float(ta[hit[0]]) if len(hit) else math.nan
 
 
-def _rise_time(t, v, t_step=0.0):
-    """10-90 % rise time of a step response that starts at t_step (s)."""
-    r = _step_response(t, v, t_step)
+def _rise_time(t, v, t_step, target):
+    """10-90 % rise time of the step to `target` at t_step (s); nan if it never reaches 90 %."""
+    r = _step_response(t, v, t_step, target)
     return math.nan if r is None else _first_reaching(*r, 0.9) - _first_reaching(*r, 0.1)
 
 
-def _overshoot(t, v, t_step=0.0):
-    """Peak overshoot past the final value, as a fraction of the step (0.1 = 10 %)."""
-    r = _step_response(t, v, t_step)
+def _overshoot(t, v, t_step, target):
+    """Peak overshoot past `target`, as a fraction of the step (0.1 = 10 %)."""
+    r = _step_response(t, v, t_step, target)
     return math.nan if r is None else float(max(0.0, np.max(r[1]) - 1.0))
 
 
-def _time_constant(t, v, t_step=0.0):
-    """Time from the step to 63.2 % of the final change (s)."""
-    r = _step_response(t, v, t_step)
+def _time_constant(t, v, t_step, target):
+    """Time from the step to 63.2 % of the step to `target` (s); nan if it never gets there."""
+    r = _step_response(t, v, t_step, target)
     return math.nan if r is None else _first_reaching(*r, 1 - math.exp(-1)) - t_step
 
 
@@ -181,9 +182,14 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
     Metric("last_rise", _last_rise, (0, 2), _seconds, "bench time of the last false->true change"),
     Metric("last_gap", _last_gap, (0, 2), _seconds,
            "duration of the last false stretch that ended true (release to catch)"),
-    Metric("rise_time", _rise_time, (0, 1), _seconds, "10-90 % rise time of a step at t_step"),
-    Metric("time_constant", _time_constant, (0, 1), _seconds, "time to 63 % of a step at t_step"),
-    Metric("overshoot", _overshoot, (0, 1), _none, "overshoot of a step at t_step, fraction of the step"),
-    Metric("settled_error", _settled_error, (1, 2), _same, "|final mean - target| [after t0]"),
+    Metric("rise_time", _rise_time, (2, 2), _seconds,
+           "10-90 % rise time of the step to target at t_step", numbers="t_step, target"),
+    Metric("time_constant", _time_constant, (2, 2), _seconds,
+           "time to 63 % of the step to target at t_step", numbers="t_step, target"),
+    Metric("overshoot", _overshoot, (2, 2), _none,
+           "overshoot past target of the step at t_step, fraction of the step",
+           numbers="t_step, target"),
+    Metric("settled_error", _settled_error, (1, 2), _same, "|final mean - target| [after t0]",
+           numbers="target[, t0]"),
     Metric("oscillation", _oscillation, (0, 2), _same, "mean half peak-to-peak amplitude [t0..t1]"),
 )}
