@@ -1,6 +1,11 @@
 """Every built-in scenario passes with the reference firmware (sil), and the damper at the
 process and zenoh rungs with the same record; the catch depends on the gripper's closing time."""
 
+import functools
+import shutil
+import tempfile
+from pathlib import Path
+
 import pytest
 
 from bench.loop.runner import run_scenario
@@ -9,14 +14,25 @@ from bench.scenario.builtin import builtin_scenarios, load_scenario
 NAMES = builtin_scenarios()
 
 
+@functools.cache
+def shipped(name: str):
+    """The shipped scenario's verdict at sil, run once per session (tests/test_scenarios_broken.py
+    relies on it too: a broken set-up's failure means something only beside a shipped pass)."""
+    folder = Path(tempfile.mkdtemp(prefix=f"shipped-{name}-"))
+    try:
+        return run_scenario(load_scenario(name), "sil", folder, record=False)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def test_the_issue_s_scenarios_are_built_in():
     assert set(NAMES) >= {"damper", "position-step-10", "position-step-20", "position-step-40",
                           "dither-2", "dither-2.5", "dither-3", "free-release"}
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_builtin_scenario_passes_at_sil(name, tmp_path):
-    v = run_scenario(load_scenario(name), "sil", tmp_path / name, record=False)
+def test_builtin_scenario_passes_at_sil(name):
+    v = shipped(name)
     assert v.passed, (v.full_reason(), [m.to_json() for m in v.measurements])
 
 
