@@ -36,6 +36,33 @@ def test_builtin_scenario_passes_at_sil(name):
     assert v.passed, (v.full_reason(), [m.to_json() for m in v.measurements])
 
 
+def _shown(value, unit: str) -> str:
+    """A figure as docs/scenarios.md's results table shows it (3 significant digits)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:.3g}" + (f" {unit}" if unit else "")
+    return str(value)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_doc_s_results_are_the_run_s(name):
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    table = text.split("<!-- results:", 1)[1].split("<!-- end of results -->", 1)[0]
+    rows = {}
+    for line in table.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and cells[0] == f"`{name}`":
+            rows[cells[1].strip("`")] = cells
+    v = shipped(name)
+    assert sorted(rows) == sorted(m.measurement.name for m in v.measurements), name
+    for m in v.measurements:
+        unit = m.measurement.unit
+        margin = "0" if m.margin == 0 else f"{m.margin:+.3g}" + (f" {unit}" if unit else "")
+        assert rows[m.measurement.name][2] == _shown(m.value, unit), (m.measurement.name, m.value)
+        assert rows[m.measurement.name][5] == margin, (m.measurement.name, m.margin)
+
+
 @pytest.fixture(scope="module")
 def damper_runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("damper")
