@@ -109,7 +109,8 @@ def summary_lines(v: Verdict, out_dir: Path | None = None) -> list[str]:
         mark = "pass" if m.passed else "FAIL"
         lines.append(f"  {mark}  {m.measurement.name:<{width}}  {_fmt(m.value):>10} "
                      f"{m.measurement.unit:<5} {m.measurement.limits_text():<16} margin "
-                     f"{_margin(m):>9}" + (f"  ({m.note})" if m.note else ""))
+                     f"{_margin(m):>9} {m.measurement.unit}".rstrip()
+                     + (f"  ({m.note})" if m.note else ""))
     lines.append(("PASSED" if v.passed else "FAILED") + f": {v.full_reason()}")
     if out_dir is not None:
         lines.append(f"run folder: {out_dir}")
