@@ -365,6 +365,9 @@ TRANSPORT = register_section(TransportSection("transport", "the medium to the fi
 FIRMWARE_MODES = ("brachiate", "position", "idle")
 
 class FirmwareSection(TableSection):
+    """Declared keys; `set_point` is the one source of position mode's set-point (the command
+    through Scenario.firmware, the requirement through measurements that name it)."""
+
     def finish(self, out, ctx):
         if "set_point" in out and out["mode"] != "position":  # it would do nothing: refused
             raise ctx.error((self.name, "set_point"), f"only position mode has a set-point "
