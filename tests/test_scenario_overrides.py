@@ -94,6 +94,7 @@ OVERRIDE_MISTAKES = [
                                  "[[measurements]]; did you mean high?"),
     ("start.theta1_deg=1e9", "--set start.theta1_deg: must be <= 1000 rad"),
     ("transport.name=seriall", "--set transport.name: must be one of"),
+    ("loop.rung=zzz", "--set loop.rung: 'zzz': unknown rung; rungs are: sil"),  # not --firmware
     ("duration=3", "--set 'duration=3': expected SECTION.KEY=VALUE"),
     ("plant.t_close", "--set 'plant.t_close': expected SECTION.KEY=VALUE"),
 ]
@@ -124,6 +125,27 @@ def test_params_file_given_with_set_is_relative_to_the_cwd(base, tmp_path, monke
     assert scn.plant_parameters["t_close"] == 0.2  # the file's explicit key still wins
     with pytest.raises(ScenarioError, match=r"^--set plant.params_file: .*no such parameter"):
         base.with_overrides(["plant.params_file=nope.toml"])
+
+
+def test_a_set_value_replaces_the_files_before_the_file_is_checked(tmp_path):
+    """`--set plant.t_close=0.25` over a file's bad t_close is what the run uses: file, --set and
+    --faults are resolved once, so the file's value is never checked on its own (and an error
+    names the source that holds the value the run would use)."""
+    import argparse
+
+    from bench.scenario import scenario_from_args
+    from bench.scenario.builtin import load_scenario
+
+    path = tmp_path / "s.toml"
+    path.write_text("[plant]\nt_close = -1\nparams_file = 'missing.toml'\n")
+    good = tmp_path / "p.toml"
+    good.write_text("[parameters]\nFc1 = 0.2\n")
+    items = ["plant.t_close=0.25", f"plant.params_file={good}"]
+    args = argparse.Namespace(set=items, faults=[])
+    for scn in (scenario_from_args(path, args), load_scenario(str(path), items)):
+        assert scn.plant_parameters["t_close"] == 0.25 and scn.plant_parameters["Fc1"] == 0.2
+    with pytest.raises(ScenarioError, match=r"^--set plant.t_close: must be > 0 s, got -2"):
+        scenario_from_args(path, argparse.Namespace(set=["plant.t_close=-2"], faults=[]))
 
 
 def test_faults_from_another_file_are_appended(base, tmp_path):
@@ -195,3 +217,11 @@ def test_a_registered_section_is_read_checked_and_written(tmp_path):
             register_section(TableSection("rungs", "again"))
     finally:
         SECTIONS.pop("rungs")
+
+
+def test_a_faults_file_that_is_not_an_array_names_its_file_and_line(base, tmp_path):
+    extra = tmp_path / "link.toml"
+    extra.write_text("# no tables\n\nfaults = 3\n")
+    with pytest.raises(ScenarioError) as info:
+        base.add_faults_from(extra)
+    assert str(info.value) == f"{extra}:3: faults: must be an array of tables ([[faults]])"

@@ -9,9 +9,9 @@ import copy
 import math
 import re
 from dataclasses import fields, is_dataclass
-from functools import cache
 from pathlib import Path
 
+from bench.plant_params import is_boolean, plant_value_error
 from bench.scenario.errors import ScenarioError, suggest
 from bench.scenario.schema import (REQUIRED, ArraySection, Key, TableSection,
                                    register_section)
@@ -46,44 +46,16 @@ POSE_PARAMETERS = {"theta1_0": "theta1", "theta2_0": "theta2",
                    "omega1_0": "omega1", "omega2_0": "omega2"}
 
 
-@cache
-def _plant_table() -> dict[str, dict]:
-    """Type and accepted bounds of each plant parameter (plant_fmu/variables.py, their one source)."""
-    try:
-        from plant_fmu.variables import rows
-    except ImportError:  # an installed bench without the FMU sources: the FMU still checks
-        return {}
-    return {r["name"]: r for r in rows() if r["causality"] == "parameter"}
-
-
-def plant_value_error(name: str, value) -> str | None:
-    """Why `value` is not a value the plant accepts for parameter `name`, or None."""
-    row = _plant_table().get(name)
-    if row is not None and row["type"] == "Boolean":
-        return None if isinstance(value, bool) else f"must be true or false, got {value!r}"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f"must be a number, got {value!r}"
-    if not math.isfinite(value):
-        return f"must be a finite number, got {value!r}"
-    bounds = row and row["bounds"]
-    if bounds:
-        lo, hi, flags = bounds
-        unit = f" {row['unit']}" if row.get("unit") not in (None, "1") else ""
-        if value < lo or ("l" in flags and value == lo):
-            return f"must be {'>' if 'l' in flags else '>='} {lo:g}{unit}, got {value!r}"
-        if value > hi or ("h" in flags and value == hi):
-            return f"must be {'<' if 'h' in flags else '<='} {hi:g}{unit}, got {value!r}"
-    return None
-
-
 def plant_rule_error(values: dict) -> tuple[str, str] | None:
     """(parameter, why) when accepted values could never act together, or None: a setting that is
     accepted must act. Elbow stiction (Fs2 > 0; 0 = off) on a locked elbow, which never slips."""
-    def value(name):  # as given, else the FMU's default
-        return values[name] if name in values else _plant_table().get(name, {}).get("start")
+    if "elbow_locked" not in values and "Fs2" not in values:
+        return None
+    from bench.plant import parameter_defaults  # the FMU's, which a given name was checked against
 
-    if value("elbow_locked") and (value("Fs2") or 0.0) > 0.0:
-        return "Fs2", (f"elbow stiction {value('Fs2'):g} N.m cannot act while elbow_locked = true "
+    given = {**parameter_defaults(), **values}
+    if given["elbow_locked"] and given["Fs2"] > 0.0:
+        return "Fs2", (f"elbow stiction {given['Fs2']:g} N.m cannot act while elbow_locked = true "
                        f"(the locked elbow never slips): give Fs2 = 0 or unlock the elbow")
     return None
 
@@ -142,17 +114,15 @@ class PlantSection(TableSection):
         resolved = (base / Path(file).expanduser()).resolve()
         from bench.plant import FmuNotFoundError
         from bench.plant_params import ParameterFileError, load
+        from bench.textfiles import InputFileError
 
         try:
             loaded = load(resolved)
-        except (ParameterFileError, FmuNotFoundError) as exc:
+        except (ParameterFileError, InputFileError, FmuNotFoundError) as exc:
             raise ctx.error(path, str(exc)) from None
-        for name, value in loaded.items():
-            row = _plant_table().get(name)
-            if row is not None and row["type"] == "Boolean" and value in (0.0, 1.0):
-                loaded[name] = value = bool(value)  # parameter files hold numbers only
-            if (reason := plant_value_error(name, value)):
-                raise ctx.error(path, f"{resolved}: {name} {reason}")
+        for name, value in loaded.items():  # values checked by load(), naming file and line
+            if is_boolean(name) and value in (0.0, 1.0):
+                loaded[name] = bool(value)  # parameter files hold numbers only
         ctx.notes["plant.params_file"] = resolved
         # the file's pose values are [start]'s business; explicit keys win over the file
         merged = {k: v for k, v in loaded.items() if k not in POSE_PARAMETERS}
@@ -232,6 +202,7 @@ class SensorsSection(TableSection):
     def resolve(self, raw, ctx):
         if not isinstance(raw, dict):
             raise ctx.error((self.name,), "must be a table ([sensors]), not an array")
+        from bench.sensors.ranges import SensorParamError
         from bench.sensors.suite import SensorSuite, SuiteParams, override
 
         self._check_names(raw, SuiteParams(), (self.name,), ctx)
@@ -240,14 +211,34 @@ class SensorsSection(TableSection):
                 override(SuiteParams(), _nest(path, value), self.name)
             except ValueError as exc:
                 raise ctx.error((self.name, *path), _strip(str(exc), (self.name, *path))) from None
-        try:
+        try:  # every value in its range, and the rules between them (bench.sensors.ranges)
             SensorSuite.from_scenario({"sensors": raw}, seed=0,
                                       plant_parameters=ctx.resolved.get("plant", {}))
-        except ValueError as exc:  # a rule between values (e.g. full_scale_dps choices)
-            text = str(exc)
-            named = [p for p, _ in _leaves(raw, ()) if re.search(rf"\b{re.escape(p[-1])}\b", text)]
-            raise ctx.error((self.name, *named[0]) if named else (self.name,), text) from None
+        except SensorParamError as exc:
+            raise ctx.error(self._blame(exc, raw, ctx), exc.reason) from None
         return copy.deepcopy(raw)
+
+    doc_rows_intro = ("Every parameter, its default and the values it accepts (the one table, "
+                      "bench/sensors/ranges.py; checked before any run, by `bench sensors check` "
+                      "too, and by SensorSuite itself). A value outside is an error naming the key "
+                      "and its source: `FILE:LINE: sensors.pot.noise_lsb: must be >= 0 LSB, got "
+                      "-1` or `--set sensors.encoder.lines_per_rev: must be >= 1, got 0`. A rule "
+                      "between two values (noted below) blames the one the scenario gave.")
+
+    def doc_rows(self):
+        from bench.sensors.ranges import doc_rows
+        from bench.sensors.suite import SuiteParams
+
+        return doc_rows(SuiteParams())
+
+    def _blame(self, exc, raw: dict, ctx) -> tuple:
+        """The key to name: of the parameters a broken rule reads, one the scenario gave (an
+        override first: the user's latest change), else the parameter itself. `pot.bits = 8`
+        leaves the default zero_counts outside the register: the error names pot.bits."""
+        given = {p for p, _ in _leaves(raw, ())}
+        named = [p for p in exc.involved if p in given]
+        named.sort(key=lambda p: not ctx.overridden((self.name, *p)))
+        return (self.name, *(named[0] if named else exc.path))
 
     def _check_names(self, table, params, path, ctx):
         if not isinstance(table, dict):
@@ -396,8 +387,24 @@ FIRMWARE = register_section(FirmwareSection("firmware", "the firmware under test
 
 # --- [loop] -----------------------------------------------------------------------------------
 
-LOOP = register_section(TableSection("loop", "how the bench drives the firmware (docs/loop.md)", (
-    Key("rung", "string", "sil", doc="the default --firmware rung for this scenario"),
+class LoopSection(TableSection):
+    """`rung` is a rung of the ladder (bench.loop.rungs' names), checked here so that a bad one
+    is named as the scenario key (or --set loop.rung) it came from, not as a --firmware flag."""
+
+    def finish(self, out, ctx):
+        from bench.loop.rungs import parse_rung
+
+        try:
+            parse_rung(out["rung"])
+        except ValueError as exc:  # RungError, a UserInputError: "--firmware 'x': reason"
+            reason = str(exc).partition(": ")[2] or str(exc)
+            raise ctx.error((self.name, "rung"), f"{out['rung']!r}: {reason}") from None
+        return out
+
+
+LOOP = register_section(LoopSection("loop", "how the bench drives the firmware (docs/loop.md)", (
+    Key("rung", "string", "sil", doc="the default --firmware rung for this scenario, a rung of "
+                                    "the ladder (`sil`, `serial:PORT`, ...)"),
     Key("answer_timeout", "number", 0.5, unit="s", low=0.0, low_open=True, high=60.0,
         doc="lockstep, where the bench cannot tell whether the firmware is alive (serial:PORT, "
             "can:, a transport fault active): wall time to wait for each answer"),
