@@ -1,6 +1,11 @@
 """Every built-in scenario passes with the reference firmware (sil), and the damper at the
 process and zenoh rungs with the same record; the catch depends on the gripper's closing time."""
 
+import functools
+import shutil
+import tempfile
+from pathlib import Path
+
 import pytest
 
 from bench.loop.runner import run_scenario
@@ -9,15 +14,53 @@ from bench.scenario.builtin import builtin_scenarios, load_scenario
 NAMES = builtin_scenarios()
 
 
+@functools.cache
+def shipped(name: str):
+    """The shipped scenario's verdict at sil, run once per session (tests/test_scenarios_broken.py
+    relies on it too: a broken set-up's failure means something only beside a shipped pass)."""
+    folder = Path(tempfile.mkdtemp(prefix=f"shipped-{name}-"))
+    try:
+        return run_scenario(load_scenario(name), "sil", folder, record=False)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def test_the_issue_s_scenarios_are_built_in():
     assert set(NAMES) >= {"damper", "position-step-10", "position-step-20", "position-step-40",
                           "dither-2", "dither-2.5", "dither-3", "free-release"}
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_builtin_scenario_passes_at_sil(name, tmp_path):
-    v = run_scenario(load_scenario(name), "sil", tmp_path / name, record=False)
+def test_builtin_scenario_passes_at_sil(name):
+    v = shipped(name)
     assert v.passed, (v.full_reason(), [m.to_json() for m in v.measurements])
+
+
+def _shown(value, unit: str) -> str:
+    """A figure as docs/scenarios.md's results table shows it (3 significant digits)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:.3g}" + (f" {unit}" if unit else "")
+    return str(value)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_doc_s_results_are_the_run_s(name):
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    table = text.split("<!-- results:", 1)[1].split("<!-- end of results -->", 1)[0]
+    rows = {}
+    for line in table.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and cells[0] == f"`{name}`":
+            rows[cells[1].strip("`")] = cells
+    v = shipped(name)
+    assert sorted(rows) == sorted(m.measurement.name for m in v.measurements), name
+    for m in v.measurements:
+        unit = m.measurement.unit
+        margin = "0" if m.margin == 0 else f"{m.margin:+.3g}" + (f" {unit}" if unit else "")
+        assert rows[m.measurement.name][2] == _shown(m.value, unit), (m.measurement.name, m.value)
+        assert rows[m.measurement.name][5] == margin, (m.measurement.name, m.margin)
 
 
 @pytest.fixture(scope="module")
