@@ -33,7 +33,7 @@ high = 2.0
 
 [[measurements]]
 name = "overshoot"
-from = "overshoot(plant.theta2, 0.1)"
+from = "overshoot(plant.theta2, 0.1, 0.17453292519943295)"
 unit = "%"
 high = 40.0
 
