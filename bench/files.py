@@ -238,6 +238,24 @@ def _atomic_write(path: Path, write) -> Path:
     return path
 
 
+def write_by_name(path, write, suffix: str = ".tmp") -> Path:
+    """Write `path` whole through a library that takes a file name (pyarrow, matplotlib):
+    write(tmp) fills a temporary file beside it, which then replaces `path`; on failure the
+    temporary file goes and `path` is left as it was."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        ordinary_mode(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

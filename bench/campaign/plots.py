@@ -22,19 +22,11 @@ def _figure(**kw):
 
 
 def _save(plt, fig, path: Path) -> Path:
-    import os
-    import tempfile
-    from bench.files import ordinary_mode
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        ordinary_mode(tmp)
-        os.replace(tmp, path)
+    from bench.files import write_by_name
+    try:   # the .png suffix tells matplotlib the format
+        return write_by_name(path, lambda tmp: fig.savefig(tmp, dpi=110), suffix=".png")
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
-    return path
 
 
 def _shown(key: str, values: np.ndarray) -> tuple[str, np.ndarray]:

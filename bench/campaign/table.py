@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from pathlib import Path
 
 from bench.campaign.samples import MARGIN_SUFFIX, PASSED, REASON, RERUN, SAMPLE
-from bench.files import ordinary_mode, write_text
+from bench.files import write_by_name, write_text
 
 
 def columns(box_keys, measurements) -> list[str]:
@@ -45,16 +43,7 @@ def write_parquet(path: Path, rows: list[dict], box_keys, measurements, units, m
     fields = [pa.field(n, types[n][0], metadata={"unit": types[n][1]}) for n in names]
     arrays = [pa.array([r[n] for r in rows], type=types[n][0]) for n in names]
     table = pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp)
-        ordinary_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_by_name(path, lambda tmp: pq.write_table(table, tmp))
 
 
 def _text(value) -> str:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bench.errors import UserInputError
-from bench.files import check_output_file, ordinary_mode, write_csv
+from bench.files import check_output_file, write_by_name, write_csv
 from bench.record.reader import open_archive
 
 SUFFIXES = (".csv", ".parquet")
@@ -39,23 +39,10 @@ def write_group(record, source: Path, channel_group: str, out_path: Path) -> Pat
 
 
 def _write_parquet(path: Path, t, cols, units, meta) -> Path:
-    import os
-    import tempfile
-
     import pyarrow as pa
     import pyarrow.parquet as pq
     fields = [pa.field("t", pa.float64(), metadata={"unit": "s"})]
     fields += [pa.field(n, pa.float64(), metadata={"unit": units.get(n, "")}) for n in cols]
     table = pa.Table.from_arrays([pa.array(t), *(pa.array(v) for v in cols.values())],
                                  schema=pa.schema(fields, metadata=meta))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp)
-        ordinary_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_by_name(path, lambda tmp: pq.write_table(table, tmp))
