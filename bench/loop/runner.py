@@ -169,7 +169,7 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
 def preflight(scn, rung: str) -> None:
     """What can be checked before a run, so a typo costs no run (and no half-written folder): the
     rung, the faults it can do, and every measurement's channels, units and named values."""
-    from bench.loop.engine import RUN_SCALARS, empty_record
+    from bench.loop.schema import RUN_SCALARS, empty_record
     from bench.loop.rungs import RungError
     from bench.plant import plant_variables
     from bench.verdict.measurements import check, resolve_equals

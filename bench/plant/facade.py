@@ -11,7 +11,7 @@ from typing import Callable, Iterable, Mapping, Sequence
 import numpy as np
 from fmpy import extract, read_model_description
 
-from bench.plant import simulation as _simulation
+import bench.plant.simulation as _simulation
 from bench.plant.backends import FMICallException, FmuLog, open_backend
 from bench.plant.batch import InputWriter, OutputReader
 from bench.plant.errors import FmuNotFoundError, FmuStatusError, PlantError

@@ -30,7 +30,7 @@ from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Sch
 from mcap.stream_reader import StreamReader
 
 from bench.errors import RunFailure, UserInputError
-from bench.record import schemas as S
+import bench.record.schemas as S
 from bench.record.recorder import LAYOUT, RECOVERED, RESULT, RUN, VERDICT
 
 ROW_GROUP_ORDER = ("plant", "sensors", "sensors_si", "actuators", "telemetry")
@@ -340,7 +340,7 @@ class Archive:
 
     def frames(self) -> list[tuple[float, str, bytes]]:
         """(t_bench, direction, payload) in the loop record's order (RunRecord.frames())."""
-        from bench.loop.engine import KIND_RANK
+        from bench.loop.schema import KIND_RANK
         from bench.loop.record import DIRECTIONS
         w = self.wire()
         order = sorted(range(len(w)), key=lambda i: (w[i][0], DIRECTIONS[w[i][2]],

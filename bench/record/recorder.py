@@ -26,7 +26,7 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from bench import __version__
-from bench.record import schemas as S
+import bench.record.schemas as S
 from bench.record.sink import ArchiveWriteError, Sink
 
 FLUSH_BENCH_S = 0.5

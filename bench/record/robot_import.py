@@ -51,7 +51,7 @@ class MappingError(UserInputError):
 def _signals(group: str) -> tuple[str, ...]:
     from protocols import codec
     if group == "actuators":
-        from bench.loop.engine import ACTUATOR_FIELDS
+        from bench.loop.schema import ACTUATOR_FIELDS
         return ACTUATOR_FIELDS
     return tuple(codec.signals(group))
 
