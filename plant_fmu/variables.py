@@ -149,6 +149,7 @@ VARIABLES: list[tuple] = [
     ("theta2_max", "Float64", "parameter", THETA2_MAX, "rad", (0.0, 1e3, "l"), "elbow's mechanical stop: abs(theta2) <= theta2_max (default: link 2 meets gripper A folding onto link 1); >= pi: links that pass each other, no stop"),
     ("elbow_stop", "Boolean", "output", None, None, None, "the elbow rests against its mechanical stop"),
     ("sliding", "Boolean", "output", None, None, None, "the holding gripper slides along the line"),
+    ("catch_room", "Float64", "output", None, "m", None, "the line's room in the free gripper's jaw at its last close to the conductor's width: the catch radius (jaw_opening - d_line)/2 minus the jaw centre's distance from the line axis (negative: a miss by that much); before any close, the room it would have now"),
 ]
 
 # Direct feedthrough: outputs that change at once when these inputs change (through the motor

@@ -111,6 +111,37 @@ def test_sample_i_depends_only_on_seed_and_i(box):
         assert sorted(i for c in chunks(range(37), workers) for i in c) == list(range(37))
 
 
+def _jaw_above_line(scn, point) -> float:
+    """The free jaw's height above the line at a point's start pose (m), from the geometry."""
+    from bench.plant import parameter_defaults
+    p = {**parameter_defaults(), **scn.plant_parameters}
+    t1, t2 = point["start.theta1"], point["start.theta2"]
+    return -(p["l1"] * math.cos(t1) + p["l2"] * math.cos(t1 + t2)) - p["line_y"]
+
+
+def test_impossible_start_poses_are_drawn_again_seeded_by_seed_and_i(damper):
+    """Table 7.1's +-5 deg about the damper's release pose puts the jaw up to 0.2 m above the
+    line in about a third of the box: those draws are put back. Each sample's accepted draw is
+    one the plant starts from, depends on (seed, i) alone, and the box is otherwise sampled
+    as drawn (a first draw the plant accepts is kept)."""
+    from bench.campaign.samples import CampaignSpec, SampleRunner
+    spec = CampaignSpec("damper", (), (), 5, "sil", load_uncertainty("table-7.1"), scratch="")
+    a, b = SampleRunner(spec), SampleRunner(spec)
+    got = [a.point(i) for i in range(40)]
+    assert [b.point(i) for i in reversed(range(40))][::-1] == got     # order and runner: no effect
+    draws = [d for _, d in got]
+    assert 0 < sum(d > 0 for d in draws) < 30                         # some, not most, redrawn
+    capture = 0.5 * (0.108 - 0.0386)                                  # the jaw's reach to the line
+    for i, (point, draw) in enumerate(got):
+        assert a.start_check.refusal(a.scenario_at(point)) is None
+        first = sample_point(a.box, 5, i)
+        assert (point == first) == (draw == 0)
+        if draw:
+            assert a.start_check.refusal(a.scenario_at(first)) is not None
+            assert _jaw_above_line(damper, first) > capture            # refused: link 2 in the line
+        assert _jaw_above_line(damper, point) < 0.5 * 0.108 + 0.01     # kept: jaw at most near it
+
+
 @pytest.mark.parametrize("dist", ["uniform", "normal", "triangular"])
 def test_samples_lie_within_the_box_and_fill_it(tmp_path, damper, dist):
     sigma = "\nsigma = 0.05" if dist == "normal" else ""     # half the spread: truncated at 2 sigma

@@ -109,10 +109,12 @@ def test_a_small_campaign_writes_its_files(campaign, files):
     table = _table(out / "samples.parquet")
     keys = [d["key"] for d in result["uncertainty"]["box"]]
     ms = ["steady_state_error", "overshoot", "answers_missing", "holding"]
-    assert table.column_names == ["sample", *keys, *[c for m in ms for c in (m, m + ".margin")],
+    assert table.column_names == ["sample", "draw", *keys, *[c for m in ms for c in (m, m + ".margin")],
                                   "passed", "reason", "rerun"]
     rows = table.to_pylist()
     assert [r["sample"] for r in rows] == list(range(8))
+    assert all(r["draw"] == 0 for r in rows)     # a hanging robot: every start pose possible
+    assert result["redrawn"]["draws_put_back"] == 0
     with open(out / "samples.csv", newline="") as fh:
         text = list(csv.DictReader(fh))
     assert list(text[0]) == table.column_names
@@ -149,7 +151,7 @@ def test_sample_i_is_seeded_by_seed_and_i_alone(campaign, files):
     _, out = campaign
     box = resolve_box(load_uncertainty("table-7.1"), load_scenario(str(files / "step1.toml"), seed=3))
     for r in _table(out / "samples.parquet").to_pylist():
-        assert {k: r[k] for k in box.keys()} == sample_point(box, 3, r["sample"])
+        assert {k: r[k] for k in box.keys()} == sample_point(box, 3, r["sample"], r["draw"])
 
 
 def test_the_worker_count_changes_no_row(campaign, files, tmp_path):
@@ -276,6 +278,14 @@ def _descendants(pid: int) -> set[int]:
     return out
 
 
+def _cmdline(pid: int) -> str:
+    """A process's command line; "" once it has gone (it may end between listing and reading)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+    except OSError:
+        return ""
+
+
 def _alive(pids) -> set[int]:
     live = set()
     for p in pids:
@@ -304,8 +314,7 @@ def test_a_killed_campaign_takes_its_workers_with_it(files, tmp_path):
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and len(workers) < 2:
             workers = {p for p in _descendants(proc.pid)
-                       if "forkserver" in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")
-                       and _children(p) == set()}
+                       if "forkserver" in _cmdline(p) and _children(p) == set()}
             time.sleep(0.2)
         assert len(workers) >= 2, "the campaign started no workers"
         scratch = [d for d in Path("/dev/shm").glob("bench-campaign-*")

@@ -298,15 +298,19 @@ def test_gripper_closes_in_its_closing_time_and_catches_only_the_line_in_the_jaw
     # no gravity: the robot stays where it is put while the gripper closes
     p = make_plant(parameters={"g": 0.0, "theta1_0": th1, "theta2_0": th2,
                                "obstacle_length": 0.0})
-    start = p.get(["line_dist", "gripper_pos", "caught", "collided"])
+    start = p.get(["line_dist", "gripper_pos", "caught", "collided", "catch_room"])
     assert start["line_dist"] == pytest.approx(below_line, abs=1e-9)
     assert start["gripper_pos"] == 0.0 and not start["caught"] and not start["collided"]
     p.step(n=10)
     t0 = p.time
     p.set_inputs({"gripper_cmd": True})
-    run = p.simulate(0.3, outputs=["gripper_pos", "caught"])
+    run = p.simulate(0.3, outputs=["gripper_pos", "caught", "catch_room"])
     t, pos = run["t"] - t0, run["gripper_pos"]
     assert np.all(np.diff(pos) >= 0)
+    # the line's room in the jaw at the close: catch radius - distance, a miss negative
+    radius = 0.5 * (m.jaw_opening - p.parameters["d_line"])
+    np.testing.assert_allclose(run["catch_room"], radius - below_line, atol=1e-9)
+    assert (run["catch_room"][-1] >= 0) == should_catch
     # a steady stroke of 1 / t_close per second while it moves
     moving = np.diff(pos) > 0
     np.testing.assert_allclose(np.diff(pos)[moving][1:-1], 1e-3 / m.t_close, rtol=1e-9)
@@ -322,6 +326,27 @@ def test_gripper_closes_in_its_closing_time_and_catches_only_the_line_in_the_jaw
         assert pos[-1] == 1.0 and not np.any(run["caught"])
         t_closed = t[np.argmax(pos >= 1.0)]
         assert t_closed == pytest.approx(m.t_close, abs=1.5e-3)
+
+
+def test_catch_room_is_held_from_the_close_while_the_robot_swings_on(make_plant):
+    """A miss while swinging: from the step the jaw reaches the conductor's width, catch_room
+    keeps the room it had then (negative: the miss distance), though line_dist moves on."""
+    probe = make_plant()
+    m = model_of(probe)
+    th1, th2 = _pose_for_jaw_at(m, -1.2, m.line_y - 0.1)
+    p = make_plant(parameters={"theta1_0": th1, "theta2_0": th2, "obstacle_length": 0.0})
+    p.set_inputs({"gripper_cmd": True})
+    run = p.simulate(0.4, outputs=["gripper_pos", "line_dist", "catch_room", "caught"])
+    radius = 0.5 * (m.jaw_opening - p.parameters["d_line"])
+    on_conductor = 1.0 - p.parameters["d_line"] / m.jaw_opening
+    k = int(np.argmax(run["gripper_pos"] >= on_conductor))      # the close
+    assert 0 < k < len(run["t"]) - 50 and not np.any(run["caught"])
+    np.testing.assert_allclose(run["catch_room"][:k], radius - np.abs(run["line_dist"][:k]),
+                               atol=1e-12)
+    live = radius - np.abs(run["line_dist"][k - 1:k + 1])          # the close is inside step k
+    assert min(live) <= run["catch_room"][k] <= max(live)
+    assert np.all(run["catch_room"][k:] == run["catch_room"][k]) and run["catch_room"][k] < 0
+    assert np.ptp(run["line_dist"][k:]) > 0.01                   # the jaw moved on
 
 
 def test_default_gripper_reaches_the_conductor_in_the_thesis_133_ms(make_plant):
@@ -368,6 +393,29 @@ def test_start_held_keeps_the_start_pose_until_the_release(make_plant, d_theta1)
         assert not loose.get(["holding_b"])["holding_b"]
         swing = loose.simulate(0.5, outputs=["theta1"])
         assert abs(swing["theta1"][-1] - first["theta1"]) > 0.01
+
+
+@pytest.mark.parametrize("d_theta1, refused", [(math.radians(-3.0), True),
+                                               (math.radians(-1.0), False),
+                                               (math.radians(4.0), False)])
+def test_a_start_clamp_cannot_hold_link_2_through_the_line(make_plant, d_theta1, refused):
+    """Turned up by 3 deg the damper's release pose puts B's jaw ~0.05 m above the line: open at
+    the release, link 2 would be through the conductor. The plant refuses that start (bad input,
+    its reason first); 1 deg up (the jaw still round the line) or 4 deg down (below) it starts."""
+    from bench.plant import InitializationRefused
+    if not refused:
+        p = _held_start(make_plant, True, d_theta1)
+        assert p.get(["holding_b"])["holding_b"]
+        p.set_inputs({"gripper_cmd": False})
+        assert not np.any(p.simulate(0.3, outputs=["collided"])["collided"])
+        return
+    with pytest.raises(InitializationRefused) as err:
+        _held_start(make_plant, True, d_theta1)
+    assert err.value.start_pose and err.value.exit_code == 2
+    assert "above the line" in str(err.value) and "link 2 hit the line" in str(err.value)
+    loose = _held_start(make_plant, False, d_theta1)   # no clamp: it starts, and hits the line
+    loose.set_inputs({"gripper_cmd": False})
+    assert np.any(loose.simulate(0.1, outputs=["collided"])["collided"])
 
 
 def test_caught_robot_hangs_from_both_grippers(make_plant):

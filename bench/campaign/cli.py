@@ -85,11 +85,15 @@ def _print_campaign(r: dict, out: Path, need: float) -> None:
           f"{r['passed']} of {r['samples']} passed, pass rate {rate['value']:.4f} "
           f"(95 % interval {rate['low']:.4f}..{rate['high']:.4f}, Clopper-Pearson) "
           f"in {r['wall_s']:.1f} s on {r['workers']} {r['engine']} worker(s)")
+    if (red := r["redrawn"])["draws_put_back"]:
+        print(f"  {red['draws_put_back']} draws put back ({red['share_of_draws']:.1%} of all "
+              f"draws, in {red['samples']} samples): {red['why']}")
     for name, w in r["worst"].items():
         print(f"  worst {name}: sample {w['sample']}, {_fmt(w['value'])} {w['unit']} "
               f"(limits {w['limits']}, margin {_fmt(w['margin'])})")
     for f in r["failure_reasons"][:3]:
-        print(f"  {f['samples']} failed: {f['reason']}")
+        print(f"  {f['samples']} failed {', '.join(f['failed'])} (e.g. sample "
+              f"{f['example_sample']}: {f['reason']})")
     if not r["worst_reproduced"]:
         print("bench: warning: a worst sample's rerun did not reproduce its row", file=sys.stderr)
     print(("PASSED" if rate["value"] >= need else "FAILED")

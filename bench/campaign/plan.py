@@ -81,10 +81,12 @@ def _check_engine(engine: str, workers: int, address: str | None, rung: str) -> 
 
 def _check_corners(runner: SampleRunner) -> None:
     """The plant accepts the box's all-low and all-high corners (its cross-checks, e.g.
-    lc1 <= l1, are the FMU's); a refused corner is bad input, not 1000 failed samples."""
+    lc1 <= l1, are the FMU's); a refused corner is bad input, not 1000 failed samples. The start
+    pose stays nominal here: a pose the robot cannot be in is drawn again (feasible.py)."""
     from bench.plant import Plant, PlantError, default_fmu_path
     for which in ("low", "high"):
-        values = {d.key: getattr(d, which) for d in runner.box.dimensions}
+        values = {d.key: getattr(d, which) if not d.key.startswith("start.") else d.nominal
+                  for d in runner.box.dimensions}
         scn = runner.scenario_at(values)
         try:
             Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters).close()

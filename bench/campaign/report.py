@@ -4,9 +4,8 @@ measurement (smallest margin; the first sample on a tie) — campaign.json."""
 from __future__ import annotations
 
 import math
-from collections import Counter
 
-from bench.campaign.samples import MARGIN_SUFFIX, PASSED, REASON, RERUN, SAMPLE
+from bench.campaign.samples import DRAW, MARGIN_SUFFIX, PASSED, REASON, RERUN, SAMPLE
 from bench.campaign.stats import pass_rate
 
 CAMPAIGN_FILE = "campaign.json"
@@ -50,12 +49,37 @@ def summary(rows: list[dict], measurements, box, worst_runs: dict[int, str]) -> 
     n = len(rows)
     passed = sum(bool(r[PASSED]) for r in rows)
     worst = worst_rows(rows, measurements)
-    reasons = Counter(r[REASON] for r in rows if not r[PASSED])
+    failing = [r for r in rows if not r[PASSED]]
     return {
         "samples": n, "passed": passed, "failed": n - passed,
         "pass_rate": pass_rate(passed, n),
         "worst": {m.name: worst_entry(worst[m.name], m, box, worst_runs.get(worst[m.name][SAMPLE]))
                   for m in measurements},
         "measurements": [measurement_summary(rows, m) for m in measurements],
-        "failure_reasons": [{"reason": k, "samples": v} for k, v in reasons.most_common(10)],
+        "failure_reasons": failure_reasons(failing, measurements),
+        "redrawn": redrawn(rows),
     }
+
+
+def redrawn(rows: list[dict]) -> dict:
+    """How many draws were put back because the plant cannot start from them (the box's
+    impossible start poses): the campaign samples the box with those poses left out."""
+    draws = [r.get(DRAW) or 0 for r in rows]
+    return {"samples": sum(d > 0 for d in draws), "draws_put_back": sum(draws),
+            "share_of_draws": sum(draws) / (sum(draws) + len(rows)) if rows else 0.0,
+            "why": "start pose the robot cannot be in: gripper B or link 2 through the line or "
+                   "the obstacle as the start clamp lets go (the plant's plant_check_start)"}
+
+
+def failure_reasons(failing: list[dict], measurements) -> list[dict]:
+    """The failed samples grouped by which measurements failed (a reason's text carries event
+    times, which differ in every sample), most common first: count, one example row."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in failing:
+        names = tuple(m.name for m in measurements if _margin(r, m.name) < 0)
+        groups.setdefault(names, []).append(r)
+    ordered = sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0]))
+    return [{"failed": list(names) or ["(none: the run itself failed)"], "samples": len(rs),
+             "example_sample": rs[0][SAMPLE], "reason": rs[0][REASON]}
+            for names, rs in ordered[:10]]
+

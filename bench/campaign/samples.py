@@ -15,13 +15,14 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from bench.campaign.feasible import MAX_DRAWS, StartCheck
 from bench.campaign.sampling import sample_point
 from bench.campaign.uncertainty import Uncertainty, resolve_box
 from bench.errors import BenchError
 
 # The table's own columns; a measurement may not take one of these names.
-SAMPLE, PASSED, REASON, RERUN = "sample", "passed", "reason", "rerun"
-RESERVED = (SAMPLE, PASSED, REASON, RERUN)
+SAMPLE, DRAW, PASSED, REASON, RERUN = "sample", "draw", "passed", "reason", "rerun"
+RESERVED = (SAMPLE, DRAW, PASSED, REASON, RERUN)
 MARGIN_SUFFIX = ".margin"
 BENCH_ERROR = "bench error: "     # a reason's start when the point could not be run at all
 
@@ -90,16 +91,24 @@ class SampleRunner:
         self.box = resolve_box(spec.uncertainty, self.base)
         self.measurements = self.base.measurements
         self.scratch = Path(spec.scratch) / f"worker-{os.getpid()}"
+        self.start_check = StartCheck()
 
     def using(self, spec: CampaignSpec) -> "SampleRunner":
         """This runner under a spec that differs in rung, scratch or out only (no reload)."""
         import copy
         new = copy.copy(self)
         new.spec, new.scratch = spec, Path(spec.scratch) / f"worker-{os.getpid()}"
+        new.start_check = StartCheck()
         return new
 
-    def point(self, index: int) -> dict[str, float]:
-        return sample_point(self.box, self.spec.seed, index)
+    def point(self, index: int) -> tuple[dict[str, float], int | None]:
+        """Sample `index`'s point and its draw: the first draw the plant can start from (draws
+        with an impossible start pose are put back), or the last draw and None after MAX_DRAWS."""
+        for draw in range(MAX_DRAWS):
+            values = sample_point(self.box, self.spec.seed, index, draw)
+            if self.start_check.refusal(self.scenario_at(values)) is None:
+                return values, draw
+        return values, None
 
     def scenario_at(self, values: dict[str, float]):
         return self.base.with_overrides(overrides(values))
@@ -109,20 +118,28 @@ class SampleRunner:
         """Sample `index` (at `values`, else at its seeded point) as a row. `out_dir` keeps the
         run folder (with `record`, its archive too); otherwise the run's files are removed."""
         from bench.loop.runner import run_scenario
-        values = self.point(index) if values is None else dict(values)
+        draw = 0
+        if values is None:
+            values, draw = self.point(index)
+        else:
+            values = dict(values)
         rerun = rerun_command(self.spec, values, f"{self.base.name}-{sample_dir_name(index)}")
+        if draw is None:
+            return self.row(index, values, None, f"{BENCH_ERROR}no start pose the plant accepts "
+                                                 f"in {MAX_DRAWS} draws", rerun, MAX_DRAWS)
         folder = Path(out_dir) if out_dir is not None else self.scratch / sample_dir_name(index)
         try:
             verdict = run_scenario(self.scenario_at(values), self.spec.rung, folder, record=record)
         except BenchError as exc:   # the plant refused the point, the firmware could not start...
-            return self.row(index, values, None, f"{BENCH_ERROR}{exc}", rerun)
+            return self.row(index, values, None, f"{BENCH_ERROR}{exc}", rerun, draw)
         finally:
             if out_dir is None:
                 shutil.rmtree(folder, ignore_errors=True)
-        return self.row(index, values, verdict, verdict.full_reason(), rerun)
+        return self.row(index, values, verdict, verdict.full_reason(), rerun, draw)
 
-    def row(self, index: int, values: dict[str, float], verdict, reason: str, rerun: str) -> dict:
-        row: dict = {SAMPLE: index, **values}
+    def row(self, index: int, values: dict[str, float], verdict, reason: str, rerun: str,
+            draw: int = 0) -> dict:
+        row: dict = {SAMPLE: index, DRAW: draw, **values}
         measured = {m.measurement.name: m for m in verdict.measurements} if verdict else {}
         for m in self.measurements:
             got = measured.get(m.name)

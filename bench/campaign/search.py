@@ -4,7 +4,9 @@ The search works in spread units: x_k in [-1, 1] is key k at nominal + x_k x its
 the box is exactly the optimiser's bounds. scipy's differential_evolution minimises
 
     passing point:  s(x) >= 0, the smallest margin of the limit measurements, each divided by
-                    its limits' scale (half the range, or |limit|): it drives towards failing;
+                    its margin at the nominal point (so 1 there, 0 at its limit, whatever the
+                    unit; its limits' scale where the nominal margin is not positive): it
+                    drives towards failing;
     failing point:  -1 + |x| / (2 sqrt(n)) in [-1, -0.5): below every passing point, and the
                     nearer the nominal the better (|x| the Euclidean norm in spread units).
 
@@ -41,10 +43,21 @@ def limit_scale(m) -> float:
     return abs(limit) if limit else 1.0
 
 
-def passing_score(row: dict, measurements) -> float:
+def margin_scales(nominal: dict, measurements) -> dict[str, float]:
+    """Each limit measurement's unit of margin: its margin at the nominal point, or (not
+    positive there, or not finite) its limits' scale."""
+    out = {}
+    for m in measurements:
+        if m.equals is None:
+            at = nominal[m.name + MARGIN_SUFFIX]
+            out[m.name] = at if at is not None and 0.0 < at < math.inf else limit_scale(m)
+    return out
+
+
+def passing_score(row: dict, scales: dict[str, float]) -> float:
     """The smallest scaled margin of the limit measurements (0 when there are none): an
     `equals` margin is 0 on every passing point and says nothing about how near failing it is."""
-    scores = [row[m.name + MARGIN_SUFFIX] / limit_scale(m) for m in measurements if m.equals is None]
+    scores = [row[name + MARGIN_SUFFIX] / scale for name, scale in scales.items()]
     return max(0.0, min(scores)) if scores else 0.0
 
 
@@ -55,11 +68,11 @@ def distance(x: np.ndarray) -> float:
 UNRUNNABLE = 1e9            # a point the bench could not run: neither passing nor failing
 
 
-def objective(row: dict, x: np.ndarray, measurements) -> float:
+def objective(row: dict, x: np.ndarray, scales: dict[str, float]) -> float:
     if is_bench_error(row):
         return UNRUNNABLE
     if row[PASSED]:
-        return passing_score(row, measurements)
+        return passing_score(row, scales)
     return -1.0 + distance(x) / (2.0 * math.sqrt(len(x)))
 
 
@@ -75,6 +88,7 @@ class Evaluator:
         self.dims = plan.box.varied()
         self.rows: list[dict] = []
         self.xs: list[np.ndarray] = []
+        self.scales: dict[str, float] = {}      # from evaluation 0, the nominal point
 
     def values(self, x) -> dict[str, float]:
         at = {d.key: d.at(float(xk)) for d, xk in zip(self.dims, x)}
@@ -88,7 +102,9 @@ class Evaluator:
                                           f"(evaluations {first}..{first + len(xs) - 1})", self.stream)
         self.rows += rows
         self.xs += xs
-        return [objective(r, x, self.plan.runner.measurements) for r, x in zip(rows, xs)]
+        if first == 0:
+            self.scales = margin_scales(rows[0], self.plan.runner.measurements)
+        return [objective(r, x, self.scales) for r, x in zip(rows, xs)]
 
     def __call__(self, func, population) -> list[float]:   # workers(func, iterable)
         return self.evaluate(list(population))
@@ -130,13 +146,14 @@ def run_search(plan: Plan, stream=None) -> dict:
               "budget": plan.samples,
               "optimizer": {"method": "scipy.optimize.differential_evolution", "population": size,
                             "maxiter": maxiter, "seed": plan.spec.seed,
-                            "objective": "margin while passing, distance once failing"},
+                            "objective": "margin while passing, distance once failing",
+                            "margin_scales": ev.scales},
               "engine": plan.engine, "workers": plan.workers}
     write_table(plan, ev.rows, TABLE_PARQUET, TABLE_CSV,
                 {"scenario": plan.runner.base.name, "search": "differential_evolution"})
     if best is None:
         closest = min(range(len(ev.rows)),
-                      key=lambda k: (objective(ev.rows[k], ev.xs[k], plan.runner.measurements), k))
+                      key=lambda k: (objective(ev.rows[k], ev.xs[k], ev.scales), k))
         result["closest"] = _point(ev, closest)
     else:
         result["point"] = _point(ev, best)

@@ -1,6 +1,7 @@
 """The sample table: one row per sample, as Parquet (typed, units in the field metadata) and CSV.
 
-Columns: `sample`, one per box key (`plant.m1`, `start.theta1`, SI), for each measurement its
+Columns: `sample`, `draw` (the sample's draws put back before it: start poses the plant
+refuses, bench.campaign.feasible), one per box key (`plant.m1`, `start.theta1`, SI), for each measurement its
 value (`NAME`) and margin (`NAME.margin`), then `passed`, `reason`, `rerun`.
 """
 
@@ -10,12 +11,12 @@ import csv
 import io
 from pathlib import Path
 
-from bench.campaign.samples import MARGIN_SUFFIX, PASSED, REASON, RERUN, SAMPLE
+from bench.campaign.samples import DRAW, MARGIN_SUFFIX, PASSED, REASON, RERUN, SAMPLE
 from bench.files import write_by_name, write_text
 
 
 def columns(box_keys, measurements) -> list[str]:
-    out = [SAMPLE, *box_keys]
+    out = [SAMPLE, DRAW, *box_keys]
     for m in measurements:
         out += [m.name, m.name + MARGIN_SUFFIX]
     return out + [PASSED, REASON, RERUN]
@@ -24,7 +25,7 @@ def columns(box_keys, measurements) -> list[str]:
 def _types(box_keys, measurements, units: dict[str, str]):
     """Column name -> (arrow type, unit) from the declarations, not from the values seen."""
     import pyarrow as pa
-    out = {SAMPLE: (pa.int64(), "")}
+    out = {SAMPLE: (pa.int64(), ""), DRAW: (pa.int64(), "")}
     out.update({k: (pa.float64(), units.get(k, "")) for k in box_keys})
     for m in measurements:
         kind = pa.bool_() if isinstance(m.equals, bool) else \

@@ -30,6 +30,10 @@ RUN_FILES = (SCENARIO_FILE, "verdict.json", "junit.xml", "record.npz", "timing.n
              "events.jsonl", "run.mcap", "run.rrd", "firmware.stderr")
 
 
+# The plant's inputs at initialisation: gripper B closed, so a start on the line (or in the
+# start clamp, start_held) starts held.
+INITIAL_INPUTS = {"gripper_cmd": True}
+
 def preactuation_lead(plant: dict, frame_rate: float) -> float:
     """The pre-actuation lead for the gripper the firmware drives: the time its servo takes to
     close onto the conductor (t_close x (1 - d_line/jaw_opening)) plus one frame of reaction."""
@@ -118,7 +122,7 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
     cfg = loop_config(scn, realtime, loop_options)
     wall0 = time.monotonic()
     plant = Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters,
-                  inputs={"gripper_cmd": True})
+                  inputs=INITIAL_INPUTS)
     sinks: list = []
     try:
         suite = scn.sensor_suite()
@@ -184,6 +188,9 @@ def preflight(scn, rung: str) -> None:
         raise RungError(f"{where}{', '.join(sorted({f.kind for f in link_faults}))}: transport "
                         f"faults need a transport; the sil rung has none (use process, zenoh, "
                         f"serial:PORT or can:...)")
+    from bench.firmware.settings import setting_error
+    if (bad := setting_error(scn.firmware)):
+        raise UserInputError(f"{where}{bad[0]}: {bad[1]}")
     variables = plant_variables()
     rec = empty_record([n for n, v in variables.items() if v.causality == "output"], variables)
     rec.scalars = {k: 0.0 for k in RUN_SCALARS}

@@ -46,7 +46,8 @@ Errors: a non-OK FMI status raises FmuStatusError (its message carries the FMU's
 call; the instance is then FAILED until ``reset()``).
 """
 
-from bench.plant.errors import (BadValueError, FmuNotFoundError, FmuStatusError, PlantError,
+from bench.plant.errors import (BadValueError, FmuNotFoundError, FmuStatusError,
+                                InitializationRefused, PlantError,
                                 UnknownVariableError)
 from bench.plant.facade import Plant
 from bench.plant.lifecycle import Phase

@@ -58,8 +58,9 @@ class _Backend:
     def __init__(self, log: FmuLog):
         self.log = log
 
-    def fail(self, exc: FMICallException, context: str = "") -> FmuStatusError:
-        return FmuStatusError(exc.function, exc.status, self.log.take(), context)
+    def fail(self, exc: FMICallException, context: str = "",
+             kind: type[FmuStatusError] = FmuStatusError) -> FmuStatusError:
+        return kind(exc.function, exc.status, self.log.take(), context)
 
     def _bind(self, name: str):
         """The C function fmpy loaded for ``name`` (argtypes set; returns the status).

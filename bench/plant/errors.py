@@ -2,6 +2,7 @@
 
     PlantError (BenchError, exit 1)
     ├── FmuStatusError        an FMI call returned error/fatal/discard; .log = the FMU's messages
+    │   └── InitializationRefused  at initialisation: the values given (also UserInputError, exit 2)
     ├── FmuNotFoundError      no FMU where it was looked for (also UserInputError, FileNotFoundError)
     ├── UnknownVariableError  a name the FMU does not have (also UserInputError, LookupError)
     └── BadValueError         a value that cannot be the variable's type (also UserInputError)
@@ -51,3 +52,23 @@ class FmuStatusError(PlantError):
     def reason(self) -> str:
         """What the FMU said, for a user: its messages without the "[LEVEL] category: " prefix."""
         return "; ".join(line.split(": ", 1)[-1] for line in self.log) or str(self)
+
+
+# The start of the FMU's message when it refuses a start pose (PLANT_START_REFUSED, model.h)
+START_REFUSED = "impossible start pose"
+
+
+class InitializationRefused(FmuStatusError, UserInputError):
+    """The FMU refused to initialise with the given parameters, start pose or initial inputs (its
+    cross-checks, e.g. lc1 <= l1, or a start pose the robot cannot be in): bad input, exit 2. The
+    message leads with the FMU's reason."""
+
+    def __init__(self, function: str, status: int, log: Sequence[str], context: str = ""):
+        super().__init__(function, status, log, context)
+        Exception.__init__(self, f"the plant refuses to start: {self.reason} ({function} "
+                                 f"returned {status_label(status)}; {context})")
+
+    @property
+    def start_pose(self) -> bool:
+        """Refused for its start pose (the robot cannot be there), not for its parameters."""
+        return self.reason.startswith(START_REFUSED)

@@ -14,7 +14,8 @@ from fmpy import extract, read_model_description
 import bench.plant.simulation as _simulation
 from bench.plant.backends import FMICallException, FmuLog, open_backend
 from bench.plant.batch import InputWriter, OutputReader
-from bench.plant.errors import FmuNotFoundError, FmuStatusError, PlantError
+from bench.plant.errors import (FmuNotFoundError, FmuStatusError, InitializationRefused,
+                                PlantError)
 from bench.plant.lifecycle import Lifecycle, Phase
 from bench.plant.locate import BUILD_HINT
 from bench.plant.variables import Variable, lookup, variables_of
@@ -181,7 +182,8 @@ class Plant:
             self._fail()
             given = {**self._overrides, **self._initial_inputs}
             raise backend.fail(exc, "initialising with " + (
-                ", ".join(f"{k}={v!r}" for k, v in given.items()) or "defaults")) from None
+                ", ".join(f"{k}={v!r}" for k, v in given.items()) or "defaults"),
+                InitializationRefused) from None
         except FmuStatusError:
             if self._life.phase is not Phase.FAILED:
                 self._fail()

@@ -27,6 +27,7 @@ UNIT_FACTORS = {
     ("s", "ms"): 1000.0,
     ("", "%"): 100.0,
     ("A", "mA"): 1000.0,
+    ("m", "mm"): 1000.0,
 }
 
 KEYS = ("name", "from", "unit", "low", "high", "equals", "description")

@@ -182,6 +182,10 @@ static InstStatus apply_initialization(PlantInstance *inst) {
         return INST_ERROR;
     }
     plant_initialize(&inst->plant, inst->plant.s.time);
+    if (!plant_check_start(&inst->plant, msg, sizeof msg)) {
+        inst_error(inst, "%s", msg);
+        return INST_ERROR;
+    }
     if (!initial_outputs_finite(inst)) return INST_ERROR;
     inst->init_dirty = false;
     inst->outputs_dirty = false;

@@ -136,6 +136,12 @@ void plant_update_outputs(Plant *m) {
     geom_to_line(p, pt.jx[PLANT_GRIP_A], pt.jy[PLANT_GRIP_A], &y->gripperA_line_along, &y->gripperA_line_dist);
     y->gripper_pos = s->grip[PLANT_GRIP_B];
     y->gripperA_pos = s->grip[PLANT_GRIP_A];
+    {   /* the free jaw: the one the chain does not hang from */
+        const int f = 1 - s->root;
+        double along, dist;
+        geom_to_line(p, pt.jx[f], pt.jy[f], &along, &dist);
+        y->catch_room = s->closed ? s->close_room : geom_capture_radius(p) - fabs(dist);
+    }
 
     double ek = 0.0;
     for (int i = 0; i < DYN_NQ; i++)
@@ -247,6 +253,26 @@ static bool in_jaw(const Plant *m, int g) {
 }
 
 static void stick_capture(Plant *m, const double v_before[DYN_NQ]);
+
+bool plant_check_start(const Plant *m, char *msg, size_t n) {
+    const PlantParams *p = &m->v.p;
+    const int b = PLANT_GRIP_B;
+    if (!(p->start_held && m->s.hold[b] && m->s.root == PLANT_GRIP_A) || in_jaw(m, b)) return true;
+    PlantState open = m->s;          /* the clamp's pose with B open: the state at the release */
+    open.hold[b] = open.leaving[b] = false;
+    open.grip[b] = 0.0;
+    const char *what = geom_find_collision(p, &open);
+    if (!what) return true;
+    GeomPoints pt;
+    double along, dist;
+    geom_points(p, &open, open.q, &pt);
+    geom_to_line(p, pt.jx[b], pt.jy[b], &along, &dist);
+    snprintf(msg, n, PLANT_START_REFUSED ": theta1_0 = %.6g rad, theta2_0 = %.6g rad puts gripper "
+             "B's jaw %.4g m %s the line (it holds the line within %.4g m): %s as the clamp lets "
+             "go (start_held)", p->theta1_0, p->theta2_0, fabs(dist), dist < 0.0 ? "above" : "below",
+             geom_capture_radius(p), what);
+    return false;
+}
 
 void plant_initialize(Plant *m, double start_time) {
     const PlantParams *p = &m->v.p;
@@ -513,6 +539,8 @@ static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
         double along, dist;
         geom_points(p, s, s->q, &pt);
         geom_to_line(p, pt.jx[g], pt.jy[g], &along, &dist);
+        s->closed = true;
+        s->close_room = geom_capture_radius(p) - fabs(dist);
         if (fabs(dist) <= geom_capture_radius(p)) {
             s->hold[g] = true;
             s->mode = PLANT_MODE_CAUGHT;
@@ -668,7 +696,8 @@ bool plant_check_state(const PlantParams *p, const PlantState *s, char *msg, siz
         !check_bools(s->stuck, DYN_NLOCK, "s.stuck", msg, n) ||
         !check_bools(&s->at_stop, 1, "s.at_stop", msg, n) ||
         !check_bools(&s->detached, 1, "s.detached", msg, n) ||
-        !check_bools(&s->collided, 1, "s.collided", msg, n))
+        !check_bools(&s->collided, 1, "s.collided", msg, n) ||
+        !check_bools(&s->closed, 1, "s.closed", msg, n))
         return false;
     if (!check_range(s->q, DYN_NQ, "s.q", -big, big, msg, n) ||
         !check_range(s->v, DYN_NQ, "s.v", -PLANT_SPEED_MAX, PLANT_SPEED_MAX, msg, n) ||
@@ -676,7 +705,8 @@ bool plant_check_state(const PlantParams *p, const PlantState *s, char *msg, siz
         !check_range(&s->i2t, 1, "s.i2t", 0.0, i2t_max(p), msg, n) ||
         !check_range(s->grip, 2, "s.grip", 0.0, 1.0, msg, n) ||
         !check_range(&s->th_offset, 1, "s.th_offset", -big, big, msg, n) ||
-        !check_range(&s->time, 1, "s.time", -1e300, 1e300, msg, n))
+        !check_range(&s->time, 1, "s.time", -1e300, 1e300, msg, n) ||
+        !check_range(&s->close_room, 1, "s.close_room", -big, big, msg, n))
         return false;
     if (s->root == PLANT_GRIP_A && s->th_offset != 0.0)
         STATE_FAIL("s.th_offset = %g must be 0 while the chain hangs from gripper A", s->th_offset);

@@ -61,6 +61,8 @@ typedef struct {
     bool at_stop;      /* the elbow rests against its mechanical stop (stuck[1] is its lock) */
     bool detached, collided;
     double i_limit;    /* current limit for the present sub-step */
+    bool closed;       /* a free jaw has closed to the conductor's width (catch or miss) */
+    double close_room; /* catch radius - |jaw centre's distance from the line| at that close */
 } PlantState;
 
 typedef void (*PlantEventLogger)(void *ctx, const char *message);
@@ -78,6 +80,13 @@ bool plant_check_parameters(const PlantParams *p, char *msg, size_t n);
 
 /* Initial state from the parameters, outputs computed. */
 void plant_initialize(Plant *m, double start_time);
+
+/* After plant_initialize: is the start pose one the robot can be in? A start clamp (start_held)
+ * may hold gripper B off the line, but not where B, open as at the release, or link 2 would be
+ * through the line or the obstacle. Returns true, else writes a message that starts with
+ * PLANT_START_REFUSED. */
+#define PLANT_START_REFUSED "impossible start pose"
+bool plant_check_start(const Plant *m, char *msg, size_t n);
 
 /* Advance by h (> 0) in equal sub-steps no longer than h_internal. Returns false (state restored
  * to the start of the failing sub-step, mode frozen, msg written) on a numerical failure. */

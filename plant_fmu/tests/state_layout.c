@@ -59,6 +59,8 @@ int main(void) {
     FIELD("s.detached", s.detached, "bool");
     FIELD("s.collided", s.collided, "bool");
     FIELD("s.i_limit", s.i_limit, "f64");
+    FIELD("s.closed", s.closed, "bool");
+    FIELD("s.close_room", s.close_room, "f64");
     FIELD("phase", phase, "int");
     FIELD("init_dirty", init_dirty, "bool");
     FIELD("duty_warned", duty_warned, "bool");
