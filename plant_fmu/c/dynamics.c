@@ -1,5 +1,6 @@
 /* Dynamics of the chain seen from its root gripper (ROBOT.md §2, §4, §5): dyn_kinematics, mass
  * matrix, friction, motor, and the constrained solve for accelerations and constraint forces. */
+#define _GNU_SOURCE  /* sincos */
 #include "dynamics.h"
 
 #include <math.h>
@@ -68,10 +69,26 @@ void dyn_to_physical(const PlantState *s, const double r[2], double out[2], bool
 
 
 
-void dyn_kinematics(const PlantGeo *p, const double q[DYN_NQ], const double v[DYN_NQ], DynKin *k) {
+void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]) {
     const double t1 = q[DYN_QT1], t12 = q[DYN_QT1] + q[DYN_QT2];
+    PlantTrig *c = &m->trig;
+    /* keyed on the bits: sin(-0.0) is -0.0, and a NaN key never matches */
+    if (m->v.p.reference_solver || !c->valid || memcmp(&c->t1, &t1, sizeof t1) != 0 ||
+        memcmp(&c->t12, &t12, sizeof t12) != 0) {
+        /* one call for both: glibc's sincos gives the bits of its sin and cos */
+        double s1, c1, s12, c12;
+        sincos(t1, &s1, &c1);
+        sincos(t12, &s12, &c12);
+        sc[0] = s1; sc[1] = c1; sc[2] = s12; sc[3] = c12;
+        if (!m->v.p.reference_solver) *c = (PlantTrig){t1, t12, s1, c1, s12, c12, true};
+        return;
+    }
+    sc[0] = c->s1; sc[1] = c->c1; sc[2] = c->s12; sc[3] = c->c12;
+}
+
+void dyn_kinematics_sc(const PlantGeo *p, const double v[DYN_NQ], const double sc[4], DynKin *k) {
     const double w1 = v[DYN_QT1], w12 = v[DYN_QT1] + v[DYN_QT2];
-    k->s1 = sin(t1); k->c1 = cos(t1); k->s12 = sin(t12); k->c12 = cos(t12);
+    k->s1 = sc[0]; k->c1 = sc[1]; k->s12 = sc[2]; k->c12 = sc[3];
     /* COM1 = P + lc1 (s1, -c1);  COM2 = P + l1 (s1, -c1) + lc2 (s12, -c12) */
     double J1[2][DYN_NQ] = {{1, 0, p->lc1 * k->c1, 0}, {0, 1, p->lc1 * k->s1, 0}};
     double J2[2][DYN_NQ] = {{1, 0, p->l1 * k->c1 + p->lc2 * k->c12, p->lc2 * k->c12},
@@ -84,14 +101,46 @@ void dyn_kinematics(const PlantGeo *p, const double q[DYN_NQ], const double v[DY
     k->a2q[1] = p->l1 * w1 * w1 * k->c1 + p->lc2 * w12 * w12 * k->c12;
 }
 
+void dyn_kinematics(const PlantGeo *p, const double q[DYN_NQ], const double v[DYN_NQ], DynKin *k) {
+    const double t1 = q[DYN_QT1], t12 = q[DYN_QT1] + q[DYN_QT2];
+    const double sc[4] = {sin(t1), cos(t1), sin(t12), cos(t12)};
+    dyn_kinematics_sc(p, v, sc, k);
+}
+
+/* Column i of the two COM Jacobians: J1[0][i], J1[1][i], J2[0][i], J2[1][i]. The formulas below
+ * take columns as values so that the fast path can pass the constant 0s and 1s as literals (the
+ * compiler then folds only what IEEE arithmetic makes exact: x * 1, not x * 0 or 0 + x). */
+typedef struct { double x1, y1, x2, y2; } JCol;
+
+static inline JCol jcol(const DynKin *k, int i) {
+    return (JCol){k->J1[0][i], k->J1[1][i], k->J2[0][i], k->J2[1][i]};
+}
+
+/* One entry of m1 J1^T J1 + m2 J2^T J2 (without the rotational inertia). */
+static inline double mass_cols(const PlantGeo *p, JCol a, JCol b) {
+    double s = 0.0;
+    s += p->m1 * a.x1 * b.x1 + p->m2 * a.x2 * b.x2;
+    s += p->m1 * a.y1 * b.y1 + p->m2 * a.y2 * b.y2;
+    return s;
+}
+
+/* Gravity and velocity-product generalised force on a coordinate: m J^T (g - Jdot qdot) summed. */
+static inline double force_col(const PlantGeo *G, JCol a, const double a1q[2], const double a2q[2],
+                               double g) {
+    const double gv[2] = {0.0, -g};
+    double s = 0.0;
+    s += G->m1 * a.x1 * (gv[0] - a1q[0]) + G->m2 * a.x2 * (gv[0] - a2q[0]);
+    s += G->m1 * a.y1 * (gv[1] - a1q[1]) + G->m2 * a.y2 * (gv[1] - a2q[1]);
+    return s;
+}
+
+static inline double gen_force(const PlantGeo *G, const DynKin *k, double g, int i) {
+    return force_col(G, jcol(k, i), k->a1q, k->a2q, g);
+}
+
 void dyn_mass_matrix(const PlantGeo *p, const DynKin *k, double M[DYN_NQ][DYN_NQ]) {
     for (int i = 0; i < DYN_NQ; i++)
-        for (int j = 0; j < DYN_NQ; j++) {
-            double s = 0.0;
-            for (int r = 0; r < 2; r++)
-                s += p->m1 * k->J1[r][i] * k->J1[r][j] + p->m2 * k->J2[r][i] * k->J2[r][j];
-            M[i][j] = s;
-        }
+        for (int j = 0; j < DYN_NQ; j++) M[i][j] = mass_cols(p, jcol(k, i), jcol(k, j));
     /* rotational inertia: link 1 turns with theta1, link 2 with theta1 + theta2 */
     M[DYN_QT1][DYN_QT1] += p->I1 + p->I2;
     M[DYN_QT1][DYN_QT2] += p->I2;
@@ -138,13 +187,108 @@ bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[DYN
     }
 }
 
+/* ------------------------------------------------------------------------------------------ */
+/* The fast path: the robot hanging from a gripper that holds the line without sliding           */
+
+/* fmax(a, b) for a not NaN, without the library call */
+static inline double max_of(double a, double b) { return b > a ? b : a; }
+
+/* chol_solve written out for n = 1 and n = 2: the same operations in the same order. */
+static bool chol1(double A00, double b0, double *x0) {
+    const double scale = max_of(0.0, fabs(A00));
+    if (!(scale > 0.0) || !(A00 > 1e-12 * scale)) return false;
+    const double L00 = sqrt(A00);
+    *x0 = b0 / L00 / L00;
+    return true;
+}
+
+static bool chol2(double A00, double A10, double A11, double b0, double b1, double *x0,
+                  double *x1) {
+    const double scale = max_of(max_of(0.0, fabs(A00)), fabs(A11));
+    if (!(scale > 0.0) || !(A00 > 1e-12 * scale)) return false;
+    const double L00 = sqrt(A00), L10 = A10 / L00, d = A11 - L10 * L10;
+    if (!(d > 1e-12 * scale)) return false;
+    const double L11 = sqrt(d);
+    const double y0 = b0 / L00, y1 = (b1 - L10 * y0) / L11;
+    *x1 = y1 / L11;
+    *x0 = (y0 - L10 * *x1) / L00;
+    return true;
+}
+
+/* Row i (a theta) of M qdd - Q, a locked coordinate's constraint force, at qdd = (0, 0, a2, a3). */
+static double locked_row(const PlantGeo *G, const JCol col[DYN_NQ], int i, double Qi, double a2,
+                         double a3) {
+    const double rot2 = i == DYN_QT1 ? G->I1 + G->I2 : G->I2;
+    double s = -Qi;
+    s += mass_cols(G, col[i], col[DYN_QX]) * 0.0;
+    s += mass_cols(G, col[i], col[DYN_QY]) * 0.0;
+    s += (mass_cols(G, col[i], col[DYN_QT1]) + rot2) * a2;
+    s += (mass_cols(G, col[i], col[DYN_QT2]) + G->I2) * a3;
+    return s;
+}
+
+/* dyn_evaluate for PLANT_MODE_HANG without sliding: x, y are locked, so this is the plain
+ * two-link pendulum in theta1', theta2' (one of them, or none, if stuck). Only the theta block of
+ * M, the theta and x, y rows of Q and the x, y reaction rows are formed, the Jacobians' constant
+ * columns are literals and the 2 x 2 (1 x 1) Cholesky is written out: the general path's
+ * arithmetic term for term, so the results are the same bits (tests/test_plant_fast_path.py). */
+static void hang_evaluate(Plant *m, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
+                          const double v[DYN_NQ], double i_limit, PlantEval *e) {
+    const PlantParams *p = &m->v.p;
+    const PlantGeo *G = &m->s.geo;
+    double sc[4];
+    dyn_trig(m, q, sc);
+    const double s1 = sc[0], c1 = sc[1], s12 = sc[2], c12 = sc[3];
+    const double w1 = v[DYN_QT1], w12 = v[DYN_QT1] + v[DYN_QT2];
+    /* dyn_kinematics_sc's expressions */
+    const JCol col[DYN_NQ] = {{1, 0, 1, 0}, {0, 1, 0, 1},
+                              {G->lc1 * c1, G->lc1 * s1, G->l1 * c1 + G->lc2 * c12,
+                               G->l1 * s1 + G->lc2 * s12},
+                              {0, 0, G->lc2 * c12, G->lc2 * s12}};
+    const double a1q[2] = {-G->lc1 * w1 * w1 * s1, G->lc1 * w1 * w1 * c1};
+    const double a2q[2] = {-G->l1 * w1 * w1 * s1 - G->lc2 * w12 * w12 * s12,
+                           G->l1 * w1 * w1 * c1 + G->lc2 * w12 * w12 * c12};
+    memset(e, 0, sizeof *e);
+    e->ok = true;
+    motor(m, G->sgn * v[DYN_QT2], i_limit, &e->current, &e->torque, &e->power);
+    const bool free1 = !stuck[DYN_LOCK_T1], free2 = !(stuck[DYN_LOCK_T2] || p->elbow_locked);
+    double Q2 = force_col(G, col[DYN_QT1], a1q, a2q, p->g);
+    double Q3 = force_col(G, col[DYN_QT2], a1q, a2q, p->g);
+    if (free1) Q2 -= friction(p->Fc1, p->fv1, p->omega_th, v[DYN_QT1]);
+    Q3 += G->sgn * e->torque;
+    if (free2) Q3 -= friction(p->Fc2, p->fv2, p->omega_th, v[DYN_QT2]);
+    double a2 = 0.0, a3 = 0.0;
+    bool ok = true;
+    if (free1 && free2)
+        ok = chol2(mass_cols(G, col[DYN_QT1], col[DYN_QT1]) + (G->I1 + G->I2),
+                   mass_cols(G, col[DYN_QT2], col[DYN_QT1]) + G->I2,
+                   mass_cols(G, col[DYN_QT2], col[DYN_QT2]) + G->I2, Q2, Q3, &a2, &a3);
+    else if (free1)
+        ok = chol1(mass_cols(G, col[DYN_QT1], col[DYN_QT1]) + (G->I1 + G->I2), Q2, &a2);
+    else if (free2)
+        ok = chol1(mass_cols(G, col[DYN_QT2], col[DYN_QT2]) + G->I2, Q3, &a3);
+    if (!ok) { e->ok = false; return; }
+    e->acc[DYN_QT1] = a2;
+    e->acc[DYN_QT2] = a3;
+    /* the line's reaction, rows x, y of M qdd - Q: their x, y columns meet zero accelerations,
+     * and M_xx = M_yy = m1 + m2 > 0, M_xy = M_yx = +0 make those two products +0 */
+    const double Q0 = force_col(G, col[DYN_QX], a1q, a2q, p->g);
+    const double Q1 = force_col(G, col[DYN_QY], a1q, a2q, p->g);
+    e->lamR[0] = (-Q0 + 0.0 + mass_cols(G, col[DYN_QX], col[DYN_QT1]) * a2) +
+                 mass_cols(G, col[DYN_QX], col[DYN_QT2]) * a3;
+    e->lamR[1] = (-Q1 + 0.0 + mass_cols(G, col[DYN_QY], col[DYN_QT1]) * a2) +
+                 mass_cols(G, col[DYN_QY], col[DYN_QT2]) * a3;
+    if (!free1) e->hold[0] = locked_row(G, col, DYN_QT1, Q2, a2, a3);
+    if (!free2) e->hold[1] = locked_row(G, col, DYN_QT2, Q3, a2, a3);
+}
+
 /* Sliding: the free coordinates (x, y among them) under M a = Q + W lambda_n, where the line's
  * force on the root is lambda_n n plus kinetic friction mu |lambda_n| along t, against the
  * slide; and n . a_xy = 0 (the gripper stays on the line). The slide's direction is that of the
  * sub-step's start (m->s.v, frozen over the sub-step like the mode), or from rest the way the
  * held robot pushes. With lambda_n's sign unknown both are tried; neither consistent (the
  * Painlevé case) holds the gripper instead. Returns false to evaluate as held. */
-static bool slide_solve(const Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK],
+static bool slide_solve(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK],
                         const double q[DYN_NQ], const double v[DYN_NQ], double i_limit,
                         int nf, const int fi[DYN_NQ], const double Mf[DYN_NQ][DYN_NQ],
                         const double bf[DYN_NQ], double af[DYN_NQ]) {
@@ -180,25 +324,26 @@ static bool slide_solve(const Plant *m, PlantMode mode, const bool stuck[DYN_NLO
 }
 
 /* The dynamics M qdd = Q + lambda with lambda the constraint forces of the locked coordinates. */
-void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
+void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
                      const double v[DYN_NQ], double i_limit, PlantEval *e) {
     const PlantParams *p = &m->v.p;
+    const bool fast = !p->reference_solver;
+    if (fast && mode == PLANT_MODE_HANG && !dyn_slides(p, mode, stuck)) {
+        hang_evaluate(m, stuck, q, v, i_limit, e);
+        return;
+    }
     const PlantGeo *G = &m->s.geo;
     DynKin k;
-    double M[DYN_NQ][DYN_NQ], Q[DYN_NQ];
-    dyn_kinematics(G, q, v, &k);
-    dyn_mass_matrix(G, &k, M);
+    double M[DYN_NQ][DYN_NQ], Q[DYN_NQ], sc[4];
+    dyn_trig(m, q, sc);
+    dyn_kinematics_sc(G, v, sc, &k);
+    /* the fixed robot (caught, frozen) needs no mass matrix */
+    if (!fast || (mode != PLANT_MODE_CAUGHT && mode != PLANT_MODE_FROZEN)) dyn_mass_matrix(G, &k, M);
     memset(e, 0, sizeof *e);
     e->ok = true;
     motor(m, G->sgn * v[DYN_QT2], i_limit, &e->current, &e->torque, &e->power);
 
-    const double gv[2] = {0.0, -p->g};
-    for (int i = 0; i < DYN_NQ; i++) {
-        double s = 0.0;
-        for (int r = 0; r < 2; r++)
-            s += G->m1 * k.J1[r][i] * (gv[r] - k.a1q[r]) + G->m2 * k.J2[r][i] * (gv[r] - k.a2q[r]);
-        Q[i] = s;
-    }
+    for (int i = 0; i < DYN_NQ; i++) Q[i] = gen_force(G, &k, p->g, i);
     if (mode == PLANT_MODE_HANG && !stuck[0]) Q[DYN_QT1] -= friction(p->Fc1, p->fv1, p->omega_th, v[DYN_QT1]);
     Q[DYN_QT2] += G->sgn * e->torque;
     if (!(stuck[1] || p->elbow_locked)) Q[DYN_QT2] -= friction(p->Fc2, p->fv2, p->omega_th, v[DYN_QT2]);
@@ -255,7 +400,7 @@ void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], c
 /* Impulsive locking of the coordinates in `zero`: the velocity change that zeroes them with
  * impulses on those coordinates alone, i.e. the momenta of the other free coordinates are
  * conserved (one coordinate: a stick; x and y together: the root gripper stops on the line). */
-bool dyn_lock_velocity(const Plant *m, const bool zero[DYN_NQ], double v[DYN_NQ]) {
+bool dyn_lock_velocity(Plant *m, const bool zero[DYN_NQ], double v[DYN_NQ]) {
     DynKin k;
     double M[DYN_NQ][DYN_NQ];
     dyn_kinematics(&m->s.geo, m->s.q, v, &k);

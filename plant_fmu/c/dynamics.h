@@ -22,16 +22,22 @@ void dyn_geo_for_root(const PlantParams *p, int root, PlantGeo *g);
 /* Physical link angles (angles = true), rates or accelerations from rooted ones. */
 void dyn_to_physical(const PlantState *s, const double r[2], double out[2], bool angles);
 void dyn_kinematics(const PlantGeo *p, const double q[DYN_NQ], const double v[DYN_NQ], DynKin *k);
+/* The same from sc = sin, cos of theta1' and of theta1' + theta2' (dyn_trig). */
+void dyn_kinematics_sc(const PlantGeo *p, const double v[DYN_NQ], const double sc[4], DynKin *k);
+/* sc = (sin t1, cos t1, sin t12, cos t12) of q's rooted angles; memoised in m->trig on the fast
+ * path, computed afresh with reference_solver. */
+void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]);
 void dyn_mass_matrix(const PlantGeo *p, const DynKin *k, double M[DYN_NQ][DYN_NQ]);
 bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK], int i);
 /* Does the root gripper slide along the line (hanging, mu_line > 0, not held)? */
 bool dyn_slides(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK]);
 /* M qdd = Q + lambda with lambda the constraint forces of the locked coordinates (and, sliding,
- * the line's normal force and kinetic friction on the root). */
-void dyn_evaluate(const Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
+ * the line's normal force and kinetic friction on the root). Hanging without sliding it takes
+ * the reduced fast path (unless reference_solver), which gives the same bits. */
+void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
               const double v[DYN_NQ], double i_limit, PlantEval *e);
 /* Zero v at the coordinates in `zero` by impulses on those coordinates alone (the other free
  * coordinates' momenta conserved), with the present mode's locks. */
-bool dyn_lock_velocity(const Plant *m, const bool zero[DYN_NQ], double v[DYN_NQ]);
+bool dyn_lock_velocity(Plant *m, const bool zero[DYN_NQ], double v[DYN_NQ]);
 
 #endif

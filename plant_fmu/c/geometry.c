@@ -15,17 +15,24 @@ static void jaws(const PlantParams *p, GeomPoints *pt) {
     pt->jy[PLANT_GRIP_B] = pt->y[PLANT_GRIP_B];
 }
 
-void geom_points(const PlantParams *p, const PlantState *s, const double q[DYN_NQ], GeomPoints *pt) {
+void geom_points_sc(const PlantParams *p, const PlantState *s, const double q[DYN_NQ],
+                    const double sc[4], GeomPoints *pt) {
     const PlantGeo *G = &s->geo;
     const double rx = q[DYN_QX], ry = q[DYN_QY];
-    pt->ex = rx + G->l1 * sin(q[DYN_QT1]);
-    pt->ey = ry - G->l1 * cos(q[DYN_QT1]);
-    const double tx = pt->ex + G->l2 * sin(q[DYN_QT1] + q[DYN_QT2]);
-    const double ty = pt->ey - G->l2 * cos(q[DYN_QT1] + q[DYN_QT2]);
+    pt->ex = rx + G->l1 * sc[0];
+    pt->ey = ry - G->l1 * sc[1];
+    const double tx = pt->ex + G->l2 * sc[2];
+    const double ty = pt->ey - G->l2 * sc[3];
     const int r = s->root;
     pt->x[r] = rx; pt->y[r] = ry;
     pt->x[1 - r] = tx; pt->y[1 - r] = ty;
     jaws(p, pt);
+}
+
+void geom_points(const PlantParams *p, const PlantState *s, const double q[DYN_NQ], GeomPoints *pt) {
+    const double t1 = q[DYN_QT1], t12 = q[DYN_QT1] + q[DYN_QT2];
+    const double sc[4] = {sin(t1), cos(t1), sin(t12), cos(t12)};
+    geom_points_sc(p, s, q, sc, pt);
 }
 
 /* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
@@ -73,9 +80,9 @@ static bool jaw_hits_line(const PlantParams *p, PlantState *s, int g, double d) 
     return (gap < p->d_line && d < 0.5 * p->d_line) || d < -0.5 * p->jaw_opening;
 }
 
-const char *geom_find_collision(const PlantParams *p, PlantState *s) {
+const char *geom_find_collision(const PlantParams *p, PlantState *s, const double sc[4]) {
     GeomPoints pt;
-    geom_points(p, s, s->q, &pt);
+    geom_points_sc(p, s, s->q, sc, &pt);
     double aa[2], ad[2], ea, ed, ja, jd_jaw[2];
     for (int g = 0; g < 2; g++) {
         geom_to_line(p, pt.x[g], pt.y[g], &aa[g], &ad[g]);

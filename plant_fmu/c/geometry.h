@@ -9,6 +9,9 @@
 typedef struct { double x[2], y[2]; double ex, ey; double jx[2], jy[2]; } GeomPoints;
 
 void geom_points(const PlantParams *p, const PlantState *s, const double q[4], GeomPoints *pt);
+/* The same from sc = sin, cos of theta1' and theta1' + theta2' at q (dyn_trig). */
+void geom_points_sc(const PlantParams *p, const PlantState *s, const double q[4], const double sc[4],
+                    GeomPoints *pt);
 /* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
 void geom_to_line(const PlantParams *p, double x, double y, double *along, double *dist);
 /* Component of a force normal to the line (up +). */
@@ -18,6 +21,6 @@ double geom_contact_pos(const PlantParams *p);
 /* Largest jaw-centre distance from the line axis that still catches. */
 double geom_capture_radius(const PlantParams *p);
 /* What collides with the line or the obstacle (NULL: nothing); updates s->leaving. */
-const char *geom_find_collision(const PlantParams *p, PlantState *s);
+const char *geom_find_collision(const PlantParams *p, PlantState *s, const double sc[4]);
 
 #endif

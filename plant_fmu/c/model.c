@@ -39,7 +39,9 @@ static void line_force(const PlantParams *p, const double lam[2], double *along,
 static void check_collisions(Plant *m) {
     PlantState *s = &m->s;
     if (s->collided || s->mode == PLANT_MODE_FROZEN) return;
-    const char *what = geom_find_collision(&m->v.p, s);
+    double sc[4];
+    dyn_trig(m, s->q, sc);
+    const char *what = geom_find_collision(&m->v.p, s, sc);
     if (what) {
         s->collided = true;
         log_text(m, what, "collision: ");
@@ -92,8 +94,9 @@ void plant_update_outputs(Plant *m) {
     dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
     if (!e.ok) memset(e.acc, 0, sizeof e.acc);
     DynKin k;
-    double M[DYN_NQ][DYN_NQ];
-    dyn_kinematics(G, s->q, s->v, &k);
+    double M[DYN_NQ][DYN_NQ], sc[4];
+    dyn_trig(m, s->q, sc);
+    dyn_kinematics_sc(G, s->v, sc, &k);
     dyn_mass_matrix(G, &k, M);
 
     double th[2], w[2], al[2];
@@ -125,7 +128,7 @@ void plant_update_outputs(Plant *m) {
     y->FB_orthogonal = geom_orthogonal(p, fB);
 
     GeomPoints pt;
-    geom_points(p, s, s->q, &pt);
+    geom_points_sc(p, s, s->q, sc, &pt);
     y->gripperA_x = pt.x[PLANT_GRIP_A];
     y->gripperA_y = pt.y[PLANT_GRIP_A];
     y->elbow_x = pt.ex;
@@ -304,17 +307,25 @@ void plant_initialize(Plant *m, double start_time) {
 
 #define NY 10  /* q[4], v[4], E_elec, i2t */
 
-static bool derivative(const Plant *m, const double y[NY], double dy[NY], PlantEval *e) {
+/* The state derivative from an evaluation of the dynamics at y (false: singular); locked[i]:
+ * dyn_coord_locked of the sub-step's mode and locks. */
+static bool derivative_of(const Plant *m, const bool locked[DYN_NQ], const double y[NY],
+                          const PlantEval *e, double dy[NY]) {
     const PlantParams *p = &m->v.p;
-    dyn_evaluate(m, m->s.mode, m->s.stuck, y, y + 4, m->s.i_limit, e);
     if (!e->ok) return false;
     for (int i = 0; i < 4; i++) {
-        dy[i] = dyn_coord_locked(&m->v.p, m->s.mode, m->s.stuck, i) ? 0.0 : y[4 + i];
+        dy[i] = locked[i] ? 0.0 : y[4 + i];
         dy[4 + i] = e->acc[i];
     }
     dy[8] = e->power;
     dy[9] = e->current * e->current - p->I_cont * p->I_cont;
     return true;
+}
+
+static bool derivative(Plant *m, const bool locked[DYN_NQ], const double y[NY], double dy[NY],
+                       PlantEval *e) {
+    dyn_evaluate(m, m->s.mode, m->s.stuck, y, y + 4, m->s.i_limit, e);
+    return derivative_of(m, locked, y, e, dy);
 }
 
 static double stiction(const PlantParams *p, int j) { return j == 0 ? p->Fs1 : p->Fs2; }
@@ -426,8 +437,16 @@ static void let_go(Plant *m, int g, const char *why) {
     }
 }
 
-/* Pre-step events at the present state: breakaway, overload, opening of a holding gripper. */
-static void events_before(Plant *m) {
+/* Can a lock break away (a stuck joint not at its stop, or the gripper held on the line)? */
+static bool may_break_away(const PlantParams *p, const PlantState *s) {
+    return s->stuck[DYN_LOCK_T1] || (s->stuck[DYN_LOCK_T2] && !s->at_stop) ||
+           (s->mode == PLANT_MODE_HANG && p->mu_line > 0.0 && s->stuck[DYN_LOCK_LINE]);
+}
+
+/* Pre-step events at the present state: breakaway, overload, opening of a holding gripper.
+ * Returns true when *e is the dynamics of the state it leaves (its mode, locks and i_limit):
+ * the fast path's first RK4 stage then need not evaluate them again. */
+static bool events_before(Plant *m, PlantEval *out) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     PlantEval e;
@@ -442,6 +461,8 @@ static void events_before(Plant *m) {
             }
         }
         for (int iter = 0; iter < 3; iter++) {
+            /* nothing to break away: the evaluation would decide nothing (the reference makes it) */
+            if (!p->reference_solver && !may_break_away(p, s)) break;
             dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
             int worst = -1;
             double worst_ratio = 1.0;
@@ -469,8 +490,9 @@ static void events_before(Plant *m) {
                           fabs(e.hold[worst]), stiction(p, worst));
         }
     }
-    if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_CAUGHT) return;
-    dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+    if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_CAUGHT) return false;
+    dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, out);
+    e = *out;
     const int r = s->root;
     const double f_orth[2] = {r == PLANT_GRIP_A ? geom_orthogonal(p, e.lamR) : geom_orthogonal(p, e.lamE),
                               r == PLANT_GRIP_A ? geom_orthogonal(p, e.lamE) : geom_orthogonal(p, e.lamR)};
@@ -492,10 +514,15 @@ static void events_before(Plant *m) {
         s->stuck[0] = s->stuck[DYN_LOCK_LINE] = false;
         s->detached = true;
         log_text(m, "both grippers let go: the robot is in free flight", NULL);
-    } else {
-        for (int g = 0; g < 2; g++)
-            if (go[g]) let_go(m, g, " lets go of the line");
+        return false;
     }
+    bool unchanged = true;
+    for (int g = 0; g < 2; g++)
+        if (go[g]) {
+            let_go(m, g, " lets go of the line");
+            unchanged = false;
+        }
+    return unchanged;
 }
 
 /* Post-step events: gripper servos and catch, stick capture, collisions. */
@@ -535,14 +562,19 @@ static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
 static bool substep(Plant *m, double h) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
-    events_before(m);
+    PlantEval e0;
+    const double i_limit_before = s->i_limit;
+    const bool have_e0 = events_before(m, &e0);
     s->i_limit = current_limit(p, s->i2t);
+    /* fast path: the events' evaluation is the first stage's when the current limit holds */
+    const bool reuse = have_e0 && !p->reference_solver && s->i_limit == i_limit_before;
     double v_before[DYN_NQ];
     memcpy(v_before, s->v, sizeof v_before);
     if (s->mode == PLANT_MODE_CAUGHT || s->mode == PLANT_MODE_FROZEN) {
         /* fixed robot: only the motor's electrical integrals advance (stalled, w2 = 0) */
         PlantEval e;
-        dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+        if (reuse) e = e0;
+        else dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
         s->E_elec += e.power * h;
         s->i2t += (e.current * e.current - p->I_cont * p->I_cont) * h;
     } else {
@@ -552,13 +584,16 @@ static bool substep(Plant *m, double h) {
         memcpy(y0 + 4, s->v, sizeof s->v);
         y0[8] = s->E_elec;
         y0[9] = s->i2t;
-        if (!derivative(m, y0, k1, &e)) return false;
+        bool locked[DYN_NQ];  /* the mode and the locks hold over the sub-step */
+        for (int i = 0; i < DYN_NQ; i++) locked[i] = dyn_coord_locked(p, s->mode, s->stuck, i);
+        if (reuse ? !derivative_of(m, locked, y0, &e0, k1) : !derivative(m, locked, y0, k1, &e))
+            return false;
         for (int i = 0; i < NY; i++) yt[i] = y0[i] + 0.5 * h * k1[i];
-        if (!derivative(m, yt, k2, &e)) return false;
+        if (!derivative(m, locked, yt, k2, &e)) return false;
         for (int i = 0; i < NY; i++) yt[i] = y0[i] + 0.5 * h * k2[i];
-        if (!derivative(m, yt, k3, &e)) return false;
+        if (!derivative(m, locked, yt, k3, &e)) return false;
         for (int i = 0; i < NY; i++) yt[i] = y0[i] + h * k3[i];
-        if (!derivative(m, yt, k4, &e)) return false;
+        if (!derivative(m, locked, yt, k4, &e)) return false;
         for (int i = 0; i < NY; i++) {
             yt[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             if (!isfinite(yt[i])) return false;

@@ -65,9 +65,15 @@ typedef struct {
 
 typedef void (*PlantEventLogger)(void *ctx, const char *message);
 
+/* sin and cos of the rooted angles theta1' and theta1' + theta2' at the last state the fast path
+ * evaluated: a memo of a pure function (so never stale, and not part of the FMU state), shared
+ * by what looks at one state (a sub-step's events, its first RK4 stage, the collision test). */
+typedef struct { double t1, t12, s1, c1, s12, c12; bool valid; } PlantTrig;
+
 typedef struct {
     PlantValues v;     /* parameters, inputs, outputs (generated from variables.py) */
     PlantState s;
+    PlantTrig trig;    /* fast path only (v.p.reference_solver false) */
     PlantEventLogger log_event;  /* may be NULL */
     void *log_ctx;
 } Plant;
