@@ -231,9 +231,10 @@ static double locked_row(const PlantGeo *G, const JCol col[DYN_NQ], int i, doubl
  * two-link pendulum in theta1', theta2' (one of them, or none, if stuck). Only the theta block of
  * M, the theta and x, y rows of Q and the x, y reaction rows are formed, the Jacobians' constant
  * columns are literals and the 2 x 2 (1 x 1) Cholesky is written out: the general path's
- * arithmetic term for term, so the results are the same bits (tests/test_plant_fast_path.py). */
+ * arithmetic term for term, so the results are the same bits (tests/test_plant_fast_path.py).
+ * Without `reactions` the line's reaction and the holding torques are left zero. */
 static void hang_evaluate(Plant *m, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
-                          const double v[DYN_NQ], double i_limit, PlantEval *e) {
+                          const double v[DYN_NQ], double i_limit, bool reactions, PlantEval *e) {
     const PlantParams *p = &m->v.p;
     const PlantGeo *G = &m->s.geo;
     double sc[4];
@@ -248,8 +249,7 @@ static void hang_evaluate(Plant *m, const bool stuck[DYN_NLOCK], const double q[
     const double a1q[2] = {-G->lc1 * w1 * w1 * s1, G->lc1 * w1 * w1 * c1};
     const double a2q[2] = {-G->l1 * w1 * w1 * s1 - G->lc2 * w12 * w12 * s12,
                            G->l1 * w1 * w1 * c1 + G->lc2 * w12 * w12 * c12};
-    memset(e, 0, sizeof *e);
-    e->ok = true;
+    *e = (PlantEval){.ok = true};
     motor(m, G->sgn * v[DYN_QT2], i_limit, &e->current, &e->torque, &e->power);
     const bool free1 = !stuck[DYN_LOCK_T1], free2 = !(stuck[DYN_LOCK_T2] || p->elbow_locked);
     double Q2 = force_col(G, col[DYN_QT1], a1q, a2q, p->g);
@@ -270,6 +270,7 @@ static void hang_evaluate(Plant *m, const bool stuck[DYN_NLOCK], const double q[
     if (!ok) { e->ok = false; return; }
     e->acc[DYN_QT1] = a2;
     e->acc[DYN_QT2] = a3;
+    if (!reactions) return;
     /* the line's reaction, rows x, y of M qdd - Q: their x, y columns meet zero accelerations,
      * and M_xx = M_yy = m1 + m2 > 0, M_xy = M_yx = +0 make those two products +0 */
     const double Q0 = force_col(G, col[DYN_QX], a1q, a2q, p->g);
@@ -329,7 +330,7 @@ void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const d
     const PlantParams *p = &m->v.p;
     const bool fast = !p->reference_solver;
     if (fast && mode == PLANT_MODE_HANG && !dyn_slides(p, mode, stuck)) {
-        hang_evaluate(m, stuck, q, v, i_limit, e);
+        hang_evaluate(m, stuck, q, v, i_limit, true, e);
         return;
     }
     const PlantGeo *G = &m->s.geo;
@@ -396,6 +397,15 @@ void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const d
     e->hold[1] = lam[DYN_QT2];
 }
 
+
+void dyn_evaluate_motion(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK],
+                         const double q[DYN_NQ], const double v[DYN_NQ], double i_limit,
+                         PlantEval *e) {
+    if (!m->v.p.reference_solver && mode == PLANT_MODE_HANG && !dyn_slides(&m->v.p, mode, stuck))
+        hang_evaluate(m, stuck, q, v, i_limit, false, e);
+    else
+        dyn_evaluate(m, mode, stuck, q, v, i_limit, e);
+}
 
 /* Impulsive locking of the coordinates in `zero`: the velocity change that zeroes them with
  * impulses on those coordinates alone, i.e. the momenta of the other free coordinates are

@@ -36,6 +36,10 @@ bool dyn_slides(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK
  * the reduced fast path (unless reference_solver), which gives the same bits. */
 void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
               const double v[DYN_NQ], double i_limit, PlantEval *e);
+/* dyn_evaluate for what an RK4 stage uses: acc, current, torque, power, ok (the fast path leaves
+ * the reactions and holding torques zero). */
+void dyn_evaluate_motion(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
+                         const double v[DYN_NQ], double i_limit, PlantEval *e);
 /* Zero v at the coordinates in `zero` by impulses on those coordinates alone (the other free
  * coordinates' momenta conserved), with the present mode's locks. */
 bool dyn_lock_velocity(Plant *m, const bool zero[DYN_NQ], double v[DYN_NQ]);

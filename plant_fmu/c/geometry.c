@@ -7,16 +7,16 @@
 
 /* Jaw centres: B's is at the end of link 2; A's sits line_y above its joint (across the line),
  * where the line is when A holds at the start. */
-static void jaws(const PlantParams *p, GeomPoints *pt) {
-    const double off = p->line_y * cos(p->line_slope);
-    pt->jx[PLANT_GRIP_A] = pt->x[PLANT_GRIP_A] - off * sin(p->line_slope);
-    pt->jy[PLANT_GRIP_A] = pt->y[PLANT_GRIP_A] + off * cos(p->line_slope);
+static void jaws(const Plant *m, GeomPoints *pt) {
+    const double off = m->v.p.line_y * m->line_cos;
+    pt->jx[PLANT_GRIP_A] = pt->x[PLANT_GRIP_A] - off * m->line_sin;
+    pt->jy[PLANT_GRIP_A] = pt->y[PLANT_GRIP_A] + off * m->line_cos;
     pt->jx[PLANT_GRIP_B] = pt->x[PLANT_GRIP_B];
     pt->jy[PLANT_GRIP_B] = pt->y[PLANT_GRIP_B];
 }
 
-void geom_points_sc(const PlantParams *p, const PlantState *s, const double q[DYN_NQ],
-                    const double sc[4], GeomPoints *pt) {
+void geom_points_sc(const Plant *m, const double q[DYN_NQ], const double sc[4], GeomPoints *pt) {
+    const PlantState *s = &m->s;
     const PlantGeo *G = &s->geo;
     const double rx = q[DYN_QX], ry = q[DYN_QY];
     pt->ex = rx + G->l1 * sc[0];
@@ -26,25 +26,30 @@ void geom_points_sc(const PlantParams *p, const PlantState *s, const double q[DY
     const int r = s->root;
     pt->x[r] = rx; pt->y[r] = ry;
     pt->x[1 - r] = tx; pt->y[1 - r] = ty;
-    jaws(p, pt);
+    jaws(m, pt);
 }
 
-void geom_points(const PlantParams *p, const PlantState *s, const double q[DYN_NQ], GeomPoints *pt) {
+void geom_points(const Plant *m, const double q[DYN_NQ], GeomPoints *pt) {
     const double t1 = q[DYN_QT1], t12 = q[DYN_QT1] + q[DYN_QT2];
     const double sc[4] = {sin(t1), cos(t1), sin(t12), cos(t12)};
-    geom_points_sc(p, s, q, sc, pt);
+    geom_points_sc(m, q, sc, pt);
 }
 
 /* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
-void geom_to_line(const PlantParams *p, double x, double y, double *along, double *dist) {
-    const double ct = cos(p->line_slope), st = sin(p->line_slope);
-    const double dx = x, dy = y - p->line_y;
+void geom_line_trig(Plant *m) {
+    m->line_cos = cos(m->v.p.line_slope);
+    m->line_sin = sin(m->v.p.line_slope);
+}
+
+void geom_to_line(const Plant *m, double x, double y, double *along, double *dist) {
+    const double ct = m->line_cos, st = m->line_sin;
+    const double dx = x, dy = y - m->v.p.line_y;
     *along = dx * ct + dy * st;
     *dist = dx * st - dy * ct;
 }
 
-double geom_orthogonal(const PlantParams *p, const double f[2]) {
-    return -f[0] * sin(p->line_slope) + f[1] * cos(p->line_slope);
+double geom_orthogonal(const Plant *m, const double f[2]) {
+    return -f[0] * m->line_sin + f[1] * m->line_cos;
 }
 
 /* Does the segment a->b (line frame) meet the rectangle [a0,a1] x [d0,d1]? (Liang-Barsky) */
@@ -80,15 +85,17 @@ static bool jaw_hits_line(const PlantParams *p, PlantState *s, int g, double d) 
     return (gap < p->d_line && d < 0.5 * p->d_line) || d < -0.5 * p->jaw_opening;
 }
 
-const char *geom_find_collision(const PlantParams *p, PlantState *s, const double sc[4]) {
+const char *geom_find_collision(Plant *m, const double sc[4]) {
+    const PlantParams *p = &m->v.p;
+    PlantState *s = &m->s;
     GeomPoints pt;
-    geom_points_sc(p, s, s->q, sc, &pt);
+    geom_points_sc(m, s->q, sc, &pt);
     double aa[2], ad[2], ea, ed, ja, jd_jaw[2];
     for (int g = 0; g < 2; g++) {
-        geom_to_line(p, pt.x[g], pt.y[g], &aa[g], &ad[g]);
-        geom_to_line(p, pt.jx[g], pt.jy[g], &ja, &jd_jaw[g]);
+        geom_to_line(m, pt.x[g], pt.y[g], &aa[g], &ad[g]);
+        geom_to_line(m, pt.jx[g], pt.jy[g], &ja, &jd_jaw[g]);
     }
-    geom_to_line(p, pt.ex, pt.ey, &ea, &ed);
+    geom_to_line(m, pt.ex, pt.ey, &ea, &ed);
     const double r = 0.5 * p->d_line;
     const char *what = NULL;
     /* the line against each link up to its jaw (the last jaw_opening/2 at the gripper end) */

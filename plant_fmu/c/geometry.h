@@ -8,19 +8,20 @@
  * A's sits line_y above its joint (across the line), where the line is when A holds at the start. */
 typedef struct { double x[2], y[2]; double ex, ey; double jx[2], jy[2]; } GeomPoints;
 
-void geom_points(const PlantParams *p, const PlantState *s, const double q[4], GeomPoints *pt);
+/* m->line_cos, m->line_sin from the parameters: at the start of every call that uses them. */
+void geom_line_trig(Plant *m);
+void geom_points(const Plant *m, const double q[4], GeomPoints *pt);
 /* The same from sc = sin, cos of theta1' and theta1' + theta2' at q (dyn_trig). */
-void geom_points_sc(const PlantParams *p, const PlantState *s, const double q[4], const double sc[4],
-                    GeomPoints *pt);
+void geom_points_sc(const Plant *m, const double q[4], const double sc[4], GeomPoints *pt);
 /* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
-void geom_to_line(const PlantParams *p, double x, double y, double *along, double *dist);
+void geom_to_line(const Plant *m, double x, double y, double *along, double *dist);
 /* Component of a force normal to the line (up +). */
-double geom_orthogonal(const PlantParams *p, const double f[2]);
+double geom_orthogonal(const Plant *m, const double f[2]);
 /* Gripper position at which the jaw gap equals the conductor diameter. */
 double geom_contact_pos(const PlantParams *p);
 /* Largest jaw-centre distance from the line axis that still catches. */
 double geom_capture_radius(const PlantParams *p);
 /* What collides with the line or the obstacle (NULL: nothing); updates s->leaving. */
-const char *geom_find_collision(const PlantParams *p, PlantState *s, const double sc[4]);
+const char *geom_find_collision(Plant *m, const double sc[4]);
 
 #endif

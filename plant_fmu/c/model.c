@@ -31,9 +31,9 @@ static void log_text(Plant *m, const char *what, const char *who) {
 }
 
 /* The line's force on the root gripper along and across the line. */
-static void line_force(const PlantParams *p, const double lam[2], double *along, double *across) {
-    *along = lam[0] * cos(p->line_slope) + lam[1] * sin(p->line_slope);
-    *across = geom_orthogonal(p, lam);
+static void line_force(const Plant *m, const double lam[2], double *along, double *across) {
+    *along = lam[0] * m->line_cos + lam[1] * m->line_sin;
+    *across = geom_orthogonal(m, lam);
 }
 
 static void check_collisions(Plant *m) {
@@ -41,7 +41,7 @@ static void check_collisions(Plant *m) {
     if (s->collided || s->mode == PLANT_MODE_FROZEN) return;
     double sc[4];
     dyn_trig(m, s->q, sc);
-    const char *what = geom_find_collision(&m->v.p, s, sc);
+    const char *what = geom_find_collision(m, sc);
     if (what) {
         s->collided = true;
         log_text(m, what, "collision: ");
@@ -86,6 +86,7 @@ bool plant_check_parameters(const PlantParams *p, char *msg, size_t n) {
 /* Outputs                                                                                      */
 
 void plant_update_outputs(Plant *m) {
+    geom_line_trig(m);
     const PlantParams *p = &m->v.p;
     const PlantState *s = &m->s;
     const PlantGeo *G = &s->geo;
@@ -121,22 +122,22 @@ void plant_update_outputs(Plant *m) {
     y->F_x = fA[0];
     y->F_y = fA[1];
     y->F_parallel = fA[0] * ct + fA[1] * st;
-    y->F_orthogonal = geom_orthogonal(p, fA);
+    y->F_orthogonal = geom_orthogonal(m, fA);
     y->FB_x = fB[0];
     y->FB_y = fB[1];
     y->FB_parallel = fB[0] * ct + fB[1] * st;
-    y->FB_orthogonal = geom_orthogonal(p, fB);
+    y->FB_orthogonal = geom_orthogonal(m, fB);
 
     GeomPoints pt;
-    geom_points_sc(p, s, s->q, sc, &pt);
+    geom_points_sc(m, s->q, sc, &pt);
     y->gripperA_x = pt.x[PLANT_GRIP_A];
     y->gripperA_y = pt.y[PLANT_GRIP_A];
     y->elbow_x = pt.ex;
     y->elbow_y = pt.ey;
     y->ee_x = pt.x[PLANT_GRIP_B];
     y->ee_y = pt.y[PLANT_GRIP_B];
-    geom_to_line(p, pt.jx[PLANT_GRIP_B], pt.jy[PLANT_GRIP_B], &y->line_along, &y->line_dist);
-    geom_to_line(p, pt.jx[PLANT_GRIP_A], pt.jy[PLANT_GRIP_A], &y->gripperA_line_along, &y->gripperA_line_dist);
+    geom_to_line(m, pt.jx[PLANT_GRIP_B], pt.jy[PLANT_GRIP_B], &y->line_along, &y->line_dist);
+    geom_to_line(m, pt.jx[PLANT_GRIP_A], pt.jy[PLANT_GRIP_A], &y->gripperA_line_along, &y->gripperA_line_dist);
     y->gripper_pos = s->grip[PLANT_GRIP_B];
     y->gripperA_pos = s->grip[PLANT_GRIP_A];
 
@@ -195,11 +196,10 @@ const char *plant_nonfinite_output(const Plant *m) {
 /* Hand-over: re-root the chain at the other gripper, keeping the physical state               */
 
 static void set_root(Plant *m, int root) {
-    const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     if (root == s->root) return;
     GeomPoints pt;
-    geom_points(p, s, s->q, &pt);
+    geom_points(m, s->q, &pt);
     double th[2], w[2];
     dyn_to_physical(s, s->q + DYN_QT1, th, true);
     dyn_to_physical(s, s->v + DYN_QT1, w, false);
@@ -244,14 +244,15 @@ static double current_limit(const PlantParams *p, double i2t) {
 static bool in_jaw(const Plant *m, int g) {
     GeomPoints pt;
     double along, dist;
-    geom_points(&m->v.p, &m->s, m->s.q, &pt);
-    geom_to_line(&m->v.p, pt.jx[g], pt.jy[g], &along, &dist);
+    geom_points(m, m->s.q, &pt);
+    geom_to_line(m, pt.jx[g], pt.jy[g], &along, &dist);
     return fabs(dist) <= geom_capture_radius(&m->v.p);
 }
 
 static void stick_capture(Plant *m, const double v_before[DYN_NQ]);
 
 void plant_initialize(Plant *m, double start_time) {
+    geom_line_trig(m);
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     memset(s, 0, sizeof *s);
@@ -295,7 +296,7 @@ void plant_initialize(Plant *m, double start_time) {
         PlantEval e;
         double fa, fo;
         dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
-        line_force(p, e.lamR, &fa, &fo);
+        line_force(m, e.lamR, &fa, &fo);
         if (fabs(fa) > p->mu_line * fabs(fo)) s->stuck[DYN_LOCK_LINE] = false;
     }
     check_collisions(m);
@@ -324,7 +325,7 @@ static bool derivative_of(const Plant *m, const bool locked[DYN_NQ], const doubl
 
 static bool derivative(Plant *m, const bool locked[DYN_NQ], const double y[NY], double dy[NY],
                        PlantEval *e) {
-    dyn_evaluate(m, m->s.mode, m->s.stuck, y, y + 4, m->s.i_limit, e);
+    dyn_evaluate_motion(m, m->s.mode, m->s.stuck, y, y + 4, m->s.i_limit, e);
     return derivative_of(m, locked, y, e, dy);
 }
 
@@ -383,7 +384,7 @@ static void line_capture(Plant *m, const double v_before[DYN_NQ]) {
     PlantEval e;
     double fa, fo;
     dyn_evaluate(m, s->mode, held, s->q, v_new, s->i_limit, &e);
-    line_force(p, e.lamR, &fa, &fo);
+    line_force(m, e.lamR, &fa, &fo);
     if (e.ok && fabs(fa) <= p->mu_line * fabs(fo)) {
         memcpy(s->v, v_new, sizeof v_new);
         s->stuck[DYN_LOCK_LINE] = true;
@@ -473,7 +474,7 @@ static bool events_before(Plant *m, PlantEval *out) {
             }
             double fa = 0.0, fo = 0.0;
             if (s->mode == PLANT_MODE_HANG && p->mu_line > 0.0 && s->stuck[DYN_LOCK_LINE]) {
-                line_force(p, e.lamR, &fa, &fo);
+                line_force(m, e.lamR, &fa, &fo);
                 const double r = fabs(fa) > p->mu_line * fabs(fo)
                                      ? (fo != 0.0 ? fabs(fa) / (p->mu_line * fabs(fo)) : HUGE_VAL)
                                      : 0.0;
@@ -494,8 +495,8 @@ static bool events_before(Plant *m, PlantEval *out) {
     dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, out);
     e = *out;
     const int r = s->root;
-    const double f_orth[2] = {r == PLANT_GRIP_A ? geom_orthogonal(p, e.lamR) : geom_orthogonal(p, e.lamE),
-                              r == PLANT_GRIP_A ? geom_orthogonal(p, e.lamE) : geom_orthogonal(p, e.lamR)};
+    const double f_orth[2] = {r == PLANT_GRIP_A ? geom_orthogonal(m, e.lamR) : geom_orthogonal(m, e.lamE),
+                              r == PLANT_GRIP_A ? geom_orthogonal(m, e.lamE) : geom_orthogonal(m, e.lamR)};
     bool go[2] = {false, false};
     for (int g = 0; g < 2; g++) {
         if (!s->hold[g]) continue;
@@ -538,8 +539,8 @@ static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
         if (s->mode != PLANT_MODE_HANG || s->hold[g] || !(g0 < pc && s->grip[g] >= pc)) continue;
         GeomPoints pt;
         double along, dist;
-        geom_points(p, s, s->q, &pt);
-        geom_to_line(p, pt.jx[g], pt.jy[g], &along, &dist);
+        geom_points(m, s->q, &pt);
+        geom_to_line(m, pt.jx[g], pt.jy[g], &along, &dist);
         if (fabs(dist) <= geom_capture_radius(p)) {
             s->hold[g] = true;
             s->mode = PLANT_MODE_CAUGHT;
@@ -622,6 +623,7 @@ static bool substep(Plant *m, double h) {
 }
 
 bool plant_advance(Plant *m, double h, char *msg, size_t n) {
+    geom_line_trig(m);
     const PlantParams *p = &m->v.p;
     const double t_end = m->s.time + h;
     double nsub = ceil(h / p->h_internal - 1e-9);

@@ -74,6 +74,8 @@ typedef struct {
     PlantValues v;     /* parameters, inputs, outputs (generated from variables.py) */
     PlantState s;
     PlantTrig trig;    /* fast path only (v.p.reference_solver false) */
+    double line_cos, line_sin;  /* of v.p.line_slope, set on entry to each plant_ call (a restored
+                                 * state brings its own parameters) */
     PlantEventLogger log_event;  /* may be NULL */
     void *log_ctx;
 } Plant;
