@@ -1,0 +1,134 @@
+"""The plant's fast path (the hanging robot's reduced solve, docs/plant_fmu.md) against the
+reference solver (`reference_solver` = true: the general constrained solve at every evaluation):
+the built-in scenarios closed-loop, and the phases they do not reach (stiction, hand-over, the
+elbow's stop, sliding, free flight) open-loop. The contract is the same trajectory to 1e-9 rad;
+what the code promises, and what is asserted beside it, is the same bits."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench.loop.runner import run_scenario
+from bench.record.reader import load_run
+from bench.scenario.builtin import builtin_scenarios, load_scenario
+
+TOL = 1e-9  # rad
+STEP = 0.01  # the loop's communication step: one doStep of 40 RK4 sub-steps
+EVENTS = ["stuck1", "stuck2", "elbow_stop", "sliding", "holding_a", "holding_b", "caught",
+          "detached", "collided"]
+FLOATS = ["theta1", "theta2", "omega1", "omega2", "alpha1", "alpha2", "motor_current",
+          "F_x", "F_y", "FB_x", "FB_y", "E_elec", "E_kin", "imu1_fx", "imu2_fy", "ee_x", "ee_y"]
+
+
+def _scenario_run(name: str, reference: bool):
+    folder = Path(tempfile.mkdtemp(prefix=f"fast-path-{name}-")) / "run"
+    try:
+        scn = load_scenario(name).with_overrides([f"plant.reference_solver={str(reference).lower()}"])
+        verdict = run_scenario(scn, "sil", folder, record=False)
+        rec = load_run(folder)
+        return verdict, {n: rec.channel(f"plant.{n}")[1] for n in ("theta1", "theta2")}
+    finally:
+        shutil.rmtree(folder.parent, ignore_errors=True)
+
+
+@pytest.mark.parametrize("name", builtin_scenarios())
+def test_builtin_scenario_follows_the_same_trajectory_with_either_solver(name):
+    fast_v, fast = _scenario_run(name, reference=False)
+    ref_v, ref = _scenario_run(name, reference=True)
+    for n in ("theta1", "theta2"):
+        assert fast[n].shape == ref[n].shape and fast[n].size > 100, name
+        assert np.max(np.abs(fast[n] - ref[n])) <= TOL, (name, n)
+    # the promise: every recorded array and event the same (the record's digest)
+    assert fast_v.extra["record_sha256"] == ref_v.extra["record_sha256"], name
+
+
+def _both(make_plant, duration, parameters, inputs, start_inputs=None):
+    """The same open- or closed-loop run through the fast path and the reference solver."""
+    runs = []
+    for reference in (False, True):
+        p = make_plant(step=STEP, parameters=dict(parameters, reference_solver=reference),
+                       inputs=start_inputs or {})
+        runs.append(p.simulate(duration, outputs=FLOATS + EVENTS, inputs=inputs))
+    fast, ref = runs
+    for n in ("theta1", "theta2"):
+        assert np.max(np.abs(fast[n] - ref[n])) <= TOL, n
+    for n in EVENTS:
+        assert np.array_equal(fast[n], ref[n]), n
+    for n in FLOATS:  # the same bits, not only close
+        assert np.array_equal(fast[n], ref[n]), n
+    return fast
+
+
+def _changes(x) -> int:
+    return int(np.count_nonzero(np.diff(np.asarray(x)) != 0))
+
+
+def test_position_step_swing_with_motor_and_friction(make_plant):
+    def pd(t, o):  # a θ2 step held by a PD law: the motor, back-EMF and friction all act
+        u = 2.0 * (0.35 - o["theta2"]) - 0.3 * o["omega2"]
+        return {"motor_enable": True, "motor_duty": max(-0.6, min(0.6, u))}
+
+    run = _both(make_plant, 3.0, {"theta1_0": 0.6, "theta2_0": -0.3}, pd)
+    assert np.ptp(run["theta2"]) > 0.5 and np.ptp(run["motor_current"]) > 1.0
+
+
+def test_chaotic_frictionless_swing(make_plant):
+    free = {"Fc1": 0.0, "Fc2": 0.0, "fv1": 0.0, "fv2": 0.0, "obstacle_length": 0.0,
+            "theta1_0": math.radians(60), "theta2_0": math.radians(30), "omega1_0": 0.5,
+            "theta2_max": 10.0, "line_y": 5.0}
+    run = _both(make_plant, 5.0, free, None)
+    assert np.ptp(run["theta2"]) > 2.0
+
+
+def test_stiction_of_both_joints_sticks_and_slips(make_plant):
+    def drive(t, o):
+        return {"motor_enable": True, "motor_duty": 0.05 * math.sin(2 * math.pi * 0.5 * t)}
+
+    run = _both(make_plant, 6.0, {"Fs1": 3.0, "Fs2": 0.4, "theta1_0": 0.3}, drive)
+    assert _changes(run["stuck1"]) >= 2 and _changes(run["stuck2"]) >= 2
+
+
+def test_hand_over_to_b_and_the_catch_back_by_a(make_plant):
+    """Caught with B on the line, A opens (the chain re-roots at B, elbow free), swings, A closes
+    again: hanging from B and caught phases, with the motor driving."""
+    probe = make_plant()
+    l1, l2, ly = (probe.parameters[k] for k in ("l1", "l2", "line_y"))
+    x, y = -1.2, ly  # B's jaw on the line behind A
+    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    th2 = -math.acos(c2)
+    th1 = math.atan2(x, -y) - math.atan2(l2 * math.sin(th2), l1 + l2 * math.cos(th2))
+
+    def pilot(t, o):
+        return {"gripperA_cmd": t < 0.2 or t > 1.2, "motor_enable": True,
+                "motor_duty": 0.15 * math.sin(2 * math.pi * 1.3 * t)}
+
+    run = _both(make_plant, 3.0, {"theta1_0": th1, "theta2_0": th2, "obstacle_length": 0.0,
+                                  "F_hold_max": 1e6}, pilot, start_inputs={"gripper_cmd": True})
+    assert run["caught"][0] and np.any((run["holding_b"] == 1) & (run["holding_a"] == 0))
+
+
+def test_elbow_stop_then_free_flight(make_plant):
+    def pilot(t, o):
+        return {"motor_enable": True, "motor_duty": 0.5, "gripperA_cmd": t < 1.5}
+
+    run = _both(make_plant, 2.5, {"theta2_max": 1.0, "elbow_locked": False}, pilot)
+    assert np.any(run["elbow_stop"]) and run["detached"][-1]
+
+
+def test_sliding_gripper_on_a_sloped_line(make_plant):
+    def drive(t, o):
+        return {"motor_enable": True, "motor_duty": 0.2 * math.sin(2 * math.pi * t)}
+
+    run = _both(make_plant, 3.0, {"mu_line": 0.15, "line_slope": 0.25, "theta1_0": 0.5}, drive)
+    assert _changes(run["sliding"]) >= 1
+
+
+def test_locked_elbow_swings_as_one_body(make_plant):
+    run = _both(make_plant, 3.0, {"elbow_locked": True, "theta1_0": 1.0, "theta2_0": 0.4}, None)
+    assert np.ptp(run["theta1"]) > 1.0
