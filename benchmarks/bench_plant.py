@@ -1,8 +1,11 @@
 """Plant steps per second at a 1 ms communication step: the FMU through bench.plant (every input
 set and every output read each step) against a pure-numpy RK4 of the same model with the same
-internal sub-steps (tests/reference_model.py), in the same process.
+internal sub-steps (tests/reference_model.py), in the same process. Then the loop's 10 ms doStep
+(40 RK4 sub-steps) alone: the fast path (the default) against the reference solver
+(`reference_solver` = true) of the same FMU, and optionally another build (--baseline-fmu), on a
+driven swing and on the caught robot.
 
-    .venv/bin/python benchmarks/bench_plant.py [--rounds N]
+    .venv/bin/python benchmarks/bench_plant.py [--rounds N] [--baseline-fmu OLD.fmu]
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ import sys
 import time
 from statistics import median
 from pathlib import Path
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -87,13 +92,90 @@ class NumpyRun:
         return n / (time.perf_counter() - t0)
 
 
+LOOP_STEP = 1e-2  # the closed loop's frame: one doStep of 40 sub-steps at h_internal 0.25 ms
+SWING = {"theta1_0": 0.6, "theta2_0": -0.3}
+CAUGHT = {"start_held": True, "theta1_0": -1.0457502206550155,  # the damper's start pose
+          "theta2_0": -0.9918112379244101}
+
+
+class DoStepRun:
+    """One plant, its 10 ms doStep timed alone (inputs set before, outside the timing)."""
+
+    def __init__(self, label: str, fmu, parameters: dict, inputs: dict):
+        self.label, self.k = label, 0
+        self.plant = Plant(fmu, step=LOOP_STEP, parameters=parameters,
+                           inputs=dict(inputs, motor_enable=True))
+        self.writer, self.step = self.plant.input_writer(("motor_duty",)), self.plant.step
+        self.caught = bool(inputs.get("gripper_cmd"))
+
+    def run(self, n: int) -> list[float]:
+        """µs of each of n doSteps of the driven swing (the same duty sequence every variant)."""
+        writer, step, clock, out = self.writer, self.step, time.perf_counter, []
+        for k in range(self.k, self.k + n):
+            writer.write((0.15 * math.sin(2 * math.pi * 0.5 * k * LOOP_STEP),))
+            t0 = clock()
+            step()
+            out.append((clock() - t0) * 1e6)
+        self.k += n
+        return out
+
+    def phase_ok(self) -> bool:
+        """Still in the phase it measures (hanging from A, or caught)."""
+        out = self.plant.get(["holding_a", "caught", "detached"])
+        return bool(out["caught"]) if self.caught else bool(out["holding_a"]) and not out["detached"]
+
+
+def dostep_variants(baseline_fmu: str | None) -> list[DoStepRun]:
+    fmu = default_fmu_path(3)
+    runs = []
+    for phase, inputs in (("swing", {}), ("caught", {"gripper_cmd": True})):
+        params = dict(SWING if phase == "swing" else CAUGHT)
+        runs.append(DoStepRun(f"{phase}: fast path", fmu, params, inputs))
+        runs.append(DoStepRun(f"{phase}: reference solver", fmu,
+                              dict(params, reference_solver=True), inputs))
+        if baseline_fmu:
+            runs.append(DoStepRun(f"{phase}: {Path(baseline_fmu).name}", baseline_fmu, params,
+                                  inputs))
+    return runs
+
+
+def dostep_report(rounds: int, steps: int, baseline_fmu: str | None) -> None:
+    runs = dostep_variants(baseline_fmu)
+    times = {r.label: [] for r in runs}
+    for _ in range(rounds):  # interleaved, so a load burst hits every variant alike
+        for r in runs:
+            times[r.label].extend(r.run(steps))
+    bad = [r.label for r in runs if not r.phase_ok()]
+    for r in runs:
+        r.plant.close()
+    if bad:
+        raise SystemExit(f"bench_plant: left the phase it measures: {', '.join(bad)}")
+    print(f"\n10 ms doStep (40 RK4 sub-steps), FMI 3.0, one ctypes call each; {rounds} "
+          f"interleaved rounds of {steps} steps, each step timed: median (10th percentile, mean) "
+          f"µs; the machine is shared, so the median and the ratios are the figures")
+    for r in runs:
+        t = np.asarray(times[r.label])
+        phase = r.label.split(":")[0]
+        base = float(np.median(times[f"{phase}: reference solver"]))
+        med = float(np.median(t))
+        print(f"{r.label:<40} {med:7.2f} µs/doStep  ({np.percentile(t, 10):6.2f}, "
+              f"{t.mean():6.2f})  reference / this = {base / med:5.2f}x")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5,
                     help="interleaved rounds (the machine is shared: best round counts)")
     ap.add_argument("--fmu-steps", type=int, default=5000, help="FMU steps per round")
     ap.add_argument("--numpy-steps", type=int, default=300, help="numpy steps per round")
+    ap.add_argument("--dostep-steps", type=int, default=1000, help="10 ms doSteps per round")
+    ap.add_argument("--baseline-fmu", help="another build's FMI 3.0 FMU to time beside (e.g. the "
+                    "build before the fast path)")
+    ap.add_argument("--only-dostep", action="store_true", help="the 10 ms doStep part only")
     args = ap.parse_args()
+    if args.only_dostep:
+        dostep_report(args.rounds, args.dostep_steps, args.baseline_fmu)
+        return 0
     ref = NumpyRun()
     runs = [FmuRun(fmi, fast) for fmi in (3, 2) for fast in (True, False)]
     rates = {r.label: [] for r in [ref] + runs}
@@ -113,6 +195,7 @@ def main() -> int:
         print(f"{r.label:<52} ({r.n_inputs} inputs, {r.n_outputs} outputs): {best:9,.0f} steps/s  "
               f"[{median(rates[r.label]):9,.0f}]  = {best / base:6.1f}x numpy, "
               f"{best * STEP:5.1f}x real time")
+    dostep_report(args.rounds, args.dostep_steps, args.baseline_fmu)
     return 0
 
 
