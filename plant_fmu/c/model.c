@@ -31,15 +31,17 @@ static void log_text(Plant *m, const char *what, const char *who) {
 }
 
 /* The line's force on the root gripper along and across the line. */
-static void line_force(const PlantParams *p, const double lam[2], double *along, double *across) {
-    *along = lam[0] * cos(p->line_slope) + lam[1] * sin(p->line_slope);
-    *across = geom_orthogonal(p, lam);
+static void line_force(const Plant *m, const double lam[2], double *along, double *across) {
+    *along = lam[0] * m->line_cos + lam[1] * m->line_sin;
+    *across = geom_orthogonal(m, lam);
 }
 
 static void check_collisions(Plant *m) {
     PlantState *s = &m->s;
     if (s->collided || s->mode == PLANT_MODE_FROZEN) return;
-    const char *what = geom_find_collision(&m->v.p, s);
+    double sc[4];
+    dyn_trig(m, s->q, sc);
+    const char *what = geom_find_collision(m, sc);
     if (what) {
         s->collided = true;
         log_text(m, what, "collision: ");
@@ -84,6 +86,7 @@ bool plant_check_parameters(const PlantParams *p, char *msg, size_t n) {
 /* Outputs                                                                                      */
 
 void plant_update_outputs(Plant *m) {
+    geom_line_trig(m);
     const PlantParams *p = &m->v.p;
     const PlantState *s = &m->s;
     const PlantGeo *G = &s->geo;
@@ -92,8 +95,9 @@ void plant_update_outputs(Plant *m) {
     dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
     if (!e.ok) memset(e.acc, 0, sizeof e.acc);
     DynKin k;
-    double M[DYN_NQ][DYN_NQ];
-    dyn_kinematics(G, s->q, s->v, &k);
+    double M[DYN_NQ][DYN_NQ], sc[4];
+    dyn_trig(m, s->q, sc);
+    dyn_kinematics_sc(G, s->v, sc, &k);
     dyn_mass_matrix(G, &k, M);
 
     double th[2], w[2], al[2];
@@ -118,28 +122,28 @@ void plant_update_outputs(Plant *m) {
     y->F_x = fA[0];
     y->F_y = fA[1];
     y->F_parallel = fA[0] * ct + fA[1] * st;
-    y->F_orthogonal = geom_orthogonal(p, fA);
+    y->F_orthogonal = geom_orthogonal(m, fA);
     y->FB_x = fB[0];
     y->FB_y = fB[1];
     y->FB_parallel = fB[0] * ct + fB[1] * st;
-    y->FB_orthogonal = geom_orthogonal(p, fB);
+    y->FB_orthogonal = geom_orthogonal(m, fB);
 
     GeomPoints pt;
-    geom_points(p, s, s->q, &pt);
+    geom_points_sc(m, s->q, sc, &pt);
     y->gripperA_x = pt.x[PLANT_GRIP_A];
     y->gripperA_y = pt.y[PLANT_GRIP_A];
     y->elbow_x = pt.ex;
     y->elbow_y = pt.ey;
     y->ee_x = pt.x[PLANT_GRIP_B];
     y->ee_y = pt.y[PLANT_GRIP_B];
-    geom_to_line(p, pt.jx[PLANT_GRIP_B], pt.jy[PLANT_GRIP_B], &y->line_along, &y->line_dist);
-    geom_to_line(p, pt.jx[PLANT_GRIP_A], pt.jy[PLANT_GRIP_A], &y->gripperA_line_along, &y->gripperA_line_dist);
+    geom_to_line(m, pt.jx[PLANT_GRIP_B], pt.jy[PLANT_GRIP_B], &y->line_along, &y->line_dist);
+    geom_to_line(m, pt.jx[PLANT_GRIP_A], pt.jy[PLANT_GRIP_A], &y->gripperA_line_along, &y->gripperA_line_dist);
     y->gripper_pos = s->grip[PLANT_GRIP_B];
     y->gripperA_pos = s->grip[PLANT_GRIP_A];
     {   /* the free jaw: the one the chain does not hang from */
         const int f = 1 - s->root;
         double along, dist;
-        geom_to_line(p, pt.jx[f], pt.jy[f], &along, &dist);
+        geom_to_line(m, pt.jx[f], pt.jy[f], &along, &dist);
         y->catch_room = s->closed ? s->close_room : geom_capture_radius(p) - fabs(dist);
     }
 
@@ -198,11 +202,10 @@ const char *plant_nonfinite_output(const Plant *m) {
 /* Hand-over: re-root the chain at the other gripper, keeping the physical state               */
 
 static void set_root(Plant *m, int root) {
-    const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     if (root == s->root) return;
     GeomPoints pt;
-    geom_points(p, s, s->q, &pt);
+    geom_points(m, s->q, &pt);
     double th[2], w[2];
     dyn_to_physical(s, s->q + DYN_QT1, th, true);
     dyn_to_physical(s, s->v + DYN_QT1, w, false);
@@ -247,8 +250,8 @@ static double current_limit(const PlantParams *p, double i2t) {
 static bool in_jaw(const Plant *m, int g) {
     GeomPoints pt;
     double along, dist;
-    geom_points(&m->v.p, &m->s, m->s.q, &pt);
-    geom_to_line(&m->v.p, pt.jx[g], pt.jy[g], &along, &dist);
+    geom_points(m, m->s.q, &pt);
+    geom_to_line(m, pt.jx[g], pt.jy[g], &along, &dist);
     return fabs(dist) <= geom_capture_radius(&m->v.p);
 }
 
@@ -258,15 +261,17 @@ bool plant_check_start(const Plant *m, char *msg, size_t n) {
     const PlantParams *p = &m->v.p;
     const int b = PLANT_GRIP_B;
     if (!(p->start_held && m->s.hold[b] && m->s.root == PLANT_GRIP_A) || in_jaw(m, b)) return true;
-    PlantState open = m->s;          /* the clamp's pose with B open: the state at the release */
-    open.hold[b] = open.leaving[b] = false;
-    open.grip[b] = 0.0;
-    const char *what = geom_find_collision(p, &open);
+    Plant open = *m;                 /* the clamp's pose with B open: the state at the release */
+    open.s.hold[b] = open.s.leaving[b] = false;
+    open.s.grip[b] = 0.0;
+    double sc[4];
+    dyn_trig(&open, open.s.q, sc);
+    const char *what = geom_find_collision(&open, sc);
     if (!what) return true;
     GeomPoints pt;
     double along, dist;
-    geom_points(p, &open, open.q, &pt);
-    geom_to_line(p, pt.jx[b], pt.jy[b], &along, &dist);
+    geom_points(&open, open.s.q, &pt);
+    geom_to_line(&open, pt.jx[b], pt.jy[b], &along, &dist);
     snprintf(msg, n, PLANT_START_REFUSED ": theta1_0 = %.6g rad, theta2_0 = %.6g rad puts gripper "
              "B's jaw %.4g m %s the line (it holds the line within %.4g m): %s as the clamp lets "
              "go (start_held)", p->theta1_0, p->theta2_0, fabs(dist), dist < 0.0 ? "above" : "below",
@@ -275,6 +280,7 @@ bool plant_check_start(const Plant *m, char *msg, size_t n) {
 }
 
 void plant_initialize(Plant *m, double start_time) {
+    geom_line_trig(m);
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     memset(s, 0, sizeof *s);
@@ -318,7 +324,7 @@ void plant_initialize(Plant *m, double start_time) {
         PlantEval e;
         double fa, fo;
         dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
-        line_force(p, e.lamR, &fa, &fo);
+        line_force(m, e.lamR, &fa, &fo);
         if (fabs(fa) > p->mu_line * fabs(fo)) s->stuck[DYN_LOCK_LINE] = false;
     }
     check_collisions(m);
@@ -330,17 +336,25 @@ void plant_initialize(Plant *m, double start_time) {
 
 #define NY 10  /* q[4], v[4], E_elec, i2t */
 
-static bool derivative(const Plant *m, const double y[NY], double dy[NY], PlantEval *e) {
+/* The state derivative from an evaluation of the dynamics at y (false: singular); locked[i]:
+ * dyn_coord_locked of the sub-step's mode and locks. */
+static bool derivative_of(const Plant *m, const bool locked[DYN_NQ], const double y[NY],
+                          const PlantEval *e, double dy[NY]) {
     const PlantParams *p = &m->v.p;
-    dyn_evaluate(m, m->s.mode, m->s.stuck, y, y + 4, m->s.i_limit, e);
     if (!e->ok) return false;
     for (int i = 0; i < 4; i++) {
-        dy[i] = dyn_coord_locked(&m->v.p, m->s.mode, m->s.stuck, i) ? 0.0 : y[4 + i];
+        dy[i] = locked[i] ? 0.0 : y[4 + i];
         dy[4 + i] = e->acc[i];
     }
     dy[8] = e->power;
     dy[9] = e->current * e->current - p->I_cont * p->I_cont;
     return true;
+}
+
+static bool derivative(Plant *m, const bool locked[DYN_NQ], const double y[NY], double dy[NY],
+                       PlantEval *e) {
+    dyn_evaluate_motion(m, m->s.mode, m->s.stuck, y, y + 4, m->s.i_limit, e);
+    return derivative_of(m, locked, y, e, dy);
 }
 
 static double stiction(const PlantParams *p, int j) { return j == 0 ? p->Fs1 : p->Fs2; }
@@ -398,7 +412,7 @@ static void line_capture(Plant *m, const double v_before[DYN_NQ]) {
     PlantEval e;
     double fa, fo;
     dyn_evaluate(m, s->mode, held, s->q, v_new, s->i_limit, &e);
-    line_force(p, e.lamR, &fa, &fo);
+    line_force(m, e.lamR, &fa, &fo);
     if (e.ok && fabs(fa) <= p->mu_line * fabs(fo)) {
         memcpy(s->v, v_new, sizeof v_new);
         s->stuck[DYN_LOCK_LINE] = true;
@@ -452,8 +466,16 @@ static void let_go(Plant *m, int g, const char *why) {
     }
 }
 
-/* Pre-step events at the present state: breakaway, overload, opening of a holding gripper. */
-static void events_before(Plant *m) {
+/* Can a lock break away (a stuck joint not at its stop, or the gripper held on the line)? */
+static bool may_break_away(const PlantParams *p, const PlantState *s) {
+    return s->stuck[DYN_LOCK_T1] || (s->stuck[DYN_LOCK_T2] && !s->at_stop) ||
+           (s->mode == PLANT_MODE_HANG && p->mu_line > 0.0 && s->stuck[DYN_LOCK_LINE]);
+}
+
+/* Pre-step events at the present state: breakaway, overload, opening of a holding gripper.
+ * Returns true when *e is the dynamics of the state it leaves (its mode, locks and i_limit):
+ * the fast path's first RK4 stage then need not evaluate them again. */
+static bool events_before(Plant *m, PlantEval *out) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     PlantEval e;
@@ -468,6 +490,8 @@ static void events_before(Plant *m) {
             }
         }
         for (int iter = 0; iter < 3; iter++) {
+            /* nothing to break away: the evaluation would decide nothing (the reference makes it) */
+            if (!p->reference_solver && !may_break_away(p, s)) break;
             dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
             int worst = -1;
             double worst_ratio = 1.0;
@@ -478,7 +502,7 @@ static void events_before(Plant *m) {
             }
             double fa = 0.0, fo = 0.0;
             if (s->mode == PLANT_MODE_HANG && p->mu_line > 0.0 && s->stuck[DYN_LOCK_LINE]) {
-                line_force(p, e.lamR, &fa, &fo);
+                line_force(m, e.lamR, &fa, &fo);
                 const double r = fabs(fa) > p->mu_line * fabs(fo)
                                      ? (fo != 0.0 ? fabs(fa) / (p->mu_line * fabs(fo)) : HUGE_VAL)
                                      : 0.0;
@@ -495,11 +519,12 @@ static void events_before(Plant *m) {
                           fabs(e.hold[worst]), stiction(p, worst));
         }
     }
-    if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_CAUGHT) return;
-    dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+    if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_CAUGHT) return false;
+    dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, out);
+    e = *out;
     const int r = s->root;
-    const double f_orth[2] = {r == PLANT_GRIP_A ? geom_orthogonal(p, e.lamR) : geom_orthogonal(p, e.lamE),
-                              r == PLANT_GRIP_A ? geom_orthogonal(p, e.lamE) : geom_orthogonal(p, e.lamR)};
+    const double f_orth[2] = {r == PLANT_GRIP_A ? geom_orthogonal(m, e.lamR) : geom_orthogonal(m, e.lamE),
+                              r == PLANT_GRIP_A ? geom_orthogonal(m, e.lamE) : geom_orthogonal(m, e.lamR)};
     bool go[2] = {false, false};
     for (int g = 0; g < 2; g++) {
         if (!s->hold[g]) continue;
@@ -518,10 +543,15 @@ static void events_before(Plant *m) {
         s->stuck[0] = s->stuck[DYN_LOCK_LINE] = false;
         s->detached = true;
         log_text(m, "both grippers let go: the robot is in free flight", NULL);
-    } else {
-        for (int g = 0; g < 2; g++)
-            if (go[g]) let_go(m, g, " lets go of the line");
+        return false;
     }
+    bool unchanged = true;
+    for (int g = 0; g < 2; g++)
+        if (go[g]) {
+            let_go(m, g, " lets go of the line");
+            unchanged = false;
+        }
+    return unchanged;
 }
 
 /* Post-step events: gripper servos and catch, stick capture, collisions. */
@@ -537,8 +567,8 @@ static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
         if (s->mode != PLANT_MODE_HANG || s->hold[g] || !(g0 < pc && s->grip[g] >= pc)) continue;
         GeomPoints pt;
         double along, dist;
-        geom_points(p, s, s->q, &pt);
-        geom_to_line(p, pt.jx[g], pt.jy[g], &along, &dist);
+        geom_points(m, s->q, &pt);
+        geom_to_line(m, pt.jx[g], pt.jy[g], &along, &dist);
         s->closed = true;
         s->close_room = geom_capture_radius(p) - fabs(dist);
         if (fabs(dist) <= geom_capture_radius(p)) {
@@ -563,14 +593,19 @@ static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
 static bool substep(Plant *m, double h) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
-    events_before(m);
+    PlantEval e0;
+    const double i_limit_before = s->i_limit;
+    const bool have_e0 = events_before(m, &e0);
     s->i_limit = current_limit(p, s->i2t);
+    /* fast path: the events' evaluation is the first stage's when the current limit holds */
+    const bool reuse = have_e0 && !p->reference_solver && s->i_limit == i_limit_before;
     double v_before[DYN_NQ];
     memcpy(v_before, s->v, sizeof v_before);
     if (s->mode == PLANT_MODE_CAUGHT || s->mode == PLANT_MODE_FROZEN) {
         /* fixed robot: only the motor's electrical integrals advance (stalled, w2 = 0) */
         PlantEval e;
-        dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
+        if (reuse) e = e0;
+        else dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
         s->E_elec += e.power * h;
         s->i2t += (e.current * e.current - p->I_cont * p->I_cont) * h;
     } else {
@@ -580,13 +615,16 @@ static bool substep(Plant *m, double h) {
         memcpy(y0 + 4, s->v, sizeof s->v);
         y0[8] = s->E_elec;
         y0[9] = s->i2t;
-        if (!derivative(m, y0, k1, &e)) return false;
+        bool locked[DYN_NQ];  /* the mode and the locks hold over the sub-step */
+        for (int i = 0; i < DYN_NQ; i++) locked[i] = dyn_coord_locked(p, s->mode, s->stuck, i);
+        if (reuse ? !derivative_of(m, locked, y0, &e0, k1) : !derivative(m, locked, y0, k1, &e))
+            return false;
         for (int i = 0; i < NY; i++) yt[i] = y0[i] + 0.5 * h * k1[i];
-        if (!derivative(m, yt, k2, &e)) return false;
+        if (!derivative(m, locked, yt, k2, &e)) return false;
         for (int i = 0; i < NY; i++) yt[i] = y0[i] + 0.5 * h * k2[i];
-        if (!derivative(m, yt, k3, &e)) return false;
+        if (!derivative(m, locked, yt, k3, &e)) return false;
         for (int i = 0; i < NY; i++) yt[i] = y0[i] + h * k3[i];
-        if (!derivative(m, yt, k4, &e)) return false;
+        if (!derivative(m, locked, yt, k4, &e)) return false;
         for (int i = 0; i < NY; i++) {
             yt[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             if (!isfinite(yt[i])) return false;
@@ -615,6 +653,7 @@ static bool substep(Plant *m, double h) {
 }
 
 bool plant_advance(Plant *m, double h, char *msg, size_t n) {
+    geom_line_trig(m);
     const PlantParams *p = &m->v.p;
     const double t_end = m->s.time + h;
     double nsub = ceil(h / p->h_internal - 1e-9);
