@@ -147,26 +147,46 @@ def test_two_instances_do_not_interfere(fmu3_path, tmp_path):
     np.testing.assert_array_equal(np.array(rb), np.array(ref_b))
 
 
-def test_close_is_idempotent_and_removes_the_extraction(fmu3_path):
+def test_close_is_idempotent(fmu3_path):
     p = Plant(fmu3_path)
-    tmp = p._tmpdir
-    assert tmp is not None and tmp.is_dir()
     p.step()
     p.close()
     p.close()
-    assert not tmp.exists()
     with pytest.raises(PlantError, match="closed"):
         p.step()
     with pytest.raises(PlantError, match="closed"):
         p.get("theta1")
 
 
-def test_context_manager_closes_on_error(fmu3_path):
-    with pytest.raises(RuntimeError):
-        with Plant(fmu3_path) as p:
-            tmp = p._tmpdir
-            raise RuntimeError("boom")
-    assert not tmp.exists()
+def test_instances_share_one_extraction_removed_when_the_process_ends(fmu3_path, tmp_path):
+    """A campaign makes a Plant per sample: one extraction per process and FMU version (fmpy
+    loads the binary from it), two live instances stepping independently in it, and nothing
+    left behind once the process has ended (also after an error inside a `with`)."""
+    import subprocess
+    import sys
+    code = f"""
+import os, sys, tempfile
+from bench.plant import Plant
+a = Plant({str(fmu3_path)!r}, parameters={{"theta1_0": 0.3}})
+b = Plant({str(fmu3_path)!r})
+a.step(n=50); b.step(n=50)
+ta, tb = a.get("theta1")["theta1"], b.get("theta1")["theta1"]
+assert ta != tb and abs(tb) < 1e-12, (ta, tb)
+a.close()
+b.step()                                          # the other instance lives on
+try:
+    with Plant({str(fmu3_path)!r}) as c:
+        raise RuntimeError("boom")
+except RuntimeError:
+    pass
+print(sorted(p for p in os.listdir(tempfile.gettempdir()) if p.startswith("brachiator_plant_")))
+"""
+    env = {**__import__("os").environ, "TMPDIR": str(tmp_path)}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().count("brachiator_plant_") == 1   # one, while the process ran
+    assert not list(tmp_path.glob("brachiator_plant_*"))          # and none after it
 
 
 def test_simulate_with_callable_inputs_and_decimation(make_plant):

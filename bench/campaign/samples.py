@@ -92,6 +92,7 @@ class SampleRunner:
         self.measurements = self.base.measurements
         self.scratch = Path(spec.scratch) / f"worker-{os.getpid()}"
         self.start_check = StartCheck()
+        self._last_scenario = None
 
     def using(self, spec: CampaignSpec) -> "SampleRunner":
         """This runner under a spec that differs in rung, scratch or out only (no reload)."""
@@ -111,7 +112,12 @@ class SampleRunner:
         return values, None
 
     def scenario_at(self, values: dict[str, float]):
-        return self.base.with_overrides(overrides(values))
+        """The scenario at a point; the last one is kept (the start check and the run of a
+        sample resolve the same point, ~5 ms each)."""
+        key = tuple(values.items())
+        if self._last_scenario is None or self._last_scenario[0] != key:
+            self._last_scenario = (key, self.base.with_overrides(overrides(values)))
+        return self._last_scenario[1]
 
     def run(self, index: int, values: dict[str, float] | None = None, *,
             out_dir: Path | None = None, record: bool = False) -> dict:

@@ -24,7 +24,8 @@ Modules
 
 API summary
 - ``Plant(fmu, step=1e-3, parameters=None, start_time=0.0, instance_name="plant", inputs=None)``:
-  ``fmu`` is a ``.fmu`` file (extracted to a private temporary directory, removed on close) or an
+  ``fmu`` is a ``.fmu`` file (extracted once per process and file version into a temporary
+  directory removed at exit, shared by its instances; its model description read once) or an
   already extracted directory (left alone; several Plants may share one). The constructor
   initialises the FMU with ``parameters`` applied; a refused value raises FmuStatusError.
 - ``set_parameters(dict)``: stored overrides (``None`` drops one back to the FMU default), applied

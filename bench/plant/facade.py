@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import atexit
 import math
 import shutil
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
@@ -21,6 +23,39 @@ from bench.plant.locate import BUILD_HINT
 from bench.plant.variables import Variable, lookup, variables_of
 
 
+def _file_key(fmu: Path) -> tuple[str, int, int]:
+    st = fmu.stat()
+    return str(fmu.resolve()), st.st_mtime_ns, st.st_size
+
+
+@lru_cache(maxsize=8)
+def _model_description(key: tuple[str, int, int]):
+    """The FMU's model description, read once per file version (~10 ms each): a campaign makes a
+    Plant per sample. Shared read-only by the instances."""
+    return read_model_description(key[0])
+
+
+_EXTRACTED: dict[tuple[str, int, int], Path] = {}
+
+
+def _extracted(key: tuple[str, int, int]) -> Path:
+    """One extraction of an FMU file version per process, removed at exit: instances share it
+    (fmpy loads the binary from there; a new folder per instance loads a new copy of it)."""
+    folder = _EXTRACTED.get(key)
+    if folder is None or not folder.is_dir():
+        tmp = Path(tempfile.mkdtemp(prefix="brachiator_plant_"))
+        if not _EXTRACTED:
+            atexit.register(_remove_extractions)
+        folder = _EXTRACTED[key] = Path(extract(key[0], unzipdir=str(tmp)))
+    return folder
+
+
+def _remove_extractions() -> None:
+    for folder in _EXTRACTED.values():
+        shutil.rmtree(folder, ignore_errors=True)
+    _EXTRACTED.clear()
+
+
 class Plant:
     """One instance of the plant FMU. See the package docstring (bench.plant) for the API."""
 
@@ -29,7 +64,6 @@ class Plant:
                  instance_name: str = "plant", inputs: Mapping[str, object] | None = None):
         self._life = Lifecycle()
         self._backend = None
-        self._tmpdir: Path | None = None
         fmu = Path(fmu)
         if not fmu.exists():
             raise FmuNotFoundError(f"plant FMU {fmu} not found: {BUILD_HINT}")
@@ -38,7 +72,9 @@ class Plant:
         self.path = fmu
         self.step_size = float(step)
         self.start_time = float(start_time)
-        self.model_description = read_model_description(str(fmu))
+        key = _file_key(fmu) if fmu.is_file() else None
+        self.model_description = (_model_description(key) if key else
+                                  read_model_description(str(fmu)))
         if self.model_description.coSimulation is None:
             raise PlantError(f"{fmu} is not a co-simulation FMU")
         self.fmi_version = int(self.model_description.fmiVersion.split(".")[0])
@@ -59,11 +95,7 @@ class Plant:
         if inputs:
             self.set_initial_inputs(inputs)
 
-        if fmu.is_dir():
-            unzipdir = fmu
-        else:
-            self._tmpdir = Path(tempfile.mkdtemp(prefix="brachiator_plant_"))
-            unzipdir = Path(extract(str(fmu), unzipdir=str(self._tmpdir)))
+        unzipdir = _extracted(key) if key else fmu
         try:
             self._backend = open_backend(self.fmi_version, self._log, unzipdir,
                                          self.model_description, instance_name)
@@ -233,7 +265,7 @@ class Plant:
 
     # closing --------------------------------------------------------------------------------
     def close(self) -> None:
-        """Terminate and free the instance, remove the extraction. Safe to call twice."""
+        """Terminate and free the instance. Safe to call twice."""
         if self._life.closed:
             return
         stepping = self._life.phase is Phase.STEPPING
@@ -253,8 +285,6 @@ class Plant:
         finally:
             self._readers.clear()
             self._writers.clear()
-            if self._tmpdir is not None:
-                shutil.rmtree(self._tmpdir, ignore_errors=True)
 
     def __enter__(self) -> "Plant":
         return self

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from types import MappingProxyType
 from typing import Mapping
 
 import numpy as np
@@ -115,7 +116,7 @@ def variables_of(model_description) -> dict[str, Variable]:
 
 def read_variables(fmu: str | Path) -> dict[str, Variable]:
     """The variables of an FMU file or extracted directory, without instantiating it."""
-    return dict(_cached(str(Path(fmu).resolve()), Path(fmu).stat().st_mtime_ns))
+    return dict(_cached(*_file_version(fmu)))
 
 
 @lru_cache(maxsize=8)
@@ -131,13 +132,23 @@ def plant_variables(fmi: int = 3, path: str | Path | None = None) -> dict[str, V
 
 
 def parameter_defaults(fmi: int = 3, path: str | Path | None = None) -> dict[str, float | bool]:
-    """Every parameter's default (its start value), floats and bools."""
-    return {n: v.default() for n, v in plant_variables(fmi, path).items()
-            if v.causality in ("parameter", "structuralParameter")}
+    """Every parameter's default (its start value), floats and bools (a new dict each call)."""
+    return dict(_parameter_defaults(*_file_version(default_fmu_path(fmi, path))))
 
 
 def parameter_names(fmi: int = 3, path: str | Path | None = None) -> frozenset[str]:
-    return frozenset(parameter_defaults(fmi, path))
+    return frozenset(_parameter_defaults(*_file_version(default_fmu_path(fmi, path))))
+
+
+def _file_version(fmu: str | Path) -> tuple[str, int]:
+    return str(Path(fmu).resolve()), Path(fmu).stat().st_mtime_ns
+
+
+@lru_cache(maxsize=8)
+def _parameter_defaults(path: str, mtime: int) -> Mapping[str, float | bool]:
+    """Converted once per FMU version: a scenario's resolution asks for them a dozen times."""
+    return MappingProxyType({n: v.default() for n, v in _cached(path, mtime).items()
+                             if v.causality in ("parameter", "structuralParameter")})
 
 
 def lookup(variables: Mapping[str, Variable], name: str, causality: str | None = None) -> Variable:
