@@ -169,6 +169,7 @@ import os, sys, tempfile
 from bench.plant import Plant
 a = Plant({str(fmu3_path)!r}, parameters={{"theta1_0": 0.3}})
 b = Plant({str(fmu3_path)!r})
+print(sorted(p for p in os.listdir(tempfile.gettempdir()) if p.startswith("brachiator_plant_")))
 a.step(n=50); b.step(n=50)
 ta, tb = a.get("theta1")["theta1"], b.get("theta1")["theta1"]
 assert ta != tb and abs(tb) < 1e-12, (ta, tb)
@@ -179,13 +180,12 @@ try:
         raise RuntimeError("boom")
 except RuntimeError:
     pass
-print(sorted(p for p in os.listdir(tempfile.gettempdir()) if p.startswith("brachiator_plant_")))
 """
     env = {**__import__("os").environ, "TMPDIR": str(tmp_path)}
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip().count("brachiator_plant_") == 1   # one, while the process ran
+    assert proc.stdout.strip().count("brachiator_plant_") == 1   # one for both live instances
     assert not list(tmp_path.glob("brachiator_plant_*"))          # and none after it
 
 
