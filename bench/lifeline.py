@@ -11,6 +11,10 @@ at end of file already, so there is no window in which the death is missed.
     spawn(cmd, ...)                  Popen(cmd + ["--lifeline", FD]): a child that takes the flag
     spawn(cmd, guard=True, ...)      a program that knows no lifeline, under its guard
                                      (python -m bench.lifeline --lifeline FD -- PROGRAM ...)
+    spawn_watched(cmd, ...)          a program that knows no lifeline, as the bench's own child
+                                     (signals reach it, not a guard), in its own process group;
+                                     a watcher (python -m bench.lifeline --watch PID) ends the
+                                     group when the lifeline closes
     add_argument(parser); watch(fd)  the child side, in a Python child
 """
 
@@ -65,6 +69,30 @@ def spawn(cmd: list[str], *, guard: bool = False, **popen) -> subprocess.Popen:
     return subprocess.Popen(cmd, **popen)
 
 
+def spawn_watched(cmd: list[str], **popen) -> subprocess.Popen:
+    """Start ``cmd`` (which takes no --lifeline) directly, in a new session and process group, so
+    the bench's signals (kill and freeze faults) reach the program itself and, through its group,
+    whatever it starts. A watcher process on the lifeline ends that group when the bench is
+    gone; it exits by itself when the program does."""
+    child = subprocess.Popen(cmd, start_new_session=True, **popen)
+    try:
+        spawn([sys.executable, "-m", "bench.lifeline", "--watch", str(child.pid)],
+              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=python_env())
+    except BaseException:
+        child.kill()
+        child.wait()
+        raise
+    return child
+
+
+def signal_group(child: subprocess.Popen, sig: int) -> None:
+    """``sig`` to a spawn_watched program's process group (the program and its children)."""
+    try:
+        os.killpg(child.pid, sig)
+    except ProcessLookupError:
+        pass
+
+
 # -- the child side ------------------------------------------------------------------------------
 def _fd_arg(text: str) -> int:
     try:
@@ -115,12 +143,42 @@ def _stop(child: subprocess.Popen) -> None:
         child.wait()
 
 
+def _watch_group(pid: int, fd: int) -> int:
+    """Until process `pid` exits (its pidfd turns readable, zombie included) or the lifeline
+    closes; then SIGTERM its group, and SIGKILL it after GRACE_S."""
+    try:
+        pidfd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        return 0
+    ready = select.select([pidfd, fd], [], [])[0]
+    if pidfd in ready:
+        return 0
+    for sig in (signal.SIGCONT, signal.SIGTERM):   # a frozen program cannot act on SIGTERM
+        try:
+            os.killpg(pid, sig)
+        except ProcessLookupError:
+            return 0
+    if not select.select([pidfd], [], [], GRACE_S)[0]:
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return 0
+
+
 def _guard(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.lifeline",
                                  description="Run PROGRAM until it exits or the lifeline closes.")
     add_argument(ap)
+    ap.add_argument("--watch", type=int, metavar="PID",
+                    help="instead of starting PROGRAM: end process PID's group when the "
+                         "lifeline closes; return when PID exits")
     ap.add_argument("program", nargs=argparse.REMAINDER, help="-- PROGRAM [ARGS...]")
     args = ap.parse_args(argv)
+    if args.watch is not None:
+        if args.lifeline is None:
+            ap.error(f"--watch needs {FLAG} FD")
+        return _watch_group(args.watch, args.lifeline)
     cmd = args.program[1:] if args.program[:1] == ["--"] else args.program
     if args.lifeline is None or not cmd:
         ap.error(f"needs {FLAG} FD and a PROGRAM")

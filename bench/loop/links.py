@@ -66,13 +66,15 @@ class FirmwareLink:
 
 
 class TransportLink(FirmwareLink):
-    """A firmware behind a transport; `process` is the Popen when the bench started it."""
+    """A firmware behind a transport; `process` is the Popen when the bench started it; `group`:
+    it leads its own process group (bench.lifeline.spawn_watched), which the signals go to."""
 
     def __init__(self, rung: str, transport: Transport, process: subprocess.Popen | None = None,
-                 stderr_path=None):
+                 stderr_path=None, group: bool = False):
         self.rung = rung
         self.transport = transport
         self.process = process
+        self.group = group
         self.owns_process = self.knows_liveness = process is not None
         self.stderr_path = stderr_path
         self._frozen = False
@@ -121,10 +123,17 @@ class TransportLink(FirmwareLink):
                 out[k] = v
         return out
 
+    def _signal(self, sig: int) -> None:
+        if self.group:
+            from bench.lifeline import signal_group
+            signal_group(self.process, sig)
+        else:
+            self.process.send_signal(sig)
+
     def kill(self):
         if self.process is None:
             return super().kill()
-        self.process.send_signal(signal.SIGKILL)
+        self._signal(signal.SIGKILL)
         try:   # dead before the next frame leaves: what it answers does not depend on timing
             self.process.wait(10)
         except subprocess.TimeoutExpired:
@@ -133,12 +142,12 @@ class TransportLink(FirmwareLink):
     def freeze(self):
         if self.process is None:
             return super().freeze()
-        self.process.send_signal(signal.SIGSTOP)
+        self._signal(signal.SIGSTOP)
         self._frozen = True
 
     def thaw(self):
         if self.process is not None and self._frozen:
-            self.process.send_signal(signal.SIGCONT)
+            self._signal(signal.SIGCONT)
             self._frozen = False
 
     def close(self):
@@ -148,12 +157,14 @@ class TransportLink(FirmwareLink):
             if self.process is not None:
                 self.thaw()
                 if self.process.poll() is None:
-                    self.process.terminate()
+                    self._signal(signal.SIGTERM)
                     try:
                         self.process.wait(2.0)
                     except subprocess.TimeoutExpired:
-                        self.process.kill()
+                        self._signal(signal.SIGKILL)
                         self.process.wait(2.0)
+                if self.group:      # what the program started goes with it
+                    self._signal(signal.SIGKILL)
 
 
 class CoreLink(FirmwareLink):

@@ -3,10 +3,13 @@
     sil                      the reference firmware core (shared library) in this process
     process                  the reference firmware program, started by the bench, over a pty
     zenoh                    the reference firmware as its own process, over Zenoh (loopback)
+    exec:CMD                 your firmware program, started by the bench with `{port}` in CMD
+                             replaced by a pty it serves the protocol on (docs/exec.md)
     serial:PORT              any firmware on a serial device; the bench is not its parent
     can:INTERFACE[:CHANNEL]  any firmware on a CAN bus through python-can (slcan included)
 
-`process` and `zenoh` are the rungs whose process the bench owns (kill/freeze faults act there).
+`process`, `zenoh` and `exec` are the rungs whose process the bench owns (kill/freeze faults act
+there, and its death is seen within a poll).
 """
 
 from __future__ import annotations
@@ -119,6 +122,77 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
         raise
 
 
+PORT_FIELD, SET_FIELD = "{port}", "{set}"
+
+
+def exec_command(arg: str, port: str = PORT_FIELD, config: dict | None = None) -> list[str]:
+    """exec:CMD's argument vector: CMD split as a POSIX shell would (no shell runs it), `{port}`
+    replaced by the pty's path in every word, a word `{set}` by the firmware configuration as
+    `--set NAME=VALUE` pairs (the reference firmware's flags), or dropped without one."""
+    import shlex
+    try:
+        words = shlex.split(arg)
+    except ValueError as exc:
+        raise RungError(f"--firmware exec:{arg}: cannot split the command ({exc})") from None
+    if not words:
+        raise RungError("exec:CMD needs the command, e.g. exec:'./build/my_fw --port {port}'")
+    if not any(PORT_FIELD in w for w in words):
+        raise RungError(f"--firmware exec:{arg}: the command must name the port as {PORT_FIELD} "
+                        f"(the bench's pty, e.g. --port {PORT_FIELD})")
+    out = []
+    for w in words:
+        if w == SET_FIELD:
+            out += _set_args(config or {})
+        else:
+            out.append(w.replace(PORT_FIELD, port))
+    return out
+
+
+def check_exec(arg: str) -> None:
+    """Before any work: the command splits, names {port}, and its program can be started."""
+    import os
+    import shutil
+    program = exec_command(arg)[0]
+    found = shutil.which(program) if os.sep not in program else (
+        program if os.path.isfile(program) and os.access(program, os.X_OK) else None)
+    if found is None:
+        where = "on PATH" if os.sep not in program else "an executable file"
+        raise RungError(f"--firmware exec:{arg}: {program} is not {where}")
+
+
+def _open_exec(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.lifeline import spawn_watched
+    from bench.transports import open_transport
+    from bench.transports.pty import LinkedPty
+
+    check_exec(arg)
+    pty = LinkedPty(relay=PTY_RELAY)
+    proc = t = None
+    try:
+        out, err = Path(workdir) / "firmware.stdout", Path(workdir) / "firmware.stderr"
+        with open(out, "wb") as fo, open(err, "wb") as fe:
+            try:
+                proc = spawn_watched(exec_command(arg, pty.a_path, config),
+                                     stdin=subprocess.DEVNULL, stdout=fo, stderr=fe)
+            except OSError as exc:
+                raise RungError(f"--firmware exec:{arg}: cannot start it: "
+                                f"{exc.strerror or exc}") from None
+        t = open_transport("serial", role="bench", port=pty.b_path)
+        link = TransportLink("exec", _wrap_faults(t, faults), proc, err, group=True)
+    except BaseException:
+        if proc is not None and proc.poll() is None:
+            from bench.lifeline import signal_group
+            import signal
+            signal_group(proc, signal.SIGKILL)
+            proc.wait(5)
+        if t is not None:
+            t.close()
+        pty.close()
+        raise
+    _close_also(link, pty)
+    return link
+
+
 def _open_serial(arg, config, workdir, faults) -> FirmwareLink:
     from bench.transports import open_transport
     if not arg:
@@ -155,6 +229,8 @@ RUNGS: dict[str, Rung] = {r.name: r for r in (
          _open_process),
     Rung("zenoh", False, True, "the reference firmware as its own process over Zenoh (loopback)",
          _open_zenoh),
+    Rung("exec", True, True, "exec:CMD - your firmware program, started by the bench with {port} "
+                             "in CMD replaced by the pty it serves the protocol on", _open_exec),
     Rung("serial", True, False, "serial:PORT - any firmware on a serial device", _open_serial),
     Rung("can", True, False, "can:INTERFACE[:CHANNEL] - any firmware on a CAN bus (python-can)", _open_can),
 )}
@@ -169,12 +245,15 @@ def parse_rung(spec: str) -> tuple[Rung, str]:
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise RungError(f"--firmware {spec!r}: unknown rung{hint}; rungs are: "
                         + ", ".join(("serial:PORT" if r.name == "serial" else
-                                     "can:INTERFACE[:CHANNEL]" if r.name == "can" else r.name)
+                                     "can:INTERFACE[:CHANNEL]" if r.name == "can" else
+                                     "exec:CMD" if r.name == "exec" else r.name)
                                     for r in RUNGS.values()))
     if rung.takes_argument and not arg.strip(":"):
         raise RungError(f"--firmware {spec!r}: {rung.help}")
     if not rung.takes_argument and sep:
         raise RungError(f"--firmware {spec!r}: {name} takes no argument")
+    if rung.name == "exec":
+        check_exec(arg)
     return rung, arg
 
 

@@ -174,7 +174,7 @@ def preflight(scn, rung: str) -> None:
     """What can be checked before a run, so a typo costs no run (and no half-written folder): the
     rung, the faults it can do, and every measurement's channels, units and named values."""
     from bench.loop.schema import RUN_SCALARS, empty_record
-    from bench.loop.rungs import RungError
+    from bench.loop.rungs import RUNGS, RungError
     from bench.plant import plant_variables
     from bench.verdict.measurements import check, resolve_equals
     rung_def, _ = parse_rung(rung)
@@ -182,7 +182,8 @@ def preflight(scn, rung: str) -> None:
     where = f"{scn.path}: " if scn.path else ""
     if fw_faults and not rung_def.owns_process:
         raise RungError(f"{where}{', '.join(sorted({f.kind for f in fw_faults}))}: the bench can "
-                        f"kill or freeze only a firmware whose process it owns (process, zenoh), "
+                        f"kill or freeze only a firmware whose process it owns "
+                        f"({', '.join(r.name for r in RUNGS.values() if r.owns_process)}), "
                         f"not {rung}")
     if link_faults and rung_def.name == "sil":
         raise RungError(f"{where}{', '.join(sorted({f.kind for f in link_faults}))}: transport "
