@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
-from bench.errors import UserInputError
+from bench.errors import BenchError, UserInputError
 
 from bench.scenario.builtin import builtin_scenarios, load_scenario  # noqa: F401 (re-export)
 
@@ -54,6 +55,9 @@ def register(sub) -> None:
     from bench.values import int_arg as _int_arg
     p.add_argument("--web-port", type=_int_arg("--web-port", low=0, high=65535), default=None,
                    metavar="N", help="the web viewer's port with --serve (default: a free one)")
+    p.add_argument("--junit", type=output_arg("--junit"), metavar="FILE",
+                   help="also write the verdict as JUnit XML here, outside the run folder (every "
+                        "outcome writes it: bad input and a failed set-up as an <error>)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("run-suite", help="run several scenarios (a CI job) and write one JUnit file",
@@ -63,8 +67,9 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, type=output_arg("--out"), metavar="DIR",
                    help="one run folder per scenario inside (DIR/NAME)")
     p.add_argument("--junit", type=output_arg("--junit"), metavar="FILE",
-                   help="write all verdicts as one JUnit XML file (also when interrupted: the "
-                        "finished runs, and an error for the interrupted one)")
+                   help="write all verdicts as one JUnit XML file, whatever the outcome (interrupted: "
+                        "the finished runs and an <error> for the unfinished one; bad input or a "
+                        "failed set-up: an <error>)")
     p.set_defaults(func=cmd_run_suite)
 
     p = sub.add_parser("export", help="a run's channel as CSV or Parquet",
@@ -93,11 +98,38 @@ def _print_summary(verdict, out: Path) -> None:
 def cmd_run(args) -> int:
     from bench.loop.rungs import parse_rung
     from bench.loop.runner import check_run_folder, run_scenario, scenario_inputs
-    if args.firmware:
-        parse_rung(args.firmware)
-    scn = load_scenario(args.scenario, args.set, args.faults, args.seed)
-    rung = args.firmware or scn["loop"]["rung"]
-    check_run_folder(args.out, scenario_inputs(scn), replace=args.replace)   # before any work
+    name, rung, folder = _scenario_label(args.scenario), args.firmware or "?", None
+    t0 = time.monotonic()
+    report = _junit_target(args.junit, [args.scenario, *args.faults], [args.out])
+    try:
+        if args.firmware:
+            parse_rung(args.firmware)
+        scn = load_scenario(args.scenario, args.set, args.faults, args.seed)
+        name, rung = scn.name, args.firmware or scn["loop"]["rung"]
+        if args.junit:
+            report = None    # until it is checked against every file the scenario reads
+            _check_junit(args.junit, scenario_inputs(scn), [args.out])
+            report = args.junit
+        folder = check_run_folder(args.out, scenario_inputs(scn), replace=args.replace)
+        verdict = _run_one(args, scn, rung)
+    except (BenchError, OSError) as exc:   # every outcome writes a report: this one an <error>
+        from bench.verdict.report import RunError
+        error = RunError(name, rung, type(exc).__name__, str(exc), time.monotonic() - t0)
+        # the run folder's junit.xml once this run has claimed the folder: its scenario.toml
+        # written, no verdict (an earlier run's is deleted first with --replace)
+        claimed = folder is not None and (folder / "scenario.toml").is_file() and \
+            not (folder / "verdict.json").exists()
+        for path in [report, folder / "junit.xml" if claimed else None]:
+            _write_junit_quietly(path, [], [error])
+        raise
+    if args.junit:
+        from bench.verdict import write_junit
+        write_junit(args.junit, [verdict])
+    return 0 if verdict.passed else 1
+
+
+def _run_one(args, scn, rung):
+    from bench.loop.runner import run_scenario
     dashboard = None
     if args.viewer or args.serve:
         dashboard = {"spawn": args.viewer, "serve": args.serve, "web_port": args.web_port}
@@ -122,56 +154,106 @@ def cmd_run(args) -> int:
             served[0].viewer.wait()
         except KeyboardInterrupt:
             served[0].stop_viewer()
-    return 0 if verdict.passed else 1
+    return verdict
+
+
+def _scenario_label(text: str) -> str:
+    """A scenario's name before it is loaded (a built-in name, or a file's stem)."""
+    return Path(text).stem if text.endswith(".toml") else text
+
+
+def _check_junit(junit: Path, inputs, folders) -> None:
+    """The JUnit file is no input, and not inside a run folder (a run writes its own files
+    there, and --replace deletes them)."""
+    from bench.files import OutputPathError, check_output_file
+    check_output_file(junit, flag="--junit", inputs=inputs)
+    inside = [f for f in folders if junit.resolve().is_relative_to(Path(f).resolve())]
+    if inside:
+        raise OutputPathError(f"--junit {junit}: inside the run folder {inside[0]}; "
+                              f"put it beside the run folders (e.g. {Path(inside[0]).parent / 'junit.xml'})")
+
+
+def _junit_target(junit: Path | None, inputs, folders) -> Path | None:
+    """`junit` when a report may be written there before the scenarios are read (none of the
+    named inputs, not in a run folder), else None."""
+    if junit is None:
+        return None
+    try:
+        _check_junit(junit, [Path(p) for p in inputs], folders)
+    except BenchError:
+        return None
+    return junit
+
+
+def _write_junit_quietly(path, verdicts, errors) -> None:
+    """The report of a run that ended in an error; the error itself is what the command
+    reports, so a report that cannot be written says nothing more."""
+    if path is None:
+        return
+    from bench.verdict import write_junit
+    try:
+        write_junit(path, verdicts, errors=errors)
+    except OSError:
+        pass
 
 
 def _check_suite_outputs(args, scns) -> None:
     """Every scenario's run folder and the JUnit file, before the first run: a clash costs no
-    suite. The JUnit file is no input, and not inside a run folder (a run writes its own files
-    there, and --replace deletes them)."""
-    from bench.files import OutputPathError, check_output_file
+    suite."""
     from bench.loop.runner import check_run_folder, scenario_inputs
     inputs = [p for scn in scns for p in scenario_inputs(scn)]
     folders = [check_run_folder(args.out / scn.name, inputs, replace=args.replace) for scn in scns]
     if args.junit:
-        check_output_file(args.junit, flag="--junit", inputs=inputs)
-        inside = [f for f in folders if args.junit.resolve().is_relative_to(f.resolve())]
-        if inside:
-            raise OutputPathError(f"--junit {args.junit}: inside the run folder {inside[0]}; "
-                                  f"put it beside the run folders (e.g. {args.out / 'junit.xml'})")
+        _check_junit(args.junit, inputs, folders)
 
 
 def cmd_run_suite(args) -> int:
     from bench.loop.rungs import parse_rung
     from bench.loop.runner import preflight, run_scenario
     from bench.verdict import write_junit
-    if args.firmware:
-        parse_rung(args.firmware)
-    scns = [load_scenario(s, args.set, args.faults, args.seed) for s in args.scenarios]
-    names = [s.name for s in scns]
-    if len(set(names)) != len(names):
-        raise UserInputError(f"run-suite: scenario names repeat ({', '.join(names)}); each gets its own folder")
-    for scn in scns:   # every scenario checked before the first run: a typo costs no suite
-        preflight(scn, args.firmware or scn["loop"]["rung"])
-    _check_suite_outputs(args, scns)
-    rungs = [args.firmware or scn["loop"]["rung"] for scn in scns]
+    from bench.verdict.report import RunError
     verdicts: list = []
-    started = 0
+    name, rung, t0 = (_scenario_label(args.scenarios[0]) if args.scenarios else "suite",
+                      args.firmware or "?", time.monotonic())
+    report = _junit_target(args.junit, [*args.scenarios, *args.faults],
+                           [args.out / _scenario_label(s) for s in args.scenarios])
     try:
+        if args.firmware:
+            parse_rung(args.firmware)
+        scns = []
+        for s in args.scenarios:
+            name = _scenario_label(s)
+            scns.append(load_scenario(s, args.set, args.faults, args.seed))
+        names = [s.name for s in scns]
+        if len(set(names)) != len(names):
+            raise UserInputError(f"run-suite: scenario names repeat ({', '.join(names)}); each gets its own folder")
+        for scn in scns:   # every scenario checked before the first run: a typo costs no suite
+            name, rung = scn.name, args.firmware or scn["loop"]["rung"]
+            preflight(scn, rung)
+        report = None      # until it is checked against every file the scenarios read
+        _check_suite_outputs(args, scns)
+        report = args.junit
+        rungs = [args.firmware or scn["loop"]["rung"] for scn in scns]
         for i, scn in enumerate(scns):
-            started = i + 1
+            name, rung, t0 = scn.name, rungs[i], time.monotonic()
             print(f"[{i + 1}/{len(scns)}] {scn.name} @ {rungs[i]}", flush=True)
             verdicts.append(run_scenario(scn, rungs[i], args.out / scn.name, replace=args.replace,
                                          realtime=True if args.realtime else None))
             v = verdicts[-1]
             print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)
+            name = None    # between scenarios: none is unfinished
     except KeyboardInterrupt:   # Ctrl-C or SIGTERM: CI still gets what finished
         if args.junit:
-            k = len(verdicts)    # the scenario started and not finished, if any
-            cut = (scns[k].name, rungs[k]) if started > k else None
-            write_junit(args.junit, verdicts, interrupted=cut)
-            print(f"{args.junit}: {k} finished" + (f", {cut[0]} interrupted" if cut else ""),
-                  file=sys.stderr)
+            cut = [RunError(name, rung, "Interrupted", "interrupted", time.monotonic() - t0,
+                            "the suite was interrupted (Ctrl-C or SIGTERM) while this scenario "
+                            "ran")] if name else []
+            write_junit(args.junit, verdicts, errors=cut)
+            print(f"{args.junit}: {len(verdicts)} finished" +
+                  (f", {name} interrupted" if cut else ""), file=sys.stderr)
+        raise
+    except (BenchError, OSError) as exc:   # bad input or a set-up that failed: an <error> too
+        _write_junit_quietly(report, verdicts, [RunError(name or "suite", rung,
+                             type(exc).__name__, str(exc), time.monotonic() - t0)])
         raise
     if args.junit:
         write_junit(args.junit, verdicts)

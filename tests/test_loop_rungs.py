@@ -84,7 +84,7 @@ def test_the_run_folder(step_runs):
     for m in doc["measurements"]:
         assert set(m) >= {"name", "value", "unit", "low", "high", "passed"}
     cases = ET.parse(folder / "junit.xml").getroot().findall(".//testcase")
-    assert [c.get("name") for c in cases] == [m["name"] for m in doc["measurements"]]
+    assert [c.get("name") for c in cases] == ["run", *(m["name"] for m in doc["measurements"])]
     rec = RunRecord.load(folder)
     assert rec.digest() == v.extra["record_sha256"]
 

@@ -129,11 +129,11 @@ def test_junit_has_one_case_per_measurement_and_failures():
                     parse_measurement({"name": "bad", "from": "max(plant.x)", "unit": "m", "high": 0.5})], src)
     root = ET.fromstring(junit_text([Verdict("s", "sil", 1, got)]).split("\n", 1)[1])
     cases = root.findall(".//testcase")
-    assert [c.get("name") for c in cases] == ["ok", "bad"]
-    assert cases[0].find("failure") is None and cases[1].find("failure") is not None
+    assert [c.get("name") for c in cases] == ["run", "ok", "bad"]   # the run, then each measurement
+    assert [c.find("failure") is not None for c in cases] == [False, False, True]
     lost = Verdict("s", "process", 1, [], reason="firmware lost: no answer for 50 ms", run_failed=True)
     root = ET.fromstring(junit_text([lost]).split("\n", 1)[1])
-    assert root.find(".//failure").get("message").startswith("firmware lost")
+    assert root.find(".//error").get("message").startswith("firmware lost")
     assert any("FAILED" in line for line in summary_lines(lost))
 
 

@@ -81,7 +81,6 @@ def test_margin_in_verdict_json_junit_and_summary():
     assert [m["margin"] for m in v.to_json()["measurements"]] == pytest.approx([0.1, -20.1])
     root = ET.fromstring(junit_text([v]).split("\n", 1)[1])
     cases = {c.get("name"): c for c in root.findall(".//testcase")}
-    assert cases["peak"].find("properties/property[@name='margin']").get("value") == "+0.1"
     assert "margin +0.1" in cases["peak"].find("system-out").text
     assert "margin -20.1" in cases["low"].find("failure").get("message")
     lines = summary_lines(v)
