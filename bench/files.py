@@ -300,8 +300,9 @@ def write_json(path, data) -> Path:
 
 
 def write_csv(path, columns: Mapping[str, np.ndarray], *, comment: str | None = None,
-              float_format: str = "%.9g", formats: Mapping[str, str] | None = None) -> Path:
-    """Columns in the given order; integer columns as integers, floats with `float_format`."""
+              float_format: str | None = "%.9g", formats: Mapping[str, str] | None = None) -> Path:
+    """Columns in the given order; integer columns as integers, floats with `float_format`
+    (None: Python's shortest round-trip text, repr, which a reader never takes for an integer)."""
     names = list(columns)
     cols = [np.asarray(columns[n]) for n in names]
     lengths = {len(c) for c in cols}
@@ -310,6 +311,7 @@ def write_csv(path, columns: Mapping[str, np.ndarray], *, comment: str | None = 
     formats = dict(formats or {})
     fmts = [formats.get(n) or ("%d" if np.issubdtype(c.dtype, np.integer) or c.dtype == bool
                                else float_format) for n, c in zip(names, cols)]
+    texts = [c.tolist() if f is None else None for f, c in zip(fmts, cols)]
 
     def write(fh: io.TextIOBase) -> None:
         if comment:
@@ -318,6 +320,23 @@ def write_csv(path, columns: Mapping[str, np.ndarray], *, comment: str | None = 
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(names)
         for i in range(len(cols[0]) if cols else 0):
-            w.writerow([f % c[i] for f, c in zip(fmts, cols)])
+            w.writerow([repr(float(x[i])) if f is None else f % c[i]
+                        for f, c, x in zip(fmts, cols, texts)])
 
     return _atomic_write(Path(path), write)
+
+
+def csv_metadata_path(csv_path) -> Path:
+    """Where a CSV's metadata goes: CSV on the Web's `FILE.csv-metadata.json` (W3C), so the CSV
+    itself is nothing but a header line and rows, as every reader takes it."""
+    csv_path = Path(csv_path)
+    return csv_path.with_name(csv_path.name + "-metadata.json")
+
+
+def write_csv_metadata(csv_path, columns: list[dict], **about) -> Path:
+    """The CSVW sidecar of `csv_path`: its columns ({name, datatype, schema:unitText, ...}) and
+    what it is (`about`: dc:title, dc:description, dc:source ...)."""
+    csv_path = Path(csv_path)
+    doc = {"@context": "http://www.w3.org/ns/csvw", "url": csv_path.name, **about,
+           "tableSchema": {"columns": [{"titles": c["name"], **c} for c in columns]}}
+    return write_text(csv_metadata_path(csv_path), dumps_json(doc))

@@ -80,7 +80,8 @@ def register(sub) -> None:
     p.add_argument("--channel", default="plant",
                    help="plant | sensors | sensors_si | actuators | telemetry (default %(default)s)")
     out = p.add_mutually_exclusive_group(required=True)
-    out.add_argument("--csv", type=output_arg("--csv"), metavar="FILE", help="write CSV")
+    out.add_argument("--csv", type=output_arg("--csv"), metavar="FILE",
+                     help="write CSV (types and units in FILE-metadata.json beside it)")
     out.add_argument("--parquet", type=output_arg("--parquet"), metavar="FILE",
                      help="write Parquet (units in the field metadata)")
     p.add_argument("--allow-partial", action="store_true",
@@ -263,15 +264,15 @@ def cmd_run_suite(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from bench.files import check_output_file
     from bench.loop.runner import RUN_FILES
-    from bench.record.export import write_group
+    from bench.files import csv_metadata_path
+    from bench.record.export import check_outputs, write_group
     from bench.record.reader import open_run
     out = args.csv or args.parquet
     flag, suffix = ("--csv", ".csv") if args.csv else ("--parquet", ".parquet")
     if out.suffix.lower() != suffix:
         raise UserInputError(f"{flag} {out}: give a {suffix} file name")
-    check_output_file(out, flag=flag, inputs=[args.run_dir / n for n in RUN_FILES])
+    check_outputs(out, flag, [args.run_dir / n for n in RUN_FILES])
     run = open_run(args.run_dir, allow_partial=args.allow_partial)
     if run.partial:
         print(f"bench: warning: {run.partial}; exporting what there is", file=sys.stderr)
@@ -279,5 +280,6 @@ def cmd_export(args) -> int:
         raise UserInputError(f"--channel {args.channel}: not in {run.path} (it has "
                              f"{', '.join(run.record.groups())})")
     write_group(run.record, run.path, args.channel, out)
-    print(f"{out}: channel {args.channel} of {args.run_dir}" + (" (partial)" if run.partial else ""))
+    print(f"{out}: channel {args.channel} of {args.run_dir}" + (" (partial)" if run.partial else "")
+          + (f"; its columns' types and units in {csv_metadata_path(out)}" if args.csv else ""))
     return 0

@@ -141,7 +141,8 @@ def test_export_csv_and_parquet_give_the_channels(make_plant, tmp_path):
     with open(tmp_path / "plant.csv") as fh:
         rows = list(csv.reader(fh))
     assert rows[0] == ["t", *cols]
-    data = np.array(rows[1:], dtype=float)
+    flags = {"true": "1", "false": "0"}          # the FMU's Boolean outputs are booleans
+    data = np.array([[flags.get(c, c) for c in r] for r in rows[1:]], dtype=float)
     assert np.array_equal(data[:, 0], t)
     assert np.array_equal(data[:, 1:], np.column_stack(list(cols.values())))
     export(path, "plant", tmp_path / "plant.parquet")

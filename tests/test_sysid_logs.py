@@ -3,6 +3,7 @@ and the CLI turns it into exit code 2 with that message (no traceback)."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -172,7 +173,11 @@ def test_cli_usage_errors_exit_2(tmp_path, capsys):
 def test_write_csv_reads_back(tmp_path):
     t, th = swing()
     p = logs.write_csv(tmp_path / "w.csv", t, {"theta1": th}, comment="made by a test")
-    assert p.read_text().startswith("# made by a test\nt,theta1\n")
+    assert p.read_text().startswith("t,theta1\n")       # the header first: what made it goes beside
+    meta = json.loads(p.with_name("w.csv-metadata.json").read_text())
+    assert meta["dc:description"] == "made by a test" and meta["url"] == "w.csv"
+    assert [(c["name"], c["schema:unitText"]) for c in meta["tableSchema"]["columns"]] == [
+        ("t", "s"), ("theta1", "rad")]
     log = read_release(p)
     np.testing.assert_allclose(log["theta1"], th, rtol=1e-8, atol=1e-12)
 

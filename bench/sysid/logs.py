@@ -324,8 +324,26 @@ def _check_counts(source: str, col: Column, raw: np.ndarray, where) -> None:
                          f"counts of this sensor (give SI values under another accepted column)")
 
 
+def _column_units() -> dict[str, str]:
+    """The unit of each column name the channels above accept (t in s)."""
+    out = {"t": "s"}
+    for ch in (THETA1, THETA2, CURRENT, FORCE):
+        out.update({c.name: c.unit for c in ch.columns})
+    return out
+
+
 def write_csv(path: str | Path, t: np.ndarray, columns: dict[str, np.ndarray],
               comment: str | None = None) -> Path:
-    """Write a log in the format ``read_log`` reads (integer columns are written as integers)."""
-    return files.write_csv(path, {"t": np.asarray(t, dtype=float), **columns}, comment=comment,
-                           formats={"t": "%.6f"})
+    """Write a log in the format ``read_log`` reads: a header line and rows, nothing else (counts
+    as integers, floats as their shortest round-trip text), so any CSV reader takes it with its
+    defaults; what made it (`comment`), the columns' types and units go into the CSVW sidecar
+    FILE.csv-metadata.json (bench.files.write_csv_metadata)."""
+    from bench.units import spell
+    cols = {"t": np.asarray(t, dtype=float), **columns}
+    out = files.write_csv(path, cols, float_format=None, formats={"t": "%.6f"})
+    units = _column_units()
+    meta = [{"name": n, "datatype": "integer" if np.issubdtype(np.asarray(v).dtype, np.integer)
+             else "double", **({"schema:unitText": spell(units[n])} if n in units else {})}
+            for n, v in cols.items()]
+    files.write_csv_metadata(out, meta, **({"dc:description": comment} if comment else {}))
+    return out

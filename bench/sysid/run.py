@@ -61,6 +61,9 @@ def check_outputs(exp: Experiment, opts, action: str) -> None:
         files.check_output_dir(opts.out, flag="--out", inputs=inputs)
         for name in exp.simulated_files:
             files.check_output_file(Path(opts.out) / name, flag="--out", inputs=inputs)
+            if name.endswith(".csv"):    # and its metadata sidecar (bench.sysid.logs.write_csv)
+                files.check_output_file(files.csv_metadata_path(Path(opts.out) / name),
+                                        flag="--out", inputs=inputs)
         return
     if opts.json is not None:
         files.check_output_file(opts.json, flag="--json", inputs=inputs)
