@@ -12,6 +12,7 @@ import argparse
 import sys
 from dataclasses import asdict
 
+from bench.console import add_verbosity
 from bench.errors import UserError
 from bench.values import int_arg, number_arg
 
@@ -61,6 +62,7 @@ def register(subparsers) -> None:
                    help="the link passes (ok, exit 0) only if at most this fraction of the frames "
                         "is lost, corrupt ones included; else exit 3 (default 0: any loss fails; "
                         "give one with --fault)")
+    add_verbosity(p)
     p.set_defaults(func=run)
 
 

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from bench.console import add_verbosity
 from bench.errors import UserInputError
 from bench.values import int_arg, number_arg, parse_assignments, parse_number
 
@@ -74,6 +75,7 @@ def register(subparsers) -> None:
     swing.add_argument("--out", type=output_arg("--out"), default=Path("runs/swing"), metavar="DIR",
                        help="output folder")
     swing.add_argument("--no-plot", action="store_true", help="write the CSV only")
+    add_verbosity(swing)
     swing.set_defaults(func=cmd_swing)
 
     info = sub.add_parser(
@@ -82,6 +84,7 @@ def register(subparsers) -> None:
     _fmu_options(info)
     info.add_argument("--causality", choices=("parameter", "input", "output"),
                       help="list only this kind of variable")
+    add_verbosity(info)
     info.set_defaults(func=cmd_info)
 
 

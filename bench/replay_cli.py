@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bench.console import add_verbosity
+
 
 def register(sub) -> None:
     from bench.files import output_arg
@@ -28,6 +30,7 @@ def register(sub) -> None:
     p.add_argument("--allow-partial", action="store_true",
                    help="replay a partial archive (cut short, or of a run that did not end) when "
                         "the run has nothing whole; without it that is an error (exit 1)")
+    add_verbosity(p)
     p.set_defaults(func=cmd_replay)
 
 

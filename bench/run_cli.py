@@ -12,17 +12,10 @@ from bench.errors import BenchError, UserInputError
 from bench.scenario.builtin import builtin_scenarios, load_scenario  # noqa: F401 (re-export)
 
 
-def _progress(prefix: str):
-    if not sys.stderr.isatty():
-        return None
-
-    def show(k, n):
-        print(f"\r{prefix}: frame {k}/{n}", end="", file=sys.stderr, flush=True)
-    return show
-
-
 def _add_common(p: argparse.ArgumentParser) -> None:
+    from bench.console import add_verbosity
     from bench.values import int_arg
+    add_verbosity(p)
     p.add_argument("--firmware", default=None, metavar="RUNG",
                    help="sil | process | zenoh | serial:PORT | can:INTERFACE[:CHANNEL] (default: the "
                         "scenario's [loop] rung, sil unless it says otherwise)")
@@ -39,6 +32,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub) -> None:
+    from bench.console import add_verbosity
     from bench.files import output_arg
     p = sub.add_parser("run", help="run one scenario against a firmware and judge it",
                        description="Run a scenario (a built-in name or a path) at one rung of the "
@@ -87,6 +81,7 @@ def register(sub) -> None:
     p.add_argument("--allow-partial", action="store_true",
                    help="export a partial archive (cut short, or of a run that did not end) when "
                         "the run has nothing whole; without it that is an error (exit 1)")
+    add_verbosity(p)
     p.set_defaults(func=cmd_export)
 
 
@@ -143,11 +138,11 @@ def _run_one(args, scn, rung):
             served.append(dash)
             print(f"web viewer: {dash.viewer.url}", flush=True)
 
+    from bench.console import frame_progress, progress
     verdict = run_scenario(scn, rung, args.out, replace=args.replace,
                            realtime=True if args.realtime else None,
-                           progress=_progress(scn.name), dashboard=dashboard, on_start=started)
-    if sys.stderr.isatty():
-        print(file=sys.stderr)
+                           progress=frame_progress(progress(args, f"run {scn.name} @ {rung}")),
+                           dashboard=dashboard, on_start=started)
     _print_summary(verdict, args.out)
     if served:
         print("serving the web viewer until Ctrl-C", flush=True)
@@ -211,6 +206,7 @@ def _check_suite_outputs(args, scns) -> None:
 def cmd_run_suite(args) -> int:
     from bench.loop.rungs import parse_rung
     from bench.loop.runner import preflight, run_scenario
+    from bench.console import frame_progress, progress
     from bench.verdict import write_junit
     from bench.verdict.report import RunError
     verdicts: list = []
@@ -238,8 +234,10 @@ def cmd_run_suite(args) -> int:
         for i, scn in enumerate(scns):
             name, rung, t0 = scn.name, rungs[i], time.monotonic()
             print(f"[{i + 1}/{len(scns)}] {scn.name} @ {rungs[i]}", flush=True)
+            show = progress(args, f"run-suite [{i + 1}/{len(scns)}] {scn.name} @ {rungs[i]}")
             verdicts.append(run_scenario(scn, rungs[i], args.out / scn.name, replace=args.replace,
-                                         realtime=True if args.realtime else None))
+                                         realtime=True if args.realtime else None,
+                                         progress=frame_progress(show)))
             v = verdicts[-1]
             print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)
             name = None    # between scenarios: none is unfinished

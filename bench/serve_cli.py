@@ -6,6 +6,8 @@ import signal
 import sys
 from pathlib import Path
 
+from bench.console import QUIET, add_verbosity, verbosity
+
 
 def register(sub) -> None:
     from bench.files import output_arg
@@ -28,7 +30,7 @@ def register(sub) -> None:
     p.add_argument("--zenoh-config", type=Path, metavar="FILE",
                    help="a Zenoh JSON5 config (router, TLS, access control) instead of the "
                         "loopback peer; --endpoint is then ignored")
-    p.add_argument("--quiet", action="store_true", help="do not log requests to stderr")
+    add_verbosity(p)
     p.set_defaults(func=cmd_serve)
 
 
@@ -44,7 +46,7 @@ def cmd_serve(args) -> int:
         raise UserInputError(f"--endpoint {args.endpoint!r}: {msg}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise UserInputError(f"--zenoh-config {args.zenoh_config}: no such file")
-    log = None if args.quiet else (lambda line: print(f"bench serve: {line}", file=sys.stderr, flush=True))
+    log = None if verbosity(args) == QUIET else (lambda line: print(f"bench serve: {line}", file=sys.stderr, flush=True))
     from bench.files import check_output_dir
     check_output_dir(args.runs, flag="--runs")   # a bad runs folder: exit 2 now, not per request
     svc = Service(args.endpoint, args.bench_id, args.runs, config_file=args.zenoh_config, log=log)

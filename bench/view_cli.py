@@ -6,6 +6,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from bench.console import add_verbosity
 from bench.errors import UserInputError
 
 
@@ -27,6 +28,7 @@ def register(sub) -> None:
                    help="write run.rrd from a partial archive (cut short, or of a run that did "
                         "not end) when the run has nothing whole; without it that is an error "
                         "(exit 1)")
+    add_verbosity(p)
     p.set_defaults(func=cmd_view)
 
 

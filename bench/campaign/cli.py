@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from bench.console import add_verbosity
+
 
 def register(sub) -> None:
     from bench.files import output_arg
@@ -46,6 +48,7 @@ def register(sub) -> None:
     p.add_argument("--min-pass-rate", type=number_arg("--min-pass-rate", low=0.0, high=1.0),
                    default=None, metavar="R",
                    help="exit 1 when fewer than this fraction of samples pass (default 1: every one)")
+    add_verbosity(p)
     p.set_defaults(func=cmd_campaign)
 
 

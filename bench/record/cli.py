@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from bench.console import add_verbosity
+
 
 def register(sub) -> None:
     from bench.files import output_arg
@@ -20,6 +22,7 @@ def register(sub) -> None:
                                   "an archive; says whether it is whole or cut short.")
     q.add_argument("file", type=Path, metavar="FILE")
     q.add_argument("--json", action="store_true", help="print JSON instead of text")
+    add_verbosity(q)
     q.set_defaults(func=cmd_info)
 
     q = rs.add_parser("recover", help="make a cut-short archive whole",
@@ -27,6 +30,7 @@ def register(sub) -> None:
                                   "full disk) into a new, indexed archive. Never writes its input.")
     q.add_argument("file", type=Path, metavar="IN.mcap")
     q.add_argument("--out", type=output_arg("--out"), required=True, metavar="OUT.mcap")
+    add_verbosity(q)
     q.set_defaults(func=cmd_recover)
 
     q = rs.add_parser("import-robot", help="the real robot's logs as an archive",
@@ -39,6 +43,7 @@ def register(sub) -> None:
     q.add_argument("--current", type=Path, metavar="ESCON.csv",
                    help="the controller's current export (one sample per 15.7 ms)")
     q.add_argument("--out", type=output_arg("--out"), required=True, metavar="OUT.mcap")
+    add_verbosity(q)
     q.set_defaults(func=cmd_import_robot)
 
 

@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+from bench.console import add_verbosity
 from bench.errors import UserError
 from bench.scenario.args import add_override_arguments, scenario_from_args
 
@@ -29,6 +30,7 @@ def register(subparsers) -> None:
                         help="apply this scenario's [sensors] table first (the whole scenario "
                              "is checked)")
     scales.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    add_verbosity(scales)
     scales.set_defaults(func=cmd_scales)
 
     cal = sub.add_parser(
@@ -48,6 +50,7 @@ def register(subparsers) -> None:
     cal.add_argument("--gyro-seconds", type=float, default=600.0, metavar="S",
                      help="logging time of the heating run")
     cal.add_argument("--out", type=output_arg("--out"), metavar="JSON", help="write here (default: stdout)")
+    add_verbosity(cal)
     cal.set_defaults(func=cmd_calibrate)
 
     check = sub.add_parser(
@@ -59,6 +62,7 @@ def register(subparsers) -> None:
     check.add_argument("scenario", type=Path, metavar="TOML", help="the scenario file")
     add_override_arguments(check)
     check.add_argument("--json", action="store_true", help="print the parsed faults as JSON")
+    add_verbosity(check)
     check.set_defaults(func=cmd_check)
 
 

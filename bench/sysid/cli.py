@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from bench.console import QUIET, add_verbosity, verbosity
 from bench.errors import UserInputError
 from bench.values import int_arg
 
@@ -64,11 +65,11 @@ def register(subparsers) -> None:
                                          "default 1; estimate: multi-start points, default 0)")
         c.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                        help="override a plant parameter (SI; repeatable)")
-        c.add_argument("--quiet", action="store_true", help="no progress messages")
         s = p.add_argument_group("simulate")
         s.add_argument("--truth", action="append", default=[], metavar="NAME=VALUE",
                        help="true value of an estimated parameter (repeatable)")
         exp.add_arguments(p, g, s)
+        add_verbosity(p)
         p.set_defaults(func=run)
 
 
@@ -76,7 +77,7 @@ def run(args) -> int:
     from bench.sysid import run as runner
     from bench.sysid.registry import EXPERIMENTS
     exp = EXPERIMENTS[args.experiment]
-    say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    say = (lambda _m: None) if verbosity(args) == QUIET else (lambda m: print(m, file=sys.stderr, flush=True))
     if args.action == "simulate":
         if args.out is None:
             raise UserInputError("simulate needs --out DIR")

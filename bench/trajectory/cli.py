@@ -23,6 +23,7 @@ GATED_SWING_S = 2.0
 
 
 def register(subparsers) -> None:
+    from bench.console import add_verbosity
     from bench.files import output_arg
     from bench.trajectory.scenarios import SCENARIOS
 
@@ -49,6 +50,7 @@ def register(subparsers) -> None:
                    help="damper only: also write the firmware's traj_damper.c / traj_tables.h")
     p.add_argument("--no-check", action="store_true", help="skip the open-loop plant check")
     p.add_argument("--no-plot", action="store_true", help="write CSV and JSON only")
+    add_verbosity(p)
     p.set_defaults(func=cmd_trajectory)
 
 
@@ -86,6 +88,7 @@ def _overrides(args) -> dict[str, float]:
 
 
 def cmd_trajectory(args) -> int:
+    from bench.console import progress
     from bench.files import check_output_dir, make_dir
     from bench.trajectory import export_c, openloop, scenarios, solve
     from bench.trajectory.report import Trajectory
@@ -102,13 +105,14 @@ def cmd_trajectory(args) -> int:
                          time=None if args.manoeuvre == "damper-phase2" else args.time,
                          catch_distance=args.catch_distance,
                          overshoot_speed=args.overshoot_speed, slope_deg=args.slope)
-    sol = solve.solve(pb)
+    show = progress(args, f"trajectory {args.manoeuvre}")
+    sol = solve.solve(pb, progress=show)
     offset = (0.0, 0.0)
     if args.manoeuvre == "damper-phase2":
         offset = pb.on_line(sol.d)
         pb = scenarios.phase2(pb, p, (float(sol.x[0, -1]), float(sol.x[1, -1])), sol.d,
                               time=args.time)
-        sol = solve.solve(pb)
+        sol = solve.solve(pb, progress=show)
     elapsed = time.perf_counter() - t0
     eff = scenarios.effective_parameters(pb, p)
     traj = Trajectory.from_solution(pb, sol, eff, command=command, solve_time=elapsed,

@@ -92,8 +92,9 @@ def _functions(pb: Problem):
 
 
 def solve_nlp(pb: Problem, N: int, guess: Guess, *, T: float | None = None,
-              elastic: bool = False, max_iter: int = 1500) -> Solution:
-    """One IPOPT solve on N intervals; T fixed if given, else free in pb.time_bounds."""
+              elastic: bool = False, max_iter: int = 1500, progress=None) -> Solution:
+    """One IPOPT solve on N intervals; T fixed if given, else free in pb.time_bounds.
+    progress: a bench.console.Progress, told the iteration and cost every few seconds."""
     f, pts_f, force_f, tip_f, volt_f = _functions(pb)
     lim, mo = pb.limits, pb.motor
     opti = ca.Opti()
@@ -205,6 +206,13 @@ def solve_nlp(pb: Problem, N: int, guess: Guess, *, T: float | None = None,
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
     opti.solver("ipopt", opts)
+    if progress is not None:
+        label = f"{'elastic' if elastic else 'solve'} on {N} intervals"
+
+        def iteration(i):
+            if progress.due():      # the cost only when a line is due: it costs an evaluation
+                progress(f"{label}: iteration {i}, cost {float(opti.debug.value(opti.f)):.6g}")
+        opti.callback(iteration)
     try:
         sol = opti.solve()
         val, success = sol.value, True

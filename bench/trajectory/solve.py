@@ -105,15 +105,18 @@ def diagnose(pb: Problem, guess: co.Guess, T: float | None, failed: co.Solution)
                      f"solve meets every limit; try a set swing time (--time)")
 
 
-def solve(pb: Problem, *, tick: float = TICK, coarse_only: bool = False) -> co.Solution:
-    """The optimal swing on the tick grid (or the coarse grid with coarse_only)."""
+def solve(pb: Problem, *, tick: float = TICK, coarse_only: bool = False,
+          progress=None) -> co.Solution:
+    """The optimal swing on the tick grid (or the coarse grid with coarse_only); progress: a
+    bench.console.Progress for IPOPT's iterations."""
     check_geometry(pb)
     d0 = pb.catch_distance if pb.catch_distance is not None else \
         0.5 * (pb.d_min + pb.reach) if math.isfinite(pb.reach) else pb.d_min
     T0 = pb.time if pb.time is not None else float(np.clip(1.4, *pb.time_bounds)) \
         if pb.start_pose != (0.0, 0.0) else 0.5 * sum(pb.time_bounds)
     guess = straight_guess(pb, T0, d0)
-    coarse = co.solve_nlp(pb, COARSE_N, guess, T=pb.time, max_iter=COARSE_MAX_ITER)
+    coarse = co.solve_nlp(pb, COARSE_N, guess, T=pb.time, max_iter=COARSE_MAX_ITER,
+                          progress=progress)
     if not coarse.success:
         diagnose(pb, guess, pb.time, coarse)
     if coarse_only:
@@ -122,7 +125,7 @@ def solve(pb: Problem, *, tick: float = TICK, coarse_only: bool = False) -> co.S
     N = int(round(T / tick))
     fine_pb = replace(pb, catch_distance=coarse.d) if pb.catch_distance is None else pb
     warm = co.Guess(coarse.t, coarse.x, coarse.tau, coarse.d)
-    fine = co.solve_nlp(fine_pb, N, warm, T=N * tick)
+    fine = co.solve_nlp(fine_pb, N, warm, T=N * tick, progress=progress)
     if not fine.success:
         # the rounded time can be just outside what the limits allow: say so
         diagnose(fine_pb, warm, N * tick, fine)
