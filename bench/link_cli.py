@@ -35,7 +35,9 @@ def register(subparsers) -> None:
     p.add_argument("--frames", type=int_arg("--frames", low=1, high=10_000_000), default=1000,
                    metavar="N",
                    help="sensor frames to send (default %(default)s)")
-    p.add_argument("--json", required=True, type=output_arg("--json"), metavar="OUT", help="write the results here")
+    p.add_argument("--json-out", type=output_arg("--json-out"), metavar="OUT",
+                   help="write the results as JSON here")
+    p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.add_argument("--rate", type=number_arg("--rate", low=0, high=1e6, low_open=True),
                    default=None, metavar="HZ",
                    help="pace the frames at HZ (default: as fast as the link takes them)")
@@ -78,7 +80,7 @@ def _passes(result: dict, max_loss: float) -> bool:
 def run(args) -> int:
     from bench.faults import check_byte_faults, link_faults, parse_fault_option
     from bench.faults.injector import FaultyTransport
-    from bench.files import check_output_file, write_json
+    from bench.files import check_output_file, dumps_json, write_json
     from bench.transports import TransportError, open_transport
     from bench.transports.linktest import RESULT_KEYS, EchoPeer, LinkBroken, LinkBrokenWith, \
         run_link_test
@@ -88,7 +90,7 @@ def run(args) -> int:
     check_byte_faults(faults, args.transport, label=lambda f: f"--fault {args.fault[f.index]!r}")
     send_faults, recv_faults = link_faults(faults, args.transport, role="bench")
     options = options_from_args(args)
-    out = check_output_file(args.json, flag="--json")
+    out = check_output_file(args.json_out, flag="--json-out") if args.json_out else None
     external = args.external_peer or bool(args.port)
     if args.transport == "serial" and external and not args.port:
         raise UserError("--external-peer with serial needs --port DEV")
@@ -137,11 +139,15 @@ def run(args) -> int:
                   seed=args.seed)
     for key in RESULT_KEYS:
         result.setdefault(key, None)
-    write_json(out, result)
+    if out is not None:
+        write_json(out, result)
+    if args.json:
+        sys.stdout.write(dumps_json(result))
     if error is not None:
         print(f"bench: link broken: {error}", file=sys.stderr)
         return EXIT_BROKEN
-    _say(f"results in {out}")
+    if out is not None:
+        _say(f"results in {out}")
     if not passed:
         print(f"bench: link degraded: {result['lost']} of {result['sent']} frames lost "
               f"({result['lost'] / max(1, result['sent']):.4%}), more than --max-loss "

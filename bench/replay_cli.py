@@ -3,6 +3,7 @@ its answers compared with the recording frame by frame (docs/replay.md)."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from bench.console import add_verbosity
@@ -25,8 +26,10 @@ def register(sub) -> None:
                         "--set firmware.gains.kp=30")
     p.add_argument("--telemetry", action="store_true",
                    help="compare the TELEMETRY frames too (estimates, references, state)")
-    p.add_argument("--json", type=output_arg("--json"), metavar="FILE",
+    p.add_argument("--json-out", type=output_arg("--json-out"), metavar="FILE",
                    help="write the comparison as JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print the comparison as JSON on stdout instead of text")
     p.add_argument("--allow-partial", action="store_true",
                    help="replay a partial archive (cut short, or of a run that did not end) when "
                         "the run has nothing whole; without it that is an error (exit 1)")
@@ -35,18 +38,22 @@ def register(sub) -> None:
 
 
 def cmd_replay(args) -> int:
-    from bench.files import check_output_file, write_json
+    from bench.files import check_output_file, dumps_json, write_json
     from bench.loop.rungs import parse_rung
     from bench.replay import replay
 
     parse_rung(args.firmware)
-    if args.json:
+    if args.json_out:
         from bench.loop.runner import RUN_FILES   # every file of the run folder is an input
-        check_output_file(args.json, flag="--json", inputs=[args.run_dir / n for n in RUN_FILES])
+        check_output_file(args.json_out, flag="--json-out",
+                          inputs=[args.run_dir / n for n in RUN_FILES])
     kinds = ("actuators", "telemetry") if args.telemetry else ("actuators",)
     result = replay(args.run_dir, args.firmware, args.set, kinds=kinds,
                     allow_partial=args.allow_partial)
+    if args.json_out:
+        write_json(args.json_out, result.to_json())
     if args.json:
-        write_json(args.json, result.to_json())
-    print(result.summary())
+        sys.stdout.write(dumps_json(result.to_json()))
+    else:
+        print(result.summary())
     return 0 if result.matches else 1

@@ -79,3 +79,24 @@ def test_trajectory_shows_the_solver_iteration_and_cost(tmp_path):
     assert lines and all("iteration" in ln and "cost" in ln for ln in lines), r.stderr
     r = bench("trajectory", "damper", "--no-check", "--no-plot", "--out", tmp_path / "b", "-q")
     assert r.returncode == 0 and "iteration" not in r.stderr
+
+
+@pytest.mark.parametrize("path, parser", list(_leaves()), ids=lambda x: " ".join(x)
+                         if isinstance(x, list) else "")
+def test_json_means_the_same_everywhere(path, parser):
+    """--json is a flag that prints on stdout; a JSON file is --json-out FILE."""
+    action = parser._option_string_actions.get("--json")
+    if action is not None:
+        assert action.nargs == 0 and not action.required, path
+    out = parser._option_string_actions.get("--json-out")
+    if out is not None:
+        assert out.nargs is None and out.metavar, path
+
+
+def test_json_prints_only_json_on_stdout(tmp_path):
+    import json
+    r = bench("sysid", "pendulum-release", "simulate", "--out", tmp_path, "--duration", "2",
+              "--json")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert "Fc1" in json.dumps(doc) and "wrote" in r.stderr

@@ -92,7 +92,7 @@ class EchoFirmware:
 
 def bench_link_test(port: str, out: Path, frames_n: int, *extra: str) -> dict:
     proc = subprocess.run([sys.executable, "-m", "bench", "link", "test", "--transport",
-                           "serial", "--port", port, "--frames", str(frames_n), "--json",
+                           "serial", "--port", port, "--frames", str(frames_n), "--json-out",
                            str(out), *extra], cwd=REPO, capture_output=True, text=True,
                           timeout=90)
     assert proc.returncode == 0, f"bench link test exited {proc.returncode}:\n{proc.stderr}"

@@ -29,7 +29,7 @@ def bench(*args, timeout=90):
 @pytest.mark.parametrize("transport", ["serial", "zenoh", "can", "inproc"])
 def test_writes_every_key(tmp_path, transport):
     out = tmp_path / "sub" / f"{transport}.json"
-    r = bench("--transport", transport, "--frames", "200", "--json", str(out))
+    r = bench("--transport", transport, "--frames", "200", "--json-out", str(out))
     assert r.returncode == 0, r.stderr
     data = json.loads(out.read_text())
     assert set(RESULT_KEYS) <= set(data)
@@ -43,7 +43,7 @@ def test_writes_every_key(tmp_path, transport):
 
 def test_reports_injected_loss_and_fails_max_loss(tmp_path):
     out = tmp_path / "lossy.json"
-    r = bench("--transport", "serial", "--frames", "500", "--json", str(out),
+    r = bench("--transport", "serial", "--frames", "500", "--json-out", str(out),
               "--fault", "drop_messages=0.3@sensors", "--fault", "corrupt_bytes=0.002@actuators",
               "--max-loss", "0.1", "--drain-timeout", "2")
     assert r.returncode == 3, r.stderr
@@ -58,7 +58,7 @@ def test_a_corrupting_link_without_crc_counts_corrupt_frames_and_is_not_ok(tmp_p
     """inproc has no CRC: damaged payloads reach the unpacker. Each is counted as corrupt (or
     rejected by the peer, so lost), the echo peer lives on, and `ok` says the link lost frames."""
     out = tmp_path / "inproc.json"
-    r = bench("--transport", "inproc", "--frames", "3000", "--json", str(out),
+    r = bench("--transport", "inproc", "--frames", "3000", "--json-out", str(out),
               "--fault", "corrupt_bytes=0.001", "--seed", "3")
     assert r.returncode == 3, r.stderr
     data = json.loads(out.read_text())
@@ -66,7 +66,7 @@ def test_a_corrupting_link_without_crc_counts_corrupt_frames_and_is_not_ok(tmp_p
     assert 0 < data["corrupt"] <= data["lost"] < 0.5 * data["sent"]  # the peer kept echoing
     assert data["received"] + data["lost"] == data["sent"] == 3000
     # the same run passes once the user allows that much loss
-    r = bench("--transport", "inproc", "--frames", "3000", "--json", str(out),
+    r = bench("--transport", "inproc", "--frames", "3000", "--json-out", str(out),
               "--fault", "corrupt_bytes=0.001", "--seed", "3", "--max-loss", "0.5")
     assert r.returncode == 0, r.stderr
     assert json.loads(out.read_text())["ok"] is True
@@ -84,7 +84,7 @@ def test_broken_link_exits_non_zero_with_a_clear_message(tmp_path):
     out = tmp_path / "broken.json"
     with LinkedPty() as link:  # a "board" that never answers
         r = bench("--transport", "serial", "--port", link.a_path, "--frames", "10",
-                  "--json", str(out), "--connect-timeout", "1")
+                  "--json-out", str(out), "--connect-timeout", "1")
     assert r.returncode == 1
     assert "no answer from the echo peer" in r.stderr
     assert "Traceback" not in r.stderr
@@ -122,7 +122,7 @@ def _main(argv) -> int:
     (["--transport", "can", "--can-option", "novalue"], "--can-option"),
 ])
 def test_bad_input_is_a_user_error(tmp_path, capsys, args, message):
-    code = _main(["link", "test", *args, "--json", str(tmp_path / "x.json"),
+    code = _main(["link", "test", *args, "--json-out", str(tmp_path / "x.json"),
                   "--connect-timeout", "1"])
     err = capsys.readouterr().err
     assert code == 2, err
@@ -147,7 +147,7 @@ class _Running:
     def __init__(self, tmp_path, transport, *args):
         self.out = tmp_path / f"{transport}.json"
         self.proc = procs.bench("link", "test", "--transport", transport, "--frames", "20000",
-                                "--rate", "200", "--json", str(self.out), *args,
+                                "--rate", "200", "--json-out", str(self.out), *args,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         self.err: list[str] = []
         self.peer = procs.wait_for_descendant(self.proc, "bench.transports.echo")

@@ -63,7 +63,7 @@ def test_replay_reports_frames_that_do_not_decode(tmp_path):
                                "--abuse", "garbage"], cwd=REPO)
         try:
             rp = subprocess.run([sys.executable, "-m", "bench", "replay", run, "--firmware",
-                                 f"serial:{link.a_path}", "--json", tmp_path / "replay.json"],
+                                 f"serial:{link.a_path}", "--json-out", tmp_path / "replay.json"],
                                 cwd=REPO, capture_output=True, text=True, timeout=300)
         finally:
             fw.kill()

@@ -35,7 +35,7 @@ def test_the_record_reads_back_from_the_archive_alone(release_run, tmp_path):
 def test_sysid_fits_friction_from_a_closed_loop_run(release_run, tmp_path):
     out, _ = release_run
     r = subprocess.run([sys.executable, "-m", "bench", "sysid", "double-pendulum-release",
-                        "--log", str(out / "run.mcap"), "--json", str(tmp_path / "est.json")],
+                        "--log", str(out / "run.mcap"), "--json-out", str(tmp_path / "est.json")],
                        capture_output=True, text=True, cwd=REPO, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     est = json.loads((tmp_path / "est.json").read_text())
@@ -51,7 +51,7 @@ def test_sysid_refuses_a_cut_short_archive_unless_allowed(release_run, tmp_path)
     data = (out / "run.mcap").read_bytes()
     cut.write_bytes(data[:int(len(data) * 0.8)])
     args = [sys.executable, "-m", "bench", "sysid", "double-pendulum-release", "--log", str(cut),
-            "--json", str(tmp_path / "est.json")]
+            "--json-out", str(tmp_path / "est.json")]
     r = subprocess.run(args, capture_output=True, text=True, cwd=REPO, timeout=600)
     assert r.returncode == 1, r.stdout + r.stderr
     assert f"{cut} is partial: cut short" in r.stderr and "--allow-partial" in r.stderr

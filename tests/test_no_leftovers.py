@@ -57,7 +57,7 @@ def test_a_killed_link_test_takes_its_echo_peer_with_it(tmp_path):
     """A Zenoh echo peer reconnects for ever; the serial and CAN ones end when their pty relay
     (whose stop pipe is a lifeline of its own) goes with the bench."""
     proc = bench("link", "test", "--transport", "zenoh", "--frames", "20000", "--rate", "200",
-                 "--json", str(tmp_path / "link.json"), stdout=subprocess.DEVNULL,
+                 "--json-out", str(tmp_path / "link.json"), stdout=subprocess.DEVNULL,
                  stderr=subprocess.PIPE, text=True)
     try:
         wait_for_descendant(proc, "bench.transports.echo")

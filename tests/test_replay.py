@@ -74,7 +74,7 @@ def test_replay_with_another_gain_differs_at_the_first_changed_answer(recorded, 
     import json
     report = tmp_path / "replay.json"
     code = bench("replay", recorded, "--firmware", rung, "--set", "firmware.config.pid_kp=30",
-                 "--json", report)
+                 "--json-out", report)
     assert code == 1
     seq, was, now = first_difference_by_hand(recorded, {"pid_kp": 30.0})
     signal = next(n for n in codec.signals("actuators") if was[n] != now[n])
@@ -133,7 +133,7 @@ def test_bad_input_exits_2(recorded, tmp_path, capsys):
         ((recorded, "--firmware", "silk"), "unknown rung"),
         ((recorded, "--firmware", "sil", "--set", "plant.t_close=0.3"), "only firmware.*"),
         ((recorded, "--firmware", "sil", "--set", "firmware.gains.kp=fast"), "firmware.gains.kp"),
-        ((recorded, "--firmware", "sil", "--json", recorded / "run.mcap"), "--json"),
+        ((recorded, "--firmware", "sil", "--json-out", recorded / "run.mcap"), "--json-out"),
     ]
     for argv, message in cases:
         assert bench("replay", *argv) == 2, argv

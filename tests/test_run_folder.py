@@ -152,9 +152,9 @@ def test_no_input_of_the_run_inside_its_folder(tmp_path):
     ["run-suite", "position-step-10", "--out", ""],
     ["run-suite", "position-step-10", "--out", "suite", "--junit", ""],
     ["export", str(REPO), "--csv", ""],
-    ["replay", str(REPO), "--firmware", "sil", "--json", ""],
+    ["replay", str(REPO), "--firmware", "sil", "--json-out", ""],
     ["record", "recover", "x.mcap", "--out", ""],
-    ["sysid", "double-pendulum-release", "--log", "x.csv", "--json", ""],
+    ["sysid", "double-pendulum-release", "--log", "x.csv", "--json-out", ""],
 ])
 def test_empty_output_paths_are_refused(tmp_path, args):
     r = bench(*args, cwd=tmp_path)

@@ -41,8 +41,8 @@ def one_line_error(capsys, *words) -> str:
 def test_json_over_its_own_log_is_refused_and_the_log_kept(release, capsys):
     out, log = release
     before = log.read_bytes()
-    assert cli(["sysid", "pendulum-release", "--log", str(log), "--json", str(log)]) == 2
-    one_line_error(capsys, "--json", "is an input")
+    assert cli(["sysid", "pendulum-release", "--log", str(log), "--json-out", str(log)]) == 2
+    one_line_error(capsys, "--json-out", "is an input")
     assert log.read_bytes() == before
 
 
@@ -62,9 +62,9 @@ def test_output_paths_are_checked_before_the_fit(release, tmp_path, capsys, monk
     out, log = release
     (tmp_path / "d").mkdir()
     (tmp_path / "f").write_text("x")
-    flag = {"json_dir": ["--json", str(tmp_path / "d")],
+    flag = {"json_dir": ["--json-out", str(tmp_path / "d")],
             "out_file": ["--out", str(tmp_path / "f")],
-            "json_under_file": ["--json", str(tmp_path / "f" / "e.json")]}[case]
+            "json_under_file": ["--json-out", str(tmp_path / "f" / "e.json")]}[case]
 
     def no_fit(*a, **k):
         raise AssertionError("the fit ran before the output paths were checked")
@@ -76,7 +76,7 @@ def test_output_paths_are_checked_before_the_fit(release, tmp_path, capsys, monk
 def test_json_in_a_missing_folder_is_made(release, tmp_path, capsys):
     out, log = release
     target = tmp_path / "new" / "deeper" / "est.json"
-    assert cli(["sysid", "pendulum-release", "--log", str(log), "--json", str(target),
+    assert cli(["sysid", "pendulum-release", "--log", str(log), "--json-out", str(target),
                 "--starts", "1", "--quiet"]) == 0
     assert json.loads(target.read_text())["quality"]["passed"] is True
 
@@ -139,7 +139,7 @@ def test_a_fit_that_explains_nothing_exits_1_and_writes_no_parameters(tmp_path, 
     p = logs.write_csv(tmp_path / "junk.csv", t, {"theta1": theta})
     est = tmp_path / "est"
     code = cli(["sysid", "pendulum-release", "--log", str(p), "--out", str(est),
-                "--json", str(tmp_path / "e.json"), "--starts", "1", "--quiet"])
+                "--json-out", str(tmp_path / "e.json"), "--starts", "1", "--quiet"])
     assert code == 1
     one_line_error(capsys, "quality check", "theta1")
     doc = json.loads((tmp_path / "e.json").read_text())
@@ -162,7 +162,7 @@ def test_extra_columns_are_ignored_and_named(release, tmp_path, capsys):
     p.write_text("\n".join(rows) + "\n")
     assert pr.read(p).columns_ignored == ["note", "temp"]
     target = tmp_path / "e.json"
-    assert cli(["sysid", "pendulum-release", "--log", str(p), "--json", str(target),
+    assert cli(["sysid", "pendulum-release", "--log", str(p), "--json-out", str(target),
                 "--starts", "1", "--quiet"]) == 0
     assert "columns not used: note, temp" in capsys.readouterr().out
     assert json.loads(target.read_text())["columns_ignored"] == ["note", "temp"]

@@ -144,7 +144,7 @@ def test_cli_exit_2_with_message(tmp_path, capsys, case, expect):
     else:
         header = "t,theta"
     path = write(tmp_path / "bad.csv", header, rows)
-    code = main(["sysid", "pendulum-release", "--log", path, "--json", str(tmp_path / "o.json")])
+    code = main(["sysid", "pendulum-release", "--log", path, "--json-out", str(tmp_path / "o.json")])
     err = capsys.readouterr().err
     assert code == 2
     assert expect in err and "bad.csv" in err

@@ -131,7 +131,7 @@ def test_cli_on_a_plain_t_theta1_csv(tmp_path, fmu_paths, capsys):
     plain.write_text("\n".join(line for line in header if not line.startswith("#")) + "\n")
     assert plain.read_text().startswith("t,theta1\n")
     out_json = tmp_path / "OUT.json"
-    code = main(["sysid", "pendulum-release", "--log", str(plain), "--json", str(out_json),
+    code = main(["sysid", "pendulum-release", "--log", str(plain), "--json-out", str(out_json),
                  "--validate", str(tmp_path / "second.csv"), "--starts", "1", "--quiet"])
     assert code == 0
     doc = json.loads(out_json.read_text())

@@ -136,7 +136,7 @@ def test_motor_step_cli_and_bad_log(tmp_path, fmu_paths, capsys):
     assert main(["sysid", "motor-step", "simulate", "--out", str(tmp_path), "--duration", "1.5",
                  "--seed", "3"]) == 0
     out = tmp_path / "est.json"
-    assert main(["sysid", "motor-step", "--log", str(tmp_path / "step.csv"), "--json", str(out),
+    assert main(["sysid", "motor-step", "--log", str(tmp_path / "step.csv"), "--json-out", str(out),
                  "--starts", "1", "--quiet"]) == 0
     doc = json.loads(out.read_text())
     assert set(doc["estimates"]) == {"k_m", "R_m", "eta_gear"}
@@ -170,7 +170,7 @@ def test_estimate_from_the_bench_plant_swing_csv(tmp_path, fmu_paths, capsys):
                  *(a for k, v in made.items() for a in ("--param", f"{k}={v}"))]) == 0
     out = tmp_path / "est.json"
     assert main(["sysid", "double-pendulum-release", "--log", str(tmp_path / "swing.csv"),
-                 "--json", str(out), "--starts", "1", "--quiet"]) == 0
+                 "--json-out", str(out), "--starts", "1", "--quiet"]) == 0
     doc = json.loads(out.read_text())
     est = doc["estimates"]
     table_6_2 = {"Fc1": 0.255, "fv1": 0.15, "Fc2": 0.3, "fv2": 0.25}

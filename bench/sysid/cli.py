@@ -43,7 +43,11 @@ def register(subparsers) -> None:
                        help="what to do")
         g = p.add_argument_group("estimate")
         g.add_argument("--log", type=Path, metavar="FILE", help="log to estimate from (CSV)")
-        g.add_argument("--json", type=output_arg("--json"), metavar="OUT", help="write the estimates as JSON here")
+        g.add_argument("--json-out", type=output_arg("--json-out"), metavar="OUT",
+                       help="write the estimates as JSON here")
+        p.add_argument("--json", action="store_true",
+                       help="print the result (estimates; simulate: the truth) as JSON on stdout "
+                            "instead of text")
         g.add_argument("--params", type=Path, metavar="FILE",
                        help="plant parameter file (TOML/JSON) applied before fitting")
         g.add_argument("--allow-partial", action="store_true",
@@ -92,8 +96,14 @@ def run(args) -> int:
             raise UserInputError("--truth is for simulate")
         outcome = runner.estimate(exp, args, seed=0 if args.seed is None else args.seed,
                                   progress=say, accept_poor_fit=args.accept_poor_fit)
-    for line in outcome.lines:
-        print(line)
+    if args.json:      # stdout holds the JSON alone; the text goes to stderr as a note
+        from bench.files import dumps_json
+        for line in outcome.lines:
+            say(line)
+        sys.stdout.write(dumps_json(outcome.doc or {}))
+    else:
+        for line in outcome.lines:
+            print(line)
     if outcome.failure is not None:
         raise outcome.failure
     return 0

@@ -65,8 +65,8 @@ def check_outputs(exp: Experiment, opts, action: str) -> None:
                 files.check_output_file(files.csv_metadata_path(Path(opts.out) / name),
                                         flag="--out", inputs=inputs)
         return
-    if opts.json is not None:
-        files.check_output_file(opts.json, flag="--json", inputs=inputs)
+    if opts.json_out is not None:
+        files.check_output_file(opts.json_out, flag="--json-out", inputs=inputs)
     if opts.out is not None:
         files.check_output_dir(opts.out, flag="--out", inputs=inputs)
         for name in OUT_FILES:
@@ -135,9 +135,9 @@ def estimate(exp: Experiment, opts, *, seed: int, progress: Progress,
             f"{k} {c['estimate']:.4g} vs {c['truth']:.4g}"
             + (f" ({c['z']:+.1f}σ)" if c.get("z") is not None else "") for k, c in check.items()))
     usable = not problems or accept_poor_fit
-    if opts.json is not None:
-        files.write_json(opts.json, doc)
-        out.lines.append(f"wrote {opts.json}")
+    if opts.json_out is not None:
+        files.write_json(opts.json_out, doc)
+        out.lines.append(f"wrote {opts.json_out}")
     if opts.out is not None:
         write_outputs(Path(opts.out), est, with_parameters=usable)
         out.lines.append(f"wrote {opts.out}/ (estimates.json, report.md, "
