@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from bench.console import QUIET, add_verbosity, verbosity
 from bench.errors import UserInputError
 from bench.values import int_arg
 
@@ -42,7 +43,11 @@ def register(subparsers) -> None:
                        help="what to do")
         g = p.add_argument_group("estimate")
         g.add_argument("--log", type=Path, metavar="FILE", help="log to estimate from (CSV)")
-        g.add_argument("--json", type=output_arg("--json"), metavar="OUT", help="write the estimates as JSON here")
+        g.add_argument("--json-out", type=output_arg("--json-out"), metavar="OUT",
+                       help="write the estimates as JSON here")
+        p.add_argument("--json", action="store_true",
+                       help="print the result (estimates; simulate: the truth) as JSON on stdout "
+                            "instead of text")
         g.add_argument("--params", type=Path, metavar="FILE",
                        help="plant parameter file (TOML/JSON) applied before fitting")
         g.add_argument("--allow-partial", action="store_true",
@@ -64,11 +69,11 @@ def register(subparsers) -> None:
                                          "default 1; estimate: multi-start points, default 0)")
         c.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                        help="override a plant parameter (SI; repeatable)")
-        c.add_argument("--quiet", action="store_true", help="no progress messages")
         s = p.add_argument_group("simulate")
         s.add_argument("--truth", action="append", default=[], metavar="NAME=VALUE",
                        help="true value of an estimated parameter (repeatable)")
         exp.add_arguments(p, g, s)
+        add_verbosity(p)
         p.set_defaults(func=run)
 
 
@@ -76,7 +81,7 @@ def run(args) -> int:
     from bench.sysid import run as runner
     from bench.sysid.registry import EXPERIMENTS
     exp = EXPERIMENTS[args.experiment]
-    say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    say = (lambda _m: None) if verbosity(args) == QUIET else (lambda m: print(m, file=sys.stderr, flush=True))
     if args.action == "simulate":
         if args.out is None:
             raise UserInputError("simulate needs --out DIR")
@@ -91,8 +96,14 @@ def run(args) -> int:
             raise UserInputError("--truth is for simulate")
         outcome = runner.estimate(exp, args, seed=0 if args.seed is None else args.seed,
                                   progress=say, accept_poor_fit=args.accept_poor_fit)
-    for line in outcome.lines:
-        print(line)
+    if args.json:      # stdout holds the JSON alone; the text goes to stderr as a note
+        from bench.files import dumps_json
+        for line in outcome.lines:
+            say(line)
+        sys.stdout.write(dumps_json(outcome.doc or {}))
+    else:
+        for line in outcome.lines:
+            print(line)
     if outcome.failure is not None:
         raise outcome.failure
     return 0
