@@ -7,7 +7,7 @@ conductor, a pose the robot cannot be clamped in. The plant refuses such a start
 (`plant_check_start`, plant_fmu/c/model.c); a campaign draws that sample again instead of
 counting a run that never swung (bench.campaign.sampling: the redraw's stream).
 
-    check = StartCheck(base_scenario)
+    check = StartCheck()                # one per worker: it keeps a plant instance
     check.refusal(scenario_at_point)    # None, or the plant's reason
 """
 
@@ -17,7 +17,7 @@ MAX_DRAWS = 1000        # a sample's draws before it is reported as unrunnable
 
 
 class StartCheck:
-    """One plant instance, reset at each point: a reset costs ~0.1 ms, an instance ~30 ms."""
+    """One plant instance, reset at each point (a reset costs ~0.1 ms, a new instance ~5 ms)."""
 
     def __init__(self):
         self._plant = None
