@@ -4,7 +4,8 @@ blueprint (as data) built from them. One source for the live listener and `bench
 Every plotted series is one row of SERIES: (entity path, source group, signal, scale, label,
 colour). Limits (current, torque, line-force capacity) are DERIVED series the listener computes
 from the plant's own outputs and parameters, so a plot shows a value against the limit that
-applied at that instant (the I2t current limit moves).
+applied at that instant (the I2t current limit moves). ERROR series are the firmware's estimate
+(telemetry `est_NAME`) minus the plant's NAME at the same frame.
 """
 
 from __future__ import annotations
@@ -64,6 +65,9 @@ SERIES: tuple[Series, ...] = (
     Series("angles/theta2/truth", "plant", "theta2", DEG, "θ2 truth", TRUTH),
     Series("angles/theta2/estimate", "telemetry", "est_theta2", DEG, "θ2 firmware estimate", ESTIMATE),
     Series("angles/theta2/reference", "telemetry", "ref_theta2", DEG, "θ2 reference", REFERENCE),
+    # the firmware's estimate against the truth at the same frame (deg)
+    Series("estimate_error/theta1", "error", "theta1", DEG, "θ1 estimate − truth", TRUTH),
+    Series("estimate_error/theta2", "error", "theta2", DEG, "θ2 estimate − truth", ESTIMATE),
     # motor: duty (applied, firmware's), current and torque against their limits
     Series("motor/duty/applied", "actuators", "motor_duty", 1.0, "duty applied", ACTUAL),
     Series("motor/duty/firmware", "telemetry", "ctrl_duty", 1.0, "duty (firmware)", ESTIMATE),
@@ -113,30 +117,33 @@ def blueprint(parameters: Mapping[str, float] | None = None):
     (x0, x1), (y0, y1) = robot_bounds(plant_parameters(parameters))
 
     def plot(origin: str, name: str, **kw):
-        return rrb.TimeSeriesView(origin=origin, name=name, **kw)
+        # no legend over the data (it hid the first 1.5 s of the angles): each view's name
+        # says which colour is which
+        return rrb.TimeSeriesView(origin=origin, name=name,
+                                  plot_legend=rrb.PlotLegend(visible=False), **kw)
 
     robot = rrb.Spatial2DView(origin=ROBOT, name=ROBOT_VIEW_NAME,
                               visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1], y_range=[-y1, -y0]))
     left = rrb.Vertical(
+        rrb.TextDocumentView(origin=VERDICT, name="Verdict"),     # the first thing seen
         robot,
         rrb.StateTimelineView(origin=STATE, name="State machine and grippers"),
         rrb.TextLogView(origin=EVENTS, name="Events"),
-        row_shares=[5, 2, 2])
+        row_shares=[2, 5, 2, 2])
     middle = rrb.Vertical(
-        plot("angles/theta1", "θ1 (deg): truth, estimate"),
-        plot("angles/theta2", "θ2 (deg): truth, estimate, reference"),
-        plot("motor/duty", "Motor duty"),
+        plot("angles/theta1", "θ1 (deg): truth blue, estimate orange"),
+        plot("angles/theta2", "θ2 (deg): truth blue, estimate orange, reference green"),
+        plot("estimate_error", "Estimate − truth (deg): θ1 blue, θ2 orange"),
+        plot("motor/duty", "Motor duty: applied blue, firmware's orange, limits red"),
     )
     right = rrb.Vertical(
-        plot("motor/current", "Motor current (A) vs limit"),
-        plot("motor/torque", "Motor torque (N m) vs limit"),
-        plot("forces", "Line forces (N) vs 180 N capacity"),
+        plot("motor/current", "Motor current (A), I2t limit red"),
+        plot("motor/torque", "Motor torque (N m): actual blue, command orange, limit red"),
+        plot("forces", "Line forces (N): A across blue, along purple, B across orange; "
+                       "capacity red"),
     )
-    raw = rrb.Vertical(
-        rrb.Tabs(plot("sensors/imu1", "IMU 1 (counts)"), plot("sensors/imu2", "IMU 2 (counts)"),
-                 plot("sensors/encoder", "Encoder (counts)"), plot("sensors/adc", "ADCs (counts)"),
-                 name="Raw sensors"),
-        rrb.TextDocumentView(origin=VERDICT, name="Verdict"),
-        row_shares=[1, 1])
+    raw = rrb.Tabs(plot("sensors/imu1", "IMU 1 (counts)"), plot("sensors/imu2", "IMU 2 (counts)"),
+                   plot("sensors/encoder", "Encoder (counts)"), plot("sensors/adc", "ADCs (counts)"),
+                   name="Raw sensors")
     return rrb.Blueprint(rrb.Horizontal(left, middle, right, raw, column_shares=[4, 3, 3, 3]),
                          collapse_panels=True)

@@ -41,6 +41,20 @@ def _rrd_path(target) -> Path:
     return p if p.suffix == ".rrd" else p / RRD_FILE
 
 
+def plant_events(lines) -> list[tuple[float, str]]:
+    """The plant's own event lines ("t=2.343250 s: catch: the jaw closes ...", verdict.json's
+    plant_events) as (bench time, text); lines without a time are left out."""
+    out = []
+    for line in lines:
+        head, sep, text = str(line).partition(" s: ")
+        if sep and head.startswith("t="):
+            try:
+                out.append((float(head[2:]), text))
+            except ValueError:
+                continue
+    return out
+
+
 class RerunListener:
     """Loop listener logging to rerun. `target`: a RecordingStream (used as is: its sinks are the
     caller's) or a path (a run folder, whose run.rrd is written, or a .rrd file)."""
@@ -88,6 +102,7 @@ class RerunListener:
         self._series = {}
         for s in L.SERIES:
             self._series.setdefault(s.group, []).append(s)
+        self._truth: dict[str, tuple[np.ndarray, np.ndarray]] = {}   # plant NAME -> (t, value)
         self._fsm_names: dict[int, str] = {}
         self._fsm_last = None
         self._hold_last = {L.HOLD_A: None, L.HOLD_B: None}
@@ -149,6 +164,10 @@ class RerunListener:
         self.rec.log(L.VERDICT, self._rr.TextDocument(verdict_markdown(verdict),
                                                       media_type=self._rr.MediaType.MARKDOWN),
                      static=True)
+        for t, text in plant_events(verdict.get("plant_events") or ()):
+            self.rec.set_time(L.TIMELINE, duration=bench_ns(t)[()])
+            level = "ERROR" if text.startswith(("collision", "miss")) else "INFO"
+            self.rec.log(L.EVENTS, self._rr.TextLog(f"plant: {text}", level=level))
 
     def close(self) -> None:
         """Flush and finish the .rrd (its footer), then compact it (`rerun rrd optimize`: the
@@ -188,11 +207,13 @@ class RerunListener:
             self._scalars(g, t, cols)
         if "plant" in blocks:
             t, cols = blocks["plant"]
+            self._keep_truth(t, cols)
             self._derived(t, cols)
             self._robot(t, cols, blocks.get("sensors"))
             self._holds(t, cols)
         if "telemetry" in blocks:
             self._fsm(*blocks["telemetry"])
+            self._errors(*blocks["telemetry"])
 
     def _send(self, path: str, t: np.ndarray, values: np.ndarray) -> None:
         rr = self._rr
@@ -216,6 +237,26 @@ class RerunListener:
         for s in self._series.get("derived", ()):
             if s.signal in values:
                 self._send(s.path, t, values[s.signal])
+
+    def _keep_truth(self, t: np.ndarray, cols: dict) -> None:
+        """The plant's values the errors need: this block's, after the last frame of the block
+        before (a frame's telemetry can come in the block after its plant row)."""
+        for s in self._series.get("error", ()):
+            if s.signal in cols:
+                old_t, old_v = self._truth.get(s.signal, (np.empty(0), np.empty(0)))
+                self._truth[s.signal] = (np.concatenate([old_t[-1:], t]),
+                                         np.concatenate([old_v[-1:], cols[s.signal]]))
+
+    def _errors(self, t: np.ndarray, cols: dict) -> None:
+        """est_NAME - NAME at the telemetry's frames (the same bench times as the plant's)."""
+        for s in self._series.get("error", ()):
+            est, truth = cols.get(f"est_{s.signal}"), self._truth.get(s.signal)
+            if est is None or truth is None or not len(truth[0]):
+                continue
+            keep = t <= truth[0][-1]               # frames whose truth has arrived
+            if keep.any():
+                tt = t[keep]
+                self._send(s.path, tt, (est[keep] - np.interp(tt, *truth)) * s.scale)
 
     def _transmission(self, counts: np.ndarray) -> np.ndarray:
         """IR beam transmission 0 (blocked) .. 1 (clear) from the ADC counts the firmware reads."""
