@@ -22,43 +22,18 @@ from bench.loop.plant_side import PlantSide
 from bench.loop.record import ARCHIVE_FILE
 from bench.loop.rungs import open_rung, parse_rung
 from bench.verdict import Verdict, evaluate
+from bench.firmware.settings import FIRMWARE_MODES, firmware_config, preactuation_lead  # noqa: F401
 
-FIRMWARE_MODES = {"brachiate": 0, "position": 1, "idle": 2}
 SCENARIO_FILE = "scenario.toml"
 # What a run writes into its folder (a command must not write over its own input there).
 RUN_FILES = (SCENARIO_FILE, "verdict.json", "junit.xml", "record.npz", "timing.npz",
-             "events.jsonl", "run.mcap", "run.rrd", "firmware.stderr")
+             "events.jsonl", "run.mcap", "run.rrd", "firmware.stderr", "firmware.stdout")
 
 
 # The plant's inputs at initialisation: gripper B closed, so a start on the line (or in the
 # start clamp, start_held) starts held.
 INITIAL_INPUTS = {"gripper_cmd": True}
 
-def preactuation_lead(plant: dict, frame_rate: float) -> float:
-    """The pre-actuation lead for the gripper the firmware drives: the time its servo takes to
-    close onto the conductor (t_close x (1 - d_line/jaw_opening)) plus one frame of reaction."""
-    return plant["t_close"] * (1.0 - plant["d_line"] / plant["jaw_opening"]) + 1.0 / frame_rate
-
-
-def firmware_config(firmware: dict, plant: dict | None = None, frame_rate: float = 100.0) -> dict:
-    """The core's configuration fields (bra_config_t names) from a scenario's [firmware] table.
-
-    `plant` (the run's full parameter set) configures the firmware for its own gripper: with
-    pre-actuation on, its lead comes from the gripper's closing time unless the table sets it.
-    """
-    out: dict = {}
-    mode = firmware.get("mode")
-    if mode is not None:
-        out["mode"] = FIRMWARE_MODES[mode] if isinstance(mode, str) else int(mode)
-    if firmware.get("pre_actuation") is not None:
-        out["preact_enable"] = int(bool(firmware["pre_actuation"]))
-    for k, v in (firmware.get("gains") or {}).items():
-        out[f"pid_{k}"] = v
-    for k, v in (firmware.get("config") or {}).items():
-        out[k] = v
-    if out.get("preact_enable") and "preact_lead_s" not in out and plant is not None:
-        out["preact_lead_s"] = preactuation_lead(plant, frame_rate)
-    return out
 
 
 def _plant_events(plant) -> list[str]:

@@ -3,7 +3,7 @@
     rec = load_recording(Path("runs/damper"), ["firmware.gains.kp=30"])
     rec.sensors          # [RecordedFrame] to the firmware, in seq order
     rec.answers[k]       # the recorded ACTUATORS frame answering seq k (and rec.telemetry[k])
-    rec.firmware_config  # the core's configuration (bench.loop.runner.firmware_config)
+    rec.firmware_config  # the core's configuration (bench.firmware.settings.firmware_config)
 
 Frames come from the run's whole record as bench.record.open_run finds it: run.mcap when it is
 whole, else record.npz; a partial run.mcap (cut short, or a run that did not end) only with
@@ -89,7 +89,7 @@ def _scenario(run_dir: Path, overrides):
 
 def load_recording(run_dir, overrides=(), *, allow_partial: bool = False) -> Recording:
     """Read and decode a run folder's frames; `overrides` are --set firmware.KEY=VALUE items."""
-    from bench.loop.runner import firmware_config
+    from bench.firmware.settings import firmware_config
     from bench.record import open_run
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
