@@ -69,21 +69,49 @@ void dyn_to_physical(const PlantState *s, const double r[2], double out[2], bool
 
 
 
+void dyn_begin(Plant *m) {
+    m->trig.valid = false;
+    m->hang.valid = false;
+}
+
+/* sin and cos of base + d from the base's (s0, c0), |d| <= TRIG_REACH: angle addition with the
+ * Taylor series of the small increment to d^7 and d^8 (the first terms left out, d^9/9! and
+ * d^10/10!, are below 1e-19), the base's values added last so that they keep their bits. */
+#define TRIG_REACH (1.0 / 32.0)
+static inline void rotate(double s0, double c0, double d, double *s, double *c) {
+    const double d2 = d * d;
+    const double sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))));
+    const double cm1 = -0.5 * d2 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0) * (1.0 - d2 * (1.0 / 56.0))));
+    *s = s0 + (c0 * sd + s0 * cm1);
+    *c = c0 + (c0 * cm1 - s0 * sd);
+}
+
+static void trig_fresh(double t1, double t12, double sc[4]) {
+    sincos(t1, &sc[0], &sc[1]);
+    sincos(t12, &sc[2], &sc[3]);
+}
+
 void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]) {
     const double t1 = q[DYN_QT1], t12 = q[DYN_QT1] + q[DYN_QT2];
     PlantTrig *c = &m->trig;
-    /* keyed on the bits: sin(-0.0) is -0.0, and a NaN key never matches */
-    if (m->v.p.reference_solver || !c->valid || memcmp(&c->t1, &t1, sizeof t1) != 0 ||
-        memcmp(&c->t12, &t12, sizeof t12) != 0) {
-        /* one call for both: glibc's sincos gives the bits of its sin and cos */
-        double s1, c1, s12, c12;
-        sincos(t1, &s1, &c1);
-        sincos(t12, &s12, &c12);
-        sc[0] = s1; sc[1] = c1; sc[2] = s12; sc[3] = c12;
-        if (!m->v.p.reference_solver) *c = (PlantTrig){t1, t12, s1, c1, s12, c12, true};
-        return;
+    if (m->v.p.reference_solver) { trig_fresh(t1, t12, sc); return; }
+    const double d1 = t1 - c->t1, d12 = t12 - c->t12;  /* NaN when invalid or a NaN angle */
+    if (c->valid && d1 == 0.0 && d12 == 0.0) {
+        sc[0] = c->s1; sc[1] = c->c1; sc[2] = c->s12; sc[3] = c->c12;
+    } else if (c->valid && fabs(d1) <= TRIG_REACH && fabs(d12) <= TRIG_REACH) {
+        rotate(c->s1, c->c1, d1, &sc[0], &sc[1]);
+        rotate(c->s12, c->c12, d12, &sc[2], &sc[3]);
+    } else {
+        trig_fresh(t1, t12, sc);
+        *c = (PlantTrig){t1, t12, sc[0], sc[1], sc[2], sc[3], true};
     }
-    sc[0] = c->s1; sc[1] = c->c1; sc[2] = c->s12; sc[3] = c->c12;
+}
+
+void dyn_trig_rebase(Plant *m, const double q[DYN_NQ]) {
+    if (m->v.p.reference_solver) return;
+    double sc[4];
+    dyn_trig(m, q, sc);
+    m->trig = (PlantTrig){q[DYN_QT1], q[DYN_QT1] + q[DYN_QT2], sc[0], sc[1], sc[2], sc[3], true};
 }
 
 void dyn_kinematics_sc(const PlantGeo *p, const double v[DYN_NQ], const double sc[4], DynKin *k) {
@@ -190,97 +218,167 @@ bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[DYN
 /* ------------------------------------------------------------------------------------------ */
 /* The fast path: the robot hanging from a gripper that holds the line without sliding           */
 
-/* fmax(a, b) for a not NaN, without the library call */
-static inline double max_of(double a, double b) { return b > a ? b : a; }
+/* PlantHang for the present root (the products dyn_mass_matrix and gen_force form term by term). */
+static const PlantHang *hang_constants(Plant *m) {
+    PlantHang *h = &m->hang;
+    if (h->valid && h->root == m->s.root) return h;
+    const PlantGeo *G = &m->s.geo;
+    const double g = m->v.p.g;
+    h->kb = G->m2 * G->l1 * G->lc2;
+    h->kd = G->m2 * G->lc2 * G->lc2 + G->I2;
+    h->ka = G->m1 * G->lc1 * G->lc1 + G->m2 * (G->l1 * G->l1 + G->lc2 * G->lc2) + G->I1 + G->I2;
+    h->p1 = G->m1 * G->lc1 + G->m2 * G->l1;
+    h->p2 = G->m2 * G->lc2;
+    h->g1 = g * h->p1;
+    h->g2 = g * h->p2;
+    h->gm = g * (G->m1 + G->m2);
+    h->root = m->s.root;
+    h->valid = true;
+    return h;
+}
 
-/* chol_solve written out for n = 1 and n = 2: the same operations in the same order. */
-static bool chol1(double A00, double b0, double *x0) {
-    const double scale = max_of(0.0, fabs(A00));
-    if (!(scale > 0.0) || !(A00 > 1e-12 * scale)) return false;
-    const double L00 = sqrt(A00);
-    *x0 = b0 / L00 / L00;
+/* The hanging pendulum's accelerations, motor current and power at the angles' sines and
+ * cosines sc (x, y are locked; one joint, or none, free if stuck), in closed form:
+ *   M [a1 a2]^T = Q,  M11 = ka + 2 kb c2, M12 = kd + kb c2, M22 = kd,
+ *   Q1 = -g1 s1 - g2 s12 + kb s2 (w12^2 - w1^2) - friction,  Q2 = -g2 s12 - kb s2 w1^2 + motor,
+ * solved by the 2 x 2 inverse (1 x 1 with a stuck joint): the general solve's equations with the
+ * zero rows and columns of the locked x, y left out, not its bits (docs/plant_fmu.md). Returns
+ * false when M is not positive definite as chol_solve requires. Writes acc, current, torque,
+ * power, and Q, M for the reactions. */
+typedef struct { double M11, M12, M22, Q1, Q2; } HangRows;
+
+static inline bool hang_core(const Plant *m, const PlantHang *h, bool free1, bool free2,
+                             const double sc[4], double w1, double w2, double i_limit,
+                             PlantEval *e, HangRows *r) {
+    const PlantParams *p = &m->v.p;
+    const double s1 = sc[0], c1 = sc[1], s12 = sc[2], c12 = sc[3];
+    const double c2 = c12 * c1 + s12 * s1, s2 = s12 * c1 - c12 * s1;  /* of theta2' */
+    const double w12 = w1 + w2, w1s = w1 * w1;
+    motor(m, m->s.geo.sgn * w2, i_limit, &e->current, &e->torque, &e->power);
+    const double M11 = h->ka + 2.0 * h->kb * c2, M12 = h->kd + h->kb * c2, M22 = h->kd;
+    double Q1 = -h->g1 * s1 - h->g2 * s12 + h->kb * s2 * (w12 * w12 - w1s);
+    double Q2 = -h->g2 * s12 - h->kb * s2 * w1s + m->s.geo.sgn * e->torque;
+    if (free1) Q1 -= friction(p->Fc1, p->fv1, p->omega_th, w1);
+    if (free2) Q2 -= friction(p->Fc2, p->fv2, p->omega_th, w2);
+    double a1 = 0.0, a2 = 0.0;
+    if (free1 && free2) {
+        /* Cholesky's pivots M11 and det / M11 against 1e-12 of the larger diagonal entry */
+        const double scale = M11 > M22 ? M11 : M22, det = M11 * M22 - M12 * M12;
+        if (!(M11 > 1e-12 * scale) || !(det > 1e-12 * scale * M11)) return false;
+        a1 = (M22 * Q1 - M12 * Q2) / det;
+        a2 = (M11 * Q2 - M12 * Q1) / det;
+    } else if (free1) {
+        if (!(M11 > 0.0)) return false;
+        a1 = Q1 / M11;
+    } else if (free2) {
+        if (!(M22 > 0.0)) return false;
+        a2 = Q2 / M22;
+    }
+    e->acc[DYN_QT1] = a1;
+    e->acc[DYN_QT2] = a2;
+    *r = (HangRows){M11, M12, M22, Q1, Q2};
     return true;
 }
 
-static bool chol2(double A00, double A10, double A11, double b0, double b1, double *x0,
-                  double *x1) {
-    const double scale = max_of(max_of(0.0, fabs(A00)), fabs(A11));
-    if (!(scale > 0.0) || !(A00 > 1e-12 * scale)) return false;
-    const double L00 = sqrt(A00), L10 = A10 / L00, d = A11 - L10 * L10;
-    if (!(d > 1e-12 * scale)) return false;
-    const double L11 = sqrt(d);
-    const double y0 = b0 / L00, y1 = (b1 - L10 * y0) / L11;
-    *x1 = y1 / L11;
-    *x0 = (y0 - L10 * *x1) / L00;
-    return true;
+static inline bool free1_of(const bool stuck[DYN_NLOCK]) { return !stuck[DYN_LOCK_T1]; }
+static inline bool free2_of(const PlantParams *p, const bool stuck[DYN_NLOCK]) {
+    return !(stuck[DYN_LOCK_T2] || p->elbow_locked);
 }
 
-/* Row i (a theta) of M qdd - Q, a locked coordinate's constraint force, at qdd = (0, 0, a2, a3). */
-static double locked_row(const PlantGeo *G, const JCol col[DYN_NQ], int i, double Qi, double a2,
-                         double a3) {
-    const double rot2 = i == DYN_QT1 ? G->I1 + G->I2 : G->I2;
-    double s = -Qi;
-    s += mass_cols(G, col[i], col[DYN_QX]) * 0.0;
-    s += mass_cols(G, col[i], col[DYN_QY]) * 0.0;
-    s += (mass_cols(G, col[i], col[DYN_QT1]) + rot2) * a2;
-    s += (mass_cols(G, col[i], col[DYN_QT2]) + G->I2) * a3;
-    return s;
-}
-
-/* dyn_evaluate for PLANT_MODE_HANG without sliding: x, y are locked, so this is the plain
- * two-link pendulum in theta1', theta2' (one of them, or none, if stuck). Only the theta block of
- * M, the theta and x, y rows of Q and the x, y reaction rows are formed, the Jacobians' constant
- * columns are literals and the 2 x 2 (1 x 1) Cholesky is written out: the general path's
- * arithmetic term for term, so the results are the same bits (tests/test_plant_fast_path.py).
- * Without `reactions` the line's reaction and the holding torques are left zero. */
+/* dyn_evaluate for PLANT_MODE_HANG without sliding (hang_core), with the line's reaction and
+ * the holding torques unless !reactions. */
 static void hang_evaluate(Plant *m, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
                           const double v[DYN_NQ], double i_limit, bool reactions, PlantEval *e) {
-    const PlantParams *p = &m->v.p;
-    const PlantGeo *G = &m->s.geo;
+    const PlantHang *h = hang_constants(m);
+    const bool free1 = free1_of(stuck), free2 = free2_of(&m->v.p, stuck);
     double sc[4];
     dyn_trig(m, q, sc);
-    const double s1 = sc[0], c1 = sc[1], s12 = sc[2], c12 = sc[3];
-    const double w1 = v[DYN_QT1], w12 = v[DYN_QT1] + v[DYN_QT2];
-    /* dyn_kinematics_sc's expressions */
-    const JCol col[DYN_NQ] = {{1, 0, 1, 0}, {0, 1, 0, 1},
-                              {G->lc1 * c1, G->lc1 * s1, G->l1 * c1 + G->lc2 * c12,
-                               G->l1 * s1 + G->lc2 * s12},
-                              {0, 0, G->lc2 * c12, G->lc2 * s12}};
-    const double a1q[2] = {-G->lc1 * w1 * w1 * s1, G->lc1 * w1 * w1 * c1};
-    const double a2q[2] = {-G->l1 * w1 * w1 * s1 - G->lc2 * w12 * w12 * s12,
-                           G->l1 * w1 * w1 * c1 + G->lc2 * w12 * w12 * c12};
     *e = (PlantEval){.ok = true};
-    motor(m, G->sgn * v[DYN_QT2], i_limit, &e->current, &e->torque, &e->power);
-    const bool free1 = !stuck[DYN_LOCK_T1], free2 = !(stuck[DYN_LOCK_T2] || p->elbow_locked);
-    double Q2 = force_col(G, col[DYN_QT1], a1q, a2q, p->g);
-    double Q3 = force_col(G, col[DYN_QT2], a1q, a2q, p->g);
-    if (free1) Q2 -= friction(p->Fc1, p->fv1, p->omega_th, v[DYN_QT1]);
-    Q3 += G->sgn * e->torque;
-    if (free2) Q3 -= friction(p->Fc2, p->fv2, p->omega_th, v[DYN_QT2]);
-    double a2 = 0.0, a3 = 0.0;
-    bool ok = true;
-    if (free1 && free2)
-        ok = chol2(mass_cols(G, col[DYN_QT1], col[DYN_QT1]) + (G->I1 + G->I2),
-                   mass_cols(G, col[DYN_QT2], col[DYN_QT1]) + G->I2,
-                   mass_cols(G, col[DYN_QT2], col[DYN_QT2]) + G->I2, Q2, Q3, &a2, &a3);
-    else if (free1)
-        ok = chol1(mass_cols(G, col[DYN_QT1], col[DYN_QT1]) + (G->I1 + G->I2), Q2, &a2);
-    else if (free2)
-        ok = chol1(mass_cols(G, col[DYN_QT2], col[DYN_QT2]) + G->I2, Q3, &a3);
-    if (!ok) { e->ok = false; return; }
-    e->acc[DYN_QT1] = a2;
-    e->acc[DYN_QT2] = a3;
+    HangRows r;
+    if (!hang_core(m, h, free1, free2, sc, v[DYN_QT1], v[DYN_QT2], i_limit, e, &r)) {
+        e->ok = false;
+        return;
+    }
     if (!reactions) return;
-    /* the line's reaction, rows x, y of M qdd - Q: their x, y columns meet zero accelerations,
-     * and M_xx = M_yy = m1 + m2 > 0, M_xy = M_yx = +0 make those two products +0 */
-    const double Q0 = force_col(G, col[DYN_QX], a1q, a2q, p->g);
-    const double Q1 = force_col(G, col[DYN_QY], a1q, a2q, p->g);
-    e->lamR[0] = (-Q0 + 0.0 + mass_cols(G, col[DYN_QX], col[DYN_QT1]) * a2) +
-                 mass_cols(G, col[DYN_QX], col[DYN_QT2]) * a3;
-    e->lamR[1] = (-Q1 + 0.0 + mass_cols(G, col[DYN_QY], col[DYN_QT1]) * a2) +
-                 mass_cols(G, col[DYN_QY], col[DYN_QT2]) * a3;
-    if (!free1) e->hold[0] = locked_row(G, col, DYN_QT1, Q2, a2, a3);
-    if (!free2) e->hold[1] = locked_row(G, col, DYN_QT2, Q3, a2, a3);
+    /* the line's reaction, rows x, y of M qdd - Q: the links' moments times their COM
+     * accelerations (tangential and centripetal), plus the weight */
+    const double s1 = sc[0], c1 = sc[1], s12 = sc[2], c12 = sc[3];
+    const double a1 = e->acc[DYN_QT1], a12 = a1 + e->acc[DYN_QT2];
+    const double w1s = v[DYN_QT1] * v[DYN_QT1], w12 = v[DYN_QT1] + v[DYN_QT2], w12s = w12 * w12;
+    e->lamR[0] = h->p1 * (c1 * a1 - s1 * w1s) + h->p2 * (c12 * a12 - s12 * w12s);
+    e->lamR[1] = h->p1 * (s1 * a1 + c1 * w1s) + h->p2 * (s12 * a12 + c12 * w12s) + h->gm;
+    /* a stuck joint's row of M qdd - Q */
+    if (!free1) e->hold[0] = r.M11 * a1 + r.M12 * e->acc[DYN_QT2] - r.Q1;
+    if (!free2) e->hold[1] = r.M12 * a1 + r.M22 * e->acc[DYN_QT2] - r.Q2;
+}
+
+/* sc of the angles (t1, t12) near the base's (b1, b12, bsc): angle addition, or libm's beyond
+ * TRIG_REACH. */
+static inline void trig_near(double b1, double b12, const double bsc[4], double t1, double t12,
+                             double sc[4]) {
+    const double d1 = t1 - b1, d12 = t12 - b12;
+    if (fabs(d1) <= TRIG_REACH && fabs(d12) <= TRIG_REACH) {
+        rotate(bsc[0], bsc[1], d1, &sc[0], &sc[1]);
+        rotate(bsc[2], bsc[3], d12, &sc[2], &sc[3]);
+    } else {
+        trig_fresh(t1, t12, sc);
+    }
+}
+
+bool dyn_hang_substep(Plant *m, const PlantEval *e0, double h, double q[DYN_NQ],
+                      double v[DYN_NQ], double *E_elec, double *i2t) {
+    const PlantParams *p = &m->v.p;
+    const PlantState *s = &m->s;
+    const PlantHang *hc = hang_constants(m);
+    const bool free1 = free1_of(s->stuck), free2 = free2_of(p, s->stuck);
+    const double il = s->i_limit, ic2 = p->I_cont * p->I_cont;
+    /* y = (theta1', theta2', omega1', omega2', E_elec, i2t); a stuck joint's angle stays */
+    const double y0[6] = {q[DYN_QT1], q[DYN_QT2], v[DYN_QT1], v[DYN_QT2], *E_elec, *i2t};
+    double sc0[4];
+    dyn_trig(m, q, sc0);
+    const double b1 = y0[0], b12 = y0[0] + y0[1];
+    double k[4][6], sc[4];
+    PlantEval e;
+    HangRows r;
+    const PlantEval *ek = e0;
+    for (int st = 0; st < 4; st++) {
+        double y[6];
+        if (st == 0) {
+            memcpy(y, y0, sizeof y);
+            memcpy(sc, sc0, sizeof sc);
+        } else {
+            const double c = st == 3 ? h : 0.5 * h;
+            for (int i = 0; i < 6; i++) y[i] = y0[i] + c * k[st - 1][i];
+            trig_near(b1, b12, sc0, y[0], y[0] + y[1], sc);
+        }
+        if (st > 0 || !e0) {
+            e = (PlantEval){.ok = true};
+            if (!hang_core(m, hc, free1, free2, sc, y[2], y[3], il, &e, &r)) return false;
+            ek = &e;
+        }
+        k[st][0] = free1 ? y[2] : 0.0;
+        k[st][1] = free2 ? y[3] : 0.0;
+        k[st][2] = ek->acc[DYN_QT1];
+        k[st][3] = ek->acc[DYN_QT2];
+        k[st][4] = ek->power;
+        k[st][5] = ek->current * ek->current - ic2;
+    }
+    double y[6];
+    for (int i = 0; i < 6; i++) {
+        y[i] = y0[i] + h / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
+        if (!isfinite(y[i])) return false;
+    }
+    for (int i = 0; i < 2; i++)
+        if (!(fabs(y[i]) <= PLANT_POSITION_MAX && fabs(y[2 + i]) <= PLANT_SPEED_MAX)) return false;
+    q[DYN_QT1] = y[0]; q[DYN_QT2] = y[1];
+    v[DYN_QT1] = y[2]; v[DYN_QT2] = y[3];
+    *E_elec = y[4];
+    *i2t = y[5];
+    /* the end state's sines and cosines from the start's: the next sub-step's base */
+    const double t12 = y[0] + y[1];
+    trig_near(b1, b12, sc0, y[0], t12, sc);
+    m->trig = (PlantTrig){y[0], t12, sc[0], sc[1], sc[2], sc[3], true};
+    return true;
 }
 
 /* Sliding: the free coordinates (x, y among them) under M a = Q + W lambda_n, where the line's

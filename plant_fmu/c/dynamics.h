@@ -24,22 +24,35 @@ void dyn_to_physical(const PlantState *s, const double r[2], double out[2], bool
 void dyn_kinematics(const PlantGeo *p, const double q[DYN_NQ], const double v[DYN_NQ], DynKin *k);
 /* The same from sc = sin, cos of theta1' and of theta1' + theta2' (dyn_trig). */
 void dyn_kinematics_sc(const PlantGeo *p, const double v[DYN_NQ], const double sc[4], DynKin *k);
-/* sc = (sin t1, cos t1, sin t12, cos t12) of q's rooted angles; memoised in m->trig on the fast
- * path, computed afresh with reference_solver. */
+/* Entry to a plant_ call: forget the fast path's trig base and constants (PlantTrig, PlantHang). */
+void dyn_begin(Plant *m);
+/* sc = (sin t1, cos t1, sin t12, cos t12) of q's rooted angles: on the fast path from the base
+ * (m->trig) by angle addition when q is within 1/32 rad of it, else libm's (and q the base);
+ * libm's every time with reference_solver. */
 void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]);
+/* Make q's angles the base (a sub-step's start): the error of angle addition then grows over
+ * one plant_ call's sub-steps only. */
+void dyn_trig_rebase(Plant *m, const double q[DYN_NQ]);
 void dyn_mass_matrix(const PlantGeo *p, const DynKin *k, double M[DYN_NQ][DYN_NQ]);
 bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK], int i);
 /* Does the root gripper slide along the line (hanging, mu_line > 0, not held)? */
 bool dyn_slides(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK]);
 /* M qdd = Q + lambda with lambda the constraint forces of the locked coordinates (and, sliding,
  * the line's normal force and kinetic friction on the root). Hanging without sliding it takes
- * the reduced fast path (unless reference_solver), which gives the same bits. */
+ * the reduced fast path (unless reference_solver): the same equations in closed form. */
 void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
               const double v[DYN_NQ], double i_limit, PlantEval *e);
 /* dyn_evaluate for what an RK4 stage uses: acc, current, torque, power, ok (the fast path leaves
  * the reactions and holding torques zero). */
 void dyn_evaluate_motion(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
                          const double v[DYN_NQ], double i_limit, PlantEval *e);
+/* One RK4 sub-step of h on the fast path, hanging without sliding (x, y locked; mode, locks and
+ * current limit those of m->s): q, v, E_elec, i2t advanced in place (false: singular, non-finite
+ * or runaway, then partly written). e0: the first stage's evaluation if known, else NULL. The
+ * stages' and the end state's sines and cosines come from the start's by angle addition; the end
+ * state becomes dyn_trig's base. */
+bool dyn_hang_substep(Plant *m, const PlantEval *e0, double h, double q[DYN_NQ],
+                      double v[DYN_NQ], double *E_elec, double *i2t);
 /* Zero v at the coordinates in `zero` by impulses on those coordinates alone (the other free
  * coordinates' momenta conserved), with the present mode's locks. */
 bool dyn_lock_velocity(Plant *m, const bool zero[DYN_NQ], double v[DYN_NQ]);

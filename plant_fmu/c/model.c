@@ -87,6 +87,7 @@ bool plant_check_parameters(const PlantParams *p, char *msg, size_t n) {
 
 void plant_update_outputs(Plant *m) {
     geom_line_trig(m);
+    dyn_begin(m);
     const PlantParams *p = &m->v.p;
     const PlantState *s = &m->s;
     const PlantGeo *G = &s->geo;
@@ -281,6 +282,7 @@ bool plant_check_start(const Plant *m, char *msg, size_t n) {
 
 void plant_initialize(Plant *m, double start_time) {
     geom_line_trig(m);
+    dyn_begin(m);
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     memset(s, 0, sizeof *s);
@@ -595,6 +597,7 @@ static bool substep(Plant *m, double h) {
     PlantState *s = &m->s;
     PlantEval e0;
     const double i_limit_before = s->i_limit;
+    dyn_trig_rebase(m, s->q);
     const bool have_e0 = events_before(m, &e0);
     s->i_limit = current_limit(p, s->i2t);
     /* fast path: the events' evaluation is the first stage's when the current limit holds */
@@ -608,6 +611,16 @@ static bool substep(Plant *m, double h) {
         else dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
         s->E_elec += e.power * h;
         s->i2t += (e.current * e.current - p->I_cont * p->I_cont) * h;
+    } else if (!p->reference_solver && s->mode == PLANT_MODE_HANG && !dyn_slides(p, s->mode, s->stuck)) {
+        /* the hanging pendulum's own RK4 (dynamics.c), x and y locked */
+        double q[DYN_NQ], v[DYN_NQ], E = s->E_elec, i2t = s->i2t;
+        memcpy(q, s->q, sizeof q);
+        memcpy(v, s->v, sizeof v);
+        if (!dyn_hang_substep(m, reuse ? &e0 : NULL, h, q, v, &E, &i2t)) return false;
+        memcpy(s->q, q, sizeof q);
+        memcpy(s->v, v, sizeof v);
+        s->E_elec = E;
+        s->i2t = i2t;
     } else {
         double y0[NY], yt[NY], k1[NY], k2[NY], k3[NY], k4[NY];
         PlantEval e;
@@ -654,6 +667,7 @@ static bool substep(Plant *m, double h) {
 
 bool plant_advance(Plant *m, double h, char *msg, size_t n) {
     geom_line_trig(m);
+    dyn_begin(m);
     const PlantParams *p = &m->v.p;
     const double t_end = m->s.time + h;
     double nsub = ceil(h / p->h_internal - 1e-9);

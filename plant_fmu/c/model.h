@@ -67,15 +67,24 @@ typedef struct {
 
 typedef void (*PlantEventLogger)(void *ctx, const char *message);
 
-/* sin and cos of the rooted angles theta1' and theta1' + theta2' at the last state the fast path
- * evaluated: a memo of a pure function (so never stale, and not part of the FMU state), shared
- * by what looks at one state (a sub-step's events, its first RK4 stage, the collision test). */
+/* The fast path's sin and cos of the rooted angles theta1' and theta1' + theta2': those of a
+ * base state (libm's, or carried from the previous base by angle addition), and the states near
+ * it from them by angle addition (dyn_trig). Reset on entry to every plant_ call, so that a
+ * call's results depend on the state it starts from, never on the calls before; not part of the
+ * FMU state. */
 typedef struct { double t1, t12, s1, c1, s12, c12; bool valid; } PlantTrig;
+
+/* The hanging pendulum's constant products of the rooted parameters (dyn_evaluate's fast path):
+ * M = [[ka + 2 kb cos th2', kd + kb cos th2'], [., kd]], gravity torques g1 sin th1' +
+ * g2 sin th12', link moments p1 = m1 lc1 + m2 l1, p2 = m2 lc2, weight gm. Valid for `root`,
+ * reset with PlantTrig. */
+typedef struct { double ka, kb, kd, g1, g2, p1, p2, gm; int root; bool valid; } PlantHang;
 
 typedef struct {
     PlantValues v;     /* parameters, inputs, outputs (generated from variables.py) */
     PlantState s;
     PlantTrig trig;    /* fast path only (v.p.reference_solver false) */
+    PlantHang hang;    /* fast path only */
     double line_cos, line_sin;  /* of v.p.line_slope, set on entry to each plant_ call (a restored
                                  * state brings its own parameters) */
     PlantEventLogger log_event;  /* may be NULL */
