@@ -75,13 +75,13 @@ void dyn_begin(Plant *m) {
 }
 
 /* sin and cos of base + d from the base's (s0, c0), |d| <= TRIG_REACH: angle addition with the
- * Taylor series of the small increment to d^7 and d^8 (the first terms left out, d^9/9! and
- * d^10/10!, are below 1e-19), the base's values added last so that they keep their bits. */
-#define TRIG_REACH (1.0 / 32.0)
+ * Taylor series of the small increment to d^5 and d^6 (the first terms left out, d^7/7! and
+ * d^8/8!, are below 4e-19), the base's values added last so that they keep their bits. */
+#define TRIG_REACH (1.0 / 128.0)
 static inline void rotate(double s0, double c0, double d, double *s, double *c) {
     const double d2 = d * d;
-    const double sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))));
-    const double cm1 = -0.5 * d2 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0) * (1.0 - d2 * (1.0 / 56.0))));
+    const double sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0)));
+    const double cm1 = -0.5 * d2 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0)));
     *s = s0 + (c0 * sd + s0 * cm1);
     *c = c0 + (c0 * cm1 - s0 * sd);
 }
@@ -351,8 +351,7 @@ bool dyn_hang_substep(Plant *m, const PlantEval *e0, double h, double q[DYN_NQ],
             for (int i = 0; i < 6; i++) y[i] = y0[i] + c * k[st - 1][i];
             trig_near(b1, b12, sc0, y[0], y[0] + y[1], sc);
         }
-        if (st > 0 || !e0) {
-            e = (PlantEval){.ok = true};
+        if (st > 0 || !e0) {  /* hang_core writes all that is read below */
             if (!hang_core(m, hc, free1, free2, sc, y[2], y[3], il, &e, &r)) return false;
             ek = &e;
         }

@@ -27,7 +27,7 @@ void dyn_kinematics_sc(const PlantGeo *p, const double v[DYN_NQ], const double s
 /* Entry to a plant_ call: forget the fast path's trig base and constants (PlantTrig, PlantHang). */
 void dyn_begin(Plant *m);
 /* sc = (sin t1, cos t1, sin t12, cos t12) of q's rooted angles: on the fast path from the base
- * (m->trig) by angle addition when q is within 1/32 rad of it, else libm's (and q the base);
+ * (m->trig) by angle addition when q is within 1/128 rad of it, else libm's (and q the base);
  * libm's every time with reference_solver. */
 void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]);
 /* Make q's angles the base (a sub-step's start): the error of angle addition then grows over
