@@ -149,7 +149,7 @@ VARIABLES: list[tuple] = [
     ("theta2_max", "Float64", "parameter", THETA2_MAX, "rad", (0.0, 1e3, "l"), "elbow's mechanical stop: abs(theta2) <= theta2_max (default: link 2 meets gripper A folding onto link 1); >= pi: links that pass each other, no stop"),
     ("elbow_stop", "Boolean", "output", None, None, None, "the elbow rests against its mechanical stop"),
     ("sliding", "Boolean", "output", None, None, None, "the holding gripper slides along the line"),
-    ("reference_solver", "Boolean", "parameter", False, None, None, "evaluate the dynamics with the general constrained solve everywhere (the reference) instead of the hanging robot's reduced fast path; both give the same trajectories bit for bit (docs/plant_fmu.md)"),
+    ("reference_solver", "Boolean", "parameter", False, None, None, "evaluate the dynamics with the general constrained solve everywhere (the reference) instead of the hanging robot's reduced fast path; both give the same trajectories to 1e-9 rad, not the same bits (docs/plant_fmu.md)"),
     ("catch_room", "Float64", "output", None, "m", None, "the line's room in the free gripper's jaw at its last close to the conductor's width: the catch radius (jaw_opening - d_line)/2 minus the jaw centre's distance from the line axis (negative: a miss by that much); before any close, the room it would have now"),
 ]
 
