@@ -12,25 +12,38 @@ import sys
 
 from bench import __version__
 
-COMMAND_MODULES = [
-    "bench.plant_cli",
-    "bench.sensors.cli",
-    "bench.sysid.cli",
-    "bench.link_cli",
-    "bench.run_cli",
-    "bench.trajectory.cli",
-    "bench.record.cli",
-    "bench.replay_cli",
-    "bench.serve_cli",
-    "bench.view_cli",
-    "bench.campaign.cli",
-]
+# Each command's module, by the command names it registers: `bench CMD` imports only CMD's module
+# (a run never pays for sysid's, the dashboard's or the optimiser's imports); `bench --help`, a
+# bad command and the docs get every module. tests/test_cli_docs.py checks this table.
+COMMANDS = {
+    "plant": "bench.plant_cli",
+    "sensors": "bench.sensors.cli",
+    "sysid": "bench.sysid.cli",
+    "link": "bench.link_cli",
+    "run": "bench.run_cli", "run-suite": "bench.run_cli", "export": "bench.run_cli",
+    "trajectory": "bench.trajectory.cli",
+    "record": "bench.record.cli",
+    "replay": "bench.replay_cli",
+    "serve": "bench.serve_cli",
+    "view": "bench.view_cli",
+    "campaign": "bench.campaign.cli",
+}
+COMMAND_MODULES = list(dict.fromkeys(COMMANDS.values()))
 
 
 from bench.errors import BenchError, UserError  # noqa: F401  (UserError kept for old imports)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command(argv: list[str] | None) -> str | None:
+    """The command named on the command line (its first word that is no option), if known."""
+    words = sys.argv[1:] if argv is None else argv
+    first = next((w for w in words if not w.startswith("-")), None)
+    return first if first in COMMANDS else None
+
+
+def build_parser(argv: list[str] | None = None, *, full: bool = True) -> argparse.ArgumentParser:
+    """The `bench` parser: with every command, or (full=False) with only the module of the
+    command `argv` names (every module when it names none it knows)."""
     parser = argparse.ArgumentParser(
         prog="bench",
         description="HIL test bench for the two-link brachiating power-line inspection robot.",
@@ -38,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"bench {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
+    command = None if full else _command(argv)
+    for name in ([COMMANDS[command]] if command else COMMAND_MODULES):
         importlib.import_module(name).register(sub)
     return parser
 
@@ -55,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, _terminate)
-    args = build_parser().parse_args(argv)
+    args = build_parser(argv, full=False).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except BenchError as exc:

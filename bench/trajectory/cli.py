@@ -24,7 +24,7 @@ GATED_SWING_S = 2.0
 
 def register(subparsers) -> None:
     from bench.files import output_arg
-    from bench.trajectory.scenarios import SCENARIOS
+    from bench.trajectory.names import SCENARIOS
 
     p = subparsers.add_parser("trajectory", help="optimal swing trajectories (direct collocation)",
                               description=HELP,

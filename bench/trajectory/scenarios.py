@@ -20,9 +20,9 @@ from dataclasses import replace
 
 from bench.errors import UserInputError
 from bench.trajectory.model import USED_PARAMETERS, Chain, Motor
+from bench.trajectory.names import SCENARIOS  # noqa: F401 (the names' home; re-exported)
 from bench.trajectory.problem import Limits, Obstacle, Problem
 
-SCENARIOS = ("damper", "damper-phase2", "swing-up", "jumper")
 JUMPER_SLOPE_DEG = 45.0
 
 
