@@ -10,6 +10,7 @@ what changed, so calling it again is cheap.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
@@ -23,8 +24,40 @@ PROGRAMS = ("echo_posix", "test_echo_core", "brachiator_fw", "test_bra_core", "b
 LIBRARIES = ("libecho_core.a", "libbrp_protocol.a", "libbra_core.a", "libbrachiator.so")
 
 
+STAMP = "sources.stamp"   # beside the artefacts: the sources they were built from
+# What the build compiles (firmware/CMakeLists.txt): C sources and headers here and in protocols/c,
+# and the CMake files. A run compares these against the stamp; it never builds (bench.firmware.build).
+SOURCE_DIRS = (HERE, REPO / "protocols" / "c")
+SOURCE_SUFFIXES = (".c", ".h", ".txt", ".cmake")
+
+
 class BuildError(Exception):
     pass
+
+
+def source_files() -> dict[str, list[int]]:
+    """{path relative to the repository: [size, mtime_ns]} of every source the build reads."""
+    out = {}
+    for top in SOURCE_DIRS:
+        for dirpath, dirnames, names in os.walk(top):
+            dirnames[:] = sorted(d for d in dirnames if d != "__pycache__")
+            for name in names:
+                if name.endswith(SOURCE_SUFFIXES):
+                    st = os.stat(os.path.join(dirpath, name))
+                    out[os.path.relpath(os.path.join(dirpath, name), REPO)] = [st.st_size, st.st_mtime_ns]
+    return out
+
+
+def stale_sources(build_dir: Path | str = DEFAULT_BUILD_DIR) -> list[str] | None:
+    """None when build_dir's stamp matches the sources; else the sources added, changed or
+    removed since (["(no stamp)"] for a folder never built by `build`)."""
+    try:
+        built = json.loads((Path(build_dir) / STAMP).read_text())
+    except (OSError, ValueError):
+        return ["(no stamp)"]
+    now = source_files()
+    changed = sorted(k for k in now.keys() | built.keys() if now.get(k) != built.get(k))
+    return changed or None
 
 
 def _run(cmd: list[str], what: str, quiet: bool) -> None:
@@ -46,6 +79,7 @@ def build(build_dir: Path | str = DEFAULT_BUILD_DIR, clean: bool = False, quiet:
     build_dir = Path(build_dir).resolve()
     if clean and build_dir.exists():
         shutil.rmtree(build_dir)
+    sources = source_files()   # as read before compiling: an edit during the build is stale
     _run(["cmake", "-S", str(HERE), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release",
           "-DCMAKE_C_COMPILER=gcc", f"-DFIRMWARE_SANITIZE={'ON' if sanitize else 'OFF'}"],
          "configure", quiet)
@@ -55,6 +89,7 @@ def build(build_dir: Path | str = DEFAULT_BUILD_DIR, clean: bool = False, quiet:
     missing = [str(p) for p in out.values() if not p.is_file()]
     if missing:
         raise BuildError(f"the firmware build finished without producing {', '.join(missing)}")
+    (build_dir / STAMP).write_text(json.dumps(sources, sort_keys=True))
     return out
 
 

@@ -30,6 +30,22 @@ def _build_fmus() -> None:
                         f"{proc.returncode}):\n{proc.stdout}\n{proc.stderr}", pytrace=False)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def firmware_built():
+    """The reference firmware in its default build folder, current: runs check its stamp and
+    never build (bench.firmware.build), so the session builds once (incremental, serialised
+    across concurrent sessions like the FMUs)."""
+    from bench.firmware.build import default_build_dir
+    from firmware.build import BuildError, build
+    (REPO / "build").mkdir(exist_ok=True)
+    with open(REPO / "build" / ".firmware_build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            return build(default_build_dir())
+        except BuildError as exc:
+            pytest.fail(f"building the firmware failed: {exc}", pytrace=False)
+
+
 @pytest.fixture(scope="session")
 def fmu_paths() -> dict[int, Path]:
     """{3: FMI 3.0 FMU, 2: FMI 2.0 FMU}, built if missing."""

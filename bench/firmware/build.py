@@ -1,4 +1,9 @@
-"""Find (building if needed) the C firmware's artefacts: firmware.build into build/firmware/."""
+"""Find the C firmware's artefacts (build/firmware/, written by `python -m firmware.build`).
+
+A run never builds: set-up does (`make firmware`). Here a run checks, in about a millisecond,
+that the build exists and that its stamp (the sources' sizes and mtimes when it was built) still
+matches the sources; if not, it says how to rebuild (exit 2) instead of running an old firmware.
+"""
 
 from __future__ import annotations
 
@@ -6,31 +11,51 @@ import os
 import threading
 from pathlib import Path
 
-from bench.errors import RunFailure
+from bench.errors import UserInputError
 
 _lock = threading.Lock()
 _cache: dict[tuple[str, bool], dict[str, Path]] = {}
+REBUILD = "`make firmware` (or `.venv/bin/python -m firmware.build{flags}`)"
+
+
+class FirmwareBuildError(UserInputError):
+    """The firmware build is missing or older than its sources: set-up must (re)build it."""
+
+
+def default_build_dir(sanitize: bool = False) -> Path:
+    """$BRACHIATOR_FIRMWARE_BUILD, else build/firmware (build/firmware-asan with sanitize)."""
+    from firmware.build import DEFAULT_BUILD_DIR
+    env = os.environ.get("BRACHIATOR_FIRMWARE_BUILD")
+    if env:
+        return Path(env)
+    return DEFAULT_BUILD_DIR.with_name("firmware-asan") if sanitize else DEFAULT_BUILD_DIR
 
 
 def firmware_paths(build_dir: str | Path | None = None, sanitize: bool = False) -> dict[str, Path]:
-    """{artefact name: path} after an incremental `python -m firmware.build` (cheap when current).
+    """{artefact name: path} of a current firmware build; FirmwareBuildError (exit 2) naming the
+    rebuild command when it is missing or its sources changed since."""
+    from firmware.build import LIBRARIES, PROGRAMS, stale_sources
 
-    ``build_dir`` defaults to $BRACHIATOR_FIRMWARE_BUILD or build/firmware(-asan). Raises
-    RunFailure when the build fails (gcc/cmake missing, a compile error)."""
-    from firmware.build import DEFAULT_BUILD_DIR, BuildError, build
-
-    if build_dir is None:
-        env = os.environ.get("BRACHIATOR_FIRMWARE_BUILD")
-        build_dir = Path(env) if env else (
-            DEFAULT_BUILD_DIR.with_name("firmware-asan") if sanitize else DEFAULT_BUILD_DIR)
-    key = (str(Path(build_dir).resolve()), sanitize)
+    build_dir = Path(build_dir) if build_dir is not None else default_build_dir(sanitize)
+    key = (str(build_dir.resolve()), sanitize)
     with _lock:
-        if key not in _cache:
-            try:
-                _cache[key] = build(build_dir, sanitize=sanitize)
-            except BuildError as exc:
-                raise RunFailure(str(exc)) from None
-        return _cache[key]
+        if key in _cache:
+            return _cache[key]
+        flags = (f" --build-dir {build_dir}" if build_dir != default_build_dir(sanitize) else "") \
+            + (" --sanitize" if sanitize else "")
+        how = REBUILD.format(flags=flags)
+        out = {name: build_dir / name for name in PROGRAMS + LIBRARIES}
+        missing = [n for n, p in out.items() if not p.is_file()]
+        if missing:
+            raise FirmwareBuildError(f"the firmware is not built ({build_dir / missing[0]} is "
+                                     f"missing): build it with {how}")
+        stale = stale_sources(build_dir)
+        if stale:
+            more = f" and {len(stale) - 1} more" if len(stale) > 1 else ""
+            raise FirmwareBuildError(f"the firmware build in {build_dir} is older than its "
+                                     f"sources ({stale[0]}{more}): rebuild it with {how}")
+        _cache[key] = out
+        return out
 
 
 def shared_library_path(build_dir: str | Path | None = None) -> Path:

@@ -32,6 +32,7 @@ class Rung:
     owns_process: bool
     help: str
     open: Callable  # (argument, firmware_config: dict, workdir: Path, transport_faults) -> FirmwareLink
+    reference: bool = False   # runs the reference firmware: its build must be current (preflight)
 
 
 def _open_sil(arg, config, workdir, faults) -> FirmwareLink:
@@ -150,11 +151,12 @@ def _close_also(link: TransportLink, resource) -> None:
 
 
 RUNGS: dict[str, Rung] = {r.name: r for r in (
-    Rung("sil", False, False, "the reference firmware core in this process (shared library)", _open_sil),
+    Rung("sil", False, False, "the reference firmware core in this process (shared library)", _open_sil,
+         reference=True),
     Rung("process", False, True, "the reference firmware program, started by the bench, over a pty",
-         _open_process),
+         _open_process, reference=True),
     Rung("zenoh", False, True, "the reference firmware as its own process over Zenoh (loopback)",
-         _open_zenoh),
+         _open_zenoh, reference=True),
     Rung("serial", True, False, "serial:PORT - any firmware on a serial device", _open_serial),
     Rung("can", True, False, "can:INTERFACE[:CHANNEL] - any firmware on a CAN bus (python-can)", _open_can),
 )}

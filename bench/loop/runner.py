@@ -174,6 +174,9 @@ def preflight(scn, rung: str) -> None:
     from bench.plant import plant_variables
     from bench.verdict.measurements import check, resolve_equals
     rung_def, _ = parse_rung(rung)
+    if rung_def.reference:   # a build older than its sources: say how to rebuild, run nothing
+        from bench.firmware import firmware_paths
+        firmware_paths()
     fw_faults, link_faults = _split_faults(scn.faults)
     where = f"{scn.path}: " if scn.path else ""
     if fw_faults and not rung_def.owns_process:
