@@ -10,8 +10,8 @@ def register(sub) -> None:
     from bench.files import output_arg
     p = sub.add_parser(
         "replay", help="feed a run's recorded sensor frames to a firmware and compare its answers",
-        description="Replay the SENSORS frames of a run folder (run.mcap when whole, else "
-                    "record.npz) to the firmware at RUNG, open-loop and in lockstep, and compare "
+        description="Replay the SENSORS frames of a run folder (its run.mcap; a partial one "
+                    "with --allow-partial) to the firmware at RUNG, open-loop and in lockstep, and compare "
                     "its ACTUATORS frames with the recorded ones, frame by frame. Exit 0 when "
                     "they match, 1 when they differ (the first difference is named) or the run's "
                     "record is partial, 2 for bad input. A firmware regression check for CI.")

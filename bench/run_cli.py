@@ -35,6 +35,9 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--replace", action="store_true",
                    help="replace an earlier run in the run folder(s): its files are deleted first "
                         "(refused for a folder that holds anything else)")
+    p.add_argument("--rrd", action="store_true",
+                   help="also write run.rrd, rerun's recording, from the run's archive after the "
+                        "run (`bench view DIR` makes it when asked; --viewer/--serve write it live)")
 
 
 def register(sub) -> None:
@@ -69,8 +72,8 @@ def register(sub) -> None:
 
     p = sub.add_parser("export", help="a run's channel as CSV or Parquet",
                        description="Write one channel group of a run folder as a table: t first, "
-                                   "then the group's signals, one row per frame. Reads the run's "
-                                   "MCAP archive (run.mcap) when it is whole, else its record.npz.")
+                                   "then the group's signals, one row per frame, from the run's "
+                                   "MCAP archive (run.mcap).")
     p.add_argument("run_dir", type=Path, metavar="DIR")
     p.add_argument("--channel", default="plant",
                    help="plant | sensors | sensors_si | actuators | telemetry (default %(default)s)")
@@ -112,7 +115,8 @@ def cmd_run(args) -> int:
 
     verdict = run_scenario(scn, rung, args.out, replace=args.replace,
                            realtime=True if args.realtime else None,
-                           progress=_progress(scn.name), dashboard=dashboard, on_start=started)
+                           progress=_progress(scn.name), dashboard=dashboard, on_start=started,
+                           rrd=args.rrd)
     if sys.stderr.isatty():
         print(file=sys.stderr)
     _print_summary(verdict, args.out)
@@ -162,7 +166,7 @@ def cmd_run_suite(args) -> int:
             started = i + 1
             print(f"[{i + 1}/{len(scns)}] {scn.name} @ {rungs[i]}", flush=True)
             verdicts.append(run_scenario(scn, rungs[i], args.out / scn.name, replace=args.replace,
-                                         realtime=True if args.realtime else None))
+                                         realtime=True if args.realtime else None, rrd=args.rrd))
             v = verdicts[-1]
             print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)
     except KeyboardInterrupt:   # Ctrl-C or SIGTERM: CI still gets what finished
@@ -182,7 +186,7 @@ def cmd_run_suite(args) -> int:
 
 def cmd_export(args) -> int:
     from bench.files import check_output_file
-    from bench.loop.runner import RUN_FILES
+    from bench.loop.schema import RUN_FILES
     from bench.record.export import write_group
     from bench.record.reader import open_run
     out = args.csv or args.parquet

@@ -62,14 +62,15 @@ def samples(n: int, seed: int, base: dict, start: dict) -> tuple[list[dict], int
 def run_one(job) -> dict:
     """One sample at sil: its verdict's pass, reason and measurements."""
     from bench.loop.runner import run_scenario
+    from bench.record.reader import load_run
     from bench.scenario.builtin import load_scenario
 
     index, point, extra = job
     sets = [f"{k}={v!r}" for k, v in point.items()] + list(extra)
     with tempfile.TemporaryDirectory(prefix="robust-") as tmp:
-        v = run_scenario(load_scenario(SCENARIO, sets), "sil", Path(tmp) / "run", record=False)
-        rec = np.load(Path(tmp) / "run" / "record.npz")
-        dist, pos = rec["plant/line_dist"], rec["plant/gripper_pos"]
+        v = run_scenario(load_scenario(SCENARIO, sets), "sil", Path(tmp) / "run")
+        rec = load_run(Path(tmp) / "run")
+        dist, pos = rec.channel("plant.line_dist")[1], rec.channel("plant.gripper_pos")[1]
         closing = np.flatnonzero((pos[1:] > pos[:-1]) & (pos[1:] >= 0.6425))
         # where the free jaw was when its gripper reached the conductor's width (+ below the line)
         at_close = float(dist[closing[0] + 1]) if closing.size else None

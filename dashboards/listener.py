@@ -24,7 +24,7 @@ from dashboards import layout as L
 from dashboards import viewer as V
 from dashboards.verdict_panel import verdict_markdown
 
-RRD_FILE = "run.rrd"
+from bench.loop.schema import RRD_FILE  # noqa: E402,F401 (re-exported: dashboards.RRD_FILE)
 BATCH_S = 1.0          # bench seconds per batch of columns (a flush costs ~7 ms, whatever its size)
 BATCH_WALL_S = 0.2     # wall seconds: a slow (real-time) run still shows within this
 HOLD_NAMES = {0: "open", 1: "closed (off the line)", 2: "holding the line"}

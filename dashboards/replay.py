@@ -1,5 +1,5 @@
-"""log_run: a finished run folder (record.npz, events.jsonl, verdict.json, scenario.toml) written
-as DIR/run.rrd with the dashboard's blueprint, through the same listener code as a live run."""
+"""log_run: a finished run folder (run.mcap, verdict.json, scenario.toml) written as DIR/run.rrd
+with the dashboard's blueprint, through the same listener code as a live run."""
 
 from __future__ import annotations
 
@@ -27,7 +27,8 @@ def log_run(run_dir, out=None, *, allow_partial: bool = False, **listener_option
     run_dir = Path(run_dir)
     rec = load_run(run_dir, allow_partial=allow_partial)   # RecordError (exit 2): not a run folder
     out = Path(out) if out is not None else run_dir / RRD_FILE
-    inputs = [run_dir / n for n in ("record.npz", "events.jsonl", "verdict.json", "scenario.toml")]
+    from bench.loop.schema import ARCHIVE_FILE, SCENARIO_FILE, VERDICT_FILE
+    inputs = [run_dir / n for n in (ARCHIVE_FILE, VERDICT_FILE, SCENARIO_FILE)]
     check_output_file(out, flag="--out", inputs=[p for p in inputs if p.exists()])
     verdict_path = run_dir / "verdict.json"
     verdict = json.loads(verdict_path.read_text()) if verdict_path.is_file() else None

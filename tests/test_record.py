@@ -45,6 +45,21 @@ def test_archive_gives_back_the_loops_record(make_plant, tmp_path, behaviour, af
         assert sum(e["kind"] == "state" for e in back.events) >= 5
 
 
+def test_the_records_frames_are_in_frame_order_not_arrival_order(make_plant, tmp_path):
+    """The digest's frame order (bench.loop.schema.frame_key): by bench time, direction, kind;
+    the shuffled link delivers telemetry late, so arrival order is not that order."""
+    from bench.loop.schema import DIRECTIONS, frame_key
+    from protocols import codec
+    path = tmp_path / "run.mcap"
+    r, _ = recorded_run(make_plant, path, "shuffled", 0)
+    for frames in (r.record.frames(), open_archive(path).to_run_record().frames()):
+        keys = [frame_key(t, DIRECTIONS[d], codec.decode(wire_frames.unpack(p))[0], 0)[:3]
+                for t, d, p in frames]
+        assert keys == sorted(keys)
+    arrival = [(t, d) for t, _, d, _, _ in open_archive(path).wire()]
+    assert arrival != sorted(arrival, key=lambda x: (x[0], DIRECTIONS[x[1]]))
+
+
 def test_channels_frames_and_metadata(make_plant, tmp_path):
     path = tmp_path / "run.mcap"
     r, _ = recorded_run(make_plant, path, duration=0.5)
@@ -102,14 +117,23 @@ def test_every_channel_decodes_with_the_mcap_package(make_plant, tmp_path):
         counts = dict.fromkeys(topics, 0)
         for schema, channel, msg in reader.iter_messages():
             assert channel.message_encoding == "json"
-            check_json_schema(json.loads(msg.data), load_schema(schema), channel.topic)
-            counts[channel.topic] += 1
+            d = json.loads(msg.data)
+            check_json_schema(d, load_schema(schema), channel.topic)
+            counts[channel.topic] += d.get("rows", 1)      # a batch of rows (events: one each)
         assert all(counts.values()), counts
         assert counts["/plant"] == r.frames
         names = {m.name for m in reader.iter_metadata()}
     assert {"bench.run", "bench.layout", "bench.result"} <= names
-    payloads = [base64.b64decode(json.loads(m.data)["payload"])
-                for _, _, m in make_reader(open(path, "rb")).iter_messages(topics=["/wire"])]
+    # a column is its float64 values, exactly; the wire's bytes are its frames, concatenated
+    t0, theta0 = r.record.channel("plant.theta1")
+    batches = [json.loads(m.data) for _, _, m in make_reader(open(path, "rb")).iter_messages(topics=["/plant"])]
+    theta = np.concatenate([np.frombuffer(base64.b64decode(b["theta1"]), "<f8") for b in batches])
+    assert np.array_equal(theta, theta0)
+    wire = [json.loads(m.data) for _, _, m in make_reader(open(path, "rb")).iter_messages(topics=["/wire"])]
+    blob = b"".join(base64.b64decode(w["payload"]) for w in wire)
+    lengths = np.concatenate([np.frombuffer(base64.b64decode(w["length"]), "<u4") for w in wire])
+    cuts = np.concatenate([[0], np.cumsum(lengths)]).astype(int)
+    payloads = [blob[cuts[i]:cuts[i + 1]] for i in range(len(lengths))]
     assert sorted(payloads) == sorted(p for _, _, p in r.record.frames())
 
 

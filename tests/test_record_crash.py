@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from bench.record.schemas import decode_rows
 from bench.record import McapRecorder, open_archive, recover
 from bench.record.recorder import FLUSH_BENCH_S
 from bench.record.reader import scan
@@ -89,7 +90,7 @@ def test_chunks_reach_the_disk_every_half_second_of_bench_time(tmp_path):
     for k in range(121):
         rec.row("plant", k * DT, [float(k)])
     live = scan(path)                                      # read while the recorder still writes
-    t_rows = [json.loads(d)["t_bench"] for d in live["topics"]["/plant"].data]
+    t_rows = [t for d in live["topics"]["/plant"].data for t in decode_rows(d, ("x",))[0].tolist()]
     # flushes at t = 0, 0.5, 1.0 (each before that frame's row): rows up to 0.99 are on disk
     assert t_rows == [k * DT for k in range(100)]
     rec.close()

@@ -1,7 +1,7 @@
 """Part of a run is never handed on as the whole of it: a cut-short, recovered or unfinished
-archive is refused by every reader of a run folder unless --allow-partial; a damaged record.npz
-and an archive whose length fields claim 2^40 bytes are one line each, never a traceback or a
-MemoryError (issue 13)."""
+archive is refused by every reader of a run folder unless --allow-partial; a folder without an
+archive, a damaged batch and an archive whose length fields claim 2^40 bytes are one line each,
+never a traceback or a MemoryError (issues 13, 15)."""
 
 import os
 import shutil
@@ -36,10 +36,8 @@ def whole(tmp_path_factory):
     return out
 
 
-def _copy(whole: Path, to: Path, *, npz=True) -> Path:
+def _copy(whole: Path, to: Path) -> Path:
     shutil.copytree(whole, to)
-    if not npz:
-        (to / "record.npz").unlink()
     return to
 
 
@@ -50,8 +48,8 @@ def _cut(path: Path, fraction=0.5) -> None:
 
 @pytest.fixture
 def half(whole, tmp_path):
-    """The issue's folder: half an archive and no record.npz."""
-    run = _copy(whole, tmp_path / "half", npz=False)
+    """The issue's folder: half an archive (the run's only record)."""
+    run = _copy(whole, tmp_path / "half")
     _cut(run / "run.mcap")
     return run
 
@@ -68,7 +66,7 @@ def test_export_refuses_half_an_archive_unless_allowed(half, tmp_path):
     assert r.returncode == 1, r.stdout + r.stderr
     line = _one_line(r.stderr)
     assert f"{half / 'run.mcap'} is partial: cut short" in line and "--allow-partial" in line
-    assert "no record.npz" in line and not csv.exists()
+    assert not csv.exists()
     r = bench("export", half, "--csv", csv, "--allow-partial")
     assert r.returncode == 0, r.stdout + r.stderr
     assert "partial" in r.stderr and "(partial)" in r.stdout
@@ -113,7 +111,6 @@ def test_a_run_that_did_not_end_is_partial(whole, tmp_path):
         run_scenario(load_scenario("position-step-10"), "sil", run, listeners=[CtrlC()])
     a = open_archive(run / "run.mcap")
     assert a.complete and "did not reach its end" in a.partial
-    assert not (run / "record.npz").exists()
     r = bench("export", run, "--csv", tmp_path / "x.csv")
     assert r.returncode == 1 and "did not reach its end" in _one_line(r.stderr)
 
@@ -130,30 +127,13 @@ def test_a_recovered_cut_short_archive_is_still_partial(half, tmp_path):
     assert r.returncode == 0 and "whole, but PARTIAL: recovered" in r.stdout, r.stdout + r.stderr
 
 
-def test_a_damaged_record_npz_is_one_line(whole, tmp_path):
-    run = _copy(whole, tmp_path / "bad", npz=True)
-    _cut(run / "run.mcap")              # a whole record.npz beside a cut-short archive is read
-    got = open_run(run)
-    assert got.path == run / "record.npz" and got.partial is None
-    assert len(got.record.group("plant")[0]) == ROWS
-    _cut(run / "record.npz", 0.3)               # BadZipFile: its directory is gone
+def test_a_folder_without_an_archive_is_one_line(whole, tmp_path):
+    run = _copy(whole, tmp_path / "bare")
     (run / "run.mcap").unlink()
-    r = bench("export", run, "--csv", tmp_path / "x.csv")
-    assert r.returncode == 2, r.stdout + r.stderr
-    assert f"{run / 'record.npz'}: unreadable record (BadZipFile" in _one_line(r.stderr)
-    r = bench("replay", run, "--firmware", "sil")
-    assert r.returncode == 2 and "unreadable record (BadZipFile" in _one_line(r.stderr)
-    shutil.copy(whole / "run.mcap", run / "run.mcap")
-    _cut(run / "run.mcap")                      # a cut-short archive beside it: partial, exit 1
-    r = bench("export", run, "--csv", tmp_path / "x.csv")
-    assert r.returncode == 1, r.stdout + r.stderr
-    line = _one_line(r.stderr)
-    assert "is partial: cut short" in line and "unreadable record (BadZipFile" in line
-    timing = _copy(whole, tmp_path / "timing")
-    _cut(timing / "timing.npz", 0.5)
-    (timing / "run.mcap").unlink()
-    r = bench("export", timing, "--csv", tmp_path / "y.csv")
-    assert r.returncode == 2 and "timing.npz: unreadable timing file" in _one_line(r.stderr)
+    for args in (("export", run, "--csv", tmp_path / "x.csv"), ("replay", run, "--firmware", "sil")):
+        r = bench(*args)
+        assert r.returncode == 2, r.stdout + r.stderr
+        assert f"{run}: no run.mcap" in _one_line(r.stderr)
 
 
 def _chunk_at(data: bytes) -> int:

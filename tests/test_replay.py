@@ -30,7 +30,7 @@ def bench(*argv) -> int:
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory) -> Path:
-    """A 1 s position-step-10 run at sil, recorded (run.mcap and record.npz)."""
+    """A 1 s position-step-10 run at sil, recorded (run.mcap)."""
     out = tmp_path_factory.mktemp("replay") / "run"
     v = run_scenario(load_scenario("position-step-10", SHORT), "sil", out)
     assert not v.run_failed, v.reason
@@ -104,16 +104,6 @@ def test_telemetry_compared_on_request(recorded):
     assert {d.kind for d in changed.differences} == {"actuators", "telemetry"}
 
 
-def test_replay_reads_record_npz_without_the_archive(recorded, tmp_path):
-    from bench.replay import replay
-    copy = tmp_path / "copy"
-    shutil.copytree(recorded, copy)
-    (copy / "run.mcap").unlink()
-    r = replay(copy, "sil")
-    assert r.matches and r.source.endswith("record.npz")
-    assert not replay(copy, "sil", ["firmware.gains.kp=30"]).matches
-
-
 def test_silent_firmware_fails_the_replay(recorded, capsys):
     from bench.transports.pty import LinkedPty
     with LinkedPty() as pty:   # nothing on the other end
@@ -142,12 +132,14 @@ def test_bad_input_exits_2(recorded, tmp_path, capsys):
 
 
 def test_a_run_without_sensor_frames_exits_2(recorded, tmp_path, capsys):
-    from bench.loop.record import RunRecord
+    from bench.record import McapRecorder
     folder = tmp_path / "noframes"
     folder.mkdir()
     shutil.copy(recorded / "scenario.toml", folder / "scenario.toml")
-    rec = RunRecord.load(recorded)
-    rec.frames_t, rec.frames_dir, rec.frames_bytes = [], [], []
-    rec.save(folder)
+    rec = McapRecorder(folder / "run.mcap", {})    # a whole archive with rows and no frames
+    rec.start({"plant": ("theta1",)}, {}, {})
+    rec.row("plant", 0.0, [0.1])
+    rec.write_result({"reason": "", "lost": False})
+    rec.close()
     assert bench("replay", folder, "--firmware", "sil") == 2
     assert "no sensor frames" in capsys.readouterr().err

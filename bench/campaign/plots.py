@@ -87,11 +87,11 @@ def worst_cases(path: Path, runs: list[tuple[str, Path]], scn, title: str) -> Pa
     """θ1 and θ2 of each worst run (label, run folder) over time against the reference
     trajectory, every run's time counted from its own release (in position mode: bench time,
     against the θ2 set-point)."""
-    from bench.loop.record import RunRecord
+    from bench.record.reader import load_run
     plt, (fig, axes) = _figure(nrows=2, ncols=1, figsize=(9, 6.5), sharex=True)
     ref = reference_trajectory(scn)
     for label, folder in runs:
-        rec = RunRecord.load(folder)
+        rec = load_run(folder)
         t, cols = rec.group("plant")
         t0 = _release_time(rec) if ref is not None else 0.0
         for ax, name in zip(axes, ("theta1", "theta2")):

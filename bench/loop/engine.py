@@ -30,8 +30,8 @@ from bench.loop.fault_timers import FaultTimers
 from bench.loop.links import FirmwareLink
 from bench.loop.plant_events import FlagEvents
 from bench.loop.plant_side import PlantSide
-from bench.loop.schema import (ACTUATOR_FIELDS, KIND_RANK, RUN_SCALARS,  # noqa: F401 (API)
-                               empty_record, fsm_state_names)
+from bench.loop.record import RecordListener, RunRecord
+from bench.loop.schema import ACTUATOR_FIELDS, KIND_RANK, RUN_SCALARS, layout  # noqa: F401 (API)
 from bench.loop.types import BenchClock, FirmwareFault, LoopConfig, LoopResult  # noqa: F401 (API)
 
 STOP_REASONS = {"NORMAL": 0, "FAULT": 1, "TIMEOUT": 2, "USER": 3}
@@ -56,28 +56,29 @@ class Loop:
         self.answers = self.conv.counts
         self.stop = stop   # set from another thread (a service's stop request): ends the run
         self.clock = clock or BenchClock()
-        self.listeners = list(listeners or [])
+        # the in-memory record is the first listener: every row, frame and event reaches it
+        # (and the recorder, dashboard, publisher after it) the same way
+        self._record = RecordListener()
+        self.listeners = [self._record, *(listeners or [])]
+        self._calls: dict[str, list] = {}
         self._abort: Optional[str] = None
         self.loop_s = 0.0   # wall time of the frames alone (no handshake, no set-up)
         self.progress = progress
-        self.record = empty_record(side.output_names, side.plant.variables)
-        self.telemetry_names = self.record.group_names("telemetry")
-        self._telemetry: dict[int, tuple] = {}
-        self._sensor_names = self.record.group_names("sensors")
+        self._layout = layout(side.output_names, side.plant.variables)
+        self.record: RunRecord | None = None   # the run's record, once it has ended
+        self.timing: dict[str, list] = {}       # wall-time series: outside the record's digest
+        self.telemetry_names = self._layout[0]["telemetry"]
+        self._sensor_names = self._layout[0]["sensors"]
         self._flags = FlagEvents(side._idx)
         # Where a frame's wall time goes (s, summed over the run); the firmware's own time is
         # split out of "link" where the link can tell (the in-process core).
         self.profile = {k: 0.0 for k in ("plant", "sensors", "codec", "link", "firmware", "record")}
-        self._frames: list[tuple] = []   # (k, dir, kind rank, order, bench t, payload)
-        self._order = 0
         self._k = 0
         self._act = dict(config.initial_actuators)
         self._sent_at = 0.0
 
     # -- the record of frames ------------------------------------------------------------------
     def _keep_frame(self, k, direction, kind, t, payload):
-        self._frames.append((k, direction, KIND_RANK.get(kind, 9), self._order, t, payload))
-        self._order += 1
         self._emit("frame", t, "to_firmware" if direction == 0 else "from_firmware", kind, payload)
 
     def _send(self, kind: str, values: dict, k: int) -> None:
@@ -95,11 +96,10 @@ class Loop:
         if inc.what in ("answer", "late", "watchdog"):
             self._keep_frame(inc.seq, 1, inc.kind, inc.seq * dt, inc.payload)
             if inc.what == "answer":
-                self.record.time("answer_latency_s", inc.t_recv - self._sent_at)
+                self._time("answer_latency_s", inc.t_recv - self._sent_at)
         elif inc.what == "telemetry":
             self._keep_frame(inc.seq, 1, inc.kind, inc.seq * dt, inc.payload)
             row = tuple(float(inc.values[n]) for n in self.telemetry_names)
-            self._telemetry[inc.seq] = row
             self._emit("row", "telemetry", inc.seq * dt, row)
         elif inc.what in ("hello", "heartbeat", "abuse"):
             # an abusive frame's bytes are kept (at its seq when that was sent, else now), its
@@ -112,10 +112,11 @@ class Loop:
     def _emit(self, what: str, *args) -> None:
         """Hand a record item to every listener; a listener that fails ends the run (the record
         so far is kept), it never takes the loop down with a traceback."""
-        for lst in self.listeners:
-            fn = getattr(lst, what, None)
-            if fn is None:
-                continue
+        calls = self._calls.get(what)
+        if calls is None:   # each listener's method for this item, looked up once
+            calls = self._calls[what] = [(lst, fn) for lst in self.listeners
+                                         if (fn := getattr(lst, what, None)) is not None]
+        for lst, fn in calls:
             try:
                 fn(*args)
             except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
@@ -123,14 +124,16 @@ class Loop:
                     name = getattr(lst, "name", type(lst).__name__)
                     self._abort = f"{name} failed: {exc}"
                 self.listeners = [x for x in self.listeners if x is not lst]
+                self._calls = {}
 
     def _add(self, group: str, t: float, row) -> None:
-        self.record.add(group, t, row)
         self._emit("row", group, t, row)
 
     def _event(self, t: float, kind: str, **info) -> None:
-        self.record.event(t, kind, **info)
         self._emit("event", t, kind, info)
+
+    def _time(self, name: str, value: float) -> None:
+        self.timing.setdefault(name, []).append(value)
 
     def _check_stop(self) -> None:
         if self._abort:
@@ -141,8 +144,8 @@ class Loop:
     # -- the run ------------------------------------------------------------------------------------
     def run(self) -> LoopResult:
         wall0 = time.monotonic()
-        self._emit("start", {g: self.record.group_names(g) for g in ("plant", "sensors", "actuators", "telemetry")},
-                   dict(self.record.units), {k: dict(v) for k, v in self.record._choices.items()})
+        groups, units, choices = self._layout
+        self._emit("start", dict(groups), dict(units), {k: dict(v) for k, v in choices.items()})
         start = {"message": "START", "start_mode": 1 if self.cfg.realtime else 0}
         reason = self.conv.handshake(codec.encode("control", HELLO), codec.encode("control", start),
                                      on_send=lambda kind, p: self._keep_frame(0, 0, kind, 0.0, p))
@@ -154,7 +157,7 @@ class Loop:
             try:
                 k, reason, lost = runner()
             except _Aborted as exc:
-                k, reason, lost = len(self.record._groups["plant"].t), f"run stopped: {exc}", True
+                k, reason, lost = self._record.plant_rows, f"run stopped: {exc}", True
                 self._event(k * self.cfg.frame_dt, "stopped", reason=str(exc))
             self.loop_s = time.monotonic() - loop0
         stop = codec.encode("control", {"message": "STOP",
@@ -163,15 +166,15 @@ class Loop:
         if payload is not None:
             self._keep_frame(k, 0, "control", k * self.cfg.frame_dt, payload)
         self.faults.cancel()
-        self._finish()
         bench_s = k * self.cfg.frame_dt
-        self._scalars(bench_s, lost)
+        scalars = self._scalars(bench_s, lost)
         if lost:
             self._event(bench_s, "run_failed", reason=reason)
         if self._abort and not lost:   # a listener failed in the last frame or at the drain
             reason, lost = f"run stopped: {self._abort}", True
-            self.record.scalars["run.lost"] = 1.0
+            scalars["run.lost"] = 1.0
             self._event(bench_s, "run_failed", reason=reason)
+        self.record = self._record.finish(scalars, self.timing)
         fw = getattr(self.link, "firmware_time", 0.0)
         self.profile["firmware"] = fw
         self.profile["link"] = max(0.0, self.profile["link"] - fw)
@@ -182,14 +185,14 @@ class Loop:
             result.reason, result.lost = f"run stopped: {self._abort}", True
         return result
 
-    def _scalars(self, bench_s: float, lost: bool) -> None:
-        sc = self.record.scalars
-        sc.update({f"answers.{n}": float(v) for n, v in self.answers.to_json().items()})
+    def _scalars(self, bench_s: float, lost: bool) -> dict:
+        sc = {f"answers.{n}": float(v) for n, v in self.answers.to_json().items()}
         sc["run.bench_s"] = bench_s
-        late = self.record.timing.get("tick_lateness_s")   # real time: how far behind the clock
+        late = self.timing.get("tick_lateness_s")   # real time: how far behind the clock
         sc["run.max_tick_lateness_s"] = float(max(late)) if late else float("nan")
         sc["run.p99_tick_lateness_s"] = float(np.percentile(late, 99)) if late else float("nan")
         sc["run.lost"] = float(lost)
+        return sc
 
     def _frame_out(self, k: int) -> None:
         self._check_stop()
@@ -247,7 +250,7 @@ class Loop:
             now = time.monotonic()
             if now < tick:
                 time.sleep(tick - now)
-            self.record.time("tick_lateness_s", time.monotonic() - tick)
+            self._time("tick_lateness_s", time.monotonic() - tick)
             self._frame_out(k)
             answered = heard = False
             count = 0
@@ -294,19 +297,3 @@ class Loop:
     def _record_actuators(self, k, answered):
         self._add("actuators", k * self.cfg.frame_dt,
                   [self._act[n] for n in ACTUATOR_FIELDS] + [float(answered)])
-
-    def _finish(self) -> None:
-        dt = self.cfg.frame_dt
-        states = fsm_state_names()
-        last = None
-        i_state = self.telemetry_names.index("fsm_state") if "fsm_state" in self.telemetry_names else None
-        for seq in sorted(self._telemetry):
-            row = self._telemetry[seq]
-            self.record.add("telemetry", seq * dt, row)
-            st = int(row[i_state]) if i_state is not None else None
-            if st is not None and st != last:
-                self.record.event(seq * dt, "state", state=states.get(st, st))
-                last = st
-        for k, d, _, _, t, payload in sorted(self._frames, key=lambda x: (x[0], x[1], x[2], x[3])):
-            self.record.frame(t, "to_firmware" if d == 0 else "from_firmware", payload)
-        self.record.events.sort(key=lambda e: (e["t"], e["kind"]))

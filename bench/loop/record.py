@@ -1,34 +1,27 @@
 """What a run keeps: the plant's truth, the sensor counts, the firmware's answers and telemetry,
 every frame on the wire, and events — in bench time, with wall-time figures kept apart.
 
+`RecordListener` builds the `RunRecord` from the loop's listener calls (start / row / frame /
+event), like the archive's recorder does; `finish()` applies the record's orderings (telemetry by
+seq, the last of duplicates kept; frames by bench.loop.schema.frame_key; events by (t, kind),
+the firmware's state changes derived from the sorted telemetry, run_failed last). The archive's
+reader feeds the same listener from run.mcap, so a record read back is the loop's, digest and all.
+
 The bench-time part is deterministic: the same scenario and seed give the same `digest()` on
 every lockstep rung. Wall-time figures (answer latency, tick lateness) live in `timing`, outside
-the digest. `save(dir)` writes `record.npz` (+ `timing.npz`, `events.jsonl`); `load(dir)` reads it
-back; `RunRecord` is also the `ChannelSource` the verdict's measurements are computed from.
-(The telemetry issue replaces the file format with MCAP; this interface stays.)
+the digest. `RunRecord` is also the `ChannelSource` the verdict's measurements are computed from.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
-import zipfile
-import zlib
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from bench.errors import UserInputError
-from bench.files import ordinary_mode, write_text
-
-GROUPS = ("plant", "sensors", "actuators", "telemetry")
-DIRECTIONS = {"to_firmware": 0, "from_firmware": 1}
-RECORD_FILE = "record.npz"
-ARCHIVE_FILE = "run.mcap"
-TIMING_FILE = "timing.npz"
-EVENTS_FILE = "events.jsonl"
+from bench.loop.schema import DIRECTIONS, GROUPS, frame_key, layout
 
 
 class RecordError(UserInputError):
@@ -63,6 +56,12 @@ class RunRecord:
     # -- writing ----------------------------------------------------------------------------------
     def declare(self, group: str, names) -> None:
         self._groups[group] = _Group(tuple(names))
+
+    def put_group(self, group: str, t: np.ndarray, rows: np.ndarray, names) -> None:
+        """A whole group at once (a reader's arrays, rows (n, len(names)))."""
+        self._groups.pop(group, None)
+        self._frozen[group] = (np.asarray(t, dtype=np.float64),
+                               {n: rows[:, i] for i, n in enumerate(names)})
 
     def add(self, group: str, t: float, row) -> None:
         g = self._groups[group]
@@ -144,88 +143,74 @@ class RunRecord:
         h.update(json.dumps(self.events, sort_keys=True, default=str).encode())
         return h.hexdigest()
 
-    # -- files ---------------------------------------------------------------------------------------
-    def save(self, out_dir) -> None:
-        out_dir = Path(out_dir)
-        meta = {"units": self.units, "choices": {k: {str(c): n for c, n in v.items()}
-                                                   for k, v in self._choices.items()},
-                "scalars": self.scalars}
-        arrays = self._arrays()
-        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-        _atomic_npz(out_dir / RECORD_FILE, arrays)
-        _atomic_npz(out_dir / TIMING_FILE, {k: np.asarray(v, dtype=np.float64)
-                                            for k, v in self.timing.items()})
-        write_text(out_dir / EVENTS_FILE, "".join(json.dumps(e, default=_jsonable) + "\n"
-                                                   for e in self.events))
 
-    @classmethod
-    def load(cls, run_dir) -> "RunRecord":
-        run_dir = Path(run_dir)
-        path = run_dir / RECORD_FILE
-        if not path.is_file():   # (bench.record.load_run also reads a folder holding only run.mcap)
-            raise RecordError(f"{run_dir}: no {RECORD_FILE} (not a run folder, or the run did not "
-                              f"get as far as recording)")
-        data = _read_npz(path, "record")
-        try:
-            meta = json.loads(bytes(data.pop("meta")).decode())
-        except (KeyError, ValueError, UnicodeDecodeError) as exc:
-            raise RecordError(f"{path}: not a bench record (its metadata: {exc})") from None
-        rec = cls(meta.get("units"), {k: {int(c): n for c, n in v.items()}
-                                      for k, v in meta.get("choices", {}).items()})
-        rec.scalars = meta.get("scalars", {})
+
+class RecordListener:
+    """A loop listener that keeps the run's RunRecord (the loop's own; the archive's reader uses
+    it too). Rows other than telemetry are kept in arrival order (one per frame, in order);
+    telemetry, frames and events are ordered by finish()."""
+
+    name = "record"
+
+    def __init__(self):
+        self.record = RunRecord()
+        self._telemetry: dict[float, object] = {}
+        self._frames: list[tuple] = []
+        self._events: list[dict] = []
+        self._failed: list[dict] = []
+        self.plant_rows = 0
+
+    def start(self, groups: dict, units: dict, choices: dict) -> None:
+        self.record = RunRecord(units, choices)
         for g in GROUPS:
-            if f"{g}/t" in data:
-                cols = {k.split("/", 1)[1]: v for k, v in data.items()
-                        if k.startswith(g + "/") and k != f"{g}/t"}
-                rec._frozen[g] = (data[f"{g}/t"], cols)
-        lens = data.get("frames/len", np.zeros(0, np.uint32))
-        blob = data.get("frames/bytes", np.zeros(0, np.uint8)).tobytes()
-        offs = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
-        rec.frames_t = data.get("frames/t", np.zeros(0)).tolist()
-        rec.frames_dir = data.get("frames/dir", np.zeros(0, np.uint8)).tolist()
-        rec.frames_bytes = [blob[offs[i]:offs[i + 1]] for i in range(len(lens))]
-        ev = run_dir / EVENTS_FILE
-        if ev.is_file():
-            try:
-                rec.events = [json.loads(line) for line in ev.read_text().splitlines() if line.strip()]
-            except (ValueError, UnicodeDecodeError) as exc:
-                raise RecordError(f"{ev}: not an events file ({exc})") from None
-        tf = run_dir / TIMING_FILE
-        if tf.is_file():
-            rec.timing = {k: v.tolist() for k, v in _read_npz(tf, "timing file").items()}
+            if g in groups:
+                self.record.declare(g, groups[g])
+
+    def row(self, group: str, t_bench: float, row) -> None:
+        if group == "telemetry":
+            self._telemetry[t_bench] = row   # t = seq / frame rate: the last of duplicates wins
+        elif group in GROUPS:
+            if group == "plant":
+                self.plant_rows += 1
+            self.record.add(group, t_bench, row)
+
+    def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
+        d = DIRECTIONS[direction]
+        self._frames.append((frame_key(t_bench, d, kind, len(self._frames)), t_bench, direction,
+                             payload))
+
+    def event(self, t_bench: float, kind: str, info: dict) -> None:
+        (self._failed if kind == "run_failed" else self._events).append(
+            {"t": t_bench, "kind": kind, **info})
+
+    def finish(self, scalars: dict | None = None, timing: dict | None = None) -> RunRecord:
+        """The record, ordered; `scalars` and `timing` are the run's counters and wall times."""
+        rec = self.record
+        names = rec._choices.get("telemetry.fsm_state", {})
+        tel = rec._groups.get("telemetry")
+        events = list(self._events)
+        if tel is not None:
+            i_state = tel.names.index("fsm_state") if "fsm_state" in tel.names else None
+            last = None
+            for t in sorted(self._telemetry):
+                row = self._telemetry[t]
+                rec.add("telemetry", t, row)
+                if i_state is not None and (st := int(row[i_state])) != last:
+                    events.append({"t": t, "kind": "state", "state": names.get(st, st)})
+                    last = st
+        for _, t, direction, payload in sorted(self._frames, key=lambda f: f[0]):
+            rec.frame(t, direction, payload)
+        events.sort(key=lambda e: (e["t"], e["kind"]))
+        rec.events = events + self._failed
+        rec.scalars.update(scalars or {})
+        for k, v in (timing or {}).items():
+            rec.timing[k] = list(v)
         return rec
 
 
-# what a damaged .npz raises: a cut-short or overwritten zip, a bad member, a pickle in disguise
-_NPZ_ERRORS = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error)
-
-
-def _read_npz(path: Path, what: str) -> dict[str, np.ndarray]:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except _NPZ_ERRORS as exc:
-        raise RecordError(f"{path}: unreadable {what} ({type(exc).__name__}: {exc})") from None
-
-
-def _jsonable(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return str(o)
-
-
-def _atomic_npz(path: Path, arrays: dict) -> None:
-    import os
-    import tempfile
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        ordinary_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+def empty_record(output_names, variables) -> RunRecord:
+    """A record with every channel declared (and its unit and named values), no rows yet: what
+    the loop fills, and what a scenario's measurements are checked against before a run."""
+    lst = RecordListener()
+    lst.start(*layout(output_names, variables))
+    return lst.record

@@ -2,9 +2,11 @@
 
     verdict = run_scenario(load("scenarios/damper.toml"), "sil", Path("runs/damper"))
 
-The run folder gets the resolved scenario (scenario.toml), the record (record.npz, timing.npz,
-events.jsonl), verdict.json and junit.xml. A firmware that is lost fails the verdict whatever the
-measurements say; the measurements are still computed on the record up to that moment.
+The run folder gets the resolved scenario (scenario.toml), the record (run.mcap: the one archive,
+written live by the recorder; bench.record.open_run reads it back), verdict.json and junit.xml;
+run.rrd only when asked (a live viewer, or `rrd=True`: made from run.mcap after the run). File
+names: bench.loop.schema. A firmware that is lost fails the verdict whatever the measurements say;
+the measurements are still computed on the record up to that moment.
 """
 
 from __future__ import annotations
@@ -19,15 +21,11 @@ from bench.files import check_owned_dir, owned_dir, write_text
 from bench.loop.engine import Loop
 from bench.loop.types import BenchClock, FirmwareFault, LoopConfig
 from bench.loop.plant_side import PlantSide
-from bench.loop.record import ARCHIVE_FILE
+from bench.loop.schema import ARCHIVE_FILE, RUN_FILES, SCENARIO_FILE  # noqa: F401 (API)
 from bench.loop.rungs import open_rung, parse_rung
 from bench.verdict import Verdict, evaluate
 
 FIRMWARE_MODES = {"brachiate": 0, "position": 1, "idle": 2}
-SCENARIO_FILE = "scenario.toml"
-# What a run writes into its folder (a command must not write over its own input there).
-RUN_FILES = (SCENARIO_FILE, "verdict.json", "junit.xml", "record.npz", "timing.npz",
-             "events.jsonl", "run.mcap", "run.rrd", "firmware.stderr")
 
 
 def preactuation_lead(plant: dict, frame_rate: float) -> float:
@@ -105,12 +103,13 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
             progress: Callable[[int, int], None] | None = None,
             loop_options: dict | None = None, record: bool = True,
             listeners: list | None = None, stop=None, dashboard: dict | None = None,
-            on_start: Callable | None = None) -> Verdict:
+            on_start: Callable | None = None, rrd: bool = False) -> Verdict:
     """Run `scn` at `rung` into `out_dir` and judge it.
 
-    record: write the MCAP archive and the rerun .rrd (every run does by default); dashboard:
-    options of the live viewer (spawn / serve / web_port); listeners: more loop listeners;
-    stop: a threading.Event that ends the run at the next frame; on_start(dashboard_listener).
+    record: write the MCAP archive (every run does by default); dashboard: options of the live
+    viewer (spawn / serve / web_port; it writes run.rrd as it goes); rrd: make run.rrd from the
+    archive after the run (no viewer); listeners: more loop listeners; stop: a threading.Event
+    that ends the run at the next frame; on_start(dashboard_listener).
     """
     from bench.plant import Plant, default_fmu_path, parameter_defaults
 
@@ -123,8 +122,9 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
     try:
         suite = scn.sensor_suite()
         sinks = _sinks(scn, rung, cfg, out_dir, plant, suite, record, dashboard)
-        if on_start is not None and len(sinks) > 1:
-            on_start(sinks[1])
+        dash = next((k for k in sinks if getattr(k, "name", "") == "dashboard"), None)
+        if on_start is not None and dash is not None:
+            on_start(dash)
         plant_full = {**parameter_defaults(), **scn.plant_parameters}
         clock = BenchClock()
         link = open_rung(rung, firmware_config(scn.firmware, plant_full, scn.frame_rate), out_dir,
@@ -145,7 +145,6 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
     finally:
         plant.close()
     try:
-        result.record.save(out_dir)
         verdict = _judge(scn, rung, result, plant_events, cfg, wall0)
         closing = None
         for sink in sinks:   # every sink gets the verdict and is closed, whatever fails
@@ -158,6 +157,9 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
         if closing and not verdict.run_failed:   # an archive that did not close is no pass
             verdict.run_failed, verdict.reason = True, f"run stopped: {closing}"
         verdict.write(out_dir)
+        if rrd and record and not dashboard and not closing:
+            from dashboards import log_run   # rerun's recording, from the archive just closed
+            log_run(out_dir)
     except OSError as exc:
         for sink in sinks:
             _close_quietly(sink)
@@ -169,7 +171,8 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
 def preflight(scn, rung: str) -> None:
     """What can be checked before a run, so a typo costs no run (and no half-written folder): the
     rung, the faults it can do, and every measurement's channels, units and named values."""
-    from bench.loop.schema import RUN_SCALARS, empty_record
+    from bench.loop.record import empty_record
+    from bench.loop.schema import RUN_SCALARS
     from bench.loop.rungs import RungError
     from bench.plant import plant_variables
     from bench.verdict.measurements import check, resolve_equals
@@ -210,23 +213,26 @@ def loop_config(scn, realtime: bool | None = None, loop_options: dict | None = N
 
 
 def _sinks(scn, rung, cfg, out_dir, plant, suite, record, dashboard) -> list:
-    """[MCAP recorder, rerun dashboard] as asked; the viewer (if any) starts here, before the
-    run, so a missing display is an error before any work."""
-    if not (record or dashboard):
-        return []
-    from bench.record import McapRecorder
-    from dashboards import RerunListener
-    rec = McapRecorder(out_dir / ARCHIVE_FILE,
-                       {"scenario": scn.name, "seed": scn.seed, "rung": rung,
-                        "mode": "realtime" if cfg.realtime else "lockstep"},
-                       scales=suite.scales, close_on_end=False)
-    try:
-        dash = RerunListener(out_dir, parameters=plant.parameters, scales=suite.scales,
-                             title=f"{scn.name} @ {rung}", **(dashboard or {}))
-    except BaseException:
-        _close_quietly(rec)
-        raise
-    return [rec, dash]
+    """[MCAP recorder, rerun dashboard] as asked: the archive with `record`, the dashboard (and
+    rerun's import) only with a live viewer; the viewer starts here, before the run, so a missing
+    display is an error before any work."""
+    sinks: list = []
+    if record:
+        from bench.record.recorder import McapRecorder
+        sinks.append(McapRecorder(out_dir / ARCHIVE_FILE,
+                                  {"scenario": scn.name, "seed": scn.seed, "rung": rung,
+                                   "mode": "realtime" if cfg.realtime else "lockstep"},
+                                  scales=suite.scales, close_on_end=False))
+    if dashboard:
+        from dashboards import RerunListener
+        try:
+            sinks.append(RerunListener(out_dir, parameters=plant.parameters, scales=suite.scales,
+                                       title=f"{scn.name} @ {rung}", **dashboard))
+        except BaseException:
+            for sink in sinks:
+                _close_quietly(sink)
+            raise
+    return sinks
 
 
 def _close_quietly(sink) -> None:

@@ -1,13 +1,29 @@
-"""The record's schema as the loop fills it: its groups and channels with units and named values,
-the frame order the digest is computed over, and the run's counters a measurement may name."""
+"""The record model's facts, in one place: the run folder's file names, the record's groups and
+channels (with units and named values), the order of frames the digest is computed over, and the
+run's counters a measurement may name. The loop, the in-memory record (bench.loop.record), the
+archive (bench.record) and every reader of a run folder take them from here."""
 
 from __future__ import annotations
 
 from protocols import codec
 
-from bench.loop.record import RunRecord
+# -- the run folder -------------------------------------------------------------------------------
+SCENARIO_FILE = "scenario.toml"
+VERDICT_FILE = "verdict.json"
+JUNIT_FILE = "junit.xml"
+ARCHIVE_FILE = "run.mcap"          # the run's record: every group, frame, event and timing series
+RRD_FILE = "run.rrd"               # rerun's recording, made from the archive when asked
+FIRMWARE_STDERR = "firmware.stderr"
+# Files runs before the archive became the only record wrote; a --replace may delete them.
+OLD_RUN_FILES = ("record.npz", "timing.npz", "events.jsonl")
+# What a run writes into its folder (a command must not write over its own input there).
+RUN_FILES = (SCENARIO_FILE, VERDICT_FILE, JUNIT_FILE, ARCHIVE_FILE, RRD_FILE, FIRMWARE_STDERR,
+             *OLD_RUN_FILES)
 
+# -- the record -------------------------------------------------------------------------------------
+GROUPS = ("plant", "sensors", "actuators", "telemetry")
 ACTUATOR_FIELDS = ("motor_duty", "drive_cmd", "gripper_cmd", "motor_enable")
+DIRECTIONS = {"to_firmware": 0, "from_firmware": 1}
 # Frames of one seq in the record: control, then the answer, telemetry, the sensor frame.
 KIND_RANK = {"control": 0, "actuators": 1, "telemetry": 2, "sensors": 3}
 
@@ -15,6 +31,13 @@ KIND_RANK = {"control": 0, "actuators": 1, "telemetry": 2, "sensors": 3}
 RUN_SCALARS = ("answers.answered", "answers.late", "answers.missing", "answers.duplicated",
                "answers.out_of_order", "answers.unexpected", "run.bench_s", "run.lost",
                "run.max_tick_lateness_s", "run.p99_tick_lateness_s")
+
+
+def frame_key(t: float, direction: int, kind: str, arrival: int) -> tuple:
+    """The record's order of frames (what the digest is computed over): by bench time (a frame's
+    seq / frame rate), then direction, then kind (KIND_RANK), then arrival — never by arrival
+    alone, so the digest does not depend on how a link interleaved them."""
+    return (t, direction, KIND_RANK.get(kind, 9), arrival)
 
 
 def fsm_state_names() -> dict:
@@ -25,9 +48,9 @@ def fsm_state_names() -> dict:
         return {}
 
 
-def empty_record(output_names, variables) -> RunRecord:
-    """A record with every channel declared (and its unit and named values), no rows yet: what
-    the loop fills, and what a scenario's measurements are checked against before a run."""
+def layout(output_names, variables) -> tuple[dict, dict, dict]:
+    """(groups {group: signal names}, units {channel: unit}, choices {channel: {code: name}}) of
+    a run's record: what the loop hands its listeners at start."""
     units = {f"plant.{n}": (getattr(variables.get(n), "unit", "") or "") for n in output_names}
     for name in codec.KIND_MESSAGES["telemetry"]:
         for sig in codec.MESSAGES[name][4]:
@@ -35,9 +58,7 @@ def empty_record(output_names, variables) -> RunRecord:
     choices = {}
     if states := fsm_state_names():
         choices["telemetry.fsm_state"] = states
-    rec = RunRecord(units, choices)
-    rec.declare("plant", output_names)
-    rec.declare("sensors", codec.signals("sensors"))
-    rec.declare("actuators", (*ACTUATOR_FIELDS, "answered"))
-    rec.declare("telemetry", tuple(codec.signals("telemetry")))
-    return rec
+    groups = {"plant": tuple(output_names), "sensors": tuple(codec.signals("sensors")),
+              "actuators": (*ACTUATOR_FIELDS, "answered"),
+              "telemetry": tuple(codec.signals("telemetry"))}
+    return groups, units, choices

@@ -12,8 +12,9 @@ record or chunk that declares more bytes than the file has left (or a chunk more
 MAX_CHUNK_BYTES uncompressed) is damage too. Group layouts come from the channels' own JSON
 Schemas, so any archive in this format reads, whoever wrote it (the loop, the robot-log import).
 
-`Archive.partial` says why an archive holds only part of a run; `open_run(DIR)` picks a run
-folder's whole record (run.mcap, else record.npz) and gives a partial archive only when asked.
+`Archive.partial` says why an archive holds only part of a run; `open_run(DIR)` is every reader's
+way into a run folder (replay, export, view, sysid, campaign): its run.mcap when whole, a partial
+one only when asked.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from mcap.stream_reader import StreamReader
 
 from bench.errors import RunFailure, UserInputError
 import bench.record.schemas as S
-from bench.record.recorder import LAYOUT, RECOVERED, RESULT, RUN, VERDICT
+from bench.record.recorder import LAYOUT, RECOVERED, RESULT, RUN, TIMING, VERDICT
 
 ROW_GROUP_ORDER = ("plant", "sensors", "sensors_si", "actuators", "telemetry")
 # A chunk decompresses into at most this many bytes: far above any writer's chunk (the
@@ -235,7 +236,7 @@ class Archive:
                 schema = json.loads(tp.schema.data)
                 g = S.topic_group(topic)
                 names = S.schema_signals(schema)
-                units = {n: schema["properties"][n].get("description", "") for n in names}
+                units = {n: S.schema_unit(schema, n) for n in names}
             except (ValueError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
                 raise ArchiveError(f"{self.path}: {topic}: not a bench archive channel "
                                    f"({type(exc).__name__}: {exc})") from None
@@ -261,14 +262,16 @@ class Archive:
         if group not in self._cache:
             names = self.group_names(group)
             data = self._topics[S.group_topic(group)].data
-            t = np.empty(len(data))
-            m = np.empty((len(data), len(names)))
+            ts, ms = [np.empty(0)], [np.empty((0, len(names)))]
             try:
                 for i, d in enumerate(data):
-                    t[i], m[i] = S.decode_row(d, names)
+                    t, m = S.decode_rows(d, names)
+                    ts.append(t)
+                    ms.append(m)
             except (ValueError, UnicodeDecodeError, KeyError, TypeError) as exc:
-                raise ArchiveError(f"{self.path}: {group} row {i} is damaged "
+                raise ArchiveError(f"{self.path}: {group} message {i} is damaged "
                                    f"({type(exc).__name__}: {exc})") from None
+            t, m = np.concatenate(ts), np.concatenate(ms)
             self._cache[group] = (t, m)
         return self._cache[group]
 
@@ -284,8 +287,10 @@ class Archive:
         return t, m[:, self._names[group].index(name)]
 
     def log_times(self, group: str) -> np.ndarray:
-        """Wall-clock ns at which each row of the group reached the recorder."""
-        return np.asarray(self._topics[S.group_topic(group)].log_time, dtype=np.int64)
+        """Wall-clock ns, per row of the group, at which its batch was written."""
+        tp = self._topics[S.group_topic(group)]
+        counts = [len(S.decode_rows(d, self.group_names(group))[0]) for d in tp.data]
+        return np.repeat(np.asarray(tp.log_time, dtype=np.int64), counts)
 
     def unit(self, ref: str) -> str:
         return self.units.get(ref, "")
@@ -333,18 +338,21 @@ class Archive:
         if tp is None:
             return []
         out = []
-        for wall, d in zip(tp.log_time, tp.data):
-            t, direction, kind, payload = S.decode_frame(d)
-            out.append((t, wall, direction, kind, payload))
+        try:
+            for wall, d in zip(tp.log_time, tp.data):
+                for t, direction, kind, payload in S.decode_wire(d):
+                    out.append((t, wall, direction, kind, payload))
+        except (ValueError, UnicodeDecodeError, KeyError, TypeError, IndexError) as exc:
+            raise ArchiveError(f"{self.path}: a /wire message is damaged "
+                               f"({type(exc).__name__}: {exc})") from None
         return out
 
     def frames(self) -> list[tuple[float, str, bytes]]:
         """(t_bench, direction, payload) in the loop record's order (RunRecord.frames())."""
-        from bench.loop.schema import KIND_RANK
-        from bench.loop.record import DIRECTIONS
+        from bench.loop.schema import DIRECTIONS, frame_key
         w = self.wire()
-        order = sorted(range(len(w)), key=lambda i: (w[i][0], DIRECTIONS[w[i][2]],
-                                                    KIND_RANK.get(w[i][3], 9), i))
+        order = sorted(range(len(w)), key=lambda i: frame_key(w[i][0], DIRECTIONS[w[i][2]],
+                                                              w[i][3], i))
         return [(w[i][0], w[i][2], w[i][4]) for i in order]
 
     def events(self) -> list[dict]:
@@ -354,7 +362,7 @@ class Archive:
             return []
         out = []
         for wall, d in zip(tp.log_time, tp.data):
-            e = json.loads(d)
+            e = S.decode_event(d)
             out.append({"t": e["t_bench"], "kind": e["kind"], "source": e["source"],
                         "wall_ns": wall, "info": e["info"]})
         return out
@@ -363,52 +371,41 @@ class Archive:
     def choices(self) -> dict[str, dict[int, str]]:
         return {k: {int(c): n for c, n in v.items()} for k, v in self.layout.get("choices", {}).items()}
 
-    def to_run_record(self):
-        """The RunRecord the loop kept, rebuilt from the archive (same digest() for a whole run).
+    def timing(self) -> dict[str, list[float]]:
+        """The run's wall-time series (bench.timing: answer latency, tick lateness), if any."""
+        raw = self._scan["metadata"].get(TIMING, {})
+        try:
+            return {k: [float(x) for x in json.loads(v)] for k, v in raw.items()}
+        except (ValueError, TypeError) as exc:
+            raise ArchiveError(f"{self.path}: its timing metadata is damaged ({exc})") from None
 
-        The loop's record orders some items after the run (engine.Loop._finish): telemetry by seq
-        with the last of duplicates kept, frames by (frame, direction, kind), events by (t, kind)
-        with the state changes derived from the sorted telemetry, and run_failed last. The
-        archive keeps arrival order, so the same ordering is applied here."""
-        from bench.loop.record import GROUPS, RunRecord
-        choices = self.choices()
+    def to_run_record(self):
+        """The RunRecord the loop kept, rebuilt from the archive (same digest() for a whole run):
+        the archive's rows, frames and loop events, in arrival order, through the loop's own
+        bench.loop.record.RecordListener, which orders them as the loop's record is ordered."""
+        from bench.loop.record import RecordListener
+        from bench.loop.schema import GROUPS
+        lst = RecordListener()
         units = {k: v for k, v in self.layout.get("units", {}).items()
                  if k.partition(".")[0] in GROUPS}
-        rec = RunRecord(units, choices)
+        lst.start({g: self._names[g] for g in GROUPS if g in self._names}, units, self.choices())
         for g in GROUPS:
             if g not in self._names:
                 continue
-            rec.declare(g, self._names[g])
             t, m = self._rows(g)
             if g == "telemetry":
-                last = {float(ti): i for i, ti in enumerate(t)}     # last of duplicates wins
-                for ti in sorted(last):
-                    rec.add(g, ti, m[last[ti]].tolist())
-            else:
                 for ti, row in zip(t.tolist(), m.tolist()):
-                    rec.add(g, ti, row)
-        for t, d, payload in self.frames():
-            rec.frame(t, d, payload)
-        evs = [e for e in self.events() if e["source"] == "loop"]
-        for e in evs:
-            if e["kind"] != "run_failed":
-                rec.event(e["t"], e["kind"], **e["info"])
-        if "telemetry" in self._names and "fsm_state" in self._names["telemetry"]:
-            names = choices.get("telemetry.fsm_state", {})
-            tt, cols = rec.group("telemetry")
-            prev = None
-            for ti, st in zip(tt.tolist(), cols["fsm_state"].astype(int).tolist()):
-                if st != prev:
-                    rec.event(ti, "state", state=names.get(st, st))
-                    prev = st
-        rec.events.sort(key=lambda e: (e["t"], e["kind"]))
-        for e in evs:
-            if e["kind"] == "run_failed":
-                rec.event(e["t"], e["kind"], **e["info"])
+                    lst.row(g, ti, row)
+            else:
+                lst.record.put_group(g, t, m, self._names[g])
+        for t, _, direction, kind, payload in self.wire():
+            lst.frame(t, direction, kind, payload)
+        for e in self.events():
+            if e["source"] == "loop":
+                lst.event(e["t"], e["kind"], e["info"])
         sc = self.result.get("scalars")
-        if isinstance(sc, dict):
-            rec.scalars.update({k: float(v) for k, v in sc.items()})
-        return rec
+        scalars = {k: float(v) for k, v in sc.items()} if isinstance(sc, dict) else {}
+        return lst.finish(scalars, self.timing())
 
 
 def _maybe_json(v: str):
@@ -435,43 +432,32 @@ def sysid_table(path, group: str = "sensors"):
 
 @dataclass
 class RunData:
-    """A run folder's record as open_run found it: `record` is an Archive or a RunRecord (both
-    give groups(), group(), channel(), frames()); `partial` says what is missing, if anything."""
+    """A run folder's record as open_run found it: `record` is the Archive (groups(), group(),
+    channel(), frames(), ...); `partial` says what is missing, if anything."""
     path: Path
-    record: object
+    record: "Archive"
     partial: str | None = None
 
     def run_record(self):
         """The record as a bench.loop.record.RunRecord."""
-        return self.record.to_run_record() if isinstance(self.record, Archive) else self.record
+        return self.record.to_run_record()
 
 
 def open_run(run_dir, *, allow_partial: bool = False) -> RunData:
-    """A run folder's whole record: run.mcap when it is whole, else record.npz (written whole at
-    the run's end), else a partial run.mcap, and that only with `allow_partial`; without it,
-    PartialDataError (exit 1) names what is missing. A record.npz that does not read is a
-    RecordError (exit 2) when there is no archive to say more about."""
-    from bench.loop.record import ARCHIVE_FILE, RECORD_FILE, RecordError, RunRecord
+    """A run folder's record, its run.mcap: whole, or partial (cut short, or of a run that did
+    not end) only with `allow_partial`; without it, PartialDataError (exit 1) names what is
+    missing. A folder without an archive is a RecordError (exit 2)."""
+    from bench.loop.record import RecordError
+    from bench.loop.schema import ARCHIVE_FILE
     run_dir = Path(run_dir)
-    archive_path, npz = run_dir / ARCHIVE_FILE, run_dir / RECORD_FILE
-    archive = open_archive(archive_path) if archive_path.is_file() else None
-    if archive is not None and archive.partial is None:
-        return RunData(archive_path, archive)
-    npz_trouble = f"there is no {RECORD_FILE}"
-    if npz.is_file():
-        try:
-            return RunData(npz, RunRecord.load(run_dir))
-        except RecordError as exc:
-            if archive is None:
-                raise
-            npz_trouble = str(exc)
-    elif archive is None:
-        raise RecordError(f"{run_dir}: no {ARCHIVE_FILE} or {RECORD_FILE} (not a run folder, or "
-                          f"the run did not get as far as recording)")
-    return RunData(archive_path, archive,
-                   archive.require_whole(allow_partial, also=f", and {npz_trouble}"))
+    archive_path = run_dir / ARCHIVE_FILE
+    if not archive_path.is_file():
+        raise RecordError(f"{run_dir}: no {ARCHIVE_FILE} (not a run folder, or a run that was "
+                          f"not recorded or did not get as far as recording)")
+    archive = open_archive(archive_path)
+    return RunData(archive_path, archive, archive.require_whole(allow_partial))
 
 
 def load_run(run_dir, *, allow_partial: bool = False):
-    """A run folder's record as a bench.loop.record.RunRecord (open_run's choice of file)."""
+    """A run folder's record as a bench.loop.record.RunRecord (open_run's archive)."""
     return open_run(run_dir, allow_partial=allow_partial).run_record()

@@ -6,13 +6,16 @@
     rec.close()
 
 Topics: /plant /sensors (counts) /sensors_si (the same samples in SI, via bench.sensors scales)
-/actuators /telemetry, /wire (every frame both ways, raw bytes) and /events. Each message's
-log_time is the wall clock when it reached the recorder (time.time_ns()), its publish_time the
-bench time in ns; the exact bench time is the message's "t_bench" field.
+/actuators /telemetry, /wire (every frame both ways, raw bytes) and /events. Rows and frames are
+kept in memory until the chunk closes, then written as one batch message per topic (by column,
+bench.record.schemas): a frame costs list appends, a chunk a few array conversions. A batch's
+log_time is the wall clock when it was written (time.time_ns()), its publish_time the bench time
+of its first row in ns; each row's exact bench time is in its t_bench column. Events are one
+message each, written as they come.
 
 Flush policy (docs/recording.md): a chunk is closed and written when bench time has moved on
 FLUSH_BENCH_S since the last one, or FLUSH_WALL_S of wall time has passed, or it holds
-CHUNK_BYTES of messages; so a SIGKILL loses at most the chunk in progress.
+CHUNK_ROWS plant rows; so a SIGKILL loses at most the chunk in progress.
 """
 
 from __future__ import annotations
@@ -31,12 +34,14 @@ from bench.record.sink import ArchiveWriteError, Sink
 
 FLUSH_BENCH_S = 0.5
 FLUSH_WALL_S = 1.0
-CHUNK_BYTES = 1 << 20
+CHUNK_BYTES = 1 << 20       # the mcap writer's own bound on a chunk
+CHUNK_ROWS = 2000           # rows of the pacing group held before a chunk closes (1 kHz: 2 s)
 PROFILE = "brachiator-bench"
 LAYOUT = "bench.layout"     # metadata record: groups, units, choices, scales, flush policy
 RUN = "bench.run"           # metadata record: the caller's metadata (text values)
 RESULT = "bench.result"     # metadata record: how the run ended
 VERDICT = "bench.verdict"   # metadata record: the verdict, when given
+TIMING = "bench.timing"     # metadata record: the run's wall-time series (RunRecord.timing)
 RECOVERED = "bench.recovered"   # metadata record: in a recovered copy, what the source had lost
 
 
@@ -77,9 +82,12 @@ class McapRecorder:
         self.writer = Writer(self.sink, chunk_size=chunk_bytes, compression=comp)
         self._closed = False
         self._channels: dict[str, int] = {}
-        self._encoders: dict[str, S.RowEncoder] = {}
+        self._names: dict[str, tuple[str, ...]] = {}
         self._seq: dict[int, int] = {}
         self._si = None
+        self._rows: dict[str, tuple[list, list]] = {}    # group -> (t, rows) since the last chunk
+        self._wire_buf: tuple[list, list, list, list] = ([], [], [], [])
+        self.rows = 0
         self._last_flush_t = -math.inf
         self._last_flush_wall = time.monotonic()
         self._fsm_index = None
@@ -117,20 +125,55 @@ class McapRecorder:
 
     def _maybe_flush(self, t_bench: float) -> None:
         now = time.monotonic()
-        if t_bench - self._last_flush_t >= self.flush_bench_s or now - self._last_flush_wall >= self.flush_wall_s:
+        if (t_bench - self._last_flush_t >= self.flush_bench_s
+                or now - self._last_flush_wall >= self.flush_wall_s
+                or len(self._rows[self._clock_group][0]) >= CHUNK_ROWS):
             self.flush()
             self._last_flush_t, self._last_flush_wall = t_bench, now
 
     def flush(self) -> None:
-        """Close the chunk in progress and write it (it survives a SIGKILL from then on)."""
+        """Write the rows and frames held as batches, close the chunk and write it (it survives
+        a SIGKILL from then on)."""
+        self._write_batches()
         self._guard(self.writer.flush)
+
+    def _write_batches(self) -> None:
+        for group, (ts, rows) in self._rows.items():
+            if not ts:
+                continue
+            t = np.array(ts, dtype=np.float64)
+            m = np.array(rows, dtype=np.float64).reshape(len(ts), len(self._names[group]))
+            ts.clear()
+            rows.clear()
+            self._put(self._channels[group], float(t[0]), S.encode_rows(self._names[group], t, m))
+            if group == "sensors" and self._si is not None:
+                idx, lsb, zero, si_zero = self._si
+                g = "sensors" + S.SI_SUFFIX
+                self._put(self._channels[g], float(t[0]),
+                          S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero))
+            elif group == "telemetry" and self._fsm_index is not None:
+                self._state_events(t, m[:, self._fsm_index])
+        wt, wd, wk, wp = self._wire_buf
+        if wt:
+            self._put(self._wire, wt[0], S.encode_wire(wt, wd, wk, wp))
+            for buf in self._wire_buf:
+                buf.clear()
+
+    def _state_events(self, t: np.ndarray, codes: np.ndarray) -> None:
+        """Live state changes, in arrival order (for viewers; the loop's record derives its own)."""
+        names = self._choices.get("telemetry.fsm_state", {})
+        for ti, st in zip(t.tolist(), codes.astype(int).tolist()):
+            if st != self._fsm_last:
+                self._write_event(ti, "state", "recorder", {"state": names.get(st, st)})
+                self._fsm_last = st
 
     def _add_group(self, group: str, names, units: dict) -> None:
         unit_map = {n: units.get(f"{group}.{n}", "") for n in names}
         self._channels[group] = self._channel(
             S.group_topic(group), f"bench.{group}", S.group_schema(group, names, units),
             {"units": json.dumps(unit_map)})
-        self._encoders[group] = S.RowEncoder(names)
+        self._names[group] = tuple(names)
+        self._rows[group] = ([], [])
 
     # -- listener interface -----------------------------------------------------------------------
     def start(self, groups: dict, units: dict, choices: dict) -> None:
@@ -163,25 +206,21 @@ class McapRecorder:
         self._guard(self.writer.add_metadata, LAYOUT, layout)
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
-        self._put(self._wire, t_bench, S.encode_frame(t_bench, direction, kind, bytes(payload)))
+        wt, wd, wk, wp = self._wire_buf
+        wt.append(t_bench)
+        wd.append(1 if direction == "from_firmware" else 0)
+        wk.append(kind)
+        wp.append(bytes(payload))
 
     def row(self, group: str, t_bench: float, row) -> None:
-        vals = row.tolist() if isinstance(row, np.ndarray) else [float(x) for x in row]
         if group == self._clock_group:
             self._maybe_flush(t_bench)
-        self._put(self._channels[group], t_bench, self._encoders[group].encode(t_bench, vals))
-        self.t_last = max(self.t_last, t_bench)
-        if group == "sensors" and self._si is not None:
-            idx, lsb, zero, si_zero = self._si
-            si = ((np.asarray(vals)[idx] - zero) * lsb + si_zero).tolist()
-            g = "sensors" + S.SI_SUFFIX
-            self._put(self._channels[g], t_bench, self._encoders[g].encode(t_bench, si))
-        elif group == "telemetry" and self._fsm_index is not None:
-            st = int(vals[self._fsm_index])
-            if st != self._fsm_last:   # live state changes, in arrival order (for viewers)
-                names = self._choices.get("telemetry.fsm_state", {})
-                self._write_event(t_bench, "state", "recorder", {"state": names.get(st, st)})
-                self._fsm_last = st
+        ts, rows = self._rows[group]
+        ts.append(t_bench)
+        rows.append(row)
+        self.rows += 1
+        if t_bench > self.t_last:
+            self.t_last = t_bench
 
     def event(self, t_bench: float, kind: str, info: dict) -> None:
         self._write_event(t_bench, kind, "loop", info)
@@ -190,10 +229,15 @@ class McapRecorder:
         self._put(self._events, t_bench, S.encode_event(t_bench, kind, source, dict(info)))
 
     def end(self, result) -> None:
+        self._write_batches()   # the last rows before run_end, as they came
         info = {"reason": result.reason, "lost": bool(result.lost), "bench_s": result.bench_s,
                 "frames": result.frames, "answers": result.answers.to_json()}
         self._write_event(result.bench_s, "run_end", "recorder", info)
         self.write_result({**info, "scalars": getattr(result.record, "scalars", {})})
+        timing = getattr(result.record, "timing", None)
+        if timing:   # wall-time figures (answer latency, tick lateness): outside the digest
+            self._guard(self.writer.add_metadata, TIMING,
+                        {k: json.dumps([float(x) for x in v]) for k, v in timing.items()})
         if self.close_on_end:
             self.close()
 
@@ -214,6 +258,7 @@ class McapRecorder:
         self._closed = True
         try:
             if self.sink.failed is None:
+                self._write_batches()   # what a failed or interrupted run still holds
                 self._guard(self.writer.finish)
         finally:
             self.sink.close()

@@ -1,17 +1,19 @@
-"""What goes into an archive: topics, their JSON Schemas, and the JSON text of each message.
+"""What goes into an archive: topics, their JSON Schemas, and the bytes of each message.
 
 Encoding: JSON messages described by JSON Schema (MCAP schema encoding "jsonschema", message
-encoding "json"). Foxglove and PlotJuggler both decode it with nothing but the schema in the file;
-the `mcap` package needs no extra helper; and Python's float repr round-trips every float64
-exactly, so a channel read back is bit-for-bit what was recorded (the digest test). Protobuf would
-be smaller, but needs generated classes (protoc or a runtime descriptor builder) for every group
-layout, which varies with the plant's outputs and with real-robot mappings.
+encoding "json"), so any MCAP tool reads the file with nothing but the schemas in it.
 
-A row message is one sample of a group: {"t_bench": s, "<signal>": value, ...}, signals in the
-schema's property order. A non-finite value (JSON has none) is left out and named in
-"nonfinite": {"<signal>": "nan"|"inf"|"-inf"}, so every value present is a plain number.
-Wire frames carry their payload (protocols.frames.pack form) as base64, which Foxglove shows as
-bytes (contentEncoding base64).
+Messages are **batches, by column**: one message per group per chunk holds that chunk's rows,
+each signal as one column, a column being the base64 of its float64 values (little-endian), so a
+value reads back bit for bit (NaN and infinities included: JSON's numbers have neither) and a
+frame costs a few list appends, not a float-to-text conversion per value. A group message is
+{"rows": n, "t_bench": <base64>, "<signal>": <base64>, ...}. The wire's batch carries each
+frame's bench time, direction (0 to_firmware, 1 from_firmware) and byte length as columns, its
+kind as a list of names, and the frames' bytes (protocols.frames.pack form) concatenated, in
+base64. Events stay one message each (a handful a run). JSON text is written by orjson.
+
+Archives written before batching (one message per row, values as JSON numbers; one per wire
+frame) read too: decode_rows / decode_wire take both.
 """
 
 from __future__ import annotations
@@ -20,11 +22,17 @@ import base64
 import json
 import math
 
+import numpy as np
+import orjson
+
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"
 WIRE_TOPIC = "/wire"
 EVENTS_TOPIC = "/events"
 SI_SUFFIX = "_si"     # the sensors group in SI: topic /sensors_si, channels "sensors_si.<signal>"
+F64 = np.dtype("<f8")
+U32 = np.dtype("<u4")
+DIRECTION_NAMES = ("to_firmware", "from_firmware")   # bench.loop.schema.DIRECTIONS' codes
 
 
 def group_topic(group: str) -> str:
@@ -39,32 +47,49 @@ def _dumps(obj) -> bytes:
     return json.dumps(obj, separators=(",", ":"), sort_keys=False).encode()
 
 
+def _column(description: str) -> dict:
+    return {"type": "string", "contentEncoding": "base64",
+            "description": f"{description}; float64 little-endian, one per row"}
+
+
 def group_schema(group: str, names, units: dict[str, str]) -> bytes:
-    props = {"t_bench": {"type": "number", "description": "bench time, s"}}
+    props = {"rows": {"type": "integer", "description": "rows in this batch"},
+             "t_bench": _column("bench time, s")}
     for n in names:
-        unit = units.get(f"{group}.{n}", "")
-        props[n] = {"type": "number", **({"description": unit} if unit else {})}
-    props["nonfinite"] = {"type": "object", "additionalProperties": {"enum": ["nan", "inf", "-inf"]},
-                          "description": "signals whose value is not finite (left out above)"}
+        props[n] = _column(units.get(f"{group}.{n}", "") or "value")
     return _dumps({"title": f"bench.{group}", "type": "object", "properties": props,
-                   "required": ["t_bench"], "additionalProperties": False})
+                   "required": ["rows", "t_bench"], "additionalProperties": False})
 
 
 def schema_signals(schema: dict) -> tuple[str, ...]:
-    """A group's signal names, in order, from its JSON Schema."""
-    return tuple(n for n in schema.get("properties", {}) if n not in ("t_bench", "nonfinite"))
+    """A group's signal names, in order, from its JSON Schema (either layout)."""
+    return tuple(n for n in schema.get("properties", {}) if n not in ("rows", "t_bench", "nonfinite"))
+
+
+def schema_unit(schema: dict, name: str) -> str:
+    text = schema["properties"][name].get("description", "")
+    if schema["properties"][name].get("contentEncoding") == "base64":
+        text = text.rsplit("; float64", 1)[0]
+        return "" if text == "value" else text
+    return text
 
 
 WIRE_SCHEMA = _dumps({
-    "title": "bench.wire_frame", "type": "object",
+    "title": "bench.wire_frames", "type": "object",
     "properties": {
-        "t_bench": {"type": "number", "description": "bench time of the frame, s"},
-        "direction": {"enum": ["to_firmware", "from_firmware"]},
-        "kind": {"type": "string", "description": "sensors | actuators | telemetry | control"},
+        "rows": {"type": "integer", "description": "frames in this batch"},
+        "t_bench": _column("bench time of each frame, s"),
+        "direction": {"type": "string", "contentEncoding": "base64",
+                      "description": "uint8 per frame: 0 to_firmware, 1 from_firmware"},
+        "kind": {"type": "array", "items": {"type": "string"},
+                 "description": "sensors | actuators | telemetry | control, per frame"},
+        "length": {"type": "string", "contentEncoding": "base64",
+                   "description": "uint32 little-endian per frame: its byte count in payload"},
         "payload": {"type": "string", "contentEncoding": "base64",
-                    "description": "protocols.frames.pack bytes, as on the wire"},
+                    "description": "the frames' protocols.frames.pack bytes, concatenated"},
     },
-    "required": ["t_bench", "direction", "kind", "payload"], "additionalProperties": False})
+    "required": ["rows", "t_bench", "direction", "kind", "length", "payload"],
+    "additionalProperties": False})
 
 EVENT_SCHEMA = _dumps({
     "title": "bench.event", "type": "object",
@@ -78,55 +103,79 @@ EVENT_SCHEMA = _dumps({
     "required": ["t_bench", "kind", "source", "info"], "additionalProperties": False})
 
 
-class RowEncoder:
-    """JSON text of one group's rows, from a %-template built once (fast: no dict per row)."""
+def _b64(a: np.ndarray) -> str:
+    return base64.b64encode(a.tobytes()).decode("ascii")
 
-    def __init__(self, names):
-        self.names = tuple(names)
-        self._fmt = "{" + ",".join(f'"{n}":%r' for n in ("t_bench", *self.names)) + "}"
 
-    def encode(self, t: float, values: list) -> bytes:
-        vals = [float(t), *values]
-        s = sum(vals)
-        if s - s == 0:                      # every value finite (an overflow only costs the slow path)
-            return (self._fmt % tuple(vals)).encode()
-        return self._slow(vals)
+def _unb64(text: str, dtype, n: int) -> np.ndarray:
+    a = np.frombuffer(base64.b64decode(text, validate=True), dtype=dtype)
+    if len(a) != n:
+        raise ValueError(f"a column of {len(a)} values in a batch of {n} rows")
+    return a
 
-    def _slow(self, vals) -> bytes:
-        out, bad = {}, {}
-        for n, v in zip(("t_bench", *self.names), vals):
-            if math.isfinite(v):
-                out[n] = v
-            else:
-                bad[n] = "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
-        out["nonfinite"] = bad
-        return _dumps(out)
+
+def encode_rows(names, t: np.ndarray, m: np.ndarray) -> bytes:
+    """One batch of a group: t (n,) and m (n, len(names)) float64."""
+    cols = np.ascontiguousarray(m.T, dtype=F64)
+    msg = {"rows": len(t), "t_bench": _b64(np.ascontiguousarray(t, dtype=F64))}
+    for n, c in zip(names, cols):
+        msg[n] = _b64(c)
+    return orjson.dumps(msg)
 
 
 _NONFINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
 
-def decode_row(data: bytes, names) -> tuple[float, list[float]]:
-    """(t_bench, values aligned with names) of a row message."""
-    d = json.loads(data)
+def decode_rows(data: bytes, names) -> tuple[np.ndarray, np.ndarray]:
+    """(t (n,), values (n, len(names))) of a group message: a batch, or one row of an archive
+    written before batching."""
+    d = orjson.loads(data)
+    if "rows" in d:
+        n = int(d["rows"])
+        t = _unb64(d["t_bench"], F64, n)
+        m = np.empty((n, len(names)))
+        for i, name in enumerate(names):
+            m[:, i] = _unb64(d[name], F64, n)
+        return t.astype(np.float64), m
     bad = d.get("nonfinite") or {}
-    if bad:
-        vals = [float(d[n]) if n in d else _NONFINITE[bad[n]] for n in names]
-    else:
-        vals = [float(d[n]) for n in names]
-    return float(d["t_bench"]), vals
+    vals = [float(d[n]) if n in d else _NONFINITE[bad[n]] for n in names]
+    return np.array([float(d["t_bench"])]), np.array([vals], dtype=np.float64)
 
 
-def encode_frame(t: float, direction: str, kind: str, payload: bytes) -> bytes:
-    return (f'{{"t_bench":{float(t)!r},"direction":"{direction}","kind":"{kind}",'
-            f'"payload":"{base64.b64encode(payload).decode()}"}}').encode()
+def encode_wire(t: list, direction: list, kind: list, payloads: list) -> bytes:
+    return orjson.dumps({
+        "rows": len(t), "t_bench": _b64(np.asarray(t, dtype=F64)),
+        "direction": _b64(np.asarray(direction, dtype=np.uint8)), "kind": kind,
+        "length": _b64(np.fromiter(map(len, payloads), dtype=U32, count=len(payloads))),
+        "payload": base64.b64encode(b"".join(payloads)).decode("ascii")})
 
 
-def decode_frame(data: bytes) -> tuple[float, str, str, bytes]:
-    d = json.loads(data)
-    return float(d["t_bench"]), d["direction"], d["kind"], base64.b64decode(d["payload"])
+def decode_wire(data: bytes) -> list[tuple[float, str, str, bytes]]:
+    """[(t_bench, direction, kind, payload)] of a wire message (a batch, or one old frame)."""
+    d = orjson.loads(data)
+    if "rows" not in d:
+        return [(float(d["t_bench"]), d["direction"], d["kind"], base64.b64decode(d["payload"]))]
+    n = int(d["rows"])
+    t = _unb64(d["t_bench"], F64, n).tolist()
+    dirs = _unb64(d["direction"], np.uint8, n).tolist()
+    lengths = _unb64(d["length"], U32, n).tolist()
+    kinds = d["kind"]
+    blob = base64.b64decode(d["payload"], validate=True)
+    if len(kinds) != n or sum(lengths) != len(blob):
+        raise ValueError(f"a wire batch of {n} frames with {len(kinds)} kinds and "
+                         f"{len(blob)} payload bytes for {sum(lengths)}")
+    out, at = [], 0
+    for i in range(n):
+        out.append((t[i], DIRECTION_NAMES[dirs[i]], kinds[i], blob[at:at + lengths[i]]))
+        at += lengths[i]
+    return out
 
 
 def encode_event(t: float, kind: str, source: str, info: dict) -> bytes:
     from bench.files import to_json_value
-    return _dumps({"t_bench": float(t), "kind": kind, "source": source, "info": to_json_value(info)})
+    return orjson.dumps({"t_bench": float(t), "kind": kind, "source": source,
+                         "info": to_json_value(info)})
+
+
+def decode_event(data: bytes) -> dict:
+    return orjson.loads(data)
