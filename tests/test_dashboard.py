@@ -21,10 +21,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _run(name: str, out: Path):
-    """A run the way `bench run` makes it: the runner logs run.rrd through its RerunListener."""
+    """A run the way `bench run --viewer` makes it: the runner logs run.rrd live through its
+    RerunListener (here with no viewer)."""
     from bench.loop.runner import run_scenario
     from bench.scenario import load
-    return run_scenario(load(REPO / "scenarios" / f"{name}.toml"), "sil", out)
+    return run_scenario(load(REPO / "scenarios" / f"{name}.toml"), "sil", out,
+                        dashboard={"spawn": False, "serve": False})
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +71,8 @@ def test_damper_rrd_verifies_clean_with_the_rerun_cli(damper_run):
 
 
 def test_damper_rrd_holds_the_runs_channels_on_bench_time(damper_run):
-    from bench.loop.record import RunRecord
-    rec = RunRecord.load(damper_run)
+    from bench.record import load_run
+    rec = load_run(damper_run)
     series = read_series(damper_run / dashboards.RRD_FILE)
     t_plant, theta1 = rec.channel("plant.theta1")
     t, v = series["angles/theta1/truth"]
@@ -92,8 +94,8 @@ def test_damper_rrd_holds_the_runs_channels_on_bench_time(damper_run):
 
 def test_damper_rrd_carries_the_state_machine_events_and_blueprint(damper_run):
     from rerun.chunk import RrdReader
-    from bench.loop.record import RunRecord
-    rec = RunRecord.load(damper_run)
+    from bench.record import load_run
+    rec = load_run(damper_run)
     series = read_series(damper_run / dashboards.RRD_FILE)
     states = [e for e in rec.events if e["kind"] == "state"]
     t, v = series[L.FSM]
@@ -135,8 +137,25 @@ def test_log_run_rewrites_the_same_channels_from_the_record(damper_run, tmp_path
 
 def test_log_run_refuses_a_folder_that_is_not_a_run(tmp_path):
     from bench.errors import UserInputError
-    with pytest.raises(UserInputError, match="record.npz"):
+    with pytest.raises(UserInputError, match="no run.mcap"):
         dashboards.log_run(tmp_path)
+
+
+def test_a_run_writes_run_rrd_only_when_asked(tmp_path):
+    """The archive is the run's record; rerun's .rrd is made from it on request (--rrd), the
+    same channels as the live listener draws, and a plain run neither writes it nor loads rerun."""
+    from bench.loop.runner import run_scenario
+    from bench.scenario import load
+    scn = load(REPO / "scenarios" / "position-step-10.toml").with_overrides(["scenario.duration=0.5"])
+    run_scenario(scn, "sil", tmp_path / "plain")
+    assert not (tmp_path / "plain" / dashboards.RRD_FILE).exists()
+    run_scenario(scn, "sil", tmp_path / "asked", rrd=True)
+    run_scenario(scn, "sil", tmp_path / "live", dashboard={"spawn": False, "serve": False})
+    asked = read_series(tmp_path / "asked" / dashboards.RRD_FILE)
+    live = read_series(tmp_path / "live" / dashboards.RRD_FILE)
+    for path in ("angles/theta1/truth", "sensors/adc/ir_adc", L.FSM):
+        np.testing.assert_array_equal(asked[path][0], live[path][0])
+        assert asked[path][1] == live[path][1], path
 
 
 # -- the drawing ------------------------------------------------------------------------------------

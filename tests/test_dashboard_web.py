@@ -58,7 +58,7 @@ def recorded_run(tmp_path_factory):
     from bench.scenario import load
     out = tmp_path_factory.mktemp("position_step")
     scn = load(REPO / "scenarios" / "position-step-20.toml")   # hangs from A: the robot stays in view
-    run_scenario(scn, "sil", out)   # the runner logs run.rrd through its RerunListener
+    run_scenario(scn, "sil", out, rrd=True)   # run.rrd made from the run's archive
     return out
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.loop.record import RunRecord
+from bench.record import load_run
 from bench.loop.runner import run_scenario
 from bench.scenario.builtin import load_scenario
 from bench.scenario import load
@@ -74,7 +74,9 @@ def test_a_different_seed_gives_a_different_record(step_runs, tmp_path):
 
 def test_the_run_folder(step_runs):
     v, folder = step_runs["process"]
-    assert {"scenario.toml", "verdict.json", "junit.xml", "record.npz", "events.jsonl"} <= set(os.listdir(folder))
+    # the archive is the run's one record; rerun's .rrd only when asked
+    assert set(os.listdir(folder)) == {"scenario.toml", "verdict.json", "junit.xml", "run.mcap",
+                                       "firmware.stderr"}
     again = load(folder / "scenario.toml")
     assert again.duration == 1.0 and again.name == "position-step-10"
     doc = json.loads((folder / "verdict.json").read_text())
@@ -85,7 +87,7 @@ def test_the_run_folder(step_runs):
         assert set(m) >= {"name", "value", "unit", "low", "high", "passed"}
     cases = ET.parse(folder / "junit.xml").getroot().findall(".//testcase")
     assert [c.get("name") for c in cases] == [m["name"] for m in doc["measurements"]]
-    rec = RunRecord.load(folder)
+    rec = load_run(folder)
     assert rec.digest() == v.extra["record_sha256"]
 
 
@@ -95,14 +97,14 @@ def test_export_plant_channel_as_csv(step_runs, tmp_path):
     r = bench("export", folder, "--channel", "plant", "--csv", out)
     assert r.returncode == 0, r.stderr
     rows = list(csv.reader(out.open()))
-    rec = RunRecord.load(folder)
+    rec = load_run(folder)
     assert rows[0][0] == "t" and rows[0][1:] == list(rec.group_names("plant"))
     assert len(rows) - 1 == 100
     t, th = rec.channel("plant.theta2")
     assert float(rows[50][rows[0].index("theta2")]) == th[49]
     r = bench("export", folder, "--channel", "nope", "--csv", tmp_path / "x.csv")
     assert r.returncode == 2 and "nope" in r.stderr
-    r = bench("export", folder, "--csv", folder / "record.npz")
+    r = bench("export", folder, "--csv", folder / "run.mcap")
     assert r.returncode == 2
 
 
@@ -174,7 +176,7 @@ def test_kill_firmware_mid_run_loses_it_with_the_record_up_to_then(tmp_path, run
     assert v.run_failed and not v.passed
     assert "firmware lost" in v.reason and "SIGKILL" in v.reason
     assert 1.5 <= v.bench_s <= 2.0            # within 0.5 s of bench time
-    rec = RunRecord.load(tmp_path / "run")
+    rec = load_run(tmp_path / "run")
     t, _ = rec.channel("plant.theta2")
     assert len(t) == round(v.bench_s * 100) + 1 or len(t) == round(v.bench_s * 100)
     ta, _ = rec.channel("actuators.motor_duty")
@@ -209,9 +211,8 @@ def test_firmware_faults_need_an_owned_process(tmp_path):
 def test_faults_starting_and_ending_are_events(tmp_path):
     f = _faults_file(tmp_path, '[[faults]]\nkind = "bias"\ntarget = "pot"\ncounts = 30\n'
                                'start = 0.5\nduration = 0.5\n')
-    run_scenario(load_scenario("position-step-10", ["scenario.duration=1.2"]).add_faults_from(f), "sil", tmp_path / "r",
-                 record=False)
-    ev = [e for e in RunRecord.load(tmp_path / "r").events if e["kind"].startswith("fault_")]
+    run_scenario(load_scenario("position-step-10", ["scenario.duration=1.2"]).add_faults_from(f), "sil", tmp_path / "r")
+    ev = [e for e in load_run(tmp_path / "r").events if e["kind"].startswith("fault_")]
     assert [(e["kind"], e["t"], e["fault"], e["target"]) for e in ev] == [
         ("fault_start", 0.5, "bias", "pot"), ("fault_end", 1.0, "bias", "pot")]
 

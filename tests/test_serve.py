@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.loop.record import RunRecord
+from bench.record import load_run
 from bench.serve import Service, ServiceClient, ServiceError
 from bench.transports.options import free_tcp_port
 
@@ -96,7 +96,7 @@ def test_two_subscribers_same_stream_no_gaps_and_a_late_joiner_gets_the_tail(ser
         assert [d["sample"] for d in sl] == list(range(start, first + n))
         assert sl == sa[start - first:]
         # each sample is its frame of the run's record
-        rec = RunRecord.load(st["out_dir"])
+        rec = load_run(st["out_dir"])
         _, plant = rec.group("plant")
         _, act = rec.group("actuators")
         _, tel = rec.group("telemetry")

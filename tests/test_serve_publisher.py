@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.loop.record import RunRecord
+from bench.record import load_run
 from bench.loop.runner import run_scenario
 from bench.scenario.builtin import load_scenario
 from bench.serve.publisher import PLANT_SUBSET, Counter, TelemetryPublisher
@@ -30,7 +30,7 @@ def test_one_sample_per_frame_equal_to_the_record(rung, tmp_path):
     samples = [d for s, d in put if s == "telemetry"]
     assert [d["sample"] for d in samples] == list(range(7, 7 + 50))
     assert [d["seq"] for d in samples] == list(range(50))
-    rec = RunRecord.load(tmp_path / "run")
+    rec = load_run(tmp_path / "run")
     groups = {g: rec.group(g) for g in ("plant", "actuators", "telemetry")}
     states = rec.choices("telemetry.fsm_state")
     tel_row = {int(round(t * 100)): i for i, t in enumerate(groups["telemetry"][0])}
