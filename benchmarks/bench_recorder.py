@@ -7,7 +7,9 @@ loop hands its listeners) are captured once, then replayed `--repeat` times into
 (batching by column, SI channels, flush policy, the full-disk-safe sink, close with summary and
 fsync) and, as the baseline, the same messages — the recorder's own bytes, read back from its
 archive, chunked where it chunked — written by the `mcap` package's Writer alone (zstd, same chunk
-size, plain file). Rounds interleave the two; medians. Goals: recorder / bare ≤ 1.5, ≤ 10 µs a frame.
+size, plain file). Times are CPU time of this process (time.process_time: on a shared machine
+the wall clock measures the other jobs too), the replay loop's own cost subtracted. Rounds
+interleave the two; medians. Goals: recorder / bare ≤ 1.5, ≤ 10 µs a frame.
 """
 
 from __future__ import annotations
@@ -73,18 +75,18 @@ def replay(cap, lst) -> None:
 
 def harness_run(cap) -> float:
     """The replay loop alone (into a listener that does nothing): subtracted from the recorder's."""
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     replay(cap, Nothing())
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def recorder_run(cap, path: Path, scales=None) -> float:
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     rec = McapRecorder(path, {"scenario": "damper"}, scales=scales, close_on_end=False)
     replay(cap, rec)
     rec.end(cap.result)
     rec.close()
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def messages_of(path: Path):
@@ -99,7 +101,7 @@ def messages_of(path: Path):
 
 
 def bare_run(msgs, meta, path: Path) -> float:
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         w.start(profile="bare", library="mcap")
@@ -117,7 +119,7 @@ def bare_run(msgs, meta, path: Path) -> float:
         fh.flush()
         import os
         os.fsync(fh.fileno())
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def main(argv=None) -> int:
@@ -142,8 +144,10 @@ def main(argv=None) -> int:
                                             for i in range(args.repeat)))
     rec_s, bare_s = statistics.median(rec_t), statistics.median(bare_t)
     per_frame = rec_s / frames * 1e6
+    import os
     print(f"archive of a damper run at sil ({frames} frames, {len(cap.calls)} listener calls, "
-          f"{len(msgs)} messages), median of {args.rounds} rounds x {args.repeat}:")
+          f"{len(msgs)} messages), CPU time, median of {args.rounds} rounds x {args.repeat}, "
+          f"load average {os.getloadavg()[0]:.1f}:")
     print("| writer | per run | per frame | vs bare | goal |")
     print("|---|---:|---:|---:|---|")
     print(f"| McapRecorder (batches by column, SI, flush policy, safe sink) | {rec_s * 1e3:.1f} ms "

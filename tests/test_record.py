@@ -127,7 +127,8 @@ def test_every_channel_decodes_with_the_mcap_package(make_plant, tmp_path):
     # a column is its float64 values, exactly; the wire's bytes are its frames, concatenated
     t0, theta0 = r.record.channel("plant.theta1")
     batches = [json.loads(m.data) for _, _, m in make_reader(open(path, "rb")).iter_messages(topics=["/plant"])]
-    theta = np.concatenate([np.frombuffer(base64.b64decode(b["theta1"]), "<f8") for b in batches])
+    theta = np.concatenate([np.frombuffer(base64.b64decode(b["values"]), "<f8").reshape(
+        len(b["signals"]), b["rows"])[b["signals"].index("theta1")] for b in batches])
     assert np.array_equal(theta, theta0)
     wire = [json.loads(m.data) for _, _, m in make_reader(open(path, "rb")).iter_messages(topics=["/wire"])]
     blob = b"".join(base64.b64decode(w["payload"]) for w in wire)

@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import orjson
 from mcap.writer import CompressionType, Writer
 
 from bench import __version__
@@ -43,6 +44,11 @@ RESULT = "bench.result"     # metadata record: how the run ended
 VERDICT = "bench.verdict"   # metadata record: the verdict, when given
 TIMING = "bench.timing"     # metadata record: the run's wall-time series (RunRecord.timing)
 RECOVERED = "bench.recovered"   # metadata record: in a recovered copy, what the source had lost
+
+
+def _json(v) -> str:
+    """JSON text of metadata values (orjson: numpy arrays as lists; NaN as null)."""
+    return orjson.dumps(v, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS).decode()
 
 
 def _text(v) -> str:
@@ -86,7 +92,7 @@ class McapRecorder:
         self._seq: dict[int, int] = {}
         self._si = None
         self._rows: dict[str, tuple[list, list]] = {}    # group -> (t, rows) since the last chunk
-        self._wire_buf: tuple[list, list, list, list] = ([], [], [], [])
+        self._wire_buf: list[tuple] = []     # (t_bench, direction code, kind, payload)
         self.rows = 0
         self._last_flush_t = -math.inf
         self._last_flush_wall = time.monotonic()
@@ -123,13 +129,11 @@ class McapRecorder:
         self._guard(self.writer.add_message, cid, wall, data, pub, seq)
         self.messages += 1
 
-    def _maybe_flush(self, t_bench: float) -> None:
-        now = time.monotonic()
-        if (t_bench - self._last_flush_t >= self.flush_bench_s
-                or now - self._last_flush_wall >= self.flush_wall_s
-                or len(self._rows[self._clock_group][0]) >= CHUNK_ROWS):
-            self.flush()
-            self._last_flush_t, self._last_flush_wall = t_bench, now
+    def _due(self, t_bench: float, held: int) -> bool:
+        """The flush policy, checked at each row of the pacing group (`held` rows of it held)."""
+        return (t_bench - self._last_flush_t >= self.flush_bench_s
+                or time.monotonic() - self._last_flush_wall >= self.flush_wall_s
+                or held >= CHUNK_ROWS)
 
     def flush(self) -> None:
         """Write the rows and frames held as batches, close the chunk and write it (it survives
@@ -153,11 +157,10 @@ class McapRecorder:
                           S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero))
             elif group == "telemetry" and self._fsm_index is not None:
                 self._state_events(t, m[:, self._fsm_index])
-        wt, wd, wk, wp = self._wire_buf
-        if wt:
-            self._put(self._wire, wt[0], S.encode_wire(wt, wd, wk, wp))
-            for buf in self._wire_buf:
-                buf.clear()
+        if self._wire_buf:
+            wt, wd, wk, wp = zip(*self._wire_buf)
+            self._wire_buf = []
+            self._put(self._wire, wt[0], S.encode_wire(list(wt), list(wd), list(wk), list(wp)))
 
     def _state_events(self, t: np.ndarray, codes: np.ndarray) -> None:
         """Live state changes, in arrival order (for viewers; the loop's record derives its own)."""
@@ -171,7 +174,7 @@ class McapRecorder:
         unit_map = {n: units.get(f"{group}.{n}", "") for n in names}
         self._channels[group] = self._channel(
             S.group_topic(group), f"bench.{group}", S.group_schema(group, names, units),
-            {"units": json.dumps(unit_map)})
+            {"units": _json(unit_map)})
         self._names[group] = tuple(names)
         self._rows[group] = ([], [])
 
@@ -198,24 +201,22 @@ class McapRecorder:
         tel = groups.get("telemetry", ())
         self._fsm_index = tel.index("fsm_state") if "fsm_state" in tel else None
         self._choices = {k: {int(c): n for c, n in v.items()} for k, v in choices.items()}
-        layout = {"groups": json.dumps({g: list(n) for g, n in groups.items()}),
-                  "units": json.dumps(units),
-                  "choices": json.dumps({k: {str(c): n for c, n in v.items()} for k, v in choices.items()}),
-                  "scales": json.dumps(_scale_table(scales)),
-                  "flush": json.dumps({"bench_s": self.flush_bench_s, "wall_s": self.flush_wall_s})}
+        layout = {"groups": _json({g: list(n) for g, n in groups.items()}),
+                  "units": _json(units),
+                  "choices": _json({k: {str(c): n for c, n in v.items()} for k, v in choices.items()}),
+                  "scales": _json(_scale_table(scales)),
+                  "flush": _json({"bench_s": self.flush_bench_s, "wall_s": self.flush_wall_s})}
         self._guard(self.writer.add_metadata, LAYOUT, layout)
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
-        wt, wd, wk, wp = self._wire_buf
-        wt.append(t_bench)
-        wd.append(1 if direction == "from_firmware" else 0)
-        wk.append(kind)
-        wp.append(bytes(payload))
+        self._wire_buf.append((t_bench, 1 if direction == "from_firmware" else 0, kind,
+                               payload if type(payload) is bytes else bytes(payload)))
 
     def row(self, group: str, t_bench: float, row) -> None:
-        if group == self._clock_group:
-            self._maybe_flush(t_bench)
         ts, rows = self._rows[group]
+        if group == self._clock_group and self._due(t_bench, len(ts)):
+            self.flush()   # (before this row: a chunk starts with its first frame)
+            self._last_flush_t, self._last_flush_wall = t_bench, time.monotonic()
         ts.append(t_bench)
         rows.append(row)
         self.rows += 1
@@ -237,7 +238,7 @@ class McapRecorder:
         timing = getattr(result.record, "timing", None)
         if timing:   # wall-time figures (answer latency, tick lateness): outside the digest
             self._guard(self.writer.add_metadata, TIMING,
-                        {k: json.dumps([float(x) for x in v]) for k, v in timing.items()})
+                        {k: _json(np.asarray(v, dtype=np.float64)) for k, v in timing.items()})
         if self.close_on_end:
             self.close()
 

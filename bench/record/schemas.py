@@ -4,10 +4,11 @@ Encoding: JSON messages described by JSON Schema (MCAP schema encoding "jsonsche
 encoding "json"), so any MCAP tool reads the file with nothing but the schemas in it.
 
 Messages are **batches, by column**: one message per group per chunk holds that chunk's rows,
-each signal as one column, a column being the base64 of its float64 values (little-endian), so a
-value reads back bit for bit (NaN and infinities included: JSON's numbers have neither) and a
-frame costs a few list appends, not a float-to-text conversion per value. A group message is
-{"rows": n, "t_bench": <base64>, "<signal>": <base64>, ...}. The wire's batch carries each
+by column, as float64 (little-endian) in base64, so a value reads back bit for bit (NaN and
+infinities included: JSON's numbers have neither) and a frame costs a few list appends, not a
+float-to-text conversion per value. A group message is {"rows": n, "t_bench": <base64 of n
+values>, "signals": [names], "values": <base64 of the columns one after another, n values each>};
+the group's signals and units are also in its schema ("x-bench-signals"). The wire's batch carries each
 frame's bench time, direction (0 to_firmware, 1 from_firmware) and byte length as columns, its
 kind as a list of names, and the frames' bytes (protocols.frames.pack form) concatenated, in
 base64. Events stay one message each (a handful a run). JSON text is written by orjson.
@@ -53,25 +54,31 @@ def _column(description: str) -> dict:
 
 
 def group_schema(group: str, names, units: dict[str, str]) -> bytes:
-    props = {"rows": {"type": "integer", "description": "rows in this batch"},
-             "t_bench": _column("bench time, s")}
-    for n in names:
-        props[n] = _column(units.get(f"{group}.{n}", "") or "value")
-    return _dumps({"title": f"bench.{group}", "type": "object", "properties": props,
-                   "required": ["rows", "t_bench"], "additionalProperties": False})
+    return _dumps({
+        "title": f"bench.{group}", "type": "object",
+        "properties": {
+            "rows": {"type": "integer", "description": "rows in this batch"},
+            "t_bench": _column("bench time, s"),
+            "signals": {"type": "array", "items": {"type": "string"},
+                        "description": "the columns of values, in order"},
+            "values": {"type": "string", "contentEncoding": "base64",
+                       "description": "float64 little-endian: each signal's column of rows "
+                                      "values, one signal after another"}},
+        "required": ["rows", "t_bench", "signals", "values"], "additionalProperties": False,
+        "x-bench-signals": [{"name": n, "unit": units.get(f"{group}.{n}", "")} for n in names]})
 
 
 def schema_signals(schema: dict) -> tuple[str, ...]:
     """A group's signal names, in order, from its JSON Schema (either layout)."""
-    return tuple(n for n in schema.get("properties", {}) if n not in ("rows", "t_bench", "nonfinite"))
+    if "x-bench-signals" in schema:
+        return tuple(s["name"] for s in schema["x-bench-signals"])
+    return tuple(n for n in schema.get("properties", {}) if n not in ("t_bench", "nonfinite"))
 
 
 def schema_unit(schema: dict, name: str) -> str:
-    text = schema["properties"][name].get("description", "")
-    if schema["properties"][name].get("contentEncoding") == "base64":
-        text = text.rsplit("; float64", 1)[0]
-        return "" if text == "value" else text
-    return text
+    if "x-bench-signals" in schema:
+        return next(s.get("unit", "") for s in schema["x-bench-signals"] if s["name"] == name)
+    return schema["properties"][name].get("description", "")
 
 
 WIRE_SCHEMA = _dumps({
@@ -110,17 +117,15 @@ def _b64(a: np.ndarray) -> str:
 def _unb64(text: str, dtype, n: int) -> np.ndarray:
     a = np.frombuffer(base64.b64decode(text, validate=True), dtype=dtype)
     if len(a) != n:
-        raise ValueError(f"a column of {len(a)} values in a batch of {n} rows")
+        raise ValueError(f"{len(a)} values where the batch declares {n}")
     return a
 
 
 def encode_rows(names, t: np.ndarray, m: np.ndarray) -> bytes:
     """One batch of a group: t (n,) and m (n, len(names)) float64."""
-    cols = np.ascontiguousarray(m.T, dtype=F64)
-    msg = {"rows": len(t), "t_bench": _b64(np.ascontiguousarray(t, dtype=F64))}
-    for n, c in zip(names, cols):
-        msg[n] = _b64(c)
-    return orjson.dumps(msg)
+    return orjson.dumps({"rows": len(t), "t_bench": _b64(np.ascontiguousarray(t, dtype=F64)),
+                         "signals": list(names),
+                         "values": _b64(np.ascontiguousarray(m.T, dtype=F64))})
 
 
 _NONFINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
@@ -133,10 +138,10 @@ def decode_rows(data: bytes, names) -> tuple[np.ndarray, np.ndarray]:
     if "rows" in d:
         n = int(d["rows"])
         t = _unb64(d["t_bench"], F64, n)
-        m = np.empty((n, len(names)))
-        for i, name in enumerate(names):
-            m[:, i] = _unb64(d[name], F64, n)
-        return t.astype(np.float64), m
+        if list(d["signals"]) != list(names):
+            raise ValueError(f"a batch of signals {d['signals'][:3]}... for {list(names)[:3]}...")
+        m = _unb64(d["values"], F64, n * len(names)).reshape(len(names), n).T
+        return t.astype(np.float64), np.ascontiguousarray(m, dtype=np.float64)
     bad = d.get("nonfinite") or {}
     vals = [float(d[n]) if n in d else _NONFINITE[bad[n]] for n in names]
     return np.array([float(d["t_bench"])]), np.array([vals], dtype=np.float64)
