@@ -23,6 +23,7 @@ from bench.loop.types import BenchClock, FirmwareFault, LoopConfig
 from bench.loop.plant_side import PlantSide
 from bench.loop.schema import ARCHIVE_FILE, RUN_FILES, SCENARIO_FILE  # noqa: F401 (API)
 from bench.loop.rungs import open_rung, parse_rung
+from bench.record.recorder import McapRecorder   # (imported with the runner: a run's wall_s is its work)
 from bench.verdict import Verdict, evaluate
 
 FIRMWARE_MODES = {"brachiate": 0, "position": 1, "idle": 2}
@@ -218,7 +219,6 @@ def _sinks(scn, rung, cfg, out_dir, plant, suite, record, dashboard) -> list:
     display is an error before any work."""
     sinks: list = []
     if record:
-        from bench.record.recorder import McapRecorder
         sinks.append(McapRecorder(out_dir / ARCHIVE_FILE,
                                   {"scenario": scn.name, "seed": scn.seed, "rung": rung,
                                    "mode": "realtime" if cfg.realtime else "lockstep"},
