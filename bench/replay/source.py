@@ -5,9 +5,9 @@
     rec.answers[k]       # the recorded ACTUATORS frame answering seq k (and rec.telemetry[k])
     rec.firmware_config  # the core's configuration (bench.loop.runner.firmware_config)
 
-Frames come from the run's whole record as bench.record.open_run finds it: run.mcap when it is
-whole, else record.npz; a partial run.mcap (cut short, or a run that did not end) only with
-allow_partial. Both give the loop record's order.
+Frames come from the run's record through bench.record.open_run: its run.mcap when whole, a
+partial one (cut short, or a run that did not end) only with allow_partial; in the loop record's
+order.
 """
 
 from __future__ import annotations
