@@ -29,6 +29,9 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--replace", action="store_true",
                    help="replace an earlier run in the run folder(s): its files are deleted first "
                         "(refused for a folder that holds anything else)")
+    p.add_argument("--rrd", action="store_true",
+                   help="also write run.rrd, rerun's recording, from the run's archive after the "
+                        "run (`bench view DIR` makes it when asked; --viewer/--serve write it live)")
 
 
 def register(sub) -> None:
@@ -68,8 +71,8 @@ def register(sub) -> None:
 
     p = sub.add_parser("export", help="a run's channel as CSV or Parquet",
                        description="Write one channel group of a run folder as a table: t first, "
-                                   "then the group's signals, one row per frame. Reads the run's "
-                                   "MCAP archive (run.mcap) when it is whole, else its record.npz.")
+                                   "then the group's signals, one row per frame, from the run's "
+                                   "MCAP archive (run.mcap).")
     p.add_argument("run_dir", type=Path, metavar="DIR")
     p.add_argument("--channel", default="plant",
                    help="plant | sensors | sensors_si | actuators | telemetry (default %(default)s)")
@@ -142,7 +145,7 @@ def _run_one(args, scn, rung):
     verdict = run_scenario(scn, rung, args.out, replace=args.replace,
                            realtime=True if args.realtime else None,
                            progress=frame_progress(progress(args, f"run {scn.name} @ {rung}")),
-                           dashboard=dashboard, on_start=started)
+                           dashboard=dashboard, on_start=started, rrd=args.rrd)
     _print_summary(verdict, args.out)
     if served:
         print("serving the web viewer until Ctrl-C", flush=True)
@@ -237,7 +240,7 @@ def cmd_run_suite(args) -> int:
             show = progress(args, f"run-suite [{i + 1}/{len(scns)}] {scn.name} @ {rungs[i]}")
             verdicts.append(run_scenario(scn, rungs[i], args.out / scn.name, replace=args.replace,
                                          realtime=True if args.realtime else None,
-                                         progress=frame_progress(show)))
+                                         progress=frame_progress(show), rrd=args.rrd))
             v = verdicts[-1]
             print(f"      {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}", flush=True)
             name = None    # between scenarios: none is unfinished
@@ -262,7 +265,7 @@ def cmd_run_suite(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from bench.loop.runner import RUN_FILES
+    from bench.loop.schema import RUN_FILES
     from bench.files import csv_metadata_path
     from bench.record.export import check_outputs, write_group
     from bench.record.reader import open_run
