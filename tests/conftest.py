@@ -104,3 +104,25 @@ def pytest_addoption(parser):
 def pytest_collection_modifyitems(config, items):
     if config.getoption("--reverse"):
         items.reverse()
+
+
+# -- the end of the session ----------------------------------------------------------------------
+# Once pytest has reported, the process ends with pytest's own status without the interpreter's
+# shutdown: there, a daemon thread of a C++ extension (seen about once in three full runs, as
+# "FATAL: exception not rethrown" and SIGABRT) is unwound by Python's thread exit through a
+# catch(...) that does not rethrow, and the run exits 134 with every test passed. The status is
+# pytest's: a failed test, or no test run, still exits non-zero.
+_EXIT_STATUS: list[int] = []
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS.append(int(exitstatus))
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    if _EXIT_STATUS and not hasattr(config, "workerinput"):
+        import os
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS[-1])

@@ -32,7 +32,7 @@ def _scenario_run(name: str, reference: bool):
     folder = Path(tempfile.mkdtemp(prefix=f"fast-path-{name}-")) / "run"
     try:
         scn = load_scenario(name).with_overrides([f"plant.reference_solver={str(reference).lower()}"])
-        verdict = run_scenario(scn, "sil", folder, record=False)
+        verdict = run_scenario(scn, "sil", folder)        # recorded: the archive is the record
         rec = load_run(folder)
         chans = ("theta1", "theta2") + tuple(f"plant.{n}" for n in ("holding_a", "caught",
                                                                    "detached", "collided"))

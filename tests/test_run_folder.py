@@ -20,7 +20,7 @@ from bench.scenario.builtin import load_scenario
 REPO = Path(__file__).resolve().parents[1]
 BENCH = [sys.executable, "-m", "bench"]
 SHORT = ["scenario.duration=3.0"]   # the scenario's own: the shortest that passes
-LONG = ["scenario.duration=30"]     # several seconds of wall time in lockstep, even unloaded
+LONG = ["scenario.duration=120"]    # several seconds of wall time in lockstep, even unloaded and at 60x
 MID = ["scenario.duration=8"]       # a few seconds: long enough to be interrupted
 
 
@@ -65,7 +65,7 @@ def test_a_second_run_on_a_folder_being_written_is_refused(tmp_path):
     archive = open_archive(out / "run.mcap")        # the first run's record, whole
     assert archive.partial is None
     assert archive.metadata["scenario"] == "position-step-10"
-    assert archive.result["bench_s"] == pytest.approx(30.0)
+    assert archive.result["bench_s"] == pytest.approx(120.0)
 
 
 def test_the_lock_holds_in_one_process_too(tmp_path):
