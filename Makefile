@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 FMUS    := plant_fmu/dist/brachiator_plant.fmu plant_fmu/dist/brachiator_plant_fmi2.fmu
 OUT     ?= runs/damper
 
-.PHONY: run test test-loaded fmu firmware setup benchmarks mutation clean
+.PHONY: run test test-loaded fmu firmware setup cross benchmarks mutation clean
 
 run: setup fmu firmware
 	$(BIN)/bench run damper --firmware process --replace --out $(OUT)
@@ -18,7 +18,15 @@ test: setup fmu firmware
 test-loaded: setup fmu firmware
 	$(BIN)/python -m tests.busy --per-core 3 -- $(BIN)/python -m pytest $(PYTEST_ARGS)
 
-setup: $(STAMP)
+setup: $(STAMP) cross
+
+# Debian's Cortex-M toolchain, newlib and QEMU for the `qemu` rung (docs/pil.md); checked on every
+# set-up (cheap), so a venv made before the rung existed still gets them.
+cross:
+	command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null \
+	  && test -f /usr/lib/arm-none-eabi/newlib/libc.a \
+	  || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      gcc-arm-none-eabi libnewlib-arm-none-eabi binutils-arm-none-eabi qemu-system-arm)
 
 $(STAMP): pyproject.toml
 	@# Debian's Chromium for the dashboard's browser test (Playwright drives it; it never downloads one)
