@@ -69,7 +69,8 @@ if(MATH_LIBRARY)
 endif()
 
 # The same sources compiled -ffreestanding (not linked): proof that an MCU port needs only a HAL.
-add_library(bra_core_freestanding OBJECT ${BRA_SOURCES} ${PROTOCOL_C}/brp_framing.c
+add_library(bra_core_freestanding OBJECT ${BRA_SOURCES} brachiator/bra_serve.c
+                                         ${PROTOCOL_C}/brp_framing.c
                                          ${PROTOCOL_C}/brp_messages.c)
 set_target_properties(bra_core_freestanding PROPERTIES C_STANDARD 11)
 target_include_directories(bra_core_freestanding PRIVATE brachiator brachiator/gen ${PROTOCOL_C})
@@ -86,10 +87,15 @@ if(MATH_LIBRARY)
 endif()
 target_compile_options(brachiator PRIVATE ${STRICT_FLAGS})
 
-# POSIX HAL: the protocol over a serial device.
+# The serve loop every HAL shares (framing, control frames, watchdog), then the POSIX HAL: the
+# protocol over a serial device.
+add_library(bra_serve STATIC brachiator/bra_serve.c)
+set_target_properties(bra_serve PROPERTIES C_STANDARD 11)
+target_link_libraries(bra_serve PUBLIC bra_core)
+target_compile_options(bra_serve PRIVATE ${STRICT_FLAGS})
 add_executable(brachiator_fw brachiator/posix/brachiator_posix.c)
 set_target_properties(brachiator_fw PROPERTIES C_STANDARD 11)
-target_link_libraries(brachiator_fw PRIVATE bra_core posix_port)
+target_link_libraries(brachiator_fw PRIVATE bra_serve posix_port)
 target_compile_options(brachiator_fw PRIVATE ${STRICT_FLAGS})
 
 # The core's own C tests and its per-frame timing benchmark.

@@ -1,7 +1,8 @@
 /* POSIX HAL of the brachiator firmware (the loop's `process` rung): the protocol over a serial
  * device (a board's USB serial, one end of a pty pair), COBS + CRC-16 framing as the echo
- * firmware. All estimation, control and state-machine work is in the core (bra_fw.c); this file
- * moves bytes, parses the configuration and keeps the wall-clock watchdog.
+ * firmware. All estimation, control and state-machine work is in the core (bra_fw.c), the framing
+ * and the watchdog in the serve loop every HAL shares (bra_serve.c); this file parses the
+ * configuration and supplies the port's hooks.
  *
  *   brachiator_fw --port DEV [--baud N] [--config FILE] [--set key=value]... [--idle-exit S]
  *                 [--lifeline FD] [--print-config]
@@ -23,6 +24,7 @@
 #include <unistd.h>
 
 #include "bra_fw.h"
+#include "bra_serve.h"
 #include "posix_port.h"
 
 static volatile sig_atomic_t stop_signal;
@@ -30,11 +32,6 @@ static void on_signal(int sig) { stop_signal = sig; }
 
 static bra_fw_t fw; /* static, as on the MCU */
 static bra_config_t cfg;
-
-static struct {
-    unsigned long bytes_in, bytes_out, sensor_frames, control_frames, other_frames, bad_frames,
-        watchdog_frames;
-} stats;
 
 static void usage(FILE *f)
 {
@@ -175,143 +172,109 @@ static void print_config(FILE *out)
     }
 }
 
-static int write_all(int fd, const uint8_t *p, size_t n)
+/* The POSIX hooks of the shared serve loop (bra_serve.c): a port fd, poll with a 2 ms wait, the
+ * lifeline, --idle-exit and a port that hangs up (no writer: wait for one, do not spin). */
+typedef struct {
+    int fd, lifeline, hung_up;
+    const char *path;
+    double idle_exit, last_rx;
+} port_t;
+
+static long port_read(void *ctx, uint8_t *buf, size_t cap)
 {
+    port_t *p = ctx;
+    struct pollfd pfd[2];
+    ssize_t got;
+    int rc;
+    if (stop_signal)
+        return BRA_SERVE_READ_STOP;
+    pfd[0].fd = p->fd;
+    pfd[0].events = POLLIN;
+    pfd[0].revents = 0;
+    pfd[1] = posix_lifeline_pollfd(p->lifeline);
+    rc = poll(pfd, 2, 2);
+    if (rc < 0) {
+        if (errno == EINTR)
+            return 0;
+        fprintf(stderr, "brachiator_fw: error: poll on %s: %s\n", p->path, strerror(errno));
+        return BRA_SERVE_READ_FAIL;
+    }
+    if (posix_lifeline_cut("brachiator_fw", &pfd[1]))
+        return BRA_SERVE_READ_STOP;
+    if (rc == 0 || !(pfd[0].revents & (POLLIN | POLLHUP | POLLERR)))
+        return p->idle_exit > 0 && posix_now_s() - p->last_rx > p->idle_exit ? BRA_SERVE_READ_STOP
+                                                                                : 0;
+    got = read(p->fd, buf, cap);
+    if (got < 0 && errno == EINTR)
+        return 0;
+    if (got == 0 || (got < 0 && errno == EIO)) {
+        if (!p->hung_up)
+            fprintf(stderr, "brachiator_fw: %s hung up; waiting\n", p->path);
+        p->hung_up = 1;
+        usleep(100000);
+        return p->idle_exit > 0 && posix_now_s() - p->last_rx > p->idle_exit ? BRA_SERVE_READ_STOP
+                                                                                : 0;
+    }
+    if (got < 0) {
+        fprintf(stderr, "brachiator_fw: error: read from %s: %s\n", p->path, strerror(errno));
+        return BRA_SERVE_READ_FAIL;
+    }
+    p->hung_up = 0;
+    p->last_rx = posix_now_s();
+    return (long)got;
+}
+
+static int port_write(void *ctx, const uint8_t *b, size_t n)
+{
+    const port_t *p = ctx;
     while (n) {
-        ssize_t w = write(fd, p, n);
+        ssize_t w = write(p->fd, b, n);
         if (w < 0) {
             if (errno == EINTR && !stop_signal)
                 continue;
             return -1;
         }
-        p += w;
+        b += w;
         n -= (size_t)w;
-        stats.bytes_out += (unsigned long)w;
     }
     return 0;
 }
 
-/* Send each (u16 length, payload) record of out[0..len) as one serial packet. */
-static int send_frames(int fd, const uint8_t *out, size_t len)
+static uint64_t port_now_us(void *ctx)
 {
-    uint8_t pkt[BRP_MAX_PACKET];
-    size_t off = 0;
-    while (off + 2u <= len) {
-        size_t n = brp_get_u16(out + off);
-        int plen = brp_packet_encode(out + off + 2u, n, pkt, sizeof pkt);
-        if (plen < 0 || write_all(fd, pkt, (size_t)plen) != 0)
-            return -1;
-        off += 2u + n;
-    }
-    return 0;
-}
-
-/* One received payload; sets *realtime from START. -1 on a write error. */
-static int on_payload(int fd, const uint8_t *p, size_t n, int *realtime, double *last_frame)
-{
-    uint8_t out[256];
-    size_t out_len = 0;
-    int rc;
-    uint16_t id;
-    if (n < 4u) {
-        stats.bad_frames++;
-        return 0;
-    }
-    id = (uint16_t)(brp_get_u16(p + 2) >> 4);
-    switch (brp_kind_of(id)) {
-    case BRP_KIND_SENSORS:
-        rc = bra_fw_step_wire(&fw, p, n, out, sizeof out, &out_len);
-        if (rc < 0) {
-            stats.bad_frames++;
-            return 0;
-        }
-        stats.sensor_frames++;
-        *last_frame = posix_now_s();
-        break;
-    case BRP_KIND_CONTROL:
-        if (id == BRP_START_ID && n >= 5u)
-            *realtime = p[4] == BRP_START_START_MODE_REALTIME;
-        rc = bra_fw_control_wire(&fw, p, n, out, sizeof out, &out_len);
-        if (rc < 0) {
-            stats.bad_frames++;
-            return 0;
-        }
-        stats.control_frames++;
-        break;
-    default:
-        stats.other_frames++;
-        return 0;
-    }
-    return send_frames(fd, out, out_len);
+    (void)ctx;
+    return (uint64_t)(posix_now_s() * 1e6);
 }
 
 static int run(int fd, const char *path, double idle_exit, int lifeline)
 {
-    static brp_decoder_t dec;
-    uint8_t buf[4096];
-    double last_rx = posix_now_s(), last_frame = posix_now_s();
-    int realtime = 0, hung_up = 0;
-    brp_decoder_init(&dec, 1, (uint8_t)BRP_PROTOCOL_VERSION);
-    while (!stop_signal) {
-        struct pollfd pfd[2];
-        int rc;
-        ssize_t got, i;
-        pfd[0].fd = fd;
-        pfd[0].events = POLLIN;
-        pfd[0].revents = 0;
-        pfd[1] = posix_lifeline_pollfd(lifeline);
-        rc = poll(pfd, 2, 2);
-        if (rc < 0) {
-            if (errno == EINTR)
-                continue;
-            fprintf(stderr, "brachiator_fw: error: poll on %s: %s\n", path, strerror(errno));
-            return 1;
-        }
-        if (posix_lifeline_cut("brachiator_fw", &pfd[1]))
-            return 0;
-        if (realtime) { /* wall-clock watchdog: frames stopped coming while running */
-            uint8_t out[64];
-            size_t out_len;
-            double since = posix_now_s() - last_frame;
-            uint32_t us = since > 4000.0 ? 4000000000u : (uint32_t)(since * 1e6);
-            if (bra_fw_idle_wire(&fw, us, out, sizeof out, &out_len) > 0) {
-                stats.watchdog_frames++;
-                if (send_frames(fd, out, out_len) != 0)
-                    return 1;
-            }
-        }
-        if (rc == 0 || !(pfd[0].revents & (POLLIN | POLLHUP | POLLERR))) {
-            if (idle_exit > 0 && posix_now_s() - last_rx > idle_exit)
-                return 0;
-            continue;
-        }
-        got = read(fd, buf, sizeof buf);
-        if (got < 0 && errno == EINTR)
-            continue;
-        if (got == 0 || (got < 0 && errno == EIO)) { /* hung up (no writer): wait, not spin */
-            if (!hung_up)
-                fprintf(stderr, "brachiator_fw: %s hung up; waiting\n", path);
-            hung_up = 1;
-            usleep(100000);
-            if (idle_exit > 0 && posix_now_s() - last_rx > idle_exit)
-                return 0;
-            continue;
-        }
-        if (got < 0) {
-            fprintf(stderr, "brachiator_fw: error: read from %s: %s\n", path, strerror(errno));
-            return 1;
-        }
-        hung_up = 0;
-        last_rx = posix_now_s();
-        stats.bytes_in += (unsigned long)got;
-        for (i = 0; i < got; i++)
-            if (brp_decoder_push(&dec, buf[i]) == 1 &&
-                on_payload(fd, dec.payload, dec.payload_len, &realtime, &last_frame) != 0) {
-                fprintf(stderr, "brachiator_fw: error: write to %s: %s\n", path, strerror(errno));
-                return 1;
-            }
-    }
-    return 0;
+    static bra_serve_t serve;
+    port_t port;
+    bra_serve_hal_t hal;
+    bra_serve_end_t end;
+    const bra_serve_stats_t *st = &serve.stats;
+    port.fd = fd;
+    port.lifeline = lifeline;
+    port.hung_up = 0;
+    port.path = path;
+    port.idle_exit = idle_exit;
+    port.last_rx = posix_now_s();
+    hal.ctx = &port;
+    hal.read = port_read;
+    hal.write = port_write;
+    hal.now_us = port_now_us;
+    bra_serve_init(&serve, &fw, &hal);
+    end = bra_serve_run(&serve);
+    if (end == BRA_SERVE_WRITE_FAILED)
+        fprintf(stderr, "brachiator_fw: error: write to %s: %s\n", path, strerror(errno));
+    fprintf(stderr,
+            "{\"bytes_in\": %lu, \"bytes_out\": %lu, \"sensor_frames\": %lu, "
+            "\"control_frames\": %lu, \"other_frames\": %lu, \"bad_frames\": %lu, "
+            "\"watchdog_frames\": %lu, \"state\": \"%s\", \"fault\": \"%s\"}\n",
+            st->bytes_in, st->bytes_out, st->sensor_frames, st->control_frames,
+            st->other_frames, st->bad_frames, st->watchdog_frames,
+            bra_state_names[fw.st.state], bra_fault_names[fw.st.fault]);
+    return end == BRA_SERVE_STOPPED ? 0 : 1;
 }
 
 int main(int argc, char **argv)
@@ -393,12 +356,5 @@ int main(int argc, char **argv)
             (unsigned)BRP_PROTOCOL_VERSION);
     rc = run(fd, port, idle_exit, lifeline);
     close(fd);
-    fprintf(stderr,
-            "{\"bytes_in\": %lu, \"bytes_out\": %lu, \"sensor_frames\": %lu, "
-            "\"control_frames\": %lu, \"other_frames\": %lu, \"bad_frames\": %lu, "
-            "\"watchdog_frames\": %lu, \"state\": \"%s\", \"fault\": \"%s\"}\n",
-            stats.bytes_in, stats.bytes_out, stats.sensor_frames, stats.control_frames,
-            stats.other_frames, stats.bad_frames, stats.watchdog_frames,
-            bra_state_names[fw.st.state], bra_fault_names[fw.st.fault]);
     return rc;
 }
