@@ -5,6 +5,10 @@ build/firmware/: the echo firmware, and the brachiator firmware (its shared libr
 libbrachiator.so for in-process use, the POSIX program brachiator_fw, its C tests and timing
 benchmark), and prints the path of each program and of the shared library. Nothing is downloaded. cmake rebuilds only
 what changed, so calling it again is cheap.
+
+`--stm32` cross-builds firmware/stm32/ instead (arm-none-eabi, Cortex-M4F hard float; docs/pil.md)
+into build/firmware-stm32/: brachiator_fw.elf (the qemu rung's firmware, and a board's) and
+bench_m4.elf (the cycle count), and prints their paths.
 """
 
 from __future__ import annotations
@@ -21,6 +25,9 @@ REPO = HERE.parent
 DEFAULT_BUILD_DIR = REPO / "build" / "firmware"
 PROGRAMS = ("echo_posix", "test_echo_core", "brachiator_fw", "test_bra_core", "bench_bra_core")
 LIBRARIES = ("libecho_core.a", "libbrp_protocol.a", "libbra_core.a", "libbrachiator.so")
+STM32_BUILD_DIR = REPO / "build" / "firmware-stm32"
+STM32_IMAGES = ("brachiator_fw.elf", "bench_m4.elf")
+STM32_TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm")
 
 
 class BuildError(Exception):
@@ -58,6 +65,28 @@ def build(build_dir: Path | str = DEFAULT_BUILD_DIR, clean: bool = False, quiet:
     return out
 
 
+def build_stm32(build_dir: Path | str = STM32_BUILD_DIR, clean: bool = False,
+                quiet: bool = True) -> dict[str, Path]:
+    """Cross-compile firmware/stm32/; returns {image name: path}. Raises BuildError (one that
+    names `make setup` when the toolchain is missing: it is never skipped)."""
+    missing = [t for t in ("cmake", *STM32_TOOLS) if shutil.which(t) is None]
+    if missing:
+        raise BuildError(f"{', '.join(missing)} not found on PATH: the STM32 build needs Debian's "
+                         "gcc-arm-none-eabi and libnewlib-arm-none-eabi (make setup installs them)")
+    build_dir = Path(build_dir).resolve()
+    if clean and build_dir.exists():
+        shutil.rmtree(build_dir)
+    _run(["cmake", "-S", str(HERE / "stm32"), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release",
+          f"-DCMAKE_TOOLCHAIN_FILE={HERE / 'stm32' / 'arm-none-eabi.cmake'}"], "configure", quiet)
+    _run(["cmake", "--build", str(build_dir), "--", f"-j{min(2, os.cpu_count() or 1)}"],
+         "compile", quiet)
+    out = {name: build_dir / name for name in STM32_IMAGES}
+    missing = [str(p) for p in out.values() if not p.is_file()]
+    if missing:
+        raise BuildError(f"the STM32 build finished without producing {', '.join(missing)}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m firmware.build", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -66,7 +95,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clean", action="store_true", help="delete the build directory first")
     parser.add_argument("--sanitize", action="store_true",
                         help="build with ASan + UBSan (default build dir: build/firmware-asan)")
+    parser.add_argument("--stm32", action="store_true",
+                        help="cross-build firmware/stm32/ (default build dir: build/firmware-stm32)")
     args = parser.parse_args(argv)
+    if args.stm32:
+        build_dir = STM32_BUILD_DIR if args.build_dir == str(DEFAULT_BUILD_DIR) else args.build_dir
+        print(f"[firmware.build] cross-building into {build_dir}", file=sys.stderr, flush=True)
+        try:
+            images = build_stm32(build_dir, clean=args.clean, quiet=False)
+        except BuildError as exc:
+            print(f"firmware.build: error: {exc}", file=sys.stderr)
+            return 1
+        for path in images.values():
+            print(path)
+        return 0
     if args.sanitize and args.build_dir == str(DEFAULT_BUILD_DIR):
         args.build_dir = str(DEFAULT_BUILD_DIR.with_name("firmware-asan"))
     print(f"[firmware.build] building into {args.build_dir}", file=sys.stderr, flush=True)
