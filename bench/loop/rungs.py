@@ -3,10 +3,11 @@
     sil                      the reference firmware core (shared library) in this process
     process                  the reference firmware program, started by the bench, over a pty
     zenoh                    the reference firmware as its own process, over Zenoh (loopback)
+    qemu                     the reference firmware cross-built for an STM32F4, in QEMU, over its UART
     serial:PORT              any firmware on a serial device; the bench is not its parent
     can:INTERFACE[:CHANNEL]  any firmware on a CAN bus through python-can (slcan included)
 
-`process` and `zenoh` are the rungs whose process the bench owns (kill/freeze faults act there).
+`process`, `zenoh` and `qemu` are the rungs whose process the bench owns (kill/freeze faults act there).
 """
 
 from __future__ import annotations
@@ -119,6 +120,11 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
         raise
 
 
+def _open_qemu(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.loop.qemu import open_qemu
+    return open_qemu(arg, config, workdir, faults, wrap_faults=_wrap_faults, relay=PTY_RELAY)
+
+
 def _open_serial(arg, config, workdir, faults) -> FirmwareLink:
     from bench.transports import open_transport
     if not arg:
@@ -155,6 +161,8 @@ RUNGS: dict[str, Rung] = {r.name: r for r in (
          _open_process),
     Rung("zenoh", False, True, "the reference firmware as its own process over Zenoh (loopback)",
          _open_zenoh),
+    Rung("qemu", False, True, "the reference firmware on an emulated STM32F4 (QEMU), over its UART",
+         _open_qemu),
     Rung("serial", True, False, "serial:PORT - any firmware on a serial device", _open_serial),
     Rung("can", True, False, "can:INTERFACE[:CHANNEL] - any firmware on a CAN bus (python-can)", _open_can),
 )}
