@@ -32,6 +32,7 @@ MACHINE = "netduinoplus2"
 ICOUNT = "shift=0,align=off,sleep=on"
 BLOB_MAGIC = 0x43415242   # "BRAC", bra_config_blob.h
 SLOT_SYMBOL = "bra_config_slot"
+GUARD_FOLLOWS_S = 2.0   # the guard polls its child every 0.2 s, then dies of the same signal
 
 _lock = threading.Lock()
 _images: dict[str, Path] = {}
@@ -101,7 +102,8 @@ def qemu_command(elf: Path, pty_path: str, blob: Path, slot: int) -> list[str]:
 
 class ProcessGroup:
     """A Popen's process group as a Popen: signals reach QEMU and its guard alike; poll and
-    wait are the guard's, which dies of the signal that killed QEMU."""
+    wait are the guard's, which dies of the signal that ended QEMU. SIGKILL goes to QEMU first,
+    so the guard reaps it before it follows (no zombie for init to find)."""
 
     def __init__(self, proc: subprocess.Popen):
         self.proc = proc
@@ -117,7 +119,21 @@ class ProcessGroup:
     def wait(self, timeout=None):
         return self.proc.wait(timeout)
 
+    def _children(self) -> list[int]:
+        try:
+            return [int(p) for p in Path(f"/proc/{self.pid}/task/{self.pid}/children")
+                    .read_text().split()]
+        except (OSError, ValueError):
+            return []
+
     def send_signal(self, sig: int) -> None:
+        if sig == signal.SIGKILL and self.proc.poll() is None:
+            for pid in self._children():
+                os.kill(pid, sig)
+            try:
+                self.proc.wait(GUARD_FOLLOWS_S)
+            except subprocess.TimeoutExpired:
+                pass
         try:
             os.killpg(self.pid, sig)
         except ProcessLookupError:   # the group is gone already
