@@ -17,7 +17,7 @@ def register(sub) -> None:
                     "record is partial, 2 for bad input. A firmware regression check for CI.")
     p.add_argument("run_dir", type=Path, metavar="DIR", help="a run folder written by bench run")
     p.add_argument("--firmware", required=True, metavar="RUNG",
-                   help="sil | process | zenoh | serial:PORT | can:INTERFACE[:CHANNEL]")
+                   help="sil | process | zenoh | qemu | serial:PORT | can:INTERFACE[:CHANNEL]")
     p.add_argument("--set", action="append", default=[], metavar="firmware.KEY=VALUE",
                    help="change one of the recorded firmware settings (repeatable), e.g. "
                         "--set firmware.gains.kp=30")

@@ -23,7 +23,7 @@ def _progress(prefix: str):
 def _add_common(p: argparse.ArgumentParser) -> None:
     from bench.values import int_arg
     p.add_argument("--firmware", default=None, metavar="RUNG",
-                   help="sil | process | zenoh | serial:PORT | can:INTERFACE[:CHANNEL] (default: the "
+                   help="sil | process | zenoh | qemu | serial:PORT | can:INTERFACE[:CHANNEL] (default: the "
                         "scenario's [loop] rung, sil unless it says otherwise)")
     p.add_argument("--seed", type=int_arg("--seed", low=0, high=2**63 - 1), default=None,
                    help="override the scenario's seed")
