@@ -42,6 +42,7 @@ fmu: setup
 firmware: setup
 	@mkdir -p build
 	@$(BIN)/python -m firmware.build > build/firmware.log 2>&1 || { cat build/firmware.log; exit 1; }
+	@$(BIN)/python -m firmware.build --stm32 >> build/firmware.log 2>&1 || { cat build/firmware.log; exit 1; }
 
 mutation: setup fmu firmware
 	$(BIN)/python -m mutation.run
