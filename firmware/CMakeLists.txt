@@ -69,7 +69,7 @@ if(MATH_LIBRARY)
 endif()
 
 # The same sources compiled -ffreestanding (not linked): proof that an MCU port needs only a HAL.
-add_library(bra_core_freestanding OBJECT ${BRA_SOURCES} brachiator/bra_serve.c
+add_library(bra_core_freestanding OBJECT ${BRA_SOURCES} brachiator/bra_serve.c brachiator/bra_config_blob.c
                                          ${PROTOCOL_C}/brp_framing.c
                                          ${PROTOCOL_C}/brp_messages.c)
 set_target_properties(bra_core_freestanding PROPERTIES C_STANDARD 11)
