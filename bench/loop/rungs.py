@@ -3,13 +3,14 @@
     sil                      the reference firmware core (shared library) in this process
     process                  the reference firmware program, started by the bench, over a pty
     zenoh                    the reference firmware as its own process, over Zenoh (loopback)
+    qemu                     the reference firmware cross-built for an STM32F4, in QEMU, over its UART
     exec:CMD                 your firmware program, started by the bench with `{port}` in CMD
                              replaced by a pty it serves the protocol on (docs/exec.md)
     serial:PORT              any firmware on a serial device; the bench is not its parent
     can:INTERFACE[:CHANNEL]  any firmware on a CAN bus through python-can (slcan included)
 
-`process`, `zenoh` and `exec` are the rungs whose process the bench owns (kill/freeze faults act
-there, and its death is seen within a poll).
+`process`, `zenoh`, `qemu` and `exec` are the rungs whose process the bench owns (kill/freeze
+faults act there, and its death is seen within a poll).
 """
 
 from __future__ import annotations
@@ -123,6 +124,11 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
         raise
 
 
+def _open_qemu(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.loop.qemu import open_qemu
+    return open_qemu(arg, config, workdir, faults, wrap_faults=_wrap_faults, relay=PTY_RELAY)
+
+
 PORT_FIELD, SET_FIELD = "{port}", "{set}"
 
 
@@ -231,6 +237,8 @@ RUNGS: dict[str, Rung] = {r.name: r for r in (
          _open_process, reference=True),
     Rung("zenoh", False, True, "the reference firmware as its own process over Zenoh (loopback)",
          _open_zenoh, reference=True),
+    Rung("qemu", False, True, "the reference firmware on an emulated STM32F4 (QEMU), over its UART",
+         _open_qemu, reference=True),
     Rung("exec", True, True, "exec:CMD - your firmware program, started by the bench with {port} "
                              "in CMD replaced by the pty it serves the protocol on", _open_exec),
     Rung("serial", True, False, "serial:PORT - any firmware on a serial device", _open_serial),
