@@ -20,6 +20,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 DEFAULT_BUILD_DIR = REPO / "build" / "firmware"
+# An installed bench's build: setup.py's build hook compiles the firmware at install and ships its
+# artefacts and stamp here, as package data (a checkout never has this folder).
+INSTALLED_DIR = HERE / "dist"
 PROGRAMS = ("echo_posix", "test_echo_core", "brachiator_fw", "test_bra_core", "bench_bra_core")
 LIBRARIES = ("libecho_core.a", "libbrp_protocol.a", "libbra_core.a", "libbrachiator.so")
 
@@ -48,13 +51,22 @@ def source_files() -> dict[str, list[int]]:
     return out
 
 
+def installed() -> bool:
+    """True in an installed bench: its firmware was built at install (INSTALLED_DIR has a stamp)."""
+    return (INSTALLED_DIR / STAMP).is_file()
+
+
 def stale_sources(build_dir: Path | str = DEFAULT_BUILD_DIR) -> list[str] | None:
     """None when build_dir's stamp matches the sources; else the sources added, changed or
-    removed since (["(no stamp)"] for a folder never built by `build`)."""
+    removed since (["(no stamp)"] for a folder never built by `build`). The installed build is
+    never stale: it was built from the sources at install, pip writes the copies it ships with new
+    mtimes, and nothing rebuilds site-packages (reinstalling does)."""
     try:
         built = json.loads((Path(build_dir) / STAMP).read_text())
     except (OSError, ValueError):
         return ["(no stamp)"]
+    if Path(build_dir).resolve() == INSTALLED_DIR.resolve():
+        return None
     now = source_files()
     changed = sorted(k for k in now.keys() | built.keys() if now.get(k) != built.get(k))
     return changed or None
@@ -91,6 +103,15 @@ def build(build_dir: Path | str = DEFAULT_BUILD_DIR, clean: bool = False, quiet:
         raise BuildError(f"the firmware build finished without producing {', '.join(missing)}")
     (build_dir / STAMP).write_text(json.dumps(sources, sort_keys=True))
     return out
+
+
+def ship(build_dir: Path | str, dest: Path | str = INSTALLED_DIR) -> None:
+    """Copy a finished build's artefacts and stamp to dest (setup.py: into the wheel's
+    firmware/dist/), without cmake's tree. Every artefact: firmware_paths() checks them all."""
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in PROGRAMS + LIBRARIES + (STAMP,):
+        shutil.copy2(Path(build_dir) / name, dest / name)
 
 
 def main(argv: list[str] | None = None) -> int:

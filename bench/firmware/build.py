@@ -1,4 +1,5 @@
-"""Find the C firmware's artefacts (build/firmware/, written by `python -m firmware.build`).
+"""Find the C firmware's artefacts: build/firmware/ of a checkout (written by `python -m
+firmware.build`), or firmware/dist/ of an installed bench (built at install by setup.py).
 
 A run never builds: set-up does (`make firmware`). Here a run checks, in about a millisecond,
 that the build exists and that its stamp (the sources' sizes and mtimes when it was built) still
@@ -16,6 +17,7 @@ from bench.errors import UserInputError
 _lock = threading.Lock()
 _cache: dict[tuple[str, bool], dict[str, Path]] = {}
 REBUILD = "`make firmware` (or `.venv/bin/python -m firmware.build{flags}`)"
+REINSTALL = "a reinstall of the bench (`pip install --force-reinstall` from where it came)"
 
 
 class FirmwareBuildError(UserInputError):
@@ -23,18 +25,21 @@ class FirmwareBuildError(UserInputError):
 
 
 def default_build_dir(sanitize: bool = False) -> Path:
-    """$BRACHIATOR_FIRMWARE_BUILD, else build/firmware (build/firmware-asan with sanitize)."""
-    from firmware.build import DEFAULT_BUILD_DIR
+    """$BRACHIATOR_FIRMWARE_BUILD, else an installed bench's firmware/dist, else the checkout's
+    build/firmware (build/firmware-asan with sanitize: an install builds no sanitized copy)."""
+    from firmware.build import DEFAULT_BUILD_DIR, INSTALLED_DIR, installed
     env = os.environ.get("BRACHIATOR_FIRMWARE_BUILD")
     if env:
         return Path(env)
-    return DEFAULT_BUILD_DIR.with_name("firmware-asan") if sanitize else DEFAULT_BUILD_DIR
+    if sanitize:
+        return DEFAULT_BUILD_DIR.with_name("firmware-asan")
+    return INSTALLED_DIR if installed() else DEFAULT_BUILD_DIR
 
 
 def firmware_paths(build_dir: str | Path | None = None, sanitize: bool = False) -> dict[str, Path]:
     """{artefact name: path} of a current firmware build; FirmwareBuildError (exit 2) naming the
     rebuild command when it is missing or its sources changed since."""
-    from firmware.build import LIBRARIES, PROGRAMS, stale_sources
+    from firmware.build import INSTALLED_DIR, LIBRARIES, PROGRAMS, stale_sources
 
     build_dir = Path(build_dir) if build_dir is not None else default_build_dir(sanitize)
     key = (str(build_dir.resolve()), sanitize)
@@ -43,7 +48,8 @@ def firmware_paths(build_dir: str | Path | None = None, sanitize: bool = False) 
             return _cache[key]
         flags = (f" --build-dir {build_dir}" if build_dir != default_build_dir(sanitize) else "") \
             + (" --sanitize" if sanitize else "")
-        how = REBUILD.format(flags=flags)
+        how = (REINSTALL if build_dir.resolve() == INSTALLED_DIR.resolve()
+               else REBUILD.format(flags=flags))
         out = {name: build_dir / name for name in PROGRAMS + LIBRARIES}
         missing = [n for n, p in out.items() if not p.is_file()]
         if missing:

@@ -1,5 +1,6 @@
-"""Where the plant FMUs are: an explicit path, else $BENCH_PLANT_FMU_DIR, else the repository's
-build output (plant_fmu/dist/, what `python -m plant_fmu.build` writes)."""
+"""Where the plant FMUs are: an explicit path, else $BENCH_PLANT_FMU_DIR, else plant_fmu/dist/:
+in a checkout what `python -m plant_fmu.build` writes, in an installed bench the FMUs setup.py's
+build hook built at install and shipped there as package data (same path beside the packages)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,13 @@ FMU_NAMES = {3: "brachiator_plant.fmu", 2: "brachiator_plant_fmi2.fmu"}
 REPO_ROOT = Path(__file__).resolve().parents[2]
 FMU_DIST = REPO_ROOT / "plant_fmu" / "dist"
 BUILD_HINT = "build it with `.venv/bin/python -m plant_fmu.build` (or `make fmu`)"
+REINSTALL_HINT = "reinstall the bench (`pip install --force-reinstall` from where it came)"
+
+
+def checkout() -> bool:
+    """True in the bench's checkout (the FMU's C sources are there); False in an installed bench,
+    which ships the built FMUs but not their sources."""
+    return (REPO_ROOT / "plant_fmu" / "c").is_dir()
 
 
 def fmu_dir() -> tuple[Path, str]:
@@ -20,7 +28,7 @@ def fmu_dir() -> tuple[Path, str]:
     env = os.environ.get(FMU_DIR_ENV)
     if env:
         return Path(env), f"${FMU_DIR_ENV}"
-    return FMU_DIST, "the repository's build output"
+    return FMU_DIST, ("the repository's build output" if checkout() else "the installed bench")
 
 
 def default_fmu_path(fmi: int = 3, path: str | Path | None = None) -> Path:
@@ -37,6 +45,6 @@ def default_fmu_path(fmi: int = 3, path: str | Path | None = None) -> Path:
     found = folder / FMU_NAMES[fmi]
     if not found.is_file():
         hint = (BUILD_HINT + f" with --dist {folder}, or unset {FMU_DIR_ENV}"
-                if why.startswith("$") else BUILD_HINT)
+                if why.startswith("$") else BUILD_HINT if checkout() else REINSTALL_HINT)
         raise FmuNotFoundError(f"plant FMU {found} not found (looked in {why}): {hint}")
     return found
