@@ -27,6 +27,7 @@ COMMANDS = {
     "serve": "bench.serve_cli",
     "view": "bench.view_cli",
     "campaign": "bench.campaign.cli",
+    "c-sources": "bench.csources_cli",
 }
 COMMAND_MODULES = list(dict.fromkeys(COMMANDS.values()))
 
