@@ -6,6 +6,7 @@ here: a checkout builds its own with `make fmu firmware` into plant_fmu/dist and
 """
 
 import sys
+import tempfile
 from pathlib import Path
 
 from setuptools import setup
@@ -28,10 +29,12 @@ class BuildWithArtefacts(build_py):
         from plant_fmu import build as fmu_build
 
         lib = Path(self.build_lib).resolve()
-        temp = Path(self.get_finalized_command("build").build_temp).resolve()
-        fmu_build.build(temp / "plant_fmu", dist=lib / "plant_fmu" / "dist")
-        built = firmware_build.build(temp / "firmware")
-        firmware_build.ship(built["brachiator_fw"].parent, lib / "firmware" / "dist")
+        # cmake trees of their own each time: a cache left in build/ by an earlier install names
+        # that install's (deleted) build environment, e.g. its fmpy's FMI headers
+        with tempfile.TemporaryDirectory(prefix="bench-install-") as temp:
+            fmu_build.build(Path(temp) / "plant_fmu", dist=lib / "plant_fmu" / "dist")
+            built = firmware_build.build(Path(temp) / "firmware")
+            firmware_build.ship(built["brachiator_fw"].parent, lib / "firmware" / "dist")
 
 
 class PlatformWheel(bdist_wheel):
