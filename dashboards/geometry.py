@@ -47,26 +47,29 @@ def line_axes(p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarra
             np.array([-np.sin(phi), np.cos(phi)]))
 
 
-def static_scene(p: Mapping[str, float]) -> dict[str, np.ndarray]:
-    """The line and the damper (a rectangle hanging below it), screen coordinates."""
+def static_scene(p: Mapping[str, float], screen: bool = True) -> dict[str, np.ndarray]:
+    """The line and the damper (a rectangle hanging below it), screen coordinates (plant
+    coordinates with screen=False: the Foxglove scene, bench.record.foxglove)."""
+    out_xy = _screen if screen else np.asarray
     r0, t, n = line_axes(p)
     (x0, x1), _ = L.robot_bounds(p)
     line = np.array([r0 + t * x0, r0 + t * x1])
     ox, ol, oh = p["obstacle_x"], p["obstacle_length"], p["obstacle_height"]
-    out = {"line": _screen(line)}
+    out = {"line": out_xy(line)}
     if ol > 0 and oh > 0:
         corners = [r0 + t * a - n * d for a, d in ((ox - ol / 2, 0), (ox + ol / 2, 0),
                                                    (ox + ol / 2, oh), (ox - ol / 2, oh), (ox - ol / 2, 0))]
-        out["damper"] = _screen(np.array(corners))
+        out["damper"] = out_xy(np.array(corners))
     return out
 
 
-def links(cols: Mapping[str, np.ndarray]) -> np.ndarray:
-    """(n, 3, 2): gripper A's joint, the elbow, gripper B's jaw centre per frame."""
+def links(cols: Mapping[str, np.ndarray], screen: bool = True) -> np.ndarray:
+    """(n, 3, 2): gripper A's joint, the elbow, gripper B's jaw centre per frame (screen, or
+    plant coordinates with screen=False)."""
     pts = np.stack([np.stack([cols["gripperA_x"], cols["gripperA_y"]], -1),
                     np.stack([cols["elbow_x"], cols["elbow_y"]], -1),
                     np.stack([cols["ee_x"], cols["ee_y"]], -1)], axis=1)
-    return _screen(pts)
+    return _screen(pts) if screen else pts
 
 
 def _state_colours(pos: np.ndarray, holding: np.ndarray, p_c: float) -> np.ndarray:
@@ -76,8 +79,9 @@ def _state_colours(pos: np.ndarray, holding: np.ndarray, p_c: float) -> np.ndarr
 
 
 def gripper(centre: np.ndarray, pos: np.ndarray, holding: np.ndarray,
-            p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
-    """Two fingers per frame: strips (n*2, 2, 2) and colours (n*2, 3)."""
+            p: Mapping[str, float], screen: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Two fingers per frame: strips (n*2, 2, 2) and colours (n*2, 3) (screen, or plant
+    coordinates with screen=False)."""
     _, t, n = line_axes(p)
     jaw = p["jaw_opening"]
     gap = jaw * (1.0 - np.clip(pos, 0.0, 1.0))
@@ -89,7 +93,7 @@ def gripper(centre: np.ndarray, pos: np.ndarray, holding: np.ndarray,
     strips = np.stack(fingers, axis=1).reshape(-1, 2, 2)     # frame-major: f0 left, f0 right, ...
     p_c = 1.0 - p["d_line"] / jaw
     colours = np.repeat(_state_colours(pos, holding, p_c), 2, axis=0)
-    return _screen(strips), colours
+    return (_screen(strips) if screen else strips), colours
 
 
 def jaw_centres(cols: Mapping[str, np.ndarray], p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:

@@ -113,9 +113,12 @@ def test_every_channel_decodes_with_the_mcap_package(make_plant, tmp_path):
         assert summary is not None and summary.chunk_indexes
         topics = {c.topic for c in summary.channels.values()}
         assert topics == {"/plant", "/sensors", "/sensors_si", "/actuators", "/telemetry",
-                          "/wire", "/events"}
+                          "/wire", "/events", "/robot", "/log"}
         counts = dict.fromkeys(topics, 0)
         for schema, channel, msg in reader.iter_messages():
+            if channel.topic in ("/robot", "/log"):     # Foxglove's protobuf: test_record_foxglove
+                counts[channel.topic] += 1
+                continue
             assert channel.message_encoding == "json"
             d = json.loads(msg.data)
             check_json_schema(d, load_schema(schema), channel.topic)
@@ -222,6 +225,8 @@ def test_recorded_damper_run_opens_with_the_mcap_reader(tmp_path, fmu3_path):
         reader = make_reader(fh)
         seen = set()
         for schema, channel, msg in reader.iter_messages():
+            if schema.encoding == "protobuf":       # /robot, /log: test_record_foxglove
+                continue
             check_json_schema(json.loads(msg.data), load_schema(schema), channel.topic)
             seen.add(channel.topic)
     assert {"/plant", "/sensors", "/sensors_si", "/actuators", "/telemetry", "/wire"} <= seen

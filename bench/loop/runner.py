@@ -205,7 +205,8 @@ def _sinks(scn, rung, cfg, out_dir, plant, suite, record, dashboard) -> list:
         sinks.append(McapRecorder(out_dir / ARCHIVE_FILE,
                                   {"scenario": scn.name, "seed": scn.seed, "rung": rung,
                                    "mode": "realtime" if cfg.realtime else "lockstep"},
-                                  scales=suite.scales, close_on_end=False))
+                                  scales=suite.scales, parameters=plant.parameters,
+                                  close_on_end=False))
     if dashboard:
         from dashboards import RerunListener
         try:

@@ -26,12 +26,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import orjson
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from bench.errors import RunFailure, UserInputError
 import bench.record.schemas as S
+from bench.record.foxglove import TOPICS as VIEW_TOPICS
 from bench.record.recorder import LAYOUT, RECOVERED, RESULT, RUN, TIMING, VERDICT
 
 ROW_GROUP_ORDER = ("plant", "sensors", "sensors_si", "actuators", "telemetry")
@@ -230,7 +232,7 @@ class Archive:
         self._names: dict[str, tuple[str, ...]] = {}
         self.units: dict[str, str] = {}
         for topic, tp in self._topics.items():
-            if topic in (S.WIRE_TOPIC, S.EVENTS_TOPIC) or tp.schema is None:
+            if topic in (S.WIRE_TOPIC, S.EVENTS_TOPIC, *VIEW_TOPICS) or tp.schema is None:
                 continue
             try:   # a channel this bench did not write, or damaged metadata: say so, once
                 schema = json.loads(tp.schema.data)
@@ -290,7 +292,8 @@ class Archive:
         """Wall-clock ns, per row of the group, at which its batch was written."""
         tp = self._topics[S.group_topic(group)]
         counts = [len(S.decode_rows(d, self.group_names(group))[0]) for d in tp.data]
-        return np.repeat(np.asarray(tp.log_time, dtype=np.int64), counts)
+        walls = [S.wall_ns(orjson.loads(d), lt) for lt, d in zip(tp.log_time, tp.data)]
+        return np.repeat(np.asarray(walls, dtype=np.int64), counts)
 
     def unit(self, ref: str) -> str:
         return self.units.get(ref, "")
@@ -339,8 +342,10 @@ class Archive:
             return []
         out = []
         try:
-            for wall, d in zip(tp.log_time, tp.data):
-                for t, direction, kind, payload in S.decode_wire(d):
+            for log_time, d in zip(tp.log_time, tp.data):
+                batch = orjson.loads(d)
+                wall = S.wall_ns(batch, log_time)
+                for t, direction, kind, payload in S.decode_wire_batch(batch):
                     out.append((t, wall, direction, kind, payload))
         except (ValueError, UnicodeDecodeError, KeyError, TypeError, IndexError) as exc:
             raise ArchiveError(f"{self.path}: a /wire message is damaged "
@@ -361,10 +366,10 @@ class Archive:
         if tp is None:
             return []
         out = []
-        for wall, d in zip(tp.log_time, tp.data):
+        for log_time, d in zip(tp.log_time, tp.data):
             e = S.decode_event(d)
             out.append({"t": e["t_bench"], "kind": e["kind"], "source": e["source"],
-                        "wall_ns": wall, "info": e["info"]})
+                        "wall_ns": S.wall_ns(e, log_time), "info": e["info"]})
         return out
 
     # -- the loop's record ----------------------------------------------------------------------------

@@ -8,10 +8,15 @@
 Topics: /plant /sensors (counts) /sensors_si (the same samples in SI, via bench.sensors scales)
 /actuators /telemetry, /wire (every frame both ways, raw bytes) and /events. Rows and frames are
 kept in memory until the chunk closes, then written as one batch message per topic (by column,
-bench.record.schemas): a frame costs list appends, a chunk a few array conversions. A batch's
-log_time is the wall clock when it was written (time.time_ns()), its publish_time the bench time
-of its first row in ns; each row's exact bench time is in its t_bench column. Events are one
-message each, written as they come.
+bench.record.schemas): a frame costs list appends, a chunk a few array conversions. Events are one
+message each, written as they come. For Foxglove (bench.record.foxglove): /robot, the robot as a
+foxglove.SceneUpdate per frame drawn, made by column at each chunk, and /log, each event as a
+foxglove.Log.
+
+Time: every message's log_time (and publish_time) is bench time in ns since the run's start (in
+lockstep and in real time alike; real time's bench time follows the wall clock), never earlier
+than the last on its channel; a batch's first row's bench time, an event's own. The wall clock
+when it was written is the message's `wall_ns` field (JSON channels).
 
 Flush policy (docs/recording.md): a chunk is closed and written when bench time has moved on
 FLUSH_BENCH_S since the last one, or FLUSH_WALL_S of wall time has passed, or it holds
@@ -30,6 +35,7 @@ import orjson
 from mcap.writer import CompressionType, Writer
 
 from bench import __version__
+import bench.record.foxglove as FG
 import bench.record.schemas as S
 from bench.record.sink import ArchiveWriteError, Sink
 
@@ -74,10 +80,12 @@ class McapRecorder:
     def __init__(self, path, metadata: dict | None = None, *, scales=None,
                  close_on_end: bool = True, compression: str = "zstd",
                  flush_bench_s: float = FLUSH_BENCH_S, flush_wall_s: float = FLUSH_WALL_S,
-                 chunk_bytes: int = CHUNK_BYTES, log_time=None):
+                 chunk_bytes: int = CHUNK_BYTES, log_time=None, parameters=None):
         self.path = Path(path)
-        # log_time(t_bench) -> ns; default: the wall clock when the item reached the recorder
-        self._log_time = log_time
+        # log_time(t_bench) -> ns; default: bench time, ns since the run's start
+        self._log_time = FG.bench_ns if log_time is None else log_time
+        self._last_log: dict[int, int] = {}      # channel -> its last log_time (never backwards)
+        self._scene = FG.Scene(parameters)       # the /robot drawing (plant parameters: the line)
         self.metadata = {str(k): _text(v) for k, v in (metadata or {}).items()}
         self._scales = scales
         self.close_on_end = close_on_end
@@ -102,10 +110,15 @@ class McapRecorder:
         self._clock_group = "plant"   # the group whose rows pace the flushes (one row a frame)
         self.messages = 0
         self.t_last = 0.0
+        self._t_end = 0.0      # run_end's bench time: the verdict comes after it
         self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / mcap-python")
         self._guard(self.writer.add_metadata, RUN, self.metadata)
         self._wire = self._channel(S.WIRE_TOPIC, "bench.wire_frame", S.WIRE_SCHEMA)
         self._events = self._channel(S.EVENTS_TOPIC, "bench.event", S.EVENT_SCHEMA)
+        self._robot = self._channel(FG.ROBOT_TOPIC, *FG.schema(FG.SceneUpdate), FG.MESSAGE_ENCODING,
+                                    FG.SCHEMA_ENCODING)
+        self._log = self._channel(FG.LOG_TOPIC, *FG.schema(FG.Log), FG.MESSAGE_ENCODING,
+                                  FG.SCHEMA_ENCODING)
 
     # -- plumbing ---------------------------------------------------------------------------------
     def _guard(self, fn, *args):
@@ -116,17 +129,20 @@ class McapRecorder:
         except OSError as exc:   # an error that did not come through the sink (should not happen)
             raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
 
-    def _channel(self, topic: str, schema_name: str, schema: bytes, meta: dict | None = None) -> int:
-        sid = self.writer.register_schema(schema_name, S.SCHEMA_ENCODING, schema)
-        cid = self.writer.register_channel(topic, S.MESSAGE_ENCODING, sid, meta or {})
+    def _channel(self, topic: str, schema_name: str, schema: bytes, encoding: str = S.MESSAGE_ENCODING,
+                 schema_encoding: str = S.SCHEMA_ENCODING, meta: dict | None = None) -> int:
+        sid = self.writer.register_schema(schema_name, schema_encoding, schema)
+        cid = self.writer.register_channel(topic, encoding, sid, meta or {})
         self._seq[cid] = 0
+        self._last_log[cid] = 0
         return cid
 
     def _put(self, cid: int, t_bench: float, data: bytes) -> None:
+        """One message at bench time t_bench (log_time = publish_time, never before the
+        channel's last: a state change derived at a chunk's end may be older than an event)."""
         seq = self._seq[cid] = self._seq[cid] + 1
-        pub = int(round(t_bench * 1e9)) if t_bench > 0 else 0
-        wall = time.time_ns() if self._log_time is None else self._log_time(t_bench)
-        self._guard(self.writer.add_message, cid, wall, data, pub, seq)
+        t = self._last_log[cid] = max(self._last_log[cid], self._log_time(t_bench))
+        self._guard(self.writer.add_message, cid, t, data, t, seq)
         self.messages += 1
 
     def _due(self, t_bench: float, held: int) -> bool:
@@ -149,18 +165,25 @@ class McapRecorder:
             m = np.array(rows, dtype=np.float64).reshape(len(ts), len(self._names[group]))
             ts.clear()
             rows.clear()
-            self._put(self._channels[group], float(t[0]), S.encode_rows(self._names[group], t, m))
+            wall = time.time_ns()
+            self._put(self._channels[group], float(t[0]),
+                      S.encode_rows(self._names[group], t, m, wall))
             if group == "sensors" and self._si is not None:
                 idx, lsb, zero, si_zero = self._si
                 g = "sensors" + S.SI_SUFFIX
                 self._put(self._channels[g], float(t[0]),
-                          S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero))
+                          S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero, wall))
+            elif group == "plant":
+                cols = {n: m[:, i] for i, n in enumerate(self._names[group])}
+                for ti, data in self._scene.messages(t, cols):
+                    self._put(self._robot, ti, data)
             elif group == "telemetry" and self._fsm_index is not None:
                 self._state_events(t, m[:, self._fsm_index])
         if self._wire_buf:
             wt, wd, wk, wp = zip(*self._wire_buf)
             self._wire_buf = []
-            self._put(self._wire, wt[0], S.encode_wire(list(wt), list(wd), list(wk), list(wp)))
+            self._put(self._wire, wt[0], S.encode_wire(list(wt), list(wd), list(wk), list(wp),
+                                                       time.time_ns()))
 
     def _state_events(self, t: np.ndarray, codes: np.ndarray) -> None:
         """Live state changes, in arrival order (for viewers; the loop's record derives its own)."""
@@ -174,7 +197,7 @@ class McapRecorder:
         unit_map = {n: units.get(f"{group}.{n}", "") for n in names}
         self._channels[group] = self._channel(
             S.group_topic(group), f"bench.{group}", S.group_schema(group, names, units),
-            {"units": _json(unit_map)})
+            meta={"units": _json(unit_map)})
         self._names[group] = tuple(names)
         self._rows[group] = ([], [])
 
@@ -205,7 +228,9 @@ class McapRecorder:
                   "units": _json(units),
                   "choices": _json({k: {str(c): n for c, n in v.items()} for k, v in choices.items()}),
                   "scales": _json(_scale_table(scales)),
-                  "flush": _json({"bench_s": self.flush_bench_s, "wall_s": self.flush_wall_s})}
+                  "flush": _json({"bench_s": self.flush_bench_s, "wall_s": self.flush_wall_s}),
+                  # log_time is bench time; the wall clock at the start, to place it in the day
+                  "time": _json({"log_time": "bench_ns", "wall_start_ns": time.time_ns()})}
         self._guard(self.writer.add_metadata, LAYOUT, layout)
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
@@ -227,12 +252,15 @@ class McapRecorder:
         self._write_event(t_bench, kind, "loop", info)
 
     def _write_event(self, t_bench, kind, source, info) -> None:
-        self._put(self._events, t_bench, S.encode_event(t_bench, kind, source, dict(info)))
+        self._put(self._events, t_bench, S.encode_event(t_bench, kind, source, dict(info),
+                                                        time.time_ns()))
+        self._put(self._log, t_bench, FG.log_message(t_bench, kind, source, info))
 
     def end(self, result) -> None:
         self._write_batches()   # the last rows before run_end, as they came
         info = {"reason": result.reason, "lost": bool(result.lost), "bench_s": result.bench_s,
                 "frames": result.frames, "answers": result.answers.to_json()}
+        self._t_end = max(self._t_end, result.bench_s)
         self._write_event(result.bench_s, "run_end", "recorder", info)
         self.write_result({**info, "scalars": getattr(result.record, "scalars", {})})
         timing = getattr(result.record, "timing", None)
@@ -248,8 +276,9 @@ class McapRecorder:
         self._guard(self.writer.add_metadata, RESULT, {k: _text(v) for k, v in info.items()})
 
     def verdict(self, verdict: dict) -> None:
-        """Keep the verdict (call before close(); give the recorder close_on_end=False)."""
-        self._write_event(self.t_last, "verdict", "recorder", verdict)
+        """Keep the verdict (call before close(); give the recorder close_on_end=False). It is
+        the run's last event: at run_end's bench time (after the last row's)."""
+        self._write_event(max(self.t_last, self._t_end), "verdict", "recorder", verdict)
         self._guard(self.writer.add_metadata, VERDICT, {k: _text(v) for k, v in verdict.items()})
 
     def close(self) -> None:

@@ -12,6 +12,8 @@ the group's signals and units are also in its schema ("x-bench-signals"). The wi
 frame's bench time, direction (0 to_firmware, 1 from_firmware) and byte length as columns, its
 kind as a list of names, and the frames' bytes (protocols.frames.pack form) concatenated, in
 base64. Events stay one message each (a handful a run). JSON text is written by orjson.
+Every message's `wall_ns` is the wall clock (ns since the Unix epoch) when it was written: its
+MCAP log_time is bench time (bench.record.recorder).
 
 Archives written before batching (one message per row, values as JSON numbers; one per wire
 frame) read too: decode_rows / decode_wire take both.
@@ -48,6 +50,10 @@ def _dumps(obj) -> bytes:
     return json.dumps(obj, separators=(",", ":"), sort_keys=False).encode()
 
 
+WALL = {"type": "integer", "description": "the wall clock when written, ns since the Unix epoch "
+                                        "(the message's log_time is bench time)"}
+
+
 def _column(description: str) -> dict:
     return {"type": "string", "contentEncoding": "base64",
             "description": f"{description}; float64 little-endian, one per row"}
@@ -63,7 +69,8 @@ def group_schema(group: str, names, units: dict[str, str]) -> bytes:
                         "description": "the columns of values, in order"},
             "values": {"type": "string", "contentEncoding": "base64",
                        "description": "float64 little-endian: each signal's column of rows "
-                                      "values, one signal after another"}},
+                                      "values, one signal after another"},
+            "wall_ns": WALL},
         "required": ["rows", "t_bench", "signals", "values"], "additionalProperties": False,
         "x-bench-signals": [{"name": n, "unit": units.get(f"{group}.{n}", "")} for n in names]})
 
@@ -94,6 +101,7 @@ WIRE_SCHEMA = _dumps({
                    "description": "uint32 little-endian per frame: its byte count in payload"},
         "payload": {"type": "string", "contentEncoding": "base64",
                     "description": "the frames' protocols.frames.pack bytes, concatenated"},
+        "wall_ns": WALL,
     },
     "required": ["rows", "t_bench", "direction", "kind", "length", "payload"],
     "additionalProperties": False})
@@ -106,6 +114,7 @@ EVENT_SCHEMA = _dumps({
         "source": {"enum": ["loop", "recorder"],
                    "description": "loop: the loop's own event (in its record); recorder: added here"},
         "info": {"type": "object"},
+        "wall_ns": WALL,
     },
     "required": ["t_bench", "kind", "source", "info"], "additionalProperties": False})
 
@@ -121,11 +130,23 @@ def _unb64(text: str, dtype, n: int) -> np.ndarray:
     return a
 
 
-def encode_rows(names, t: np.ndarray, m: np.ndarray) -> bytes:
+def _wall(d: dict, wall_ns: int | None) -> dict:
+    if wall_ns is not None:
+        d["wall_ns"] = int(wall_ns)
+    return d
+
+
+def wall_ns(d: dict, log_time: int) -> int:
+    """A decoded message's wall clock: its wall_ns, or (archives before bench-time log_time)
+    its log_time."""
+    return int(d.get("wall_ns", log_time))
+
+
+def encode_rows(names, t: np.ndarray, m: np.ndarray, wall_ns: int | None = None) -> bytes:
     """One batch of a group: t (n,) and m (n, len(names)) float64."""
-    return orjson.dumps({"rows": len(t), "t_bench": _b64(np.ascontiguousarray(t, dtype=F64)),
-                         "signals": list(names),
-                         "values": _b64(np.ascontiguousarray(m.T, dtype=F64))})
+    return orjson.dumps(_wall({"rows": len(t), "t_bench": _b64(np.ascontiguousarray(t, dtype=F64)),
+                               "signals": list(names),
+                               "values": _b64(np.ascontiguousarray(m.T, dtype=F64))}, wall_ns))
 
 
 _NONFINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
@@ -147,17 +168,22 @@ def decode_rows(data: bytes, names) -> tuple[np.ndarray, np.ndarray]:
     return np.array([float(d["t_bench"])]), np.array([vals], dtype=np.float64)
 
 
-def encode_wire(t: list, direction: list, kind: list, payloads: list) -> bytes:
-    return orjson.dumps({
+def encode_wire(t: list, direction: list, kind: list, payloads: list,
+                wall_ns: int | None = None) -> bytes:
+    return orjson.dumps(_wall({
         "rows": len(t), "t_bench": _b64(np.asarray(t, dtype=F64)),
         "direction": _b64(np.asarray(direction, dtype=np.uint8)), "kind": kind,
         "length": _b64(np.fromiter(map(len, payloads), dtype=U32, count=len(payloads))),
-        "payload": base64.b64encode(b"".join(payloads)).decode("ascii")})
+        "payload": base64.b64encode(b"".join(payloads)).decode("ascii")}, wall_ns))
 
 
 def decode_wire(data: bytes) -> list[tuple[float, str, str, bytes]]:
     """[(t_bench, direction, kind, payload)] of a wire message (a batch, or one old frame)."""
-    d = orjson.loads(data)
+    return decode_wire_batch(orjson.loads(data))
+
+
+def decode_wire_batch(d: dict) -> list[tuple[float, str, str, bytes]]:
+    """decode_wire of the message's decoded JSON."""
     if "rows" not in d:
         return [(float(d["t_bench"]), d["direction"], d["kind"], base64.b64decode(d["payload"]))]
     n = int(d["rows"])
@@ -176,10 +202,10 @@ def decode_wire(data: bytes) -> list[tuple[float, str, str, bytes]]:
     return out
 
 
-def encode_event(t: float, kind: str, source: str, info: dict) -> bytes:
+def encode_event(t: float, kind: str, source: str, info: dict, wall_ns: int | None = None) -> bytes:
     from bench.files import to_json_value
-    return orjson.dumps({"t_bench": float(t), "kind": kind, "source": source,
-                         "info": to_json_value(info)})
+    return orjson.dumps(_wall({"t_bench": float(t), "kind": kind, "source": source,
+                               "info": to_json_value(info)}, wall_ns))
 
 
 def decode_event(data: bytes) -> dict:
