@@ -35,7 +35,7 @@ TOPICS = (ROBOT_TOPIC, LOG_TOPIC)
 FRAME_ID = "plane"
 SCHEMA_ENCODING = "protobuf"
 MESSAGE_ENCODING = "protobuf"
-SCENE_MAX_HZ = 100.0     # the robot drawn at every frame up to 100 Hz, every k-th above (a view)
+SCENE_MAX_HZ = 50.0      # the robot drawn at most 50 times a second of bench time (a view needs no more)
 PLANT_COLUMNS = ("gripperA_x", "gripperA_y", "elbow_x", "elbow_y", "ee_x", "ee_y")
 LINK_WIDTH, JOINT_SIZE, FINGER_WIDTH, LINE_WIDTH = 0.036, 0.06, 0.016, 0.012
 LEVELS = {"run_failed": Log.ERROR, "fault_start": Log.WARNING, "fault_end": Log.WARNING}
@@ -79,6 +79,8 @@ def _timestamp(t: float) -> Timestamp:
 
 
 def _varint(n: int) -> bytes:
+    if n < 0x80:
+        return bytes((n,))
     out = bytearray()
     while n > 0x7F:
         out.append((n & 0x7F) | 0x80)
@@ -90,6 +92,16 @@ def _varint(n: int) -> bytes:
 def _field(number: int, payload: bytes) -> bytes:
     """A length-delimited protobuf field (wire type 2): a sub-message."""
     return _varint(number << 3 | 2) + _varint(len(payload)) + payload
+
+
+_SECONDS = Timestamp.DESCRIPTOR.fields_by_name["seconds"].number << 3     # varints (wire type 0)
+_NANOS = Timestamp.DESCRIPTOR.fields_by_name["nanos"].number << 3
+
+
+def _timestamp_bytes(t: float) -> bytes:
+    """_timestamp(t).SerializeToString(), by hand: two varints, each left out when 0 (proto3)."""
+    s, n = divmod(bench_ns(t), 1_000_000_000)
+    return (_varint(_SECONDS) + _varint(s) if s else b"") + (_varint(_NANOS) + _varint(n) if n else b"")
 
 
 _ENTITIES = SceneUpdate.DESCRIPTOR.fields_by_name["entities"].number
@@ -199,9 +211,9 @@ class Scene:
         raw = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).reshape(len(idx), N_VALUES, 8)
         for j, at in enumerate(self._offsets.tolist()):
             buf[:, at:at + 8] = raw[:, j]
-        out = []
-        for ti, body in zip(t[idx].tolist(), buf):
-            entity = body.tobytes() + _field(_TIMESTAMP, _timestamp(ti).SerializeToString())
+        blob, size, out = buf.tobytes(), buf.shape[1], []
+        for i, ti in enumerate(t[idx].tolist()):
+            entity = blob[i * size:(i + 1) * size] + _field(_TIMESTAMP, _timestamp_bytes(ti))
             out.append((ti, self._static + _field(_ENTITIES, entity)))
         return out
 
