@@ -37,6 +37,7 @@ SCHEMA_ENCODING = "protobuf"
 MESSAGE_ENCODING = "protobuf"
 SCENE_MAX_HZ = 50.0      # the robot drawn at most 50 times a second of bench time (a view needs no more)
 PLANT_COLUMNS = ("gripperA_x", "gripperA_y", "elbow_x", "elbow_y", "ee_x", "ee_y")
+STATE_COLUMNS = ("gripperA_pos", "holding_a", "gripper_pos", "holding_b")    # the fingers' gap, colour
 LINK_WIDTH, JOINT_SIZE, FINGER_WIDTH, LINE_WIDTH = 0.036, 0.06, 0.016, 0.012
 LEVELS = {"run_failed": Log.ERROR, "fault_start": Log.WARNING, "fault_end": Log.WARNING}
 
@@ -73,9 +74,8 @@ def _xz(line: LinePrimitive, pts: np.ndarray) -> None:
 
 
 def _timestamp(t: float) -> Timestamp:
-    ts = Timestamp()
-    ts.FromNanoseconds(bench_ns(t))
-    return ts
+    s, n = divmod(bench_ns(t), 1_000_000_000)
+    return Timestamp(seconds=s, nanos=n)
 
 
 def _varint(n: int) -> bytes:
@@ -89,23 +89,13 @@ def _varint(n: int) -> bytes:
     return bytes(out)
 
 
-def _field(number: int, payload: bytes) -> bytes:
-    """A length-delimited protobuf field (wire type 2): a sub-message."""
-    return _varint(number << 3 | 2) + _varint(len(payload)) + payload
+def _field(tag: bytes, payload: bytes) -> bytes:
+    """A length-delimited protobuf field (wire type 2, tag given): a sub-message."""
+    return tag + _varint(len(payload)) + payload
 
 
-_SECONDS = Timestamp.DESCRIPTOR.fields_by_name["seconds"].number << 3     # varints (wire type 0)
-_NANOS = Timestamp.DESCRIPTOR.fields_by_name["nanos"].number << 3
-
-
-def _timestamp_bytes(t: float) -> bytes:
-    """_timestamp(t).SerializeToString(), by hand: two varints, each left out when 0 (proto3)."""
-    s, n = divmod(bench_ns(t), 1_000_000_000)
-    return (_varint(_SECONDS) + _varint(s) if s else b"") + (_varint(_NANOS) + _varint(n) if n else b"")
-
-
-_ENTITIES = SceneUpdate.DESCRIPTOR.fields_by_name["entities"].number
-_TIMESTAMP = SceneEntity.DESCRIPTOR.fields_by_name["timestamp"].number
+_ENTITIES = _varint(SceneUpdate.DESCRIPTOR.fields_by_name["entities"].number << 3 | 2)    # tags
+_TIMESTAMP = _varint(SceneEntity.DESCRIPTOR.fields_by_name["timestamp"].number << 3 | 2)
 
 
 def robot_entity(pts: np.ndarray, joints: np.ndarray, fingers_a: np.ndarray, fingers_b: np.ndarray,
@@ -206,14 +196,14 @@ class Scene:
         idx = self.pick(t)
         if not len(idx) or not all(k in cols for k in PLANT_COLUMNS):
             return []
-        v = self.values({k: c[idx] for k, c in cols.items()})
+        v = self.values({k: cols[k][idx] for k in (*PLANT_COLUMNS, *STATE_COLUMNS) if k in cols})
         buf = np.repeat(self._template[None, :], len(idx), axis=0)
         raw = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).reshape(len(idx), N_VALUES, 8)
         for j, at in enumerate(self._offsets.tolist()):
             buf[:, at:at + 8] = raw[:, j]
         blob, size, out = buf.tobytes(), buf.shape[1], []
         for i, ti in enumerate(t[idx].tolist()):
-            entity = blob[i * size:(i + 1) * size] + _field(_TIMESTAMP, _timestamp_bytes(ti))
+            entity = blob[i * size:(i + 1) * size] + _field(_TIMESTAMP, _timestamp(ti).SerializeToString())
             out.append((ti, self._static + _field(_ENTITIES, entity)))
         return out
 
