@@ -411,8 +411,9 @@ LOOP = register_section(LoopSection("loop", "how the bench drives the firmware (
     Key("handshake_timeout", "number", 3.0, unit="s", low=0.0, low_open=True, high=60.0,
         doc="wall time to wait for the HELLO of a firmware the bench did not start"),
     Key("stall_limit", "number", 60.0, unit="s", low=0.0, low_open=True, high=3600.0,
-        doc="lockstep, a firmware whose liveness the bench knows (sil, process, zenoh): wall "
-            "time an alive firmware may take over one answer before the run ends as stalled"),
+        doc="lockstep, a firmware whose liveness the bench knows (sil, process, zenoh, qemu, "
+            "exec): wall time an alive firmware may take over one answer before the run ends as "
+            "stalled"),
     Key("startup_timeout", "number", 60.0, unit="s", low=0.0, low_open=True, high=3600.0,
         doc="wall time a firmware program the bench started may take to say HELLO while alive"),
     Key("lost_after", "integer", 3, low=1, high=1000,
