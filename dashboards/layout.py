@@ -147,3 +147,55 @@ def blueprint(parameters: Mapping[str, float] | None = None):
                    name="Raw sensors")
     return rrb.Blueprint(rrb.Horizontal(left, middle, right, raw, column_shares=[4, 3, 3, 3]),
                          collapse_panels=True)
+
+
+# -- a scenario's limits on the plots they judge -------------------------------------------------
+@dataclass(frozen=True)
+class LimitLine:
+    """One limit of one measurement as a level on a plot, from t0 to t1 (bench s)."""
+
+    path: str             # entity path under the plot that shows the measurement's channel
+    t0: float
+    t1: float
+    value: float          # in the plot's unit (the series' scale)
+    label: str
+
+
+LEVEL_METRICS = ("max", "min", "final", "mean", "max_abs", "settled_error", "rms_diff")
+
+
+def limit_lines(measurements, duration: float) -> list[LimitLine]:
+    """The limits a person can read as levels on the dashboard's plots: a max/min/final/mean
+    limit on its channel; ±high for max_abs; target ± high for settled_error (from its t0); ±high
+    on the estimate − truth plot for an estimate's rms_diff. Others (times, overshoot,
+    oscillation, counts) are not levels of a plotted value and stay in the Verdict panel."""
+    from bench.verdict.measurements import UNIT_FACTORS
+    factor = {display: f for (_, display), f in UNIT_FACTORS.items()}
+    plotted = {f"{s.group}.{s.signal}": s for s in SERIES if s.group not in ("derived", "error")}
+    errors = {f"telemetry.est_{s.signal},plant.{s.signal}": s for s in SERIES if s.group == "error"}
+    out: list[LimitLine] = []
+    for m in measurements:
+        if m.metric not in LEVEL_METRICS or m.equals is not None:
+            continue
+        s = errors.get(m.ref) if m.metric == "rms_diff" else plotted.get(m.ref)
+        if s is None:
+            continue
+        to_plot = s.scale / factor.get(m.unit, 1.0)     # measurement unit -> SI -> plot unit
+        args = list(m.args)
+        if m.metric == "settled_error":
+            target, t0, t1 = args[0], (args[1] if len(args) > 1 else 0.0), duration
+            levels = [] if m.high is None else [("low", target * s.scale - m.high * to_plot),
+                                                ("high", target * s.scale + m.high * to_plot)]
+        else:
+            t0 = args[0] if len(args) > 0 else 0.0
+            t1 = args[1] if len(args) > 1 else duration
+            if m.metric in ("max_abs", "rms_diff"):
+                levels = [] if m.high is None else [("low", -m.high * to_plot),
+                                                    ("high", m.high * to_plot)]
+            else:
+                levels = [(k, v * to_plot) for k, v in (("low", m.low), ("high", m.high))
+                          if v is not None]
+        origin = s.path.rsplit("/", 1)[0]
+        out += [LimitLine(f"{origin}/limits/{m.name}_{k}", float(t0), float(t1), float(v),
+                          f"{m.name} limit") for k, v in levels]
+    return out

@@ -65,7 +65,7 @@ class RerunListener:
                  web_port: int | None = None, parameters: Mapping | None = None, scales=None,
                  title: str | None = None, batch_s: float = BATCH_S,
                  batch_wall_s: float = BATCH_WALL_S, close_on_end: bool = False,
-                 viewer_log: Path | None = None, optimize: bool = True):
+                 viewer_log: Path | None = None, optimize: bool = True, limits=()):
         import rerun as rr
         self._rr = rr
         if spawn and serve:
@@ -75,6 +75,7 @@ class RerunListener:
         self.batch_s, self.batch_wall_s = batch_s, batch_wall_s
         self.close_on_end = close_on_end
         self.optimize = optimize
+        self.limits = tuple(limits)     # layout.LimitLine: the scenario's limits, as levels
         self.viewer: V.ViewerProcess | None = None
         self.path: Path | None = None
         self._blueprint = L.blueprint(self.params)
@@ -126,6 +127,10 @@ class RerunListener:
         for s in L.SERIES:
             self.rec.log(s.path, rr.SeriesLines(names=[s.label], colors=[s.colour], widths=[1.5]),
                          static=True)
+        for line in self.limits:
+            self.rec.log(line.path, rr.SeriesLines(names=[line.label], colors=[L.LIMIT],
+                                                   widths=[1.0]), static=True)
+            self._send(line.path, np.array([line.t0, line.t1]), np.array([line.value] * 2))
         self.rec.log(L.VERDICT, rr.TextDocument("*The run is in progress: the verdict comes at its end.*",
                                                 media_type=rr.MediaType.MARKDOWN), static=True)
 

@@ -9,13 +9,19 @@ from pathlib import Path
 from dashboards.listener import RRD_FILE, RerunListener
 
 
-def run_parameters(run_dir: Path) -> dict:
-    """The run's plant parameters from its resolved scenario.toml ({} if it has none)."""
+def _scenario(run_dir: Path):
+    """The run's resolved scenario.toml, or None if it has none."""
     path = Path(run_dir) / "scenario.toml"
     if not path.is_file():
-        return {}
+        return None
     from bench.scenario import load
-    return load(path).plant_parameters
+    return load(path)
+
+
+def run_parameters(run_dir: Path) -> dict:
+    """The run's plant parameters from its resolved scenario.toml ({} if it has none)."""
+    scn = _scenario(run_dir)
+    return scn.plant_parameters if scn is not None else {}
 
 
 def log_run(run_dir, out=None, *, allow_partial: bool = False, **listener_options) -> Path:
@@ -33,7 +39,11 @@ def log_run(run_dir, out=None, *, allow_partial: bool = False, **listener_option
     verdict_path = run_dir / "verdict.json"
     verdict = json.loads(verdict_path.read_text()) if verdict_path.is_file() else None
     title = f"{verdict['scenario']} @ {verdict['firmware']}" if verdict else run_dir.name
-    lst = RerunListener(out, parameters=run_parameters(run_dir), title=title, **listener_options)
+    from dashboards.layout import limit_lines
+    scn = _scenario(run_dir)
+    lst = RerunListener(out, parameters=scn.plant_parameters if scn else {}, title=title,
+                        limits=limit_lines(scn.measurements, scn.duration) if scn else (),
+                        **listener_options)
     groups = {g: rec.group_names(g) for g in rec.groups()}
     lst.start(groups, dict(rec.units), {"telemetry.fsm_state": rec.choices("telemetry.fsm_state")})
     lst.log_blocks({g: rec.group(g) for g in groups})

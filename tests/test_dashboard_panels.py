@@ -72,3 +72,30 @@ def test_the_plants_events_are_in_the_events_panel_at_their_time(damper_rrd):
 def test_plant_event_lines_are_parsed_by_their_time():
     assert plant_events(["t=2.343250 s: catch: the jaw closes", "no time here",
                          "t=x s: bad"]) == [(2.34325, "catch: the jaw closes")]
+
+
+def test_a_scenarios_limits_are_drawn_on_the_plots_they_judge(tmp_path):
+    """position-step-10's steady-state error (≤ 0.2° about the 10° set-point, from 2 s) is a band
+    on the θ2 plot; the damper's force limit a pair of levels on the forces plot; free-release's
+    estimate rms a band on the estimate − truth plot. Times and percentages are not levels."""
+    from bench.scenario.builtin import load_scenario
+    from dashboards.layout import limit_lines
+    step = {ln.path: ln for ln in limit_lines(load_scenario("position-step-10").measurements, 3.0)}
+    lo, hi = (step[f"angles/theta2/limits/steady_state_error_{k}"] for k in ("low", "high"))
+    assert (lo.value, hi.value) == pytest.approx((9.8, 10.2), abs=1e-9)
+    assert (hi.t0, hi.t1) == (2.0, 3.0)
+    assert not any("time_constant" in p or "overshoot" in p for p in step)
+    damper = {ln.path: ln.value for ln in limit_lines(load_scenario("damper").measurements, 4.0)}
+    assert damper == {"forces/limits/peak_orthogonal_force_low": -180.0,
+                      "forces/limits/peak_orthogonal_force_high": 180.0}
+    free = {ln.path: ln for ln in limit_lines(load_scenario("free-release").measurements, 5.0)}
+    band = free["estimate_error/limits/theta1_estimate_rms_high"]
+    assert band.value == pytest.approx(0.5) and band.t0 == 0.5
+    # and in a run's .rrd (bench view's, from the run folder) as two-point series
+    from bench.loop.runner import run_scenario
+    run = tmp_path / "run"
+    run_scenario(load_scenario("position-step-10", ["scenario.duration=3.0"]), "sil", run)
+    series = read_series(dashboards.log_run(run, tmp_path / "v.rrd"))
+    t, v = series["angles/theta2/limits/steady_state_error_high"]
+    np.testing.assert_allclose(t, [2.0, 3.0])
+    np.testing.assert_allclose([x[0] for x in v], [10.2, 10.2])

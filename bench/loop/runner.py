@@ -209,9 +209,12 @@ def _sinks(scn, rung, cfg, out_dir, plant, suite, record, dashboard) -> list:
                                   close_on_end=False))
     if dashboard:
         from dashboards import RerunListener
+        from dashboards.layout import limit_lines
         try:
             sinks.append(RerunListener(out_dir, parameters=plant.parameters, scales=suite.scales,
-                                       title=f"{scn.name} @ {rung}", **dashboard))
+                                       title=f"{scn.name} @ {rung}",
+                                       limits=limit_lines(scn.measurements, scn.duration),
+                                       **dashboard))
         except BaseException:
             for sink in sinks:
                 _close_quietly(sink)
