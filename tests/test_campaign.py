@@ -206,3 +206,18 @@ def test_verdict_json_carries_each_margin(tmp_path):
                 None if m.low is None else j["value"] - m.low,
                 None if m.high is None else m.high - j["value"]) if x is not None))
     assert got["steady_state_error"]["margin"] < 0 and got["answers_missing"]["margin"] == 0.0
+
+
+def test_a_sample_without_its_wire_frames_measures_the_same(tmp_path):
+    """A campaign sample keeps no wire frames (keep_frames=False: no digest either); every
+    measurement and margin is the one a recorded run of the same point gives."""
+    from bench.loop.runner import run_scenario
+    scn = load_scenario("damper")
+    lean = run_scenario(scn, "sil", tmp_path / "lean", record=False,
+                        loop_options={"keep_frames": False})
+    full = run_scenario(scn, "sil", tmp_path / "full")
+    assert lean.extra["record_sha256"] is None and full.extra["record_sha256"]
+    assert lean.passed and full.passed
+    assert [(m.measurement.name, m.value, m.margin) for m in lean.measurements] == \
+        [(m.measurement.name, m.value, m.margin) for m in full.measurements]
+    assert lean.answers == full.answers

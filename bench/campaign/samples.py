@@ -135,7 +135,9 @@ class SampleRunner:
                                                  f"in {MAX_DRAWS} draws", rerun, MAX_DRAWS)
         folder = Path(out_dir) if out_dir is not None else self.scratch / sample_dir_name(index)
         try:
-            verdict = run_scenario(self.scenario_at(values), self.spec.rung, folder, record=record)
+            # a sample without its archive keeps no wire frames (nor their digest): rows suffice
+            verdict = run_scenario(self.scenario_at(values), self.spec.rung, folder, record=record,
+                                   loop_options=None if record else {"keep_frames": False})
         except BenchError as exc:   # the plant refused the point, the firmware could not start...
             return self.row(index, values, None, f"{BENCH_ERROR}{exc}", rerun, draw)
         finally:

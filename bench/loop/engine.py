@@ -58,7 +58,7 @@ class Loop:
         self.clock = clock or BenchClock()
         # the in-memory record is the first listener: every row, frame and event reaches it
         # (and the recorder, dashboard, publisher after it) the same way
-        self._record = RecordListener()
+        self._record = RecordListener(frames=config.keep_frames)
         self.listeners = [self._record, *(listeners or [])]
         self._calls: dict[str, list] = {}
         self._abort: Optional[str] = None

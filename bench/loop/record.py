@@ -152,8 +152,9 @@ class RecordListener:
 
     name = "record"
 
-    def __init__(self):
+    def __init__(self, frames: bool = True):
         self.record = RunRecord()
+        self.keeps_frames = frames     # False: no wire frames, no digest (a campaign's sample)
         self._telemetry: dict[float, object] = {}
         self._frames: list[tuple] = []
         self._events: list[dict] = []
@@ -175,6 +176,8 @@ class RecordListener:
             self.record.add(group, t_bench, row)
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
+        if not self.keeps_frames:
+            return
         d = DIRECTIONS[direction]
         self._frames.append((frame_key(t_bench, d, kind, len(self._frames)), t_bench, direction,
                              payload))

@@ -241,6 +241,7 @@ def _judge(scn, rung, result, plant_events, cfg, wall0) -> Verdict:
     return Verdict(scn.name, rung, scn.seed, measured, reason=reason, run_failed=result.lost,
                    bench_s=result.bench_s, wall_s=time.monotonic() - wall0,
                    answers=result.answers.to_json(),
-                   extra={"record_sha256": result.record.digest(), "plant_events": plant_events,
+                   extra={"record_sha256": result.record.digest() if cfg.keep_frames else None,
+                          "plant_events": plant_events,
                           "mode": "realtime" if cfg.realtime else "lockstep",
                           "frames": result.frames})

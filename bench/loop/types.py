@@ -39,6 +39,9 @@ class LoopConfig:
     allow_unsent_seq: bool = False
     allow_unexpected_control: bool = False
     initial_actuators: dict = field(default_factory=lambda: dict(SAFE_ACTUATORS))
+    # the wire's frames in the in-memory record (and so its digest); listeners get them anyway.
+    # A campaign sample without an archive judges rows and counts only: it keeps none.
+    keep_frames: bool = True
 
     def patience(self) -> Patience:
         return Patience(self.answer_timeout, self.handshake_timeout, self.stall_limit,
