@@ -81,10 +81,9 @@ def test_a_killed_bench_takes_the_program_and_its_children_with_it(tmp_path):
                  "--set", "scenario.duration=600", "--set", "loop.answer_timeout=30",
                  "--out", str(tmp_path / "run"), stdout=subprocess.DEVNULL, stderr=err)
     try:
-        wait_for_descendant(proc, "brachiator_fw")
-        wait_for_descendant(proc, "sleep 313")
+        for needle in ("brachiator_fw", "sleep 313", "bench.lifeline --watch"):
+            wait_for_descendant(proc, needle)        # the watcher too (it starts after the program)
         kids = descendants(proc.pid)
-        assert any("bench.lifeline --watch" in cmd for _, cmd in kids.values())
         sigkill_and_reap(proc)
         left = left_behind(kids)
         assert not left, f"still running after the bench was killed: {left}"
