@@ -20,6 +20,8 @@ import pytest
 import xmlschema
 import yaml
 
+from bench.scenario.builtin import builtin_scenarios
+
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "examples" / "firmware-repo"
 SCHEMA = xmlschema.XMLSchema(str(Path(__file__).with_name("junit_10.xsd")))
@@ -85,6 +87,9 @@ def test_the_ci_steps_pass_the_firmware_and_fail_its_broken_build(tmp_path):
     broken = _suites(work / "junit-broken.xml")
     assert all(int(s.get("failures")) > 0 and s.get("errors") == "0" for s in broken)
     # each run was the team's program (its stderr kept in the run folder), not the reference's
+    broken_scenarios = job["variables"]["BROKEN_SCENARIOS"].split()
+    assert [s.get("name").split("@")[0] for s in broken] == broken_scenarios
+    assert set(scenarios) >= set(builtin_scenarios())      # the whole built-in suite passes
     stderrs = sorted((work / "runs").rglob("firmware.stderr"))
-    assert len(stderrs) == 2 * len(scenarios)
+    assert len(stderrs) == len(scenarios) + len(broken_scenarios)
     assert all(p.read_text().startswith("my_fw: ready on /dev/pts/") for p in stderrs)

@@ -8,7 +8,9 @@ permissions:
 env:
   # Where the bench comes from: a git URL (pin a tag or a commit), a path or a wheel.
   BENCH_SPEC: git+https://github.com/your-org/brachiator-bench@main
-  SCENARIOS: position-step-10 dither-2.5
+  # every built-in scenario; the broken build must fail those its PID acts on
+  SCENARIOS: damper position-step-10 position-step-20 position-step-40 dither-2 dither-2.5 dither-3 free-release
+  BROKEN_SCENARIOS: position-step-10 dither-2.5
 jobs:
   hil:
     runs-on: ubuntu-latest   # gcc, make and git are there; cmake comes with the bench's build
@@ -22,7 +24,7 @@ jobs:
       - run: .venv/bin/bench run-suite $SCENARIOS --firmware "exec:./build/my_fw --port {port} {set}" --out runs/hil --junit junit.xml
       # The suite must fail a known-broken build (a negated gain): exit 1, failures in its JUnit.
       - run: make broken BENCH=.venv/bin/bench
-      - run: rc=0; .venv/bin/bench run-suite $SCENARIOS --firmware "exec:./build/my_fw-broken --port {port} {set}" --out runs/broken --junit junit-broken.xml || rc=$?; test "$rc" -eq 1
+      - run: rc=0; .venv/bin/bench run-suite $BROKEN_SCENARIOS --firmware "exec:./build/my_fw-broken --port {port} {set}" --out runs/broken --junit junit-broken.xml || rc=$?; test "$rc" -eq 1
       - uses: mikepenz/action-junit-report@v5
         if: always()
         with: {report_paths: junit.xml}
