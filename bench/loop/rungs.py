@@ -76,33 +76,47 @@ def _spawn(cmd: list[str], err: Path, env=None) -> subprocess.Popen:
                               stderr=fh, env=env)
 
 
-def _reap(proc: subprocess.Popen | None) -> None:
+def _reap(proc: subprocess.Popen | None, group: bool = False) -> None:
+    """A program that did not make it into a link, ended (with its process group)."""
     if proc is not None and proc.poll() is None:
-        proc.kill()
+        if group:
+            import signal
+            from bench.lifeline import signal_group
+            signal_group(proc, signal.SIGKILL)
+        else:
+            proc.kill()
         proc.wait(5)
 
 
-def _open_process(arg, config, workdir, faults) -> FirmwareLink:
-    from bench.firmware import firmware_paths
+def _over_pty(rung: str, spawn: Callable, faults, *, group: bool = False) -> FirmwareLink:
+    """The link to a program the bench starts on a pty it makes (`process`, `exec`):
+    `spawn(port)` starts it on the pty's firmware end and returns (Popen, its stderr path). The
+    link owns the pty from then on; nothing is left running or open if any step fails."""
     from bench.transports import open_transport
     from bench.transports.pty import LinkedPty
 
-    program = firmware_paths()["brachiator_fw"]
     pty = LinkedPty(relay=PTY_RELAY)
     proc = t = None
-    try:   # nothing is left running or open if any step fails
-        err = Path(workdir) / "firmware.stderr"
-        proc = _spawn([str(program), "--port", pty.a_path, *_set_args(config)], err)
+    try:
+        proc, err = spawn(pty.a_path)
         t = open_transport("serial", role="bench", port=pty.b_path)
-        link = TransportLink("process", _wrap_faults(t, faults), proc, err)
+        link = TransportLink(rung, _wrap_faults(t, faults), proc, err, group=group)
     except BaseException:
-        _reap(proc)
+        _reap(proc, group)
         if t is not None:
             t.close()
         pty.close()
         raise
     _close_also(link, pty)
     return link
+
+
+def _open_process(arg, config, workdir, faults) -> FirmwareLink:
+    from bench.firmware import firmware_paths
+    program = firmware_paths()["brachiator_fw"]
+    err = Path(workdir) / "firmware.stderr"
+    return _over_pty("process", lambda port: (
+        _spawn([str(program), "--port", port, *_set_args(config)], err), err), faults)
 
 
 def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
@@ -169,35 +183,18 @@ def check_exec(arg: str) -> None:
 
 def _open_exec(arg, config, workdir, faults) -> FirmwareLink:
     from bench.lifeline import spawn_watched
-    from bench.transports import open_transport
-    from bench.transports.pty import LinkedPty
-
     check_exec(arg)
-    pty = LinkedPty(relay=PTY_RELAY)
-    proc = t = None
-    try:
-        out, err = Path(workdir) / "firmware.stdout", Path(workdir) / "firmware.stderr"
+    out, err = Path(workdir) / "firmware.stdout", Path(workdir) / "firmware.stderr"
+
+    def spawn(port):
         with open(out, "wb") as fo, open(err, "wb") as fe:
             try:
-                proc = spawn_watched(exec_command(arg, pty.a_path, config),
-                                     stdin=subprocess.DEVNULL, stdout=fo, stderr=fe)
+                return spawn_watched(exec_command(arg, port, config), stdin=subprocess.DEVNULL,
+                                     stdout=fo, stderr=fe), err
             except OSError as exc:
                 raise RungError(f"--firmware exec:{arg}: cannot start it: "
                                 f"{exc.strerror or exc}") from None
-        t = open_transport("serial", role="bench", port=pty.b_path)
-        link = TransportLink("exec", _wrap_faults(t, faults), proc, err, group=True)
-    except BaseException:
-        if proc is not None and proc.poll() is None:
-            from bench.lifeline import signal_group
-            import signal
-            signal_group(proc, signal.SIGKILL)
-            proc.wait(5)
-        if t is not None:
-            t.close()
-        pty.close()
-        raise
-    _close_also(link, pty)
-    return link
+    return _over_pty("exec", spawn, faults, group=True)
 
 
 def _open_serial(arg, config, workdir, faults) -> FirmwareLink:
