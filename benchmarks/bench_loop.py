@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 from bench.loop.engine import Loop, LoopConfig  # noqa: E402
 from bench.loop.plant_side import PlantSide  # noqa: E402
 from bench.loop.rungs import open_rung  # noqa: E402
-from bench.loop.runner import firmware_config  # noqa: E402
+from bench.firmware.settings import firmware_config  # noqa: E402
 from bench.plant import Plant, default_fmu_path  # noqa: E402
 from bench.scenario.builtin import load_scenario  # noqa: E402
 from protocols import codec, frames, serial_framing  # noqa: E402

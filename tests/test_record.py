@@ -202,7 +202,7 @@ def test_recorded_damper_run_opens_with_the_mcap_reader(tmp_path, fmu3_path):
     from bench.loop.engine import Loop, LoopConfig
     from bench.loop.plant_side import PlantSide
     from bench.loop.rungs import open_rung
-    from bench.loop.runner import firmware_config
+    from bench.firmware.settings import firmware_config
     from bench.plant import Plant
     from bench.record import McapRecorder
     from bench.scenario.builtin import load_scenario

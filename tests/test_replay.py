@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from bench import cli
-from bench.loop.runner import firmware_config, run_scenario
+from bench.firmware.settings import firmware_config
+from bench.loop.runner import run_scenario
 from bench.record import open_archive
 from bench.scenario.builtin import load_scenario
 from bench.scenario import load

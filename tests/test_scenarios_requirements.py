@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.loop.runner import firmware_config
+from bench.firmware.settings import firmware_config
 from bench.scenario import ScenarioError, load
 from bench.scenario.builtin import load_scenario
 

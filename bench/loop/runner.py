@@ -25,7 +25,7 @@ from bench.loop.schema import ARCHIVE_FILE, RUN_FILES, SCENARIO_FILE  # noqa: F4
 from bench.loop.rungs import open_rung, parse_rung
 from bench.record.recorder import McapRecorder   # (imported with the runner: a run's wall_s is its work)
 from bench.verdict import Verdict, evaluate
-from bench.firmware.settings import FIRMWARE_MODES, firmware_config, preactuation_lead  # noqa: F401
+from bench.firmware.settings import firmware_config
 
 
 

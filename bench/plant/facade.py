@@ -20,12 +20,7 @@ from bench.plant.errors import (FmuNotFoundError, FmuStatusError, Initialization
                                 PlantError)
 from bench.plant.lifecycle import Lifecycle, Phase
 from bench.plant.locate import BUILD_HINT
-from bench.plant.variables import Variable, lookup, variables_of
-
-
-def _file_key(fmu: Path) -> tuple[str, int, int]:
-    st = fmu.stat()
-    return str(fmu.resolve()), st.st_mtime_ns, st.st_size
+from bench.plant.variables import Variable, file_version, lookup, variables_of
 
 
 @lru_cache(maxsize=8)
@@ -72,7 +67,7 @@ class Plant:
         self.path = fmu
         self.step_size = float(step)
         self.start_time = float(start_time)
-        key = _file_key(fmu) if fmu.is_file() else None
+        key = file_version(fmu) if fmu.is_file() else None
         self.model_description = (_model_description(key) if key else
                                   read_model_description(str(fmu)))
         if self.model_description.coSimulation is None:

@@ -116,11 +116,11 @@ def variables_of(model_description) -> dict[str, Variable]:
 
 def read_variables(fmu: str | Path) -> dict[str, Variable]:
     """The variables of an FMU file or extracted directory, without instantiating it."""
-    return dict(_cached(*_file_version(fmu)))
+    return dict(_cached(*file_version(fmu)))
 
 
 @lru_cache(maxsize=8)
-def _cached(path: str, _mtime: int) -> Mapping[str, Variable]:
+def _cached(path: str, _mtime: int, _size: int) -> Mapping[str, Variable]:
     from fmpy import read_model_description
 
     return variables_of(read_model_description(path))
@@ -133,21 +133,24 @@ def plant_variables(fmi: int = 3, path: str | Path | None = None) -> dict[str, V
 
 def parameter_defaults(fmi: int = 3, path: str | Path | None = None) -> dict[str, float | bool]:
     """Every parameter's default (its start value), floats and bools (a new dict each call)."""
-    return dict(_parameter_defaults(*_file_version(default_fmu_path(fmi, path))))
+    return dict(_parameter_defaults(*file_version(default_fmu_path(fmi, path))))
 
 
 def parameter_names(fmi: int = 3, path: str | Path | None = None) -> frozenset[str]:
-    return frozenset(_parameter_defaults(*_file_version(default_fmu_path(fmi, path))))
+    return frozenset(_parameter_defaults(*file_version(default_fmu_path(fmi, path))))
 
 
-def _file_version(fmu: str | Path) -> tuple[str, int]:
-    return str(Path(fmu).resolve()), Path(fmu).stat().st_mtime_ns
+def file_version(fmu: str | Path) -> tuple[str, int, int]:
+    """(resolved path, mtime ns, size) of an FMU file or folder: the key of what is cached about
+    one version of it (variables, defaults, its model description and extraction)."""
+    st = Path(fmu).stat()
+    return str(Path(fmu).resolve()), st.st_mtime_ns, st.st_size
 
 
 @lru_cache(maxsize=8)
-def _parameter_defaults(path: str, mtime: int) -> Mapping[str, float | bool]:
+def _parameter_defaults(path: str, mtime: int, size: int) -> Mapping[str, float | bool]:
     """Converted once per FMU version: a scenario's resolution asks for them a dozen times."""
-    return MappingProxyType({n: v.default() for n, v in _cached(path, mtime).items()
+    return MappingProxyType({n: v.default() for n, v in _cached(path, mtime, size).items()
                              if v.causality in ("parameter", "structuralParameter")})
 
 
