@@ -46,46 +46,39 @@ def firmware_config(firmware: dict, plant: dict | None = None, frame_rate: float
 
 
 
-def _origin(firmware: dict, field: str) -> str:
-    """The scenario key a core field came from."""
-    if field.startswith(PID_PREFIX) and field[len(PID_PREFIX):] in (firmware.get("gains") or {}):
-        return f"firmware.gains.{field[len(PID_PREFIX):]}"
-    return f"firmware.config.{field}"
-
-
-def _given(firmware: dict) -> list[str]:
-    return [PID_PREFIX + k for k in (firmware.get("gains") or {})] + \
-        list(firmware.get("config") or {})
+def _given(firmware: dict) -> dict[str, str]:
+    """Core field -> the scenario key that set it (`config` over `gains`, as firmware_config)."""
+    out = {PID_PREFIX + k: f"firmware.gains.{k}" for k in (firmware.get("gains") or {})}
+    out.update({k: f"firmware.config.{k}" for k in (firmware.get("config") or {})})
+    return out
 
 
 def setting_error(firmware: dict, lib=None) -> tuple[str, str] | None:
     """(key, why) for the first setting the core does not have or would never read."""
     from bench.firmware.core import Config, load_library
     lib = lib or load_library()
-    fields = firmware_config(firmware)
+    given = _given(firmware)
     config = Config(lib)
-    for name, value in fields.items():
+    for name, value in firmware_config(firmware).items():
         try:
             config[name] = value
         except UserInputError as exc:
-            key = _origin(firmware, name) if name in _given(firmware) else f"firmware.{name}"
-            return key, str(exc)
+            return given.get(name, f"firmware.{name}"), str(exc)
     if (bad := lib.bra_config_check(config.buf)):      # the core's cross-field rules
         name = list(config.fields)[bad - 1]
-        key = _origin(firmware, name) if name in _given(firmware) else f"firmware.{name}"
-        return key, (f"{config[name]!r} is refused by the core's configuration check "
+        return given.get(name, f"firmware.{name}"), (f"{config[name]!r} is refused by the core's configuration check "
                      f"(bra_config_check; docs/firmware.md gives each field's range)")
     mode, law = config["mode"], config["ctrl_mode"]
     lqr = mode == BRACHIATE and law == 1
-    for name in _given(firmware):
+    for name, key in given.items():
         if lqr and name.startswith(PID_PREFIX):
-            return _origin(firmware, name), (
+            return key, (
                 "the PID's setting is never read by brachiation under ctrl_mode 1 (the "
                 "time-varying LQR); set firmware.config.ctrl_mode = 0 for the thesis's PID law")
         if not lqr and name.startswith(LQR_PREFIX):
             why = "ctrl_mode 0 (the thesis's PID law)" if mode == BRACHIATE else \
                 f"{firmware.get('mode', 'this')} mode"
-            return _origin(firmware, name), (
+            return key, (
                 f"the LQR's setting is never read under {why}; it acts only in brachiate mode "
                 f"with ctrl_mode = 1")
     return None
