@@ -70,8 +70,17 @@ void dyn_to_physical(const PlantState *s, const double r[2], double out[2], bool
 
 
 void dyn_begin(Plant *m) {
+    const PlantParams *p = &m->v.p;
+    PlantCall *c = &m->call;
+    double u = m->v.u.motor_duty;
+    u = u > 1.0 ? 1.0 : (u < -1.0 ? -1.0 : u);
+    c->drive_v = u * p->V_supply;
+    c->emf_k = p->k_m * p->N_gear;
+    c->torque_k = p->eta_gear * p->N_gear * p->k_m;
+    c->ic2 = p->I_cont * p->I_cont;
     m->trig.valid = false;
     m->hang.valid = false;
+    m->fixed.valid = false;
 }
 
 /* sin and cos of base + d from the base's (s0, c0), |d| <= TRIG_REACH: angle addition with the
@@ -186,14 +195,13 @@ static double friction(double Fc, double fv, double w_th, double w) {
  * w2 is the physical elbow rate; tau the physical elbow torque. */
 static void motor(const Plant *m, double w2, double i_limit, double *I, double *tau, double *P) {
     const PlantParams *p = &m->v.p;
+    const PlantCall *c = &m->call;  /* the duty clamped to [-1, 1] (dyn_begin) */
     if (!m->v.u.motor_enable) { *I = *tau = *P = 0.0; return; }
-    double u = m->v.u.motor_duty;
-    u = u > 1.0 ? 1.0 : (u < -1.0 ? -1.0 : u);
-    const double emf = p->k_m * p->N_gear * w2;            /* back-EMF at the motor, V */
-    double i = (u * p->V_supply - emf) / p->R_m;
+    const double emf = c->emf_k * w2;                       /* back-EMF at the motor, V */
+    double i = (c->drive_v - emf) / p->R_m;
     i = i > i_limit ? i_limit : (i < -i_limit ? -i_limit : i);
     *I = i;
-    *tau = p->eta_gear * p->N_gear * p->k_m * i;            /* = eta (sigma u - psi w) unlimited */
+    *tau = c->torque_k * i;                                 /* = eta (sigma u - psi w) unlimited */
     *P = (p->R_m * i + emf) * i;                            /* terminal voltage x current */
 }
 
@@ -331,7 +339,7 @@ bool dyn_hang_substep(Plant *m, const PlantEval *e0, double h, double q[DYN_NQ],
     const PlantState *s = &m->s;
     const PlantHang *hc = hang_constants(m);
     const bool free1 = free1_of(s->stuck), free2 = free2_of(p, s->stuck);
-    const double il = s->i_limit, ic2 = p->I_cont * p->I_cont;
+    const double il = s->i_limit, ic2 = m->call.ic2;
     /* y = (theta1', theta2', omega1', omega2', E_elec, i2t); a stuck joint's angle stays */
     const double y0[6] = {q[DYN_QT1], q[DYN_QT2], v[DYN_QT1], v[DYN_QT2], *E_elec, *i2t};
     double sc0[4];
@@ -421,6 +429,28 @@ static bool slide_solve(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK],
     return false;
 }
 
+/* Is m->fixed the evaluation of this caught state (the same bits of q, v and i_limit, the same
+ * locks and root)? */
+static bool fixed_is(const Plant *m, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
+                     const double v[DYN_NQ], double i_limit) {
+    const PlantFixed *f = &m->fixed;
+    return f->valid && f->root == m->s.root && memcmp(f->q, q, sizeof f->q) == 0 &&
+           memcmp(f->v, v, sizeof f->v) == 0 && memcmp(&f->i_limit, &i_limit, sizeof i_limit) == 0 &&
+           memcmp(f->stuck, stuck, sizeof f->stuck) == 0;
+}
+
+static void fixed_keep(Plant *m, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
+                       const double v[DYN_NQ], double i_limit, const PlantEval *e) {
+    PlantFixed *f = &m->fixed;
+    memcpy(f->q, q, sizeof f->q);
+    memcpy(f->v, v, sizeof f->v);
+    memcpy(f->stuck, stuck, sizeof f->stuck);
+    f->i_limit = i_limit;
+    f->root = m->s.root;
+    f->e = *e;
+    f->valid = true;
+}
+
 /* The dynamics M qdd = Q + lambda with lambda the constraint forces of the locked coordinates. */
 void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const double q[DYN_NQ],
                      const double v[DYN_NQ], double i_limit, PlantEval *e) {
@@ -428,6 +458,10 @@ void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const d
     const bool fast = !p->reference_solver;
     if (fast && mode == PLANT_MODE_HANG && !dyn_slides(p, mode, stuck)) {
         hang_evaluate(m, stuck, q, v, i_limit, true, e);
+        return;
+    }
+    if (fast && mode == PLANT_MODE_CAUGHT && fixed_is(m, stuck, q, v, i_limit)) {
+        *e = m->fixed.e;
         return;
     }
     const PlantGeo *G = &m->s.geo;
@@ -462,6 +496,7 @@ void dyn_evaluate(Plant *m, PlantMode mode, const bool stuck[DYN_NLOCK], const d
         e->lamE[1] = ((A00 + eps) * r1 - A01 * r0) / det;
         e->lamR[0] = -Q[DYN_QX] - e->lamE[0];
         e->lamR[1] = -Q[DYN_QY] - e->lamE[1];
+        if (fast) fixed_keep(m, stuck, q, v, i_limit, e);
         return;
     }
     int fi[DYN_NQ], nf = 0;

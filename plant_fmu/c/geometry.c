@@ -8,9 +8,9 @@
 /* Jaw centres: B's is at the end of link 2; A's sits line_y above its joint (across the line),
  * where the line is when A holds at the start. */
 static void jaws(const Plant *m, GeomPoints *pt) {
-    const double off = m->v.p.line_y * m->line_cos;
-    pt->jx[PLANT_GRIP_A] = pt->x[PLANT_GRIP_A] - off * m->line_sin;
-    pt->jy[PLANT_GRIP_A] = pt->y[PLANT_GRIP_A] + off * m->line_cos;
+    const double off = m->v.p.line_y * m->call.line_cos;
+    pt->jx[PLANT_GRIP_A] = pt->x[PLANT_GRIP_A] - off * m->call.line_sin;
+    pt->jy[PLANT_GRIP_A] = pt->y[PLANT_GRIP_A] + off * m->call.line_cos;
     pt->jx[PLANT_GRIP_B] = pt->x[PLANT_GRIP_B];
     pt->jy[PLANT_GRIP_B] = pt->y[PLANT_GRIP_B];
 }
@@ -35,21 +35,29 @@ void geom_points(const Plant *m, const double q[DYN_NQ], GeomPoints *pt) {
     geom_points_sc(m, q, sc, pt);
 }
 
-/* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
-void geom_line_trig(Plant *m) {
-    m->line_cos = cos(m->v.p.line_slope);
-    m->line_sin = sin(m->v.p.line_slope);
+void geom_begin(Plant *m) {
+    const PlantParams *p = &m->v.p;
+    PlantCall *c = &m->call;
+    c->line_cos = cos(p->line_slope);
+    c->line_sin = sin(p->line_slope);
+    c->contact_pos = geom_contact_pos(p);
+    c->capture_radius = geom_capture_radius(p);
+    c->release_dist = c->capture_radius + 0.5 * p->d_line;
+    const double len[2] = {p->l1, p->l2};
+    for (int g = 0; g < 2; g++) c->link_f[g] = fmax(len[g] - 0.5 * p->jaw_opening, 0.0) / len[g];
 }
 
+/* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
+
 void geom_to_line(const Plant *m, double x, double y, double *along, double *dist) {
-    const double ct = m->line_cos, st = m->line_sin;
+    const double ct = m->call.line_cos, st = m->call.line_sin;
     const double dx = x, dy = y - m->v.p.line_y;
     *along = dx * ct + dy * st;
     *dist = dx * st - dy * ct;
 }
 
 double geom_orthogonal(const Plant *m, const double f[2]) {
-    return -f[0] * m->line_sin + f[1] * m->line_cos;
+    return -f[0] * m->call.line_sin + f[1] * m->call.line_cos;
 }
 
 /* Does the segment a->b (line frame) meet the rectangle [a0,a1] x [d0,d1]? (Liang-Barsky) */
@@ -75,10 +83,11 @@ double geom_contact_pos(const PlantParams *p) { return 1.0 - p->d_line / p->jaw_
 double geom_capture_radius(const PlantParams *p) { return 0.5 * (p->jaw_opening - p->d_line); }
 
 /* A gripper's jaw may touch the line when it can take it in (or holds it). */
-static bool jaw_hits_line(const PlantParams *p, PlantState *s, int g, double d) {
+static bool jaw_hits_line(const Plant *m, PlantState *s, int g, double d) {
+    const PlantParams *p = &m->v.p;
     if (s->hold[g]) return false;
     if (s->leaving[g]) {
-        if (fabs(d) <= geom_capture_radius(p) + 0.5 * p->d_line) return false;
+        if (fabs(d) <= m->call.release_dist) return false;
         s->leaving[g] = false;
     }
     const double gap = p->jaw_opening * (1.0 - s->grip[g]);
@@ -99,16 +108,14 @@ const char *geom_find_collision(Plant *m, const double sc[4]) {
     const double r = 0.5 * p->d_line;
     const char *what = NULL;
     /* the line against each link up to its jaw (the last jaw_opening/2 at the gripper end) */
-    const double len[2] = {p->l1, p->l2};
     for (int g = 0; g < 2 && !what; g++) {
-        const double f = fmax(len[g] - 0.5 * p->jaw_opening, 0.0) / len[g];
-        const double jd = ed + f * (ad[g] - ed);
+        const double jd = ed + m->call.link_f[g] * (ad[g] - ed);
         /* a gripper holding (or just releasing) the conductor has it in its jaw: its own link
          * meets the line only if the elbow end crosses it (B's joint is on the line axis, so at
          * a shallow link angle the link beside the jaw is within r of it without touching) */
-        const double d_link = (s->hold[g] || s->leaving[g]) ? ed : fmin(ed, jd);
+        const double d_link = (s->hold[g] || s->leaving[g]) ? ed : plant_min(ed, jd);
         if (d_link < r) what = g == PLANT_GRIP_A ? "link 1 hit the line" : "link 2 hit the line";
-        else if (jaw_hits_line(p, s, g, jd_jaw[g]))
+        else if (jaw_hits_line(m, s, g, jd_jaw[g]))
             what = g == PLANT_GRIP_A ? "gripper A hit the line" : "gripper B hit the line";
     }
     if (!what && p->obstacle_length > 0.0 && p->obstacle_height > 0.0) {

@@ -8,8 +8,8 @@
  * A's sits line_y above its joint (across the line), where the line is when A holds at the start. */
 typedef struct { double x[2], y[2]; double ex, ey; double jx[2], jy[2]; } GeomPoints;
 
-/* m->line_cos, m->line_sin from the parameters: at the start of every call that uses them. */
-void geom_line_trig(Plant *m);
+/* Entry to a plant_ call: m->call's line frame and geometry (line_cos ... link_f). */
+void geom_begin(Plant *m);
 void geom_points(const Plant *m, const double q[4], GeomPoints *pt);
 /* The same from sc = sin, cos of theta1' and theta1' + theta2' at q (dyn_trig). */
 void geom_points_sc(const Plant *m, const double q[4], const double sc[4], GeomPoints *pt);

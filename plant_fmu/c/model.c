@@ -32,19 +32,40 @@ static void log_text(Plant *m, const char *what, const char *who) {
 
 /* The line's force on the root gripper along and across the line. */
 static void line_force(const Plant *m, const double lam[2], double *along, double *across) {
-    *along = lam[0] * m->line_cos + lam[1] * m->line_sin;
+    *along = lam[0] * m->call.line_cos + lam[1] * m->call.line_sin;
     *across = geom_orthogonal(m, lam);
+}
+
+/* Is s the state the last collision test left clear (m->clear, the same bits)? */
+static bool clear_is(const Plant *m) {
+    const PlantState *s = &m->s;
+    const PlantClear *c = &m->clear;
+    return c->valid && c->root == s->root && memcmp(c->q, s->q, sizeof c->q) == 0 &&
+           memcmp(c->grip, s->grip, sizeof c->grip) == 0 &&
+           memcmp(c->hold, s->hold, sizeof c->hold) == 0 &&
+           memcmp(c->leaving, s->leaving, sizeof c->leaving) == 0;
 }
 
 static void check_collisions(Plant *m) {
     PlantState *s = &m->s;
     if (s->collided || s->mode == PLANT_MODE_FROZEN) return;
+    /* the fast path: a robot that has not moved (caught) is as clear as it was */
+    const bool fast = !m->v.p.reference_solver;
+    if (fast && clear_is(m)) return;
     double sc[4];
     dyn_trig(m, s->q, sc);
     const char *what = geom_find_collision(m, sc);
     if (what) {
         s->collided = true;
         log_text(m, what, "collision: ");
+    } else if (fast) {
+        PlantClear *c = &m->clear;
+        memcpy(c->q, s->q, sizeof c->q);
+        memcpy(c->grip, s->grip, sizeof c->grip);
+        memcpy(c->hold, s->hold, sizeof c->hold);
+        memcpy(c->leaving, s->leaving, sizeof c->leaving);
+        c->root = s->root;
+        c->valid = true;
     }
 }
 
@@ -85,9 +106,10 @@ bool plant_check_parameters(const PlantParams *p, char *msg, size_t n) {
 /* ------------------------------------------------------------------------------------------ */
 /* Outputs                                                                                      */
 
+static void plant_begin(Plant *m);
+
 void plant_update_outputs(Plant *m) {
-    geom_line_trig(m);
-    dyn_begin(m);
+    plant_begin(m);
     const PlantParams *p = &m->v.p;
     const PlantState *s = &m->s;
     const PlantGeo *G = &s->geo;
@@ -119,7 +141,7 @@ void plant_update_outputs(Plant *m) {
     /* line forces per physical gripper */
     const double *fA = s->root == PLANT_GRIP_A ? e.lamR : e.lamE;
     const double *fB = s->root == PLANT_GRIP_A ? e.lamE : e.lamR;
-    const double ct = cos(p->line_slope), st = sin(p->line_slope);
+    const double ct = m->call.line_cos, st = m->call.line_sin;
     y->F_x = fA[0];
     y->F_y = fA[1];
     y->F_parallel = fA[0] * ct + fA[1] * st;
@@ -145,7 +167,7 @@ void plant_update_outputs(Plant *m) {
         const int f = 1 - s->root;
         double along, dist;
         geom_to_line(m, pt.jx[f], pt.jy[f], &along, &dist);
-        y->catch_room = s->closed ? s->close_room : geom_capture_radius(p) - fabs(dist);
+        y->catch_room = s->closed ? s->close_room : m->call.capture_radius - fabs(dist);
     }
 
     double ek = 0.0;
@@ -244,8 +266,18 @@ static double i2t_max(const PlantParams *p) {
     return (p->I_peak * p->I_peak - p->I_cont * p->I_cont) * p->t_peak;
 }
 
-static double current_limit(const PlantParams *p, double i2t) {
-    return i2t < i2t_max(p) ? p->I_peak : p->I_cont;
+static double current_limit(const PlantParams *p, double i2t, double i2t_max) {
+    return i2t < i2t_max ? p->I_peak : p->I_cont;
+}
+
+/* Entry to every plant_ call that evaluates (the parameters and inputs may have changed since
+ * the last): m->call, and the fast path's caches forgotten. */
+static void plant_begin(Plant *m) {
+    geom_begin(m);
+    dyn_begin(m);
+    m->call.i2t_max = i2t_max(&m->v.p);
+    m->call.servo_step = 0.0;
+    m->clear.valid = false;
 }
 
 static bool in_jaw(const Plant *m, int g) {
@@ -281,8 +313,7 @@ bool plant_check_start(const Plant *m, char *msg, size_t n) {
 }
 
 void plant_initialize(Plant *m, double start_time) {
-    geom_line_trig(m);
-    dyn_begin(m);
+    plant_begin(m);
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     memset(s, 0, sizeof *s);
@@ -293,8 +324,8 @@ void plant_initialize(Plant *m, double start_time) {
     s->v[DYN_QT1] = p->omega1_0;
     s->v[DYN_QT2] = p->elbow_locked ? 0.0 : p->omega2_0;
     s->time = start_time;
-    s->i_limit = current_limit(p, 0.0);
-    const double pc = geom_contact_pos(p);
+    s->i_limit = current_limit(p, 0.0, m->call.i2t_max);
+    const double pc = m->call.contact_pos;
     /* gripper A holds at the pivot by definition; a gripper closed at the start around the line
      * holds it too (starting caught, or hanging from B alone) */
     s->hold[PLANT_GRIP_A] = m->v.u.gripperA_cmd;
@@ -342,14 +373,13 @@ void plant_initialize(Plant *m, double start_time) {
  * dyn_coord_locked of the sub-step's mode and locks. */
 static bool derivative_of(const Plant *m, const bool locked[DYN_NQ], const double y[NY],
                           const PlantEval *e, double dy[NY]) {
-    const PlantParams *p = &m->v.p;
     if (!e->ok) return false;
     for (int i = 0; i < 4; i++) {
         dy[i] = locked[i] ? 0.0 : y[4 + i];
         dy[4 + i] = e->acc[i];
     }
     dy[8] = e->power;
-    dy[9] = e->current * e->current - p->I_cont * p->I_cont;
+    dy[9] = e->current * e->current - m->call.ic2;
     return true;
 }
 
@@ -534,7 +564,7 @@ static bool events_before(Plant *m, PlantEval *out) {
             go[g] = true;
             log_event(m, "overload: orthogonal force %.4g N > F_hold_max %.4g N", f_orth[g],
                       p->F_hold_max);
-        } else if (!grip_cmd(m, g) && s->grip[g] < geom_contact_pos(p)) {
+        } else if (!grip_cmd(m, g) && s->grip[g] < m->call.contact_pos) {
             go[g] = true;
         }
     }
@@ -557,14 +587,13 @@ static bool events_before(Plant *m, PlantEval *out) {
 }
 
 /* Post-step events: gripper servos and catch, stick capture, collisions. */
-static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
-    const PlantParams *p = &m->v.p;
+static void events_after(Plant *m, const double v_before[DYN_NQ]) {
     PlantState *s = &m->s;
-    const double pc = geom_contact_pos(p), step = h / p->t_close;
+    const double pc = m->call.contact_pos, step = m->call.servo_step;
     for (int g = 0; g < 2; g++) {
         /* servo: constant speed, a full stroke in t_close; the conductor stops a holding jaw */
         const double g0 = s->grip[g], target = grip_cmd(m, g) ? 1.0 : 0.0;
-        s->grip[g] = target > g0 ? fmin(target, g0 + step) : fmax(target, g0 - step);
+        s->grip[g] = target > g0 ? plant_min(target, g0 + step) : plant_max(target, g0 - step);
         if (s->hold[g] && s->grip[g] > pc) s->grip[g] = pc;
         if (s->mode != PLANT_MODE_HANG || s->hold[g] || !(g0 < pc && s->grip[g] >= pc)) continue;
         GeomPoints pt;
@@ -572,8 +601,8 @@ static void events_after(Plant *m, double h, const double v_before[DYN_NQ]) {
         geom_points(m, s->q, &pt);
         geom_to_line(m, pt.jx[g], pt.jy[g], &along, &dist);
         s->closed = true;
-        s->close_room = geom_capture_radius(p) - fabs(dist);
-        if (fabs(dist) <= geom_capture_radius(p)) {
+        s->close_room = m->call.capture_radius - fabs(dist);
+        if (fabs(dist) <= m->call.capture_radius) {
             s->hold[g] = true;
             s->mode = PLANT_MODE_CAUGHT;
             s->grip[g] = pc;
@@ -599,7 +628,7 @@ static bool substep(Plant *m, double h) {
     const double i_limit_before = s->i_limit;
     dyn_trig_rebase(m, s->q);
     const bool have_e0 = events_before(m, &e0);
-    s->i_limit = current_limit(p, s->i2t);
+    s->i_limit = current_limit(p, s->i2t, m->call.i2t_max);
     /* fast path: the events' evaluation is the first stage's when the current limit holds */
     const bool reuse = have_e0 && !p->reference_solver && s->i_limit == i_limit_before;
     double v_before[DYN_NQ];
@@ -610,7 +639,7 @@ static bool substep(Plant *m, double h) {
         if (reuse) e = e0;
         else dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, &e);
         s->E_elec += e.power * h;
-        s->i2t += (e.current * e.current - p->I_cont * p->I_cont) * h;
+        s->i2t += (e.current * e.current - m->call.ic2) * h;
     } else if (!p->reference_solver && s->mode == PLANT_MODE_HANG && !dyn_slides(p, s->mode, s->stuck)) {
         /* the hanging pendulum's own RK4 (dynamics.c), x and y locked */
         double q[DYN_NQ], v[DYN_NQ], E = s->E_elec, i2t = s->i2t;
@@ -659,21 +688,21 @@ static bool substep(Plant *m, double h) {
         s->E_elec = yt[8];
         s->i2t = yt[9];
     }
-    s->i2t = fmin(fmax(s->i2t, 0.0), i2t_max(p));
+    s->i2t = plant_min(plant_max(s->i2t, 0.0), m->call.i2t_max);
     s->time += h;
-    events_after(m, h, v_before);
+    events_after(m, v_before);
     return true;
 }
 
 bool plant_advance(Plant *m, double h, char *msg, size_t n) {
-    geom_line_trig(m);
-    dyn_begin(m);
+    plant_begin(m);
     const PlantParams *p = &m->v.p;
     const double t_end = m->s.time + h;
     double nsub = ceil(h / p->h_internal - 1e-9);
     if (nsub < 1.0) nsub = 1.0;
     const long N = (long)nsub;
     const double dt = h / (double)N;
+    m->call.servo_step = dt / p->t_close;
     const PlantState at_start = m->s;
     for (long i = 0; i < N; i++) {
         PlantState saved = m->s;

@@ -19,6 +19,11 @@
 #define PLANT_SPEED_MAX 1e6     /* rad/s, m/s */
 #define PLANT_POSITION_MAX 1e9  /* m, rad */
 
+/* fmin and fmax of numbers (not NaN) inline: libm's are calls (their NaN rules keep the compiler
+ * from inlining them); the same results, ties included (both return the second argument). */
+static inline double plant_min(double a, double b) { return a < b ? a : b; }
+static inline double plant_max(double a, double b) { return a > b ? a : b; }
+
 typedef enum {
     PLANT_MODE_HANG = 0,   /* hanging from one gripper (the double pendulum of ROBOT.md §2) */
     PLANT_MODE_CAUGHT,     /* hanging from both grippers: closed chain, both links fixed */
@@ -80,13 +85,51 @@ typedef struct { double t1, t12, s1, c1, s12, c12; bool valid; } PlantTrig;
  * reset with PlantTrig. */
 typedef struct { double ka, kb, kd, g1, g2, p1, p2, gm; int root; bool valid; } PlantHang;
 
+/* What holds over one plant_ call, formed on entry to it (plant_begin; a restored state brings
+ * its own parameters): the products of the parameters and inputs that the sub-steps use, each
+ * formed with the same operations in the same order as where it is used, so the same bits as
+ * forming it there. Not part of the FMU state. */
+typedef struct {
+    double line_cos, line_sin;  /* of v.p.line_slope */
+    double emf_k;       /* k_m N_gear: back-EMF per rad/s of the elbow */
+    double torque_k;    /* eta_gear N_gear k_m: elbow torque per A */
+    double drive_v;     /* the duty, clamped to [-1, 1], times V_supply */
+    double ic2;         /* I_cont^2 */
+    double i2t_max;     /* the I2t budget (I_peak^2 - I_cont^2) t_peak */
+    double contact_pos, capture_radius;  /* geom_contact_pos, geom_capture_radius */
+    double release_dist;  /* a leaving jaw is clear of the line beyond this distance */
+    double link_f[2];   /* fraction of link 1 / 2 up to its jaw (the link's part of the line test) */
+    double servo_step;  /* gripper travel per sub-step (plant_advance; 0 elsewhere) */
+} PlantCall;
+
+/* The fixed (caught) robot's last evaluation on the fast path: its q and v do not move, so while
+ * they, its locks and the current limit stay, the next evaluation is this one. Reset with
+ * PlantTrig. */
+typedef struct {
+    double q[4], v[4], i_limit;
+    bool stuck[3];
+    int root;
+    PlantEval e;
+    bool valid;
+} PlantFixed;
+
+/* The state the last collision test found clear, as it left it (the test clears `leaving`): the
+ * same state tests clear again. Reset with PlantTrig. */
+typedef struct {
+    double q[4], grip[2];
+    bool hold[2], leaving[2];
+    int root;
+    bool valid;
+} PlantClear;
+
 typedef struct {
     PlantValues v;     /* parameters, inputs, outputs (generated from variables.py) */
     PlantState s;
+    PlantCall call;
     PlantTrig trig;    /* fast path only (v.p.reference_solver false) */
     PlantHang hang;    /* fast path only */
-    double line_cos, line_sin;  /* of v.p.line_slope, set on entry to each plant_ call (a restored
-                                 * state brings its own parameters) */
+    PlantFixed fixed;  /* fast path only */
+    PlantClear clear;  /* fast path only */
     PlantEventLogger log_event;  /* may be NULL */
     void *log_ctx;
 } Plant;
