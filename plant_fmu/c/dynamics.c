@@ -100,7 +100,7 @@ static void trig_fresh(double t1, double t12, double sc[4]) {
     sincos(t12, &sc[2], &sc[3]);
 }
 
-void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]) {
+void dyn_trig_near(Plant *m, const double q[DYN_NQ], double sc[4]) {
     const double t1 = q[DYN_QT1], t12 = q[DYN_QT1] + q[DYN_QT2];
     PlantTrig *c = &m->trig;
     if (m->v.p.reference_solver) { trig_fresh(t1, t12, sc); return; }
@@ -114,13 +114,6 @@ void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]) {
         trig_fresh(t1, t12, sc);
         *c = (PlantTrig){t1, t12, sc[0], sc[1], sc[2], sc[3], true};
     }
-}
-
-void dyn_trig_rebase(Plant *m, const double q[DYN_NQ]) {
-    if (m->v.p.reference_solver) return;
-    double sc[4];
-    dyn_trig(m, q, sc);
-    m->trig = (PlantTrig){q[DYN_QT1], q[DYN_QT1] + q[DYN_QT2], sc[0], sc[1], sc[2], sc[3], true};
 }
 
 void dyn_kinematics_sc(const PlantGeo *p, const double v[DYN_NQ], const double sc[4], DynKin *k) {
@@ -203,10 +196,6 @@ static void motor(const Plant *m, double w2, double i_limit, double *I, double *
     *I = i;
     *tau = c->torque_k * i;                                 /* = eta (sigma u - psi w) unlimited */
     *P = (p->R_m * i + emf) * i;                            /* terminal voltage x current */
-}
-
-bool dyn_slides(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK]) {
-    return mode == PLANT_MODE_HANG && p->mu_line > 0.0 && !stuck[DYN_LOCK_LINE];
 }
 
 bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK], int i) {

@@ -29,14 +29,32 @@ void dyn_begin(Plant *m);
 /* sc = (sin t1, cos t1, sin t12, cos t12) of q's rooted angles: on the fast path from the base
  * (m->trig) by angle addition when q is within 1/128 rad of it, else libm's (and q the base);
  * libm's every time with reference_solver. */
-void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]);
+void dyn_trig_near(Plant *m, const double q[DYN_NQ], double sc[4]);
+/* dyn_trig_near, with its commonest case inline: q is the base (a sub-step's start, asked for by
+ * the events, the first stage and the collision test in turn). m->trig is valid only on the
+ * fast path. */
+static inline void dyn_trig(Plant *m, const double q[DYN_NQ], double sc[4]) {
+    const PlantTrig *c = &m->trig;
+    if (c->valid && q[DYN_QT1] - c->t1 == 0.0 && q[DYN_QT1] + q[DYN_QT2] - c->t12 == 0.0) {
+        sc[0] = c->s1; sc[1] = c->c1; sc[2] = c->s12; sc[3] = c->c12;
+        return;
+    }
+    dyn_trig_near(m, q, sc);
+}
 /* Make q's angles the base (a sub-step's start): the error of angle addition then grows over
  * one plant_ call's sub-steps only. */
-void dyn_trig_rebase(Plant *m, const double q[DYN_NQ]);
+static inline void dyn_trig_rebase(Plant *m, const double q[DYN_NQ]) {
+    if (m->v.p.reference_solver) return;
+    double sc[4];
+    dyn_trig(m, q, sc);
+    m->trig = (PlantTrig){q[DYN_QT1], q[DYN_QT1] + q[DYN_QT2], sc[0], sc[1], sc[2], sc[3], true};
+}
 void dyn_mass_matrix(const PlantGeo *p, const DynKin *k, double M[DYN_NQ][DYN_NQ]);
 bool dyn_coord_locked(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK], int i);
 /* Does the root gripper slide along the line (hanging, mu_line > 0, not held)? */
-bool dyn_slides(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK]);
+static inline bool dyn_slides(const PlantParams *p, PlantMode mode, const bool stuck[DYN_NLOCK]) {
+    return mode == PLANT_MODE_HANG && p->mu_line > 0.0 && !stuck[DYN_LOCK_LINE];
+}
 /* M qdd = Q + lambda with lambda the constraint forces of the locked coordinates (and, sliding,
  * the line's normal force and kinetic friction on the root). Hanging without sliding it takes
  * the reduced fast path (unless reference_solver): the same equations in closed form. */

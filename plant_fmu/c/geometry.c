@@ -56,9 +56,6 @@ void geom_to_line(const Plant *m, double x, double y, double *along, double *dis
     *dist = dx * st - dy * ct;
 }
 
-double geom_orthogonal(const Plant *m, const double f[2]) {
-    return -f[0] * m->call.line_sin + f[1] * m->call.line_cos;
-}
 
 /* Does the segment a->b (line frame) meet the rectangle [a0,a1] x [d0,d1]? (Liang-Barsky) */
 static bool segment_hits_box(double a_a, double d_a, double a_b, double d_b, double a0, double a1,

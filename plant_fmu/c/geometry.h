@@ -16,7 +16,9 @@ void geom_points_sc(const Plant *m, const double q[4], const double sc[4], GeomP
 /* Line frame: along = (r - r0).t, dist = -(r - r0).n (positive below the line). */
 void geom_to_line(const Plant *m, double x, double y, double *along, double *dist);
 /* Component of a force normal to the line (up +). */
-double geom_orthogonal(const Plant *m, const double f[2]);
+static inline double geom_orthogonal(const Plant *m, const double f[2]) {
+    return -f[0] * m->call.line_sin + f[1] * m->call.line_cos;
+}
 /* Gripper position at which the jaw gap equals the conductor diameter. */
 double geom_contact_pos(const PlantParams *p);
 /* Largest jaw-centre distance from the line axis that still catches. */

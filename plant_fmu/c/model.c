@@ -49,16 +49,16 @@ static bool clear_is(const Plant *m) {
 static void check_collisions(Plant *m) {
     PlantState *s = &m->s;
     if (s->collided || s->mode == PLANT_MODE_FROZEN) return;
-    /* the fast path: a robot that has not moved (caught) is as clear as it was */
-    const bool fast = !m->v.p.reference_solver;
-    if (fast && clear_is(m)) return;
+    /* the fast path: the caught robot does not move, so it stays as clear as it was */
+    const bool memo = !m->v.p.reference_solver && s->mode == PLANT_MODE_CAUGHT;
+    if (memo && clear_is(m)) return;
     double sc[4];
     dyn_trig(m, s->q, sc);
     const char *what = geom_find_collision(m, sc);
     if (what) {
         s->collided = true;
         log_text(m, what, "collision: ");
-    } else if (fast) {
+    } else if (memo) {
         PlantClear *c = &m->clear;
         memcpy(c->q, s->q, sizeof c->q);
         memcpy(c->grip, s->grip, sizeof c->grip);
@@ -396,6 +396,7 @@ static double stiction(const PlantParams *p, int j) { return j == 0 ? p->Fs1 : p
 static void stick_capture(Plant *m, const double v_before[DYN_NQ]) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
+    if (!(p->Fs1 > 0.0 || p->Fs2 > 0.0)) return;  /* no stiction */
     if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_FLIGHT) return;
     for (int j = 0; j < 2; j++) {
         const int qi = DYN_QT1 + j;
@@ -553,10 +554,9 @@ static bool events_before(Plant *m, PlantEval *out) {
     }
     if (s->mode != PLANT_MODE_HANG && s->mode != PLANT_MODE_CAUGHT) return false;
     dyn_evaluate(m, s->mode, s->stuck, s->q, s->v, s->i_limit, out);
-    e = *out;
     const int r = s->root;
-    const double f_orth[2] = {r == PLANT_GRIP_A ? geom_orthogonal(m, e.lamR) : geom_orthogonal(m, e.lamE),
-                              r == PLANT_GRIP_A ? geom_orthogonal(m, e.lamE) : geom_orthogonal(m, e.lamR)};
+    const double f_orth[2] = {geom_orthogonal(m, r == PLANT_GRIP_A ? out->lamR : out->lamE),
+                              geom_orthogonal(m, r == PLANT_GRIP_A ? out->lamE : out->lamR)};
     bool go[2] = {false, false};
     for (int g = 0; g < 2; g++) {
         if (!s->hold[g]) continue;
@@ -641,15 +641,10 @@ static bool substep(Plant *m, double h) {
         s->E_elec += e.power * h;
         s->i2t += (e.current * e.current - m->call.ic2) * h;
     } else if (!p->reference_solver && s->mode == PLANT_MODE_HANG && !dyn_slides(p, s->mode, s->stuck)) {
-        /* the hanging pendulum's own RK4 (dynamics.c), x and y locked */
-        double q[DYN_NQ], v[DYN_NQ], E = s->E_elec, i2t = s->i2t;
-        memcpy(q, s->q, sizeof q);
-        memcpy(v, s->v, sizeof v);
-        if (!dyn_hang_substep(m, reuse ? &e0 : NULL, h, q, v, &E, &i2t)) return false;
-        memcpy(s->q, q, sizeof q);
-        memcpy(s->v, v, sizeof v);
-        s->E_elec = E;
-        s->i2t = i2t;
+        /* the hanging pendulum's own RK4 (dynamics.c), x and y locked; a failed sub-step's
+         * state is restored by plant_advance */
+        if (!dyn_hang_substep(m, reuse ? &e0 : NULL, h, s->q, s->v, &s->E_elec, &s->i2t))
+            return false;
     } else {
         double y0[NY], yt[NY], k1[NY], k2[NY], k3[NY], k4[NY];
         PlantEval e;
