@@ -79,19 +79,40 @@ static bool segment_hits_box(double a_a, double d_a, double a_b, double d_b, dou
 double geom_contact_pos(const PlantParams *p) { return 1.0 - p->d_line / p->jaw_opening; }
 double geom_capture_radius(const PlantParams *p) { return 0.5 * (p->jaw_opening - p->d_line); }
 
-/* A gripper's jaw may touch the line when it can take it in (or holds it). */
-static bool jaw_hits_line(const Plant *m, PlantState *s, int g, double d) {
+/* The room of a segment a -> b (line frame) from the rectangle [a0,a1] x [d0,d1]: the largest
+ * margin by which both ends lie beyond one side of it (0 when no side has both). Ends that each
+ * move less than that stay beyond that side, so the segment still misses. */
+static double segment_room(double a_a, double d_a, double a_b, double d_b, double a0, double a1,
+                           double d0, double d1) {
+    const double beyond[4] = {plant_min(a0 - a_a, a0 - a_b), plant_min(a_a - a1, a_b - a1),
+                              plant_min(d0 - d_a, d0 - d_b), plant_min(d_a - d1, d_b - d1)};
+    double room = 0.0;
+    for (int i = 0; i < 4; i++) room = plant_max(beyond[i], room);
+    return room;
+}
+
+/* A gripper's jaw may touch the line when it can take it in (or holds it). Passed, *room is
+ * lowered to the margin of each test that decided it, with the gripper's position as it is. */
+static bool jaw_hits_line(const Plant *m, PlantState *s, int g, double d, double *room) {
     const PlantParams *p = &m->v.p;
     if (s->hold[g]) return false;
     if (s->leaving[g]) {
-        if (fabs(d) <= m->call.release_dist) return false;
+        if (fabs(d) <= m->call.release_dist) {
+            *room = plant_min(m->call.release_dist - fabs(d), *room);
+            return false;
+        }
         s->leaving[g] = false;
     }
     const double gap = p->jaw_opening * (1.0 - s->grip[g]);
-    return (gap < p->d_line && d < 0.5 * p->d_line) || d < -0.5 * p->jaw_opening;
+    const bool hit = (gap < p->d_line && d < 0.5 * p->d_line) || d < -0.5 * p->jaw_opening;
+    if (!hit) {
+        *room = plant_min(d + 0.5 * p->jaw_opening, *room);
+        if (gap < p->d_line) *room = plant_min(d - 0.5 * p->d_line, *room);
+    }
+    return hit;
 }
 
-const char *geom_find_collision(Plant *m, const double sc[4]) {
+const char *geom_find_collision(Plant *m, const double sc[4], double *room_out) {
     const PlantParams *p = &m->v.p;
     PlantState *s = &m->s;
     GeomPoints pt;
@@ -104,6 +125,7 @@ const char *geom_find_collision(Plant *m, const double sc[4]) {
     geom_to_line(m, pt.ex, pt.ey, &ea, &ed);
     const double r = 0.5 * p->d_line;
     const char *what = NULL;
+    double room = HUGE_VAL;  /* the smallest margin of the tests passed, m */
     /* the line against each link up to its jaw (the last jaw_opening/2 at the gripper end) */
     for (int g = 0; g < 2 && !what; g++) {
         const double jd = ed + m->call.link_f[g] * (ad[g] - ed);
@@ -111,17 +133,24 @@ const char *geom_find_collision(Plant *m, const double sc[4]) {
          * meets the line only if the elbow end crosses it (B's joint is on the line axis, so at
          * a shallow link angle the link beside the jaw is within r of it without touching) */
         const double d_link = (s->hold[g] || s->leaving[g]) ? ed : plant_min(ed, jd);
+        room = plant_min(d_link - r, room);
         if (d_link < r) what = g == PLANT_GRIP_A ? "link 1 hit the line" : "link 2 hit the line";
-        else if (jaw_hits_line(m, s, g, jd_jaw[g]))
+        else if (jaw_hits_line(m, s, g, jd_jaw[g], &room))
             what = g == PLANT_GRIP_A ? "gripper A hit the line" : "gripper B hit the line";
     }
     if (!what && p->obstacle_length > 0.0 && p->obstacle_height > 0.0) {
         const double a0 = p->obstacle_x - 0.5 * p->obstacle_length;
         const double a1 = p->obstacle_x + 0.5 * p->obstacle_length;
-        if (segment_hits_box(aa[PLANT_GRIP_A], ad[PLANT_GRIP_A], ea, ed, a0, a1, 0.0, p->obstacle_height))
+        const double h = p->obstacle_height;
+        if (segment_hits_box(aa[PLANT_GRIP_A], ad[PLANT_GRIP_A], ea, ed, a0, a1, 0.0, h))
             what = "link 1 or gripper A hit the obstacle";
-        else if (segment_hits_box(ea, ed, aa[PLANT_GRIP_B], ad[PLANT_GRIP_B], a0, a1, 0.0, p->obstacle_height))
+        else if (segment_hits_box(ea, ed, aa[PLANT_GRIP_B], ad[PLANT_GRIP_B], a0, a1, 0.0, h))
             what = "link 2 or gripper B hit the obstacle";
+        else
+            room = plant_min(plant_min(segment_room(aa[PLANT_GRIP_A], ad[PLANT_GRIP_A], ea, ed, a0, a1, 0.0, h),
+                                       segment_room(ea, ed, aa[PLANT_GRIP_B], ad[PLANT_GRIP_B], a0, a1, 0.0, h)),
+                             room);
     }
+    if (room_out) *room_out = what ? 0.0 : room;
     return what;
 }

@@ -23,7 +23,10 @@ static inline double geom_orthogonal(const Plant *m, const double f[2]) {
 double geom_contact_pos(const PlantParams *p);
 /* Largest jaw-centre distance from the line axis that still catches. */
 double geom_capture_radius(const PlantParams *p);
-/* What collides with the line or the obstacle (NULL: nothing); updates s->leaving. */
-const char *geom_find_collision(Plant *m, const double sc[4]);
+/* What collides with the line or the obstacle (NULL: nothing); updates s->leaving. *room (if
+ * not NULL; 0 on a collision): how far, in metres, every point of the robot may move, with the
+ * grippers' positions, holds and `leaving` as they are now, before any of the tests could decide
+ * otherwise (the smallest margin of the tests passed, less nothing for rounding). */
+const char *geom_find_collision(Plant *m, const double sc[4], double *room);
 
 #endif

@@ -36,37 +36,65 @@ static void line_force(const Plant *m, const double lam[2], double *along, doubl
     *across = geom_orthogonal(m, lam);
 }
 
-/* Is s the state the last collision test left clear (m->clear, the same bits)? */
-static bool clear_is(const Plant *m) {
-    const PlantState *s = &m->s;
-    const PlantClear *c = &m->clear;
-    return c->valid && c->root == s->root && memcmp(c->q, s->q, sizeof c->q) == 0 &&
-           memcmp(c->grip, s->grip, sizeof c->grip) == 0 &&
-           memcmp(c->hold, s->hold, sizeof c->hold) == 0 &&
-           memcmp(c->leaving, s->leaving, sizeof c->leaving) == 0;
+/* How far any point of the robot can have moved from the state of m->clear to s's (the same
+ * root): the root's own move plus each link's turn times its length (a chord is never longer
+ * than its arc). */
+static double moved_since_clear(const Plant *m) {
+    const double *q = m->s.q, *c = m->clear.q;
+    const double d1 = q[DYN_QT1] - c[DYN_QT1];
+    const double d12 = (q[DYN_QT1] + q[DYN_QT2]) - (c[DYN_QT1] + c[DYN_QT2]);
+    return fabs(q[DYN_QX] - c[DYN_QX]) + fabs(q[DYN_QY] - c[DYN_QY]) + m->s.geo.l1 * fabs(d1) +
+           m->s.geo.l2 * fabs(d12);
 }
 
+/* Is s still clear by m->clear (the same holds, gripper positions and `leaving`, bit for bit,
+ * and moved less than the room)? */
+static bool still_clear(const Plant *m) {
+    const PlantState *s = &m->s;
+    const PlantClear *c = &m->clear;
+    return c->valid && c->root == s->root && memcmp(c->grip, s->grip, sizeof c->grip) == 0 &&
+           memcmp(c->hold, s->hold, sizeof c->hold) == 0 &&
+           memcmp(c->leaving, s->leaving, sizeof c->leaving) == 0 && moved_since_clear(m) < c->room;
+}
+
+/* Keep a clear test's state and room in m->clear: the room less 1e-9 of the lengths the tests'
+ * distances are made of (their rounding is ~1e-16 of them). */
+static void keep_clear(Plant *m, double room) {
+    const PlantState *s = &m->s;
+    const PlantParams *p = &m->v.p;
+    PlantClear *c = &m->clear;
+    const double scale = 1.0 + fabs(s->q[DYN_QX]) + fabs(s->q[DYN_QY]) + p->l1 + p->l2 +
+                         fabs(p->line_y) + fabs(p->obstacle_x) + p->obstacle_length +
+                         p->obstacle_height + p->jaw_opening;
+    memcpy(c->q, s->q, sizeof c->q);
+    memcpy(c->grip, s->grip, sizeof c->grip);
+    memcpy(c->hold, s->hold, sizeof c->hold);
+    memcpy(c->leaving, s->leaving, sizeof c->leaving);
+    c->root = s->root;
+    c->room = room - 1e-9 * scale;
+    c->valid = true;
+}
+
+/* The collision tests at the present state (a sampled test: after every sub-step). On the fast
+ * path, skipped while the state is still clear by the last test that found it clear. */
 static void check_collisions(Plant *m) {
     PlantState *s = &m->s;
     if (s->collided || s->mode == PLANT_MODE_FROZEN) return;
-    /* the fast path: the caught robot does not move, so it stays as clear as it was */
-    const bool memo = !m->v.p.reference_solver && s->mode == PLANT_MODE_CAUGHT;
-    if (memo && clear_is(m)) return;
-    double sc[4];
+    const bool fast = !m->v.p.reference_solver;
+    if (fast && still_clear(m)) return;
+    double sc[4], room;
     dyn_trig(m, s->q, sc);
-    const char *what = geom_find_collision(m, sc);
+    const bool was_leaving[2] = {s->leaving[0], s->leaving[1]};
+    const char *what = geom_find_collision(m, sc, &room);
     if (what) {
         s->collided = true;
         log_text(m, what, "collision: ");
-    } else if (memo) {
-        PlantClear *c = &m->clear;
-        memcpy(c->q, s->q, sizeof c->q);
-        memcpy(c->grip, s->grip, sizeof c->grip);
-        memcpy(c->hold, s->hold, sizeof c->hold);
-        memcpy(c->leaving, s->leaving, sizeof c->leaving);
-        c->root = s->root;
-        c->valid = true;
+        return;
     }
+    m->clear.valid = false;
+    /* a jaw that stopped leaving in this test had its link tested as leaving: test again */
+    if (fast && s->leaving[0] == was_leaving[0] && s->leaving[1] == was_leaving[1])
+        keep_clear(m, room);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -299,7 +327,7 @@ bool plant_check_start(const Plant *m, char *msg, size_t n) {
     open.s.grip[b] = 0.0;
     double sc[4];
     dyn_trig(&open, open.s.q, sc);
-    const char *what = geom_find_collision(&open, sc);
+    const char *what = geom_find_collision(&open, sc, NULL);
     if (!what) return true;
     GeomPoints pt;
     double along, dist;

@@ -113,12 +113,15 @@ typedef struct {
     bool valid;
 } PlantFixed;
 
-/* The state the last collision test found clear, as it left it (the test clears `leaving`): the
- * same state tests clear again. Reset with PlantTrig. */
+/* The last collision test that found the robot clear, on the fast path: the state it left (the
+ * test clears `leaving`) and its room, less an allowance for rounding. While the grippers' holds,
+ * positions and `leaving` stay, a state whose every point has moved less than the room from that
+ * one is clear too (check_collisions). Reset with PlantTrig. */
 typedef struct {
     double q[4], grip[2];
     bool hold[2], leaving[2];
     int root;
+    double room;       /* m */
     bool valid;
 } PlantClear;
 
