@@ -139,3 +139,43 @@ def test_sliding_gripper_on_a_sloped_line(make_plant):
 def test_locked_elbow_swings_as_one_body(make_plant):
     run = _both(make_plant, 3.0, {"elbow_locked": True, "theta1_0": 1.0, "theta2_0": 0.4}, None)
     assert np.ptp(run["theta1"]) > 1.0
+
+
+def test_caught_robot_stalls_the_motor_through_the_current_limit(make_plant):
+    """The caught robot does not move, so the fast path keeps its last evaluation while q, v, the
+    locks and the current limit stay: the I2t budget running out inside a doStep must change it
+    (15 A of I_peak to 3.7 A of I_cont at 0.75 s of stall)."""
+    caught = {"start_held": True, "theta1_0": -1.0457502206550155,  # the damper's start pose
+              "theta2_0": -0.9918112379244101, "F_hold_max": 1e6}
+    run = _both(make_plant, 1.5, caught, lambda t, o: {"motor_enable": True, "motor_duty": 1.0},
+                start_inputs={"gripper_cmd": True})
+    assert np.all(run["caught"])
+    assert run["motor_current"][10] == pytest.approx(15.0) and run["motor_current"][-1] == pytest.approx(3.7)
+
+
+# Collisions the robot meets while it moves: the obstacle in the free gripper's path, and link 2
+# driven up into the line by the motor (no elbow stop), either way.
+COLLISIONS = {
+    "obstacle": ({"Fc1": 0.0, "fv1": 0.0, "Fc2": 0.0, "fv2": 0.0, "theta1_0": -1.55,
+                  "elbow_locked": True, "obstacle_x": 1.8, "obstacle_length": 0.673,
+                  "F_hold_max": 1e6}, 0.0),
+    "link 2 up, duty +1": ({"theta2_max": 10.0, "obstacle_length": 0.0, "F_hold_max": 1e6}, 1.0),
+    "link 2 up, duty -1": ({"theta2_max": 10.0, "F_hold_max": 1e6}, -1.0),
+}
+
+
+@pytest.mark.parametrize("case", sorted(COLLISIONS))
+def test_each_collision_is_found_at_the_same_sub_step_as_by_the_reference(make_plant, case):
+    """The fast path skips the collision tests while no point of the robot can have moved out of
+    the room the last clear test left; the reference tests after every sub-step. The same
+    collision must be logged at the same sub-step (its time to 1 µs), inside 10 ms doSteps."""
+    params, duty = COLLISIONS[case]
+    logged = []
+    for reference in (False, True):
+        p = make_plant(step=STEP, parameters=dict(params, reference_solver=reference))
+        run = p.simulate(3.0, outputs=["collided"],
+                         inputs=lambda t, o: {"motor_enable": duty != 0.0, "motor_duty": duty})
+        logged.append(([line for line in p.log if "collision" in line], run["collided"]))
+    (fast_log, fast), (ref_log, ref) = logged
+    assert len(ref_log) == 1 and fast_log == ref_log, (fast_log, ref_log)
+    assert np.array_equal(fast, ref) and fast[-1]
