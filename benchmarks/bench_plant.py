@@ -93,6 +93,7 @@ class NumpyRun:
 
 
 LOOP_STEP = 1e-2  # the closed loop's frame: one doStep of 40 sub-steps at h_internal 0.25 ms
+GOAL_US = 10.0  # issue 15: one 10 ms doStep of the swing
 SWING = {"theta1_0": 0.6, "theta2_0": -0.3}
 CAUGHT = {"start_held": True, "theta1_0": -1.0457502206550155,  # the damper's start pose
           "theta2_0": -0.9918112379244101}
@@ -153,13 +154,19 @@ def dostep_report(rounds: int, steps: int, baseline_fmu: str | None) -> None:
     print(f"\n10 ms doStep (40 RK4 sub-steps), FMI 3.0, one ctypes call each; {rounds} "
           f"interleaved rounds of {steps} steps, each step timed: median (10th percentile, mean) "
           f"µs; the machine is shared, so the median and the ratios are the figures")
+    medians = {label: float(np.median(t)) for label, t in times.items()}
     for r in runs:
         t = np.asarray(times[r.label])
         phase = r.label.split(":")[0]
-        base = float(np.median(times[f"{phase}: reference solver"]))
-        med = float(np.median(t))
-        print(f"{r.label:<40} {med:7.2f} µs/doStep  ({np.percentile(t, 10):6.2f}, "
-              f"{t.mean():6.2f})  reference / this = {base / med:5.2f}x")
+        med = medians[r.label]
+        line = (f"{r.label:<40} {med:7.2f} µs/doStep  ({np.percentile(t, 10):6.2f}, "
+                f"{t.mean():6.2f})  reference / this = {medians[f'{phase}: reference solver'] / med:5.2f}x")
+        if baseline_fmu:
+            line += f", {Path(baseline_fmu).name} / this = {medians[f'{phase}: {Path(baseline_fmu).name}'] / med:5.2f}x"
+        print(line)
+    swing = medians["swing: fast path"]
+    print(f"goal (issue 15): one 10 ms swing doStep <= {GOAL_US:g} µs: {swing:.2f} µs, "
+          f"{'met' if swing <= GOAL_US else 'NOT met'} at this load")
 
 
 def main() -> int:
