@@ -93,6 +93,12 @@ class _Backend:
         self.fmu.freeInstance()
 
 
+# fmi3DoStep with its four out-pointers as plain addresses: ctypes then skips the pointer-type
+# checks of fmpy's prototype on every step (≈ 0.5 µs of a loop frame's doStep call)
+_DO_STEP_3 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                              ctypes.c_bool, *(ctypes.c_void_p,) * 4)
+
+
 class _Fmi3Backend(_Backend):
     bool_t = ctypes.c_bool
 
@@ -108,11 +114,15 @@ class _Fmi3Backend(_Backend):
         self._bind_access({"real": ("fmi3GetFloat64", "fmi3SetFloat64"),
                            "bool": ("fmi3GetBoolean", "fmi3SetBoolean"),
                            "int": ("fmi3GetInt32", "fmi3SetInt32")})
-        self._doStep = self._bind("fmi3DoStep")
         self._event, self._terminate = ctypes.c_bool(), ctypes.c_bool()
         self._early, self._last = ctypes.c_bool(), ctypes.c_double()
-        self._refs = (ctypes.byref(self._event), ctypes.byref(self._terminate),
-                      ctypes.byref(self._early), ctypes.byref(self._last))
+        outs = (self._event, self._terminate, self._early, self._last)
+        raw = self._bind("fmi3DoStep")
+        if isinstance(raw, ctypes._CFuncPtr):  # the same C function (self.fmu keeps it loaded)
+            self._doStep = _DO_STEP_3(ctypes.cast(raw, ctypes.c_void_p).value)
+            self._refs = tuple(ctypes.addressof(o) for o in outs)
+        else:
+            self._doStep, self._refs = raw, tuple(ctypes.byref(o) for o in outs)
 
     def get(self, kind, vrs, n, buf):
         fn, name = self._get[kind]
