@@ -9,6 +9,7 @@ counting a run that never swung (bench.campaign.sampling: the redraw's stream).
 
     check = StartCheck()                # one per worker: it keeps a plant instance
     check.refusal(scenario_at_point)    # None, or the plant's reason
+    check.plant_at(scenario_at_point)   # that instance at the point's start, for its run
 """
 
 from __future__ import annotations
@@ -17,32 +18,34 @@ MAX_DRAWS = 1000        # a sample's draws before it is reported as unrunnable
 
 
 class StartCheck:
-    """One plant instance, reset at each point (a reset costs ~0.1 ms, a new instance ~5 ms)."""
+    """One plant instance, restarted at each point (a restart costs ~0.1 ms, a new instance
+    ~10 ms); the sample then runs on it (bench.loop.runner.run_sample)."""
 
     def __init__(self):
         self._plant = None
-        self._keys: set[str] = set()
 
     def refusal(self, scn) -> str | None:
         """The plant's reason when it refuses `scn`'s start pose, else None (any other refusal
         is not the sample's: it is raised, as a run would)."""
-        from bench.plant import InitializationRefused, Plant, default_fmu_path
-        from bench.loop.runner import INITIAL_INPUTS
-        values = scn.plant_parameters
+        from bench.plant import InitializationRefused
         try:
-            if self._plant is None:
-                self._keys = set(values)
-                self._plant = Plant(default_fmu_path(), step=scn.plant_step, parameters=values,
-                                    inputs=INITIAL_INPUTS)
-            else:       # the last point's keys back to their defaults, then this point's
-                self._plant.set_parameters({**dict.fromkeys(self._keys - set(values)), **values})
-                self._keys = set(values)
-                self._plant.reset()     # also from FAILED, after a refusal
+            self.plant_at(scn)
         except InitializationRefused as exc:
             if exc.start_pose:
                 return exc.reason
             raise
         return None
+
+    def plant_at(self, scn):
+        """The plant at `scn`'s start, as a run's new instance would be (bench.loop.runner.
+        new_plant; Plant.restart): it raises what that would."""
+        from bench.loop.runner import new_plant
+        if self._plant is not None and self._plant.step_size == scn.plant_step:
+            self._plant.restart(scn.plant_parameters)    # also from FAILED, after a refusal
+            return self._plant
+        self.close()
+        self._plant = new_plant(scn)
+        return self._plant
 
     def close(self) -> None:
         if self._plant is not None:

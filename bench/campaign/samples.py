@@ -2,8 +2,9 @@
 
 A `SampleRunner` is made once per worker process (it loads the scenario and resolves the box
 once); `run(index)` runs sample `index` at its seeded point, `run(index, values)` at a given
-point (the search's). Runs go to `run_scenario(..., record=False)` in a scratch folder that is
-deleted after each sample; only the row is kept.
+point (the search's). Runs go to `run_sample` (nothing written, on the worker's one plant
+instance, restarted at each point) in a scratch folder that is deleted after each sample; only
+the row is kept.
 """
 
 from __future__ import annotations
@@ -123,7 +124,7 @@ class SampleRunner:
             out_dir: Path | None = None, record: bool = False) -> dict:
         """Sample `index` (at `values`, else at its seeded point) as a row. `out_dir` keeps the
         run folder (with `record`, its archive too); otherwise the run's files are removed."""
-        from bench.loop.runner import run_scenario
+        from bench.loop.runner import run_sample, run_scenario
         draw = 0
         if values is None:
             values, draw = self.point(index)
@@ -133,11 +134,18 @@ class SampleRunner:
         if draw is None:
             return self.row(index, values, None, f"{BENCH_ERROR}no start pose the plant accepts "
                                                  f"in {MAX_DRAWS} draws", rerun, MAX_DRAWS)
+        scn = self.scenario_at(values)
         folder = Path(out_dir) if out_dir is not None else self.scratch / sample_dir_name(index)
         try:
             # a sample without its archive keeps no wire frames (nor their digest): rows suffice
-            verdict = run_scenario(self.scenario_at(values), self.spec.rung, folder, record=record,
-                                   loop_options=None if record else {"keep_frames": False})
+            keep = None if record else {"keep_frames": False}
+            if out_dir is not None:     # a run folder kept: a run as `bench run` makes it
+                verdict = run_scenario(scn, self.spec.rung, folder, record=record,
+                                       loop_options=keep)
+            else:   # only the row is kept: no files, and the worker's one plant instance
+                folder.mkdir(parents=True, exist_ok=True)
+                verdict = run_sample(scn, self.spec.rung, folder,
+                                     plant=self.start_check.plant_at(scn), loop_options=keep)
         except BenchError as exc:   # the plant refused the point, the firmware could not start...
             return self.row(index, values, None, f"{BENCH_ERROR}{exc}", rerun, draw)
         finally:

@@ -79,25 +79,45 @@ def run_scenario(scn, rung: str, out_dir: Path, *, replace: bool = False, **opti
         return _run_in(scn, rung, out_dir, **options)
 
 
+def run_sample(scn, rung: str, workdir: Path, plant=None, **options) -> Verdict:
+    """Run and judge `scn` with nothing written (no scenario.toml, archive or verdict; the
+    folder `workdir` takes only what a firmware process writes): a campaign's sample, whose
+    row is all it keeps. `plant`: an instance to run on, already at the scenario's start
+    (`new_plant(scn)`, or `Plant.restart(scn.plant_parameters)`), left open for the next; the
+    caller ran `preflight` (a sample differs from its campaign's scenario in [plant] and
+    [start] values only, which preflight does not read). Options: _run_in's."""
+    return _run_in(scn, rung, Path(workdir), record=False, plant=plant, write=False, **options)
+
+
+def new_plant(scn):
+    """The plant instance a run of `scn` starts on."""
+    from bench.plant import Plant, default_fmu_path
+    return Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters,
+                 inputs=INITIAL_INPUTS)
+
+
 def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
             progress: Callable[[int, int], None] | None = None,
             loop_options: dict | None = None, record: bool = True,
             listeners: list | None = None, stop=None, dashboard: dict | None = None,
-            on_start: Callable | None = None, rrd: bool = False) -> Verdict:
+            on_start: Callable | None = None, rrd: bool = False, plant=None,
+            write: bool = True) -> Verdict:
     """Run `scn` at `rung` into `out_dir` and judge it.
 
     record: write the MCAP archive (every run does by default); dashboard: options of the live
     viewer (spawn / serve / web_port; it writes run.rrd as it goes); rrd: make run.rrd from the
     archive after the run (no viewer); listeners: more loop listeners; stop: a threading.Event
-    that ends the run at the next frame; on_start(dashboard_listener).
+    that ends the run at the next frame; on_start(dashboard_listener); plant: run_sample's;
+    write: verdict.json and junit.xml into `out_dir`.
     """
-    from bench.plant import Plant, default_fmu_path, parameter_defaults
+    from bench.plant import parameter_defaults
 
     fw_faults, link_faults = _split_faults(scn.faults)
     cfg = loop_config(scn, realtime, loop_options)
     wall0 = time.monotonic()
-    plant = Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters,
-                  inputs=INITIAL_INPUTS)
+    own_plant = plant is None
+    if own_plant:
+        plant = new_plant(scn)
     sinks: list = []
     try:
         suite = scn.sensor_suite()
@@ -123,7 +143,8 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
             _close_quietly(sink)
         raise
     finally:
-        plant.close()
+        if own_plant:
+            plant.close()
     try:
         verdict = _judge(scn, rung, result, plant_events, cfg, wall0)
         closing = None
@@ -136,7 +157,8 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                 _close_quietly(sink)
         if closing and not verdict.run_failed:   # an archive that did not close is no pass
             verdict.run_failed, verdict.reason = True, f"run stopped: {closing}"
-        verdict.write(out_dir)
+        if write:
+            verdict.write(out_dir)
         if rrd and record and not dashboard and not closing:
             from dashboards import log_run   # rerun's recording, from the archive just closed
             log_run(out_dir)

@@ -47,6 +47,11 @@ class FmuLog:
     def lines(self) -> list[str]:
         return list(self._lines)
 
+    def clear(self) -> None:
+        """Forget every message (an instance restarted as a new one)."""
+        self._lines.clear()
+        self._mark = self._count
+
 
 class _Backend:
     """Raw FMI calls for one instance. Subclasses bind fmpy's typed functions."""

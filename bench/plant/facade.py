@@ -6,12 +6,10 @@ import atexit
 import math
 import shutil
 import tempfile
-from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
-from fmpy import extract, read_model_description
 
 import bench.plant.simulation as _simulation
 from bench.plant.backends import FMICallException, FmuLog, open_backend
@@ -20,14 +18,7 @@ from bench.plant.errors import (FmuNotFoundError, FmuStatusError, Initialization
                                 PlantError)
 from bench.plant.lifecycle import Lifecycle, Phase
 from bench.plant.locate import BUILD_HINT
-from bench.plant.variables import Variable, file_version, lookup, variables_of
-
-
-@lru_cache(maxsize=8)
-def _model_description(key: tuple[str, int, int]):
-    """The FMU's model description, read once per file version (~10 ms each): a campaign makes a
-    Plant per sample. Shared read-only by the instances."""
-    return read_model_description(key[0])
+from bench.plant.variables import Variable, describe, file_version, lookup, read_description
 
 
 _EXTRACTED: dict[tuple[str, int, int], Path] = {}
@@ -38,6 +29,7 @@ def _extracted(key: tuple[str, int, int]) -> Path:
     (fmpy loads the binary from there; a new folder per instance loads a new copy of it)."""
     folder = _EXTRACTED.get(key)
     if folder is None or not folder.is_dir():
+        from fmpy import extract
         tmp = Path(tempfile.mkdtemp(prefix="brachiator_plant_"))
         if not _EXTRACTED:
             atexit.register(_remove_extractions)
@@ -68,14 +60,15 @@ class Plant:
         self.step_size = float(step)
         self.start_time = float(start_time)
         key = file_version(fmu) if fmu.is_file() else None
-        self.model_description = (_model_description(key) if key else
-                                  read_model_description(str(fmu)))
+        # read once per file version (and kept on disk: bench.plant.variables), shared read-only
+        # by the instances; an extracted folder is read each time
+        self.model_description = describe(fmu) if key else read_description(fmu)
         if self.model_description.coSimulation is None:
             raise PlantError(f"{fmu} is not a co-simulation FMU")
         self.fmi_version = int(self.model_description.fmiVersion.split(".")[0])
         if self.fmi_version not in (2, 3):
             raise PlantError(f"{fmu}: FMI {self.model_description.fmiVersion} not supported")
-        self.variables: dict[str, Variable] = variables_of(self.model_description)
+        self.variables: dict[str, Variable] = dict(self.model_description.variables)
         self.parameter_names = [n for n, v in self.variables.items() if v.causality == "parameter"]
         self.input_names = [n for n, v in self.variables.items() if v.causality == "input"]
         self.output_names = [n for n, v in self.variables.items() if v.causality == "output"]
@@ -227,6 +220,17 @@ class Plant:
             self._fail()
             raise self._backend.fail(exc, "reset") from None
         self._initialize()
+
+    def restart(self, parameters: Mapping[str, object]) -> None:
+        """Back to the start as a new instance with exactly these parameter overrides (every
+        other parameter at its default, the same initial inputs) would be, its log begun anew:
+        many runs on one instance (a new one costs ~10 ms of fmpy's set-up, a reset ~0.1 ms)."""
+        overrides: dict[str, object] = {}
+        self._store(overrides, parameters, "parameter")   # checked before anything changes
+        self._life.require_open()
+        self._overrides = overrides
+        self._log.clear()
+        self.reset()
 
     def _ended(self, t: float) -> PlantError:
         """The FMU asked to stop at ``t``: the plant is terminated until reset()."""

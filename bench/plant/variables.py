@@ -5,17 +5,27 @@ that description; it is not needed, nor packaged, at run time).
     plant_variables(fmi=3, path=None) -> {name: Variable}     (cached per file and mtime)
     parameter_defaults(...) -> {name: float | bool};  parameter_names(...) -> frozenset
     lookup(variables, name, causality=None) -> Variable        (UnknownVariableError + close names)
+    describe(fmu) -> Description     (what a Plant needs of the model description: version, guid,
+                                      model identifier, variables)
+
+Reading modelDescription.xml through fmpy costs ~30 ms a process (lxml and the parse), paid by
+every `bench run` before any work. So what is read is kept on disk beside a .fmu file
+(`.NAME.fmu.variables.json`, written on first use where the folder is writable, atomically) under
+the file's version key (file_version: path, mtime, size): a rebuilt FMU has another key, and its
+description is read again. A cache that is missing, unreadable or of another key is ignored.
 """
 
 from __future__ import annotations
 
 import difflib
+import json
 import math
-from dataclasses import dataclass
+import os
 from functools import lru_cache
 from pathlib import Path
-from types import MappingProxyType
-from typing import Mapping
+from types import MappingProxyType, SimpleNamespace
+from dataclasses import dataclass
+from typing import Mapping, NamedTuple
 
 import numpy as np
 
@@ -114,16 +124,97 @@ def variables_of(model_description) -> dict[str, Variable]:
     return out
 
 
+class Description(NamedTuple):
+    """What the bench uses of an FMU's model description. `coSimulation` (None for an FMU
+    without co-simulation) and `guid` are named as fmpy names them, since fmpy's FMU classes
+    take no more than the guid and the model identifier (bench.plant.backends)."""
+
+    fmiVersion: str
+    guid: str
+    coSimulation: SimpleNamespace | None     # .modelIdentifier
+    variables: Mapping[str, Variable]
+
+
+def describe(fmu: str | Path) -> Description:
+    """The description of an FMU file or extracted directory, without instantiating it."""
+    return _described(*file_version(fmu))
+
+
+def read_description(fmu: str | Path) -> Description:
+    """The description read from the FMU itself (its modelDescription.xml, through fmpy)."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    co = md.coSimulation
+    return Description(md.fmiVersion, md.guid,
+                       None if co is None else SimpleNamespace(modelIdentifier=co.modelIdentifier),
+                       MappingProxyType(variables_of(md)))
+
+
 def read_variables(fmu: str | Path) -> dict[str, Variable]:
     """The variables of an FMU file or extracted directory, without instantiating it."""
-    return dict(_cached(*file_version(fmu)))
+    return dict(describe(fmu).variables)
+
+
+_CACHE_FORMAT = 1
+_FIELDS = ("name", "vr", "type", "causality", "variability", "unit", "start", "description",
+           "min", "max")
+
+
+def cache_path(fmu: str | Path) -> Path:
+    """Where the description of the FMU file `fmu` is kept (beside it, hidden)."""
+    fmu = Path(fmu)
+    return fmu.with_name(f".{fmu.name}.variables.json")
 
 
 @lru_cache(maxsize=8)
-def _cached(path: str, _mtime: int, _size: int) -> Mapping[str, Variable]:
-    from fmpy import read_model_description
+def _described(path: str, mtime: int, size: int) -> Description:
+    """Once per FMU version and process; from the disk cache when it holds this version."""
+    key = [path, mtime, size]
+    cache = cache_path(path) if os.path.isfile(path) else None
+    if cache is not None and (kept := _read_cache(cache, key)) is not None:
+        return kept
+    found = read_description(path)
+    if cache is not None:
+        _write_cache(cache, key, found)
+    return found
 
-    return variables_of(read_model_description(path))
+
+def _read_cache(cache: Path, key: list) -> Description | None:
+    """The cached description if `cache` holds one of version `key`, else None (never raises:
+    a cache only saves work)."""
+    try:
+        data = json.loads(cache.read_text(encoding="utf-8"))
+        if data.get("format") != _CACHE_FORMAT or data.get("key") != key:
+            return None
+        variables = {}
+        for row in data["variables"]:
+            v = dict(zip(_FIELDS, row, strict=True))
+            variables[v["name"]] = Variable(kind=_KIND_OF_TYPE.get(v["type"], "other"), **v)
+        co = data["modelIdentifier"]
+        return Description(data["fmiVersion"], data["guid"],
+                           None if co is None else SimpleNamespace(modelIdentifier=co),
+                           MappingProxyType(variables))
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+
+
+def _write_cache(cache: Path, key: list, found: Description) -> None:
+    """Keep `found` beside the FMU, replaced atomically (readers see a whole file or none); a
+    folder that is not writable just keeps no cache."""
+    data = {"format": _CACHE_FORMAT, "key": key, "fmiVersion": found.fmiVersion,
+            "guid": found.guid,
+            "modelIdentifier": found.coSimulation and found.coSimulation.modelIdentifier,
+            "variables": [[getattr(v, f) for f in _FIELDS] for v in found.variables.values()]}
+    tmp = cache.with_name(f"{cache.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(data), encoding="utf-8")
+        os.replace(tmp, cache)
+    except OSError:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
 
 
 def plant_variables(fmi: int = 3, path: str | Path | None = None) -> dict[str, Variable]:
@@ -150,7 +241,7 @@ def file_version(fmu: str | Path) -> tuple[str, int, int]:
 @lru_cache(maxsize=8)
 def _parameter_defaults(path: str, mtime: int, size: int) -> Mapping[str, float | bool]:
     """Converted once per FMU version: a scenario's resolution asks for them a dozen times."""
-    return MappingProxyType({n: v.default() for n, v in _cached(path, mtime, size).items()
+    return MappingProxyType({n: v.default() for n, v in _described(path, mtime, size).variables.items()
                              if v.causality in ("parameter", "structuralParameter")})
 
 
