@@ -126,6 +126,7 @@ class Context:
         self.resolved = resolved  # sections resolved so far (registry order), for cross-checks
         self.default_name = default_name  # [scenario] name when not given: the file's stem
         self.notes: dict = {}  # provenance that is not part of the scenario (params_file path)
+        self.facts: dict = {}  # what a resolution asks of the world once (the plant's names)
 
     def error(self, path: KeyPath, reason: str) -> ScenarioError:
         return self.locator.error(path, reason)

@@ -61,13 +61,19 @@ def plant_rule_error(values: dict) -> tuple[str, str] | None:
 
 
 def _known_parameters(ctx, path) -> frozenset[str]:
+    """The plant's parameter names, asked of the built FMU once per resolution (a campaign's
+    sample sets a dozen of them)."""
+    known = ctx.facts.get("plant_parameters")
+    if known is not None:
+        return known
     from bench.plant import FmuNotFoundError
     from bench.plant_params import known_parameters
 
     try:
-        return known_parameters()
+        known = ctx.facts["plant_parameters"] = known_parameters()
     except FmuNotFoundError as exc:  # the names come from the built FMU
         raise ctx.error(path, f"cannot check plant parameter names: {exc}") from None
+    return known
 
 
 class PlantSection(TableSection):
