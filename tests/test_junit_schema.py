@@ -199,3 +199,12 @@ def test_no_report_over_an_input(tmp_path):
     bad.write_text("[scenario]\nduration = -1\n")
     assert main(["run", str(bad), "--out", str(tmp_path / "r"), "--junit", str(bad)]) == 2
     assert bad.read_text() == "[scenario]\nduration = -1\n"
+
+
+def test_a_message_with_characters_xml_cannot_hold_still_makes_a_valid_report():
+    """A scenario file's name or a firmware's text may hold control characters: they are spelled
+    out (\\x01), not a crash of the report (lxml refused them) nor an invalid file."""
+    e = RunError("s", "sil", "UserInputError", "bad\x01name.toml: no such scenario file", 0.1)
+    root = check_report(junit_text([], errors=[e]))
+    assert root.find(".//error").get("message") == "bad\\x01name.toml: no such scenario file"
+    assert root.find(".//system-out").text == "bad\\x01name.toml: no such scenario file"

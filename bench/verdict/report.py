@@ -4,6 +4,7 @@ measurement; docs/loop.md "JUnit" says what a CI system shows of it)."""
 from __future__ import annotations
 
 import math
+import re
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -106,77 +107,104 @@ def _run_text(v: Verdict) -> str:
     return "\n".join(lines + [_measurement_text(m) for m in v.measurements])
 
 
-def _suite(name: str, rung: str, ended_at: float, wall_s: float):
-    from junitparser import TestSuite
-    suite = TestSuite(f"{name}@{rung}")
-    suite.timestamp = _timestamp(ended_at, wall_s)
-    return suite
+# Characters XML 1.0 cannot hold (C0 controls but tab and newline, lone surrogates, U+FFFE/F):
+# written as \xNN, so any message (a user's file name, a firmware's text) makes a valid report.
+_NOT_XML = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
 
 
-def _case(name: str, classname: str, seconds: float, result=None, out: str = ""):
-    from junitparser import TestCase
-    case = TestCase(name, classname=classname, time=round(seconds, 3))
+def _xml_text(text: str) -> str:
+    return _NOT_XML.sub(lambda m: f"\\x{ord(m.group()):02x}", str(text))
+
+
+def _element(tag: str, attrs=(), text: str | None = None, parent=None):
+    """<tag> with `attrs` in their order (what the report shows first), `text` when not empty."""
+    el = ET.Element(tag) if parent is None else ET.SubElement(parent, tag)
+    for k, v in attrs:
+        el.set(k, _xml_text(v))
+    if text:
+        el.text = _xml_text(text)
+    return el
+
+
+def _result(parent, tag: str, message: str, type_: str | None = None, text: str | None = None):
+    """<failure>/<error>/<skipped>: a message and a type when given, the full text inside."""
+    attrs = ([("message", message)] if message else []) + ([("type", type_)] if type_ else [])
+    return _element(tag, attrs, text, parent)
+
+
+def _case(suite, name: str, classname: str, seconds: float, result=None, out: str = ""):
+    """One <testcase>: its time to the ms, its result (tag, message, type, text) if any, then
+    its <system-out>."""
+    case = _element("testcase", [("name", name), ("classname", classname),
+                                 ("time", str(float(round(seconds, 3))))], parent=suite)
     if result is not None:
-        case.result = [result]
+        _result(case, *result)
     if out:
-        case.system_out = out
+        _element("system-out", text=out, parent=case)
     return case
 
 
-def _verdict_suite(v: Verdict):
+def _suite(root, name: str, rung: str, ended_at: float, wall_s: float, cases):
+    """<testsuite>: its counts and time (the sum of its testcases', to the ms) from `cases`,
+    (name, classname, seconds, result, out) each."""
+    kinds = [c[3][0] if c[3] is not None else None for c in cases]
+    seconds = round(sum(float(round(c[2], 3)) for c in cases), 3)
+    suite = _element("testsuite", [("name", f"{name}@{rung}"),
+                                   ("timestamp", _timestamp(ended_at, wall_s)),
+                                   ("tests", str(len(cases))), ("errors", str(kinds.count("error"))),
+                                   ("failures", str(kinds.count("failure"))),
+                                   ("skipped", str(kinds.count("skipped"))),
+                                   ("time", str(seconds))], parent=root)
+    for c in cases:
+        _case(suite, *c)
+    return suite
+
+
+def _verdict_cases(v: Verdict) -> list[tuple]:
     """The run as testcase `run` (its wall time; an <error> when the firmware was lost, a
     <failure> when nothing was measured) and one testcase per measurement (a <failure> out of
     limits; <skipped> on a lost run, whose record stops short)."""
-    from junitparser import Error, Failure, Skipped
     where = f"{v.scenario}@{v.firmware}"
-    suite = _suite(v.scenario, v.firmware, v.ended_at, v.wall_s)
     run_result = None
     if v.run_failed:
-        run_result = Error(v.full_reason(), FIRMWARE_LOST)
+        run_result = ("error", v.full_reason(), FIRMWARE_LOST, _run_text(v))
     elif not v.measurements:
-        run_result = Failure(v.full_reason(), NO_MEASUREMENTS)
-    if run_result is not None:
-        run_result.text = _run_text(v)
-    suite.add_testcase(_case(RUN_CASE, where, v.wall_s, run_result, _run_text(v)))
+        run_result = ("failure", v.full_reason(), NO_MEASUREMENTS, _run_text(v))
+    cases = [(RUN_CASE, where, v.wall_s, run_result, _run_text(v))]
     for m in v.measurements:
         text = _measurement_text(m)
         result = None
         if v.run_failed:
-            result = Skipped(f"not judged: {v.full_reason()}")
+            result = ("skipped", f"not judged: {v.full_reason()}")
         elif not m.passed:
-            result = Failure(f"{text}; verdict: {v.full_reason()}", OUT_OF_LIMITS)
-            result.text = f"{text}\nverdict: FAILED: {v.full_reason()}"
-        suite.add_testcase(_case(m.measurement.name, where, 0.0, result,
-                                 f"{text}\nverdict: {'PASSED' if v.passed else 'FAILED'}: "
-                                 f"{v.full_reason()}"))
-    return suite
+            result = ("failure", f"{text}; verdict: {v.full_reason()}", OUT_OF_LIMITS,
+                      f"{text}\nverdict: FAILED: {v.full_reason()}")
+        cases.append((m.measurement.name, where, 0.0, result,
+                      f"{text}\nverdict: {'PASSED' if v.passed else 'FAILED'}: {v.full_reason()}"))
+    return cases
 
 
-def _error_suite(e: RunError):
-    from junitparser import Error
-    suite = _suite(e.scenario, e.rung, e.ended_at, e.wall_s)
-    result = Error(e.message, e.kind)
-    result.text = e.detail or e.message
-    suite.add_testcase(_case(RUN_CASE, f"{e.scenario}@{e.rung}", e.wall_s, result,
-                             e.detail or e.message))
-    return suite
+def _error_cases(e: RunError) -> list[tuple]:
+    return [(RUN_CASE, f"{e.scenario}@{e.rung}", e.wall_s,
+             ("error", e.message, e.kind, e.detail or e.message), e.detail or e.message)]
 
 
 def junit_text(verdicts: list[Verdict], suite_name: str = "bench",
                errors: list[RunError] = ()) -> str:
     """One testsuite per verdict, then one per scenario that gave none (`errors`), as the
     Jenkins/Surefire junit-10.xsd has it: counts, time and timestamp on each suite, time on each
-    testcase (they add up to the suite's), a `type` on every failure and error."""
-    from junitparser import JUnitXml
-    root = JUnitXml(suite_name)
-    for suite in [*(_verdict_suite(v) for v in verdicts), *(_error_suite(e) for e in errors)]:
-        suite.update_statistics()
-        root.add_testsuite(suite)
-    root.update_statistics()
-    tree = ET.fromstring(root.tostring())
-    tree.attrib.pop("skipped", None)   # junit-10.xsd has no `skipped` on <testsuites>
-    ET.indent(tree)
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(tree, encoding="unicode") + "\n"
+    testcase (they add up to the suite's), a `type` on every failure and error; no `skipped` on
+    <testsuites> (the schema has none)."""
+    root = _element("testsuites", [("name", suite_name)])
+    suites = [_suite(root, v.scenario, v.firmware, v.ended_at, v.wall_s, _verdict_cases(v))
+              for v in verdicts]
+    suites += [_suite(root, e.scenario, e.rung, e.ended_at, e.wall_s, _error_cases(e))
+               for e in errors]
+    for key in ("tests", "failures", "errors"):
+        root.set(key, str(sum(int(s.get(key)) for s in suites)))
+    root.set("time", str(round(sum(float(s.get("time")) for s in suites), 3)))
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def write_junit(path, verdicts: list[Verdict], suite_name: str = "bench",
