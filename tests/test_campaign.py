@@ -221,3 +221,30 @@ def test_a_sample_without_its_wire_frames_measures_the_same(tmp_path):
     assert [(m.measurement.name, m.value, m.margin) for m in lean.measurements] == \
         [(m.measurement.name, m.value, m.margin) for m in full.measurements]
     assert lean.answers == full.answers
+
+
+def test_samples_on_one_restarted_plant_give_the_rows_of_new_instances(tmp_path, monkeypatch):
+    """A worker runs every sample on one plant instance (restarted at each point) and writes
+    no file; each row, reasons included, is the one a run on a new instance into a run folder
+    gives (failed samples too: the obstacle in the way)."""
+    import bench.files
+    from bench.campaign.samples import CampaignSpec, SampleRunner
+    from bench.plant import Plant
+    made, written = [], []
+    init, write = Plant.__init__, bench.files._atomic_write
+    monkeypatch.setattr(Plant, "__init__", lambda self, *a, **k: made.append(1) or
+                        init(self, *a, **k))
+    monkeypatch.setattr(bench.files, "_atomic_write", lambda path, w: written.append(path) or
+                        write(path, w))
+    spec = CampaignSpec("damper", ("plant.obstacle_x=0.35", "plant.obstacle_height=0.4"), (), 1,
+                        "sil", load_uncertainty("table-7.1"), str(tmp_path / "scratch"))
+    runner = SampleRunner(spec)
+    rows = [runner.run(i) for i in range(4)]
+    assert len(made) == 1 and written == []
+    assert any(not r["passed"] for r in rows), "the obstacle should fail some samples"
+    for i, row in enumerate(rows):
+        keys = runner.box.keys()
+        again = SampleRunner(spec).run(i, {k: row[k] for k in keys}, out_dir=tmp_path / f"s{i}")
+        assert (tmp_path / f"s{i}" / "verdict.json").is_file()
+        assert {k: v for k, v in again.items() if k != "draw"} == \
+            {k: v for k, v in row.items() if k != "draw"}

@@ -237,3 +237,79 @@ def test_initial_inputs_apply_at_every_initialisation(make_plant):
     assert p.get(["motor_enable", "motor_duty"]) == {"motor_enable": True, "motor_duty": 0.0}
     with pytest.raises(UnknownVariableError):
         p.set_initial_inputs({"theta1": 0.1})
+
+
+def _fresh_description_caches():
+    from bench.plant import variables
+    variables._described.cache_clear()
+    variables._parameter_defaults.cache_clear()
+
+
+def test_the_description_is_kept_beside_the_fmu_and_read_without_the_xml(fmu3_path, tmp_path,
+                                                                          monkeypatch):
+    """A run reads the plant's names and defaults (and a Plant its guid) from the cache a first
+    use wrote beside the FMU, not from modelDescription.xml through fmpy (~30 ms a process)."""
+    import shutil
+
+    import fmpy
+
+    from bench.plant import variables
+    fmu = tmp_path / "plant.fmu"
+    shutil.copy2(fmu3_path, fmu)
+    parsed = variables.read_description(fmu)
+    _fresh_description_caches()
+    assert variables.describe(fmu) == parsed and variables.cache_path(fmu).is_file()
+    _fresh_description_caches()                      # a new process, as far as caches go
+
+    def no_parse(*args, **kwargs):
+        raise AssertionError("modelDescription.xml read again")
+    monkeypatch.setattr(fmpy, "read_model_description", no_parse)
+    assert variables.describe(fmu) == parsed
+    assert variables.parameter_defaults(path=fmu)["m1"] == parsed.variables["m1"].default()
+    with Plant(fmu, parameters={"theta1_0": 0.2}) as p:
+        p.step(n=3)
+        assert p.get("theta1")["theta1"] != 0.0 and p.fmi_version == 3
+    _fresh_description_caches()
+
+
+def test_a_rebuilt_fmu_is_read_again_not_taken_from_its_cache(fmu3_path, fmu2_path, tmp_path):
+    """The cache holds one version of the file (path, mtime, size): an FMU replaced in place (a
+    rebuild, here the FMI 2.0 one under the same name) is read again; a broken cache is ignored."""
+    import shutil
+
+    from bench.plant import variables
+    fmu = tmp_path / "plant.fmu"
+    shutil.copy(fmu3_path, fmu)
+    assert variables.describe(fmu).fmiVersion.startswith("3")
+    shutil.copy(fmu2_path, fmu)
+    _fresh_description_caches()
+    assert variables.describe(fmu).fmiVersion.startswith("2")
+    with Plant(fmu) as p:
+        assert p.fmi_version == 2
+    variables.cache_path(fmu).write_text('{"format": 1, "key": [')
+    _fresh_description_caches()
+    assert variables.describe(fmu) == variables.read_description(fmu)
+    _fresh_description_caches()
+
+
+def test_a_restarted_instance_runs_as_a_new_one(make_plant):
+    """Plant.restart(parameters), also after a failure: the state, the parameters (only these
+    overrides) and the log of a new instance with them; a campaign runs every sample on one."""
+    names = ["theta1", "theta2", "omega1", "F_orthogonal", "caught"]
+    used = make_plant(3, parameters={"Fc1": 0.4, "m2": 2.3}, inputs={"gripper_cmd": True})
+    used.set_inputs({"motor_duty": 0.4, "motor_enable": True})
+    used.step(n=200)
+    with pytest.raises(FmuStatusError):          # a failed step: logged, the instance FAILED
+        used.step(dt=-1.0)
+    assert used.log
+    used.restart({"theta1_0": -0.9, "fv1": 0.2})
+    new = make_plant(3, parameters={"theta1_0": -0.9, "fv1": 0.2}, inputs={"gripper_cmd": True})
+    assert used.parameters == new.parameters and used.time == new.time == 0.0
+    assert used.log == new.log
+    for p in (used, new):
+        p.set_inputs({"motor_duty": -0.3, "motor_enable": True})
+        p.step(n=150)
+    assert used.get(names) == new.get(names)
+    with pytest.raises(UnknownVariableError):
+        used.restart({"no_such": 1.0})
+    assert used.parameters == new.parameters          # all or nothing
