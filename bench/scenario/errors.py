@@ -59,20 +59,21 @@ class SourceFile:
         return None
 
 
-_TABLE = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+# Patterns of the error paths are compiled on first use (re caches them), not at every import.
+_TABLE = r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$"
 
 
 def _first_header_within(text: str, names: list[str]) -> int | None:
     """Line of the first table header inside `names` (`[senors.pot]` for `senors`)."""
     for i, raw in enumerate(text.splitlines(), start=1):
-        m = _TABLE.match(raw)
+        m = re.match(_TABLE, raw)
         if m and [p.strip().strip('"') for p in m.group(1).split(".")][:len(names)] == names:
             return i
     return None
 
 
-_HEADER = re.compile(r"^\s*\[\[\s*([^\]]+?)\s*\]\]\s*(#.*)?$")
-_ANY_HEADER = re.compile(r"^\s*\[")
+_HEADER = r"^\s*\[\[\s*([^\]]+?)\s*\]\]\s*(#.*)?$"
+_ANY_HEADER = r"^\s*\["
 
 
 def _array_item_line(text: str, table: str, index: int, keys: list[str]) -> int | None:
@@ -80,14 +81,14 @@ def _array_item_line(text: str, table: str, index: int, keys: list[str]) -> int 
     count = -1
     header_line = None
     for i, raw in enumerate(text.splitlines(), start=1):
-        m = _HEADER.match(raw)
+        m = re.match(_HEADER, raw)
         ours = bool(m) and m.group(1).strip('"') == table
         if header_line is None:
             count += ours
             if ours and count == index:
                 header_line = i
             continue
-        if _ANY_HEADER.match(raw):  # the item's table has ended
+        if re.match(_ANY_HEADER, raw):  # the item's table has ended
             break
         key, sep, _ = raw.partition("=")
         if keys and sep and key.strip().strip('"') == keys[0]:

@@ -275,7 +275,7 @@ SENSORS = register_section(SensorsSection(
 
 # --- [[faults]] -------------------------------------------------------------------------------
 
-_FAULT_MSG = re.compile(r"^faults\[(\d+)\](?:\.(\w+))?: (.*)$", re.S)
+_FAULT_MSG = r"(?s)^faults\[(\d+)\](?:\.(\w+))?: (.*)$"   # (error paths: compiled on first use)
 
 
 class FaultsSection(ArraySection):
@@ -291,7 +291,7 @@ class FaultsSection(ArraySection):
         except ScenarioError:
             raise
         except ValueError as exc:  # FaultSpecError (a UserInputError, so a ValueError)
-            m = _FAULT_MSG.match(str(exc))
+            m = re.match(_FAULT_MSG, str(exc))
             if not m:
                 raise ctx.error((self.name,), str(exc)) from None
             index, key, reason = int(m.group(1)), m.group(2), m.group(3)
@@ -317,7 +317,7 @@ FAULTS = register_section(FaultsSection(
 
 # --- [transport] ------------------------------------------------------------------------------
 
-_OPTION_KEY = re.compile(r"\btransport\.(\w+)")
+_OPTION_KEY = r"\btransport\.(\w+)"
 
 
 class TransportSection(TableSection):
@@ -338,7 +338,7 @@ class TransportSection(TableSection):
             parse_options(out["name"], options, self.name)
         except ValueError as exc:  # TransportOptionError, a UserInputError: names transport.KEY
             text = str(exc)
-            m = _OPTION_KEY.match(text)
+            m = re.match(_OPTION_KEY, text)
             key = m.group(1) if m and m.group(1) in options else "name"
             text = re.sub(rf"^{self.name}(\.\w+)?: ", "", text)
             raise ctx.error((self.name, key), text) from None
@@ -435,7 +435,7 @@ LOOP = register_section(LoopSection("loop", "how the bench drives the firmware (
 
 # --- [[measurements]] -------------------------------------------------------------------------
 
-_MEASUREMENT_MSG = re.compile(r"^measurements\[(\d+)\](?:\.(\w+))?: (.*)$", re.S)
+_MEASUREMENT_MSG = r"(?s)^measurements\[(\d+)\](?:\.(\w+))?: (.*)$"
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
 
 
@@ -456,7 +456,7 @@ class MeasurementsSection(ArraySection):
             try:
                 m = parse_measurement(table, f"{self.name}[{i}]", ctx.resolved)
             except ValueError as exc:  # MeasurementError (a UserInputError)
-                found = _MEASUREMENT_MSG.match(str(exc))
+                found = re.match(_MEASUREMENT_MSG, str(exc))
                 if not found:
                     raise ctx.error((self.name, i), str(exc)) from None
                 key = found.group(2)

@@ -39,6 +39,8 @@ class MeasurementError(UserInputError):
 
 @dataclass(frozen=True)
 class Measurement:
+    """One declared measurement: a metric of a channel, its unit and limits (or equals)."""
+
     name: str
     source: str                     # the `from` text
     unit: str = ""
@@ -71,6 +73,8 @@ class Measurement:
 
 @dataclass
 class MeasuredValue:
+    """A measurement judged on a record: its value, whether it passed, its margin."""
+
     measurement: Measurement
     value: Any
     passed: bool

@@ -27,6 +27,8 @@ class ChannelSource(Protocol):
 
 @dataclass(frozen=True)
 class Metric:
+    """One metric of the vocabulary (max, final, rms_diff, ...): its name and function."""
+
     name: str
     fn: Callable
     n_numbers: tuple[int, int]      # how many numeric arguments after the channel(s) (min, max)

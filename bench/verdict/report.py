@@ -18,6 +18,8 @@ from bench.verdict.measurements import MeasuredValue
 
 @dataclass
 class Verdict:
+    """A run's verdict: its measurements, why it ended, its times and answers (verdict.json)."""
+
     scenario: str
     firmware: str
     seed: int
