@@ -1,6 +1,6 @@
 """Speed as a user sees it (issue 15), each figure beside its baseline measured in the same run.
 
-    python benchmarks/bench_user.py [--rounds 5] [--seconds 20]
+    python benchmarks/bench_user.py [--rounds 5] [--seconds 20] [--before DIR] [--campaign 1000]
 
 1. Time to verdict: `bench run damper --firmware sil --out D` (the default archive), process
    start to exit, against `python -c "import numpy, fmpy"`, alternating over --rounds (medians).
@@ -9,6 +9,10 @@
    users run it) of position-step-10 for --seconds of bench time at sil, process and zenoh
    (median over rounds), and of the damper (4 s) at sil. Goals: ≥ 200x sil, ≥ 30x process,
    ≥ 15x zenoh.
+3. Campaigns (--campaign N): `bench campaign damper --samples N --uncertainty table-7.1 --seed 1`
+   on 2 workers, wall time (goal: 1000 samples in <= 30 s); and the set-up a sample costs beyond
+   its loop, in one worker process (CPU time per sample less the loop's, 40 samples after one to
+   warm up), so the set-up's share is measured apart from the loop's speed.
 Both use the environment's Python with bytecode caching allowed (as a user's install has).
 --before DIR: the same commands, in the same rounds, on another checkout of the bench (e.g. the
 commit before a change: `git archive` it into DIR, copy plant_fmu/dist, build its firmware), run
@@ -55,6 +59,50 @@ def _run(tmp: Path, name: str, scenario: str, rung: str, sets=(), where: Path = 
     return {"process_s": wall, "rtf": v["bench_s"] / v["wall_s"], "wall_s": v["wall_s"]}
 
 
+# Run in a child with the checkout on PYTHONPATH: one worker's SampleRunner, CPU time per
+# sample and of its loop (Loop.run) alone; prints both in ms.
+_SETUP_CHILD = """
+import sys, tempfile, time
+import bench.loop.engine as engine
+from bench.campaign.samples import CampaignSpec, SampleRunner
+from bench.campaign.uncertainty import load_uncertainty
+loop = [0.0]
+run = engine.Loop.run
+def timed(self):
+    t = time.process_time()
+    try:
+        return run(self)
+    finally:
+        loop[0] += time.process_time() - t
+engine.Loop.run = timed
+n = int(sys.argv[1])
+runner = SampleRunner(CampaignSpec("damper", (), (), 1, "sil", load_uncertainty("table-7.1"),
+                                   tempfile.mkdtemp(dir="/dev/shm")))
+runner.run(0)
+loop[0] = 0.0
+t = time.process_time()
+for i in range(1, n + 1):
+    runner.run(i)
+print((time.process_time() - t) / n * 1e3, loop[0] / n * 1e3)
+"""
+
+
+def _sample_setup(where: Path, samples: int = 40) -> tuple[float, float]:
+    """(CPU ms per sample, of which the loop's) in one worker of `where`'s bench."""
+    env = {**ENV, "PYTHONPATH": str(where)}
+    done = subprocess.run([sys.executable, "-c", _SETUP_CHILD, str(samples)], cwd=where, env=env,
+                          capture_output=True, text=True, check=True)
+    total, loop = map(float, done.stdout.split())
+    return total, loop
+
+
+def _campaign(tmp: Path, where: Path, samples: int) -> float:
+    out = tmp / "campaign"
+    shutil.rmtree(out, ignore_errors=True)
+    return _wall([*BENCH, "campaign", "damper", "--samples", str(samples), "--uncertainty",
+                  "table-7.1", "--seed", "1", "--workers", "2", "--out", str(out), "-q"], where)
+
+
 def _round(tmp: Path, where: Path, seconds: float, got: dict) -> None:
     d = _run(tmp, "d", "damper", "sil", where=where)
     got.setdefault("verdict_s", []).append(d["process_s"])
@@ -69,10 +117,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--before", type=Path, metavar="DIR", help="another checkout to compare")
+    ap.add_argument("--campaign", type=int, default=0, metavar="N",
+                    help="also time a campaign of N samples and a sample's set-up")
     args = ap.parse_args(argv)
     for where in (ROOT, *([args.before] if args.before else [])):
         subprocess.run([sys.executable, "-m", "compileall", "-q", "bench", "protocols", "firmware",
-                        "dashboards"], cwd=where, env=ENV, stdout=subprocess.DEVNULL)
+                        "dashboards", "plant_fmu"], cwd=where, env=ENV, stdout=subprocess.DEVNULL)
     base: list = []
     now: dict = {}
     before: dict = {}
@@ -85,6 +135,14 @@ def main(argv=None) -> int:
             _round(tmp, ROOT, args.seconds, now)
             if args.before:
                 _round(tmp, args.before, args.seconds, before)
+        trees = ((ROOT, now), *([(args.before, before)] if args.before else []))
+        for r in range(args.rounds if args.campaign else 0):
+            for where, got in trees:
+                total, loop = _sample_setup(where)
+                got.setdefault("setup", []).append(total - loop)
+                got.setdefault("sample", []).append(total)
+                if r == 0:      # a whole campaign once per checkout: ~45 s for 1000 samples
+                    got.setdefault("campaign", []).append(_campaign(tmp, where, args.campaign))
     med = statistics.median
     b = med(base)
     print(f"medians of {args.rounds} interleaved rounds, load average {os.getloadavg()[0]:.1f}")
@@ -99,6 +157,13 @@ def main(argv=None) -> int:
              lambda v: f"{med(v):.0f}x", "≥ 200x")]
     rows += [(f"RTF from verdict.json, position-step-10 ({args.seconds:g} s) at {r}, archive on", r,
               lambda v: f"{med(v):.0f}x", f"≥ {g:g}x") for r, g in GOALS.items()]
+    if args.campaign:
+        rows += [("a campaign sample's CPU time, one worker (damper at sil)", "sample",
+                  lambda v: f"{med(v):.1f} ms", "—"),
+                 ("… of it set-up beyond the sample's loop", "setup", lambda v: f"{med(v):.1f} ms",
+                  "—"),
+                 (f"{args.campaign} Table 7.1 damper samples, local engine, 2 workers", "campaign",
+                  lambda v: f"{med(v):.1f} s", f"≤ {30 * args.campaign / 1000:g} s")]
     for label, key, fmt, goal in rows:
         cells = ([fmt(before[key])] if args.before else []) + [fmt(now[key])]
         print(f"| {label} | " + " | ".join(cells) + f" | {goal} |")
