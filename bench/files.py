@@ -12,7 +12,6 @@ files on request — never of anything else.
 
 from __future__ import annotations
 
-import csv
 import fcntl
 import io
 import json
@@ -317,6 +316,7 @@ def write_csv(path, columns: Mapping[str, np.ndarray], *, comment: str | None = 
         if comment:
             for line in comment.splitlines():
                 fh.write(f"# {line}\n")
+        import csv      # CSV writers only: not at every import of this module
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(names)
         for i in range(len(cols[0]) if cols else 0):

@@ -17,7 +17,6 @@ description is read again. A cache that is missing, unreadable or of another key
 
 from __future__ import annotations
 
-import difflib
 import json
 import math
 import os
@@ -251,6 +250,7 @@ def lookup(variables: Mapping[str, Variable], name: str, causality: str | None =
     if var is None or (causality is not None and var.causality != causality):
         pool = (list(variables) if causality is None else
                 [n for n, v in variables.items() if v.causality == causality])
+        import difflib   # only for a suggestion in an error: not at every import
         close = difflib.get_close_matches(str(name), pool, n=5, cutoff=0.6)
         kind = causality or "variable"
         if var is not None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 from pathlib import Path
 
 from bench.scenario.errors import ScenarioError
@@ -25,6 +24,7 @@ def resolve_scenario_path(text: str) -> Path:
     q = SCENARIO_DIR / f"{text}.toml"
     if q.is_file():
         return q
+    import difflib   # only for a suggestion in an error: not at every import
     close = difflib.get_close_matches(text, builtin_scenarios(), n=1)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
     raise ScenarioError(f"{text}: not a built-in scenario{hint} nor a file; built in: "

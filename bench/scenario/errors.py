@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +27,7 @@ def dotted(path: KeyPath) -> str:
 
 def closest(name: str, candidates) -> str | None:
     """The candidate closest to a misspelt name (difflib, as Python's own errors), or None."""
+    import difflib   # only for a suggestion in an error: not at every import
     close = difflib.get_close_matches(str(name), [str(c) for c in candidates], n=1, cutoff=0.6)
     return close[0] if close else None
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 from dataclasses import dataclass, field
@@ -105,6 +104,7 @@ def parse_source(text: str, where: str, values: dict | None = None) -> tuple[str
     if m:
         fn, ref, rest = m.group(1), m.group(2), m.group(3)
         if fn not in METRICS:
+            import difflib   # only for a suggestion in an error: not at every import
             close = difflib.get_close_matches(fn, METRICS, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise _err(where, f"unknown function {fn!r}{hint}; known: {', '.join(METRICS)}")
@@ -165,6 +165,7 @@ def parse_measurement(table: dict, where: str = "measurements[0]",
         raise _err(where, "must be a table with name, from, unit and limits")
     unknown = [k for k in table if k not in KEYS]
     if unknown:
+        import difflib   # only for a suggestion in an error: not at every import
         close = difflib.get_close_matches(unknown[0], KEYS, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise _err(f"{where}.{unknown[0]}", f"unknown key{hint}; keys are {', '.join(KEYS)}")
