@@ -20,10 +20,10 @@ from __future__ import annotations
 import json
 import math
 import os
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType, SimpleNamespace
-from dataclasses import dataclass
 from typing import Mapping, NamedTuple
 
 import numpy as np
@@ -240,7 +240,8 @@ def file_version(fmu: str | Path) -> tuple[str, int, int]:
 @lru_cache(maxsize=8)
 def _parameter_defaults(path: str, mtime: int, size: int) -> Mapping[str, float | bool]:
     """Converted once per FMU version: a scenario's resolution asks for them a dozen times."""
-    return MappingProxyType({n: v.default() for n, v in _described(path, mtime, size).variables.items()
+    variables = _described(path, mtime, size).variables
+    return MappingProxyType({n: v.default() for n, v in variables.items()
                              if v.causality in ("parameter", "structuralParameter")})
 
 
