@@ -67,8 +67,10 @@ def load_library(path: str | Path | None = None) -> ctypes.CDLL:
         "bra_fw_status_size": (sz, []),
         "bra_config_default": (None, [vp]),
         "bra_fw_init": (ctypes.c_int, [vp, vp]),
-        "bra_fw_step_wire": (ctypes.c_int, [vp, u8p, sz, u8p, sz, ctypes.POINTER(sz)]),
-        "bra_fw_control_wire": (ctypes.c_int, [vp, u8p, sz, u8p, sz, ctypes.POINTER(sz)]),
+        # the frame in is a `const uint8_t *`: c_char_p hands the bytes' own buffer, no copy
+        "bra_fw_step_wire": (ctypes.c_int, [vp, ctypes.c_char_p, sz, u8p, sz, ctypes.POINTER(sz)]),
+        "bra_fw_control_wire": (ctypes.c_int, [vp, ctypes.c_char_p, sz, u8p, sz,
+                                               ctypes.POINTER(sz)]),
         "bra_fw_idle_wire": (ctypes.c_int, [vp, ctypes.c_uint32, u8p, sz, ctypes.POINTER(sz)]),
         "bra_fw_get_status": (None, [vp, ctypes.POINTER(Status)]),
         "bra_fw_get_estimate": (None, [vp, ctypes.POINTER(f), ctypes.POINTER(f)]),
@@ -154,10 +156,10 @@ class Config:
         return {n: self[n] for n in self.fields}
 
 
-def _split(out: ctypes.Array, n: int) -> list[tuple[str, bytes]]:
-    raw = bytes(out[:n])
-    frames, off = [], 0
-    while off + 2 <= len(raw):
+def _split(raw: bytes) -> list[tuple[str, bytes]]:
+    """The core's output buffer: {length:u16, payload} per reply frame."""
+    frames, off, end = [], 0, len(raw)
+    while off + 2 <= end:
         ln = raw[off] | raw[off + 1] << 8
         payload = raw[off + 2:off + 2 + ln]
         first_id = (payload[2] | payload[3] << 8) >> 4 if len(payload) >= 4 else -1
@@ -182,15 +184,19 @@ class FirmwareCore:
             name = self.lib.bra_config_field(-rc - 1).contents.name.decode()
             raise UserInputError(f"firmware configuration refused: {name} = "
                                  f"{self.config[name]!r} is out of range")
+        # reused for every call: the reply buffer, its length, and references to them
         self._out = (ctypes.c_uint8 * _OUT_CAP)()
         self._len = ctypes.c_size_t()
+        self._len_ref = ctypes.byref(self._len)
+        self._state_ptr = ctypes.cast(self._state, ctypes.c_void_p).value
 
     def _call(self, fn, payload: bytes, what: str) -> list[tuple[str, bytes]]:
-        buf = (ctypes.c_uint8 * max(len(payload), 1)).from_buffer_copy(payload or b"\0")
-        rc = fn(self._state, buf, len(payload), self._out, _OUT_CAP, ctypes.byref(self._len))
+        if type(payload) is not bytes:
+            payload = bytes(payload)
+        rc = fn(self._state_ptr, payload, len(payload), self._out, _OUT_CAP, self._len_ref)
         if rc < 0:
             raise FirmwareError(f"the firmware refused the {what} frame (BRP error {rc})")
-        return _split(self._out, self._len.value)
+        return _split(ctypes.string_at(self._out, self._len.value))
 
     def step(self, sensor_payload: bytes) -> list[tuple[str, bytes]]:
         """One sensor frame payload -> [("actuators", payload), ("telemetry", payload)]."""
@@ -206,7 +212,7 @@ class FirmwareCore:
                                        ctypes.byref(self._len))
         if rc < 0:
             raise FirmwareError(f"bra_fw_idle_wire failed (BRP error {rc})")
-        return _split(self._out, self._len.value)
+        return _split(ctypes.string_at(self._out, self._len.value))
 
     def status(self) -> dict:
         st = Status()

@@ -16,6 +16,7 @@ flags), schema (the record's channels and the run's counters).
 
 from __future__ import annotations
 
+import operator
 import threading
 import time
 from time import perf_counter
@@ -36,6 +37,12 @@ from bench.loop.types import BenchClock, FirmwareFault, LoopConfig, LoopResult  
 
 STOP_REASONS = {"NORMAL": 0, "FAULT": 1, "TIMEOUT": 2, "USER": 3}
 HELLO = {"message": "HELLO", "protocol_version": codec.PROTOCOL_VERSION, "role": 0}
+
+
+def _getter(names) -> Callable[[dict], tuple]:
+    """values -> (values[n] for n in names), as one tuple (operator.itemgetter's speed)."""
+    get = operator.itemgetter(*names)
+    return get if len(names) > 1 else (lambda values: (get(values),))
 
 
 class _Aborted(Exception):
@@ -60,15 +67,17 @@ class Loop:
         # (and the recorder, dashboard, publisher after it) the same way
         self._record = RecordListener(frames=config.keep_frames)
         self.listeners = [self._record, *(listeners or [])]
-        self._calls: dict[str, list] = {}
         self._abort: Optional[str] = None
+        self._bind_listeners()
         self.loop_s = 0.0   # wall time of the frames alone (no handshake, no set-up)
         self.progress = progress
         self._layout = layout(side.output_names, side.plant.variables)
         self.record: RunRecord | None = None   # the run's record, once it has ended
         self.timing: dict[str, list] = {}       # wall-time series: outside the record's digest
         self.telemetry_names = self._layout[0]["telemetry"]
+        self._telemetry_of = _getter(self.telemetry_names)
         self._sensor_names = self._layout[0]["sensors"]
+        self._sensors_of = _getter(self._sensor_names)
         self._flags = FlagEvents(side._idx)
         # Where a frame's wall time goes (s, summed over the run); the firmware's own time is
         # split out of "link" where the link can tell (the in-process core).
@@ -79,7 +88,12 @@ class Loop:
 
     # -- the record of frames ------------------------------------------------------------------
     def _keep_frame(self, k, direction, kind, t, payload):
-        self._emit("frame", t, "to_firmware" if direction == 0 else "from_firmware", kind, payload)
+        where = "to_firmware" if direction == 0 else "from_firmware"
+        for lst, fn in self._on_frame:
+            try:
+                fn(t, where, kind, payload)
+            except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
+                self._listener_failed(lst, exc)
 
     def _send(self, kind: str, values: dict, k: int) -> None:
         t0 = perf_counter()
@@ -99,8 +113,7 @@ class Loop:
                 self._time("answer_latency_s", inc.t_recv - self._sent_at)
         elif inc.what == "telemetry":
             self._keep_frame(inc.seq, 1, inc.kind, inc.seq * dt, inc.payload)
-            row = tuple(float(inc.values[n]) for n in self.telemetry_names)
-            self._emit("row", "telemetry", inc.seq * dt, row)
+            self._add("telemetry", inc.seq * dt, tuple(map(float, self._telemetry_of(inc.values))))
         elif inc.what in ("hello", "heartbeat", "abuse"):
             # an abusive frame's bytes are kept (at its seq when that was sent, else now), its
             # values never: it is no answer, no telemetry row, no measurement
@@ -109,28 +122,44 @@ class Loop:
             self._keep_frame(k, 1, inc.kind, k * dt, inc.payload)
 
     # -- live listeners (recorder, dashboard, telemetry publisher) -------------------------------
+    # Each listener's method for an item is looked up once (_bind_listeners); rows, frames and
+    # events, a few per frame, go straight to those methods. A listener that fails ends the run
+    # (the record so far is kept), it never takes the loop down with a traceback.
+    def _bind_listeners(self) -> None:
+        def methods(what):
+            return tuple((lst, fn) for lst in self.listeners
+                         if (fn := getattr(lst, what, None)) is not None)
+        self._on_row, self._on_frame, self._on_event = methods("row"), methods("frame"), methods("event")
+        self._on = {"start": methods("start"), "end": methods("end")}
+
+    def _listener_failed(self, lst, exc: Exception) -> None:
+        if self._abort is None:
+            name = getattr(lst, "name", type(lst).__name__)
+            self._abort = f"{name} failed: {exc}"
+        self.listeners = [x for x in self.listeners if x is not lst]
+        self._bind_listeners()
+
     def _emit(self, what: str, *args) -> None:
-        """Hand a record item to every listener; a listener that fails ends the run (the record
-        so far is kept), it never takes the loop down with a traceback."""
-        calls = self._calls.get(what)
-        if calls is None:   # each listener's method for this item, looked up once
-            calls = self._calls[what] = [(lst, fn) for lst in self.listeners
-                                         if (fn := getattr(lst, what, None)) is not None]
-        for lst, fn in calls:
+        """Hand the run's start or end to every listener."""
+        for lst, fn in self._on[what]:
             try:
                 fn(*args)
             except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
-                if self._abort is None:
-                    name = getattr(lst, "name", type(lst).__name__)
-                    self._abort = f"{name} failed: {exc}"
-                self.listeners = [x for x in self.listeners if x is not lst]
-                self._calls = {}
+                self._listener_failed(lst, exc)
 
     def _add(self, group: str, t: float, row) -> None:
-        self._emit("row", group, t, row)
+        for lst, fn in self._on_row:
+            try:
+                fn(group, t, row)
+            except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
+                self._listener_failed(lst, exc)
 
     def _event(self, t: float, kind: str, **info) -> None:
-        self._emit("event", t, kind, info)
+        for lst, fn in self._on_event:
+            try:
+                fn(t, kind, info)
+            except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
+                self._listener_failed(lst, exc)
 
     def _time(self, name: str, value: float) -> None:
         self.timing.setdefault(name, []).append(value)
@@ -209,7 +238,7 @@ class Loop:
         p2 = perf_counter()
         values = self.side.sensor_values(t, k)
         p3 = perf_counter()
-        self._add("sensors", t, [values[n] for n in self._sensor_names])
+        self._add("sensors", t, self._sensors_of(values))
         prof = self.profile
         prof["plant"] += p1 - p0
         prof["sensors"] += p3 - p2

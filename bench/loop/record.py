@@ -156,31 +156,36 @@ class RecordListener:
         self.record = RunRecord()
         self.keeps_frames = frames     # False: no wire frames, no digest (a campaign's sample)
         self._telemetry: dict[float, object] = {}
-        self._frames: list[tuple] = []
+        self._frames: list[tuple] = []     # (t, direction, kind, payload) in arrival order
         self._events: list[dict] = []
         self._failed: list[dict] = []
-        self.plant_rows = 0
+        self._append: dict[str, tuple] = {}   # group -> its (t, rows) lists' appends
+
+    @property
+    def plant_rows(self) -> int:
+        plant = self.record._groups.get("plant")
+        return len(plant.t) if plant is not None else 0
 
     def start(self, groups: dict, units: dict, choices: dict) -> None:
         self.record = RunRecord(units, choices)
         for g in GROUPS:
             if g in groups:
                 self.record.declare(g, groups[g])
+        # telemetry is held by seq until finish (duplicates, late frames); the rest go in as they come
+        self._append = {g: (grp.t.append, grp.rows.append)
+                        for g, grp in self.record._groups.items() if g != "telemetry"}
 
     def row(self, group: str, t_bench: float, row) -> None:
-        if group == "telemetry":
+        append = self._append.get(group)
+        if append is not None:
+            append[0](t_bench)
+            append[1](row)
+        elif group == "telemetry":
             self._telemetry[t_bench] = row   # t = seq / frame rate: the last of duplicates wins
-        elif group in GROUPS:
-            if group == "plant":
-                self.plant_rows += 1
-            self.record.add(group, t_bench, row)
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
-        if not self.keeps_frames:
-            return
-        d = DIRECTIONS[direction]
-        self._frames.append((frame_key(t_bench, d, kind, len(self._frames)), t_bench, direction,
-                             payload))
+        if self.keeps_frames:
+            self._frames.append((t_bench, direction, kind, payload))
 
     def event(self, t_bench: float, kind: str, info: dict) -> None:
         (self._failed if kind == "run_failed" else self._events).append(
@@ -201,14 +206,23 @@ class RecordListener:
                 if i_state is not None and (st := int(row[i_state])) != last:
                     events.append({"t": t, "kind": "state", "state": names.get(st, st)})
                     last = st
-        for _, t, direction, payload in sorted(self._frames, key=lambda f: f[0]):
-            rec.frame(t, direction, payload)
+        self._put_frames(rec)
         events.sort(key=lambda e: (e["t"], e["kind"]))
         rec.events = events + self._failed
         rec.scalars.update(scalars or {})
         for k, v in (timing or {}).items():
             rec.timing[k] = list(v)
         return rec
+
+    def _put_frames(self, rec: RunRecord) -> None:
+        """The wire's frames into the record in the digest's order (bench.loop.schema.frame_key,
+        the arrival index breaking ties)."""
+        fr = self._frames
+        order = sorted(range(len(fr)), key=lambda i: frame_key(fr[i][0], DIRECTIONS[fr[i][1]],
+                                                                fr[i][2], i))
+        for i in order:
+            t, direction, _kind, payload = fr[i]
+            rec.frame(t, direction, payload)
 
 
 def empty_record(output_names, variables) -> RunRecord:
