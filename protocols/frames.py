@@ -48,6 +48,36 @@ def pack(msgs) -> bytes:
     return b"".join(parts)
 
 
+def _kind_layouts() -> dict:
+    """kind -> (header, ((id_dlc bytes, encoder), ...), payload size) of every grouped kind: a
+    frame of it always holds the same messages, in id order, each of its DBC length."""
+    out = {}
+    for kind, names in codec.KIND_MESSAGES.items():
+        if kind == "control":
+            continue
+        parts = tuple((_H.pack(codec.MESSAGES[n][0] << 4 | codec.MESSAGES[n][1]), codec._ENC[n])
+                      for n in names)
+        size = HEADER_SIZE + sum(MSG_OVERHEAD + codec.MESSAGES[n][1] for n in names)
+        out[kind] = (_HDR.pack(PROTOCOL_VERSION, len(names)), parts, size)
+    return out
+
+
+def encode(kind: str, values: dict) -> bytes:
+    """``pack(codec.encode(kind, values))``, the same bytes, in one step: the message headers of
+    the grouped kinds are fixed, so only the signals are packed. Anything unusual (a control
+    frame, a value that does not encode) takes the two-step path and its errors."""
+    layout = _LAYOUTS.get(kind)
+    if layout is not None:
+        header, parts, size = layout
+        try:
+            out = b"".join([header, *[x for head, enc in parts for x in (head, enc(values))]])
+        except Exception:  # noqa: BLE001 - the two-step path below raises the right error
+            out = b""
+        if len(out) == size:
+            return out
+    return pack(codec.encode(kind, values))
+
+
 def unpack(payload) -> list[Msg]:
     """The messages of one payload; raises FrameError (``.kind`` says why)."""
     n = len(payload)
@@ -91,6 +121,7 @@ def is_closing(can_id: int) -> bool:
     return can_id in _CLOSING
 
 
+_LAYOUTS = _kind_layouts()
 _CLOSING = set(codec.CLOSING_ID.values()) | {
     codec.message_id(n) for n in codec.KIND_MESSAGES["control"]}
 _GROUP_SIZE = {k: len(v) for k, v in codec.KIND_MESSAGES.items()}
@@ -140,5 +171,5 @@ class FrameAssembler:
             p.clear()
 
 
-__all__ = ["pack", "unpack", "kind_of", "is_closing", "FrameAssembler", "FrameError",
+__all__ = ["pack", "encode", "unpack", "kind_of", "is_closing", "FrameAssembler", "FrameError",
            "DecodeError", "PROTOCOL_VERSION"]

@@ -118,3 +118,33 @@ def test_kind_of_and_closing():
     assert frames.kind_of(0x300) == "telemetry"
     assert frames.kind_of(0x010) == "control"
     assert frames.is_closing(0x20F) and not frames.is_closing(0x200)
+
+
+def _values_of(kind, rng):
+    """Values of every signal of `kind` within the DBC's range (raw counts for scale 1)."""
+    out = {}
+    for name in codec.KIND_MESSAGES[kind]:
+        for sig, _u, scale, offset, lo, hi, *_ in codec.MESSAGES[name][4]:
+            out[sig] = rng.randint(int(lo), int(hi)) if scale == 1 and offset == 0 \
+                else rng.uniform(lo, hi)
+    return out
+
+
+@pytest.mark.parametrize("kind", ["sensors", "actuators", "telemetry"])
+def test_encode_is_pack_of_the_codecs_messages(kind):
+    """frames.encode (the fixed headers precomputed) gives pack(codec.encode(..)) byte for byte,
+    and a frame that does not encode fails with the codec's own error."""
+    rng = random.Random(kind)
+    for _ in range(200):
+        values = _values_of(kind, rng)
+        assert frames.encode(kind, values) == frames.pack(codec.encode(kind, values))
+    values = _values_of(kind, rng)
+    missing = next(iter(values))
+    del values[missing]
+    with pytest.raises(codec.EncodeError, match=missing):
+        frames.encode(kind, values)
+
+
+def test_encode_control_frames_as_pack_does():
+    hello = {"message": "HELLO", "protocol_version": 1, "role": 0}
+    assert frames.encode("control", hello) == frames.pack(codec.encode("control", hello))

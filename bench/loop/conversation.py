@@ -111,14 +111,18 @@ class Conversation:
         self._started = False
 
     # -- sending -----------------------------------------------------------------------------
-    def send(self, kind: str, msgs) -> bytes:
-        """Send one frame; its wire payload (frames.pack form)."""
-        return self.link.send(kind, msgs)
+    def send(self, kind: str, frame) -> bytes:
+        """Send one frame (its messages, or its payload in frames.pack form); its payload."""
+        if type(frame) is bytes:
+            self.link.send_payload(kind, frame)
+            return frame
+        return self.link.send(kind, frame)
 
-    def send_sensors(self, msgs, seq: int) -> bytes:
+    def send_sensors(self, frame, seq: int) -> bytes:
+        """Send the sensor frame of `seq` (messages or payload); its payload."""
         self.sent = max(self.sent, seq)
         self.awaited = seq
-        return self.link.send("sensors", msgs)
+        return self.send("sensors", frame)
 
     # -- the handshake -------------------------------------------------------------------------
     def handshake(self, hello_msgs, start_msgs, on_send: Callable[[str, bytes], None] | None = None

@@ -24,7 +24,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from protocols import codec
+from protocols import codec, frames
 
 from bench.loop.conversation import Conversation, ConversationFailed, Incoming
 from bench.loop.fault_timers import FaultTimers
@@ -97,9 +97,12 @@ class Loop:
 
     def _send(self, kind: str, values: dict, k: int) -> None:
         t0 = perf_counter()
-        msgs = codec.encode(kind, values)
+        payload = frames.encode(kind, values)
         t1 = perf_counter()
-        payload = self.conv.send_sensors(msgs, k) if kind == "sensors" else self.conv.send(kind, msgs)
+        if kind == "sensors":
+            self.conv.send_sensors(payload, k)
+        else:
+            self.conv.send(kind, payload)
         self.profile["codec"] += t1 - t0
         self.profile["link"] += perf_counter() - t1
         self._keep_frame(k, 0, kind, k * self.cfg.frame_dt, payload)

@@ -33,6 +33,12 @@ class FirmwareLink:
 
     def send(self, kind: str, msgs: list) -> bytes:
         """Send one frame; returns its wire payload (frames.pack form) for the record."""
+        payload = frames.pack(msgs)
+        self.send_payload(kind, payload)   # packed once: sent and recorded as is
+        return payload
+
+    def send_payload(self, kind: str, payload: bytes) -> None:
+        """Send one frame already packed (frames.pack form)."""
         raise NotImplementedError
 
     def recv(self, timeout: float) -> Optional[Frame]:
@@ -79,10 +85,8 @@ class TransportLink(FirmwareLink):
         self.stderr_path = stderr_path
         self._frozen = False
 
-    def send(self, kind, msgs):
-        payload = frames.pack(msgs)
-        self.transport.send_payload(kind, payload)   # packed once: sent and recorded as is
-        return payload
+    def send_payload(self, kind, payload):
+        self.transport.send_payload(kind, payload)
 
     def recv(self, timeout):
         return self.transport.recv(timeout)
@@ -181,8 +185,7 @@ class CoreLink(FirmwareLink):
         self._errors = {"unpack": 0}
         self.firmware_time = 0.0   # wall s spent inside the core (the loop's profile splits it out)
 
-    def send(self, kind, msgs):
-        payload = frames.pack(msgs)
+    def send_payload(self, kind, payload):
         t0 = time.perf_counter()
         replies = self.core.control(payload) if kind == "control" else self.core.step(payload)
         self.firmware_time += time.perf_counter() - t0
@@ -196,7 +199,6 @@ class CoreLink(FirmwareLink):
             f = Frame(out_kind, out_msgs, t)
             f.payload = out   # the wire payload, so the loop need not pack it again
             self._inbox.append(f)
-        return payload
 
     def recv(self, timeout):
         return self._inbox.popleft() if self._inbox else None
