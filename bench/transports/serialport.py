@@ -8,6 +8,7 @@ hooks see the packets as they go onto and come off the line (delimiters and CRC 
 from __future__ import annotations
 
 import collections
+import os
 import select
 import threading
 import time
@@ -24,6 +25,7 @@ from protocols.serial_framing import PacketDecoder, encode_packet
 __all__ = ["DEFAULT_BAUD", "SerialTransport"]
 
 _POLL_S = 0.01  # pyserial read timeout: bounds how long recv() overruns a short timeout
+_CHUNK = 65536  # bytes one read may take
 
 
 class SerialTransport(PayloadTransport):
@@ -54,10 +56,46 @@ class SerialTransport(PayloadTransport):
         packet = self._wire_out(encode_packet(payload))
         with self._write_lock:
             try:
-                self._port.write(packet)
+                self._write(packet)
             except (serial.SerialException, OSError) as exc:
                 raise TransportIOError(f"serial: write to {self.port_name} failed: {exc}") \
                     from None
+
+    def _write(self, packet: bytes) -> None:
+        """One os.write where the port takes the packet whole (a frame is far below a pty's
+        or a UART driver's buffer); pyserial's write, which waits on a full port (and is freed
+        by its close), for whatever is left."""
+        if self._fd is not None and self._port.is_open:
+            try:
+                n = os.write(self._fd, packet)
+            except BlockingIOError:
+                n = 0
+            if n == len(packet):
+                return
+            packet = packet[n:]
+        self._port.write(packet)
+
+    def _read_now(self, wait: float) -> bytes:
+        """Whatever the port holds, after waiting at most `wait` s for its first byte: one
+        select and one read of all of it (pyserial's read of an empty port takes one byte, then
+        asks how many follow). pyserial's own read for a port without a descriptor."""
+        if self._fd is None:
+            data = self._port.read(max(1, self._port.in_waiting))
+            if data and self._port.in_waiting:
+                data += self._port.read(self._port.in_waiting)
+            return data
+        if not self._port.is_open:
+            raise serial.SerialException("the port is closed")
+        ready, _, _ = select.select([self._fd], [], [], wait)
+        if not ready:
+            return b""
+        try:
+            data = os.read(self._fd, _CHUNK)
+        except BlockingIOError:
+            return b""
+        if not data:   # ready, yet nothing: as pyserial says, a device that went away
+            raise serial.SerialException("device reports readiness to read but returned no data")
+        return data
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -66,17 +104,11 @@ class SerialTransport(PayloadTransport):
                 if self._pending:
                     return self._pending.popleft()
                 try:
-                    if deadline is not None and self._fd is not None and \
-                            deadline - time.monotonic() < _POLL_S:
-                        # a wait shorter than the port's read timeout: select on the fd instead,
-                        # so recv(1 ms) takes 1 ms, not _POLL_S (the real-time loop relies on it)
-                        ready, _, _ = select.select([self._fd], [], [],
-                                                    max(0.0, deadline - time.monotonic()))
-                        if not ready:
-                            return None
-                    data = self._port.read(max(1, self._port.in_waiting))
-                    if data and self._port.in_waiting:
-                        data += self._port.read(self._port.in_waiting)
+                    # at most _POLL_S a wait, so a close is seen; no longer than the deadline,
+                    # so recv(1 ms) takes 1 ms (the real-time loop relies on it)
+                    wait = _POLL_S if deadline is None else \
+                        min(_POLL_S, max(0.0, deadline - time.monotonic()))
+                    data = self._read_now(wait)
                 except (serial.SerialException, OSError) as exc:
                     raise TransportIOError(f"serial: read from {self.port_name} failed: "
                                            f"{exc}") from None
