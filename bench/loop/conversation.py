@@ -57,7 +57,7 @@ class Patience:
     tolerate: frozenset = frozenset()   # ABUSE_KEYS kinds that are counted, not fatal
 
 
-@dataclass
+@dataclass(slots=True)
 class Incoming:
     what: str                      # see the module's table
     kind: str                      # the protocol kind ("" when it did not decode)
@@ -78,6 +78,8 @@ class _Seen:
     telemetry: set = field(default_factory=set)
 
     def trim(self, current: int) -> None:
+        if len(self.answers) <= 4096 and len(self.telemetry) <= 4096:
+            return   # (every frame: the usual case costs two len()s)
         for s in (self.answers, self.telemetry):
             if len(s) > 4096:
                 keep = {x for x in s if x >= current - 1024}

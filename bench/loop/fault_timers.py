@@ -20,21 +20,24 @@ class FaultTimers:
         self.link = link
         self._windows = [{"start": a, "end": b, "kind": k, "target": tg, "layer": layer,
                           "on": False, "done": False} for a, b, k, tg, layer in sorted(windows)]
+        self._open_transport = 0   # transport windows open now (asked every poll: kept, not counted)
         self._firmware = sorted(firmware, key=lambda f: f.start)
         self._thawed: list = []
         self._timers: list[threading.Timer] = []
 
     def transport_fault_on(self) -> bool:
         """A transport fault window is open: frames may be lost by design."""
-        return any(w["on"] and w["layer"] == "transport" for w in self._windows)
+        return self._open_transport > 0
 
     def due(self, t: float, event: Callable) -> None:
         for w in self._windows:
             if not w["on"] and not w["done"] and w["start"] <= t + EPS:
                 w["on"] = True
+                self._open_transport += w["layer"] == "transport"
                 event(t, "fault_start", fault=w["kind"], target=w["target"])
             if w["on"] and w["end"] <= t + EPS:
                 w["on"], w["done"] = False, True
+                self._open_transport -= w["layer"] == "transport"
                 event(t, "fault_end", fault=w["kind"], target=w["target"])
         while self._thawed:
             self._thawed.pop()

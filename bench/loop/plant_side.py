@@ -37,7 +37,7 @@ class PlantSide:
         self._last = None
 
     def truth(self) -> np.ndarray:
-        self._last = self._reader.read().copy()
+        self._last = self._reader.read_new()
         return self._last
 
     def sensor_values(self, t: float, seq: int) -> dict:

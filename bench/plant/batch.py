@@ -27,7 +27,10 @@ def _typed_groups(backend, variables: Sequence[Variable]) -> list[tuple]:
 
 
 class OutputReader:
-    """Reads a fixed list of variables in one FMI call per type into reused buffers."""
+    """Reads a fixed list of variables in one FMI call per type into reused buffers.
+
+    Each type's values land side by side in one float64 array (the Float64 call writes into it
+    directly), which one take() puts in the caller's order."""
 
     def __init__(self, backend, names: Sequence[str], variables: Sequence[Variable]):
         self.names = tuple(names)
@@ -35,28 +38,45 @@ class OutputReader:
             if v.kind == "other":
                 raise BadValueError(f"{v.name!r} has type {v.type}, which the wrapper cannot read")
         self._backend = backend
-        self._out = np.empty(len(self.names), dtype=np.float64)
-        kinds = {v.kind for v in variables}
-        # (kind, vr array, n, ctypes buffer, numpy view, positions)
-        self._groups = [(kind, vrs, n, buf, np.ctypeslib.as_array(buf), np.array(idx))
-                        for kind, vrs, n, buf, idx in _typed_groups(backend, variables)]
-        # all Float64: the ctypes buffer is the output, in the caller's order, no copy
-        self._direct = kinds == {"real"}
-        if self._direct:
-            self._out = self._groups[0][4]
+        self._cat = np.empty(len(self.names), dtype=np.float64)   # by type, then in order
+        self._groups = []   # (kind, vr array, n, ctypes buffer, its numpy view or None, slice)
+        order, at = [], 0
+        for kind, vrs, n, buf, idx in _typed_groups(backend, variables):
+            sl = slice(at, at + n)
+            if kind == "real" and backend.real_t is ctypes.c_double:
+                buf, view = (ctypes.c_double * n).from_buffer(self._cat, at * 8), None
+            else:
+                view = np.ctypeslib.as_array(buf)
+            self._groups.append((kind, vrs, n, buf, view, sl))
+            order += idx
+            at += n
+        self._inv = np.argsort(np.asarray(order, dtype=np.intp))   # caller's order from _cat's
+        # already in the caller's order (every variable of one type, Float64): no take at all
+        self._direct = order == list(range(len(order))) and all(g[4] is None for g in self._groups)
+        self._out = self._cat if self._direct else np.empty(len(self.names), dtype=np.float64)
         self._convert = [{"bool": bool, "int": int}.get(v.kind, float) for v in variables]
+
+    def _fetch(self) -> None:
+        backend = self._backend
+        try:
+            for kind, vrs, n, buf, view, sl in self._groups:
+                backend.get(kind, vrs, n, buf)
+                if view is not None:
+                    self._cat[sl] = view
+        except FMICallException as exc:
+            raise backend.fail(exc, f"reading {', '.join(self.names)}") from None
 
     def read(self) -> np.ndarray:
         """Current values as float64 (a reused buffer: copy it to keep it)."""
-        backend = self._backend
-        try:
-            for kind, vrs, n, buf, view, pos in self._groups:
-                backend.get(kind, vrs, n, buf)
-                if not self._direct:
-                    self._out[pos] = view
-        except FMICallException as exc:
-            raise backend.fail(exc, f"reading {', '.join(self.names)}") from None
+        self._fetch()
+        if not self._direct:
+            np.take(self._cat, self._inv, out=self._out)
         return self._out
+
+    def read_new(self) -> np.ndarray:
+        """Current values as a new float64 array (to keep)."""
+        self._fetch()
+        return self._cat.copy() if self._direct else self._cat.take(self._inv)
 
     def read_dict(self) -> dict:
         return {name: convert(x) for name, convert, x
