@@ -327,5 +327,6 @@ class Loop:
         return {n: float(values[n]) for n in ACTUATOR_FIELDS}
 
     def _record_actuators(self, k, answered):
+        act = self._act
         self._add("actuators", k * self.cfg.frame_dt,
-                  [self._act[n] for n in ACTUATOR_FIELDS] + [float(answered)])
+                  (*[act[n] for n in ACTUATOR_FIELDS], float(answered)))

@@ -156,7 +156,8 @@ class RecordListener:
         self.record = RunRecord()
         self.keeps_frames = frames     # False: no wire frames, no digest (a campaign's sample)
         self._telemetry: dict[float, object] = {}
-        self._frames: list[tuple] = []     # (t, direction, kind, payload) in arrival order
+        # the wire's frames in arrival order, by column (no object per frame for the GC to visit)
+        self._frames: tuple[list, list, list, list] = ([], [], [], [])   # t, direction, kind, payload
         self._events: list[dict] = []
         self._failed: list[dict] = []
         self._append: dict[str, tuple] = {}   # group -> its (t, rows) lists' appends
@@ -185,7 +186,11 @@ class RecordListener:
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
         if self.keeps_frames:
-            self._frames.append((t_bench, direction, kind, payload))
+            ts, dirs, kinds, payloads = self._frames
+            ts.append(t_bench)
+            dirs.append(direction)
+            kinds.append(kind)
+            payloads.append(payload)
 
     def event(self, t_bench: float, kind: str, info: dict) -> None:
         (self._failed if kind == "run_failed" else self._events).append(
@@ -217,12 +222,11 @@ class RecordListener:
     def _put_frames(self, rec: RunRecord) -> None:
         """The wire's frames into the record in the digest's order (bench.loop.schema.frame_key,
         the arrival index breaking ties)."""
-        fr = self._frames
-        order = sorted(range(len(fr)), key=lambda i: frame_key(fr[i][0], DIRECTIONS[fr[i][1]],
-                                                                fr[i][2], i))
+        ts, dirs, kinds, payloads = self._frames
+        order = sorted(range(len(ts)), key=lambda i: frame_key(ts[i], DIRECTIONS[dirs[i]],
+                                                                kinds[i], i))
         for i in order:
-            t, direction, _kind, payload = fr[i]
-            rec.frame(t, direction, payload)
+            rec.frame(ts[i], dirs[i], payloads[i])
 
 
 def empty_record(output_names, variables) -> RunRecord:
