@@ -63,6 +63,13 @@ class RunRecord:
         self._frozen[group] = (np.asarray(t, dtype=np.float64),
                                {n: rows[:, i] for i, n in enumerate(names)})
 
+    def freeze(self) -> None:
+        """Every group's rows as arrays, converted once (a verdict's measurements and the digest
+        read them many times); no rows are added after this."""
+        for group, g in list(self._groups.items()):
+            t, rows = g.arrays()
+            self.put_group(group, t, rows, g.names)
+
     def add(self, group: str, t: float, row) -> None:
         g = self._groups[group]
         g.t.append(t)
@@ -164,8 +171,10 @@ class RecordListener:
 
     @property
     def plant_rows(self) -> int:
-        plant = self.record._groups.get("plant")
-        return len(plant.t) if plant is not None else 0
+        rec = self.record
+        if "plant" in rec._groups:
+            return len(rec._groups["plant"].t)
+        return len(rec._frozen["plant"][0]) if "plant" in rec._frozen else 0
 
     def start(self, groups: dict, units: dict, choices: dict) -> None:
         self.record = RunRecord(units, choices)
@@ -212,6 +221,7 @@ class RecordListener:
                     events.append({"t": t, "kind": "state", "state": names.get(st, st)})
                     last = st
         self._put_frames(rec)
+        rec.freeze()
         events.sort(key=lambda e: (e["t"], e["kind"]))
         rec.events = events + self._failed
         rec.scalars.update(scalars or {})
