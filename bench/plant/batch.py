@@ -46,7 +46,7 @@ class OutputReader:
             if kind == "real" and backend.real_t is ctypes.c_double:
                 buf, view = (ctypes.c_double * n).from_buffer(self._cat, at * 8), None
             else:
-                view = np.ctypeslib.as_array(buf)
+                view = np.frombuffer(buf, dtype=buf._type_)   # (np.ctypeslib: 10 ms to import)
             self._groups.append((kind, vrs, n, buf, view, sl))
             order += idx
             at += n
