@@ -7,7 +7,8 @@
    run: the bare ping-pong rate of the same medium (a byte echo in its own process, one frame-sized
    message in flight), converted to a real-time factor at 100 Hz frames.
 2. Where a frame's wall time goes (plant, sensors, codec, link, firmware, record), from the loop's
-   own profile.
+   own profile, and the loop thread's own CPU time per frame (`cpu`: what the bench's Python
+   costs, less sensitive than wall time to other jobs on a shared machine).
 3. Real time at 100 Hz: tick lateness p50 / p99 / max of the loop beside a bare sleep loop paced
    the same way, in the same run.
 Figures are medians over rounds; a markdown table is printed (docs/PERFORMANCE.md keeps it).
@@ -47,7 +48,9 @@ def run_loop(rung: str, seconds: float, realtime: bool = False):
         try:
             cfg = LoopConfig(frame_rate=RATE, duration=seconds, realtime=realtime)
             loop = Loop(PlantSide(plant, scn.sensor_suite(), 1 / RATE), link, cfg)
+            cpu0 = time.thread_time()
             result = loop.run()
+            result.cpu_s = time.thread_time() - cpu0   # the loop thread's own CPU time
         finally:
             link.close()
             plant.close()
@@ -161,7 +164,8 @@ def main() -> int:
             loop_s = sum(res.profile.values())
             rtf[r].append(res.realtime_factor)
             prof[r].append({k: v / res.frames * 1e6 for k, v in res.profile.items()}
-                           | {"frame": loop_s / res.frames * 1e6})
+                           | {"frame": loop_s / res.frames * 1e6,
+                              "cpu": res.cpu_s / res.frames * 1e6})
         limit["process"].append(bare_pty_rate(args.pings) / RATE)
         limit["zenoh"].append(bare_zenoh_rate(args.pings) / RATE)
     med = lambda xs: statistics.median(xs)
@@ -173,7 +177,7 @@ def main() -> int:
         lim = med(limit[r]) if r in limit else None
         print(f"| {r} | {med(rtf[r]):.0f}x | " + (f"{lim:.0f}x | {med(rtf[r]) / lim:.2f} |" if lim else "in-process, no medium | - |"))
     print("\n### Where a frame's wall time goes (µs per frame, median)\n")
-    keys = ("plant", "sensors", "codec", "link", "firmware", "record", "frame")
+    keys = ("plant", "sensors", "codec", "link", "firmware", "record", "frame", "cpu")
     print("| rung | " + " | ".join(keys) + " |")
     print("|---|" + "---|" * len(keys))
     for r in rungs:
