@@ -237,3 +237,18 @@ def test_initial_inputs_apply_at_every_initialisation(make_plant):
     assert p.get(["motor_enable", "motor_duty"]) == {"motor_enable": True, "motor_duty": 0.0}
     with pytest.raises(UnknownVariableError):
         p.set_initial_inputs({"theta1": 0.1})
+
+
+def test_read_new_is_read_in_a_new_array(make_plant):
+    """OutputReader.read_new (what the loop keeps as a frame's truth): the values read() gives,
+    in the caller's order whatever their types, in an array the next read does not touch."""
+    p = make_plant(parameters={"theta1_0": 0.5, "theta2_0": -0.4})
+    names = ("caught", "theta1", "detached", "theta2", "holding_b")
+    reader = p.output_reader(names)
+    first = reader.read_new()
+    assert list(first) == list(reader.read())
+    kept = first.copy()
+    p.step(n=50)
+    second = reader.read_new()
+    assert second is not first and list(first) == list(kept)
+    assert list(second) == [float(p.get([n])[n]) for n in names] and second[1] != kept[1]
