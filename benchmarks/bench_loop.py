@@ -12,6 +12,13 @@
 3. Real time at 100 Hz: tick lateness p50 / p99 / max of the loop beside a bare sleep loop paced
    the same way, in the same run.
 Figures are medians over rounds; a markdown table is printed (docs/PERFORMANCE.md keeps it).
+
+    python benchmarks/bench_loop.py --instructions [--before DIR] [--rungs sil,process]
+
+4. Instead of 1-3: x86 instructions per frame of the bench's process (valgrind's cachegrind), a
+   figure other jobs on a shared machine do not move: `run_scenario` of position-step-10 at a
+   rung, the archive on and off, for 1 s and 7 s of bench time, the difference ÷ 600 frames
+   (start-up and set-up cancel out). --before DIR: the same for another checkout (PYTHONPATH=DIR).
 """
 
 from __future__ import annotations
@@ -146,13 +153,62 @@ def bare_sleep_lateness(n: int) -> np.ndarray:
     return np.array(late)
 
 
+_RUN = """
+import sys, tempfile
+from pathlib import Path
+from bench.loop.runner import run_scenario
+from bench.scenario.builtin import load_scenario
+rung, seconds, record = sys.argv[1], sys.argv[2], sys.argv[3] == "on"
+with tempfile.TemporaryDirectory() as tmp:
+    run_scenario(load_scenario("position-step-10", [f"scenario.duration={seconds}"]), rung,
+                 Path(tmp) / "run", record=record)
+"""
+
+
+def instructions(where: Path, rung: str, seconds: float, record: str) -> int:
+    """Instructions of one `run_scenario` in a fresh process under cachegrind."""
+    import os
+    import re
+    import subprocess
+    env = {**os.environ, "PYTHONHASHSEED": "0", "PYTHONPATH": str(where)}
+    done = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
+                           "--cachegrind-out-file=/dev/null", sys.executable, "-c", _RUN, rung,
+                           str(seconds), record], cwd=where, env=env, capture_output=True, text=True)
+    found = re.search(r"I\s+refs:\s+([\d,]+)", done.stderr)
+    if done.returncode != 0 or not found:
+        raise SystemExit(f"bench_loop: valgrind at {rung} in {where}: {done.stderr[-500:]}")
+    return int(found.group(1).replace(",", ""))
+
+
+def main_instructions(args) -> int:
+    trees = [("now", ROOT)] + ([("before", args.before)] if args.before else [])
+    print("### x86 instructions per frame of the bench's process (cachegrind; 7 s minus 1 s of "
+          "position-step-10, ÷ 600)\n")
+    print("| rung | archive | " + " | ".join(name for name, _ in trees) + " |")
+    print("|---|---|" + "---:|" * len(trees))
+    for rung in args.rungs.split(","):
+        for record in ("on", "off"):
+            cells = []
+            for _, where in trees:
+                n = instructions(where, rung, 7, record) - instructions(where, rung, 1, record)
+                cells.append(f"{n / 600 / 1e3:.0f} k")
+            print(f"| {rung} | {record} | " + " | ".join(cells) + " |")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="bench seconds per lockstep run")
     ap.add_argument("--realtime-seconds", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--pings", type=int, default=3000)
+    ap.add_argument("--instructions", action="store_true",
+                    help="instructions per frame under valgrind instead (4. above)")
+    ap.add_argument("--before", type=Path, metavar="DIR", help="with --instructions: another checkout")
+    ap.add_argument("--rungs", default="sil,process", help="with --instructions: rungs, comma-separated")
     args = ap.parse_args()
+    if args.instructions:
+        return main_instructions(args)
     rungs = ("sil", "process", "zenoh")
     rtf = {r: [] for r in rungs}
     prof = {r: [] for r in rungs}
