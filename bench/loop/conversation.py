@@ -57,7 +57,7 @@ class Patience:
     tolerate: frozenset = frozenset()   # ABUSE_KEYS kinds that are counted, not fatal
 
 
-@dataclass
+@dataclass(slots=True)
 class Incoming:
     what: str                      # see the module's table
     kind: str                      # the protocol kind ("" when it did not decode)
@@ -78,6 +78,8 @@ class _Seen:
     telemetry: set = field(default_factory=set)
 
     def trim(self, current: int) -> None:
+        if len(self.answers) <= 4096 and len(self.telemetry) <= 4096:
+            return   # (every frame: the usual case costs two len()s)
         for s in (self.answers, self.telemetry):
             if len(s) > 4096:
                 keep = {x for x in s if x >= current - 1024}
@@ -111,14 +113,18 @@ class Conversation:
         self._started = False
 
     # -- sending -----------------------------------------------------------------------------
-    def send(self, kind: str, msgs) -> bytes:
-        """Send one frame; its wire payload (frames.pack form)."""
-        return self.link.send(kind, msgs)
+    def send(self, kind: str, frame) -> bytes:
+        """Send one frame (its messages, or its payload in frames.pack form); its payload."""
+        if type(frame) is bytes:
+            self.link.send_payload(kind, frame)
+            return frame
+        return self.link.send(kind, frame)
 
-    def send_sensors(self, msgs, seq: int) -> bytes:
+    def send_sensors(self, frame, seq: int) -> bytes:
+        """Send the sensor frame of `seq` (messages or payload); its payload."""
         self.sent = max(self.sent, seq)
         self.awaited = seq
-        return self.link.send("sensors", msgs)
+        return self.send("sensors", frame)
 
     # -- the handshake -------------------------------------------------------------------------
     def handshake(self, hello_msgs, start_msgs, on_send: Callable[[str, bytes], None] | None = None
