@@ -186,6 +186,10 @@ class Imu(SensorModel):
         self._W = self._reference(np.eye(7)) - self._C
         self._temp_key = f"{name}_temperature"
         self._rate_keys = tuple(f"imu{self.p.link}_{q}" for q in ("wz", "fx", "fy"))
+        # frame_inputs()' constants as plain floats (the vibration's amplitude with the mount's
+        # share folded in, the same product servo_vibration() forms first)
+        self._shake = float(self.p.mount_damping * self.vib.amplitude)
+        self._temperature_at = self.p.temp.temperature_at
 
     def _reference(self, z: np.ndarray) -> np.ndarray:
         wz, temp, fx, fy, vib, s, c = z.T
@@ -256,14 +260,12 @@ class Imu(SensorModel):
         holding = float(plant.get("gripper_pos", 0.0)) >= vib.hold_threshold
         if not holding and "holding_b" in plant:
             holding = float(plant["holding_b"]) > 0.5
-        shake = (self.p.mount_damping * vib.amplitude * math.sin(vib.omega_rad_s * t
-                                                                   + vib.phase_rad)
-                 if holding else 0.0)
+        shake = self._shake * math.sin(vib.omega_rad_s * t + vib.phase_rad) if holding else 0.0
         phi = float(plant["theta1"])
         if self.p.link == 2:
             phi = phi + float(plant["theta2"])
         key = self._temp_key
-        temp = float(plant[key]) if key in plant else self.p.temp.temperature_at(t)
+        temp = float(plant[key]) if key in plant else self._temperature_at(t)
         wz, fx, fy = self._rate_keys
         return [float(plant[wz]), temp, float(plant[fx]), float(plant[fy]), shake,
                 math.sin(phi), math.cos(phi)]

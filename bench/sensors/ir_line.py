@@ -82,6 +82,14 @@ class IrLineSensor(SensorModel):
         self.scales = {IR: Scale.unsigned(self.p.adc_bits, self.p.adc_vref / (1 << self.p.adc_bits),
                                           "V")}
         (self._rng,) = spawn_generators(seed, 1)
+        p = self.p
+        # frame_inputs()' constants, each formed as the functions above form it
+        self._beam = (p.beam_height, p.beam_width / 2, p.conductor_diameter / 2,
+                      2 * (p.beam_width / 2))
+        self._obstacle = (p.obstacle_height, p.obstacle_x, p.obstacle_length / 2)
+        self._align = (p.align_lost_at, p.align_lost_at - p.align_full_below)
+        self._volts = (p.v_blocked, p.v_clear - p.v_blocked)
+        self._flicker = (p.flicker_v, 2 * math.pi * p.flicker_hz)
 
     def transmission(self, plant: Plant, t: np.ndarray) -> np.ndarray:
         n = len(t)
@@ -101,18 +109,21 @@ class IrLineSensor(SensorModel):
     def frame_inputs(self, plant: Plant, t: float) -> list[float]:
         """clean() for one sample in plain floats (the same formulas as the functions above)."""
         p = self.p
-        dist, w = float(plant["line_dist"]), p.beam_width / 2
-        d, r = dist - p.beam_height, p.conductor_diameter / 2
-        clear = 1.0 - _clip01((min(d + r, w) - max(d - r, -w)) / (2 * w))
+        height, w, r, width = self._beam
+        d = float(plant["line_dist"]) - height
+        clear = 1.0 - _clip01((min(d + r, w) - max(d - r, -w)) / width)
         if p.obstacle_length > 0:
-            overlap = min(d + w, p.obstacle_height) - max(d - w, 0.0)
-            if abs(float(plant["line_along"]) - p.obstacle_x) <= p.obstacle_length / 2:
-                clear = clear * (1.0 - _clip01(overlap / (2 * w)))
-        g = float(plant["gripper_pos"])
-        align = _clip01((p.align_lost_at - g) / (p.align_lost_at - p.align_full_below))
-        v = p.v_blocked + (p.v_clear - p.v_blocked) * (clear * align)
-        if p.flicker_v != 0.0:
-            v = v + p.flicker_v * math.sin(2 * math.pi * p.flicker_hz * t)
+            top, x0, half = self._obstacle
+            overlap = min(d + w, top) - max(d - w, 0.0)
+            if abs(float(plant["line_along"]) - x0) <= half:
+                clear = clear * (1.0 - _clip01(overlap / width))
+        lost_at, ramp = self._align
+        align = _clip01((lost_at - float(plant["gripper_pos"])) / ramp)
+        v_blocked, v_range = self._volts
+        v = v_blocked + v_range * (clear * align)
+        flicker, omega = self._flicker
+        if flicker != 0.0:
+            v = v + flicker * math.sin(omega * t)
         return [v]
 
     def noise(self, t: np.ndarray) -> dict[str, np.ndarray]:

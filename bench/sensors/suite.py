@@ -20,6 +20,7 @@ suite has already drawn.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, is_dataclass
 
@@ -108,6 +109,7 @@ class _NoiseBlocks:
     def __init__(self, models, lsb: np.ndarray, offset: np.ndarray):
         self.models, self.lsb, self.offset = models, lsb, offset
         self.si = self.scaled = np.empty((0, len(lsb)))
+        self.rows: list[np.ndarray] = []  # the rows of `scaled`, as views made once a block
         self.next = 0
 
     def _draw(self, n: int) -> np.ndarray:
@@ -115,14 +117,20 @@ class _NoiseBlocks:
         return np.concatenate([m.noise_matrix(t) for m in self.models], axis=1)
 
     def row(self) -> int:
-        """Index (into si / scaled) of the next row."""
+        """Index (into si / scaled / rows) of the next row."""
         i = self.next
-        if i >= len(self.si):
+        if i >= len(self.rows):
             self.si = self._draw(self.ROWS)
             self.scaled = self.si / self.lsb + self.offset
+            self.rows = list(self.scaled)
             i = 0
         self.next = i + 1
         return i
+
+    def scaled_row(self) -> np.ndarray:
+        """The next row of `scaled` (the per-frame path's noise and offset, in counts)."""
+        i = self.row()  # first: it may draw a new block
+        return self.rows[i]
 
     def take(self, n: int) -> np.ndarray:
         """The next n rows (SI), a fresh array."""
@@ -185,8 +193,10 @@ class SensorSuite:
         offset = (self._c_si - ss.si_zero) / ss.lsb + 0.5 + ss.zero
         self._noise = _NoiseBlocks(self.models, ss.lsb, offset)
         self._lo, self._hi = ss.lo.astype(float), ss.hi.astype(float)
+        self._clipped = np.empty(len(self._names))  # _quantised()'s work row
         # Wrapping registers (the encoder) are wrapped from the unclipped value, in Python ints.
-        self._wraps = [(i, int(ss.lo[i]), int(ss.span[i])) for i in np.flatnonzero(ss.wrap)]
+        self._wraps = [(i, int(ss.lo[i]), int(ss.hi[i]), int(ss.span[i]))
+                       for i in np.flatnonzero(ss.wrap)]
         self._inputs = [m.frame_inputs for m in self.models]
         self._windows = [(st.fault.start, st.fault.end) for st in self._fstate]
         self._holds = any(st.fault.kind == "dropout" for st in self._fstate)
@@ -242,22 +252,25 @@ class SensorSuite:
         if self._windows and any(s <= t < e for s, e in self._windows):
             return self._faulty_frame(u, t)
         v = np.array(u) @ self._a_counts
-        i = self._noise.row()  # first: it may draw a new block
-        v += self._noise.scaled[i]
+        v += self._noise.scaled_row()
         frame = dict(zip(self._names, self._quantised(v)))
         if self._holds:  # a later dropout window holds the last delivered value
             self._last = dict(frame)
         return frame
 
     def _quantised(self, v: np.ndarray) -> list[int]:
-        """Counts (Python ints) from v = SI / lsb + 0.5 + zero, not yet floored (v is reused)."""
-        np.floor(v, out=v)
-        wrapped = [(i, (int(v[i]) - lo) % span + lo) for i, lo, span in self._wraps]
-        np.minimum(v, self._hi, out=v)
-        np.maximum(v, self._lo, out=v)
-        counts = v.astype(np.int64).tolist()
-        for i, c in wrapped:
-            counts[i] = c
+        """Counts (Python ints) from v = SI / lsb + 0.5 + zero, not yet floored.
+
+        Clipped before it is floored: the limits are whole numbers, so the counts are the same
+        as flooring first, and a wrapping register needs its unclipped value only at a limit."""
+        c = self._clipped
+        np.minimum(v, self._hi, out=c)
+        np.maximum(c, self._lo, out=c)
+        np.floor(c, out=c)
+        counts = c.astype(np.int64).tolist()
+        for i, lo, hi, span in self._wraps:
+            if counts[i] == lo or counts[i] == hi:  # saturated: the counter wraps instead
+                counts[i] = (math.floor(v[i]) - lo) % span + lo
         return counts
 
     def _faulty_frame(self, u: list[float], t: float) -> dict[str, int]:
