@@ -123,3 +123,65 @@ def test_same_seed_same_frames_run_to_run():
     assert_same(a, b)
     c = per_frame(SensorSuite(seed=12), plant, t)
     assert not np.array_equal(a["imu1_gx"], c["imu1_gx"])
+
+
+def _one_row_block(suite: SensorSuite, row: np.ndarray) -> None:
+    """Make `row` (counts, offsets folded in) the suite's next noise row, in every form the
+    per-frame path reads it (white-box: the compiled frame's guard is what is tested)."""
+    blocks = suite._noise
+    blocks.si, blocks.scaled = row[None, :] * blocks.lsb, row[None, :].copy()
+    blocks.rows = blocks.scaled.tolist()
+    blocks.tol = blocks.tolerance(blocks.scaled)
+    blocks.top = 1.0 - blocks.tol
+    blocks.next = 0
+
+
+def _product_counts(suite: SensorSuite, u: list, row: np.ndarray) -> dict:
+    """The frame by the matrix product (BLAS), which the compiled frame must equal."""
+    return dict(zip(suite.signals, suite._quantised(np.array(u) @ suite._a_counts + row)))
+
+
+def test_compiled_frame_equals_the_matrix_product_at_a_whole_count():
+    # Signals with several terms are summed left to right by the compiled frame and in BLAS's
+    # own order (with fused multiply-adds where the CPU has them) by the product: the sums can
+    # differ in the last bit. Put such a value an ulp from a whole count, where the two floors
+    # differ: the frame must still be the product's (the compiled frame defers to it there).
+    rng = np.random.default_rng(3)
+    suite = SensorSuite(seed=1)
+    multi = suite._compiled._multi
+    base = rows_of(swing(np.zeros(1), motor_current=1.0, line_dist=0.1), 1)[0]
+    found = 0
+    for _ in range(400):
+        plant = {**base, **{k: float(rng.uniform(-30, 30)) for k in
+                            ("imu1_wz", "imu1_fx", "imu1_fy", "imu2_wz", "imu2_fx", "imu2_fy")}}
+        u = [x for inputs in suite._inputs for x in inputs(plant, 0.0)]
+        blas = (np.array(u) @ suite._a_counts).tolist()
+        for k in multi:
+            mine = 0.0
+            for j in np.flatnonzero(suite._a_counts[:, k]):
+                mine += u[j] * float(suite._a_counts[j, k])
+            if mine == blas[k]:
+                continue
+            hi = max(mine, blas[k])
+            row = suite._noise.offset.copy()
+            row[k] = float(np.ceil(hi)) - hi  # hi + row[k] lands on the whole count
+            if np.floor(mine + row[k]) == np.floor(blas[k] + row[k]):
+                continue
+            found += 1
+            _one_row_block(suite, row)
+            assert suite.sample(plant, 0.0) == _product_counts(suite, u, row)
+    if not found:
+        pytest.skip("this BLAS sums these signals as the compiled frame does: nothing to defer")
+
+
+def test_compiled_frame_equals_the_matrix_product_on_random_rows():
+    rng = np.random.default_rng(5)
+    suite = SensorSuite(seed=2)
+    base = rows_of(swing(np.zeros(1), motor_current=1.0, line_dist=0.1), 1)[0]
+    for _ in range(300):
+        plant = {**base, **{k: float(rng.uniform(-50, 50)) for k in
+                            ("theta1", "theta2", "imu1_wz", "imu1_fx", "imu2_fy", "motor_current")}}
+        u = [x for inputs in suite._inputs for x in inputs(plant, 0.0)]
+        row = suite._noise.offset + rng.normal(0, 40, len(suite.signals))
+        _one_row_block(suite, row)
+        assert suite.sample(plant, 0.0) == _product_counts(suite, u, row)

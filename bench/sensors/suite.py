@@ -30,6 +30,7 @@ import bench.faults as _faults
 from bench.sensors.base import as_time, spawn_generators
 from bench.sensors.current_monitor import CurrentMonitor, CurrentMonitorParams
 from bench.sensors.encoder import Encoder, EncoderParams
+from bench.sensors.frame_code import INPUT_LIMIT, CompiledFrame
 from bench.sensors.imu import Imu, ImuParams
 from bench.sensors.ir_line import IrLineSensor, IrParams
 from bench.sensors.potentiometer import Potentiometer, PotParams
@@ -106,10 +107,11 @@ class _NoiseBlocks:
 
     ROWS = 256
 
-    def __init__(self, models, lsb: np.ndarray, offset: np.ndarray):
-        self.models, self.lsb, self.offset = models, lsb, offset
+    def __init__(self, models, lsb: np.ndarray, offset: np.ndarray, tolerance):
+        self.models, self.lsb, self.offset, self.tolerance = models, lsb, offset, tolerance
         self.si = self.scaled = np.empty((0, len(lsb)))
-        self.rows: list[np.ndarray] = []  # the rows of `scaled`, as views made once a block
+        self.rows: list[list[float]] = []  # the rows of `scaled` as lists, made once a block
+        self.tol = self.top = 0.0  # the compiled frame's tolerance for this block (frame_code)
         self.next = 0
 
     def _draw(self, n: int) -> np.ndarray:
@@ -122,15 +124,12 @@ class _NoiseBlocks:
         if i >= len(self.rows):
             self.si = self._draw(self.ROWS)
             self.scaled = self.si / self.lsb + self.offset
-            self.rows = list(self.scaled)
+            self.rows = self.scaled.tolist()
+            self.tol = self.tolerance(self.scaled)
+            self.top = 1.0 - self.tol
             i = 0
         self.next = i + 1
         return i
-
-    def scaled_row(self) -> np.ndarray:
-        """The next row of `scaled` (the per-frame path's noise and offset, in counts)."""
-        i = self.row()  # first: it may draw a new block
-        return self.rows[i]
 
     def take(self, n: int) -> np.ndarray:
         """The next n rows (SI), a fresh array."""
@@ -191,12 +190,15 @@ class SensorSuite:
         self._a_si, self._c_si = a_si, np.concatenate([c for _, c in maps])
         self._a_counts = a_si / ss.lsb
         offset = (self._c_si - ss.si_zero) / ss.lsb + 0.5 + ss.zero
-        self._noise = _NoiseBlocks(self.models, ss.lsb, offset)
         self._lo, self._hi = ss.lo.astype(float), ss.hi.astype(float)
         self._clipped = np.empty(len(self._names))  # _quantised()'s work row
         # Wrapping registers (the encoder) are wrapped from the unclipped value, in Python ints.
         self._wraps = [(i, int(ss.lo[i]), int(ss.hi[i]), int(ss.span[i]))
                        for i in np.flatnonzero(ss.wrap)]
+        self._compiled = CompiledFrame(self._names, self._a_counts, ss.lo, ss.hi,
+                                       [(i, span) for i, _, _, span in self._wraps])
+        self._frame = self._compiled.frame
+        self._noise = _NoiseBlocks(self.models, ss.lsb, offset, self._compiled.tolerance)
         self._inputs = [m.frame_inputs for m in self.models]
         self._windows = [(st.fault.start, st.fault.end) for st in self._fstate]
         self._holds = any(st.fault.kind == "dropout" for st in self._fstate)
@@ -246,14 +248,20 @@ class SensorSuite:
                 u += inputs(plant, t)
         except (KeyError, TypeError, ValueError):  # missing or non-scalar output: the
             return dict(zip(self._names, self._measure(plant, t)[0].tolist()))  # general path
-        total = sum(u)
-        if total - total != 0.0:  # a NaN or inf input: the general path names the signal
-            return dict(zip(self._names, self._measure(plant, t)[0].tolist()))
+        within = sum(map(abs, u)) <= INPUT_LIMIT  # False for a NaN or inf as well
+        if not within:
+            total = sum(u)
+            if total - total != 0.0:  # a NaN or inf input: the general path names the signal
+                return dict(zip(self._names, self._measure(plant, t)[0].tolist()))
         if self._windows and any(s <= t < e for s, e in self._windows):
             return self._faulty_frame(u, t)
-        v = np.array(u) @ self._a_counts
-        v += self._noise.scaled_row()
-        frame = dict(zip(self._names, self._quantised(v)))
+        noise = self._noise
+        i = noise.row()  # first: it may draw a new block
+        frame = self._frame(u, noise.rows[i], noise.tol, noise.top) if within else None
+        if frame is None:  # near a whole count (or beyond INPUT_LIMIT): the matrix product
+            v = np.array(u) @ self._a_counts
+            v += noise.scaled[i]
+            frame = dict(zip(self._names, self._quantised(v)))
         if self._holds:  # a later dropout window holds the last delivered value
             self._last = dict(frame)
         return frame
