@@ -50,7 +50,9 @@ class CurrentMonitor(SensorModel):
 
     def frame_inputs(self, plant: Plant, t: float) -> list[float]:
         top = self.p.amps_full_scale
-        return [min(max(float(plant["motor_current"]), -top), top)]  # NaN stays NaN, as np.clip
+        amps = float(plant["motor_current"])
+        amps = -top if -top > amps else amps  # max(amps, -top), min(amps, top): NaN stays NaN,
+        return [top if top < amps else amps]  # as in np.clip
 
     def noise(self, t: np.ndarray) -> dict[str, np.ndarray]:
         return {CURRENT: self._rng.standard_normal(len(t)) * self.p.noise_lsb

@@ -60,16 +60,18 @@ def _source(names, a, lo, hi, wraps) -> tuple[str, list[int]]:
     """The function's text, and the signals (columns of a) with more than one term."""
     inputs = [f"u{j}" for j in range(a.shape[0])]
     noise = [f"n{k}" for k in range(a.shape[1])]
-    lines = ["def frame(u, n, tol, top):",
+    lines = ["def frame(u, n, tol, top, floor=floor):",
              f"    {', '.join(inputs)}, = u",
              f"    {', '.join(noise)}, = n"]
-    multi, counts = [], []
+    multi, counts, values = [], [], []
     for k, name in enumerate(names):
         terms = [f"u{j} * {float(a[j, k])!r}" for j in np.flatnonzero(a[:, k])]
-        if len(terms) > 1:
-            multi.append(k)
         total = f"({' + '.join(terms)}) + n{k}" if terms else f"n{k}"
-        lines += [f"    x{k} = {total}", f"    f{k} = floor(x{k})"]
+        if len(terms) > 1:  # kept by name for the check below
+            multi.append(k)
+            lines.append(f"    x{k} = {total}")
+            total = f"x{k}"
+        values.append(total)
         if k in wraps:  # the counter wraps from the unclipped count
             low, span = int(lo[k]), wraps[k]
             counts.append(f"{name!r}: (f{k} - ({low})) % {span} + ({low})")
@@ -77,6 +79,8 @@ def _source(names, a, lo, hi, wraps) -> tuple[str, list[int]]:
             low, high = int(lo[k]), int(hi[k])
             counts.append(f"{name!r}: {low} if f{k} < {low} else {high} if f{k} > {high} "
                           f"else f{k}")
+    floors = ", ".join(f"f{k}" for k in range(len(names)))
+    lines.append(f"    {floors}, = map(floor, ({', '.join(values)},))")
     if multi:
         near = " and ".join(f"tol < x{k} - f{k} < top" for k in multi)
         lines += [f"    if not ({near}):", "        return None"]

@@ -111,10 +111,14 @@ class IrLineSensor(SensorModel):
         p = self.p
         height, w, r, width = self._beam
         d = float(plant["line_dist"]) - height
-        clear = 1.0 - _clip01((min(d + r, w) - max(d - r, -w)) / width)
+        # min(a, b) and max(a, b) written as `b if b < a else a`, `b if b > a else a`: the
+        # same values (a NaN included) without the builtins' argument parsing
+        a, b = d + r, d - r
+        clear = 1.0 - _clip01(((w if w < a else a) - (-w if -w > b else b)) / width)
         if p.obstacle_length > 0:
             top, x0, half = self._obstacle
-            overlap = min(d + w, top) - max(d - w, 0.0)
+            a, b = d + w, d - w
+            overlap = (top if top < a else a) - (0.0 if 0.0 > b else b)
             if abs(float(plant["line_along"]) - x0) <= half:
                 clear = clear * (1.0 - _clip01(overlap / width))
         lost_at, ramp = self._align
