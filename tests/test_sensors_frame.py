@@ -185,3 +185,21 @@ def test_compiled_frame_equals_the_matrix_product_on_random_rows():
         row = suite._noise.offset + rng.normal(0, 40, len(suite.signals))
         _one_row_block(suite, row)
         assert suite.sample(plant, 0.0) == _product_counts(suite, u, row)
+
+
+def test_a_suite_pickles_and_copies_with_its_state():
+    # A worker process may be handed a suite: the copy compiles its frame anew and goes on with
+    # the same noise stream, so the same frames as the original.
+    import copy
+    import pickle
+
+    t = np.arange(300) * 0.01
+    rows = rows_of(swing(t, motor_current=1.0, line_dist=0.1), len(t))
+    suite = SensorSuite(seed=6)
+    for i in range(100):
+        suite.sample(rows[i], t[i])
+    twins = [pickle.loads(pickle.dumps(suite)), copy.deepcopy(suite)]
+    expected = [suite.sample(rows[i], t[i]) for i in range(100, 300)]
+    for twin in twins:
+        assert twin._frame is not suite._frame
+        assert [twin.sample(rows[i], t[i]) for i in range(100, 300)] == expected

@@ -32,6 +32,7 @@ class CompiledFrame:
     (top = 1 - tol). `tolerance(block)` gives tol for a block of noise rows."""
 
     def __init__(self, names, a, lo, hi, wraps):
+        self._args = (names, a, lo, hi, wraps)
         a = np.asarray(a, dtype=float)
         self.source, self._multi = _source(tuple(names), a, lo, hi, dict(wraps))
         space = {"floor": math.floor}
@@ -42,6 +43,9 @@ class CompiledFrame:
         # The largest sum|terms| of a multi-term signal while sum|inputs| <= INPUT_LIMIT.
         self._p_max = INPUT_LIMIT * float(np.abs(a[:, self._multi]).sum(axis=0).max()
                                           if len(self._multi) else 0.0)
+
+    def __reduce__(self):  # a pickle (or deep copy) compiles the function anew
+        return CompiledFrame, self._args
 
     def tolerance(self, noise: np.ndarray) -> float:
         """How far from a whole number a multi-term signal must be, for this block of noise rows

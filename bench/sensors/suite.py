@@ -204,6 +204,13 @@ class SensorSuite:
         self._holds = any(st.fault.kind == "dropout" for st in self._fstate)
         self._plans: dict[tuple[int, ...], _FramePlan] = {}
 
+    def __getstate__(self):  # the compiled frame's function is compiled anew, not pickled
+        return {k: v for k, v in self.__dict__.items() if k != "_frame"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._frame = self._compiled.frame
+
     @classmethod
     def from_scenario(cls, scenario: Mapping, seed=0, plant_parameters: Mapping | None = None):
         """A suite from a parsed scenario (tomllib dict): its [sensors] overrides and [[faults]].
