@@ -11,7 +11,8 @@ drop-outs on the counts. Each sensor and each fault draws from its own Generator
 seed, so a frame does not depend on how samples are batched or which other faults exist.
 
 sample() is the per-frame fast path of the HIL loop: plain-float model inputs, one affine map
-for the whole frame with the scales folded in, and noise drawn from the sensors' Generators in
+for the whole frame with the scales folded in (written out as Python by bench.sensors.frame_code,
+the matrix product's counts bit for bit), and noise drawn from the sensors' Generators in
 blocks of rows ahead of use (_NoiseBlocks). The Generators draw row after row whatever the block
 size, so sample() and measure() give the same counts for the same seed (tested); only code that
 draws from a member model's Generator directly (suite.imu1.measure(...)) would see the rows the
