@@ -11,7 +11,8 @@ drop-outs on the counts. Each sensor and each fault draws from its own Generator
 seed, so a frame does not depend on how samples are batched or which other faults exist.
 
 sample() is the per-frame fast path of the HIL loop: plain-float model inputs, one affine map
-for the whole frame with the scales folded in, and noise drawn from the sensors' Generators in
+for the whole frame with the scales folded in (written out as Python by bench.sensors.frame_code,
+the matrix product's counts bit for bit), and noise drawn from the sensors' Generators in
 blocks of rows ahead of use (_NoiseBlocks). The Generators draw row after row whatever the block
 size, so sample() and measure() give the same counts for the same seed (tested); only code that
 draws from a member model's Generator directly (suite.imu1.measure(...)) would see the rows the
@@ -20,6 +21,7 @@ suite has already drawn.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, is_dataclass
 
@@ -29,6 +31,7 @@ import bench.faults as _faults
 from bench.sensors.base import as_time, spawn_generators
 from bench.sensors.current_monitor import CurrentMonitor, CurrentMonitorParams
 from bench.sensors.encoder import Encoder, EncoderParams
+from bench.sensors.frame_code import INPUT_LIMIT, CompiledFrame
 from bench.sensors.imu import Imu, ImuParams
 from bench.sensors.ir_line import IrLineSensor, IrParams
 from bench.sensors.potentiometer import Potentiometer, PotParams
@@ -105,9 +108,11 @@ class _NoiseBlocks:
 
     ROWS = 256
 
-    def __init__(self, models, lsb: np.ndarray, offset: np.ndarray):
-        self.models, self.lsb, self.offset = models, lsb, offset
+    def __init__(self, models, lsb: np.ndarray, offset: np.ndarray, tolerance):
+        self.models, self.lsb, self.offset, self.tolerance = models, lsb, offset, tolerance
         self.si = self.scaled = np.empty((0, len(lsb)))
+        self.rows: list[list[float]] = []  # the rows of `scaled` as lists, made once a block
+        self.tol = self.top = 0.0  # the compiled frame's tolerance for this block (frame_code)
         self.next = 0
 
     def _draw(self, n: int) -> np.ndarray:
@@ -115,11 +120,14 @@ class _NoiseBlocks:
         return np.concatenate([m.noise_matrix(t) for m in self.models], axis=1)
 
     def row(self) -> int:
-        """Index (into si / scaled) of the next row."""
+        """Index (into si / scaled / rows) of the next row."""
         i = self.next
-        if i >= len(self.si):
+        if i >= len(self.rows):
             self.si = self._draw(self.ROWS)
             self.scaled = self.si / self.lsb + self.offset
+            self.rows = self.scaled.tolist()
+            self.tol = self.tolerance(self.scaled)
+            self.top = 1.0 - self.tol
             i = 0
         self.next = i + 1
         return i
@@ -183,14 +191,26 @@ class SensorSuite:
         self._a_si, self._c_si = a_si, np.concatenate([c for _, c in maps])
         self._a_counts = a_si / ss.lsb
         offset = (self._c_si - ss.si_zero) / ss.lsb + 0.5 + ss.zero
-        self._noise = _NoiseBlocks(self.models, ss.lsb, offset)
         self._lo, self._hi = ss.lo.astype(float), ss.hi.astype(float)
+        self._clipped = np.empty(len(self._names))  # _quantised()'s work row
         # Wrapping registers (the encoder) are wrapped from the unclipped value, in Python ints.
-        self._wraps = [(i, int(ss.lo[i]), int(ss.span[i])) for i in np.flatnonzero(ss.wrap)]
+        self._wraps = [(i, int(ss.lo[i]), int(ss.hi[i]), int(ss.span[i]))
+                       for i in np.flatnonzero(ss.wrap)]
+        self._compiled = CompiledFrame(self._names, self._a_counts, ss.lo, ss.hi,
+                                       [(i, span) for i, _, _, span in self._wraps])
+        self._frame = self._compiled.frame
+        self._noise = _NoiseBlocks(self.models, ss.lsb, offset, self._compiled.tolerance)
         self._inputs = [m.frame_inputs for m in self.models]
         self._windows = [(st.fault.start, st.fault.end) for st in self._fstate]
         self._holds = any(st.fault.kind == "dropout" for st in self._fstate)
         self._plans: dict[tuple[int, ...], _FramePlan] = {}
+
+    def __getstate__(self):  # the compiled frame's function is compiled anew, not pickled
+        return {k: v for k, v in self.__dict__.items() if k != "_frame"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._frame = self._compiled.frame
 
     @classmethod
     def from_scenario(cls, scenario: Mapping, seed=0, plant_parameters: Mapping | None = None):
@@ -236,28 +256,37 @@ class SensorSuite:
                 u += inputs(plant, t)
         except (KeyError, TypeError, ValueError):  # missing or non-scalar output: the
             return dict(zip(self._names, self._measure(plant, t)[0].tolist()))  # general path
-        total = sum(u)
-        if total - total != 0.0:  # a NaN or inf input: the general path names the signal
-            return dict(zip(self._names, self._measure(plant, t)[0].tolist()))
+        within = sum(map(abs, u)) <= INPUT_LIMIT  # False for a NaN or inf as well
+        if not within:
+            total = sum(u)
+            if total - total != 0.0:  # a NaN or inf input: the general path names the signal
+                return dict(zip(self._names, self._measure(plant, t)[0].tolist()))
         if self._windows and any(s <= t < e for s, e in self._windows):
             return self._faulty_frame(u, t)
-        v = np.array(u) @ self._a_counts
-        i = self._noise.row()  # first: it may draw a new block
-        v += self._noise.scaled[i]
-        frame = dict(zip(self._names, self._quantised(v)))
+        noise = self._noise
+        i = noise.row()  # first: it may draw a new block
+        frame = self._frame(u, noise.rows[i], noise.tol, noise.top) if within else None
+        if frame is None:  # near a whole count (or beyond INPUT_LIMIT): the matrix product
+            v = np.array(u) @ self._a_counts
+            v += noise.scaled[i]
+            frame = dict(zip(self._names, self._quantised(v)))
         if self._holds:  # a later dropout window holds the last delivered value
             self._last = dict(frame)
         return frame
 
     def _quantised(self, v: np.ndarray) -> list[int]:
-        """Counts (Python ints) from v = SI / lsb + 0.5 + zero, not yet floored (v is reused)."""
-        np.floor(v, out=v)
-        wrapped = [(i, (int(v[i]) - lo) % span + lo) for i, lo, span in self._wraps]
-        np.minimum(v, self._hi, out=v)
-        np.maximum(v, self._lo, out=v)
-        counts = v.astype(np.int64).tolist()
-        for i, c in wrapped:
-            counts[i] = c
+        """Counts (Python ints) from v = SI / lsb + 0.5 + zero, not yet floored.
+
+        Clipped before it is floored: the limits are whole numbers, so the counts are the same
+        as flooring first, and a wrapping register needs its unclipped value only at a limit."""
+        c = self._clipped
+        np.minimum(v, self._hi, out=c)
+        np.maximum(c, self._lo, out=c)
+        np.floor(c, out=c)
+        counts = c.astype(np.int64).tolist()
+        for i, lo, hi, span in self._wraps:
+            if counts[i] == lo or counts[i] == hi:  # saturated: the counter wraps instead
+                counts[i] = (math.floor(v[i]) - lo) % span + lo
         return counts
 
     def _faulty_frame(self, u: list[float], t: float) -> dict[str, int]:
