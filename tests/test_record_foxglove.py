@@ -19,6 +19,7 @@ from mcap.reader import make_reader
 
 from bench.record import McapRecorder, open_run
 import bench.record.foxglove as FG
+import bench.record.foxglove_pb as PB
 from dashboards import geometry as G
 
 REPO = Path(__file__).resolve().parents[1]
@@ -158,8 +159,8 @@ def test_scene_bytes_are_what_the_generated_classes_build():
     for ti, data in out:
         i = int(np.flatnonzero(t == ti)[0])
         want = SceneUpdate()
-        want.entities.add().CopyFrom(FG.static_entity(p))
-        want.entities.add().CopyFrom(FG.robot_entity(
+        want.entities.add().CopyFrom(PB.static_entity(p))
+        want.entities.add().CopyFrom(PB.robot_entity(
             pts[i], pts[i], fa[2 * i:2 * i + 2], fb[2 * i:2 * i + 2], col_a[2 * i] / 255,
             col_b[2 * i] / 255, ti))
         assert SceneUpdate.FromString(data) == want

@@ -10,10 +10,21 @@
     import_robot(log.csv, mapping.toml, out.mcap, current=escon.csv)
 """
 
-from bench.record.recorder import McapRecorder
-from bench.record.reader import (Archive, ArchiveError, PartialDataError, RunData, load_run,
-                                 open_archive, open_run)
-from bench.record.sink import ArchiveWriteError
+import importlib
+
+# name -> its module, imported when first used: a run loads the recorder alone (not the reader
+# and the `mcap` package it reads with)
+_HOMES = {"McapRecorder": "recorder", "ArchiveWriteError": "sink",
+          **{n: "reader" for n in ("Archive", "ArchiveError", "PartialDataError", "RunData",
+                                   "load_run", "open_archive", "open_run")}}
+
+
+def __getattr__(name: str):
+    if name not in _HOMES:
+        raise AttributeError(f"module 'bench.record' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"bench.record.{_HOMES[name]}"), name)
+    globals()[name] = value
+    return value
 
 
 def export(archive_path, channel_group: str, out_path, *, allow_partial: bool = False):

@@ -9,25 +9,25 @@ and the damper from the plant parameters).
 Each /robot message holds two entities: `line` (the conductor and the damper, the same in every
 message so a seek finds them) and `robot` (the links as a line strip, the joints as spheres, each
 gripper's two fingers as a line list coloured by its state). The robot entity's bytes are made
-by column for a whole chunk: a template serialised once by the generated classes, with sentinel
-doubles where the positions and colours go (protobuf doubles are fixed 8 bytes), is tiled and
-the chunk's values written in at those offsets; only the timestamp (varints) is framed per
-message. tests/test_record_foxglove.py checks the bytes parse to the message the generated
-classes build from the same values.
+by column for a whole chunk: a template with a slot (a fixed 8-byte double) wherever a position
+or a colour goes is tiled and the chunk's values written into the slots; only the timestamp
+(varints) is framed per message.
+
+The bytes are written here, by a few lines of protobuf wire format, not by the generated classes:
+a run then never imports google.protobuf (≈ 25 ms of start-up), and the schemas are the stored
+FileDescriptorSets of bench/record/foxglove_schemas.py. bench/record/foxglove_pb.py builds the
+same messages with the generated classes; tests/test_record_foxglove.py checks every message
+here parses to the one it builds, and the stored schemas are the package's.
 """
 
 from __future__ import annotations
 
+import base64
+import functools
+import struct
 from typing import Mapping
 
 import numpy as np
-from google.protobuf import descriptor_pb2
-from google.protobuf.timestamp_pb2 import Timestamp
-from foxglove_schemas_protobuf.Color_pb2 import Color
-from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
-from foxglove_schemas_protobuf.Log_pb2 import Log
-from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
-from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 ROBOT_TOPIC = "/robot"
 LOG_TOPIC = "/log"
@@ -35,53 +35,42 @@ TOPICS = (ROBOT_TOPIC, LOG_TOPIC)
 FRAME_ID = "plane"
 SCHEMA_ENCODING = "protobuf"
 MESSAGE_ENCODING = "protobuf"
+SCENE_UPDATE, LOG = "foxglove.SceneUpdate", "foxglove.Log"
 SCENE_MAX_HZ = 50.0      # the robot drawn at most 50 times a second of bench time (a view needs no more)
 PLANT_COLUMNS = ("gripperA_x", "gripperA_y", "elbow_x", "elbow_y", "ee_x", "ee_y")
 STATE_COLUMNS = ("gripperA_pos", "holding_a", "gripper_pos", "holding_b")    # the fingers' gap, colour
 LINK_WIDTH, JOINT_SIZE, FINGER_WIDTH, LINE_WIDTH = 0.036, 0.06, 0.016, 0.012
-LEVELS = {"run_failed": Log.ERROR, "fault_start": Log.WARNING, "fault_end": Log.WARNING}
+INFO, WARNING, ERROR = 2, 3, 4          # foxglove.Log.Level
+LEVELS = {"run_failed": ERROR, "fault_start": WARNING, "fault_end": WARNING}
+LINE_LIST = 2                           # foxglove.LinePrimitive.Type (LINE_STRIP is 0, the default)
 
 
-def schema(message_class) -> tuple[str, bytes]:
-    """(name, FileDescriptorSet bytes) of a generated class: its .proto file and every file it
-    imports, as MCAP's protobuf schema encoding wants them."""
-    fds = descriptor_pb2.FileDescriptorSet()
-    seen: set[str] = set()
-
-    def add(fd):
-        if fd.name in seen:
-            return
-        seen.add(fd.name)
-        for dep in fd.dependencies:
-            add(dep)
-        fd.CopyToProto(fds.file.add())
-
-    add(message_class.DESCRIPTOR.file)
-    return message_class.DESCRIPTOR.full_name, fds.SerializeToString()
+def schema(name: str) -> tuple[str, bytes]:
+    """(name, FileDescriptorSet bytes) of a Foxglove schema, as MCAP's protobuf schema encoding
+    wants them (its .proto file and every file it imports), stored in foxglove_schemas.py."""
+    from bench.record.foxglove_schemas import SCHEMAS_B64
+    return name, base64.b64decode("".join(SCHEMAS_B64[name]))
 
 
 def bench_ns(t: float) -> int:
     return max(0, int(round(t * 1e9)))
 
 
-def _colour(rgb, a: float = 1.0) -> Color:
-    return Color(r=rgb[0] / 255, g=rgb[1] / 255, b=rgb[2] / 255, a=a)
+# -- protobuf wire format: the few field kinds these messages use ----------------------------------
+# Field numbers are foxglove-schemas-protobuf's (SceneUpdate.entities 2; SceneEntity timestamp 1,
+# frame_id 2, id 3, spheres 9, lines 11; SpherePrimitive pose 1, size 2, color 3; Pose position
+# 1, orientation 2; Vector3/Point3 x 1, y 2, z 3; Quaternion w 4; Color r g b a 1-4;
+# LinePrimitive type 1, pose 2, thickness 3, points 5, color 6; Timestamp seconds 1, nanos 2;
+# Log timestamp 1, level 2, message 3, name 4). A part is (bytes, [(offset, slot)]): a slot is
+# a double written later, at that offset (always present, so a 0.0 keeps its place).
 
-
-def _xz(line: LinePrimitive, pts: np.ndarray) -> None:
-    for x, y in np.asarray(pts, dtype=np.float64).reshape(-1, 2).tolist():
-        line.points.add(x=x, z=y)
-
-
-def _timestamp(t: float) -> Timestamp:
-    s, n = divmod(bench_ns(t), 1_000_000_000)
-    return Timestamp(seconds=s, nanos=n)
+_BYTE = [bytes((i,)) for i in range(256)]
 
 
 def _varint(n: int) -> bytes:
     if n < 0x80:
-        return bytes((n,))
-    out = bytearray()
+        return _BYTE[n]
+    out = []
     while n > 0x7F:
         out.append((n & 0x7F) | 0x80)
         n >>= 7
@@ -89,72 +78,118 @@ def _varint(n: int) -> bytes:
     return bytes(out)
 
 
+def _key(field: int, wire: int) -> bytes:
+    return _varint(field << 3 | wire)
+
+
 def _field(tag: bytes, payload: bytes) -> bytes:
-    """A length-delimited protobuf field (wire type 2, tag given): a sub-message."""
+    """A length-delimited protobuf field (wire type 2, tag given): a sub-message or a string."""
     return tag + _varint(len(payload)) + payload
 
 
-_ENTITIES = _varint(SceneUpdate.DESCRIPTOR.fields_by_name["entities"].number << 3 | 2)    # tags
-_TIMESTAMP = _varint(SceneEntity.DESCRIPTOR.fields_by_name["timestamp"].number << 3 | 2)
+_ENTITIES = _key(2, 2)      # SceneUpdate.entities
+_TIMESTAMP = _key(1, 2)     # SceneEntity.timestamp, Log.timestamp
+_F64 = struct.Struct("<d")
 
 
-def robot_entity(pts: np.ndarray, joints: np.ndarray, fingers_a: np.ndarray, fingers_b: np.ndarray,
-                 colour_a, colour_b, t: float | None = None) -> SceneEntity:
-    """The robot of one frame, by the generated classes: pts/joints (3, 2) plant x, y; fingers
-    (4, 2) (two strips); colours 0..1 floats (r, g, b)."""
-    from dashboards import layout as L
-    e = SceneEntity(id="robot", frame_id=FRAME_ID)
-    if t is not None:
-        e.timestamp.CopyFrom(_timestamp(t))
-    links = e.lines.add(type=LinePrimitive.LINE_STRIP, thickness=LINK_WIDTH, color=_colour(L.LINK_COLOUR))
-    links.pose.orientation.w = 1.0
-    _xz(links, pts)
-    for x, y in np.asarray(joints, dtype=np.float64).tolist():
-        s = e.spheres.add(color=_colour(L.JOINT_COLOUR))
-        s.pose.position.x, s.pose.position.z, s.pose.orientation.w = x, y, 1.0
-        s.size.x = s.size.y = s.size.z = JOINT_SIZE
-    for fingers, (r, g, b) in ((fingers_a, colour_a), (fingers_b, colour_b)):
-        ln = e.lines.add(type=LinePrimitive.LINE_LIST, thickness=FINGER_WIDTH,
-                         color=Color(r=r, g=g, b=b, a=1.0))
-        ln.pose.orientation.w = 1.0
-        _xz(ln, fingers)
-    return e
+def _cat(*parts) -> tuple[bytes, list]:
+    data, slots = b"", []
+    for b, s in parts:
+        slots += [(at + len(data), j) for at, j in s]
+        data += b
+    return data, slots
 
 
-def static_entity(p: Mapping[str, float]) -> SceneEntity:
-    """The conductor and the damper, from the plant parameters (dashboards.geometry)."""
-    from dashboards import geometry as G
-    from dashboards import layout as L
-    scene = G.static_scene(p, screen=False)
-    e = SceneEntity(id="line", frame_id=FRAME_ID)
-    for name, colour in (("line", L.LINE_COLOUR), ("damper", L.DAMPER_COLOUR)):
-        if name in scene:
-            ln = e.lines.add(type=LinePrimitive.LINE_STRIP, thickness=LINE_WIDTH, color=_colour(colour))
-            ln.pose.orientation.w = 1.0
-            _xz(ln, scene[name])
-    return e
+def _sub(field: int, part) -> tuple[bytes, list]:
+    b, s = part
+    head = _key(field, 2) + _varint(len(b))
+    return head + b, [(at + len(head), j) for at, j in s]
 
 
-# The robot's varying values, in template order: links (3 points), joints (3), fingers of A and
+def _double(field: int, v: float | None = None, slot: int | None = None) -> tuple[bytes, list]:
+    """A double: constant v (left out when 0, as proto3 writes it), or a slot."""
+    tag = _key(field, 1)
+    if slot is not None:
+        return tag + bytes(8), [(len(tag), slot)]
+    return (tag + _F64.pack(v), []) if v != 0.0 else (b"", [])
+
+
+def _text(field: int, s: str) -> tuple[bytes, list]:
+    return (_field(_key(field, 2), s.encode()), []) if s else (b"", [])
+
+
+def _enum(field: int, v: int) -> tuple[bytes, list]:
+    return (_key(field, 0) + _varint(v), []) if v else (b"", [])
+
+
+def _colour(rgb=None, a: float = 1.0, slot: int | None = None):
+    """A Color from 0..255 (r, g, b), or three slots from `slot` on."""
+    if slot is not None:
+        return _cat(*(_double(i + 1, slot=slot + i) for i in range(3)), _double(4, a))
+    return _cat(*(_double(i + 1, c / 255) for i, c in enumerate(rgb)), _double(4, a))
+
+
+_UPRIGHT = _sub(2, _sub(2, _double(4, 1.0)))     # pose {orientation {w: 1}}: LinePrimitive's
+
+
+def _point(x=None, z=None, slot: int | None = None):
+    """A Point3 (or a Vector3) (x, 0, z): constants, or slots `slot` (x) and `slot + 1` (z)."""
+    if slot is not None:
+        return _cat(_double(1, slot=slot), _double(3, slot=slot + 1))
+    return _cat(_double(1, x), _double(3, z))
+
+
+def _line(thickness: float, points, colour, kind: int = 0):
+    """A LinePrimitive: points a list of Point3 parts."""
+    return _cat(_enum(1, kind), _UPRIGHT, _double(3, thickness), *(_sub(5, p) for p in points),
+                _sub(6, colour))
+
+
+def _timestamp(ns: int) -> bytes:
+    """A Timestamp's fields (seconds 1, nanos 2: varints, left out when 0)."""
+    s, n = divmod(ns, 1_000_000_000)
+    return (b"\x08" + _varint(s) if s else b"") + (b"\x10" + _varint(n) if n else b"")
+
+
+# The robot's varying values, in slot order: links (3 points), joints (3), fingers of A and
 # B (4 points each) as x, y pairs; then A's and B's colour (r, g, b).
 N_POINTS = 3 + 3 + 4 + 4
 N_VALUES = 2 * N_POINTS + 6
 
 
-def _template() -> tuple[np.ndarray, np.ndarray]:
-    """(the robot entity's bytes without its timestamp, the byte offset of each value)."""
-    sentinel = 1.0e6 + np.arange(N_VALUES) + 0.5     # distinct, non-zero: each is serialised
-    xy = sentinel[:2 * N_POINTS].reshape(N_POINTS, 2)
-    c = sentinel[2 * N_POINTS:]
-    data = robot_entity(xy[0:3], xy[3:6], xy[6:10], xy[10:14], c[0:3], c[3:6]).SerializeToString()
-    offsets = []
-    for v in sentinel:
-        pattern = np.float64(v).astype("<f8").tobytes()
-        at = data.find(pattern)
-        if at < 0 or data.find(pattern, at + 1) >= 0:
-            raise AssertionError(f"the scene template holds {v} not exactly once")
-        offsets.append(at)
-    return np.frombuffer(data, dtype=np.uint8), np.array(offsets)
+@functools.cache
+def robot_template() -> tuple[bytes, list]:
+    """The robot entity without its timestamp, every position and finger colour a slot."""
+    from dashboards import layout as L
+    spheres = [_sub(9, _cat(
+        _sub(1, _cat(_sub(1, _point(slot=2 * (3 + j))), _sub(2, _double(4, 1.0)))),
+        _sub(2, _cat(*(_double(i, JOINT_SIZE) for i in (1, 2, 3)))),
+        _sub(3, _colour(L.JOINT_COLOUR)))) for j in range(3)]
+    links = _line(LINK_WIDTH, [_point(slot=2 * j) for j in range(3)], _colour(L.LINK_COLOUR))
+    fingers = [_line(FINGER_WIDTH, [_point(slot=2 * (first + j)) for j in range(4)],
+                     _colour(slot=2 * N_POINTS + 3 * g), LINE_LIST)
+               for g, first in enumerate((6, 10))]
+    return _cat(_text(2, FRAME_ID), _text(3, "robot"), *spheres, _sub(11, links),
+                *(_sub(11, f) for f in fingers))
+
+
+def static_entity(p: Mapping[str, float]) -> bytes:
+    """The conductor and the damper, from the plant parameters (dashboards.geometry)."""
+    return _static_entity(tuple(sorted(p.items())))
+
+
+@functools.lru_cache(maxsize=8)
+def _static_entity(items: tuple) -> bytes:
+    p = dict(items)
+    from dashboards import geometry as G
+    from dashboards import layout as L
+    scene = G.static_scene(p, screen=False)
+    lines = [_sub(11, _line(LINE_WIDTH, [_point(x, z) for x, z in
+                                         np.asarray(scene[name], dtype=np.float64).tolist()],
+                            _colour(colour)))
+             for name, colour in (("line", L.LINE_COLOUR), ("damper", L.DAMPER_COLOUR))
+             if name in scene]
+    return _cat(_text(2, FRAME_ID), _text(3, "line"), *lines)[0]
 
 
 class Scene:
@@ -163,8 +198,12 @@ class Scene:
     def __init__(self, parameters: Mapping[str, float]):
         from dashboards import geometry as G
         self.p = G.plant_parameters(parameters)
-        self._static = _field(_ENTITIES, static_entity(self.p).SerializeToString())
-        self._template, self._offsets = _template()
+        self._static = _field(_ENTITIES, static_entity(self.p))
+        data, slots = robot_template()
+        self._template = np.frombuffer(data, dtype=np.uint8)
+        at = np.array([a for a, _ in sorted(slots, key=lambda s: s[1])])
+        assert len(at) == N_VALUES
+        self._bytes_at = (at[:, None] + np.arange(8)).ravel()    # each value's 8 bytes, in order
         self._next_t = -np.inf
 
     def pick(self, t: np.ndarray) -> np.ndarray:
@@ -178,18 +217,20 @@ class Scene:
         return np.array(keep, dtype=np.intp)
 
     def values(self, cols: Mapping[str, np.ndarray]) -> np.ndarray:
-        """(n, N_VALUES) in template order, from plant columns (dashboards.geometry)."""
+        """(n, N_VALUES) in slot order, from plant columns (dashboards.geometry; both grippers
+        in one call: its arithmetic is row by row)."""
         from dashboards import geometry as G
         p, n = self.p, len(cols["ee_x"])
         zeros = np.zeros(n)
         pts = G.links(cols, screen=False)                               # (n, 3, 2)
         ca, cb = G.jaw_centres(cols, p)
-        fa, col_a = G.gripper(ca, cols.get("gripperA_pos", zeros), cols.get("holding_a", zeros),
-                              p, screen=False)
-        fb, col_b = G.gripper(cb, cols.get("gripper_pos", zeros), cols.get("holding_b", zeros),
-                              p, screen=False)
-        xy = np.concatenate([pts, pts, fa.reshape(n, 4, 2), fb.reshape(n, 4, 2)], axis=1)
-        return np.column_stack([xy.reshape(n, -1), col_a[::2] / 255.0, col_b[::2] / 255.0])
+        f, col = G.gripper(np.concatenate([ca, cb]),
+                           np.concatenate([cols.get("gripperA_pos", zeros), cols.get("gripper_pos", zeros)]),
+                           np.concatenate([cols.get("holding_a", zeros), cols.get("holding_b", zeros)]),
+                           p, screen=False)
+        f = f.reshape(2, n, 8)
+        xy = np.concatenate([pts.reshape(n, 6), pts.reshape(n, 6), f[0], f[1]], axis=1)
+        return np.column_stack([xy, col[0:2 * n:2] / 255.0, col[2 * n::2] / 255.0])
 
     def messages(self, t: np.ndarray, cols: Mapping[str, np.ndarray]) -> list[tuple[float, bytes]]:
         """[(t_bench, SceneUpdate bytes)] of the rows drawn in this block."""
@@ -197,24 +238,26 @@ class Scene:
         if not len(idx) or not all(k in cols for k in PLANT_COLUMNS):
             return []
         v = self.values({k: cols[k][idx] for k in (*PLANT_COLUMNS, *STATE_COLUMNS) if k in cols})
-        buf = np.repeat(self._template[None, :], len(idx), axis=0)
-        raw = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).reshape(len(idx), N_VALUES, 8)
-        for j, at in enumerate(self._offsets.tolist()):
-            buf[:, at:at + 8] = raw[:, j]
-        blob, size, out = buf.tobytes(), buf.shape[1], []
-        for i, ti in enumerate(t[idx].tolist()):
-            entity = blob[i * size:(i + 1) * size] + _field(_TIMESTAMP, _timestamp(ti).SerializeToString())
-            out.append((ti, self._static + _field(_ENTITIES, entity)))
+        n, size = len(idx), len(self._template)
+        buf = np.tile(self._template, (n, 1))
+        buf[:, self._bytes_at] = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).reshape(n, -1)
+        blob, static, out, at = buf.tobytes(), self._static, [], 0
+        for ti in t[idx].tolist():
+            ts = _timestamp(bench_ns(ti))
+            tail = _TIMESTAMP + _BYTE[len(ts)] + ts             # (a Timestamp is < 128 bytes)
+            out.append((ti, b"".join((static, _ENTITIES, _varint(size + len(tail)),
+                                      blob[at:at + size], tail))))
+            at += size
         return out
 
 
-def log_message(t: float, kind: str, source: str, info: Mapping) -> bytes:
-    """An event as foxglove.Log: its kind and info as the text, the source as the name."""
+def log_message(t: float, kind: str, source: str, info) -> bytes:
+    """An event as foxglove.Log: its kind and info as the text, the source as the name. `info`
+    is the event's info as JSON values (bench.files.to_json_value)."""
     import orjson
-
-    from bench.files import to_json_value
-    level = LEVELS.get(kind, Log.INFO)
+    level = LEVELS.get(kind, INFO)
     if kind == "verdict" and info.get("passed") is False:
-        level = Log.ERROR
-    text = f"{kind}: {orjson.dumps(to_json_value(dict(info))).decode()}"
-    return Log(timestamp=_timestamp(t), level=level, message=text, name=source).SerializeToString()
+        level = ERROR
+    text = f"{kind}: {orjson.dumps(info).decode()}"
+    return (_field(_TIMESTAMP, _timestamp(bench_ns(t))) + _enum(2, level)[0] + _text(3, text)[0]
+            + _text(4, source)[0])

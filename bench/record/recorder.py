@@ -11,7 +11,9 @@ kept in memory until the chunk closes, then written as one batch message per top
 bench.record.schemas): a frame costs list appends, a chunk a few array conversions. Events are one
 message each, written as they come. For Foxglove (bench.record.foxglove): /robot, the robot as a
 foxglove.SceneUpdate per frame drawn, made by column at each chunk, and /log, each event as a
-foxglove.Log.
+foxglove.Log. The file is written by bench.record.mcap_writer (the `mcap` package's bytes, for a
+fraction of its cost) through bench.record.sink; a run imports neither the `mcap` package nor
+google.protobuf.
 
 Time: every message's log_time (and publish_time) is bench time in ns since the run's start (in
 lockstep and in real time alike; real time's bench time follows the wall clock), never earlier
@@ -28,15 +30,16 @@ from __future__ import annotations
 import json
 import math
 import time
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
 import orjson
-from mcap.writer import CompressionType, Writer
 
 from bench import __version__
 import bench.record.foxglove as FG
 import bench.record.schemas as S
+from bench.record.mcap_writer import Writer
 from bench.record.sink import ArchiveWriteError, Sink
 
 FLUSH_BENCH_S = 0.5
@@ -66,6 +69,19 @@ def _scale_table(scales) -> dict:
             for n, s in scales.items()}
 
 
+def _matrix(rows: list, width: int) -> np.ndarray:
+    """(len(rows), width) float64 of a chunk's rows: numpy rows (the plant's) joined, rows of
+    Python numbers read in one pass (np.array on a list of tuples costs twice as much)."""
+    n = len(rows)
+    if type(rows[0]) is np.ndarray:
+        m = np.concatenate(rows)
+    elif sum(map(len, rows)) == n * width:
+        m = np.fromiter(chain.from_iterable(rows), np.float64, n * width)
+    else:
+        m = np.array(rows, dtype=np.float64)     # ragged: numpy's own error
+    return m.astype(np.float64, copy=False).reshape(n, width)
+
+
 def default_scales():
     from bench.sensors import SensorSuite
     return SensorSuite().scales
@@ -90,10 +106,10 @@ class McapRecorder:
         self._scales = scales
         self.close_on_end = close_on_end
         self.flush_bench_s, self.flush_wall_s = flush_bench_s, flush_wall_s
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}[compression]
+        if compression not in ("zstd", "lz4", "none"):
+            raise ValueError(f"compression {compression!r}: zstd, lz4 or none")
         self.sink = Sink(self.path)
-        self.writer = Writer(self.sink, chunk_size=chunk_bytes, compression=comp)
+        self.writer = Writer(self.sink, chunk_size=chunk_bytes, compression=compression)
         self._closed = False
         self._channels: dict[str, int] = {}
         self._names: dict[str, tuple[str, ...]] = {}
@@ -101,7 +117,6 @@ class McapRecorder:
         self._si = None
         self._rows: dict[str, tuple[list, list]] = {}    # group -> (t, rows) since the last chunk
         self._wire_buf: list[tuple] = []     # (t_bench, direction code, kind, payload)
-        self.rows = 0
         self._last_flush_t = -math.inf
         self._last_flush_wall = time.monotonic()
         self._fsm_index = None
@@ -115,9 +130,9 @@ class McapRecorder:
         self._guard(self.writer.add_metadata, RUN, self.metadata)
         self._wire = self._channel(S.WIRE_TOPIC, "bench.wire_frame", S.WIRE_SCHEMA)
         self._events = self._channel(S.EVENTS_TOPIC, "bench.event", S.EVENT_SCHEMA)
-        self._robot = self._channel(FG.ROBOT_TOPIC, *FG.schema(FG.SceneUpdate), FG.MESSAGE_ENCODING,
+        self._robot = self._channel(FG.ROBOT_TOPIC, *FG.schema(FG.SCENE_UPDATE), FG.MESSAGE_ENCODING,
                                     FG.SCHEMA_ENCODING)
-        self._log = self._channel(FG.LOG_TOPIC, *FG.schema(FG.Log), FG.MESSAGE_ENCODING,
+        self._log = self._channel(FG.LOG_TOPIC, *FG.schema(FG.LOG), FG.MESSAGE_ENCODING,
                                   FG.SCHEMA_ENCODING)
 
     # -- plumbing ---------------------------------------------------------------------------------
@@ -142,7 +157,12 @@ class McapRecorder:
         channel's last: a state change derived at a chunk's end may be older than an event)."""
         seq = self._seq[cid] = self._seq[cid] + 1
         t = self._last_log[cid] = max(self._last_log[cid], self._log_time(t_bench))
-        self._guard(self.writer.add_message, cid, t, data, t, seq)
+        try:
+            self.writer.add_message(cid, t, data, t, seq)
+        except ArchiveWriteError:
+            raise
+        except OSError as exc:   # as _guard
+            raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
         self.messages += 1
 
     def _due(self, t_bench: float, held: int) -> bool:
@@ -162,7 +182,8 @@ class McapRecorder:
             if not ts:
                 continue
             t = np.array(ts, dtype=np.float64)
-            m = np.array(rows, dtype=np.float64).reshape(len(ts), len(self._names[group]))
+            m = _matrix(rows, len(self._names[group]))
+            self.t_last = max(self.t_last, max(ts))
             ts.clear()
             rows.clear()
             wall = time.time_ns()
@@ -244,16 +265,14 @@ class McapRecorder:
             self._last_flush_t, self._last_flush_wall = t_bench, time.monotonic()
         ts.append(t_bench)
         rows.append(row)
-        self.rows += 1
-        if t_bench > self.t_last:
-            self.t_last = t_bench
 
     def event(self, t_bench: float, kind: str, info: dict) -> None:
         self._write_event(t_bench, kind, "loop", info)
 
     def _write_event(self, t_bench, kind, source, info) -> None:
-        self._put(self._events, t_bench, S.encode_event(t_bench, kind, source, dict(info),
-                                                        time.time_ns()))
+        from bench.files import to_json_value
+        info = to_json_value(dict(info))
+        self._put(self._events, t_bench, S.encode_event(t_bench, kind, source, info, time.time_ns()))
         self._put(self._log, t_bench, FG.log_message(t_bench, kind, source, info))
 
     def end(self, result) -> None:
@@ -278,7 +297,8 @@ class McapRecorder:
     def verdict(self, verdict: dict) -> None:
         """Keep the verdict (call before close(); give the recorder close_on_end=False). It is
         the run's last event: at run_end's bench time (after the last row's)."""
-        self._write_event(max(self.t_last, self._t_end), "verdict", "recorder", verdict)
+        held = [max(ts) for ts, _ in self._rows.values() if ts]    # rows not written yet
+        self._write_event(max(self.t_last, self._t_end, *held), "verdict", "recorder", verdict)
         self._guard(self.writer.add_metadata, VERDICT, {k: _text(v) for k, v in verdict.items()})
 
     def close(self) -> None:

@@ -1,8 +1,8 @@
 """The archive's file: every write is whole MCAP records, and the file is cut back to the last
 whole write if one fails, so a full disk (or a size limit) never leaves a torn record behind.
 
-`mcap.writer.Writer` writes through this object (write / tell / flush). Each of its writes is a
-run of complete records, so `committed` (the file size after the last successful write) is always
+The archive's writer (bench.record.mcap_writer.Writer) writes through this object (write / tell /
+flush). Each of its writes is a run of complete records, so `committed` (the file size after the last successful write) is always
 a record boundary. On a failed write the file is truncated to `committed`, a small ballast file
 kept beside the archive is deleted to make room, and the archive is closed with DataEnd + Footer
 (no summary: readers then scan it linearly, `bench record recover` adds the index).
@@ -13,9 +13,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from mcap.data_stream import RecordBuilder
-from mcap.records import DataEnd, Footer
-from mcap.writer import MCAP0_MAGIC
+from bench.record.mcap_writer import MAGIC, data_end, footer
 
 BALLAST_BYTES = 64 * 1024   # room for the closing records after the disk filled up
 
@@ -48,7 +46,7 @@ class Sink:
         except OSError:
             self._ballast.unlink(missing_ok=True)   # no room even for that: the first write will say so
 
-    # -- the interface mcap.writer.Writer uses ---------------------------------------------------
+    # -- the interface the writer uses ------------------------------------------------------------
     def write(self, data) -> int:
         if self.failed is not None:
             raise self.failed
@@ -84,10 +82,7 @@ class Sink:
             os.ftruncate(self.fd, self.committed)
             os.lseek(self.fd, self.committed, os.SEEK_SET)
             self.drop_ballast()
-            b = RecordBuilder()
-            DataEnd(0).write(b)
-            Footer(0, 0, 0).write(b)
-            os.write(self.fd, b.end() + MCAP0_MAGIC)
+            os.write(self.fd, data_end() + footer() + MAGIC)
         except OSError:
             try:
                 os.ftruncate(self.fd, self.committed)   # still no room: readable by recover
