@@ -233,3 +233,17 @@ def test_recorded_damper_run_opens_with_the_mcap_reader(tmp_path, fmu3_path):
     a = open_archive(path)
     assert a.metadata["scenario"] == "damper"
     assert a.to_run_record().digest() == r.record.digest()
+
+
+def test_a_row_of_another_width_is_refused_not_misaligned(tmp_path):
+    """A chunk's rows are read in one pass: rows whose widths differ but add up to the right
+    count of values are refused (ValueError), never shifted into each other's columns."""
+    from bench.record import McapRecorder
+    rec = McapRecorder(tmp_path / "run.mcap", {})
+    rec.start({"plant": ("x",), "telemetry": ("a", "b")}, {}, {})
+    rec.row("telemetry", 0.0, (1.0,))              # one value short ...
+    rec.row("telemetry", 0.01, (2.0, 3.0, 4.0))    # ... one too many: 4 values for 2 rows
+    with pytest.raises(ValueError):
+        rec.flush()
+    with pytest.raises(ValueError):     # (and at close: the rows are still held)
+        rec.close()

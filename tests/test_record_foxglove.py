@@ -182,3 +182,26 @@ def test_events_out_of_order_keep_log_time_monotonic(tmp_path):
         == [10 ** 9, 5 * 10 ** 8]
     assert Log.FromString(msgs[FG.LOG_TOPIC][0][2].data).level == Log.WARNING
 
+
+
+def test_the_stored_schemas_are_the_packages():
+    """A run takes the schemas from bench/record/foxglove_schemas.py, not from the generated
+    classes (no google.protobuf at run time): they are the package's, and the file is what
+    `python -m bench.record.foxglove_pb` writes for the installed package."""
+    for cls in PB.CLASSES:
+        assert FG.schema(cls.DESCRIPTOR.full_name) == PB.schema(cls)
+    assert PB.SCHEMAS_FILE.read_text() == PB.schemas_source()
+
+
+@pytest.mark.parametrize("t, kind, info", [
+    (0.0, "caught", {}),
+    (2.5, "fault_start", {"fault": "kill_firmware", "x": [1, 2.5, None]}),
+    (123.000000001, "verdict", {"passed": False, "reason": "ü"}),
+    (7.0, "verdict", {"passed": True}),
+    (0.5, "run_failed", {"reason": "recorder failed"}),
+])
+def test_log_bytes_are_what_the_generated_classes_build(t, kind, info):
+    from bench.files import to_json_value
+    data = FG.log_message(t, kind, "loop", to_json_value(info))
+    assert data == PB.log(t, kind, "loop", info).SerializeToString()
+    assert Log.FromString(data) == PB.log(t, kind, "loop", info)

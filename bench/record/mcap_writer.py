@@ -168,7 +168,7 @@ class Writer:
     def _finalize(self) -> None:
         if self._chunk_n == 0:
             return
-        raw = bytes(self._chunk)
+        raw = self._chunk
         packed = self._compress(raw)
         comp = _str(self._compression)
         chunk = record(OP_CHUNK, struct.pack("<QQQI", self._chunk_t0, self._chunk_t1, len(raw),

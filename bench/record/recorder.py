@@ -71,14 +71,15 @@ def _scale_table(scales) -> dict:
 
 def _matrix(rows: list, width: int) -> np.ndarray:
     """(len(rows), width) float64 of a chunk's rows: numpy rows (the plant's) joined, rows of
-    Python numbers read in one pass (np.array on a list of tuples costs twice as much)."""
+    Python numbers read in one pass (np.array on a list of tuples costs twice as much). A row
+    of another width is a ValueError, as np.array's."""
+    if set(map(len, rows)) != {width}:
+        raise ValueError(f"rows of {sorted(set(map(len, rows)))} values for {width} signals")
     n = len(rows)
     if type(rows[0]) is np.ndarray:
         m = np.concatenate(rows)
-    elif sum(map(len, rows)) == n * width:
-        m = np.fromiter(chain.from_iterable(rows), np.float64, n * width)
     else:
-        m = np.array(rows, dtype=np.float64)     # ragged: numpy's own error
+        m = np.fromiter(chain.from_iterable(rows), np.float64, n * width)
     return m.astype(np.float64, copy=False).reshape(n, width)
 
 
@@ -116,7 +117,7 @@ class McapRecorder:
         self._seq: dict[int, int] = {}
         self._si = None
         self._rows: dict[str, tuple[list, list]] = {}    # group -> (t, rows) since the last chunk
-        self._wire_buf: list[tuple] = []     # (t_bench, direction code, kind, payload)
+        self._wire_buf: list[tuple] = []     # (t_bench, direction, kind, payload)
         self._last_flush_t = -math.inf
         self._last_flush_wall = time.monotonic()
         self._fsm_index = None
@@ -165,6 +166,26 @@ class McapRecorder:
             raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
         self.messages += 1
 
+    def _put_all(self, cid: int, messages) -> None:
+        """_put of each (t_bench, data), in order (a chunk's /robot: the loop kept tight)."""
+        seq, last, log_time, add = self._seq[cid], self._last_log[cid], self._log_time, \
+            self.writer.add_message
+        try:
+            for t_bench, data in messages:
+                seq += 1
+                t = log_time(t_bench)
+                if t < last:
+                    t = last
+                last = t
+                add(cid, t, data, t, seq)
+                self.messages += 1
+        except ArchiveWriteError:
+            raise
+        except OSError as exc:   # as _guard
+            raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
+        finally:
+            self._seq[cid], self._last_log[cid] = seq, last
+
     def _due(self, t_bench: float, held: int) -> bool:
         """The flush policy, checked at each row of the pacing group (`held` rows of it held)."""
         return (t_bench - self._last_flush_t >= self.flush_bench_s
@@ -196,14 +217,14 @@ class McapRecorder:
                           S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero, wall))
             elif group == "plant":
                 cols = {n: m[:, i] for i, n in enumerate(self._names[group])}
-                for ti, data in self._scene.messages(t, cols):
-                    self._put(self._robot, ti, data)
+                self._put_all(self._robot, self._scene.messages(t, cols))
             elif group == "telemetry" and self._fsm_index is not None:
                 self._state_events(t, m[:, self._fsm_index])
         if self._wire_buf:
             wt, wd, wk, wp = zip(*self._wire_buf)
             self._wire_buf = []
-            self._put(self._wire, wt[0], S.encode_wire(list(wt), list(wd), list(wk), list(wp),
+            codes = [1 if d == "from_firmware" else 0 for d in wd]
+            self._put(self._wire, wt[0], S.encode_wire(list(wt), codes, list(wk), list(wp),
                                                        time.time_ns()))
 
     def _state_events(self, t: np.ndarray, codes: np.ndarray) -> None:
@@ -255,7 +276,7 @@ class McapRecorder:
         self._guard(self.writer.add_metadata, LAYOUT, layout)
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
-        self._wire_buf.append((t_bench, 1 if direction == "from_firmware" else 0, kind,
+        self._wire_buf.append((t_bench, direction, kind,
                                payload if type(payload) is bytes else bytes(payload)))
 
     def row(self, group: str, t_bench: float, row) -> None:
