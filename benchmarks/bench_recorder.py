@@ -4,12 +4,18 @@
 
 A real run's listener calls (the damper at sil, lockstep: every start / row / frame / event the
 loop hands its listeners) are captured once, then replayed `--repeat` times into an McapRecorder
-(batching by column, SI channels, flush policy, the full-disk-safe sink, close with summary and
-fsync) and, as the baseline, the same messages — the recorder's own bytes, read back from its
-archive, chunked where it chunked — written by the `mcap` package's Writer alone (zstd, same chunk
-size, plain file). Times are CPU time of this process (time.process_time: on a shared machine
-the wall clock measures the other jobs too), the replay loop's own cost subtracted. Rounds
-interleave the two; medians. Goals: recorder / bare ≤ 1.5, ≤ 10 µs a frame.
+(batching by column, SI channels, the Foxglove /robot and /log channels, flush policy, the
+full-disk-safe sink, its own MCAP writer, close with summary and fsync) and, as the baseline, the
+same messages — the recorder's own bytes, read back from its archive, chunked where it chunked —
+written by the `mcap` package's Writer alone (zstd, same chunk size, plain file, fsync). Times are
+CPU time of this process (time.process_time: on a shared machine the wall clock measures the
+other jobs too), the replay loop's own cost subtracted. Rounds interleave the two; medians.
+Goals: recorder / bare ≤ 1.5, ≤ 10 µs a frame.
+
+Also the recorder's import (it counts toward the time to verdict): `import bench.record.recorder`
+in a fresh interpreter that has numpy, orjson and the bench's own modules a run loads anyway,
+against importing there what the recorder used to load (the `mcap` package's writer and reader,
+google.protobuf and Foxglove's generated classes); wall time, medians of --rounds.
 """
 
 from __future__ import annotations
@@ -122,6 +128,25 @@ def bare_run(msgs, meta, path: Path) -> float:
     return time.process_time() - t0
 
 
+IMPORT_PROBE = """
+import sys, time
+import numpy, orjson, bench, bench.files, bench.sensors
+t0 = time.perf_counter()
+%s
+print(time.perf_counter() - t0)
+"""
+OLD_IMPORTS = ("import mcap.writer, mcap.stream_reader, google.protobuf.descriptor_pb2\n"
+               "from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate\n"
+               "from foxglove_schemas_protobuf.Log_pb2 import Log")
+
+
+def import_s(code: str) -> float:
+    import subprocess
+    done = subprocess.run([sys.executable, "-c", IMPORT_PROBE % code], capture_output=True,
+                          text=True, check=True, cwd=ROOT)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
@@ -142,6 +167,10 @@ def main(argv=None) -> int:
                                            for i in range(args.repeat)) - harness)
             bare_t.append(statistics.median(bare_run(msgs, meta, tmp / f"b{i}.mcap")
                                             for i in range(args.repeat)))
+    imp_new, imp_old = [], []
+    for _ in range(args.rounds):
+        imp_new.append(import_s("import bench.record.recorder"))
+        imp_old.append(import_s(OLD_IMPORTS))
     rec_s, bare_s = statistics.median(rec_t), statistics.median(bare_t)
     per_frame = rec_s / frames * 1e6
     import os
@@ -154,6 +183,9 @@ def main(argv=None) -> int:
           f"| {per_frame:.1f} µs | {rec_s / bare_s:.2f}x | ≤ 1.5x, ≤ 10 µs/frame |")
     print(f"| baseline: bare `mcap` Writer, the same messages | {bare_s * 1e3:.1f} ms "
           f"| {bare_s / frames * 1e6:.1f} µs | 1.00x | |")
+    print(f"\nimport bench.record.recorder: {statistics.median(imp_new) * 1e3:.1f} ms; what it "
+          f"used to import (mcap writer and reader, google.protobuf, Foxglove's classes): "
+          f"{statistics.median(imp_old) * 1e3:.1f} ms (wall, median of {args.rounds})")
     return 0
 
 

@@ -230,10 +230,14 @@ class McapRecorder:
     def _state_events(self, t: np.ndarray, codes: np.ndarray) -> None:
         """Live state changes, in arrival order (for viewers; the loop's record derives its own)."""
         names = self._choices.get("telemetry.fsm_state", {})
-        for ti, st in zip(t.tolist(), codes.astype(int).tolist()):
-            if st != self._fsm_last:
-                self._write_event(ti, "state", "recorder", {"state": names.get(st, st)})
-                self._fsm_last = st
+        codes = codes.astype(int)
+        changed = np.empty(len(codes), dtype=bool)     # a row whose state is not the one before
+        changed[1:] = codes[1:] != codes[:-1]
+        changed[0] = self._fsm_last is None or codes[0] != self._fsm_last
+        for i in np.flatnonzero(changed).tolist():
+            st = int(codes[i])
+            self._write_event(float(t[i]), "state", "recorder", {"state": names.get(st, st)})
+        self._fsm_last = int(codes[-1])
 
     def _add_group(self, group: str, names, units: dict) -> None:
         unit_map = {n: units.get(f"{group}.{n}", "") for n in names}
