@@ -127,7 +127,7 @@ class McapRecorder:
         self.messages = 0
         self.t_last = 0.0
         self._t_end = 0.0      # run_end's bench time: the verdict comes after it
-        self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / mcap-python")
+        self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / bench.record.mcap_writer")
         self._guard(self.writer.add_metadata, RUN, self.metadata)
         self._wire = self._channel(S.WIRE_TOPIC, "bench.wire_frame", S.WIRE_SCHEMA)
         self._events = self._channel(S.EVENTS_TOPIC, "bench.event", S.EVENT_SCHEMA)
