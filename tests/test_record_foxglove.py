@@ -199,6 +199,8 @@ def test_the_stored_schemas_are_the_packages():
     (123.000000001, "verdict", {"passed": False, "reason": "ü"}),
     (7.0, "verdict", {"passed": True}),
     (0.5, "run_failed", {"reason": "recorder failed"}),
+    # nanos of each varint length (1 to 5 bytes), seconds of 2 bytes
+    (1e-7, "caught", {}), (3.00002, "caught", {}), (0.003, "caught", {}), (200.0505, "caught", {}),
 ])
 def test_log_bytes_are_what_the_generated_classes_build(t, kind, info):
     from bench.files import to_json_value

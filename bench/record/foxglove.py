@@ -70,6 +70,11 @@ _BYTE = [bytes((i,)) for i in range(256)]
 def _varint(n: int) -> bytes:
     if n < 0x80:
         return _BYTE[n]
+    if n < 0x4000:          # (a length; a timestamp's nanos up to 2^28: a message's hot path)
+        return bytes((n & 0x7F | 0x80, n >> 7))
+    if n < 0x10000000:
+        return bytes((n & 0x7F | 0x80, n >> 7 & 0x7F | 0x80, n >> 14 & 0x7F | 0x80, n >> 21)) \
+            if n >= 0x200000 else bytes((n & 0x7F | 0x80, n >> 7 & 0x7F | 0x80, n >> 14))
     out = []
     while n > 0x7F:
         out.append((n & 0x7F) | 0x80)
