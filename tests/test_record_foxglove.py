@@ -19,6 +19,7 @@ from mcap.reader import make_reader
 
 from bench.record import McapRecorder, open_run
 import bench.record.foxglove as FG
+import bench.record.foxglove_pb as PB
 from dashboards import geometry as G
 
 REPO = Path(__file__).resolve().parents[1]
@@ -158,8 +159,8 @@ def test_scene_bytes_are_what_the_generated_classes_build():
     for ti, data in out:
         i = int(np.flatnonzero(t == ti)[0])
         want = SceneUpdate()
-        want.entities.add().CopyFrom(FG.static_entity(p))
-        want.entities.add().CopyFrom(FG.robot_entity(
+        want.entities.add().CopyFrom(PB.static_entity(p))
+        want.entities.add().CopyFrom(PB.robot_entity(
             pts[i], pts[i], fa[2 * i:2 * i + 2], fb[2 * i:2 * i + 2], col_a[2 * i] / 255,
             col_b[2 * i] / 255, ti))
         assert SceneUpdate.FromString(data) == want
@@ -181,3 +182,28 @@ def test_events_out_of_order_keep_log_time_monotonic(tmp_path):
         == [10 ** 9, 5 * 10 ** 8]
     assert Log.FromString(msgs[FG.LOG_TOPIC][0][2].data).level == Log.WARNING
 
+
+
+def test_the_stored_schemas_are_the_packages():
+    """A run takes the schemas from bench/record/foxglove_schemas.py, not from the generated
+    classes (no google.protobuf at run time): they are the package's, and the file is what
+    `python -m bench.record.foxglove_pb` writes for the installed package."""
+    for cls in PB.CLASSES:
+        assert FG.schema(cls.DESCRIPTOR.full_name) == PB.schema(cls)
+    assert PB.SCHEMAS_FILE.read_text() == PB.schemas_source()
+
+
+@pytest.mark.parametrize("t, kind, info", [
+    (0.0, "caught", {}),
+    (2.5, "fault_start", {"fault": "kill_firmware", "x": [1, 2.5, None]}),
+    (123.000000001, "verdict", {"passed": False, "reason": "ü"}),
+    (7.0, "verdict", {"passed": True}),
+    (0.5, "run_failed", {"reason": "recorder failed"}),
+    # nanos of each varint length (1 to 5 bytes), seconds of 2 bytes
+    (1e-7, "caught", {}), (3.00002, "caught", {}), (0.003, "caught", {}), (200.0505, "caught", {}),
+])
+def test_log_bytes_are_what_the_generated_classes_build(t, kind, info):
+    from bench.files import to_json_value
+    data = FG.log_message(t, kind, "loop", to_json_value(info))
+    assert data == PB.log(t, kind, "loop", info).SerializeToString()
+    assert Log.FromString(data) == PB.log(t, kind, "loop", info)
