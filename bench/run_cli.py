@@ -131,7 +131,9 @@ def _run_one(args, scn, rung):
     from bench.loop.runner import run_scenario
     dashboard = None
     if args.viewer or args.serve:
-        dashboard = {"spawn": args.viewer, "serve": args.serve, "web_port": args.web_port}
+        from dashboards.viewer import announce      # the URL as soon as the viewer listens
+        dashboard = {"spawn": args.viewer, "serve": args.serve, "web_port": args.web_port,
+                     "on_viewer": announce}
     if args.web_port is not None and not args.serve:
         raise UserInputError("--web-port is for --serve")
     served = []
@@ -139,7 +141,6 @@ def _run_one(args, scn, rung):
     def started(dash):
         if args.serve and dash.viewer is not None:
             served.append(dash)
-            print(f"web viewer: {dash.viewer.url}", flush=True)
 
     from bench.console import frame_progress, progress
     verdict = run_scenario(scn, rung, args.out, replace=args.replace,

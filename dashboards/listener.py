@@ -13,9 +13,10 @@ per plant frame inside those columns, so scrubbing the timeline shows every fram
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -65,37 +66,53 @@ class RerunListener:
                  web_port: int | None = None, parameters: Mapping | None = None, scales=None,
                  title: str | None = None, batch_s: float = BATCH_S,
                  batch_wall_s: float = BATCH_WALL_S, close_on_end: bool = False,
-                 viewer_log: Path | None = None, optimize: bool = True, limits=()):
-        import rerun as rr
-        self._rr = rr
-        if spawn and serve:
-            raise V.ViewerError("choose one of the native viewer (spawn) and the web viewer (serve)")
+                 viewer_log: Path | None = None, optimize: bool = True, limits=(),
+                 viewer: V.ViewerProcess | None = None,
+                 on_viewer: Callable[[V.ViewerProcess], None] | None = None):
+        if spawn + serve + (viewer is not None) > 1:
+            raise V.ViewerError("choose one of the native viewer (spawn), the web viewer (serve) "
+                                "and a running viewer (viewer)")
+        to_path = isinstance(target, (str, os.PathLike))
+        if (spawn or serve or viewer is not None) and not to_path:
+            raise V.ViewerError("a viewer needs a path: a given RecordingStream keeps its own sinks")
         self.params = G.plant_parameters(parameters)
         self._scales = scales
         self.batch_s, self.batch_wall_s = batch_s, batch_wall_s
         self.close_on_end = close_on_end
         self.optimize = optimize
         self.limits = tuple(limits)     # layout.LimitLine: the scenario's limits, as levels
-        self.viewer: V.ViewerProcess | None = None
+        self.viewer: V.ViewerProcess | None = viewer
         self.path: Path | None = None
-        self._blueprint = L.blueprint(self.params)
-        if isinstance(target, rr.RecordingStream):
-            if spawn or serve:
-                raise V.ViewerError("spawn/serve need a path: a given RecordingStream keeps its own sinks")
-            self.rec = target
-        else:
+        if to_path:
             self.path = _rrd_path(target)
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            # The viewer first: no display or a taken port fails before the run starts.
-            if spawn:
-                self.viewer = V.start_native(log_path=viewer_log)
-            elif serve:
-                self.viewer = V.start_web(web_port=web_port, log_path=viewer_log)
-            self.rec = rr.RecordingStream(L.APP_ID)
-            sinks = [rr.FileSink(str(self.path))]
-            if self.viewer is not None:
-                sinks.append(rr.GrpcSink(self.viewer.grpc_url))
-            self.rec.set_sinks(*sinks, default_blueprint=self._blueprint)
+        # The viewer first, announced at once (on_viewer): no display or a taken port fails before
+        # the run, and a browser loads the web viewer while rerun is imported and the blueprint
+        # built (3 s of a busy host's time before the first data could be sent).
+        if spawn:
+            self.viewer = V.start_native(log_path=viewer_log)
+        elif serve:
+            self.viewer = V.start_web(web_port=web_port, log_path=viewer_log)
+        try:
+            if on_viewer is not None and (spawn or serve):
+                on_viewer(self.viewer)
+            import rerun as rr
+            self._rr = rr
+            self._blueprint = L.blueprint(self.params)
+            if self.path is None:
+                self.rec = target
+            else:
+                self.rec = rr.RecordingStream(L.APP_ID)
+                sinks = [rr.FileSink(str(self.path))]
+                if self.viewer is not None:
+                    sinks.append(rr.GrpcSink(self.viewer.grpc_url))
+                # the blueprint goes first on every sink: the viewer lays out its panels before
+                # the data arrives
+                self.rec.set_sinks(*sinks, default_blueprint=self._blueprint)
+        except BaseException:
+            if spawn or serve:
+                self.stop_viewer()
+            raise
         if title:
             self.rec.send_recording_name(title)
         self._buf: dict[str, tuple[list, list]] = {}

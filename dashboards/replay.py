@@ -1,5 +1,8 @@
-"""log_run: a finished run folder (run.mcap, verdict.json, scenario.toml) written as DIR/run.rrd
-with the dashboard's blueprint, through the same listener code as a live run."""
+"""A finished run in rerun: log_run writes a run folder (run.mcap, verdict.json, scenario.toml) as
+DIR/run.rrd with the dashboard's blueprint, through the same listener code as a live run (and into
+a running viewer as it goes, with viewer=); send_rrd sends an existing .rrd to a running viewer.
+
+Both reach the viewer over its gRPC server, never as a file it loads (dashboards/viewer.py)."""
 
 from __future__ import annotations
 
@@ -27,7 +30,7 @@ def run_parameters(run_dir: Path) -> dict:
 def log_run(run_dir, out=None, *, allow_partial: bool = False, **listener_options) -> Path:
     """Write the run's .rrd (default DIR/run.rrd; never over its inputs) and return its path.
     A partial record is refused unless allow_partial (bench.record.open_run). Extra keywords go
-    to RerunListener (spawn=, serve=, web_port=, ...)."""
+    to RerunListener (viewer= a running viewer that fills as the file is written, spawn=, ...)."""
     from bench.files import check_output_file
     from bench.record import load_run
     run_dir = Path(run_dir)
@@ -54,3 +57,18 @@ def log_run(run_dir, out=None, *, allow_partial: bool = False, **listener_option
         lst.verdict(verdict)
     lst.close()
     return out
+
+
+def send_rrd(rrd, viewer, parameters=None) -> None:
+    """Send an .rrd's recording to a running viewer (dashboards.viewer.ViewerProcess) over its
+    gRPC server: the dashboard's blueprint (`parameters`: the run's plant parameters) first, then
+    the recording's chunks in file order; returns when they are sent (the server keeps them for
+    a browser that connects later)."""
+    import rerun as rr
+    from rerun.chunk import RrdReader
+    from dashboards.layout import APP_ID, blueprint
+    rec = rr.RecordingStream(APP_ID)
+    rec.set_sinks(rr.GrpcSink(viewer.grpc_url), default_blueprint=blueprint(parameters))
+    rec.send_chunks(RrdReader(rrd).stream())   # a stream also reads an .rrd without a footer
+    rec.flush()
+    rec.disconnect()

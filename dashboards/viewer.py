@@ -4,11 +4,16 @@ rerun 0.41 binds every interface by default: `rr.serve_grpc`, `rr.serve_web_view
 (its native viewer's gRPC server) all listen on 0.0.0.0, and the Python API has no bind address for
 them. So the bench starts the `rerun` program itself, always with `--bind 127.0.0.1`:
 
-- native viewer: `rerun --bind 127.0.0.1 --port P [FILES]` (needs an X11 or Wayland display);
-- web viewer:    `rerun --serve-web --bind 127.0.0.1 --port G --web-viewer-port W [FILES]`
+- native viewer: `rerun --bind 127.0.0.1 --port P --expect-data-soon` (needs an X11 or Wayland
+  display);
+- web viewer:    `rerun --serve-web --bind 127.0.0.1 --port G --web-viewer-port W`
   (the gRPC proxy on G and the viewer's HTTP server on W, both on 127.0.0.1).
 
-A live run streams to the process's gRPC server (`rerun+http://127.0.0.1:P/proxy`). The child runs
+Data always reaches the process over its gRPC server (`rerun+http://127.0.0.1:P/proxy`): a live
+run's listener, and `bench view` (dashboards.replay.send_rrd). The program is never given a file to
+load: rerun 0.41's server then spins one core for as long as it serves (its receiver set polls the
+finished file loader), which on a busy 2-core host starved the browser: the first view stayed
+empty for ~50 s (docs/dashboard.md, "Time to the first view"). The child runs
 with CI=1 in its own environment: rerun's viewer then sends no usage analytics (re_analytics turns
 them off on CI); nothing leaves the machine. rerun knows no lifeline, so it runs under the bench's
 lifeline guard (bench/lifeline.py), in a session of its own: a killed bench leaves no viewer behind.
@@ -149,18 +154,18 @@ def require_display() -> None:
                           "is set); use --serve for the web viewer on 127.0.0.1")
 
 
-def start_native(files=(), *, port: int | None = None, log_path: Path | None = None) -> ViewerProcess:
-    """The native viewer (a window), its gRPC server on 127.0.0.1:port."""
+def start_native(*, port: int | None = None, log_path: Path | None = None) -> ViewerProcess:
+    """The native viewer (a window), its gRPC server on 127.0.0.1:port; no file (see above)."""
     require_display()
     port = port or free_port()
-    args = [rerun_program(), "--bind", HOST, "--port", str(port)]
-    args += [str(f) for f in files] if files else ["--expect-data-soon"]
+    args = [rerun_program(), "--bind", HOST, "--port", str(port), "--expect-data-soon"]
     return ViewerProcess(args, port, None, "native rerun viewer", log_path)
 
 
-def start_web(files=(), *, web_port: int | None = None, grpc_port: int | None = None,
+def start_web(*, web_port: int | None = None, grpc_port: int | None = None,
               log_path: Path | None = None) -> ViewerProcess:
-    """The web viewer over HTTP on 127.0.0.1:web_port and its gRPC proxy on 127.0.0.1:grpc_port."""
+    """The web viewer over HTTP on 127.0.0.1:web_port and its gRPC proxy on 127.0.0.1:grpc_port;
+    no file (see above)."""
     web_port = DEFAULT_WEB_PORT if web_port is None else web_port
     if web_port == 0:
         web_port = free_port()
@@ -168,11 +173,12 @@ def start_web(files=(), *, web_port: int | None = None, grpc_port: int | None = 
     if _listening(web_port):
         raise ViewerError(f"--web-port {web_port}: something already listens on {HOST}:{web_port}")
     args = [rerun_program(), "--serve-web", "--bind", HOST, "--port", str(grpc_port),
-            "--web-viewer-port", str(web_port), *[str(f) for f in files]]
+            "--web-viewer-port", str(web_port)]
     return ViewerProcess(args, grpc_port, web_port, "rerun web viewer", log_path)
 
 
 def announce(proc: ViewerProcess, out=None) -> None:
+    """Print the web viewer's URL (`web viewer: URL`); nothing for the native viewer."""
     out = out or sys.stdout
     if proc.url:
         print(f"web viewer: {proc.url}", file=out, flush=True)

@@ -1,13 +1,17 @@
 """The live dashboard (dashboards/): a sil run logged through RerunListener, its run.rrd verified
 by the rerun CLI and read back chunk by chunk; the robot's drawing; the blueprint; log_run of a
-finished run folder; the viewers' loopback binding; `bench view` without a display."""
+finished run folder; the viewers' loopback binding; `bench view` without a display; what reaches a
+viewer's gRPC server (a headless rerun client saves it), and in which order."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
 import subprocess
 from pathlib import Path
+from urllib.parse import urlparse
 
 import numpy as np
 import pytest
@@ -211,7 +215,7 @@ def _listening_addresses(port: int) -> set[str]:
 
 
 def test_web_viewer_binds_loopback_only(tmp_path):
-    proc = V.start_web([], web_port=0, log_path=tmp_path / "rerun.log")
+    proc = V.start_web(web_port=0, log_path=tmp_path / "rerun.log")
     try:
         assert _listening_addresses(proc.web_port) == {"127.0.0.1"}
         assert _listening_addresses(proc.grpc_port) == {"127.0.0.1"}
@@ -237,3 +241,86 @@ def test_bench_view_without_a_display_exits_2(damper_run, monkeypatch, capsys):
         monkeypatch.setattr(cli, "COMMAND_MODULES", [*cli.COMMAND_MODULES, "bench.view_cli"])
     assert cli.main(["view", str(damper_run)]) == 2
     assert "no display" in capsys.readouterr().err
+
+
+# -- the first view: the viewer first, the run over gRPC, the blueprint before the data ----------------
+def _rerun_args(grpc_port: int) -> list[str]:
+    """The command line of the rerun program serving gRPC on grpc_port."""
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            args = Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")
+        except OSError:
+            continue
+        if args[0] == V.rerun_program() and "--port" in args and \
+                args[args.index("--port") + 1] == str(grpc_port):
+            return args
+    raise AssertionError(f"no rerun program serving gRPC on port {grpc_port}")
+
+
+def _saved_view(served, tmp_path: Path, done_line: str) -> Path:
+    """Connect a headless rerun client to the served viewer once its URL is out; what the
+    viewer's server sent it, after the command printed done_line."""
+    from tests.dashboard_clients import StreamSaver, grpc_url_of
+    saver = StreamSaver(grpc_url_of(served.wait_url(60)), tmp_path / "got.rrd",
+                        tmp_path / "saver.log")
+    try:
+        served.wait_line(done_line, 120)
+        saver.wait_quiet(quiet_s=2.0)
+    finally:
+        saver.stop()
+    return saver.path
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_bench_view_sends_a_recorded_run_to_a_viewer_given_no_file_blueprint_first(damper_run,
+                                                                                  tmp_path):
+    """rerun's server spins a core while it serves a file it loaded itself (on a busy host the
+    first view stayed empty for ~50 s): `bench view` gives it none and sends the run over gRPC,
+    the dashboard's blueprint before the data."""
+    from tests.dashboard_clients import bench_command, grpc_url_of, served_command, store_kinds
+    with served_command(bench_command("view", str(damper_run), "--serve", "--web-port", "0"),
+                        cwd=REPO) as served:
+        args = _rerun_args(urlparse(grpc_url_of(served.wait_url(60))).port)
+        assert not [a for a in args if a.endswith((".rrd", ".rbl"))], args
+        got = _saved_view(served, tmp_path, "sent to the viewer")
+    kinds = store_kinds(got)
+    assert kinds[:1] == ["Blueprint"] and "Recording" in kinds, kinds
+    sent, want = read_series(got), read_series(damper_run / dashboards.RRD_FILE)
+    for path in ("angles/theta1/truth", "motor/current/limit_high", L.LINKS, L.FSM):
+        np.testing.assert_array_equal(sent[path][0], want[path][0])
+        assert sent[path][1] == want[path][1], path
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_bench_view_announces_the_viewer_before_it_logs_the_run_into_it(damper_run, tmp_path):
+    """A run without run.rrd: the URL first (a browser loads the web viewer meanwhile), then the
+    run logged into the viewer as run.rrd is written."""
+    from tests.dashboard_clients import bench_command, served_command
+    run = tmp_path / "run"
+    shutil.copytree(damper_run, run)
+    (run / dashboards.RRD_FILE).unlink()
+    with served_command(bench_command("view", str(run), "--serve", "--web-port", "0"),
+                        cwd=REPO) as served:
+        got = _saved_view(served, tmp_path, "written from the record")
+    texts = [line for _, line in served.lines]
+    url = next(i for i, line in enumerate(texts) if line.startswith("web viewer: "))
+    written = next(i for i, line in enumerate(texts) if "written from the record" in line)
+    assert url < written, texts
+    sent, want = read_series(got), read_series(run / dashboards.RRD_FILE)
+    np.testing.assert_array_equal(sent["angles/theta1/truth"][0], want["angles/theta1/truth"][0])
+    assert sent["angles/theta1/truth"][1] == want["angles/theta1/truth"][1]
+
+
+def test_live_web_viewer_is_announced_before_rerun_is_loaded(tmp_path, monkeypatch):
+    """`bench run --serve` prints the URL as soon as the viewer listens, before the listener
+    imports rerun and builds the blueprint (≈ 3 s on a busy host)."""
+    order = []
+    real = L.blueprint
+    monkeypatch.setattr(L, "blueprint", lambda *a, **k: (order.append("blueprint"), real(*a, **k))[1])
+    lst = dashboards.RerunListener(tmp_path / "x", serve=True, web_port=0,
+                                   on_viewer=lambda v: order.append(v.url))
+    try:
+        assert order == [lst.viewer.url, "blueprint"]
+    finally:
+        lst.close()
+        lst.stop_viewer()

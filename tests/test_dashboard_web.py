@@ -1,55 +1,43 @@
-"""The dashboard renders: a recorded sil run served by the web viewer on 127.0.0.1, opened in
-Debian's headless Chromium driven by Playwright (never a browser Playwright downloads), and a
-screenshot that is not blank and shows the robot's links in the robot panel.
+"""The dashboard renders: a recorded sil run opened the way a person opens it, `bench view DIR
+--serve`, in Debian's headless Chromium driven by Playwright (never a browser Playwright
+downloads), and a screenshot that is not blank and shows the robot's links in the robot panel.
 
-Needs the system package `chromium` and the Python package `playwright` (both installed by the
-Makefile's set-up). Without them the test skips on a developer's machine and FAILS on CI (CI set).
-Every request the viewer makes outside 127.0.0.1 (fonts, analytics, release checks) is aborted.
+Needs the system package `chromium` and the Python package `playwright`: the Makefile's set-up
+installs both, so without them the test FAILS (a broken set-up must not pass as a skip); set
+BENCH_BROWSER_TEST=skip to skip it on purpose. Every request the viewer makes outside 127.0.0.1
+(fonts, analytics, release checks) is aborted.
 """
 
 from __future__ import annotations
 
-import io
 import os
-import shutil
-import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-import dashboards
-from dashboards import layout as L
-from dashboards import viewer as V
+from tests.dashboard_clients import (Browser, bench_command, chromium_path, robot_pixels,
+                                     served_command)
 
 REPO = Path(__file__).resolve().parents[1]
-CHROMIUM_NAMES = ("chromium", "chromium-browser")
-RENDER_TIMEOUT = 120.0
+RENDER_TIMEOUT = 180.0    # generous: a loaded 2-core runner renders WebGL in software
 
 
 def _missing(what: str):
-    if os.environ.get("CI"):
-        pytest.fail(f"{what} (CI is set: this test must run, see the Makefile's set-up)")
-    pytest.skip(what)
+    if os.environ.get("BENCH_BROWSER_TEST") == "skip":
+        pytest.skip(f"{what} (BENCH_BROWSER_TEST=skip)")
+    pytest.fail(f"{what}: the Makefile's set-up installs it (make setup); "
+                f"BENCH_BROWSER_TEST=skip skips this test on purpose")
 
 
 def _chromium() -> str:
-    for name in CHROMIUM_NAMES:
-        path = shutil.which(name)
-        if path:
-            return path
-    _missing("Debian's chromium is not installed (apt-get install chromium)")
-
-
-def _robot_pixels(png: bytes) -> tuple[float, int]:
-    """(grey-level standard deviation of the whole image, pixels of the link colour inside the
-    robot panel: the left column's upper half)."""
-    from PIL import Image
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-    h, w, _ = img.shape
-    panel = img[int(0.05 * h):int(0.5 * h), :int(0.3 * w)]
-    near = np.all(np.abs(panel - np.array(L.LINK_COLOUR)) <= 25, axis=-1)
-    return float(img.mean(axis=-1).std()), int(near.sum())
+    path = chromium_path()
+    if path is None:
+        _missing("Debian's chromium is not installed (apt-get install chromium)")
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        _missing("the playwright Python package is not installed (pip install -e '.[test]')")
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -62,45 +50,27 @@ def recorded_run(tmp_path_factory):
     return out
 
 
-def test_web_viewer_in_headless_chromium_shows_the_robot(recorded_run, tmp_path):
+def test_bench_view_serve_in_headless_chromium_shows_the_robot(recorded_run, tmp_path):
     chromium = _chromium()
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _missing("the playwright Python package is not installed (pip install -e '.[test]')")
-    rrd = recorded_run / dashboards.RRD_FILE
-    proc = V.start_web([rrd], web_port=0, log_path=tmp_path / "rerun.log")
-    outside: list[str] = []
     shot = tmp_path / "dashboard.png"
-    try:
-        with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=chromium, headless=True,
-                                         args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
-            try:
-                page = browser.new_page(viewport={"width": 1600, "height": 1000})
-
-                def loopback_only(route):
-                    url = route.request.url
-                    if url.startswith(("http://127.0.0.1:", "data:", "blob:")):
-                        route.continue_()
-                    else:
-                        outside.append(url)
-                        route.abort()
-                page.route("**/*", loopback_only)
-                page.goto(proc.url)
-                page.wait_for_selector("canvas", state="visible", timeout=60_000)
-                deadline = time.monotonic() + RENDER_TIMEOUT
-                while True:      # wait until the viewer has drawn the robot (it loads, then paints)
-                    png = page.screenshot()
-                    std, links = _robot_pixels(png)
-                    if (std > 10 and links >= 30) or time.monotonic() > deadline:
-                        break
-                    time.sleep(1.0)
-                shot.write_bytes(png)
-            finally:
-                browser.close()
-    finally:
-        proc.stop()
-    assert shot.stat().st_size > 0
+    with served_command(bench_command("view", str(recorded_run), "--serve", "--web-port", "0"),
+                        cwd=REPO) as served:
+        url = served.wait_url(60)
+        browser = Browser(chromium)
+        try:
+            browser.open(url)
+            browser.page.wait_for_selector("canvas", state="visible", timeout=90_000)
+            # the viewer loads, then paints: until the robot is drawn
+            png, seen = browser.wait_for(lambda png: _drawn(*robot_pixels(png)), RENDER_TIMEOUT)
+        finally:
+            browser.close()
+        shot.write_bytes(png)
+        print(f"bench view --serve: URL {served.url_t - served.t0:.1f} s, robot drawn "
+              f"{'at %.1f s' % (seen - served.t0) if seen else 'never'} after the command's start")
+    std, links = robot_pixels(png)
     assert std > 10, f"{shot}: the screenshot is blank (grey-level std {std:.1f})"
     assert links >= 30, f"{shot}: no robot links drawn in the robot panel ({links} pixels of the link colour)"
+
+
+def _drawn(std: float, links: int) -> bool:
+    return std > 10 and links >= 30
