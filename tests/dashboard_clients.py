@@ -72,6 +72,52 @@ def colour_pixels(png: bytes, colour) -> int:
     return _near(_rgb(png), colour)
 
 
+# -- processes ------------------------------------------------------------------------------------
+def command_line(pid: int) -> list[str]:
+    """Process `pid`'s arguments ([] if it is gone)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")[:-1]
+    except OSError:
+        return []
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process `pid` (0 if it is gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return 0.0
+    fields = stat[stat.rindex(")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def descendants(root: int) -> list[int]:
+    """Every live process below `root`."""
+    children: dict[int, list[int]] = {}
+    for name in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            stat = Path(f"/proc/{name}/stat").read_text()
+        except OSError:
+            continue
+        children.setdefault(int(stat[stat.rindex(")") + 2:].split()[1]), []).append(int(name))
+    out, todo = [], [root]
+    while todo:
+        for child in children.get(todo.pop(), ()):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+def rerun_serving(grpc_port: int) -> int | None:
+    """The pid of the rerun program serving gRPC on grpc_port (None: none is)."""
+    for name in filter(str.isdigit, os.listdir("/proc")):
+        args = command_line(int(name))
+        if args[:1] == [V.rerun_program()] and "--port" in args[:-1] and \
+                args[args.index("--port") + 1] == str(grpc_port):
+            return int(name)
+    return None
+
+
 # -- the browser --------------------------------------------------------------------------------------
 class Browser:
     """One headless Chromium page on `url`; `outside` lists the requests it aborted."""
@@ -112,6 +158,12 @@ class Browser:
             if now > deadline:
                 return png, None
             time.sleep(every)
+
+    def cpu_seconds(self) -> float:
+        """CPU seconds the browser's processes have used so far (every Chromium process below
+        this one: Playwright's driver starts them)."""
+        return sum(cpu_seconds(pid) for pid in descendants(os.getpid())
+                   if "chromium" in " ".join(command_line(pid)))
 
     def close(self) -> None:
         try:

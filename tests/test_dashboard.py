@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -244,19 +243,6 @@ def test_bench_view_without_a_display_exits_2(damper_run, monkeypatch, capsys):
 
 
 # -- the first view: the viewer first, the run over gRPC, the blueprint before the data ----------------
-def _rerun_args(grpc_port: int) -> list[str]:
-    """The command line of the rerun program serving gRPC on grpc_port."""
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            args = Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")
-        except OSError:
-            continue
-        if args[0] == V.rerun_program() and "--port" in args and \
-                args[args.index("--port") + 1] == str(grpc_port):
-            return args
-    raise AssertionError(f"no rerun program serving gRPC on port {grpc_port}")
-
-
 def _saved_view(served, tmp_path: Path, done_line: str) -> Path:
     """Connect a headless rerun client to the served viewer once its URL is out; what the
     viewer's server sent it, after the command printed done_line."""
@@ -277,11 +263,13 @@ def test_bench_view_sends_a_recorded_run_to_a_viewer_given_no_file_blueprint_fir
     """rerun's server spins a core while it serves a file it loaded itself (on a busy host the
     first view stayed empty for ~50 s): `bench view` gives it none and sends the run over gRPC,
     the dashboard's blueprint before the data."""
-    from tests.dashboard_clients import bench_command, grpc_url_of, served_command, store_kinds
+    from tests.dashboard_clients import (bench_command, command_line, grpc_url_of, rerun_serving,
+                                         served_command, store_kinds)
     with served_command(bench_command("view", str(damper_run), "--serve", "--web-port", "0"),
                         cwd=REPO) as served:
-        args = _rerun_args(urlparse(grpc_url_of(served.wait_url(60))).port)
-        assert not [a for a in args if a.endswith((".rrd", ".rbl"))], args
+        server = rerun_serving(urlparse(grpc_url_of(served.wait_url(60))).port)
+        args = command_line(server)
+        assert args and not [a for a in args if a.endswith((".rrd", ".rbl"))], args
         got = _saved_view(served, tmp_path, "sent to the viewer")
     kinds = store_kinds(got)
     assert kinds[:1] == ["Blueprint"] and "Recording" in kinds, kinds
