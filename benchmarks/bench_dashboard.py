@@ -12,12 +12,13 @@ streaming to the web viewer's gRPC proxy on 127.0.0.1 as well (no browser attach
 First view (`--first-view`): each command that serves the web viewer is started, and as soon as it
 prints its URL a headless rerun client (tests.dashboard_clients.StreamSaver) and Debian's headless
 Chromium open it. Measured from the command's start: the URL, the last byte of the run at the
-client (all the data is in a viewer), and the first screenshot showing the data (the robot's links
-in the robot panel; the baseline's line colour); also the CPU seconds the rerun server used until
-then. The baseline is rerun's minimal example served the same way: one scalar series (400 points)
-logged into an empty web viewer. `--load N` runs N busy processes per core beside it all (as
-tests/busy.py). Interleaved rounds; the median is printed. A markdown table each time
-(docs/PERFORMANCE.md keeps them).
+client (all the data is in a viewer; the client's own start included), the viewer's first frame
+(any screenshot not blank: rerun's own start, before any data shows) and the first screenshot
+showing the data (the robot's links in the robot panel; the baseline's line colour); also the CPU
+seconds the rerun server and Chromium used until then. The baseline is rerun's minimal example
+served the same way: one scalar series (400 points) logged into an empty web viewer. `--load N`
+runs N busy processes per core beside it all (as tests/busy.py). Interleaved rounds; the median is
+printed. A markdown table each time (docs/PERFORMANCE.md keeps them).
 """
 
 from __future__ import annotations
@@ -117,7 +118,7 @@ def first_view(cmd: list[str], seen, tmp: Path, timeout: float) -> dict:
     import time
     from urllib.parse import urlparse
     from tests.dashboard_clients import (Browser, StreamSaver, chromium_path, cpu_seconds,
-                                         grpc_url_of, rerun_serving, served_command)
+                                         grpc_url_of, rerun_serving, robot_pixels, served_command)
     chromium = chromium_path()
     if chromium is None:
         sys.exit("bench_dashboard: --first-view needs Debian's chromium (make setup)")
@@ -135,9 +136,15 @@ def first_view(cmd: list[str], seen, tmp: Path, timeout: float) -> dict:
         watcher = threading.Thread(target=watch, daemon=True)
         watcher.start()
         browser = Browser(chromium)
+        painted: list[float] = []     # when the viewer first drew anything (its own start)
+
+        def seen_or_painted(png):
+            if not painted and robot_pixels(png)[0] > 10:
+                painted.append(time.monotonic())
+            return seen(png)
         try:
             browser.open(url)
-            _, at = browser.wait_for(seen, timeout)
+            _, at = browser.wait_for(seen_or_painted, timeout)
             server = rerun_serving(urlparse(grpc).port)
             cpu = cpu_seconds(server) if server else 0.0
             browser_cpu = browser.cpu_seconds()
@@ -150,6 +157,7 @@ def first_view(cmd: list[str], seen, tmp: Path, timeout: float) -> dict:
     data = next((t for t, n in sizes if n >= final and n > 0), None)
     since = served.t0
     return {"url": served.url_t - since, "data": None if data is None else data - since,
+            "painted": painted[0] - since if painted else None,
             "view": None if at is None else at - since, "cpu": cpu, "browser": browser_cpu}
 
 
@@ -220,8 +228,8 @@ def first_views(args) -> None:
                     got = first_view(_command(cmd, r), seen, tmp, args.timeout)
                     results[label].append(got)
                     print(f"  round {r + 1}: {label}: " + ", ".join(
-                        f"{k} {'never' if v is None else f'{v:.1f}'}" for k, v in got.items()),
-                          file=sys.stderr, flush=True)
+                        f"{k} {v if v is None or isinstance(v, dict) else round(v, 1)}"
+                        for k, v in got.items()), file=sys.stderr, flush=True)
     finally:
         for h in hogs:
             h.kill()
@@ -230,14 +238,16 @@ def first_views(args) -> None:
     load = f"{args.load} busy processes per core beside it" if args.load else "no added load"
     print(f"\n## Time to the first view ({load}; median of {args.rounds} interleaved rounds; "
           f"seconds from the command's start)\n")
-    print("| served | URL printed | all data at a client | first view (Chromium, pixels) | "
-          "CPU until then: rerun server | CPU: Chromium |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("| served | URL printed | all data at a client | viewer's first frame | first view "
+          "of the data | CPU until then: rerun server | Chromium (of it software GPU) |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for label, rows in results.items():
         print(f"| {label} | {_median([x['url'] for x in rows])} | "
-              f"{_median([x['data'] for x in rows])} | {_median([x['view'] for x in rows])} | "
-              f"{_median([x['cpu'] for x in rows])} | {_median([x['browser'] for x in rows])} |",
-              flush=True)
+              f"{_median([x['data'] for x in rows])} | {_median([x['painted'] for x in rows])} | "
+              f"{_median([x['view'] for x in rows])} | "
+              f"{_median([x['cpu'] for x in rows])} | "
+              f"{_median([sum(x['browser'].values()) for x in rows])} "
+              f"({_median([x['browser']['gpu'] for x in rows])}) |", flush=True)
 
 
 def main() -> None:

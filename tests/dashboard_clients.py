@@ -159,11 +159,16 @@ class Browser:
                 return png, None
             time.sleep(every)
 
-    def cpu_seconds(self) -> float:
-        """CPU seconds the browser's processes have used so far (every Chromium process below
-        this one: Playwright's driver starts them)."""
-        return sum(cpu_seconds(pid) for pid in descendants(os.getpid())
-                   if "chromium" in " ".join(command_line(pid)))
+    def cpu_seconds(self) -> dict[str, float]:
+        """CPU seconds the browser's processes have used so far, by kind: "gpu" (its GPU
+        process: here SwiftShader, WebGL in software) and "other" (page, browser, ...). Every
+        Chromium process below this one counts: Playwright's driver starts them."""
+        out = {"gpu": 0.0, "other": 0.0}
+        for pid in descendants(os.getpid()):
+            args = " ".join(command_line(pid))
+            if "chromium" in args:
+                out["gpu" if "--type=gpu-process" in args else "other"] += cpu_seconds(pid)
+        return out
 
     def close(self) -> None:
         try:
