@@ -51,7 +51,8 @@ def register(sub) -> None:
                       help="serve rerun's web viewer on 127.0.0.1 (loopback only) and print its URL")
     from bench.values import int_arg as _int_arg
     p.add_argument("--web-port", type=_int_arg("--web-port", low=0, high=65535), default=None,
-                   metavar="N", help="the web viewer's port with --serve (default: a free one)")
+                   metavar="N",
+                   help="the web viewer's port with --serve (default: 9090; 0: a free one)")
     p.add_argument("--junit", type=output_arg("--junit"), metavar="FILE",
                    help="also write the verdict as JUnit XML here, outside the run folder (every "
                         "outcome writes it: bad input and a failed set-up as an <error>)")
