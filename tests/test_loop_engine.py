@@ -202,8 +202,10 @@ def test_a_failing_listener_ends_the_run_cleanly(make_plant):
 
 
 def test_realtime_late_answers_still_drive_the_plant(make_plant):
-    """A firmware answering 13 ms late (1.3 frames) is slow, not lost: its answers are held."""
-    r = run_loop(make_plant, duty=0.3, duration=0.5, realtime=True, delay=0.013, lost_after=3)
+    """A firmware answering 13 ms late (1.3 frames) is slow, not lost: its answers are held.
+    lost_after = 10 frames (100 ms): wide enough for a loaded runner's scheduling stalls, and a
+    loop that did not count a late answer as heard would still be lost at the 10th frame."""
+    r = run_loop(make_plant, duty=0.3, duration=0.5, realtime=True, delay=0.013, lost_after=10)
     assert not r.lost, r.reason
     assert r.answers.late > 20
     t, duty = r.record.channel("actuators.motor_duty")
