@@ -89,8 +89,8 @@ class Writer:
         self._schemas: list[bytes] = []    # records, for the summary
         self._channels: list[bytes] = []
         self._counts: dict[int, int] = {}  # channel -> messages (in order of its first)
-        self._n = 0
-        self._t0 = self._t1 = 0
+        self._n = 0                        # messages and their time span in closed chunks:
+        self._t0 = self._t1 = 0            # every message is in one, closed before the summary
         self._metadata = 0
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
@@ -124,14 +124,7 @@ class Writer:
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int = 0) -> None:
-        if self._n == 0:
-            self._t0 = log_time
-        elif log_time < self._t0:
-            self._t0 = log_time
-        if log_time > self._t1:
-            self._t1 = log_time
         self._counts[channel_id] = self._counts.get(channel_id, 0) + 1
-        self._n += 1
         chunk = self._chunk
         if self._chunk_n == 0:
             self._chunk_t0 = log_time
@@ -186,6 +179,11 @@ class Writer:
                         10 * len(offsets)), *offsets, _U64.pack(len(index_bytes)), comp,
             struct.pack("<QQ", len(packed), len(raw))))))
         self._write(chunk + index_bytes)
+        if self._n == 0:
+            self._t0, self._t1 = self._chunk_t0, self._chunk_t1
+        else:
+            self._t0, self._t1 = min(self._t0, self._chunk_t0), max(self._t1, self._chunk_t1)
+        self._n += self._chunk_n
         self._chunk = bytearray()
         self._chunk_n = 0
         self._chunk_t0 = self._chunk_t1 = 0
