@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-from bench.scenario import sections as _sections  # noqa: F401  (registers the built-in sections)
+import bench.scenario.sections as _sections  # noqa: F401  (registers the built-in sections)
 from bench.scenario.errors import Locator, ScenarioError, SourceFile, closest, suggest
 from bench.scenario.schema import SECTIONS, Context
 from bench.scenario.toml_writer import dumps
