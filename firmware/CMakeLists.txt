@@ -107,3 +107,12 @@ add_executable(bench_bra_core brachiator/bench_bra_core.c)
 set_target_properties(bench_bra_core PROPERTIES C_STANDARD 11)
 target_link_libraries(bench_bra_core PRIVATE bra_core)
 target_compile_options(bench_bra_core PRIVATE ${STRICT_FLAGS})
+
+# The bench's native lane (firmware/lane/, bench/loop/lane.py): lockstep frames at `sil` in one
+# call. It mirrors the Python path's floating-point operations one for one, so no contraction.
+add_library(bench_lane SHARED lane/bench_lane.c)
+set_target_properties(bench_lane PROPERTIES C_STANDARD 11)
+target_compile_options(bench_lane PRIVATE ${STRICT_FLAGS} -ffp-contract=off -fno-fast-math)
+if(MATH_LIBRARY)
+  target_link_libraries(bench_lane PRIVATE ${MATH_LIBRARY})
+endif()

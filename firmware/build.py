@@ -28,7 +28,8 @@ DEFAULT_BUILD_DIR = REPO / "build" / "firmware"
 # artefacts and stamp here, as package data (a checkout never has this folder).
 INSTALLED_DIR = HERE / "dist"
 PROGRAMS = ("echo_posix", "test_echo_core", "brachiator_fw", "test_bra_core", "bench_bra_core")
-LIBRARIES = ("libecho_core.a", "libbrp_protocol.a", "libbra_core.a", "libbrachiator.so")
+LIBRARIES = ("libecho_core.a", "libbrp_protocol.a", "libbra_core.a", "libbrachiator.so",
+             "libbench_lane.so")
 STM32_BUILD_DIR = REPO / "build" / "firmware-stm32"
 STM32_IMAGES = ("brachiator_fw.elf", "bench_m4.elf")
 STM32_TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm")

@@ -156,7 +156,7 @@ class Config:
         return {n: self[n] for n in self.fields}
 
 
-def _split(raw: bytes) -> list[tuple[str, bytes]]:
+def split_replies(raw: bytes) -> list[tuple[str, bytes]]:
     """The core's output buffer: {length:u16, payload} per reply frame."""
     frames, off, end = [], 0, len(raw)
     while off + 2 <= end:
@@ -196,7 +196,7 @@ class FirmwareCore:
         rc = fn(self._state_ptr, payload, len(payload), self._out, _OUT_CAP, self._len_ref)
         if rc < 0:
             raise FirmwareError(f"the firmware refused the {what} frame (BRP error {rc})")
-        return _split(ctypes.string_at(self._out, self._len.value))
+        return split_replies(ctypes.string_at(self._out, self._len.value))
 
     def step(self, sensor_payload: bytes) -> list[tuple[str, bytes]]:
         """One sensor frame payload -> [("actuators", payload), ("telemetry", payload)]."""
@@ -212,7 +212,7 @@ class FirmwareCore:
                                        ctypes.byref(self._len))
         if rc < 0:
             raise FirmwareError(f"bra_fw_idle_wire failed (BRP error {rc})")
-        return _split(ctypes.string_at(self._out, self._len.value))
+        return split_replies(ctypes.string_at(self._out, self._len.value))
 
     def status(self) -> dict:
         st = Status()

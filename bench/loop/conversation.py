@@ -126,6 +126,23 @@ class Conversation:
         self.awaited = seq
         return self.send("sensors", frame)
 
+    def note_sent(self, seq: int) -> None:
+        """The sensor frame of `seq` went out by another way (the native lane sent it)."""
+        self.sent = max(self.sent, seq)
+        self.awaited = seq
+
+    def accept_block(self, first: int, last: int, telemetry: list[int]) -> None:
+        """Frames first .. last went out and were answered in order, and the telemetry of the
+        seqs `telemetry` came in once each, checked by the native lane (bench/loop/lane.py):
+        the counts and the seqs seen as receive() would leave them."""
+        self.note_sent(last)
+        self.counts.answered += last - first + 1
+        self._seen.answers.update(range(first, last + 1))
+        if telemetry:
+            self._seen.telemetry.update(telemetry)
+            self.telemetry_seen = True
+        self._seen.trim(last)
+
     # -- the handshake -------------------------------------------------------------------------
     def handshake(self, hello_msgs, start_msgs, on_send: Callable[[str, bytes], None] | None = None
                   ) -> Optional[str]:

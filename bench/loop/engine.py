@@ -26,6 +26,7 @@ import numpy as np
 
 from protocols import codec, frames
 
+from bench.loop.block import expand
 from bench.loop.conversation import Conversation, ConversationFailed, Incoming
 from bench.loop.fault_timers import FaultTimers
 from bench.loop.links import FirmwareLink
@@ -54,8 +55,10 @@ class Loop:
                  firmware_faults: list[FirmwareFault] | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  listeners: list | None = None, clock: BenchClock | None = None,
-                 stop: threading.Event | None = None, fault_windows=()):
-        """fault_windows: (start, end, kind, target, layer) of the sensor and transport faults."""
+                 stop: threading.Event | None = None, fault_windows=(),
+                 lane: bool | None = None):
+        """fault_windows: (start, end, kind, target, layer) of the sensor and transport faults;
+        lane: the native lane at sil (None: where it is exact, unless BENCH_LANE=python)."""
         self.side, self.link, self.cfg = side, link, config
         self.faults = FaultTimers(link, fault_windows, firmware_faults or ())
         self.conv = Conversation(link, config.patience(), on_receive=self._received,
@@ -81,7 +84,12 @@ class Loop:
         self._flags = FlagEvents(side._idx)
         # Where a frame's wall time goes (s, summed over the run); the firmware's own time is
         # split out of "link" where the link can tell (the in-process core).
-        self.profile = {k: 0.0 for k in ("plant", "sensors", "codec", "link", "firmware", "record")}
+        self.profile = {k: 0.0 for k in ("plant", "sensors", "codec", "link", "firmware", "record",
+                                         "lane")}
+        self._lane = None
+        self._lane_option = lane
+        self._lane_wanted = lane is not False
+        self.lane_frames = 0   # frames the lane ran whole
         self._k = 0
         self._act = dict(config.initial_actuators)
         self._sent_at = 0.0
@@ -133,6 +141,8 @@ class Loop:
             return tuple((lst, fn) for lst in self.listeners
                          if (fn := getattr(lst, what, None)) is not None)
         self._on_row, self._on_frame, self._on_event = methods("row"), methods("frame"), methods("event")
+        # a block goes whole to a listener that takes blocks, item by item to the others
+        self._on_block = tuple((lst, getattr(lst, "block", None)) for lst in self.listeners)
         self._on = {"start": methods("start"), "end": methods("end")}
 
     def _listener_failed(self, lst, exc: Exception) -> None:
@@ -166,6 +176,15 @@ class Loop:
 
     def _time(self, name: str, value: float) -> None:
         self.timing.setdefault(name, []).append(value)
+
+    def _time_many(self, name: str, values: list) -> None:
+        self.timing.setdefault(name, []).extend(values)
+
+    @staticmethod
+    def _item_methods(lst):
+        def nothing(*_):
+            return None
+        return tuple(getattr(lst, what, None) or nothing for what in ("row", "frame", "event"))
 
     def _check_stop(self) -> None:
         if self._abort:
@@ -211,7 +230,8 @@ class Loop:
         self.profile["firmware"] = fw
         self.profile["link"] = max(0.0, self.profile["link"] - fw)
         result = LoopResult(self.record, self.answers, reason or "", lost, bench_s,
-                            time.monotonic() - wall0, k, dict(self.profile), self.loop_s)
+                            time.monotonic() - wall0, k, dict(self.profile), self.loop_s,
+                            self.lane_frames)
         self._emit("end", result)
         if self._abort and not result.lost:   # the recorder could not finish its archive
             result.reason, result.lost = f"run stopped: {self._abort}", True
@@ -250,25 +270,127 @@ class Loop:
         self._send("sensors", values, k)
 
     def _lockstep(self):
-        n, dt = self.cfg.n_frames, self.cfg.frame_dt
-        for k in range(n):
+        n = self.cfg.n_frames
+        k = 0
+        while k < n:
+            if k > 0 and self._lane_wanted:
+                k, why, partial = self._lane_frames(k, n)
+                if why:
+                    return k, why, True
+                if k >= n:
+                    break
+                if partial is not None:   # frame k half done in C: the Python path finishes it
+                    why = self._finish_frame(k, partial)
+                    if why:
+                        return k, why, True
+                    k += 1
+                    continue
             self._frame_out(k)
-            w0 = perf_counter()
-            answer, why = self.conv.await_answer(k, k * dt, on_wait=self._check_stop)
-            self.profile["link"] += perf_counter() - w0
+            why = self._answer_and_step(k)
             if why:
-                self.answers.missing += 1
                 return k, why, True
-            w0 = perf_counter()
-            self._act = self._answer_to_act(answer.values)
-            self.side.apply(self._act)
-            self._record_actuators(k, True)
-            self.side.advance()
-            self.profile["plant"] += perf_counter() - w0
-            if self.progress and k % 100 == 0:
-                self.progress(k, n)
+            k += 1
         why = self.conv.drain(n - 1, self.link.drain_wait)
         return n, why or "", why is not None
+
+    def _answer_and_step(self, k: int) -> str | None:
+        """The second half of a lockstep frame: await the answer, apply it, step the plant."""
+        w0 = perf_counter()
+        answer, why = self.conv.await_answer(k, k * self.cfg.frame_dt, on_wait=self._check_stop)
+        self.profile["link"] += perf_counter() - w0
+        if why:
+            self.answers.missing += 1
+            return why
+        w0 = perf_counter()
+        self._act = self._answer_to_act(answer.values)
+        self.side.apply(self._act)
+        self._record_actuators(k, True)
+        self.side.advance()
+        self.profile["plant"] += perf_counter() - w0
+        if self.progress and k % 100 == 0:
+            self.progress(k, self.cfg.n_frames)
+        return None
+
+    # -- the native lane (bench/loop/lane.py): blocks of frames in C ---------------------------------
+    def _open_lane(self):
+        """The lane, made at its first use (after frame 0: the encoder's zero is latched)."""
+        if self._lane is None:
+            from bench.loop.lane import open_lane
+            self._lane = open_lane(self.side, self.link, self.cfg, self.faults.none,
+                                   self._lane_option)
+            self._lane_wanted = self._lane is not None
+        return self._lane
+
+    def _lane_frames(self, k: int, n: int):
+        """Blocks of frames from k while the lane can take them: (next k, failure, partial) —
+        partial: frame k half done (its sensor frame sent, the core's replies in hand)."""
+        lane = self._open_lane()
+        while lane is not None and k < n and self.link.holds_only_telemetry(k - 1):
+            self._check_stop()
+            if self.link.pending():   # the frame before's telemetry: handed on as it would be
+                try:
+                    self.conv.receive(0.0)
+                except ConversationFailed as exc:
+                    return k, str(exc), None
+            p0 = perf_counter()
+            stop, done = lane.run(k, n)
+            self.profile["lane"] += perf_counter() - p0
+            if done > k:
+                self._hand_on_block(lane, k, done)
+                last = lane.last_telemetry(done - k - 1)
+                if last is not None:   # arrives in the next frame, as from the core
+                    self.link.put_back("telemetry", last)
+            if stop == 3:   # replied: the rest of frame `done` is the Python path's
+                return done, None, lane.partial(done - k)
+            if stop == 4:
+                lane.raise_step_failure(done)
+            k = done
+            if stop == 2:   # the Python path takes frame k whole
+                break
+        return k, None, None
+
+    def _hand_on_block(self, lane, k0: int, k1: int) -> None:
+        b = lane.block_of(k0, k1)
+        self.lane_frames += k1 - k0
+        b.events = [(i, float(b.t[i]), kind, {}) for i, kind in self._flags.block_changes(b.plant)]
+        dt = self.cfg.frame_dt
+        n = k1 - k0
+        self.conv.accept_block(k0, k1 - 1, [k0 - 1 + i for i, p in enumerate(b.telemetry_in)
+                                            if p is not None])
+        self._time_many("answer_latency_s", lane.latency[:n].tolist())
+        self.link.firmware_time += float(lane.core_s[:n].sum())
+        self._act = dict(zip(ACTUATOR_FIELDS, b.actuators[-1, :-1].tolist()))
+        self._k = k1 - 1
+        self.clock.t = (k1 - 1) * dt
+        for lst, fn in self._on_block:
+            try:
+                if fn is not None:
+                    fn(b)
+                else:
+                    expand(b, *self._item_methods(lst))
+            except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
+                self._listener_failed(lst, exc)
+        if self.progress:
+            for k in range(k0 + (-k0) % 100, k1, 100):
+                self.progress(k, self.cfg.n_frames)
+
+    def _finish_frame(self, k: int, partial: dict) -> str | None:
+        """Frame k after the lane sent it: its first half recorded as _frame_out would, the
+        core's replies given to the link, then the Python path's second half."""
+        t = k * self.cfg.frame_dt
+        self._k = k
+        self.clock.t = t
+        truth = partial["truth"]
+        self.side._last = truth
+        self._add("plant", t, truth)
+        for kind in self._flags.changes(truth):
+            self._event(t, kind)
+        self._add("sensors", t, partial["wire"])
+        self._sent_at = time.monotonic()
+        self.conv.note_sent(k)
+        self._keep_frame(k, 0, "sensors", t, partial["sent"])
+        self.link.take_replies(partial["rc"], partial["replies"])
+        return self._answer_and_step(k)
 
     def _realtime(self):
         n = self.cfg.n_frames

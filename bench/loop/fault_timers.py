@@ -25,6 +25,11 @@ class FaultTimers:
         self._thawed: list = []
         self._timers: list[threading.Timer] = []
 
+    @property
+    def none(self) -> bool:
+        """No fault at all in this run (the native lane runs only then)."""
+        return not (self._windows or self._firmware or self._thawed)
+
     def transport_fault_on(self) -> bool:
         """A transport fault window is open: frames may be lost by design."""
         return self._open_transport > 0

@@ -13,10 +13,11 @@ import time
 from collections import deque
 from typing import Optional
 
-from protocols import frames
+from protocols import codec, frames
 from protocols.errors import ProtocolError
 
 from bench.errors import RunFailure
+from bench.firmware.core import FirmwareError, split_replies
 from bench.transports import Frame, Transport
 
 
@@ -191,14 +192,45 @@ class CoreLink(FirmwareLink):
         self.firmware_time += time.perf_counter() - t0
         t = time.monotonic()
         for out_kind, out in replies:
-            try:
-                out_msgs = frames.unpack(out)
-            except ProtocolError:
-                self._errors["unpack"] += 1
-                continue
-            f = Frame(out_kind, out_msgs, t)
-            f.payload = out   # the wire payload, so the loop need not pack it again
-            self._inbox.append(f)
+            self._take(out_kind, out, t)
+
+    def _take(self, kind: str, payload: bytes, t: float) -> None:
+        try:
+            msgs = frames.unpack(payload)
+        except ProtocolError:
+            self._errors["unpack"] += 1
+            return
+        f = Frame(kind, msgs, t)
+        f.payload = payload   # the wire payload, so the loop need not pack it again
+        self._inbox.append(f)
+
+    # -- the native lane's hand-overs (bench/loop/lane.py) ------------------------------------------
+    def holds_only_telemetry(self, seq: int) -> bool:
+        """Nothing waits in the inbox but, perhaps, the telemetry of frame `seq`."""
+        inbox = self._inbox
+        if not inbox:
+            return True
+        if len(inbox) > 1 or inbox[0].kind != "telemetry":
+            return False
+        try:
+            return codec.decode(inbox[0].msgs)[1].get("seq") == seq
+        except ProtocolError:
+            return False
+
+    def pending(self) -> bool:
+        return bool(self._inbox)
+
+    def put_back(self, kind: str, payload: bytes) -> None:
+        """A reply the lane took from the core and did not hand on (the last frame's telemetry)."""
+        self._take(kind, payload, time.monotonic())
+
+    def take_replies(self, rc: int, raw: bytes) -> None:
+        """The core's output buffer of a frame the lane sent (or its refusal, as core.step's)."""
+        if rc < 0:
+            raise FirmwareError(f"the firmware refused the sensor frame (BRP error {rc})")
+        t = time.monotonic()
+        for kind, payload in split_replies(raw):
+            self._take(kind, payload, t)
 
     def recv(self, timeout):
         return self._inbox.popleft() if self._inbox else None

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 FLAGS = ("caught", "detached", "collided", "holding_b")
 
 
@@ -22,3 +24,21 @@ class FlagEvents:
                 out.append(f"{flag}_{'on' if v > 0.5 else 'off'}")
             self._last[flag] = v
         return out
+
+    def block_changes(self, truth) -> list[tuple[int, str]]:
+        """changes() of each row of `truth` (frames in order): [(row, event)], by row, then in
+        FLAGS order."""
+        out = []
+        for order, (flag, i) in enumerate(self._watch):
+            col = truth[:, i]
+            last = self._last.get(flag)
+            prev = np.concatenate([[col[0] if last is None else last], col[:-1]])
+            changed = col != prev
+            if last is None and len(col):
+                changed[0] = False   # the first row ever: nothing to change from
+            for r in np.flatnonzero(changed).tolist():
+                out.append((r, order, f"{flag}_{'on' if col[r] > 0.5 else 'off'}"))
+            if len(col):
+                self._last[flag] = float(col[-1])
+        out.sort()
+        return [(r, kind) for r, _order, kind in out]

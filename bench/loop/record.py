@@ -30,14 +30,34 @@ class RecordError(UserInputError):
 
 @dataclass
 class _Group:
+    """One group's rows as they come: one at a time into `t` and `rows`, or whole blocks (the
+    native lane's) into `parts`, in arrival order either way."""
     names: tuple[str, ...]
     t: list = field(default_factory=list)
     rows: list = field(default_factory=list)
+    parts: list = field(default_factory=list)   # (t, rows) arrays, before what t and rows hold
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+    def _tail(self) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(self.t, dtype=np.float64)
         rows = np.asarray(self.rows, dtype=np.float64).reshape(len(self.rows), len(self.names))
         return t, rows
+
+    def add_block(self, t: np.ndarray, rows: np.ndarray) -> None:
+        if self.t:   # the single rows so far go first (cleared in place: their appends are bound)
+            self.parts.append(self._tail())
+            self.t.clear()
+            self.rows.clear()
+        self.parts.append((np.asarray(t, dtype=np.float64), np.asarray(rows, dtype=np.float64)))
+
+    def __len__(self) -> int:
+        return len(self.t) + sum(len(t) for t, _ in self.parts)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        if not self.parts:
+            return self._tail()
+        parts = [*self.parts, self._tail()] if self.t else self.parts
+        return (np.concatenate([t for t, _ in parts]),
+                np.concatenate([r for _, r in parts]).reshape(-1, len(self.names)))
 
 
 class RunRecord:
@@ -173,7 +193,7 @@ class RecordListener:
     def plant_rows(self) -> int:
         rec = self.record
         if "plant" in rec._groups:
-            return len(rec._groups["plant"].t)
+            return len(rec._groups["plant"])
         return len(rec._frozen["plant"][0]) if "plant" in rec._frozen else 0
 
     def start(self, groups: dict, units: dict, choices: dict) -> None:
@@ -200,6 +220,35 @@ class RecordListener:
             dirs.append(direction)
             kinds.append(kind)
             payloads.append(payload)
+
+    def block(self, b) -> None:
+        """A FrameBlock (bench.loop.block): the same rows, frames and events as its items."""
+        groups = self.record._groups
+        for name, rows in (("plant", b.plant), ("sensors", b.sensors), ("actuators", b.actuators)):
+            if name in groups:
+                groups[name].add_block(b.t, rows)
+        if len(b.telemetry):
+            self._telemetry.update(zip(b.telemetry_times().tolist(), b.telemetry.tolist()))
+        if self.keeps_frames:
+            ts, dirs, kinds, payloads = self._frames
+            t = b.t.tolist()
+            before = [b.t_before, *t[:-1]]
+            for i, (sent, tel, answer) in enumerate(zip(b.sent, b.telemetry_in, b.answers)):
+                ts.append(t[i])
+                dirs.append("to_firmware")
+                kinds.append("sensors")
+                payloads.append(sent)
+                if tel is not None:
+                    ts.append(before[i])
+                    dirs.append("from_firmware")
+                    kinds.append("telemetry")
+                    payloads.append(tel)
+                ts.append(t[i])
+                dirs.append("from_firmware")
+                kinds.append("actuators")
+                payloads.append(answer)
+        for _i, t_ev, kind, info in b.events:
+            self.event(t_ev, kind, info)
 
     def event(self, t_bench: float, kind: str, info: dict) -> None:
         (self._failed if kind == "run_failed" else self._events).append(

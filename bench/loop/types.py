@@ -68,6 +68,7 @@ class LoopResult:
     frames: int = 0
     profile: dict = field(default_factory=dict)   # wall s per phase (plant, sensors, codec, ...)
     loop_s: float = 0.0                            # wall s of the frames alone
+    lane_frames: int = 0                           # of `frames`, those the native lane ran
 
     @property
     def realtime_factor(self) -> float:

@@ -123,14 +123,19 @@ class _NoiseBlocks:
         """Index (into si / scaled / rows) of the next row."""
         i = self.next
         if i >= len(self.rows):
-            self.si = self._draw(self.ROWS)
-            self.scaled = self.si / self.lsb + self.offset
-            self.rows = self.scaled.tolist()
-            self.tol = self.tolerance(self.scaled)
-            self.top = 1.0 - self.tol
+            self.refill()
             i = 0
         self.next = i + 1
         return i
+
+    def refill(self) -> None:
+        """The next block (when this one is used up: the native lane asks for it too)."""
+        self.si = self._draw(self.ROWS)
+        self.scaled = self.si / self.lsb + self.offset
+        self.rows = self.scaled.tolist()
+        self.tol = self.tolerance(self.scaled)
+        self.top = 1.0 - self.tol
+        self.next = 0
 
     def take(self, n: int) -> np.ndarray:
         """The next n rows (SI), a fresh array."""

@@ -1,0 +1,420 @@
+"""The native lane: lockstep frames at `sil` run in C, a block at a time (firmware/lane/bench_lane.c).
+
+A frame through the Python path costs about a hundred microseconds of interpreter work (the
+sensor models, the codec, the conversation, the calls into the plant and the core); the lane does
+the same frame in a few, in one C call per block: it reads the plant's outputs, computes the
+sensor counts as the compiled frame does (bench.sensors.frame_code, with the noise rows the suite
+drew), packs the sensor payload, calls the core, checks and decodes its two replies, sets the
+plant's inputs and steps it. What it does not cover it hands back (`STOPS`), and the loop runs that
+frame the Python way; the Python path stays the reference the lane must equal, digest for digest
+(tests/test_loop_lane.py).
+
+The lane runs only where its mirror is exact: lockstep, the in-process core, an FMI 3 plant bound
+by plain C function pointers, the suite's own six models without faults. `BENCH_LANE=python` in
+the environment (or `Loop(..., lane=False)`) turns it off.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import re
+import struct
+
+import numpy as np
+
+from protocols import codec, frames
+from protocols import messages_gen as _gen
+
+from bench.loop.block import FrameBlock
+from bench.loop.schema import ACTUATOR_FIELDS
+
+ENV = "BENCH_LANE"
+BLOCK_S = 0.25   # bench s per block: listeners (the archive's flush) hear of frames this often
+STOPS = {0: "done", 1: "noise", 2: "python", 3: "replied", 4: "step_fail"}
+_MAX_FIELDS, _MAX_INPUTS = 64, 64
+_M_IMU, _M_ENCODER, _M_POT, _M_IR, _M_CURRENT = 1, 2, 3, 4, 5
+
+
+class _Model(ctypes.Structure):
+    _fields_ = [("type", ctypes.c_int32), ("n_inputs", ctypes.c_int32),
+                ("p", ctypes.c_double * 16), ("ix", ctypes.c_int32 * 8)]
+
+
+class _Layout(ctypes.Structure):
+    _fields_ = [("size", ctypes.c_int32), ("tmpl", ctypes.c_uint8 * 256),
+                ("n_head", ctypes.c_int32), ("head", ctypes.c_int16 * 64),
+                ("n_fields", ctypes.c_int32), ("off", ctypes.c_int16 * _MAX_FIELDS),
+                ("width", ctypes.c_int8 * _MAX_FIELDS),
+                ("raw_min", ctypes.c_int64 * _MAX_FIELDS), ("raw_max", ctypes.c_int64 * _MAX_FIELDS),
+                ("scaled", ctypes.c_int8 * _MAX_FIELDS),
+                ("scale", ctypes.c_double * _MAX_FIELDS), ("offset", ctypes.c_double * _MAX_FIELDS),
+                ("seq_field", ctypes.c_int32)]
+
+
+class _Lane(ctypes.Structure):
+    _fields_ = [("inst", ctypes.c_void_p),
+                *((n, ctypes.c_void_p) for n in ("get_f64", "get_bool", "get_i32", "set_f64",
+                                                 "set_bool", "do_step")),
+                ("n_real", ctypes.c_int32), ("n_bool", ctypes.c_int32), ("n_int", ctypes.c_int32),
+                ("vr_real", ctypes.c_uint32 * 128), ("vr_bool", ctypes.c_uint32 * 32),
+                ("vr_int", ctypes.c_uint32 * 32), ("n_out", ctypes.c_int32),
+                ("order", ctypes.c_int32 * 192),
+                ("n_in_real", ctypes.c_int32), ("n_in_bool", ctypes.c_int32),
+                ("vr_in_real", ctypes.c_uint32 * 4), ("vr_in_bool", ctypes.c_uint32 * 4),
+                ("in_real_src", ctypes.c_int32 * 4), ("in_bool_src", ctypes.c_int32 * 4),
+                ("core", ctypes.c_void_p), ("core_step", ctypes.c_void_p),
+                ("n_models", ctypes.c_int32), ("n_u", ctypes.c_int32), ("n_sig", ctypes.c_int32),
+                ("models", _Model * 8), ("a", ctypes.c_double * (_MAX_INPUTS * _MAX_FIELDS)),
+                ("lo", ctypes.c_int64 * _MAX_FIELDS), ("hi", ctypes.c_int64 * _MAX_FIELDS),
+                ("span", ctypes.c_int64 * _MAX_FIELDS), ("multi", ctypes.c_int8 * _MAX_FIELDS),
+                ("wire_src", ctypes.c_int32 * _MAX_FIELDS),
+                ("sensors", _Layout), ("actuators", _Layout), ("telemetry", _Layout),
+                ("act_duty", ctypes.c_int32), ("act_enable", ctypes.c_int32),
+                ("act_gripper", ctypes.c_int32), ("frame_dt", ctypes.c_double),
+                ("reply_cap", ctypes.c_int32)]
+
+
+_P = ctypes.c_void_p
+
+
+class _Io(ctypes.Structure):
+    _fields_ = [("k0", ctypes.c_int64), ("k_from", ctypes.c_int64), ("k_end", ctypes.c_int64),
+                ("plant_time", ctypes.c_double),
+                ("noise", _P), ("noise_rows", ctypes.c_int64), ("noise_next", ctypes.c_int64),
+                ("tol", ctypes.c_double), ("top", ctypes.c_double),
+                *((n, _P) for n in ("truth", "wire", "act", "tel", "has_tel", "sent", "answer",
+                                    "tel_payload", "latency", "core_s")),
+                ("k_done", ctypes.c_int64), ("status", ctypes.c_int32), ("core_rc", ctypes.c_int32),
+                ("reply", ctypes.c_uint8 * 1024), ("reply_len", ctypes.c_int64)]
+
+
+class NotEligible(Exception):
+    """Why a loop runs the Python path only (the lane's mirror would not be exact)."""
+
+
+def _library():
+    from bench.firmware import firmware_paths
+    lib = ctypes.CDLL(str(firmware_paths()["libbench_lane.so"]))
+    lib.lane_run.argtypes = (ctypes.c_void_p, ctypes.c_void_p)
+    lib.lane_run.restype = ctypes.c_int
+    lib.lane_sizeof.restype = lib.lane_io_sizeof.restype = ctypes.c_size_t
+    if lib.lane_sizeof() != ctypes.sizeof(_Lane) or lib.lane_io_sizeof() != ctypes.sizeof(_Io):
+        raise NotEligible("libbench_lane.so does not match bench/loop/lane.py (rebuild the firmware)")
+    return lib
+
+
+def _fn(f) -> int:
+    if not isinstance(f, ctypes._CFuncPtr):
+        raise NotEligible(f"{f!r} is not a plain C function")
+    return ctypes.cast(f, ctypes.c_void_p).value
+
+
+# -- the wire layouts, from the protocol's generated tables ----------------------------------------
+_WIDTH = {"b": -1, "B": 1, "h": -2, "H": 2, "i": -4, "I": 4}
+
+
+def _offsets(fmt: str) -> list[tuple[int, int]]:
+    """(byte offset, width code) of each field of a little-endian struct format."""
+    out, at = [], 0
+    for count, ch in re.findall(r"(\d*)([a-zA-Z])", fmt.lstrip("<")):
+        n = int(count or 1)
+        if ch == "x":
+            at += n
+            continue
+        if ch not in _WIDTH:
+            raise NotEligible(f"struct format {fmt!r}: {ch!r} is not a lane field")
+        for _ in range(n):
+            out.append((at, _WIDTH[ch]))
+            at += abs(_WIDTH[ch])
+    return out
+
+
+def _layout(kind: str, lay: _Layout) -> list[str]:
+    """Fill `lay` with kind's payload (as frames.encode packs it); the field names, in order."""
+    names = codec.KIND_MESSAGES[kind]
+    tmpl = bytearray(struct.pack("<BB", frames.PROTOCOL_VERSION, len(names)))
+    head = [0, 1]
+    fields = []
+    for name in names:
+        cid, dlc, _kind, _closing, sigs = codec.MESSAGES[name]
+        head += [len(tmpl), len(tmpl) + 1]
+        tmpl += struct.pack("<H", cid << 4 | dlc)
+        base = len(tmpl)
+        tmpl += bytes(dlc)
+        offs = _offsets(getattr(_gen, f"_S_{name}").format)
+        if len(offs) != len(sigs):
+            raise NotEligible(f"{name}: {len(sigs)} signals in {len(offs)} fields")
+        for (off, width), sig in zip(offs, sigs):
+            sname, _unit, scale, offset, _lo, _hi, raw_min, raw_max = sig[:8]
+            fields.append((sname, base + off, width, raw_min, raw_max, scale, offset))
+    if len(tmpl) > 256 or len(fields) > _MAX_FIELDS:
+        raise NotEligible(f"{kind} frames are too large for the lane")
+    lay.size = len(tmpl)
+    lay.tmpl[:len(tmpl)] = tmpl
+    lay.n_head = len(head)
+    lay.head[:len(head)] = head
+    lay.n_fields = len(fields)
+    lay.seq_field = -1
+    for i, (sname, off, width, raw_min, raw_max, scale, offset) in enumerate(fields):
+        lay.off[i], lay.width[i], lay.raw_min[i], lay.raw_max[i] = off, width, raw_min, raw_max
+        lay.scaled[i] = not (scale == 1 and offset == 0)
+        lay.scale[i], lay.offset[i] = float(scale), float(offset)
+        if sname == "seq":
+            lay.seq_field = i
+    return [f[0] for f in fields]
+
+
+# -- the sensor models' parameters, from the suite's own objects -------------------------------------
+def _models(suite, index: dict[str, int], lane: _Lane) -> None:
+    from bench.sensors.current_monitor import CurrentMonitor
+    from bench.sensors.encoder import Encoder
+    from bench.sensors.imu import Imu
+    from bench.sensors.ir_line import IrLineSensor
+    from bench.sensors.potentiometer import Potentiometer
+
+    def ix(name, required=True):
+        if name in index:
+            return index[name]
+        if required:
+            raise NotEligible(f"the plant has no output {name!r}")
+        return -1
+
+    n_u = 0
+    for k, m in enumerate(suite.models):
+        slot = lane.models[k]
+        kind = type(m)
+        if kind is Imu:
+            tp = m.p.temp
+            p = (m._shake, m.vib.omega_rad_s, m.vib.phase_rad, m.vib.hold_threshold, m.p.link, 0.0,
+                 tp.ambient_c, tp.warmup_c, tp.warmup_tau_s)
+            wz, fx, fy = m._rate_keys
+            # the temperature output is never in the dict the suite samples (PlantSide): -1
+            i = (ix("gripper_pos", False), ix("holding_b", False), ix("theta1"),
+                 ix("theta2") if m.p.link == 2 else -1, ix(wz), ix(fx), ix(fy), -1)
+            slot.type, slot.n_inputs = _M_IMU, 7
+        elif kind is Encoder:
+            if m._zero is None:
+                raise NotEligible("the encoder's zero is not latched yet")
+            p, i = (float(m._zero),), (ix("theta2"),)
+            slot.type, slot.n_inputs = _M_ENCODER, 1
+        elif kind is Potentiometer:
+            on = m.p.hum_lsb != 0.0
+            p = (float(on), float(m.p.hum_lsb * m.lsb) if on else 0.0,
+                 2 * math.pi * m.p.hum_hz, float(m.p.sign))
+            i = (ix("theta1"),)
+            slot.type, slot.n_inputs = _M_POT, 1
+        elif kind is IrLineSensor:
+            height, w, r, width = m._beam
+            top, x0, half = m._obstacle
+            lost_at, ramp = m._align
+            v_blocked, v_range = m._volts
+            flicker, omega = m._flicker
+            on = m.p.obstacle_length > 0
+            p = (height, w, r, width, float(on), top, x0, half, lost_at, ramp, v_blocked, v_range,
+                 flicker, omega)
+            i = (ix("line_dist"), ix("line_along", on), ix("gripper_pos"))
+            slot.type, slot.n_inputs = _M_IR, 1
+        elif kind is CurrentMonitor:
+            p, i = (float(m.p.amps_full_scale),), (ix("motor_current"),)
+            slot.type, slot.n_inputs = _M_CURRENT, 1
+        else:
+            raise NotEligible(f"sensor model {kind.__name__} has no native mirror")
+        slot.p[:len(p)] = [float(x) for x in p]
+        slot.ix[:len(i)] = list(i)
+        n_u += slot.n_inputs
+    lane.n_models = len(suite.models)
+    lane.n_u = n_u
+
+
+class Lane:
+    """The lane of one loop: `run(k0, k_end)` runs frames in C; see the module's docstring."""
+
+    def __init__(self, side, link, cfg):
+        self.lib = _library()
+        self.side, self.link, self.cfg = side, link, cfg
+        self.c = c = _Lane()
+        self._plant(side, c)
+        core = getattr(link, "core", None)
+        step = getattr(getattr(core, "lib", None), "bra_fw_step_wire", None)
+        if step is None or getattr(core, "_state_ptr", None) is None:
+            raise NotEligible("the link has no in-process core")
+        from bench.firmware.core import _OUT_CAP
+        c.core, c.core_step, c.reply_cap = core._state_ptr, _fn(step), min(_OUT_CAP, 1024)
+        self._sensors(side.suite, c)
+        wire = _layout("sensors", c.sensors)
+        if list(wire) != list(codec.signals("sensors")) or any(c.sensors.scaled[:len(wire)]):
+            raise NotEligible("the sensor frame holds scaled signals")
+        names = {n: i for i, n in enumerate(side.suite.signals)}
+        special = {"bench_time_us": -1, "seq": -2}
+        for j, n in enumerate(wire):
+            if n not in names and n not in special:
+                raise NotEligible(f"sensor signal {n!r} comes from no model")
+            c.wire_src[j] = names.get(n, special.get(n))
+        act = _layout("actuators", c.actuators)
+        c.act_duty, c.act_enable, c.act_gripper = (act.index(n) for n in
+                                                   ("motor_duty", "motor_enable", "gripper_cmd"))
+        self._act_cols = [act.index(n) for n in ACTUATOR_FIELDS]
+        self.telemetry_names = _layout("telemetry", c.telemetry)
+        if c.actuators.seq_field < 0 or c.telemetry.seq_field < 0:
+            raise NotEligible("answers without a seq")
+        c.frame_dt = cfg.frame_dt
+        self.block = max(1, int(round(BLOCK_S * cfg.frame_rate)))
+        self._buffers(self.block)
+        self._ptr = ctypes.addressof(c)
+
+    # -- set-up ------------------------------------------------------------------------------
+    def _plant(self, side, c: _Lane) -> None:
+        plant = side.plant
+        backend = plant._backend
+        if type(backend).__name__ != "_Fmi3Backend" or not hasattr(backend, "_inst"):
+            raise NotEligible("the plant is not an FMI 3 instance")
+        if abs(side.frame_dt - self.cfg.frame_dt) > 0 or side.n_sub < 1:
+            raise NotEligible("the frame period is not the loop's")
+        c.inst = backend._inst
+        c.get_f64, c.get_bool, c.get_i32 = (_fn(backend._get[k][0]) for k in ("real", "bool", "int"))
+        c.set_f64, c.set_bool = (_fn(backend._set[k][0]) for k in ("real", "bool"))
+        c.do_step = _fn(backend._doStep)
+        reader = side._reader
+        counts = {"real": 0, "bool": 0, "int": 0}
+        for kind, vrs, n, _buf, _view, _sl in reader._groups:
+            dest = {"real": c.vr_real, "bool": c.vr_bool, "int": c.vr_int}[kind]
+            if n > len(dest):
+                raise NotEligible(f"{n} {kind} outputs")
+            dest[:n] = list(vrs)
+            counts[kind] = n
+        c.n_real, c.n_bool, c.n_int = counts["real"], counts["bool"], counts["int"]
+        if [g[0] for g in reader._groups] != [k for k in ("real", "bool", "int") if counts[k]]:
+            raise NotEligible("the outputs are not read real, bool, int")
+        n_out = len(side.output_names)
+        c.n_out = n_out
+        order = range(n_out) if reader._direct else reader._inv.tolist()
+        c.order[:n_out] = list(order)
+        for kind, vrs, n, _buf, idx in side._writer._groups:
+            if kind == "real":
+                c.vr_in_real[:n], c.in_real_src[:n], c.n_in_real = list(vrs), list(idx), n
+            elif kind == "bool":
+                c.vr_in_bool[:n], c.in_bool_src[:n], c.n_in_bool = list(vrs), list(idx), n
+            else:
+                raise NotEligible(f"a plant input of kind {kind}")
+
+    def _sensors(self, suite, c: _Lane) -> None:
+        if suite._fstate or suite._windows or suite._holds:
+            raise NotEligible("sensor faults")
+        index = dict(self.side._sensor_inputs)
+        _models(suite, index, c)
+        a = np.ascontiguousarray(suite._a_counts, dtype=np.float64)
+        n_u, n_sig = a.shape
+        if n_u != c.n_u or n_sig > _MAX_FIELDS or n_u > _MAX_INPUTS:
+            raise NotEligible("the frame map's shape")
+        c.n_sig = n_sig
+        c.a[:a.size] = a.ravel().tolist()
+        lo, hi = suite._lo, suite._hi
+        c.lo[:n_sig] = [int(x) for x in lo]
+        c.hi[:n_sig] = [int(x) for x in hi]
+        for i, _lo, _hi, span in suite._wraps:
+            c.span[i] = span
+        for k in suite._compiled._multi:
+            c.multi[k] = 1
+        self._noise = suite._noise
+
+    def _buffers(self, cap: int) -> None:
+        c = self.c
+        self.truth = np.zeros((cap, c.n_out))
+        self.wire = np.zeros((cap, c.sensors.n_fields), dtype=np.int64)
+        self.act = np.zeros((cap, c.actuators.n_fields))
+        self.tel = np.zeros((cap, c.telemetry.n_fields))
+        self.has_tel = np.zeros(cap, dtype=np.uint8)
+        self.sent = np.zeros(cap * c.sensors.size, dtype=np.uint8)
+        self.answer = np.zeros(cap * c.actuators.size, dtype=np.uint8)
+        self.tel_payload = np.zeros(cap * c.telemetry.size, dtype=np.uint8)
+        self.latency = np.zeros(cap)
+        self.core_s = np.zeros(cap)
+        io = self.io = _Io()
+        for name in ("truth", "wire", "act", "tel", "has_tel", "sent", "answer", "tel_payload",
+                     "latency", "core_s"):
+            setattr(io, name, getattr(self, name).ctypes.data)
+        self._io_ptr = ctypes.addressof(io)
+
+    # -- a block -------------------------------------------------------------------------------
+    def run(self, k0: int, k_end: int) -> tuple[int, int]:
+        """Frames k0 .. up to k_end (at most one block); (stop code, frames done: k0 .. k_done-1).
+        The noise block is refilled and the plant's time kept here."""
+        io, noise, plant = self.io, self._noise, self.side.plant
+        io.k0 = io.k_from = k0
+        io.k_end = min(k_end, k0 + self.block)
+        io.plant_time = plant.time
+        while True:
+            if noise.next >= len(noise.rows):
+                noise.refill()
+            io.noise = noise.scaled.ctypes.data
+            io.noise_rows, io.noise_next = len(noise.rows), noise.next
+            io.tol, io.top = noise.tol, noise.top
+            stop = self.lib.lane_run(self._ptr, self._io_ptr)
+            noise.next = io.noise_next
+            if stop != 1:
+                break
+            io.k_from = io.k_done   # the noise ran out between frames: draw and go on
+        plant.time = io.plant_time
+        return stop, io.k_done
+
+    def block_of(self, k0: int, k_done: int) -> FrameBlock:
+        """Frames k0 .. k_done - 1 of the buffers as a FrameBlock (no telemetry yet handed on:
+        each frame's telemetry arrives in the next; the last one's is the caller's)."""
+        n = k_done - k0
+        c = self.c
+        dt = self.cfg.frame_dt
+        t = np.arange(k0, k_done) * dt
+        act = np.empty((n, len(self._act_cols) + 1))
+        act[:, :-1] = self.act[:n, self._act_cols]
+        act[:, -1] = 1.0
+        s, a, m = c.sensors.size, c.actuators.size, c.telemetry.size
+        sent_raw, ans_raw = self.sent[:n * s].tobytes(), self.answer[:n * a].tobytes()
+        has = self.has_tel[:n].tolist()
+        tel_raw = self.tel_payload[:n * m].tobytes()
+        tel_in = [None] + [tel_raw[i * m:(i + 1) * m] if has[i] else None for i in range(n - 1)]
+        tel_rows = self.tel[:n - 1][np.asarray(has[:n - 1], dtype=bool)] if n > 1 else \
+            np.empty((0, c.telemetry.n_fields))
+        return FrameBlock(k0, t, self.truth[:n].copy(), self.wire[:n].copy(), act,
+                          [sent_raw[i * s:(i + 1) * s] for i in range(n)],
+                          [ans_raw[i * a:(i + 1) * a] for i in range(n)],
+                          tel_in, tel_rows, t_before=(k0 - 1) * dt)
+
+    def last_telemetry(self, i: int) -> bytes | None:
+        """The telemetry payload of frame i of the buffers (arrives in the frame after it)."""
+        if not self.has_tel[i]:
+            return None
+        m = self.c.telemetry.size
+        return self.tel_payload[i * m:(i + 1) * m].tobytes()
+
+    def raise_step_failure(self, k: int):
+        """Frame k's doStep failed in C: the error the Python path raises (Plant.step)."""
+        from bench.plant.backends import FMICallException
+        plant, h = self.side.plant, self.cfg.frame_dt
+        if self.io.status < 0:   # the FMU asked to terminate
+            raise plant._ended(plant.time + h)
+        plant._fail()
+        raise plant._backend.fail(FMICallException("fmi3DoStep", self.io.status),
+                                  f"step from t = {plant.time:.9g} s by {h:.9g} s") from None
+
+    def partial(self, i: int) -> dict:
+        """Frame i of the buffers, half done (LANE_REPLIED): what the loop needs to finish it."""
+        io = self.io
+        s = self.c.sensors.size
+        return {"truth": self.truth[i].copy(), "wire": tuple(self.wire[i].tolist()),
+                "sent": self.sent[i * s:(i + 1) * s].tobytes(), "rc": io.core_rc,
+                "replies": bytes(io.reply[:io.reply_len])}
+
+
+def open_lane(side, link, cfg, no_faults: bool, enabled: bool | None = None):
+    """The loop's lane, or None (the Python path: not asked for, or not exact here)."""
+    if enabled is False or (enabled is None and os.environ.get(ENV, "") == "python"):
+        return None
+    if cfg.realtime or not no_faults or type(link).__name__ != "CoreLink":
+        return None
+    try:
+        return Lane(side, link, cfg)
+    except NotEligible:
+        return None
+

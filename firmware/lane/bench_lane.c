@@ -1,0 +1,439 @@
+/* The bench's native lane (bench/loop/lane.py, docs/loop.md): lockstep frames at `sil` run in one
+ * call, per frame  plant outputs -> sensor counts -> sensor payload -> the firmware core ->
+ * answer and telemetry -> plant inputs -> one doStep, into the caller's arrays.
+ *
+ * It is a mirror of the Python path, which stays the reference: the same FMI calls with the same
+ * arguments, the sensor models' frame_inputs() and the compiled frame's sums in the same order
+ * (built with -ffp-contract=off, so no fused multiply-add changes a last bit), the payloads from
+ * layouts the Python side derives from the protocol's generated tables. Whatever the mirror does
+ * not cover it does not guess at: it stops, before the frame (nothing of it done) or after the
+ * firmware call (the replies handed back), and the Python path takes that frame.
+ *
+ * Built with the firmware (firmware/CMakeLists.txt) because it lives beside the core it calls; it
+ * links nothing but libm: the plant and the core come in as function pointers. */
+#define _POSIX_C_SOURCE 199309L /* clock_gettime */
+#include <math.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+#include <time.h>
+
+#define LANE_INPUT_LIMIT 16384.0 /* bench.sensors.frame_code.INPUT_LIMIT */
+#define LANE_MAX_INPUTS 64
+#define LANE_MAX_FIELDS 64
+#define LANE_REPLY_CAP 1024 /* at least the lane_t's reply_cap */
+
+/* Why lane_run returned (bench/loop/lane.py: STOPS). */
+enum {
+    LANE_DONE = 0,     /* k_end reached */
+    LANE_NOISE = 1,    /* the noise block is used up: draw the next, call again (frame not started) */
+    LANE_PYTHON = 2,   /* the Python path takes frame k_done (nothing of it done) */
+    LANE_REPLIED = 3,  /* frame k_done is half done: sent, the core's replies in `reply` */
+    LANE_STEP_FAIL = 4 /* doStep of frame k_done failed (status in `status`) or asked to end */
+};
+
+/* Sensor models (bench.sensors.*.frame_inputs), their parameters in `p`, plant indices in `ix`. */
+enum { M_IMU = 1, M_ENCODER = 2, M_POT = 3, M_IR = 4, M_CURRENT = 5 };
+
+typedef int (*get_f64_t)(void *, const uint32_t *, size_t, double *, size_t);
+typedef int (*get_bool_t)(void *, const uint32_t *, size_t, bool *, size_t);
+typedef int (*get_i32_t)(void *, const uint32_t *, size_t, int32_t *, size_t);
+typedef int (*set_f64_t)(void *, const uint32_t *, size_t, const double *, size_t);
+typedef int (*set_bool_t)(void *, const uint32_t *, size_t, const bool *, size_t);
+typedef int (*do_step_t)(void *, double, double, bool, bool *, bool *, bool *, double *);
+typedef int (*core_step_t)(void *, const uint8_t *, size_t, uint8_t *, size_t, size_t *);
+
+typedef struct {
+    int32_t type;
+    int32_t n_inputs; /* how many of u it gives */
+    double p[16];
+    int32_t ix[8];    /* plant output indices, -1 when absent */
+} lane_model_t;
+
+/* One frame kind's payload: a fixed template (header, ids) and its fields in the order of
+ * codec.signals(kind). Field type: 1/2/4 bytes, signed when negative (-1, -2, -4). */
+typedef struct {
+    int32_t size;
+    uint8_t tmpl[256];
+    int32_t n_head;             /* bytes of tmpl that are not data: their positions */
+    int16_t head[64];
+    int32_t n_fields;
+    int16_t off[LANE_MAX_FIELDS];
+    int8_t width[LANE_MAX_FIELDS];
+    int64_t raw_min[LANE_MAX_FIELDS], raw_max[LANE_MAX_FIELDS];
+    int8_t scaled[LANE_MAX_FIELDS];
+    double scale[LANE_MAX_FIELDS], offset[LANE_MAX_FIELDS];
+    int32_t seq_field;          /* which field is the frame's seq (-1: none) */
+} lane_layout_t;
+
+typedef struct {
+    /* the plant (FMI 3) */
+    void *inst;
+    get_f64_t get_f64;
+    get_bool_t get_bool;
+    get_i32_t get_i32;
+    set_f64_t set_f64;
+    set_bool_t set_bool;
+    do_step_t do_step;
+    int32_t n_real, n_bool, n_int;      /* outputs by type, in that order (OutputReader) */
+    uint32_t vr_real[128], vr_bool[32], vr_int[32];
+    int32_t n_out;
+    int32_t order[192];                 /* truth[j] = by type[order[j]] */
+    int32_t n_in_real, n_in_bool;       /* inputs motor_duty, motor_enable, gripper_cmd */
+    uint32_t vr_in_real[4], vr_in_bool[4];
+    int32_t in_real_src[4], in_bool_src[4];  /* 0 duty, 1 enable, 2 gripper */
+    /* the firmware core */
+    void *core;
+    core_step_t core_step;
+    /* the sensors */
+    int32_t n_models, n_u, n_sig;
+    lane_model_t models[8];
+    double a[LANE_MAX_INPUTS * LANE_MAX_FIELDS];  /* counts per input, (n_u, n_sig) row-major */
+    int64_t lo[LANE_MAX_FIELDS], hi[LANE_MAX_FIELDS], span[LANE_MAX_FIELDS]; /* span 0: clip */
+    int8_t multi[LANE_MAX_FIELDS];
+    /* the wire: each sensors field from a suite signal (>= 0), bench_time_us (-1) or seq (-2) */
+    int32_t wire_src[LANE_MAX_FIELDS];
+    lane_layout_t sensors, actuators, telemetry;
+    int32_t act_duty, act_enable, act_gripper;   /* fields of the actuators layout */
+    double frame_dt;
+    int32_t reply_cap;           /* the core's output buffer (bench.firmware.core._OUT_CAP) */
+} lane_t;
+
+typedef struct {
+    int64_t k0, k_from, k_end;  /* the buffers' row 0 is frame k0; this call starts at k_from */
+    double plant_time;          /* in/out: the plant's communication point */
+    const double *noise;        /* (noise_rows, n_sig), counts, offsets folded in */
+    int64_t noise_rows, noise_next; /* noise_next in/out */
+    double tol, top;
+    /* out, one row per frame done (capacity k_end - k0) */
+    double *truth;              /* (.., n_out) */
+    int64_t *wire;              /* (.., sensors.n_fields) */
+    double *act;                /* (.., actuators.n_fields) */
+    double *tel;                /* (.., telemetry.n_fields) */
+    uint8_t *has_tel;
+    uint8_t *sent;              /* (.., sensors.size) */
+    uint8_t *answer;            /* (.., actuators.size) */
+    uint8_t *tel_payload;       /* (.., telemetry.size) */
+    double *latency;            /* s from before the encode to after the core's call */
+    double *core_s;             /* s in the core's call */
+    /* out: how it ended */
+    int64_t k_done;             /* frames completed: k0 .. k_done - 1 */
+    int32_t status;             /* LANE_STEP_FAIL: the FMI status (or -1: terminate asked) */
+    int32_t core_rc;
+    uint8_t reply[LANE_REPLY_CAP];  /* LANE_REPLIED: the core's output buffer, and its length */
+    int64_t reply_len;
+} lane_io_t;
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+static double clip01(double x) { return x < 0.0 ? 0.0 : x > 1.0 ? 1.0 : x; }
+
+/* u of one model, as its frame_inputs() computes them (same operations, same order). */
+static int model_inputs(const lane_model_t *m, const double *y, double t, double *u)
+{
+    const double *p = m->p;
+    const int32_t *ix = m->ix;
+    switch (m->type) {
+    case M_IMU: { /* p: shake, omega, phase, hold_threshold, link, temp_mode, ambient, warmup, tau */
+        /* ix: gripper_pos, holding_b, theta1, theta2, wz, fx, fy, temperature */
+        bool holding = (ix[0] >= 0 ? y[ix[0]] : 0.0) >= p[3];
+        double shake, phi, temp;
+        if (!holding && ix[1] >= 0)
+            holding = y[ix[1]] > 0.5;
+        shake = holding ? p[0] * sin(p[1] * t + p[2]) : 0.0;
+        phi = y[ix[2]];
+        if (p[4] == 2.0)
+            phi = phi + y[ix[3]];
+        if (ix[7] >= 0)
+            temp = y[ix[7]];
+        else if (p[7] == 0.0)
+            temp = p[6] + 0.0;
+        else
+            temp = p[6] + p[7] * (1.0 - exp(-t / p[8]));
+        u[0] = y[ix[4]];
+        u[1] = temp;
+        u[2] = y[ix[5]];
+        u[3] = y[ix[6]];
+        u[4] = shake;
+        u[5] = sin(phi);
+        u[6] = cos(phi);
+        return 7;
+    }
+    case M_ENCODER: /* p: zero; ix: theta2 */
+        u[0] = y[ix[0]] - p[0];
+        return 1;
+    case M_POT: /* p: hum on, hum amplitude (lsb*hum_lsb), omega, sign; ix: theta1 */
+        u[0] = p[0] == 0.0 ? y[ix[0]] : y[ix[0]] + p[3] * (p[1] * sin(p[2] * t));
+        return 1;
+    case M_IR: { /* p: height, w, r, width, obstacle on, top, x0, half, lost_at, ramp, v_blocked,
+                  * v_range, flicker, omega; ix: line_dist, line_along, gripper_pos */
+        double d = y[ix[0]] - p[0], w = p[1], a = d + p[2], b = d - p[2], clear, align, v;
+        clear = 1.0 - clip01(((w < a ? w : a) - (-w > b ? -w : b)) / p[3]);
+        if (p[4] != 0.0) {
+            double overlap;
+            a = d + w;
+            b = d - w;
+            overlap = (p[5] < a ? p[5] : a) - (0.0 > b ? 0.0 : b);
+            if (fabs(y[ix[1]] - p[6]) <= p[7])
+                clear = clear * (1.0 - clip01(overlap / p[3]));
+        }
+        align = clip01((p[8] - y[ix[2]]) / p[9]);
+        v = p[10] + p[11] * (clear * align);
+        if (p[12] != 0.0)
+            v = v + p[12] * sin(p[13] * t);
+        u[0] = v;
+        return 1;
+    }
+    case M_CURRENT: { /* p: top; ix: motor_current */
+        double top = p[0], amps = y[ix[0]];
+        amps = -top > amps ? -top : amps;
+        u[0] = top < amps ? top : amps;
+        return 1;
+    }
+    default:
+        return -1;
+    }
+}
+
+static int64_t floor_mod(int64_t a, int64_t m)
+{
+    int64_t r = a % m;
+    return r < 0 ? r + m : r;
+}
+
+/* The frame's counts (compiled frame: bench.sensors.frame_code); 0 when the Python path must
+ * take it (a multi-term sum near a whole count, a count beyond int64). */
+static int within_limit(const lane_t *L, const double *u)
+{
+    double s = 0.0;
+    int32_t j;
+    for (j = 0; j < L->n_u; j++)
+        s += fabs(u[j]);
+    return s <= LANE_INPUT_LIMIT;   /* false for a NaN or inf too */
+}
+
+static int sensor_counts(const lane_t *L, const double *u, const double *noise, double tol,
+                         double top, int64_t *counts)
+{
+    int32_t j, c;
+    for (c = 0; c < L->n_sig; c++) {
+        double x = 0.0, f;
+        int terms = 0;
+        int64_t v;
+        for (j = 0; j < L->n_u; j++) {
+            double a = L->a[j * L->n_sig + c];
+            if (a != 0.0) {
+                x = terms ? x + u[j] * a : u[j] * a;
+                terms++;
+            }
+        }
+        x = terms ? x + noise[c] : noise[c];
+        f = floor(x);
+        if (L->multi[c] && !(tol < x - f && x - f < top))
+            return 0;
+        if (!(f > -9.0e18 && f < 9.0e18))
+            return 0;
+        v = (int64_t)f;
+        if (L->span[c])
+            v = floor_mod(v - L->lo[c], L->span[c]) + L->lo[c];
+        else
+            v = v < L->lo[c] ? L->lo[c] : v > L->hi[c] ? L->hi[c] : v;
+        counts[c] = v;
+    }
+    return 1;
+}
+
+static int64_t get_field(const uint8_t *p, int width)
+{
+    switch (width) {
+    case 1: return p[0];
+    case -1: return (int8_t)p[0];
+    case 2: return (uint16_t)(p[0] | p[1] << 8);
+    case -2: return (int16_t)(uint16_t)(p[0] | p[1] << 8);
+    case 4: return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+    case -4: return (int32_t)((uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 |
+                              (uint32_t)p[3] << 24);
+    default: return 0;
+    }
+}
+
+static void put_field(uint8_t *p, int width, int64_t v)
+{
+    int n = width < 0 ? -width : width, i;
+    uint64_t u = (uint64_t)v;
+    for (i = 0; i < n; i++)
+        p[i] = (uint8_t)(u >> (8 * i));
+}
+
+/* The sensor payload from the wire values; 0 when a value does not fit its field (the Python
+ * path then raises the codec's EncodeError). */
+static int encode(const lane_layout_t *lay, const int64_t *wire, uint8_t *out)
+{
+    int32_t i;
+    memcpy(out, lay->tmpl, (size_t)lay->size);
+    for (i = 0; i < lay->n_fields; i++) {
+        if (wire[i] < lay->raw_min[i] || wire[i] > lay->raw_max[i])
+            return 0;
+        put_field(out + lay->off[i], lay->width[i], wire[i]);
+    }
+    return 1;
+}
+
+/* One reply payload of `lay`'s kind into physical values (the generated decoder's arithmetic);
+ * 0 unless it is exactly that layout, every raw value in range, and its seq is `seq`. */
+static int decode(const lane_layout_t *lay, const uint8_t *p, size_t n, uint32_t seq, double *v)
+{
+    int32_t i;
+    if (n != (size_t)lay->size)
+        return 0;
+    for (i = 0; i < lay->n_head; i++)
+        if (p[lay->head[i]] != lay->tmpl[lay->head[i]])
+            return 0;
+    for (i = 0; i < lay->n_fields; i++) {
+        int64_t r = get_field(p + lay->off[i], lay->width[i]);
+        if (r < lay->raw_min[i] || r > lay->raw_max[i])
+            return 0;
+        if (i == lay->seq_field && (uint32_t)r != seq)
+            return 0;
+        v[i] = !lay->scaled[i] ? (double)r
+               : lay->offset[i] != 0.0 ? (double)r * lay->scale[i] + lay->offset[i]
+                                       : (double)r * lay->scale[i];
+    }
+    return 1;
+}
+
+static int read_outputs(const lane_t *L, double *truth)
+{
+    double cat[192];
+    bool b[32];
+    int32_t ints[32], i;
+    if (L->n_real && L->get_f64(L->inst, L->vr_real, (size_t)L->n_real, cat, (size_t)L->n_real) > 1)
+        return 0;
+    if (L->n_bool) {
+        if (L->get_bool(L->inst, L->vr_bool, (size_t)L->n_bool, b, (size_t)L->n_bool) > 1)
+            return 0;
+        for (i = 0; i < L->n_bool; i++)
+            cat[L->n_real + i] = b[i] ? 1.0 : 0.0;
+    }
+    if (L->n_int) {
+        if (L->get_i32(L->inst, L->vr_int, (size_t)L->n_int, ints, (size_t)L->n_int) > 1)
+            return 0;
+        for (i = 0; i < L->n_int; i++)
+            cat[L->n_real + L->n_bool + i] = (double)ints[i];
+    }
+    for (i = 0; i < L->n_out; i++)
+        truth[i] = cat[L->order[i]];
+    return 1;
+}
+
+static int write_inputs(const lane_t *L, const double *act)
+{
+    double src[3], real[4];
+    bool flags[4];
+    int32_t i;
+    src[0] = act[L->act_duty];
+    src[1] = act[L->act_enable] > 0.5 ? 1.0 : 0.0;
+    src[2] = act[L->act_gripper] > 0.5 ? 1.0 : 0.0;
+    for (i = 0; i < L->n_in_real; i++)
+        real[i] = src[L->in_real_src[i]];
+    for (i = 0; i < L->n_in_bool; i++)
+        flags[i] = src[L->in_bool_src[i]] != 0.0;
+    if (L->n_in_real &&
+        L->set_f64(L->inst, L->vr_in_real, (size_t)L->n_in_real, real, (size_t)L->n_in_real) > 1)
+        return 0;
+    if (L->n_in_bool &&
+        L->set_bool(L->inst, L->vr_in_bool, (size_t)L->n_in_bool, flags, (size_t)L->n_in_bool) > 1)
+        return 0;
+    return 1;
+}
+
+size_t lane_sizeof(void) { return sizeof(lane_t); }
+size_t lane_io_sizeof(void) { return sizeof(lane_io_t); }
+
+int lane_run(const lane_t *L, lane_io_t *io)
+{
+    int64_t k;
+    io->k_done = io->k_from;
+    for (k = io->k_from; k < io->k_end; k++) {
+        int64_t i = k - io->k0, counts[LANE_MAX_FIELDS], *wire = io->wire + i * L->sensors.n_fields;
+        double t = (double)k * L->frame_dt, u[LANE_MAX_INPUTS], *truth = io->truth + i * L->n_out;
+        double *act = io->act + i * L->actuators.n_fields, t0, t1, t2;
+        uint8_t *sent = io->sent + i * L->sensors.size;
+        uint8_t *out = io->reply;
+        size_t out_len = 0, at, n1, n2 = 0;
+        int32_t m, j, rc, nu = 0;
+        bool event, terminate, early;
+        double last;
+        if (!read_outputs(L, truth))
+            return LANE_PYTHON;   /* the Python path raises the plant's error */
+        for (m = 0; m < L->n_models; m++) {
+            int got = model_inputs(&L->models[m], truth, t, u + nu);
+            if (got < 0)
+                return LANE_PYTHON;
+            nu += got;
+        }
+        if (nu != L->n_u || !within_limit(L, u))
+            return LANE_PYTHON;   /* before the noise: the general path draws its own way */
+        if (io->noise_next >= io->noise_rows)
+            return LANE_NOISE;
+        if (!sensor_counts(L, u, io->noise + io->noise_next * L->n_sig, io->tol, io->top, counts))
+            return LANE_PYTHON;
+        for (j = 0; j < L->sensors.n_fields; j++) {
+            int32_t s = L->wire_src[j];
+            wire[j] = s >= 0 ? counts[s]
+                      : s == -1 ? (int64_t)((uint32_t)(int64_t)llrint(t * 1e6))
+                                : (int64_t)(uint32_t)k;
+        }
+        t0 = now_s();
+        if (!encode(&L->sensors, wire, sent))
+            return LANE_PYTHON;
+        io->noise_next++;
+        /* -- from here the frame is the firmware's: it is finished here or handed back -- */
+        t1 = now_s();
+        rc = L->core_step(L->core, sent, (size_t)L->sensors.size, out, (size_t)L->reply_cap,
+                         &out_len);
+        t2 = now_s();
+        io->core_rc = rc;
+        io->reply_len = rc < 0 ? 0 : (int64_t)out_len;
+        io->k_done = k;
+        if (rc < 0 || out_len < 2)
+            return LANE_REPLIED;
+        n1 = (size_t)(out[0] | out[1] << 8);
+        at = 2 + n1;
+        if (at > out_len || !decode(&L->actuators, out + 2, n1, (uint32_t)k, act))
+            return LANE_REPLIED;
+        io->has_tel[i] = 0;
+        if (at < out_len) {
+            if (at + 2 > out_len)
+                return LANE_REPLIED;
+            n2 = (size_t)(out[at] | out[at + 1] << 8);
+            if (at + 2 + n2 != out_len ||
+                !decode(&L->telemetry, out + at + 2, n2, (uint32_t)k,
+                        io->tel + i * L->telemetry.n_fields))
+                return LANE_REPLIED;
+            memcpy(io->tel_payload + i * L->telemetry.size, out + at + 2, n2);
+            io->has_tel[i] = 1;
+        }
+        memcpy(io->answer + i * L->actuators.size, out + 2, n1);
+        io->latency[i] = t2 - t0;
+        io->core_s[i] = t2 - t1;
+        if (!write_inputs(L, act))
+            return LANE_REPLIED;   /* the Python path sets them again and raises the error */
+        rc = L->do_step(L->inst, io->plant_time, L->frame_dt, true, &event, &terminate, &early,
+                        &last);
+        if (rc > 1 || terminate) {
+            io->status = rc > 1 ? rc : -1;
+            io->k_done = k;
+            return LANE_STEP_FAIL;
+        }
+        io->plant_time += L->frame_dt;
+        io->k_done = k + 1;
+    }
+    return LANE_DONE;
+}

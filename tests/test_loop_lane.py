@@ -1,0 +1,213 @@
+"""The native lane (bench/loop/lane.py, firmware/lane/bench_lane.c) against the Python path it
+mirrors: the same record, digest for digest, answers and verdict, whether the lane takes every
+frame or hands some back (a sum near a whole count, replies it does not expect, a stop request).
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+
+from bench.loop.block import FrameBlock, expand
+from bench.loop.plant_events import FlagEvents
+from bench.loop.record import RecordListener
+from bench.loop.runner import run_scenario
+from bench.scenario.builtin import builtin_scenarios, load_scenario
+
+
+class _Result:
+    """A listener keeping the LoopResult (how many frames the lane ran)."""
+
+    def end(self, result):
+        self.result = result
+
+
+def _both(tmp_path, scn, monkeypatch, **options):
+    """(verdict, result) with the lane, then with the Python path alone."""
+    out = []
+    for mode in ("lane", "python"):
+        if mode == "python":
+            monkeypatch.setenv("BENCH_LANE", "python")
+        got = _Result()
+        v = run_scenario(scn, "sil", tmp_path / mode, listeners=[got], **options)
+        out.append((v, got.result))
+    monkeypatch.delenv("BENCH_LANE", raising=False)
+    return out
+
+
+def _same(lane, python):
+    (vl, rl), (vp, rp) = lane, python
+    assert vl.extra["record_sha256"] == vp.extra["record_sha256"]
+    assert vl.answers == vp.answers
+    assert (vl.passed, vl.reason, rl.frames) == (vp.passed, vp.reason, rp.frames)
+    assert [repr(m.value) for m in vl.measurements] == [repr(m.value) for m in vp.measurements]
+    assert rp.lane_frames == 0
+
+
+@pytest.mark.parametrize("name", builtin_scenarios())
+def test_lane_records_what_the_python_path_records(tmp_path, monkeypatch, name):
+    scn = load_scenario(name)
+    lane, python = _both(tmp_path, scn, monkeypatch)
+    _same(lane, python)
+    faulty = any(f.layer != "firmware" for f in scn.faults) or scn.faults
+    if not faulty:   # it did run: every frame but the first (the encoder's zero is latched there)
+        assert lane[1].lane_frames >= 0.9 * lane[1].frames
+
+
+def test_lane_mirrors_every_sensor_term(tmp_path, monkeypatch):
+    """Mains hum on the pot, flicker on the IR beam, no IMU warm-up, the obstacle off: the
+    branches the built-in scenarios leave alone."""
+    scn = load_scenario("damper", ["sensors.pot.hum_lsb=3.0", "sensors.ir.flicker_v=0.05",
+                                   "sensors.imu2.temp.warmup_c=0.0", "plant.obstacle_length=0.0",
+                                   "sensors.vibration.hold_threshold=0.0"])
+    lane, python = _both(tmp_path, scn, monkeypatch)
+    _same(lane, python)
+    assert lane[1].lane_frames >= 0.9 * lane[1].frames
+
+
+def test_lane_hands_back_sums_near_a_whole_count(tmp_path, monkeypatch):
+    """With a tolerance this wide most frames are 'near a whole count': the lane hands each to
+    the Python path (which takes the matrix product) and takes the next one again."""
+    from bench.sensors import suite
+    monkeypatch.setattr(suite.CompiledFrame, "tolerance", lambda self, noise: 0.04)
+    lane, python = _both(tmp_path, load_scenario("position-step-10"), monkeypatch)
+    _same(lane, python)
+    frames, native = lane[1].frames, lane[1].lane_frames
+    assert 0 < native < 0.8 * frames
+
+
+def _mangling_core(monkeypatch, mangle):
+    """Every FirmwareCore's step goes through `mangle(k, out_bytes) -> out_bytes` (a C callback
+    into Python, so the lane calls it as it calls the real core)."""
+    from bench.firmware import core as fw
+
+    proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                             ctypes.c_void_p, ctypes.c_size_t, ctypes.POINTER(ctypes.c_size_t))
+    real_init = fw.FirmwareCore.__init__
+
+    def init(self, *a, **kw):
+        real_init(self, *a, **kw)
+        real = proto(ctypes.cast(self.lib.bra_fw_step_wire, ctypes.c_void_p).value)
+        count = [0]
+
+        def step(state, payload, n, out, cap, out_len):
+            rc = real(state, payload, n, out, cap, out_len)
+            if rc >= 0:
+                got = mangle(count[0], ctypes.string_at(out, out_len[0]))
+                ctypes.memmove(out, got, len(got))
+                out_len[0] = len(got)
+            count[0] += 1
+            return rc
+
+        self._keep = proto(step)
+
+        class Lib:
+            def __getattr__(_, name):
+                return self._keep if name == "bra_fw_step_wire" else getattr(self._real_lib, name)
+        self._real_lib, self.lib = self.lib, Lib()
+
+    monkeypatch.setattr(fw.FirmwareCore, "__init__", init)
+
+
+def _replies(raw: bytes) -> list[bytes]:
+    out, at = [], 0
+    while at < len(raw):
+        n = raw[at] | raw[at + 1] << 8
+        out.append(raw[at:at + 2 + n])
+        at += 2 + n
+    return out
+
+
+def test_lane_hands_back_replies_it_does_not_expect(tmp_path, monkeypatch):
+    """A core that, now and then, sends no telemetry or its telemetry first: the Python path
+    classifies those frames; the record is the same either way."""
+    def mangle(k, raw):
+        parts = _replies(raw)
+        if k % 7 == 3:
+            return parts[0]
+        if k % 11 == 5:
+            return b"".join(reversed(parts))
+        return raw
+    _mangling_core(monkeypatch, mangle)
+    lane, python = _both(tmp_path, load_scenario("position-step-10"), monkeypatch)
+    _same(lane, python)
+    frames = lane[1].frames
+    reversed_ = sum(1 for k in range(frames) if k % 11 == 5 and k % 7 != 3)
+    assert lane[1].lane_frames == frames - 1 - reversed_   # the first, and the reversed ones
+
+
+def test_lane_leaves_abuse_to_the_conversation(tmp_path, monkeypatch):
+    """A second answer to frame 120: the same failure, named the same way, at the same frame."""
+    def mangle(k, raw):
+        return raw + _replies(raw)[0] if k == 120 else raw
+    _mangling_core(monkeypatch, mangle)
+    lane, python = _both(tmp_path, load_scenario("position-step-10"), monkeypatch)
+    _same(lane, python)
+    assert lane[0].run_failed and "a second answer to frame" in lane[0].reason
+    assert lane[1].lane_frames > 100
+
+
+def test_lane_stops_at_a_stop_request(tmp_path):
+    """A stop asked for from a listener ends the run within one block of frames."""
+    import threading
+
+    from bench.loop.lane import BLOCK_S
+    stop = threading.Event()
+
+    class Stopper:
+        def row(self, group, t, row):
+            if group == "actuators" and t >= 1.0:
+                stop.set()
+
+        def end(self, result):
+            self.result = result
+    st = Stopper()
+    scn = load_scenario("position-step-10")
+    v = run_scenario(scn, "sil", tmp_path / "r", listeners=[st], stop=stop)
+    assert v.run_failed and "stopped by request" in v.reason
+    assert 100 < st.result.frames <= 101 + 2 * BLOCK_S * scn.frame_rate
+    assert st.result.lane_frames > 0
+
+
+def test_block_flag_changes_are_the_row_by_row_ones():
+    rng = np.random.default_rng(3)
+    index = {"caught": 0, "detached": 2, "collided": 3, "holding_b": 5}
+    truth = (rng.random((200, 6)) > 0.8).astype(float)
+    one, block = FlagEvents(index), FlagEvents(index)
+    rows = [(i, kind) for i in range(100) for kind in one.changes(truth[i])]
+    got = block.block_changes(truth[:40]) + [(i + 40, k) for i, k in block.block_changes(truth[40:100])]
+    assert got == rows and rows
+    assert one._last == block._last
+
+
+def test_record_of_a_block_is_the_record_of_its_items():
+    """RecordListener.block == the same block's items through expand()."""
+    from bench.loop.schema import ACTUATOR_FIELDS
+    from protocols import codec
+    rng = np.random.default_rng(5)
+    n = 30
+    sensors = codec.signals("sensors")
+    telemetry = codec.signals("telemetry")
+    groups = {"plant": ("theta1", "theta2"), "sensors": tuple(sensors),
+              "actuators": (*ACTUATOR_FIELDS, "answered"), "telemetry": tuple(telemetry)}
+    has = [i % 4 != 2 for i in range(n)]
+    tel_in = [None] + [bytes([i, 7]) if has[i - 1] else None for i in range(1, n)]
+    b = FrameBlock(10, np.arange(10, 10 + n) * 0.01, rng.random((n, 2)),
+                   rng.integers(0, 4000, (n, len(sensors))), rng.random((n, 5)),
+                   [bytes([i, 1]) for i in range(n)], [bytes([i, 2]) for i in range(n)], tel_in,
+                   rng.random((sum(p is not None for p in tel_in), len(telemetry))),
+                   t_before=0.09, events=[(3, 0.13, "caught_on", {}), (9, 0.19, "caught_off", {})])
+    whole, items = RecordListener(), RecordListener()
+    for lst in (whole, items):
+        lst.start(groups, {}, {})
+        lst.row("plant", 0.0, np.array([1.0, 2.0]))   # a row before the block, one after
+    whole.block(b)
+    expand(b, items.row, items.frame, items.event)
+    for lst in (whole, items):
+        lst.row("plant", 0.5, np.array([3.0, 4.0]))
+    a, c = whole.finish({}), items.finish({})
+    assert a.digest() == c.digest()
+    assert len(a.frames()) == 2 * n + sum(p is not None for p in tel_in)
+    assert whole.plant_rows == n + 2
