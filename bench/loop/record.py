@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bench.errors import UserInputError
-from bench.loop.schema import DIRECTIONS, GROUPS, frame_key, layout
+from bench.loop.schema import DIRECTIONS, GROUPS, frame_order, layout
 
 
 class RecordError(UserInputError):
@@ -282,10 +282,11 @@ class RecordListener:
         """The wire's frames into the record in the digest's order (bench.loop.schema.frame_key,
         the arrival index breaking ties)."""
         ts, dirs, kinds, payloads = self._frames
-        order = sorted(range(len(ts)), key=lambda i: frame_key(ts[i], DIRECTIONS[dirs[i]],
-                                                                kinds[i], i))
-        for i in order:
-            rec.frame(ts[i], dirs[i], payloads[i])
+        dirs = [DIRECTIONS[d] for d in dirs]
+        order = frame_order(ts, dirs, kinds)
+        rec.frames_t.extend(ts[i] for i in order)
+        rec.frames_dir.extend(dirs[i] for i in order)
+        rec.frames_bytes.extend(bytes(payloads[i]) for i in order)
 
 
 def empty_record(output_names, variables) -> RunRecord:

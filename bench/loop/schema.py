@@ -41,6 +41,14 @@ def frame_key(t: float, direction: int, kind: str, arrival: int) -> tuple:
     return (t, direction, KIND_RANK.get(kind, 9), arrival)
 
 
+def frame_order(t, direction, kinds) -> list[int]:
+    """The indices of frames (bench times, directions as DIRECTIONS' numbers, kinds) in
+    frame_key's order, arrival breaking ties: one numpy sort, not a key per frame."""
+    import numpy as np
+    rank = [KIND_RANK.get(k, 9) for k in kinds]
+    return np.lexsort((np.arange(len(rank)), rank, direction, t)).tolist()
+
+
 def fsm_state_names() -> dict:
     """{value: name} of the firmware's state in TELEM_STATE ({} for a DBC without them)."""
     try:
