@@ -138,10 +138,23 @@ def test_lane_hands_back_replies_it_does_not_expect(tmp_path, monkeypatch):
     assert lane[1].lane_frames == frames - 1 - reversed_   # the first, and the reversed ones
 
 
-def test_lane_leaves_abuse_to_the_conversation(tmp_path, monkeypatch):
-    """A second answer to frame 120: the same failure, named the same way, at the same frame."""
+def _earlier_seq(raw: bytes) -> bytes:
+    """The answer to frame k claiming to answer frame k - 1 (ACTUATOR_SYNC's seq, its last bytes)."""
+    parts = _replies(raw)
+    answer = bytearray(parts[0])
+    seq = int.from_bytes(answer[-4:], "little")
+    answer[-4:] = (seq - 1).to_bytes(4, "little")
+    return bytes(answer) + b"".join(parts[1:])
+
+
+@pytest.mark.parametrize("abuse", ["second answer", "earlier seq"])
+def test_lane_leaves_abuse_to_the_conversation(tmp_path, monkeypatch, abuse):
+    """A second answer to frame 120, or an answer to 120 that names 119: the same failure, named
+    the same way, at the same frame."""
     def mangle(k, raw):
-        return raw + _replies(raw)[0] if k == 120 else raw
+        if k != 120:
+            return raw
+        return raw + _replies(raw)[0] if abuse == "second answer" else _earlier_seq(raw)
     _mangling_core(monkeypatch, mangle)
     lane, python = _both(tmp_path, load_scenario("position-step-10"), monkeypatch)
     _same(lane, python)
@@ -175,6 +188,7 @@ def test_block_flag_changes_are_the_row_by_row_ones():
     rng = np.random.default_rng(3)
     index = {"caught": 0, "detached": 2, "collided": 3, "holding_b": 5}
     truth = (rng.random((200, 6)) > 0.8).astype(float)
+    truth[0, 0] = truth[57, 2] = np.nan   # a flag not yet known: no change from it, then one
     one, block = FlagEvents(index), FlagEvents(index)
     rows = [(i, kind) for i in range(100) for kind in one.changes(truth[i])]
     got = block.block_changes(truth[:40]) + [(i + 40, k) for i, k in block.block_changes(truth[40:100])]
