@@ -31,7 +31,7 @@ from bench.loop.block import FrameBlock
 from bench.loop.schema import ACTUATOR_FIELDS
 
 ENV = "BENCH_LANE"
-BLOCK_S = 0.25   # bench s per block: listeners (the archive's flush) hear of frames this often
+BLOCK_S = 0.5   # bench s per block: listeners (the archive's flush) hear of frames this often
 STOPS = {0: "done", 1: "noise", 2: "python", 3: "replied", 4: "step_fail"}
 _MAX_FIELDS, _MAX_INPUTS = 64, 64
 _M_IMU, _M_ENCODER, _M_POT, _M_IR, _M_CURRENT = 1, 2, 3, 4, 5

@@ -260,15 +260,15 @@ class RecordListener:
         names = rec._choices.get("telemetry.fsm_state", {})
         tel = rec._groups.get("telemetry")
         events = list(self._events)
-        if tel is not None:
-            i_state = tel.names.index("fsm_state") if "fsm_state" in tel.names else None
-            last = None
-            for t in sorted(self._telemetry):
-                row = self._telemetry[t]
-                rec.add("telemetry", t, row)
-                if i_state is not None and (st := int(row[i_state])) != last:
-                    events.append({"t": t, "kind": "state", "state": names.get(st, st)})
-                    last = st
+        if tel is not None and self._telemetry:
+            ts = sorted(self._telemetry)
+            rows = np.asarray([self._telemetry[t] for t in ts], dtype=np.float64)
+            tel.add_block(np.asarray(ts), rows.reshape(len(ts), len(tel.names)))
+            if "fsm_state" in tel.names:   # a state event where int(fsm_state) changes
+                state = np.trunc(rows[:, tel.names.index("fsm_state")])
+                for j in np.flatnonzero(np.r_[True, state[1:] != state[:-1]]).tolist():
+                    st = int(state[j])
+                    events.append({"t": ts[j], "kind": "state", "state": names.get(st, st)})
         self._put_frames(rec)
         rec.freeze()
         events.sort(key=lambda e: (e["t"], e["kind"]))
