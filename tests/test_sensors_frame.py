@@ -201,5 +201,5 @@ def test_a_suite_pickles_and_copies_with_its_state():
     twins = [pickle.loads(pickle.dumps(suite)), copy.deepcopy(suite)]
     expected = [suite.sample(rows[i], t[i]) for i in range(100, 300)]
     for twin in twins:
-        assert twin._frame is not suite._frame
+        assert twin._compiled is not suite._compiled
         assert [twin.sample(rows[i], t[i]) for i in range(100, 300)] == expected

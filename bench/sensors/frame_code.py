@@ -3,7 +3,7 @@
 A sensor frame is counts = floor(inputs @ A + noise), clipped to each register (wrapped for the
 encoder), with A the models' frame_map() in counts and the noise row carrying the offsets
 (bench.sensors.suite). numpy costs about a microsecond a call on arrays this small, so the suite
-writes the product out once, at construction: each signal's few non-zero terms, its floor and its
+writes the product out once, compiled at its first use: each signal's few non-zero terms, its floor and its
 clip, and the frame dict built in one display. This module only compiles A; the models own
 the physics (frame_inputs, frame_map) and the scales own the registers.
 
@@ -34,15 +34,25 @@ class CompiledFrame:
     def __init__(self, names, a, lo, hi, wraps):
         self._args = (names, a, lo, hi, wraps)
         a = np.asarray(a, dtype=float)
-        self.source, self._multi = _source(tuple(names), a, lo, hi, dict(wraps))
-        space = {"floor": math.floor}
-        exec(compile(self.source, "<bench.sensors.frame_code>", "exec"), space)  # noqa: S102
-        self.frame = space["frame"]
+        self._multi = np.flatnonzero(np.count_nonzero(a, axis=0) > 1).tolist()
         terms = np.count_nonzero(a[:, self._multi], axis=0)
         self._k = int(terms.max()) if len(self._multi) else 0
         # The largest sum|terms| of a multi-term signal while sum|inputs| <= INPUT_LIMIT.
         self._p_max = INPUT_LIMIT * float(np.abs(a[:, self._multi]).sum(axis=0).max()
                                           if len(self._multi) else 0.0)
+
+    @property
+    def source(self) -> str:
+        names, a, lo, hi, wraps = self._args
+        return _source(tuple(names), np.asarray(a, dtype=float), lo, hi, dict(wraps))[0]
+
+    def frame(self, u, n, tol, top):
+        """Compiled at its first call (the native lane's runs may never make one), then the
+        compiled function itself is this instance's `frame`."""
+        space = {"floor": math.floor}
+        exec(compile(self.source, "<bench.sensors.frame_code>", "exec"), space)  # noqa: S102
+        self.frame = space["frame"]
+        return self.frame(u, n, tol, top)
 
     def __reduce__(self):  # a pickle (or deep copy) compiles the function anew
         return CompiledFrame, self._args

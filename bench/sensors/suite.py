@@ -203,19 +203,11 @@ class SensorSuite:
                        for i in np.flatnonzero(ss.wrap)]
         self._compiled = CompiledFrame(self._names, self._a_counts, ss.lo, ss.hi,
                                        [(i, span) for i, _, _, span in self._wraps])
-        self._frame = self._compiled.frame
         self._noise = _NoiseBlocks(self.models, ss.lsb, offset, self._compiled.tolerance)
         self._inputs = [m.frame_inputs for m in self.models]
         self._windows = [(st.fault.start, st.fault.end) for st in self._fstate]
         self._holds = any(st.fault.kind == "dropout" for st in self._fstate)
         self._plans: dict[tuple[int, ...], _FramePlan] = {}
-
-    def __getstate__(self):  # the compiled frame's function is compiled anew, not pickled
-        return {k: v for k, v in self.__dict__.items() if k != "_frame"}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._frame = self._compiled.frame
 
     @classmethod
     def from_scenario(cls, scenario: Mapping, seed=0, plant_parameters: Mapping | None = None):
@@ -270,7 +262,7 @@ class SensorSuite:
             return self._faulty_frame(u, t)
         noise = self._noise
         i = noise.row()  # first: it may draw a new block
-        frame = self._frame(u, noise.rows[i], noise.tol, noise.top) if within else None
+        frame = self._compiled.frame(u, noise.rows[i], noise.tol, noise.top) if within else None
         if frame is None:  # near a whole count (or beyond INPUT_LIMIT): the matrix product
             v = np.array(u) @ self._a_counts
             v += noise.scaled[i]
