@@ -17,6 +17,7 @@ the environment (or `Loop(..., lane=False)`) turns it off.
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 import os
 import re
@@ -94,6 +95,7 @@ class NotEligible(Exception):
     """Why a loop runs the Python path only (the lane's mirror would not be exact)."""
 
 
+@functools.lru_cache(maxsize=None)
 def _library():
     from bench.firmware import firmware_paths
     lib = ctypes.CDLL(str(firmware_paths()["libbench_lane.so"]))
