@@ -6,7 +6,8 @@
    sil, process (pty) and zenoh, and each as a fraction of its medium's limit measured in the same
    run: the bare ping-pong rate of the same medium (a byte echo in its own process, one frame-sized
    message in flight), converted to a real-time factor at 100 Hz frames.
-2. Where a frame's wall time goes (plant, sensors, codec, link, firmware, record), from the loop's
+   `sil (Python path)` is sil with the native lane off (bench/loop/lane.py), its reference.
+2. Where a frame's wall time goes (lane, plant, sensors, codec, link, firmware, record), from the loop's
    own profile, and the loop thread's own CPU time per frame (`cpu`: what the bench's Python
    costs, less sensitive than wall time to other jobs on a shared machine).
 3. Real time at 100 Hz: tick lateness p50 / p99 / max of the loop beside a bare sleep loop paced
@@ -46,7 +47,7 @@ from protocols import codec, frames, serial_framing  # noqa: E402
 RATE = 100.0
 
 
-def run_loop(rung: str, seconds: float, realtime: bool = False):
+def run_loop(rung: str, seconds: float, realtime: bool = False, lane: bool | None = None):
     scn = load_scenario("position-step-10", [f"scenario.duration={seconds}"])
     plant = Plant(default_fmu_path(), step=scn.plant_step, parameters=scn.plant_parameters,
                   inputs={"gripper_cmd": True})
@@ -54,7 +55,7 @@ def run_loop(rung: str, seconds: float, realtime: bool = False):
         link = open_rung(rung, firmware_config(scn.firmware), tmp)
         try:
             cfg = LoopConfig(frame_rate=RATE, duration=seconds, realtime=realtime)
-            loop = Loop(PlantSide(plant, scn.sensor_suite(), 1 / RATE), link, cfg)
+            loop = Loop(PlantSide(plant, scn.sensor_suite(), 1 / RATE), link, cfg, lane=lane)
             cpu0 = time.thread_time()
             result = loop.run()
             result.cpu_s = time.thread_time() - cpu0   # the loop thread's own CPU time
@@ -209,14 +210,15 @@ def main() -> int:
     args = ap.parse_args()
     if args.instructions:
         return main_instructions(args)
-    rungs = ("sil", "process", "zenoh")
+    rungs = ("sil", "sil (Python path)", "process", "zenoh")
     rtf = {r: [] for r in rungs}
     prof = {r: [] for r in rungs}
     limit = {"process": [], "zenoh": []}
     for rnd in range(args.rounds):
         print(f"[bench_loop] round {rnd + 1}/{args.rounds}", file=sys.stderr, flush=True)
         for r in rungs:
-            res = run_loop(r, args.seconds)
+            python = r.endswith("(Python path)")
+            res = run_loop(r.split()[0], args.seconds, lane=False if python else None)
             loop_s = sum(res.profile.values())
             rtf[r].append(res.realtime_factor)
             prof[r].append({k: v / res.frames * 1e6 for k, v in res.profile.items()}
@@ -233,7 +235,7 @@ def main() -> int:
         lim = med(limit[r]) if r in limit else None
         print(f"| {r} | {med(rtf[r]):.0f}x | " + (f"{lim:.0f}x | {med(rtf[r]) / lim:.2f} |" if lim else "in-process, no medium | - |"))
     print("\n### Where a frame's wall time goes (µs per frame, median)\n")
-    keys = ("plant", "sensors", "codec", "link", "firmware", "record", "frame", "cpu")
+    keys = ("lane", "plant", "sensors", "codec", "link", "firmware", "record", "frame", "cpu")
     print("| rung | " + " | ".join(keys) + " |")
     print("|---|" + "---|" * len(keys))
     for r in rungs:

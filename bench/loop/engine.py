@@ -358,7 +358,6 @@ class Loop:
         self.conv.accept_block(k0, k1 - 1, [k0 - 1 + i for i, p in enumerate(b.telemetry_in)
                                             if p is not None])
         self._time_many("answer_latency_s", lane.latency[:n].tolist())
-        self.link.firmware_time += float(lane.core_s[:n].sum())
         self._act = dict(zip(ACTUATOR_FIELDS, b.actuators[-1, :-1].tolist()))
         self._k = k1 - 1
         self.clock.t = (k1 - 1) * dt
