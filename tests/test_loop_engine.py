@@ -31,7 +31,7 @@ def run_loop(make_plant, behaviour="good", after=0, duration=0.5, seed=0, duty=0
     fw.start()
     side = PlantSide(plant, SensorSuite(seed=seed), 0.01)
     config = LoopConfig(duration=duration, realtime=realtime, answer_timeout=cfg.pop("answer_timeout", 0.2),
-                        handshake_timeout=cfg.pop("handshake_timeout", 0.5), **cfg)
+                        handshake_timeout=cfg.pop("handshake_timeout", 5.0), **cfg)
     link = WatchedLink(bench_end, fw) if watched else TransportLink("inproc", bench_end)
     with link:
         result = Loop(side, link, config, listeners=list(listeners)).run()
@@ -70,7 +70,10 @@ def test_same_seed_same_record_different_seed_differs(make_plant):
     ("babble", 3, "babbling"),
 ])
 def test_misbehaving_firmware_ends_the_run_with_a_reason(make_plant, behaviour, after, match):
-    r = run_loop(make_plant, behaviour, after)
+    # the handshake's limit is short only where the firmware stays silent (a loaded machine may
+    # keep a firmware thread from its HELLO for longer than that)
+    r = run_loop(make_plant, behaviour, after, **({"handshake_timeout": 0.5}
+                                                  if behaviour == "silent" else {}))
     assert r.lost and match in r.reason, r.reason
     assert r.frames == (0 if behaviour == "silent" else after)
 
