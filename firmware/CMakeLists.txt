@@ -112,6 +112,7 @@ target_compile_options(bench_bra_core PRIVATE ${STRICT_FLAGS})
 # call. It mirrors the Python path's floating-point operations one for one, so no contraction.
 add_library(bench_lane SHARED lane/bench_lane.c)
 set_target_properties(bench_lane PROPERTIES C_STANDARD 11)
+target_link_libraries(bench_lane PRIVATE brp_protocol)
 target_compile_options(bench_lane PRIVATE ${STRICT_FLAGS} -ffp-contract=off -fno-fast-math)
 if(MATH_LIBRARY)
   target_link_libraries(bench_lane PRIVATE ${MATH_LIBRARY})

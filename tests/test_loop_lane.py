@@ -120,22 +120,31 @@ def _replies(raw: bytes) -> list[bytes]:
     return out
 
 
+def _heartbeat(k: int) -> bytes:
+    from protocols import codec, frames
+    p = frames.pack(codec.encode("control", {"message": "HEARTBEAT", "hb_counter": k, "role": 1}))
+    return bytes([len(p) & 0xFF, len(p) >> 8]) + p
+
+
 def test_lane_hands_back_replies_it_does_not_expect(tmp_path, monkeypatch):
-    """A core that, now and then, sends no telemetry or its telemetry first: the Python path
-    classifies those frames; the record is the same either way."""
+    """A core that, now and then, sends no telemetry, its telemetry first (both the lane's to
+    take), or a HEARTBEAT too (the conversation's): the record is the same either way."""
     def mangle(k, raw):
         parts = _replies(raw)
         if k % 7 == 3:
             return parts[0]
         if k % 11 == 5:
             return b"".join(reversed(parts))
+        if k % 13 == 6:
+            return raw + _heartbeat(k)
         return raw
     _mangling_core(monkeypatch, mangle)
     lane, python = _both(tmp_path, load_scenario("position-step-10"), monkeypatch)
     _same(lane, python)
     frames = lane[1].frames
-    reversed_ = sum(1 for k in range(frames) if k % 11 == 5 and k % 7 != 3)
-    assert lane[1].lane_frames == frames - 1 - reversed_   # the first, and the reversed ones
+    beats = sum(1 for k in range(frames) if k % 13 == 6 and k % 11 != 5 and k % 7 != 3)
+    # the first frame; a heartbeat's, and the next (it waits behind that frame's telemetry)
+    assert lane[1].lane_frames == frames - 1 - 2 * beats
 
 
 def _earlier_seq(raw: bytes) -> bytes:

@@ -131,6 +131,10 @@ class Conversation:
         self.sent = max(self.sent, seq)
         self.awaited = seq
 
+    def has_telemetry(self, seq: int) -> bool:
+        """The telemetry of frame `seq` was handed on already."""
+        return seq in self._seen.telemetry
+
     def accept_block(self, first: int, last: int, telemetry: list[int]) -> None:
         """Frames first .. last went out and were answered in order, and the telemetry of the
         seqs `telemetry` came in once each, checked by the native lane (bench/loop/lane.py):

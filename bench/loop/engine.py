@@ -333,15 +333,20 @@ class Loop:
                 except ConversationFailed as exc:
                     return k, str(exc), None
             p0 = perf_counter()
-            stop, done = lane.run(k, n)
+            stop, done = lane.run(k, n, self.conv.has_telemetry(k - 1), self.link.take_carry())
             self.profile["lane"] += perf_counter() - p0
             if done > k:
                 self._hand_on_block(lane, k, done)
                 last = lane.last_telemetry(done - k - 1)
                 if last is not None:   # arrives in the next frame, as from the core
                     self.link.put_back("telemetry", last)
-            if stop == 3:   # replied: the rest of frame `done` is the Python path's
-                return done, None, lane.partial(done - k)
+            partial = lane.partial(done - k) if stop == 3 else None
+            if partial is not None:   # the frame's replies, then what followed, to the link
+                self.link.take_replies(partial["rc"], partial["replies"])
+            self.link.give_carry(lane.carry(), *lane.counts(),
+                                 sent=done - k + (stop in (3, 4)))
+            if partial is not None:   # replied: the rest of frame `done` is the Python path's
+                return done, None, partial
             if stop == 4:
                 lane.raise_step_failure(done)
             k = done
@@ -374,8 +379,8 @@ class Loop:
                 self.progress(k, self.cfg.n_frames)
 
     def _finish_frame(self, k: int, partial: dict) -> str | None:
-        """Frame k after the lane sent it: its first half recorded as _frame_out would, the
-        core's replies given to the link, then the Python path's second half."""
+        """Frame k after the lane sent it (its replies are with the link already): its first
+        half recorded as _frame_out would, then the Python path's second half."""
         t = k * self.cfg.frame_dt
         self._k = k
         self.clock.t = t
@@ -388,7 +393,6 @@ class Loop:
         self._sent_at = time.monotonic()
         self.conv.note_sent(k)
         self._keep_frame(k, 0, "sensors", t, partial["sent"])
-        self.link.take_replies(partial["rc"], partial["replies"])
         return self._answer_and_step(k)
 
     def _realtime(self):

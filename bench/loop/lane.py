@@ -34,7 +34,9 @@ from bench.loop.schema import ACTUATOR_FIELDS
 ENV = "BENCH_LANE"
 BLOCK_S = 0.5   # bench s per block: listeners (the archive's flush) hear of frames this often
 STOPS = {0: "done", 1: "noise", 2: "python", 3: "replied", 4: "step_fail"}
+WAIT_S = 0.05    # a frame on a pty waits this long in C for its answer, then in the Python path
 _MAX_FIELDS, _MAX_INPUTS = 64, 64
+_CARRY = 8192    # bench_lane.c's LANE_CARRY_CAP
 _M_IMU, _M_ENCODER, _M_POT, _M_IR, _M_CURRENT = 1, 2, 3, 4, 5
 
 
@@ -74,7 +76,8 @@ class _Lane(ctypes.Structure):
                 ("sensors", _Layout), ("actuators", _Layout), ("telemetry", _Layout),
                 ("act_duty", ctypes.c_int32), ("act_enable", ctypes.c_int32),
                 ("act_gripper", ctypes.c_int32), ("frame_dt", ctypes.c_double),
-                ("reply_cap", ctypes.c_int32)]
+                ("reply_cap", ctypes.c_int32), ("fd", ctypes.c_int32), ("wait_ms", ctypes.c_int32),
+                ("version", ctypes.c_int32)]
 
 
 _P = ctypes.c_void_p
@@ -88,7 +91,12 @@ class _Io(ctypes.Structure):
                 *((n, _P) for n in ("truth", "wire", "act", "tel", "has_tel", "sent", "answer",
                                     "tel_payload", "latency", "core_s")),
                 ("k_done", ctypes.c_int64), ("status", ctypes.c_int32), ("core_rc", ctypes.c_int32),
-                ("reply", ctypes.c_uint8 * 1024), ("reply_len", ctypes.c_int64)]
+                ("reply", ctypes.c_uint8 * 1024), ("reply_len", ctypes.c_int64),
+                ("prev_seen", ctypes.c_uint8), ("has_tel_prev", ctypes.c_uint8),
+                ("tel_prev_payload", ctypes.c_uint8 * 256), ("tel_prev", ctypes.c_double * 64),
+                ("carry", ctypes.c_uint8 * _CARRY), ("carry_len", ctypes.c_int64),
+                ("bytes_out", ctypes.c_int64), ("bytes_in", ctypes.c_int64),
+                ("packets_in", ctypes.c_int64)]
 
 
 class NotEligible(Exception):
@@ -238,12 +246,18 @@ class Lane:
         self.side, self.link, self.cfg = side, link, cfg
         self.c = c = _Lane()
         self._plant(side, c)
-        core = getattr(link, "core", None)
-        step = getattr(getattr(core, "lib", None), "bra_fw_step_wire", None)
-        if step is None or getattr(core, "_state_ptr", None) is None:
-            raise NotEligible("the link has no in-process core")
-        from bench.firmware.core import _OUT_CAP
-        c.core, c.core_step, c.reply_cap = core._state_ptr, _fn(step), min(_OUT_CAP, 1024)
+        c.version = codec.PROTOCOL_VERSION
+        fd = link.lane_fd()
+        if fd is None:
+            raise NotEligible(f"the {link.rung} link carries no frames the lane can")
+        c.fd, c.wait_ms = fd, int(WAIT_S * 1e3)
+        if fd < 0:   # the in-process core
+            core = getattr(link, "core", None)
+            step = getattr(getattr(core, "lib", None), "bra_fw_step_wire", None)
+            if step is None or getattr(core, "_state_ptr", None) is None:
+                raise NotEligible("the link has no in-process core")
+            from bench.firmware.core import _OUT_CAP
+            c.core, c.core_step, c.reply_cap = core._state_ptr, _fn(step), min(_OUT_CAP, 1024)
         self._sensors(side.suite, c)
         wire = _layout("sensors", c.sensors)
         if list(wire) != list(codec.signals("sensors")) or any(c.sensors.scaled[:len(wire)]):
@@ -340,13 +354,18 @@ class Lane:
         self._io_ptr = ctypes.addressof(io)
 
     # -- a block -------------------------------------------------------------------------------
-    def run(self, k0: int, k_end: int) -> tuple[int, int]:
+    def run(self, k0: int, k_end: int, telemetry_seen: bool, carry: bytes = b"") -> tuple[int, int]:
         """Frames k0 .. up to k_end (at most one block); (stop code, frames done: k0 .. k_done-1).
-        The noise block is refilled and the plant's time kept here."""
+        telemetry_seen: the telemetry of k0 - 1 was handed on already; carry: bytes a pty's
+        decoder held. The noise block is refilled and the plant's time kept here."""
         io, noise, plant = self.io, self._noise, self.side.plant
         io.k0 = io.k_from = k0
         io.k_end = min(k_end, k0 + self.block)
         io.plant_time = plant.time
+        io.prev_seen, io.has_tel_prev = telemetry_seen, 0
+        io.carry[:len(carry)] = carry
+        io.carry_len = len(carry)
+        io.bytes_out = io.bytes_in = io.packets_in = 0
         while True:
             if noise.next >= len(noise.rows):
                 noise.refill()
@@ -373,11 +392,14 @@ class Lane:
         act[:, -1] = 1.0
         s, a, m = c.sensors.size, c.actuators.size, c.telemetry.size
         sent_raw, ans_raw = self.sent[:n * s].tobytes(), self.answer[:n * a].tobytes()
+        io = self.io
         has = self.has_tel[:n].tolist()
         tel_raw = self.tel_payload[:n * m].tobytes()
-        tel_in = [None] + [tel_raw[i * m:(i + 1) * m] if has[i] else None for i in range(n - 1)]
-        tel_rows = self.tel[:n - 1][np.asarray(has[:n - 1], dtype=bool)] if n > 1 else \
-            np.empty((0, c.telemetry.n_fields))
+        first = bytes(io.tel_prev_payload[:m]) if io.has_tel_prev else None
+        tel_in = [first] + [tel_raw[i * m:(i + 1) * m] if has[i] else None for i in range(n - 1)]
+        tel_rows = self.tel[:n - 1][np.asarray(has[:n - 1], dtype=bool)]
+        if first is not None:
+            tel_rows = np.vstack([np.asarray(io.tel_prev[:c.telemetry.n_fields]), tel_rows])
         return FrameBlock(k0, t, self.truth[:n].copy(), self.wire[:n].copy(), act,
                           [sent_raw[i * s:(i + 1) * s] for i in range(n)],
                           [ans_raw[i * a:(i + 1) * a] for i in range(n)],
@@ -400,6 +422,15 @@ class Lane:
         raise plant._backend.fail(FMICallException("fmi3DoStep", self.io.status),
                                   f"step from t = {plant.time:.9g} s by {h:.9g} s") from None
 
+    def carry(self) -> bytes:
+        """What the pty gave and the lane did not take (for the Python path's decoder)."""
+        return bytes(self.io.carry[:self.io.carry_len])
+
+    def counts(self) -> tuple[int, int, int]:
+        """(bytes written, bytes read, packets taken) by the last run, for the transport's stats."""
+        io = self.io
+        return io.bytes_out, io.bytes_in, io.packets_in
+
     def partial(self, i: int) -> dict:
         """Frame i of the buffers, half done (LANE_REPLIED): what the loop needs to finish it."""
         io = self.io
@@ -413,7 +444,7 @@ def open_lane(side, link, cfg, no_faults: bool, enabled: bool | None = None):
     """The loop's lane, or None (the Python path: not asked for, or not exact here)."""
     if enabled is False or (enabled is None and os.environ.get(ENV, "") == "python"):
         return None
-    if cfg.realtime or not no_faults or type(link).__name__ != "CoreLink":
+    if cfg.realtime or not no_faults or not hasattr(link, "lane_fd"):
         return None
     try:
         return Lane(side, link, cfg)

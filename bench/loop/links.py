@@ -92,6 +92,71 @@ class TransportLink(FirmwareLink):
     def recv(self, timeout):
         return self.transport.recv(timeout)
 
+    # -- the native lane's hand-overs (bench/loop/lane.py): a serial packet link on a pty -------
+    def lane_fd(self):
+        """The descriptor the lane may read and write frames on itself: a serial transport on a
+        program the bench owns, without byte faults; None otherwise."""
+        t = self.transport
+        fd = getattr(t, "_fd", None)
+        if (not self.knows_liveness or type(t).__name__ != "SerialTransport" or fd is None
+                or t.tx_filter is not None or t.rx_filter is not None):
+            return None
+        return fd
+
+    def holds_only_telemetry(self, seq: int) -> bool:
+        t = self.transport
+        if t._decoder._discarding:
+            return False
+        pend = t._pending
+        if not pend:
+            return True
+        if len(pend) > 1 or pend[0].kind != "telemetry":
+            return False
+        try:
+            return codec.decode(pend[0].msgs)[1].get("seq") == seq
+        except ProtocolError:
+            return False
+
+    def pending(self) -> bool:
+        return bool(self.transport._pending)
+
+    def put_back(self, kind: str, payload: bytes) -> None:
+        frame = self.transport._unpack(payload, time.monotonic())
+        if frame is not None:
+            self.transport._pending.append(frame)
+
+    def take_replies(self, rc: int, raw: bytes) -> None:
+        """The payloads the lane read in a frame it handed back, in their order."""
+        t = time.monotonic()
+        for _kind, payload in split_replies(raw):
+            frame = self.transport._unpack(payload, t)
+            if frame is not None:
+                self.transport._pending.append(frame)
+
+    def take_carry(self) -> bytes:
+        """The part of a packet the transport's decoder holds (the lane reads on from it)."""
+        dec = self.transport._decoder
+        held = bytes(dec._buf)
+        dec.reset()
+        return held
+
+    def give_carry(self, carry: bytes, bytes_out: int, bytes_in: int, packets: int,
+                   sent: int) -> None:
+        """After the lane: the bytes it read and did not take go through the decoder as if
+        just read; the transport's counts get what the lane wrote and read."""
+        t = self.transport
+        t._count("bytes_sent", bytes_out)
+        t._count("bytes_received", bytes_in)
+        t._count("frames_sent", sent)
+        t._count("frames_received", packets)
+        t._decoder.packets += packets
+        if carry:
+            now = time.monotonic()
+            for payload in t._decoder.feed(carry):
+                frame = t._unpack(payload, now)
+                if frame is not None:
+                    t._pending.append(frame)
+
     def dead(self):
         if self.process is None:
             return None
@@ -219,6 +284,16 @@ class CoreLink(FirmwareLink):
 
     def pending(self) -> bool:
         return bool(self._inbox)
+
+    def lane_fd(self) -> int:
+        return -1   # the lane calls the core itself
+
+    def take_carry(self) -> bytes:
+        return b""
+
+    def give_carry(self, carry: bytes, bytes_out: int, bytes_in: int, packets: int,
+                   sent: int) -> None:
+        pass
 
     def put_back(self, kind: str, payload: bytes) -> None:
         """A reply the lane took from the core and did not hand on (the last frame's telemetry)."""

@@ -9,20 +9,29 @@
  * not cover it does not guess at: it stops, before the frame (nothing of it done) or after the
  * firmware call (the replies handed back), and the Python path takes that frame.
  *
- * Built with the firmware (firmware/CMakeLists.txt) because it lives beside the core it calls; it
- * links nothing but libm: the plant and the core come in as function pointers. */
+ * The firmware is the in-process core (`sil`: a function pointer) or a program on a pty (`process`:
+ * the pty's master descriptor, serial packets as protocols/c/brp_framing.c frames them).
+ *
+ * Built with the firmware (firmware/CMakeLists.txt), linking its protocol framing; the plant and
+ * the core come in as function pointers. */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
+#include <errno.h>
 #include <math.h>
+#include <poll.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
+
+#include "brp_framing.h"
 
 #define LANE_INPUT_LIMIT 16384.0 /* bench.sensors.frame_code.INPUT_LIMIT */
 #define LANE_MAX_INPUTS 64
 #define LANE_MAX_FIELDS 64
 #define LANE_REPLY_CAP 1024 /* at least the lane_t's reply_cap */
+#define LANE_CARRY_CAP 8192 /* bytes read from the pty and not yet taken */
 
 /* Why lane_run returned (bench/loop/lane.py: STOPS). */
 enum {
@@ -98,6 +107,9 @@ typedef struct {
     int32_t act_duty, act_enable, act_gripper;   /* fields of the actuators layout */
     double frame_dt;
     int32_t reply_cap;           /* the core's output buffer (bench.firmware.core._OUT_CAP) */
+    int32_t fd;                  /* `process`: the pty's master (-1: the in-process core) */
+    int32_t wait_ms;             /* how long a frame waits here for its answer (then: Python) */
+    int32_t version;             /* protocols.codec.PROTOCOL_VERSION */
 } lane_t;
 
 typedef struct {
@@ -121,8 +133,16 @@ typedef struct {
     int64_t k_done;             /* frames completed: k0 .. k_done - 1 */
     int32_t status;             /* LANE_STEP_FAIL: the FMI status (or -1: terminate asked) */
     int32_t core_rc;
-    uint8_t reply[LANE_REPLY_CAP];  /* LANE_REPLIED: the core's output buffer, and its length */
+    uint8_t reply[LANE_REPLY_CAP];  /* LANE_REPLIED: the frame's replies ({len:u16, payload}*) */
     int64_t reply_len;
+    /* `process`: telemetry of the frame before k0, if it arrives here (and whether the Python
+     * path has seen one already); the bytes read and not yet taken (in and out); counts */
+    uint8_t prev_seen, has_tel_prev;
+    uint8_t tel_prev_payload[256];
+    double tel_prev[64];
+    uint8_t carry[LANE_CARRY_CAP];
+    int64_t carry_len;
+    int64_t bytes_out, bytes_in, packets_in;
 } lane_io_t;
 
 static double now_s(void)
@@ -353,6 +373,197 @@ static int write_inputs(const lane_t *L, const double *act)
     return 1;
 }
 
+/* What frame k (row i) took from the firmware: each flag an accept() set, to undo on a hand-back. */
+typedef struct {
+    uint8_t *flags[2];
+    int n;
+} taken_t;
+
+/* One payload from the firmware in frame k (buffer row k - k0): 1 the answer to k (act filled),
+ * 0 telemetry of k or of k - 1 taken (once each), -1 anything else. */
+static int accept(const lane_t *L, lane_io_t *io, const uint8_t *p, size_t n, int64_t k,
+                  double *act, taken_t *taken)
+{
+    int64_t i = k - io->k0;
+    const lane_layout_t *tl = &L->telemetry;
+    if (n == (size_t)L->actuators.size && decode(&L->actuators, p, n, (uint32_t)k, act)) {
+        memcpy(io->answer + i * L->actuators.size, p, n);
+        return 1;
+    }
+    if (n != (size_t)tl->size)
+        return -1;
+    if (!io->has_tel[i] && decode(tl, p, n, (uint32_t)k, io->tel + i * tl->n_fields)) {
+        memcpy(io->tel_payload + i * tl->size, p, n);
+        io->has_tel[i] = 1;
+        taken->flags[taken->n++] = &io->has_tel[i];
+        return 0;
+    }
+    if (k == 0)
+        return -1;
+    if (i > 0) {
+        if (!io->has_tel[i - 1] &&
+            decode(tl, p, n, (uint32_t)(k - 1), io->tel + (i - 1) * tl->n_fields)) {
+            memcpy(io->tel_payload + (i - 1) * tl->size, p, n);
+            io->has_tel[i - 1] = 1;
+            taken->flags[taken->n++] = &io->has_tel[i - 1];
+            return 0;
+        }
+    } else if (!io->prev_seen && !io->has_tel_prev &&
+               decode(tl, p, n, (uint32_t)(k - 1), io->tel_prev)) {
+        memcpy(io->tel_prev_payload, p, n);
+        io->has_tel_prev = 1;
+        taken->flags[taken->n++] = &io->has_tel_prev;
+        return 0;
+    }
+    return -1;
+}
+
+static void untake(taken_t *taken)
+{
+    int j;
+    for (j = 0; j < taken->n; j++)
+        *taken->flags[j] = 0;
+    taken->n = 0;
+}
+
+/* `sil`: the core's output buffer, replies in order; 1 when they were the answer to k and its
+ * telemetry, else the whole buffer stays in io->reply for the Python path (-1). */
+static int exchange_core(const lane_t *L, lane_io_t *io, const uint8_t *sent, int64_t k,
+                         double *act)
+{
+    size_t out_len = 0, at = 0;
+    int answered = 0, rc;
+    taken_t taken = {{0, 0}, 0};
+    io->has_tel[k - io->k0] = 0;
+    rc = L->core_step(L->core, sent, (size_t)L->sensors.size, io->reply, (size_t)L->reply_cap,
+                      &out_len);
+    io->core_rc = rc;
+    io->reply_len = rc < 0 ? 0 : (int64_t)out_len;
+    if (rc < 0)
+        return -1;
+    while (at + 2 <= out_len) {
+        size_t n = (size_t)(io->reply[at] | io->reply[at + 1] << 8);
+        int r;
+        if (at + 2 + n > out_len)
+            break;
+        r = accept(L, io, io->reply + at + 2, n, k, act, &taken);
+        if (r < 0 || (r == 1 && answered))
+            break;
+        answered |= r == 1;
+        at += 2 + n;
+    }
+    if (answered && at == out_len)
+        return 1;
+    untake(&taken);
+    return -1;
+}
+
+static int put_reply(lane_io_t *io, const uint8_t *p, size_t n)
+{
+    if (io->reply_len + 2 + (int64_t)n > LANE_REPLY_CAP)
+        return 0;
+    io->reply[io->reply_len] = (uint8_t)n;
+    io->reply[io->reply_len + 1] = (uint8_t)(n >> 8);
+    memcpy(io->reply + io->reply_len + 2, p, n);
+    io->reply_len += 2 + (int64_t)n;
+    return 1;
+}
+
+/* The first whole, valid packet in carry: its payload (length; 0 none yet), or -1 for what the
+ * Python decoder must judge (an empty, oversized or damaged packet). */
+static int next_packet(const lane_t *L, lane_io_t *io, uint8_t *payload, size_t *used)
+{
+    uint8_t raw[BRP_MAX_ENCODED];
+    const uint8_t *z = memchr(io->carry, 0, (size_t)io->carry_len);
+    size_t len;
+    int m;
+    if (!z)
+        return io->carry_len > (int64_t)BRP_MAX_ENCODED ? -1 : 0;
+    len = (size_t)(z - io->carry);
+    if (len == 0 || len > BRP_MAX_ENCODED)
+        return -1;
+    m = brp_cobs_decode(io->carry, len, raw, sizeof raw);
+    if (m < (int)(BRP_FRAME_HEADER + BRP_CRC_SIZE) || m > (int)(BRP_MAX_PAYLOAD + BRP_CRC_SIZE) ||
+        brp_crc16(raw, (size_t)m) != 0 || raw[0] != (uint8_t)L->version)
+        return -1;
+    memcpy(payload, raw, (size_t)m - BRP_CRC_SIZE);
+    *used = len + 1;
+    return m - (int)BRP_CRC_SIZE;
+}
+
+static void drop_carry(lane_io_t *io, size_t n)
+{
+    memmove(io->carry, io->carry + n, (size_t)io->carry_len - n);
+    io->carry_len -= (int64_t)n;
+}
+
+/* `process`: the sensor payload as a packet on the pty, then packets until the answer to k.
+ * 1 on the answer (what followed it stays in carry); -1 hands the frame back: every payload of
+ * this frame in io->reply, the bytes after them in carry (the Python path's decoder takes them). */
+static int exchange_fd(const lane_t *L, lane_io_t *io, const uint8_t *sent, int64_t k,
+                       double *act)
+{
+    uint8_t packet[BRP_MAX_PACKET], payload[BRP_MAX_PAYLOAD + BRP_CRC_SIZE];
+    int len = brp_packet_encode(sent, (size_t)L->sensors.size, packet, sizeof packet), off = 0;
+    double deadline = now_s() + L->wait_ms * 1e-3;
+    taken_t taken = {{0, 0}, 0};
+    int64_t packets = 0;
+    io->has_tel[k - io->k0] = 0;
+    io->reply_len = 0;
+    io->core_rc = 0;
+    if (len < 0)
+        return -1;
+    while (off < len) {   /* a frame is far below the pty's buffer: one write, as a rule */
+        ssize_t w = write(L->fd, packet + off, (size_t)(len - off));
+        if (w > 0) {
+            off += (int)w;
+            continue;
+        }
+        if (w < 0 && errno != EAGAIN && errno != EINTR)
+            return -1;   /* not sent whole: the Python path's write says why */
+        {
+            struct pollfd pw = {L->fd, POLLOUT, 0};
+            poll(&pw, 1, 10);
+        }
+    }
+    io->bytes_out += len;
+    for (;;) {
+        size_t used = 0;
+        int n = next_packet(L, io, payload, &used), r;
+        if (n > 0) {
+            r = accept(L, io, payload, (size_t)n, k, act, &taken);
+            if (!put_reply(io, payload, (size_t)n))
+                r = -1;
+            else
+                drop_carry(io, used);
+            if (r < 0)
+                break;
+            packets++;
+            if (r == 1) {
+                io->packets_in += packets;
+                return 1;
+            }
+            continue;
+        }
+        if (n < 0)
+            break;
+        {
+            struct pollfd pr = {L->fd, POLLIN, 0};
+            double left = deadline - now_s();
+            ssize_t got;
+            if (left <= 0 || poll(&pr, 1, (int)(left * 1e3) + 1) <= 0)
+                break;   /* no answer yet: the Python path waits on, as patient as ever */
+            got = read(L->fd, io->carry + io->carry_len, (size_t)(LANE_CARRY_CAP - io->carry_len));
+            if (got <= 0)
+                break;   /* gone, or a hang-up: the Python path's read reports it */
+            io->carry_len += got;
+            io->bytes_in += got;
+        }
+    }
+    untake(&taken);
+    return -1;
+}
+
 size_t lane_sizeof(void) { return sizeof(lane_t); }
 size_t lane_io_sizeof(void) { return sizeof(lane_io_t); }
 
@@ -365,18 +576,16 @@ int lane_run(const lane_t *L, lane_io_t *io)
         double t = (double)k * L->frame_dt, u[LANE_MAX_INPUTS], *truth = io->truth + i * L->n_out;
         double *act = io->act + i * L->actuators.n_fields, t0, t1, t2;
         uint8_t *sent = io->sent + i * L->sensors.size;
-        uint8_t *out = io->reply;
-        size_t out_len = 0, at, n1, n2 = 0;
-        int32_t m, j, rc, nu = 0;
+        int32_t m, j, rc, got, nu = 0;
         bool event, terminate, early;
         double last;
         if (!read_outputs(L, truth))
             return LANE_PYTHON;   /* the Python path raises the plant's error */
         for (m = 0; m < L->n_models; m++) {
-            int got = model_inputs(&L->models[m], truth, t, u + nu);
-            if (got < 0)
+            int given = model_inputs(&L->models[m], truth, t, u + nu);
+            if (given < 0)
                 return LANE_PYTHON;
-            nu += got;
+            nu += given;
         }
         if (nu != L->n_u || !within_limit(L, u))
             return LANE_PYTHON;   /* before the noise: the general path draws its own way */
@@ -396,31 +605,11 @@ int lane_run(const lane_t *L, lane_io_t *io)
         io->noise_next++;
         /* -- from here the frame is the firmware's: it is finished here or handed back -- */
         t1 = now_s();
-        rc = L->core_step(L->core, sent, (size_t)L->sensors.size, out, (size_t)L->reply_cap,
-                         &out_len);
+        got = L->fd < 0 ? exchange_core(L, io, sent, k, act) : exchange_fd(L, io, sent, k, act);
         t2 = now_s();
-        io->core_rc = rc;
-        io->reply_len = rc < 0 ? 0 : (int64_t)out_len;
         io->k_done = k;
-        if (rc < 0 || out_len < 2)
+        if (got != 1)
             return LANE_REPLIED;
-        n1 = (size_t)(out[0] | out[1] << 8);
-        at = 2 + n1;
-        if (at > out_len || !decode(&L->actuators, out + 2, n1, (uint32_t)k, act))
-            return LANE_REPLIED;
-        io->has_tel[i] = 0;
-        if (at < out_len) {
-            if (at + 2 > out_len)
-                return LANE_REPLIED;
-            n2 = (size_t)(out[at] | out[at + 1] << 8);
-            if (at + 2 + n2 != out_len ||
-                !decode(&L->telemetry, out + at + 2, n2, (uint32_t)k,
-                        io->tel + i * L->telemetry.n_fields))
-                return LANE_REPLIED;
-            memcpy(io->tel_payload + i * L->telemetry.size, out + at + 2, n2);
-            io->has_tel[i] = 1;
-        }
-        memcpy(io->answer + i * L->actuators.size, out + 2, n1);
         io->latency[i] = t2 - t0;
         io->core_s[i] = t2 - t1;
         if (!write_inputs(L, act))
