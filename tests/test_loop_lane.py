@@ -24,14 +24,14 @@ class _Result:
         self.result = result
 
 
-def _both(tmp_path, scn, monkeypatch, **options):
+def _both(tmp_path, scn, monkeypatch, rung="sil", **options):
     """(verdict, result) with the lane, then with the Python path alone."""
     out = []
     for mode in ("lane", "python"):
         if mode == "python":
             monkeypatch.setenv("BENCH_LANE", "python")
         got = _Result()
-        v = run_scenario(scn, "sil", tmp_path / mode, listeners=[got], **options)
+        v = run_scenario(scn, rung, tmp_path / mode, listeners=[got], **options)
         out.append((v, got.result))
     monkeypatch.delenv("BENCH_LANE", raising=False)
     return out
@@ -169,6 +169,37 @@ def test_lane_leaves_abuse_to_the_conversation(tmp_path, monkeypatch, abuse):
     _same(lane, python)
     assert lane[0].run_failed and "a second answer to frame" in lane[0].reason
     assert lane[1].lane_frames > 100
+
+
+def test_lane_on_a_pty_records_what_the_python_path_records(tmp_path, monkeypatch):
+    """At `process` the lane writes and reads the serial packets itself: the same record as the
+    Python path's and as at sil (lockstep: every rung records alike)."""
+    scn = load_scenario("position-step-10")
+    lane, python = _both(tmp_path, scn, monkeypatch, rung="process")
+    _same(lane, python)
+    assert lane[1].lane_frames > 0.5 * lane[1].frames   # a loaded machine may hand a few back
+    sil = run_scenario(scn, "sil", tmp_path / "sil")
+    assert sil.extra["record_sha256"] == lane[0].extra["record_sha256"]
+
+
+@pytest.mark.parametrize("abuse", ["duplicate", "reset", "unsent_telemetry", "garbage"])
+def test_lane_on_a_pty_leaves_abuse_to_the_conversation(tmp_path, monkeypatch, abuse):
+    """A program that abuses the protocol (tests/hostile_firmware.py) fails the same way, named
+    the same way, with the lane reading its packets or without."""
+    import shlex
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.setenv("PYTHONPATH", str(root))
+    cmd = (f"exec:{shlex.quote(sys.executable)} -m tests.hostile_firmware --port {{port}} "
+           f"--abuse {abuse} {{set}}")
+    scn = load_scenario("position-step-10", ["scenario.duration=1.0"])
+    lane, python = _both(tmp_path, scn, monkeypatch, rung=cmd)
+    _same(lane, python)
+    if abuse == "garbage":   # a frame that does not decode is counted, never data
+        assert lane[0].answers["unexpected"] > 0
+    else:
+        assert lane[0].run_failed
 
 
 def test_lane_stops_at_a_stop_request(tmp_path):
