@@ -182,6 +182,14 @@ def test_lane_on_a_pty_records_what_the_python_path_records(tmp_path, monkeypatc
     assert sil.extra["record_sha256"] == lane[0].extra["record_sha256"]
 
 
+def test_lane_calling_back_over_zenoh_records_what_the_python_path_records(tmp_path, monkeypatch):
+    """At `zenoh` the lane calls back into Python for each frame's exchange: the same record."""
+    scn = load_scenario("position-step-10", ["scenario.duration=1.5"])
+    lane, python = _both(tmp_path, scn, monkeypatch, rung="zenoh")
+    _same(lane, python)
+    assert lane[1].lane_frames > 0.5 * lane[1].frames
+
+
 @pytest.mark.parametrize("abuse", ["duplicate", "reset", "unsent_telemetry", "garbage"])
 def test_lane_on_a_pty_leaves_abuse_to_the_conversation(tmp_path, monkeypatch, abuse):
     """A program that abuses the protocol (tests/hostile_firmware.py) fails the same way, named

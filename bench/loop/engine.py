@@ -333,18 +333,11 @@ class Loop:
                 except ConversationFailed as exc:
                     return k, str(exc), None
             p0 = perf_counter()
-            stop, done = lane.run(k, n, self.conv.has_telemetry(k - 1), self.link.take_carry())
+            stop, done = lane.run(k, n, self.conv.has_telemetry(k - 1))
             self.profile["lane"] += perf_counter() - p0
             if done > k:
                 self._hand_on_block(lane, k, done)
-                last = lane.last_telemetry(done - k - 1)
-                if last is not None:   # arrives in the next frame, as from the core
-                    self.link.put_back("telemetry", last)
-            partial = lane.partial(done - k) if stop == 3 else None
-            if partial is not None:   # the frame's replies, then what followed, to the link
-                self.link.take_replies(partial["rc"], partial["replies"])
-            self.link.give_carry(lane.carry(), *lane.counts(),
-                                 sent=done - k + (stop in (3, 4)))
+            partial = lane.settle(stop, k, done)   # what the link must hold for the Python path
             if partial is not None:   # replied: the rest of frame `done` is the Python path's
                 return done, None, partial
             if stop == 4:

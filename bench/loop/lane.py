@@ -22,6 +22,7 @@ import math
 import os
 import re
 import struct
+import time
 
 import numpy as np
 
@@ -81,6 +82,9 @@ class _Lane(ctypes.Structure):
 
 
 _P = ctypes.c_void_p
+# bra_fw_step_wire's signature: what the lane calls for a frame's exchange (the core, or _exchange)
+_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                         ctypes.c_void_p, ctypes.c_size_t, ctypes.POINTER(ctypes.c_size_t))
 
 
 class _Io(ctypes.Structure):
@@ -247,17 +251,25 @@ class Lane:
         self.c = c = _Lane()
         self._plant(side, c)
         c.version = codec.PROTOCOL_VERSION
-        fd = link.lane_fd()
-        if fd is None:
-            raise NotEligible(f"the {link.rung} link carries no frames the lane can")
+        mode = link.lane_mode()
+        if mode is None:
+            raise NotEligible(f"the {link.rung} link cannot tell a dead firmware from a slow one")
+        self.mode, fd = mode
         c.fd, c.wait_ms = fd, int(WAIT_S * 1e3)
-        if fd < 0:   # the in-process core
+        self._error: BaseException | None = None
+        self._got: list = []
+        if self.mode == "core":   # the in-process core: the lane calls it
             core = getattr(link, "core", None)
             step = getattr(getattr(core, "lib", None), "bra_fw_step_wire", None)
             if step is None or getattr(core, "_state_ptr", None) is None:
                 raise NotEligible("the link has no in-process core")
             from bench.firmware.core import _OUT_CAP
             c.core, c.core_step, c.reply_cap = core._state_ptr, _fn(step), min(_OUT_CAP, 1024)
+        elif self.mode == "call":   # any other link: the lane calls back for the exchange
+            self._callback = _STEP(self._exchange)
+            c.core, c.core_step, c.reply_cap = None, _fn(self._callback), 1024
+        elif self.mode != "fd":
+            raise NotEligible(f"the {link.rung} link carries no frames the lane can")
         self._sensors(side.suite, c)
         wire = _layout("sensors", c.sensors)
         if list(wire) != list(codec.signals("sensors")) or any(c.sensors.scaled[:len(wire)]):
@@ -354,11 +366,12 @@ class Lane:
         self._io_ptr = ctypes.addressof(io)
 
     # -- a block -------------------------------------------------------------------------------
-    def run(self, k0: int, k_end: int, telemetry_seen: bool, carry: bytes = b"") -> tuple[int, int]:
+    def run(self, k0: int, k_end: int, telemetry_seen: bool) -> tuple[int, int]:
         """Frames k0 .. up to k_end (at most one block); (stop code, frames done: k0 .. k_done-1).
-        telemetry_seen: the telemetry of k0 - 1 was handed on already; carry: bytes a pty's
-        decoder held. The noise block is refilled and the plant's time kept here."""
+        telemetry_seen: the telemetry of k0 - 1 was handed on already. The noise block is
+        refilled and the plant's time kept here; a pty's decoder's held bytes read on from."""
         io, noise, plant = self.io, self._noise, self.side.plant
+        carry = self.link.take_carry() if self.mode == "fd" else b""
         io.k0 = io.k_from = k0
         io.k_end = min(k_end, k0 + self.block)
         io.plant_time = plant.time
@@ -422,14 +435,59 @@ class Lane:
         raise plant._backend.fail(FMICallException("fmi3DoStep", self.io.status),
                                   f"step from t = {plant.time:.9g} s by {h:.9g} s") from None
 
-    def carry(self) -> bytes:
-        """What the pty gave and the lane did not take (for the Python path's decoder)."""
-        return bytes(self.io.carry[:self.io.carry_len])
+    def settle(self, stop: int, k0: int, done: int) -> dict | None:
+        """After run(): the link gets what the Python path must find there, in arrival order —
+        the last frame's telemetry (due in the next frame), a handed-back frame's replies, a
+        pty's unread bytes — and the error of a failed call back. The handed-back frame (stop 3)
+        as partial(), else None."""
+        link = self.link
+        if done > k0 and (last := self.last_telemetry(done - k0 - 1)) is not None:
+            link.put_back("telemetry", last)
+        partial = self.partial(done - k0) if stop == 3 else None
+        if self.mode == "call":
+            got, self._got = self._got, []
+            if self._error is not None:
+                err, self._error = self._error, None
+                raise err
+            if partial is not None:
+                link.hold(got)
+        elif partial is not None:
+            link.take_replies(partial["rc"], partial["replies"])
+        if self.mode == "fd":
+            io = self.io
+            link.give_carry(bytes(io.carry[:io.carry_len]), io.bytes_out, io.bytes_in,
+                            io.packets_in, sent=done - k0 + (stop in (3, 4)))
+        return partial
 
-    def counts(self) -> tuple[int, int, int]:
-        """(bytes written, bytes read, packets taken) by the last run, for the transport's stats."""
-        io = self.io
-        return io.bytes_out, io.bytes_in, io.packets_in
+    def _exchange(self, _state, payload, n, out, cap, out_len) -> int:
+        """The frame's exchange over the link, called back from C as the core would be: send
+        the sensor payload, then receive until an answer (or WAIT_S), the replies into `out` as
+        the core writes them; the link's frames kept for a hand-back."""
+        try:
+            link = self.link
+            link.send_payload("sensors", ctypes.string_at(payload, n))
+            got = self._got = []
+            deadline = time.monotonic() + WAIT_S
+            used, room = 0, True
+            while True:
+                f = link.recv(max(0.0, deadline - time.monotonic()))
+                if f is None:
+                    break
+                got.append(f)
+                p = getattr(f, "payload", None) or frames.pack(f.msgs)
+                if room and used + 2 + len(p) <= cap:
+                    ctypes.memmove(out + used, bytes([len(p) & 0xFF, len(p) >> 8]) + p, 2 + len(p))
+                    used += 2 + len(p)
+                else:
+                    room = False   # more than the lane takes: it hands the frame back whole
+                if f.kind == "actuators":
+                    break
+            out_len[0] = used if room else 0
+            return 0
+        except BaseException as exc:  # noqa: BLE001 - raised again by settle(), not in C
+            self._error = exc
+            out_len[0] = 0
+            return -1
 
     def partial(self, i: int) -> dict:
         """Frame i of the buffers, half done (LANE_REPLIED): what the loop needs to finish it."""
@@ -444,7 +502,7 @@ def open_lane(side, link, cfg, no_faults: bool, enabled: bool | None = None):
     """The loop's lane, or None (the Python path: not asked for, or not exact here)."""
     if enabled is False or (enabled is None and os.environ.get(ENV, "") == "python"):
         return None
-    if cfg.realtime or not no_faults or not hasattr(link, "lane_fd"):
+    if cfg.realtime or not no_faults or not hasattr(link, "lane_mode"):
         return None
     try:
         return Lane(side, link, cfg)

@@ -85,53 +85,72 @@ class TransportLink(FirmwareLink):
         self.owns_process = self.knows_liveness = process is not None
         self.stderr_path = stderr_path
         self._frozen = False
+        self._held: deque = deque()   # frames the native lane read and handed back
 
     def send_payload(self, kind, payload):
         self.transport.send_payload(kind, payload)
 
+    # -- the native lane's hand-overs (bench/loop/lane.py) ----------------------------------------
     def recv(self, timeout):
+        if self._held:   # frames the lane read and handed back come first
+            return self._held.popleft()
         return self.transport.recv(timeout)
 
-    # -- the native lane's hand-overs (bench/loop/lane.py): a serial packet link on a pty -------
-    def lane_fd(self):
-        """The descriptor the lane may read and write frames on itself: a serial transport on a
-        program the bench owns, without byte faults; None otherwise."""
+    def lane_mode(self):
+        """("fd", descriptor) where the lane may write and read the serial packets itself (a
+        transport on a pty to a program the bench owns, no byte faults); ("call", -1) where it
+        calls back for each frame's exchange (another transport to a program the bench owns);
+        None where the bench cannot tell a dead firmware from a slow one."""
+        if not self.knows_liveness:
+            return None
         t = self.transport
         fd = getattr(t, "_fd", None)
-        if (not self.knows_liveness or type(t).__name__ != "SerialTransport" or fd is None
-                or t.tx_filter is not None or t.rx_filter is not None):
-            return None
-        return fd
+        if (type(t).__name__ == "SerialTransport" and fd is not None and t.tx_filter is None
+                and t.rx_filter is None):
+            return "fd", fd
+        return "call", -1
+
+    def _waiting(self) -> list:
+        """The frames received and not yet handed on that this side can see."""
+        pend = getattr(self.transport, "_pending", None)
+        return [*self._held, *(pend if pend is not None else ())]
 
     def holds_only_telemetry(self, seq: int) -> bool:
-        t = self.transport
-        if t._decoder._discarding:
+        dec = getattr(self.transport, "_decoder", None)
+        if dec is not None and dec._discarding:
             return False
-        pend = t._pending
-        if not pend:
+        waiting = self._waiting()
+        if not waiting:
             return True
-        if len(pend) > 1 or pend[0].kind != "telemetry":
+        if len(waiting) > 1 or waiting[0].kind != "telemetry":
             return False
         try:
-            return codec.decode(pend[0].msgs)[1].get("seq") == seq
+            return codec.decode(waiting[0].msgs)[1].get("seq") == seq
         except ProtocolError:
             return False
 
     def pending(self) -> bool:
-        return bool(self.transport._pending)
+        return bool(self._waiting())
+
+    def hold(self, frames_: list) -> None:
+        self._held.extend(frames_)
 
     def put_back(self, kind: str, payload: bytes) -> None:
-        frame = self.transport._unpack(payload, time.monotonic())
+        frame = self._frame_of(payload)
         if frame is not None:
-            self.transport._pending.append(frame)
+            self._held.append(frame)
 
     def take_replies(self, rc: int, raw: bytes) -> None:
-        """The payloads the lane read in a frame it handed back, in their order."""
-        t = time.monotonic()
+        """The payloads the lane read on a pty in a frame it handed back, in their order."""
         for _kind, payload in split_replies(raw):
-            frame = self.transport._unpack(payload, t)
+            frame = self._frame_of(payload)
             if frame is not None:
-                self.transport._pending.append(frame)
+                self._held.append(frame)
+                self.transport._count("frames_received")
+
+    def _frame_of(self, payload: bytes):
+        unpack = getattr(self.transport, "_unpack", None)
+        return unpack(payload, time.monotonic()) if unpack else None
 
     def take_carry(self) -> bytes:
         """The part of a packet the transport's decoder holds (the lane reads on from it)."""
@@ -142,8 +161,8 @@ class TransportLink(FirmwareLink):
 
     def give_carry(self, carry: bytes, bytes_out: int, bytes_in: int, packets: int,
                    sent: int) -> None:
-        """After the lane: the bytes it read and did not take go through the decoder as if
-        just read; the transport's counts get what the lane wrote and read."""
+        """After the lane on a pty: the bytes it read and did not take go through the decoder as
+        if just read; the transport's counts get what the lane wrote and read."""
         t = self.transport
         t._count("bytes_sent", bytes_out)
         t._count("bytes_received", bytes_in)
@@ -285,8 +304,8 @@ class CoreLink(FirmwareLink):
     def pending(self) -> bool:
         return bool(self._inbox)
 
-    def lane_fd(self) -> int:
-        return -1   # the lane calls the core itself
+    def lane_mode(self):
+        return "core", -1   # the lane calls the core itself
 
     def take_carry(self) -> bytes:
         return b""
