@@ -39,6 +39,7 @@ SCENE_UPDATE, LOG = "foxglove.SceneUpdate", "foxglove.Log"
 SCENE_MAX_HZ = 50.0      # the robot drawn at most 50 times a second of bench time (a view needs no more)
 PLANT_COLUMNS = ("gripperA_x", "gripperA_y", "elbow_x", "elbow_y", "ee_x", "ee_y")
 STATE_COLUMNS = ("gripperA_pos", "holding_a", "gripper_pos", "holding_b")    # the fingers' gap, colour
+SCENE_COLUMNS = PLANT_COLUMNS + STATE_COLUMNS
 LINK_WIDTH, JOINT_SIZE, FINGER_WIDTH, LINE_WIDTH = 0.036, 0.06, 0.016, 0.012
 INFO, WARNING, ERROR = 2, 3, 4          # foxglove.Log.Level
 LEVELS = {"run_failed": ERROR, "fault_start": WARNING, "fault_end": WARNING}
@@ -202,7 +203,8 @@ class Scene:
 
     def __init__(self, parameters: Mapping[str, float]):
         from dashboards import geometry as G
-        self.p = G.plant_parameters(parameters)
+        from dashboards import layout as L
+        self.p = p = G.plant_parameters(parameters)
         self._static = _field(_ENTITIES, static_entity(self.p))
         data, slots = robot_template()
         self._template = np.frombuffer(data, dtype=np.uint8)
@@ -210,6 +212,13 @@ class Scene:
         assert len(at) == N_VALUES
         self._bytes_at = (at[:, None] + np.arange(8)).ravel()    # each value's 8 bytes, in order
         self._next_t = -np.inf
+        # dashboards.geometry's constants, each computed as it computes them (the same bits)
+        _, t, n = G.line_axes(p)
+        self._t, self._jaw_a = t, p["line_y"] * n        # along the line; A's jaw from its joint
+        self._hn = 0.5 * p["jaw_opening"] * n            # half a finger, across the line
+        self._closed_at = 1.0 - p["d_line"] / p["jaw_opening"] - 1e-9
+        self._colours = [np.array(c, dtype=np.uint8) / 255.0
+                         for c in (L.OPEN_COLOUR, L.CLOSED_COLOUR, L.HOLDING_COLOUR)]
 
     def pick(self, t: np.ndarray) -> np.ndarray:
         """Indexes of the rows drawn: every frame, at most SCENE_MAX_HZ of bench time."""
@@ -221,37 +230,76 @@ class Scene:
         self._next_t = nxt
         return np.array(keep, dtype=np.intp)
 
+    def columns(self, names) -> tuple | None:
+        """The plan to read SCENE_COLUMNS from a (rows, names) matrix: (where each is in it,
+        which are there), or None when the robot's positions are not all there."""
+        if not all(k in names for k in PLANT_COLUMNS):
+            return None
+        there = [k in names for k in SCENE_COLUMNS]
+        return (np.array([names.index(k) for k in SCENE_COLUMNS if k in names], dtype=np.intp),
+                None if all(there) else np.flatnonzero(there))
+
     def values(self, cols: Mapping[str, np.ndarray]) -> np.ndarray:
-        """(n, N_VALUES) in slot order, from plant columns (dashboards.geometry; both grippers
-        in one call: its arithmetic is row by row)."""
-        from dashboards import geometry as G
-        p, n = self.p, len(cols["ee_x"])
-        zeros = np.zeros(n)
-        pts = G.links(cols, screen=False)                               # (n, 3, 2)
-        ca, cb = G.jaw_centres(cols, p)
-        f, col = G.gripper(np.concatenate([ca, cb]),
-                           np.concatenate([cols.get("gripperA_pos", zeros), cols.get("gripper_pos", zeros)]),
-                           np.concatenate([cols.get("holding_a", zeros), cols.get("holding_b", zeros)]),
-                           p, screen=False)
-        f = f.reshape(2, n, 8)
-        xy = np.concatenate([pts.reshape(n, 6), pts.reshape(n, 6), f[0], f[1]], axis=1)
-        return np.column_stack([xy, col[0:2 * n:2] / 255.0, col[2 * n::2] / 255.0])
+        """(n, N_VALUES) in slot order, from plant columns (a missing state column reads 0)."""
+        zeros = np.zeros(len(cols["ee_x"]))
+        return self._values(np.column_stack([cols.get(k, zeros) for k in SCENE_COLUMNS]))
+
+    def _values(self, c: np.ndarray) -> np.ndarray:
+        """values() of the (n, SCENE_COLUMNS) matrix c: dashboards.geometry's links, jaw_centres
+        and gripper, bit for bit (tests/test_record_foxglove.py), both grippers and both
+        fingers at once by broadcasting (a chunk's scene in a dozen numpy calls)."""
+        n = len(c)
+        out = np.empty((n, N_VALUES))
+        out[:, 0:6] = c[:, 0:6]                                         # links
+        out[:, 6:12] = c[:, 0:6]                                        # joints
+        centre = np.empty((n, 2, 1, 2))                                 # (frame, gripper, 1, xy)
+        np.add(c[:, 0:2], self._jaw_a, out=centre[:, 0, 0])
+        centre[:, 1, 0] = c[:, 4:6]
+        pos, holding = c[:, 6::2], c[:, 7::2]                           # (n, gripper)
+        half_gap = self.p["jaw_opening"] * (1.0 - np.clip(pos, 0.0, 1.0)) / 2
+        along = np.multiply.outer(half_gap, self._t)[:, :, None]        # (n, 2, 1, xy)
+        base = np.empty((n, 2, 2, 1, 2))                                # (frame, gripper, side, 1, xy)
+        np.subtract(centre, along, out=base[:, :, 0])
+        np.add(centre, along, out=base[:, :, 1])
+        ends = np.empty((n, 2, 2, 2, 2))                                # (..., side, end, xy)
+        np.subtract(base, self._hn, out=ends[:, :, :, 0:1])
+        np.add(base, self._hn, out=ends[:, :, :, 1:2])
+        out[:, 12:28] = ends.reshape(n, 16)
+        op, closed, holds = self._colours
+        col = np.where((pos >= self._closed_at)[..., None], closed, op)
+        out[:, 28:34] = np.where((holding > 0.5)[..., None], holds, col).reshape(n, 6)
+        return out
 
     def messages(self, t: np.ndarray, cols: Mapping[str, np.ndarray]) -> list[tuple[float, bytes]]:
         """[(t_bench, SceneUpdate bytes)] of the rows drawn in this block."""
-        idx = self.pick(t)
-        if not len(idx) or not all(k in cols for k in PLANT_COLUMNS):
+        if not all(k in cols for k in PLANT_COLUMNS):
             return []
-        v = self.values({k: cols[k][idx] for k in (*PLANT_COLUMNS, *STATE_COLUMNS) if k in cols})
+        names = [k for k in SCENE_COLUMNS if k in cols]
+        return self.draw(t, np.column_stack([cols[k] for k in names]), self.columns(names))
+
+    def draw(self, t: np.ndarray, m: np.ndarray, plan) -> list[tuple[float, bytes]]:
+        """messages() of a block's rows m (n, signals), read by plan (columns())."""
+        idx = self.pick(t)
+        if not len(idx) or plan is None:
+            return []
+        at, there = plan
+        c = m[idx[:, None], at]
+        if there is not None:                      # a state column missing: it reads 0
+            full = np.zeros((len(idx), len(SCENE_COLUMNS)))
+            full[:, there] = c
+            c = full
+        v = self._values(c)
         n, size = len(idx), len(self._template)
         buf = np.tile(self._template, (n, 1))
-        buf[:, self._bytes_at] = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).reshape(n, -1)
-        blob, static, out, at = buf.tobytes(), self._static, [], 0
+        buf[:, self._bytes_at] = v.view(np.uint8).reshape(n, -1)
+        rows = buf.tobytes()
+        head = self._static + _ENTITIES
+        out, at, join, stamp = [], 0, b"".join, _TIMESTAMP
         for ti in t[idx].tolist():
             ts = _timestamp(bench_ns(ti))
-            tail = _TIMESTAMP + _BYTE[len(ts)] + ts             # (a Timestamp is < 128 bytes)
-            out.append((ti, b"".join((static, _ENTITIES, _varint(size + len(tail)),
-                                      blob[at:at + size], tail))))
+            tail = _BYTE[len(ts)] + ts              # (a Timestamp is < 128 bytes)
+            out.append((ti, join((head, _varint(size + 1 + len(tail)), rows[at:at + size],
+                                  stamp, tail))))
             at += size
         return out
 

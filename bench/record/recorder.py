@@ -83,6 +83,9 @@ def _matrix(rows: list, width: int) -> np.ndarray:
     return m.astype(np.float64, copy=False).reshape(n, width)
 
 
+_DIRECTION = {name: code for code, name in enumerate(S.DIRECTION_NAMES)}
+
+
 def default_scales():
     from bench.sensors import SensorSuite
     return SensorSuite().scales
@@ -116,8 +119,14 @@ class McapRecorder:
         self._names: dict[str, tuple[str, ...]] = {}
         self._seq: dict[int, int] = {}
         self._si = None
-        self._rows: dict[str, tuple[list, list]] = {}    # group -> (t, rows) since the last chunk
+        # held since the last chunk: per group, rows as they came (row()) and (t, matrix)
+        # pieces (blocks, and rows settled before a block), in order; the wire's frames
+        self._rows: dict[str, tuple[list, list]] = {}    # group -> (t, rows)
+        self._pieces: dict[str, list] = {}               # group -> [(t (n,), m (n, signals))]
+        self._held_pieces = 0                            # the pacing group's rows in pieces
         self._wire_buf: list[tuple] = []     # (t_bench, direction, kind, payload)
+        self._scene_plan = None              # where the scene's columns are in the plant rows
+        self._groups: tuple[str, ...] = ()   # the loop's groups (start), in order
         self._last_flush_t = -math.inf
         self._last_flush_wall = time.monotonic()
         self._fsm_index = None
@@ -192,40 +201,68 @@ class McapRecorder:
                 or time.monotonic() - self._last_flush_wall >= self.flush_wall_s
                 or held >= CHUNK_ROWS)
 
+    def _new_chunk(self, t_bench: float) -> None:
+        """Close the chunk before a pacing row at t_bench (a chunk starts with its first frame)."""
+        self.flush()
+        self._last_flush_t, self._last_flush_wall = t_bench, time.monotonic()
+
     def flush(self) -> None:
         """Write the rows and frames held as batches, close the chunk and write it (it survives
         a SIGKILL from then on)."""
         self._write_batches()
         self._guard(self.writer.flush)
 
-    def _write_batches(self) -> None:
+    def _settle(self) -> None:
+        """Rows held as they came become pieces (before a block's, to keep their order)."""
         for group, (ts, rows) in self._rows.items():
-            if not ts:
-                continue
-            t = np.array(ts, dtype=np.float64)
-            m = _matrix(rows, len(self._names[group]))
-            self.t_last = max(self.t_last, max(ts))
+            if ts:
+                m = _matrix(rows, len(self._names[group]))
+                self._pieces[group].append((np.array(ts, dtype=np.float64), m))
+                if group == self._clock_group:
+                    self._held_pieces += len(ts)
+                ts.clear()
+                rows.clear()
+
+    def _held(self, group: str):
+        """(t, m) of the group's rows held, in order, and none held after; None if none."""
+        ts, rows = self._rows[group]
+        pieces = self._pieces[group]
+        if ts:
+            pieces.append((np.array(ts, dtype=np.float64), _matrix(rows, len(self._names[group]))))
             ts.clear()
             rows.clear()
+        if not pieces:
+            return None
+        t, m = pieces[0] if len(pieces) == 1 else \
+            (np.concatenate([p[0] for p in pieces]), np.concatenate([p[1] for p in pieces]))
+        pieces.clear()
+        return t, m
+
+    def _write_batches(self) -> None:
+        self._held_pieces = 0
+        for group in self._groups:
+            held = self._held(group)
+            if held is None:
+                continue
+            t, m = held
+            self.t_last = max(self.t_last, float(t.max()))
             wall = time.time_ns()
-            self._put(self._channels[group], float(t[0]),
-                      S.encode_rows(self._names[group], t, m, wall))
+            t0 = float(t[0])
+            self._put(self._channels[group], t0, S.encode_rows(self._names[group], t, m, wall))
             if group == "sensors" and self._si is not None:
                 idx, lsb, zero, si_zero = self._si
                 g = "sensors" + S.SI_SUFFIX
-                self._put(self._channels[g], float(t[0]),
+                self._put(self._channels[g], t0,
                           S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero, wall))
             elif group == "plant":
-                cols = {n: m[:, i] for i, n in enumerate(self._names[group])}
-                self._put_all(self._robot, self._scene.messages(t, cols))
+                self._put_all(self._robot, self._scene.draw(t, m, self._scene_plan))
             elif group == "telemetry" and self._fsm_index is not None:
                 self._state_events(t, m[:, self._fsm_index])
         if self._wire_buf:
             wt, wd, wk, wp = zip(*self._wire_buf)
             self._wire_buf = []
-            codes = [1 if d == "from_firmware" else 0 for d in wd]
-            self._put(self._wire, wt[0], S.encode_wire(list(wt), codes, list(wk), list(wp),
-                                                       time.time_ns()))
+            self._put(self._wire, wt[0], S.encode_wire(wt, list(map(_DIRECTION.__getitem__, wd)),
+                                                       wk, wp, time.time_ns()))
 
     def _state_events(self, t: np.ndarray, codes: np.ndarray) -> None:
         """Live state changes, in arrival order (for viewers; the loop's record derives its own)."""
@@ -246,6 +283,7 @@ class McapRecorder:
             meta={"units": _json(unit_map)})
         self._names[group] = tuple(names)
         self._rows[group] = ([], [])
+        self._pieces[group] = []
 
     # -- listener interface -----------------------------------------------------------------------
     def start(self, groups: dict, units: dict, choices: dict) -> None:
@@ -267,6 +305,8 @@ class McapRecorder:
             zero = np.array([scales[n].zero for n in si_names], dtype=float)
             si_zero = np.array([scales[n].si_zero for n in si_names])
             self._si = (idx, lsb, zero, si_zero)   # si = (counts - zero) * lsb + si_zero (Scale.to_si)
+        self._groups = tuple(groups)
+        self._scene_plan = self._scene.columns(list(groups.get("plant", ())))
         tel = groups.get("telemetry", ())
         self._fsm_index = tel.index("fsm_state") if "fsm_state" in tel else None
         self._choices = {k: {int(c): n for c, n in v.items()} for k, v in choices.items()}
@@ -285,11 +325,63 @@ class McapRecorder:
 
     def row(self, group: str, t_bench: float, row) -> None:
         ts, rows = self._rows[group]
-        if group == self._clock_group and self._due(t_bench, len(ts)):
-            self.flush()   # (before this row: a chunk starts with its first frame)
-            self._last_flush_t, self._last_flush_wall = t_bench, time.monotonic()
+        if group == self._clock_group and self._due(t_bench, len(ts) + self._held_pieces):
+            self._new_chunk(t_bench)
         ts.append(t_bench)
         rows.append(row)
+
+    def block(self, b) -> None:
+        """A block of lockstep frames (bench.loop.block.FrameBlock), held as the per-item calls
+        of expand(b) would hold them: the same rows, frames and events, and a chunk closed
+        before each frame where the flush policy says so (a block split there). The wall-time
+        rule is checked at the block's start (its frames arrive at once)."""
+        if b.n == 0:
+            return
+        self._settle()
+        t = np.asarray(b.t, dtype=np.float64)
+        # the telemetry rows of frames [0, i): tel_upto[i]; their bench time (the frame before's)
+        tel_upto = np.zeros(b.n + 1, dtype=np.intp)
+        np.cumsum([p is not None for p in b.telemetry_in], out=tel_upto[1:])
+        tel_t = b.telemetry_times()
+        events = iter(b.events)
+        ev = next(events, None)
+        a = 0
+        if self._due(float(t[0]), self._held_pieces):
+            self._new_chunk(float(t[0]))
+        while a < b.n:
+            # the next frame that closes the chunk: bench time, or the pacing rows held
+            later = np.flatnonzero(t[a + 1:] - self._last_flush_t >= self.flush_bench_s)
+            c = min(a + 1 + int(later[0]) if len(later) else b.n, a + CHUNK_ROWS - self._held_pieces)
+            ev = self._hold(b, t, a, c, tel_upto, tel_t, ev, events)
+            a = c
+            if a < b.n:
+                self._new_chunk(float(t[a]))
+
+    def _hold(self, b, t, a: int, c: int, tel_upto, tel_t, ev, events):
+        """Hold frames a .. c - 1 of block b (one chunk's); write their events. Returns the
+        block's next event not written."""
+        while ev is not None and ev[0] < c:
+            self._write_event(ev[1], ev[2], "loop", ev[3])
+            ev = next(events, None)
+        put = self._pieces
+        put["plant"].append((t[a:c], b.plant[a:c]))
+        put["sensors"].append((t[a:c], b.sensors[a:c].astype(np.float64)))
+        j, k = int(tel_upto[a]), int(tel_upto[c])
+        if k > j:
+            put["telemetry"].append((tel_t[j:k], b.telemetry[j:k]))
+        put["actuators"].append((t[a:c], b.actuators[a:c]))
+        if self._clock_group == "plant":
+            self._held_pieces += c - a
+        ts = t[a:c].tolist()
+        before = [b.t_before if a == 0 else float(t[a - 1]), *ts[:-1]]
+        buf = self._wire_buf
+        for ti, tb, sent, tel, ans in zip(ts, before, b.sent[a:c], b.telemetry_in[a:c],
+                                          b.answers[a:c]):
+            buf.append((ti, "to_firmware", "sensors", sent))
+            if tel is not None:
+                buf.append((tb, "from_firmware", "telemetry", tel))
+            buf.append((ti, "from_firmware", "actuators", ans))
+        return ev
 
     def event(self, t_bench: float, kind: str, info: dict) -> None:
         self._write_event(t_bench, kind, "loop", info)
@@ -323,6 +415,7 @@ class McapRecorder:
         """Keep the verdict (call before close(); give the recorder close_on_end=False). It is
         the run's last event: at run_end's bench time (after the last row's)."""
         held = [max(ts) for ts, _ in self._rows.values() if ts]    # rows not written yet
+        held += [float(t.max()) for pieces in self._pieces.values() for t, _ in pieces]
         self._write_event(max(self.t_last, self._t_end, *held), "verdict", "recorder", verdict)
         self._guard(self.writer.add_metadata, VERDICT, {k: _text(v) for k, v in verdict.items()})
 
