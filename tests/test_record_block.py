@@ -1,0 +1,86 @@
+"""McapRecorder.block (docs/recording.md): a run's frames handed as bench.loop.block.FrameBlocks
+give the archive the per-item calls give — the same record (digest), the same messages on every
+topic, chunks closed before the same frames (a block split where the flush policy closes one)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+import bench.record.recorder as R
+from bench.record import McapRecorder, open_archive
+from tests.frame_blocks import Capture, blocks_of, feed
+
+
+@pytest.fixture(scope="module")
+def damper(tmp_path_factory):
+    """The damper scenario's listener calls at sil, lockstep (400 frames, events mid-run)."""
+    from bench.loop.runner import run_scenario
+    from bench.scenario.builtin import load_scenario
+    cap = Capture()
+    run_scenario(load_scenario("damper"), "sil", tmp_path_factory.mktemp("cap") / "run",
+                 record=False, listeners=[cap])
+    return cap
+
+
+def _record(cap, items, path, **kw):
+    rec = McapRecorder(path, {"scenario": "damper"}, close_on_end=False, flush_wall_s=1e9, **kw)
+    whole = feed(items, rec)
+    assert whole == sum(what == "block" for what, _ in items)    # each block went whole
+    rec.end(cap.result)
+    rec.close()
+    return path
+
+
+def _topics(path) -> dict[str, list]:
+    """topic -> [(log_time, content)]: JSON messages decoded, their wall clock left out."""
+    out: dict[str, list] = {}
+    with open(path, "rb") as fh:
+        for _, channel, m in make_reader(fh).iter_messages(log_time_order=False):
+            data = m.data
+            if channel.message_encoding == "json":
+                data = json.loads(data)
+                data.pop("wall_ns", None)
+                if channel.topic == "/events":
+                    data["info"].pop("wall_s", None)
+            out.setdefault(channel.topic, []).append((m.log_time, m.publish_time, m.sequence, data))
+    return out
+
+
+@pytest.mark.parametrize("size", [1, 37, 64, 400])
+def test_blocks_give_the_per_item_archive(damper, tmp_path, size):
+    items = blocks_of(damper.calls, size)
+    assert max(a.n for what, a in items if what == "block") == min(size, 400)
+    one = _record(damper, damper.calls, tmp_path / "items.mcap")
+    blk = _record(damper, items, tmp_path / "blocks.mcap")
+    a, b = open_archive(one), open_archive(blk)
+    assert a.to_run_record().digest() == b.to_run_record().digest() == damper.result.record.digest()
+    mine, theirs = _topics(one), _topics(blk)
+    assert sorted(mine) == sorted(theirs)
+    for topic in mine:
+        assert mine[topic] == theirs[topic], topic
+    assert a.chunks == b.chunks
+    # a chunk never holds more than flush_bench_s of frames (a 4 s block was split)
+    t_plant = [(min(d["t_bench"]), max(d["t_bench"])) for d in
+               (_batch_times(x[3]) for x in theirs["/plant"])]
+    assert len(t_plant) >= 8 and all(t1 - t0 < R.FLUSH_BENCH_S for t0, t1 in t_plant)
+
+
+def _batch_times(d: dict) -> dict:
+    import base64
+    return {"t_bench": np.frombuffer(base64.b64decode(d["t_bench"]), "<f8").tolist()}
+
+
+def test_blocks_split_at_the_row_bound(damper, tmp_path, monkeypatch):
+    """Chunks closed by the rows held (CHUNK_ROWS), not bench time: the same in both."""
+    monkeypatch.setattr(R, "CHUNK_ROWS", 30)
+    items = blocks_of(damper.calls, 100)
+    one = _record(damper, damper.calls, tmp_path / "items.mcap", flush_bench_s=1e9)
+    blk = _record(damper, items, tmp_path / "blocks.mcap", flush_bench_s=1e9)
+    mine, theirs = _topics(one), _topics(blk)
+    assert mine == theirs
+    rows = [d["rows"] for _, _, _, d in theirs["/plant"]]
+    assert rows == [30] * (400 // 30) + [400 % 30]
