@@ -4,6 +4,8 @@
 
 A real run's listener calls (the damper at sil, lockstep: every start / row / frame / event the
 loop hands its listeners) are captured once, then replayed `--repeat` times into an McapRecorder
+— call by call, and as the native lane hands them (its frames grouped into FrameBlocks of
+BLOCK_S of bench time, tests/frame_blocks.py, given to McapRecorder.block) —
 (batching by column, SI channels, the Foxglove /robot and /log channels, flush policy, the
 full-disk-safe sink, its own MCAP writer, close with summary and fsync) and, as the baseline, the
 same messages — the recorder's own bytes, read back from its archive, chunked where it chunked —
@@ -35,28 +37,9 @@ from mcap.writer import CompressionType, Writer  # noqa: E402
 
 from bench.record import McapRecorder  # noqa: E402
 from bench.record.recorder import CHUNK_BYTES  # noqa: E402
+from tests.frame_blocks import Capture, blocks_of, feed  # noqa: E402
 
-
-class Capture:
-    """A loop listener keeping every call, to replay it."""
-
-    def __init__(self):
-        self.calls = []
-
-    def start(self, *a):
-        self.calls.append(("start", a))
-
-    def row(self, *a):
-        self.calls.append(("row", a))
-
-    def frame(self, *a):
-        self.calls.append(("frame", a))
-
-    def event(self, *a):
-        self.calls.append(("event", a))
-
-    def end(self, result):
-        self.result = result
+BLOCK_S = 0.25    # bench s a block (bench.loop.lane's blocks: 25 frames at 100 Hz)
 
 
 def capture(tmp: Path):
@@ -72,24 +55,26 @@ class Nothing:
     def row(self, *a): pass
     def frame(self, *a): pass
     def event(self, *a): pass
+    def block(self, b): pass
 
 
-def replay(cap, lst) -> None:
-    for what, a in cap.calls:
-        getattr(lst, what)(*a)
+def replay(items, lst) -> None:
+    """The calls (or blocks: tests.frame_blocks.feed) into a listener."""
+    feed(items, lst)
 
 
-def harness_run(cap) -> float:
+def harness_run(items) -> float:
     """The replay loop alone (into a listener that does nothing): subtracted from the recorder's."""
     t0 = time.process_time()
-    replay(cap, Nothing())
+    replay(items, Nothing())
     return time.process_time() - t0
 
 
-def recorder_run(cap, path: Path, scales=None) -> float:
+def recorder_run(cap, path: Path, scales=None, items=None) -> float:
+    """One archive of the run: its calls one by one, or `items` (calls and FrameBlocks)."""
     t0 = time.process_time()
     rec = McapRecorder(path, {"scenario": "damper"}, scales=scales, close_on_end=False)
-    replay(cap, rec)
+    replay(cap.calls if items is None else items, rec)
     rec.end(cap.result)
     rec.close()
     return time.process_time() - t0
@@ -158,12 +143,16 @@ def main(argv=None) -> int:
         frames = cap.result.frames
         from bench.sensors import SensorSuite
         scales = SensorSuite().scales      # the run's suite's, as the runner passes them
+        blocks = blocks_of(cap.calls, max(1, round(BLOCK_S * frames / cap.result.bench_s)))
         recorder_run(cap, tmp / "probe.mcap", scales)
         msgs, meta = messages_of(tmp / "probe.mcap")
-        rec_t, bare_t = [], []
+        rec_t, blk_t, bare_t = [], [], []
         for _ in range(args.rounds):
-            harness = statistics.median(harness_run(cap) for _ in range(args.repeat))
+            harness = statistics.median(harness_run(cap.calls) for _ in range(args.repeat))
             rec_t.append(statistics.median(recorder_run(cap, tmp / f"r{i}.mcap", scales)
+                                           for i in range(args.repeat)) - harness)
+            harness = statistics.median(harness_run(blocks) for _ in range(args.repeat))
+            blk_t.append(statistics.median(recorder_run(cap, tmp / f"k{i}.mcap", scales, blocks)
                                            for i in range(args.repeat)) - harness)
             bare_t.append(statistics.median(bare_run(msgs, meta, tmp / f"b{i}.mcap")
                                             for i in range(args.repeat)))
@@ -171,16 +160,19 @@ def main(argv=None) -> int:
     for _ in range(args.rounds):
         imp_new.append(import_s("import bench.record.recorder"))
         imp_old.append(import_s(OLD_IMPORTS))
-    rec_s, bare_s = statistics.median(rec_t), statistics.median(bare_t)
-    per_frame = rec_s / frames * 1e6
+    rec_s, blk_s, bare_s = (statistics.median(x) for x in (rec_t, blk_t, bare_t))
+    n_blocks = sum(what == "block" for what, _ in blocks)
     import os
     print(f"archive of a damper run at sil ({frames} frames, {len(cap.calls)} listener calls, "
           f"{len(msgs)} messages), CPU time, median of {args.rounds} rounds x {args.repeat}, "
           f"load average {os.getloadavg()[0]:.1f}:")
     print("| writer | per run | per frame | vs bare | goal |")
     print("|---|---:|---:|---:|---|")
-    print(f"| McapRecorder (batches by column, SI, flush policy, safe sink) | {rec_s * 1e3:.1f} ms "
-          f"| {per_frame:.1f} µs | {rec_s / bare_s:.2f}x | ≤ 1.5x, ≤ 10 µs/frame |")
+    print(f"| McapRecorder, per-item calls (batches by column, SI, flush policy, safe sink) "
+          f"| {rec_s * 1e3:.1f} ms | {rec_s / frames * 1e6:.1f} µs | {rec_s / bare_s:.2f}x "
+          f"| ≤ 1.5x, ≤ 10 µs/frame |")
+    print(f"| McapRecorder, the same frames as {n_blocks} FrameBlocks (block()) | {blk_s * 1e3:.1f} ms "
+          f"| {blk_s / frames * 1e6:.1f} µs | {blk_s / bare_s:.2f}x | ≤ 1.5x, ≤ 10 µs/frame |")
     print(f"| baseline: bare `mcap` Writer, the same messages | {bare_s * 1e3:.1f} ms "
           f"| {bare_s / frames * 1e6:.1f} µs | 1.00x | |")
     print(f"\nimport bench.record.recorder: {statistics.median(imp_new) * 1e3:.1f} ms; what it "
