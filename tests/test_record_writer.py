@@ -62,15 +62,21 @@ def test_the_same_bytes_as_the_mcap_package(compression, chunk_size):
     assert [m.log_time for _, _, m in r.iter_messages(log_time_order=False)][:3] == [0, 10_000_000, 20_000_000]
 
 
-def test_a_recorded_run_is_the_package_writers_bytes(tmp_path):
+def test_a_recorded_run_is_the_package_writers_bytes(tmp_path, monkeypatch):
     """A real run's archive, written again message for message by the package's Writer (the
-    chunks closed where the recorder closed them), gives the same file but for the header."""
+    chunks closed where the recorder closed them, zstd at the recorder's level), gives the
+    same file."""
+    import mcap.writer
+    import zstandard
     from mcap.stream_reader import StreamReader, breakup_chunk
     from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 
     from bench.loop.runner import run_scenario
+    from bench.record.recorder import ZSTD_LEVEL
     from bench.scenario.builtin import load_scenario
     run_scenario(load_scenario("damper"), "sil", tmp_path / "run")
+    monkeypatch.setattr(mcap.writer.zstandard, "compress",
+                        zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress)
     data = (tmp_path / "run" / "run.mcap").read_bytes()
     out = io.BytesIO()
     w = PackageWriter(out, chunk_size=1 << 20, compression=CompressionType.ZSTD)

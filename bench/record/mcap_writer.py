@@ -15,7 +15,8 @@ benchmarks/bench_recorder.py), and `mcap.writer` imports importlib.metadata for 
 The file is the package's, byte for byte, in the same options the recorder always used: chunked,
 every index (chunk, message, metadata; attachment group empty), schemas and channels repeated in
 the summary, statistics, summary offsets, summary CRC on, data-section CRC off (0), zstd at
-zstandard's default level (one compressor reused: the same bytes as `zstandard.compress`).
+zstandard's default level (one compressor reused: the same bytes as `zstandard.compress`), or at
+the level given (the recorder's: bench.record.recorder.ZSTD_LEVEL).
 tests/test_record_writer.py writes the same calls through both and compares the files.
 One difference in how the bytes reach the output: a chunk and its message indexes go in one
 write, and DataEnd, the summary, the footer and the closing magic in one, so a failed write
@@ -61,11 +62,14 @@ def footer(summary_start: int = 0, summary_offset_start: int = 0, crc: int = 0) 
     return record(OP_FOOTER, struct.pack("<QQI", summary_start, summary_offset_start, crc))
 
 
-def _compressor(compression: str):
-    """(the chunk's compression name, bytes -> compressed bytes)."""
+ZSTD_LEVEL = 3     # zstandard's default, the package's (zstandard.compress)
+
+
+def _compressor(compression: str, level: int | None = None):
+    """(the chunk's compression name, bytes -> compressed bytes); `level` zstd's."""
     if compression == "zstd":
         import zstandard
-        return "zstd", zstandard.ZstdCompressor(level=3).compress
+        return "zstd", zstandard.ZstdCompressor(level=ZSTD_LEVEL if level is None else level).compress
     if compression == "lz4":
         import lz4.frame
         return "lz4", lz4.frame.compress
@@ -77,11 +81,12 @@ def _compressor(compression: str):
 class Writer:
     """MCAP to `out` (anything with write(bytes)); the same records as mcap.writer.Writer."""
 
-    def __init__(self, out, chunk_size: int = 1 << 20, compression: str = "zstd"):
+    def __init__(self, out, chunk_size: int = 1 << 20, compression: str = "zstd",
+                 level: int | None = None):
         self._out = out
         self._pos = 0                      # bytes written so far
         self._chunk_size = chunk_size
-        self._compression, self._compress = _compressor(compression)
+        self._compression, self._compress = _compressor(compression, level)
         self._chunk = bytearray()          # the chunk in progress (uncompressed records)
         self._chunk_n = 0
         self._chunk_t0 = self._chunk_t1 = 0

@@ -46,6 +46,8 @@ FLUSH_BENCH_S = 0.5
 FLUSH_WALL_S = 1.0
 CHUNK_BYTES = 1 << 20       # the mcap writer's own bound on a chunk
 CHUNK_ROWS = 2000           # rows of the pacing group held before a chunk closes (1 kHz: 2 s)
+ZSTD_LEVEL = 1              # zstd's fastest positive level: a quarter less work than its default
+                            # 3, a file ≈ 4 % larger (docs/recording.md)
 PROFILE = "brachiator-bench"
 LAYOUT = "bench.layout"     # metadata record: groups, units, choices, scales, flush policy
 RUN = "bench.run"           # metadata record: the caller's metadata (text values)
@@ -113,7 +115,8 @@ class McapRecorder:
         if compression not in ("zstd", "lz4", "none"):
             raise ValueError(f"compression {compression!r}: zstd, lz4 or none")
         self.sink = Sink(self.path)
-        self.writer = Writer(self.sink, chunk_size=chunk_bytes, compression=compression)
+        self.writer = Writer(self.sink, chunk_size=chunk_bytes, compression=compression,
+                             level=ZSTD_LEVEL)
         self._closed = False
         self._channels: dict[str, int] = {}
         self._names: dict[str, tuple[str, ...]] = {}
