@@ -76,6 +76,9 @@ def _varint(n: int) -> bytes:
     if n < 0x10000000:
         return bytes((n & 0x7F | 0x80, n >> 7 & 0x7F | 0x80, n >> 14 & 0x7F | 0x80, n >> 21)) \
             if n >= 0x200000 else bytes((n & 0x7F | 0x80, n >> 7 & 0x7F | 0x80, n >> 14))
+    if n < 0x800000000:     # (a timestamp's nanos from 2^28 up)
+        return bytes((n & 0x7F | 0x80, n >> 7 & 0x7F | 0x80, n >> 14 & 0x7F | 0x80,
+                      n >> 21 & 0x7F | 0x80, n >> 28))
     out = []
     while n > 0x7F:
         out.append((n & 0x7F) | 0x80)
@@ -275,13 +278,15 @@ class Scene:
         if not all(k in cols for k in PLANT_COLUMNS):
             return []
         names = [k for k in SCENE_COLUMNS if k in cols]
-        return self.draw(t, np.column_stack([cols[k] for k in names]), self.columns(names))
+        t_drawn, _, data = self.draw(t, np.column_stack([cols[k] for k in names]), self.columns(names))
+        return list(zip(t_drawn, data))
 
-    def draw(self, t: np.ndarray, m: np.ndarray, plan) -> list[tuple[float, bytes]]:
-        """messages() of a block's rows m (n, signals), read by plan (columns())."""
+    def draw(self, t: np.ndarray, m: np.ndarray, plan) -> tuple[list, list, list]:
+        """The rows drawn of a block's rows m (n, signals), read by plan (columns()): their
+        bench times, those as bench_ns, and their SceneUpdate bytes."""
         idx = self.pick(t)
         if not len(idx) or plan is None:
-            return []
+            return [], [], []
         at, there = plan
         c = m[idx[:, None], at]
         if there is not None:                      # a state column missing: it reads 0
@@ -293,15 +298,17 @@ class Scene:
         buf = np.tile(self._template, (n, 1))
         buf[:, self._bytes_at] = v.view(np.uint8).reshape(n, -1)
         rows = buf.tobytes()
-        head = self._static + _ENTITIES
-        out, at, join, stamp = [], 0, b"".join, _TIMESTAMP
-        for ti in t[idx].tolist():
-            ts = _timestamp(bench_ns(ti))
-            tail = _BYTE[len(ts)] + ts              # (a Timestamp is < 128 bytes)
-            out.append((ti, join((head, _varint(size + 1 + len(tail)), rows[at:at + size],
-                                  stamp, tail))))
+        t_drawn = t[idx]
+        ns = np.maximum(np.rint(t_drawn * 1e9), 0).astype(np.int64).tolist()    # bench_ns
+        head, out, at, join, varint = self._static + _ENTITIES, [], 0, b"".join, _varint
+        for stamp in ns:
+            s, n_ = divmod(stamp, 1_000_000_000)
+            ts = (b"\x08" + varint(s) if s else b"") + (b"\x10" + varint(n_) if n_ else b"")
+            # the entity's length (a Timestamp is < 128 bytes), the rows', its timestamp
+            out.append(join((head, varint(size + 2 + len(ts)), rows[at:at + size], _TIMESTAMP,
+                             _BYTE[len(ts)], ts)))
             at += size
-        return out
+        return t_drawn.tolist(), ns, out
 
 
 def log_message(t: float, kind: str, source: str, info) -> bytes:

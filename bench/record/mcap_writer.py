@@ -148,6 +148,12 @@ class Writer:
         if len(chunk) > self._chunk_size:
             self._finalize()
 
+    def add_many(self, channel_id: int, log_times: list, data: list, sequence: int) -> None:
+        """add_message(channel_id, log_times[i], data[i], log_times[i], sequence + i) for each i
+        (the same bytes, in one loop: a chunk's /robot)."""
+        for i, (log_time, d) in enumerate(zip(log_times, data)):
+            self.add_message(channel_id, log_time, d, log_time, sequence + i)
+
     def add_metadata(self, name: str, data: dict) -> None:
         rec = record(OP_METADATA, _str(name) + _map(data))
         self._metadata_indexes.append(record(OP_METADATA_INDEX, struct.pack("<QQ", self._pos, len(rec))

@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from itertools import chain
+from itertools import accumulate, chain
 from pathlib import Path
 
 import numpy as np
@@ -178,25 +178,23 @@ class McapRecorder:
             raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
         self.messages += 1
 
-    def _put_all(self, cid: int, messages) -> None:
-        """_put of each (t_bench, data), in order (a chunk's /robot: the loop kept tight)."""
-        seq, last, log_time, add = self._seq[cid], self._last_log[cid], self._log_time, \
-            self.writer.add_message
+    def _put_all(self, cid: int, t_bench: list, ns: list | None, data: list) -> None:
+        """_put of each data at its t_bench, in order (a chunk's /robot); ns: those times as
+        bench_ns when known."""
+        if not data:
+            return
+        if ns is None or self._log_time is not FG.bench_ns:
+            ns = list(map(self._log_time, t_bench))
+        times = list(accumulate(ns, max, initial=self._last_log[cid]))[1:]   # never backwards
         try:
-            for t_bench, data in messages:
-                seq += 1
-                t = log_time(t_bench)
-                if t < last:
-                    t = last
-                last = t
-                add(cid, t, data, t, seq)
-                self.messages += 1
+            self.writer.add_many(cid, times, data, self._seq[cid] + 1)
         except ArchiveWriteError:
             raise
         except OSError as exc:   # as _guard
             raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
-        finally:
-            self._seq[cid], self._last_log[cid] = seq, last
+        self._seq[cid] += len(data)
+        self._last_log[cid] = times[-1]
+        self.messages += len(data)
 
     def _due(self, t_bench: float, held: int) -> bool:
         """The flush policy, checked at each row of the pacing group (`held` rows of it held)."""
@@ -258,7 +256,7 @@ class McapRecorder:
                 self._put(self._channels[g], t0,
                           S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero, wall))
             elif group == "plant":
-                self._put_all(self._robot, self._scene.draw(t, m, self._scene_plan))
+                self._put_all(self._robot, *self._scene.draw(t, m, self._scene_plan))
             elif group == "telemetry" and self._fsm_index is not None:
                 self._state_events(t, m[:, self._fsm_index])
         if self._wire_buf:
