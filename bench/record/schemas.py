@@ -22,7 +22,8 @@ frame) read too: decode_rows / decode_wire take both.
 from __future__ import annotations
 
 import base64
-import json
+import binascii
+import functools
 import math
 
 import numpy as np
@@ -47,7 +48,7 @@ def topic_group(topic: str) -> str:
 
 
 def _dumps(obj) -> bytes:
-    return json.dumps(obj, separators=(",", ":"), sort_keys=False).encode()
+    return orjson.dumps(obj)
 
 
 WALL = {"type": "integer", "description": "the wall clock when written, ns since the Unix epoch "
@@ -119,10 +120,6 @@ EVENT_SCHEMA = _dumps({
     "required": ["t_bench", "kind", "source", "info"], "additionalProperties": False})
 
 
-def _b64(a: np.ndarray) -> str:
-    return base64.b64encode(a.tobytes()).decode("ascii")
-
-
 def _unb64(text: str, dtype, n: int) -> np.ndarray:
     a = np.frombuffer(base64.b64decode(text, validate=True), dtype=dtype)
     if len(a) != n:
@@ -142,11 +139,28 @@ def wall_ns(d: dict, log_time: int) -> int:
     return int(d.get("wall_ns", log_time))
 
 
+def _b64_of(a: np.ndarray) -> bytes:
+    """The base64 text of an array's bytes (as its JSON string's content)."""
+    return binascii.b2a_base64(a.reshape(-1).view(np.uint8), newline=False)
+
+
+def _json_tail(wall_ns: int | None) -> bytes:
+    return b"}" if wall_ns is None else b',"wall_ns":%d}' % int(wall_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _names_json(names: tuple) -> bytes:
+    return orjson.dumps(list(names))
+
+
 def encode_rows(names, t: np.ndarray, m: np.ndarray, wall_ns: int | None = None) -> bytes:
-    """One batch of a group: t (n,) and m (n, len(names)) float64."""
-    return orjson.dumps(_wall({"rows": len(t), "t_bench": _b64(np.ascontiguousarray(t, dtype=F64)),
-                               "signals": list(names),
-                               "values": _b64(np.ascontiguousarray(m.T, dtype=F64))}, wall_ns))
+    """One batch of a group: t (n,) and m (n, len(names)) float64. The JSON is put together
+    here, as orjson writes it ({"rows", "t_bench", "signals", "values", "wall_ns"}): the
+    columns' base64 goes in as bytes, not through a str and a second copy."""
+    return b"".join((b'{"rows":%d,"t_bench":"' % len(t),
+                     _b64_of(np.ascontiguousarray(t, dtype=F64)), b'","signals":',
+                     _names_json(tuple(names)), b',"values":"',
+                     _b64_of(np.ascontiguousarray(m.T, dtype=F64)), b'"', _json_tail(wall_ns)))
 
 
 _NONFINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
@@ -168,13 +182,15 @@ def decode_rows(data: bytes, names) -> tuple[np.ndarray, np.ndarray]:
     return np.array([float(d["t_bench"])]), np.array([vals], dtype=np.float64)
 
 
-def encode_wire(t: list, direction: list, kind: list, payloads: list,
-                wall_ns: int | None = None) -> bytes:
-    return orjson.dumps(_wall({
-        "rows": len(t), "t_bench": _b64(np.asarray(t, dtype=F64)),
-        "direction": _b64(np.asarray(direction, dtype=np.uint8)), "kind": kind,
-        "length": _b64(np.fromiter(map(len, payloads), dtype=U32, count=len(payloads))),
-        "payload": base64.b64encode(b"".join(payloads)).decode("ascii")}, wall_ns))
+def encode_wire(t, direction, kind, payloads, wall_ns: int | None = None) -> bytes:
+    """One batch of wire frames (sequences, one item per frame), its JSON put together as
+    encode_rows does."""
+    lengths = np.fromiter(map(len, payloads), dtype=U32, count=len(payloads))
+    return b"".join((b'{"rows":%d,"t_bench":"' % len(t), _b64_of(np.asarray(t, dtype=F64)),
+                     b'","direction":"', _b64_of(np.asarray(direction, dtype=np.uint8)),
+                     b'","kind":', orjson.dumps(list(kind)), b',"length":"', _b64_of(lengths),
+                     b'","payload":"', binascii.b2a_base64(b"".join(payloads), newline=False),
+                     b'"', _json_tail(wall_ns)))
 
 
 def decode_wire(data: bytes) -> list[tuple[float, str, str, bytes]]:
