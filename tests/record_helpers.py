@@ -4,6 +4,7 @@ additionalProperties), so 'every channel's schema decodes' needs no extra packag
 
 from __future__ import annotations
 
+import functools
 import json
 
 from bench.loop.engine import Loop, LoopConfig
@@ -98,3 +99,30 @@ def check_json_schema(value, schema, where="$"):
 def load_schema(schema_record):
     assert schema_record.encoding == "jsonschema"
     return json.loads(schema_record.data)
+
+
+@functools.lru_cache(maxsize=16)
+def _pb_class(name: str, fds: bytes):
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+    pool = descriptor_pool.DescriptorPool()
+    for f in descriptor_pb2.FileDescriptorSet.FromString(fds).file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+
+
+def file_message(schema_record, channel, data):
+    """A message decoded with nothing but the schema in the file, as any MCAP tool (Foxglove
+    too) would: JSON checked against its JSON Schema (a dict), protobuf parsed by the class
+    its FileDescriptorSet defines (google.protobuf's; a message object)."""
+    if schema_record.encoding == "jsonschema":
+        assert channel.message_encoding == "json"
+        d = json.loads(data)
+        check_json_schema(d, load_schema(schema_record), channel.topic)
+        return d
+    assert schema_record.encoding == channel.message_encoding == "protobuf", channel.topic
+    return _pb_class(schema_record.name, bytes(schema_record.data)).FromString(data)
+
+
+def batch_rows(d) -> int:
+    """Rows in a decoded message: a batch's count (protobuf or JSON), 1 for an event."""
+    return d.get("rows", 1) if isinstance(d, dict) else d.rows

@@ -1,9 +1,7 @@
 """The recorder against a real loop: what it writes reads back exactly (the loop's digest), opens
 with the mcap package's own reader (every channel's schema decodes), and exports."""
 
-import base64
 import csv
-import json
 
 import numpy as np
 import pytest
@@ -13,7 +11,7 @@ from bench.errors import UserInputError
 from bench.record import export, open_archive
 from bench.sensors import SensorSuite
 from protocols import frames as wire_frames
-from tests.record_helpers import check_json_schema, load_schema, recorded_run
+from tests.record_helpers import batch_rows, file_message, recorded_run
 
 
 @pytest.mark.parametrize("behaviour,after", [("good", 0), ("duplicate", 40), ("mute", 60),
@@ -115,27 +113,26 @@ def test_every_channel_decodes_with_the_mcap_package(make_plant, tmp_path):
         assert topics == {"/plant", "/sensors", "/sensors_si", "/actuators", "/telemetry",
                           "/wire", "/events", "/robot", "/log"}
         counts = dict.fromkeys(topics, 0)
+        decoded: dict[str, list] = {}
         for schema, channel, msg in reader.iter_messages():
             if channel.topic in ("/robot", "/log"):     # Foxglove's protobuf: test_record_foxglove
                 counts[channel.topic] += 1
                 continue
-            assert channel.message_encoding == "json"
-            d = json.loads(msg.data)
-            check_json_schema(d, load_schema(schema), channel.topic)
-            counts[channel.topic] += d.get("rows", 1)      # a batch of rows (events: one each)
+            d = file_message(schema, channel, msg.data)   # the file's own schema, nothing else
+            decoded.setdefault(channel.topic, []).append(d)
+            counts[channel.topic] += batch_rows(d)      # a batch of rows (events: one each)
         assert all(counts.values()), counts
         assert counts["/plant"] == r.frames
         names = {m.name for m in reader.iter_metadata()}
     assert {"bench.run", "bench.layout", "bench.result"} <= names
     # a column is its float64 values, exactly; the wire's bytes are its frames, concatenated
     t0, theta0 = r.record.channel("plant.theta1")
-    batches = [json.loads(m.data) for _, _, m in make_reader(open(path, "rb")).iter_messages(topics=["/plant"])]
-    theta = np.concatenate([np.frombuffer(base64.b64decode(b["values"]), "<f8").reshape(
-        len(b["signals"]), b["rows"])[b["signals"].index("theta1")] for b in batches])
+    theta = np.concatenate([np.array(b.values).reshape(len(b.signals), b.rows)[
+        list(b.signals).index("theta1")] for b in decoded["/plant"]])
     assert np.array_equal(theta, theta0)
-    wire = [json.loads(m.data) for _, _, m in make_reader(open(path, "rb")).iter_messages(topics=["/wire"])]
-    blob = b"".join(base64.b64decode(w["payload"]) for w in wire)
-    lengths = np.concatenate([np.frombuffer(base64.b64decode(w["length"]), "<u4") for w in wire])
+    wire = decoded["/wire"]
+    blob = b"".join(w.payload for w in wire)
+    lengths = np.concatenate([np.array(w.length, dtype=np.int64) for w in wire])
     cuts = np.concatenate([[0], np.cumsum(lengths)]).astype(int)
     payloads = [blob[cuts[i]:cuts[i + 1]] for i in range(len(lengths))]
     assert sorted(payloads) == sorted(p for _, _, p in r.record.frames())
@@ -154,9 +151,11 @@ def test_nonfinite_values_round_trip(tmp_path):
     _, cols = a.group("plant")
     got = np.column_stack([cols["a"], cols["b"], cols["c"]])
     assert np.array_equal(got, np.array(rows), equal_nan=True)
-    with open(path, "rb") as fh:      # still strict JSON for other readers
-        for schema, _, m in make_reader(fh).iter_messages(topics=["/plant"]):
-            check_json_schema(json.loads(m.data), load_schema(schema))
+    with open(path, "rb") as fh:      # the same through the file's own schema, for other readers
+        for schema, channel, m in make_reader(fh).iter_messages(topics=["/plant"]):
+            b = file_message(schema, channel, m.data)
+            got = np.array(b.values).reshape(len(b.signals), b.rows).T
+            assert np.array_equal(got, np.array(rows), equal_nan=True)
 
 
 def test_export_csv_and_parquet_give_the_channels(make_plant, tmp_path):
@@ -225,9 +224,9 @@ def test_recorded_damper_run_opens_with_the_mcap_reader(tmp_path, fmu3_path):
         reader = make_reader(fh)
         seen = set()
         for schema, channel, msg in reader.iter_messages():
-            if schema.encoding == "protobuf":       # /robot, /log: test_record_foxglove
+            if channel.topic in ("/robot", "/log"):     # test_record_foxglove
                 continue
-            check_json_schema(json.loads(msg.data), load_schema(schema), channel.topic)
+            file_message(schema, channel, msg.data)
             seen.add(channel.topic)
     assert {"/plant", "/sensors", "/sensors_si", "/actuators", "/telemetry", "/wire"} <= seen
     a = open_archive(path)
@@ -247,3 +246,52 @@ def test_a_row_of_another_width_is_refused_not_misaligned(tmp_path):
         rec.flush()
     with pytest.raises(ValueError):     # (and at close: the rows are still held)
         rec.close()
+
+
+def test_the_batch_schema_is_its_proto():
+    """BATCHES_FDS (stored bytes: a run never imports google.protobuf) is the FileDescriptorSet
+    google.protobuf builds for the proto docs/recording.md and bench.record.schemas describe."""
+    from google.protobuf import descriptor_pb2 as D
+    from bench.record import schemas as S
+    F = D.FieldDescriptorProto
+    f = D.FileDescriptorProto(name="bench/record/batches.proto", package="bench", syntax="proto3")
+    for name, fields in (("Rows", [("rows", 1, F.TYPE_UINT32, 0), ("t_bench", 2, F.TYPE_DOUBLE, 1),
+                                   ("signals", 3, F.TYPE_STRING, 1), ("values", 4, F.TYPE_DOUBLE, 1),
+                                   ("wall_ns", 15, F.TYPE_INT64, 0)]),
+                         ("WireFrames", [("rows", 1, F.TYPE_UINT32, 0), ("t_bench", 2, F.TYPE_DOUBLE, 1),
+                                         ("direction", 3, F.TYPE_BYTES, 0), ("kind", 4, F.TYPE_STRING, 1),
+                                         ("length", 5, F.TYPE_FIXED32, 1), ("payload", 6, F.TYPE_BYTES, 0),
+                                         ("wall_ns", 15, F.TYPE_INT64, 0)])):
+        m = f.message_type.add(name=name)
+        for fname, number, kind, repeated in fields:
+            head, _, rest = fname.partition("_")
+            m.field.add(name=fname, number=number, type=kind, json_name=head + rest.title(),
+                        label=F.LABEL_REPEATED if repeated else F.LABEL_OPTIONAL)
+    assert S.BATCHES_FDS == D.FileDescriptorSet(file=[f]).SerializeToString(deterministic=True)
+
+
+def test_batches_of_every_form_decode_alike():
+    """A batch reads the same as protobuf (written now) and as the JSON of archives before;
+    a cut-short protobuf batch is a ValueError (the reader's 'damaged'), not a wrong read."""
+    from bench.record import schemas as S
+    names = ("a", "b", "c")
+    t = np.arange(4) * 0.25
+    m = np.array([[1.0, np.nan, np.inf], [-np.inf, 2.5, -0.0], [3, 4, 5], [6, 7, 8]])
+    for enc in (S.encode_rows, S.json_rows):
+        data = enc(names, t, m, 123)
+        got_t, got_m = S.decode_rows(data, names)
+        assert np.array_equal(got_t, t) and np.array_equal(got_m, m, equal_nan=True)
+        assert np.array_equal(np.signbit(got_m), np.signbit(m))
+        assert S.message_wall_ns(data, 7) == 123
+    frames = ([0.0, 0.0, 0.01], [0, 1, 1], ["sensors", "actuators", "telemetry"],
+              [b"\x01\x02", b"", b"\xff" * 300])
+    for enc in (S.encode_wire, S.json_wire):
+        assert S.decode_wire(enc(*frames, 5)) == [
+            (0.0, "to_firmware", "sensors", b"\x01\x02"), (0.0, "from_firmware", "actuators", b""),
+            (0.01, "from_firmware", "telemetry", b"\xff" * 300)]
+    data = S.encode_rows(names, t, m, 123)
+    for cut in (len(data) - 1, len(data) // 2, 3):
+        with pytest.raises(ValueError):
+            S.decode_rows(data[:cut], names)
+    with pytest.raises(ValueError):
+        S.decode_wire(S.encode_wire(*frames, 5)[:-40])

@@ -4,15 +4,15 @@ topic, chunks closed before the same frames (a block split where the flush polic
 
 from __future__ import annotations
 
-import json
-
-import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+import bench.record.foxglove as FG
 import bench.record.recorder as R
+import bench.record.schemas as S
 from bench.record import McapRecorder, open_archive
 from tests.frame_blocks import Capture, blocks_of, feed
+from tests.record_helpers import file_message
 
 
 @pytest.fixture(scope="module")
@@ -36,16 +36,19 @@ def _record(cap, items, path, **kw):
 
 
 def _topics(path) -> dict[str, list]:
-    """topic -> [(log_time, content)]: JSON messages decoded, their wall clock left out."""
+    """topic -> [(log_time, publish_time, sequence, content)]: the batches and events decoded
+    with the file's own schemas, their wall clock left out; Foxglove's messages as bytes."""
     out: dict[str, list] = {}
     with open(path, "rb") as fh:
-        for _, channel, m in make_reader(fh).iter_messages(log_time_order=False):
+        for schema, channel, m in make_reader(fh).iter_messages(log_time_order=False):
             data = m.data
-            if channel.message_encoding == "json":
-                data = json.loads(data)
-                data.pop("wall_ns", None)
-                if channel.topic == "/events":
-                    data["info"].pop("wall_s", None)
+            if channel.topic not in FG.TOPICS:
+                data = file_message(schema, channel, data)
+                if isinstance(data, dict):
+                    data.pop("wall_ns")
+                else:
+                    data.ClearField("wall_ns")
+                    data = data.SerializeToString(deterministic=True)
             out.setdefault(channel.topic, []).append((m.log_time, m.publish_time, m.sequence, data))
     return out
 
@@ -64,14 +67,9 @@ def test_blocks_give_the_per_item_archive(damper, tmp_path, size):
         assert mine[topic] == theirs[topic], topic
     assert a.chunks == b.chunks
     # a chunk never holds more than flush_bench_s of frames (a 4 s block was split)
-    t_plant = [(min(d["t_bench"]), max(d["t_bench"])) for d in
-               (_batch_times(x[3]) for x in theirs["/plant"])]
+    t_plant = [(t[0], t[-1]) for t, _ in (S.decode_rows(d, b.group_names("plant"))
+                                          for d in b._topics["/plant"].data)]
     assert len(t_plant) >= 8 and all(t1 - t0 < R.FLUSH_BENCH_S for t0, t1 in t_plant)
-
-
-def _batch_times(d: dict) -> dict:
-    import base64
-    return {"t_bench": np.frombuffer(base64.b64decode(d["t_bench"]), "<f8").tolist()}
 
 
 def test_blocks_split_at_the_row_bound(damper, tmp_path, monkeypatch):
@@ -82,5 +80,6 @@ def test_blocks_split_at_the_row_bound(damper, tmp_path, monkeypatch):
     blk = _record(damper, items, tmp_path / "blocks.mcap", flush_bench_s=1e9)
     mine, theirs = _topics(one), _topics(blk)
     assert mine == theirs
-    rows = [d["rows"] for _, _, _, d in theirs["/plant"]]
+    rows = [len(S.decode_rows(d, open_archive(blk).group_names("plant"))[0])
+            for d in open_archive(blk)._topics["/plant"].data]
     assert rows == [30] * (400 // 30) + [400 % 30]

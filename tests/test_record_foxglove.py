@@ -19,6 +19,7 @@ from mcap.reader import make_reader
 
 from bench.record import McapRecorder, open_run
 import bench.record.foxglove as FG
+import bench.record.schemas as S
 import bench.record.foxglove_pb as PB
 from dashboards import geometry as G
 
@@ -99,7 +100,7 @@ def test_log_time_is_bench_time_and_never_goes_back(damper):
     for _, _, m in msgs[FG.ROBOT_TOPIC]:
         assert SceneUpdate.FromString(m.data).entities[1].timestamp.ToNanoseconds() == m.log_time
     # the wall clock is kept beside: each JSON message's wall_ns, within the run's wall time
-    walls = [json.loads(m.data)["wall_ns"] for topic, ms in msgs.items() if topic not in FG.TOPICS
+    walls = [S.message_wall_ns(m.data, -1) for topic, ms in msgs.items() if topic not in FG.TOPICS
              for _, _, m in ms]
     assert max(walls) - min(walls) < (verdict.wall_s + 5) * 1e9
     assert min(walls) > 1.6e18      # ns since the Unix epoch (after 2020)

@@ -235,10 +235,15 @@ class Archive:
             if topic in (S.WIRE_TOPIC, S.EVENTS_TOPIC, *VIEW_TOPICS) or tp.schema is None:
                 continue
             try:   # a channel this bench did not write, or damaged metadata: say so, once
-                schema = json.loads(tp.schema.data)
                 g = S.topic_group(topic)
-                names = S.schema_signals(schema)
-                units = {n: S.schema_unit(schema, n) for n in names}
+                if tp.schema.encoding == S.BATCH_ENCODING:     # bench.Rows: names in its metadata
+                    names = tuple(json.loads(tp.channel.metadata["signals"]))
+                    unit_of = json.loads(tp.channel.metadata.get("units", "{}"))
+                    units = {n: unit_of.get(n, "") for n in names}
+                else:                                          # before: a JSON Schema per group
+                    schema = json.loads(tp.schema.data)
+                    names = S.schema_signals(schema)
+                    units = {n: S.schema_unit(schema, n) for n in names}
             except (ValueError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
                 raise ArchiveError(f"{self.path}: {topic}: not a bench archive channel "
                                    f"({type(exc).__name__}: {exc})") from None
@@ -292,7 +297,7 @@ class Archive:
         """Wall-clock ns, per row of the group, at which its batch was written."""
         tp = self._topics[S.group_topic(group)]
         counts = [len(S.decode_rows(d, self.group_names(group))[0]) for d in tp.data]
-        walls = [S.wall_ns(orjson.loads(d), lt) for lt, d in zip(tp.log_time, tp.data)]
+        walls = [S.message_wall_ns(d, lt) for lt, d in zip(tp.log_time, tp.data)]
         return np.repeat(np.asarray(walls, dtype=np.int64), counts)
 
     def unit(self, ref: str) -> str:
@@ -343,9 +348,8 @@ class Archive:
         out = []
         try:
             for log_time, d in zip(tp.log_time, tp.data):
-                batch = orjson.loads(d)
-                wall = S.wall_ns(batch, log_time)
-                for t, direction, kind, payload in S.decode_wire_batch(batch):
+                wall = S.message_wall_ns(d, log_time)
+                for t, direction, kind, payload in S.decode_wire(d):
                     out.append((t, wall, direction, kind, payload))
         except (ValueError, UnicodeDecodeError, KeyError, TypeError, IndexError) as exc:
             raise ArchiveError(f"{self.path}: a /wire message is damaged "

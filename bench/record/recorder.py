@@ -119,6 +119,7 @@ class McapRecorder:
                              level=ZSTD_LEVEL)
         self._closed = False
         self._channels: dict[str, int] = {}
+        self._schema_ids: dict[tuple, int] = {}
         self._names: dict[str, tuple[str, ...]] = {}
         self._seq: dict[int, int] = {}
         self._si = None
@@ -141,7 +142,8 @@ class McapRecorder:
         self._t_end = 0.0      # run_end's bench time: the verdict comes after it
         self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / bench.record.mcap_writer")
         self._guard(self.writer.add_metadata, RUN, self.metadata)
-        self._wire = self._channel(S.WIRE_TOPIC, "bench.wire_frame", S.WIRE_SCHEMA)
+        self._wire = self._channel(S.WIRE_TOPIC, S.WIRE_FRAMES, S.BATCHES_FDS, S.BATCH_ENCODING,
+                                   S.BATCH_ENCODING)
         self._events = self._channel(S.EVENTS_TOPIC, "bench.event", S.EVENT_SCHEMA)
         self._robot = self._channel(FG.ROBOT_TOPIC, *FG.schema(FG.SCENE_UPDATE), FG.MESSAGE_ENCODING,
                                     FG.SCHEMA_ENCODING)
@@ -159,7 +161,11 @@ class McapRecorder:
 
     def _channel(self, topic: str, schema_name: str, schema: bytes, encoding: str = S.MESSAGE_ENCODING,
                  schema_encoding: str = S.SCHEMA_ENCODING, meta: dict | None = None) -> int:
-        sid = self.writer.register_schema(schema_name, schema_encoding, schema)
+        key = (schema_name, schema_encoding)        # (each group's batches: one bench.Rows schema)
+        sid = self._schema_ids.get(key)
+        if sid is None:
+            sid = self._schema_ids[key] = self.writer.register_schema(schema_name, schema_encoding,
+                                                                      schema)
         cid = self.writer.register_channel(topic, encoding, sid, meta or {})
         self._seq[cid] = 0
         self._last_log[cid] = 0
@@ -280,8 +286,8 @@ class McapRecorder:
     def _add_group(self, group: str, names, units: dict) -> None:
         unit_map = {n: units.get(f"{group}.{n}", "") for n in names}
         self._channels[group] = self._channel(
-            S.group_topic(group), f"bench.{group}", S.group_schema(group, names, units),
-            meta={"units": _json(unit_map)})
+            S.group_topic(group), S.ROWS, S.BATCHES_FDS, S.BATCH_ENCODING, S.BATCH_ENCODING,
+            meta={"signals": _json(list(names)), "units": _json(unit_map)})
         self._names[group] = tuple(names)
         self._rows[group] = ([], [])
         self._pieces[group] = []

@@ -1,22 +1,30 @@
-"""What goes into an archive: topics, their JSON Schemas, and the bytes of each message.
-
-Encoding: JSON messages described by JSON Schema (MCAP schema encoding "jsonschema", message
-encoding "json"), so any MCAP tool reads the file with nothing but the schemas in it.
+"""What goes into an archive: topics, their schemas, and the bytes of each message.
 
 Messages are **batches, by column**: one message per group per chunk holds that chunk's rows,
-by column, as float64 (little-endian) in base64, so a value reads back bit for bit (NaN and
-infinities included: JSON's numbers have neither) and a frame costs a few list appends, not a
-float-to-text conversion per value. A group message is {"rows": n, "t_bench": <base64 of n
-values>, "signals": [names], "values": <base64 of the columns one after another, n values each>};
-the group's signals and units are also in its schema ("x-bench-signals"). The wire's batch carries each
-frame's bench time, direction (0 to_firmware, 1 from_firmware) and byte length as columns, its
-kind as a list of names, and the frames' bytes (protocols.frames.pack form) concatenated, in
-base64. Events stay one message each (a handful a run). JSON text is written by orjson.
-Every message's `wall_ns` is the wall clock (ns since the Unix epoch) when it was written: its
-MCAP log_time is bench time (bench.record.recorder).
+by column, as float64 (little-endian), so a value reads back bit for bit (NaN and infinities
+included) and a frame costs a few list appends, not a conversion per value. The batches are
+protobuf (MCAP schema encoding "protobuf": the FileDescriptorSet BATCHES_FDS, messages
+`bench.Rows` and `bench.WireFrames`), so any MCAP tool reads the file with nothing but the
+schemas in it (Foxglove too), and the columns are their bytes as they are, packed (no base64,
+no text: the work a chunk costs is little more than its compression):
 
-Archives written before batching (one message per row, values as JSON numbers; one per wire
-frame) read too: decode_rows / decode_wire take both.
+    bench.Rows        rows 1, t_bench 2 (repeated double), signals 3 (repeated string),
+                      values 4 (repeated double: the columns one after another, rows values
+                      each), wall_ns 15
+    bench.WireFrames  rows 1, t_bench 2 (repeated double), direction 3 (bytes: 0 to_firmware,
+                      1 from_firmware, one per frame), kind 4 (repeated string), length 5
+                      (repeated fixed32: each frame's byte count in payload), payload 6 (bytes:
+                      the frames' protocols.frames.pack bytes, concatenated), wall_ns 15
+
+A group's signals and units are also in its channel's metadata ("signals", "units": JSON).
+Events stay JSON (MCAP schema encoding "jsonschema", message encoding "json"), one message each
+(a handful a run), written by orjson. Every message's `wall_ns` is the wall clock (ns since the
+Unix epoch) when it was written: its MCAP log_time is bench time (bench.record.recorder).
+
+Archives written before read too: batches as JSON with the columns in base64 ({"rows", "t_bench",
+"signals", "values", "wall_ns"}; their schema's "x-bench-signals"), and before that one JSON
+message per row (values as JSON numbers; one per wire frame): decode_rows / decode_wire /
+message_wall_ns take every form (json_rows / json_wire write the JSON batches, for tests).
 """
 
 from __future__ import annotations
@@ -31,6 +39,12 @@ import orjson
 
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"
+BATCH_ENCODING = "protobuf"               # the batches' schema and message encoding
+ROWS, WIRE_FRAMES = "bench.Rows", "bench.WireFrames"
+# bench/record/batches.proto (proto3) as a FileDescriptorSet; tests/test_record_block.py builds
+# it again with google.protobuf's descriptor_pb2 (a run never imports google.protobuf)
+BATCHES_FDS = (
+    b'\n\xe4\x02\n\x1abench/record/batches.proto\x12\x05bench"~\n\x04Rows\x12\x12\n\x04rows\x18\x01 \x01(\rR\x04rows\x12\x17\n\x07t_bench\x18\x02 \x03(\x01R\x06tBench\x12\x18\n\x07signals\x18\x03 \x03(\tR\x07signals\x12\x16\n\x06values\x18\x04 \x03(\x01R\x06values\x12\x17\n\x07wall_ns\x18\x0f \x01(\x03R\x06wallNs"\xb6\x01\n\nWireFrames\x12\x12\n\x04rows\x18\x01 \x01(\rR\x04rows\x12\x17\n\x07t_bench\x18\x02 \x03(\x01R\x06tBench\x12\x1c\n\tdirection\x18\x03 \x01(\x0cR\tdirection\x12\x12\n\x04kind\x18\x04 \x03(\tR\x04kind\x12\x16\n\x06length\x18\x05 \x03(\x07R\x06length\x12\x18\n\x07payload\x18\x06 \x01(\x0cR\x07payload\x12\x17\n\x07wall_ns\x18\x0f \x01(\x03R\x06wallNsb\x06proto3')
 WIRE_TOPIC = "/wire"
 EVENTS_TOPIC = "/events"
 SI_SUFFIX = "_si"     # the sensors group in SI: topic /sensors_si, channels "sensors_si.<signal>"
@@ -153,22 +167,142 @@ def _names_json(names: tuple) -> bytes:
     return orjson.dumps(list(names))
 
 
-def encode_rows(names, t: np.ndarray, m: np.ndarray, wall_ns: int | None = None) -> bytes:
-    """One batch of a group: t (n,) and m (n, len(names)) float64. The JSON is put together
-    here, as orjson writes it ({"rows", "t_bench", "signals", "values", "wall_ns"}): the
-    columns' base64 goes in as bytes, not through a str and a second copy."""
+def json_rows(names, t: np.ndarray, m: np.ndarray, wall_ns: int | None = None) -> bytes:
+    """A group's batch as archives before protobuf batches held it (as orjson writes it)."""
     return b"".join((b'{"rows":%d,"t_bench":"' % len(t),
                      _b64_of(np.ascontiguousarray(t, dtype=F64)), b'","signals":',
                      _names_json(tuple(names)), b',"values":"',
                      _b64_of(np.ascontiguousarray(m.T, dtype=F64)), b'"', _json_tail(wall_ns)))
 
 
+# -- protobuf batches ------------------------------------------------------------------------------
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while n > 0x7F:
+        out.append(n & 0x7F | 0x80)
+        n >>= 7
+    out.append(n)
+    return bytes(out)
+
+
+def _packed(tag: bytes, a: np.ndarray) -> bytes:
+    """A packed repeated fixed-width field of a's values (left out when empty, as proto3 does)."""
+    data = a.reshape(-1).view(np.uint8)
+    return b"".join((tag, _varint(len(data)), data)) if len(data) else b""
+
+
+def _strings(tag: bytes, names) -> bytes:
+    return b"".join(tag + _varint(len(b)) + b for b in (n.encode() for n in names))
+
+
+@functools.lru_cache(maxsize=64)
+def _signals_pb(names: tuple) -> bytes:
+    return _strings(b"\x1a", names)
+
+
+_KIND_PB: dict[str, bytes] = {}
+
+
+def _wall_pb(wall_ns: int | None) -> bytes:
+    return b"" if not wall_ns else b"\x78" + _varint(int(wall_ns))
+
+
+def encode_rows(names, t: np.ndarray, m: np.ndarray, wall_ns: int | None = None) -> bytes:
+    """One batch of a group (bench.Rows): t (n,) and m (n, len(names)) float64."""
+    return b"".join((b"\x08" + _varint(len(t)) if len(t) else b"",
+                     _packed(b"\x12", np.ascontiguousarray(t, dtype=F64)),
+                     _signals_pb(tuple(names)),
+                     _packed(b"\x22", np.ascontiguousarray(m.T, dtype=F64)), _wall_pb(wall_ns)))
+
+
+def encode_wire(t, direction, kind, payloads, wall_ns: int | None = None) -> bytes:
+    """One batch of wire frames (bench.WireFrames; sequences, one item per frame)."""
+    kinds = _KIND_PB
+    for k in set(kind) - kinds.keys():
+        kinds[k] = _strings(b"\x22", (k,))
+    blob = b"".join(payloads)
+    dirs = np.asarray(direction, dtype=np.uint8)
+    return b"".join((b"\x08" + _varint(len(t)) if len(t) else b"",
+                     _packed(b"\x12", np.asarray(t, dtype=F64)),
+                     b"\x1a" + _varint(len(dirs)) + dirs.tobytes() if len(dirs) else b"",
+                     b"".join(map(kinds.__getitem__, kind)),
+                     _packed(b"\x2a", np.fromiter(map(len, payloads), dtype=U32, count=len(payloads))),
+                     b"\x32" + _varint(len(blob)) + blob if blob else b"", _wall_pb(wall_ns)))
+
+
+def _pb_fields(data: bytes) -> dict[int, list]:
+    """A protobuf message's fields: number -> its values in order (varints as int, the rest
+    as bytes); bounds checked (a damaged message is a ValueError)."""
+    out: dict[int, list] = {}
+    view, at, end = memoryview(data), 0, len(data)
+
+    def varint():
+        nonlocal at
+        n = shift = 0
+        while True:
+            if at >= end or shift > 63:
+                raise ValueError("a protobuf varint runs past its message")
+            b = view[at]
+            at += 1
+            n |= (b & 0x7F) << shift
+            shift += 7
+            if b < 0x80:
+                return n
+    while at < end:
+        key = varint()
+        number, wire = key >> 3, key & 7
+        if wire == 0:
+            value = varint()
+        elif wire in (1, 5, 2):
+            size = 8 if wire == 1 else 4 if wire == 5 else varint()
+            if at + size > end:
+                raise ValueError(f"protobuf field {number} of {size} bytes runs past its message")
+            value = bytes(view[at:at + size])
+            at += size
+        else:
+            raise ValueError(f"protobuf wire type {wire} (field {number}) in a bench batch")
+        out.setdefault(number, []).append(value)
+    return out
+
+
+def _pb_array(f: dict, number: int, dtype, n: int) -> np.ndarray:
+    """A packed (or unpacked) repeated fixed-width field of n values."""
+    a = np.frombuffer(b"".join(f.get(number, ())), dtype=dtype)
+    if len(a) != n:
+        raise ValueError(f"{len(a)} values where the batch declares {n}")
+    return a
+
+
+def _pb_strings(f: dict, number: int) -> list[str]:
+    return [bytes(b).decode() for b in f.get(number, ())]
+
+
+def _is_json(data: bytes) -> bool:
+    return data[:1] == b"{"     # (a bench batch's first protobuf key is never 0x7b)
+
+
+def message_wall_ns(data: bytes, log_time: int) -> int:
+    """A group or wire message's wall clock (any form): its wall_ns, or (archives before
+    bench-time log_time) its log_time."""
+    if _is_json(data):
+        return wall_ns(orjson.loads(data), log_time)
+    return int(_pb_fields(data).get(15, [log_time])[-1])
+
+
 _NONFINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
 
 def decode_rows(data: bytes, names) -> tuple[np.ndarray, np.ndarray]:
-    """(t (n,), values (n, len(names))) of a group message: a batch, or one row of an archive
-    written before batching."""
+    """(t (n,), values (n, len(names))) of a group message: a batch (protobuf or JSON), or one
+    row of an archive written before batching."""
+    if not _is_json(data):
+        f = _pb_fields(data)
+        n = int(f.get(1, [0])[-1])
+        if _pb_strings(f, 3) != list(names):
+            raise ValueError(f"a batch of signals {_pb_strings(f, 3)[:3]}... for {list(names)[:3]}...")
+        t = _pb_array(f, 2, F64, n)
+        m = _pb_array(f, 4, F64, n * len(names)).reshape(len(names), n).T
+        return t.astype(np.float64), np.ascontiguousarray(m, dtype=np.float64)
     d = orjson.loads(data)
     if "rows" in d:
         n = int(d["rows"])
@@ -182,9 +316,8 @@ def decode_rows(data: bytes, names) -> tuple[np.ndarray, np.ndarray]:
     return np.array([float(d["t_bench"])]), np.array([vals], dtype=np.float64)
 
 
-def encode_wire(t, direction, kind, payloads, wall_ns: int | None = None) -> bytes:
-    """One batch of wire frames (sequences, one item per frame), its JSON put together as
-    encode_rows does."""
+def json_wire(t, direction, kind, payloads, wall_ns: int | None = None) -> bytes:
+    """A wire batch as archives before protobuf batches held it (as orjson writes it)."""
     lengths = np.fromiter(map(len, payloads), dtype=U32, count=len(payloads))
     return b"".join((b'{"rows":%d,"t_bench":"' % len(t), _b64_of(np.asarray(t, dtype=F64)),
                      b'","direction":"', _b64_of(np.asarray(direction, dtype=np.uint8)),
@@ -194,8 +327,16 @@ def encode_wire(t, direction, kind, payloads, wall_ns: int | None = None) -> byt
 
 
 def decode_wire(data: bytes) -> list[tuple[float, str, str, bytes]]:
-    """[(t_bench, direction, kind, payload)] of a wire message (a batch, or one old frame)."""
-    return decode_wire_batch(orjson.loads(data))
+    """[(t_bench, direction, kind, payload)] of a wire message (a batch, protobuf or JSON, or
+    one old frame)."""
+    if _is_json(data):
+        return decode_wire_batch(orjson.loads(data))
+    f = _pb_fields(data)
+    n = int(f.get(1, [0])[-1])
+    t = _pb_array(f, 2, F64, n).tolist()
+    dirs = _pb_array(f, 3, np.uint8, n).tolist()
+    lengths = _pb_array(f, 5, U32, n).tolist()
+    return _frames(n, t, dirs, _pb_strings(f, 4), lengths, b"".join(f.get(6, ())))
 
 
 def decode_wire_batch(d: dict) -> list[tuple[float, str, str, bytes]]:
@@ -206,8 +347,10 @@ def decode_wire_batch(d: dict) -> list[tuple[float, str, str, bytes]]:
     t = _unb64(d["t_bench"], F64, n).tolist()
     dirs = _unb64(d["direction"], np.uint8, n).tolist()
     lengths = _unb64(d["length"], U32, n).tolist()
-    kinds = d["kind"]
-    blob = base64.b64decode(d["payload"], validate=True)
+    return _frames(n, t, dirs, d["kind"], lengths, base64.b64decode(d["payload"], validate=True))
+
+
+def _frames(n: int, t: list, dirs: list, kinds: list, lengths: list, blob: bytes) -> list:
     if len(kinds) != n or sum(lengths) != len(blob):
         raise ValueError(f"a wire batch of {n} frames with {len(kinds)} kinds and "
                          f"{len(blob)} payload bytes for {sum(lengths)}")
