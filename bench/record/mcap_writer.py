@@ -151,8 +151,24 @@ class Writer:
     def add_many(self, channel_id: int, log_times: list, data: list, sequence: int) -> None:
         """add_message(channel_id, log_times[i], data[i], log_times[i], sequence + i) for each i
         (the same bytes, in one loop: a chunk's /robot)."""
-        for i, (log_time, d) in enumerate(zip(log_times, data)):
-            self.add_message(channel_id, log_time, d, log_time, sequence + i)
+        if not data:
+            return
+        chunk = self._chunk
+        if len(chunk) + sum(map(len, data)) + _MSG.size * len(data) > self._chunk_size:
+            for i, (log_time, d) in enumerate(zip(log_times, data)):   # a chunk closes between
+                self.add_message(channel_id, log_time, d, log_time, sequence + i)
+            return
+        self._counts[channel_id] = self._counts.get(channel_id, 0) + len(data)
+        lo, hi = min(log_times), max(log_times)
+        self._chunk_t0 = lo if self._chunk_n == 0 else min(self._chunk_t0, lo)
+        self._chunk_t1 = max(self._chunk_t1, hi)
+        index = self._chunk_index.setdefault(channel_id, [])
+        pack, op, fixed = _MSG.pack, OP_MESSAGE, _MSG_FIXED
+        for seq, log_time, d in zip(range(sequence, sequence + len(data)), log_times, data):
+            index += (log_time, len(chunk))
+            chunk += pack(op, fixed + len(d), channel_id, seq, log_time, log_time)
+            chunk += d
+        self._chunk_n += len(data)
 
     def add_metadata(self, name: str, data: dict) -> None:
         rec = record(OP_METADATA, _str(name) + _map(data))
