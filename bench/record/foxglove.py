@@ -46,9 +46,11 @@ LEVELS = {"run_failed": ERROR, "fault_start": WARNING, "fault_end": WARNING}
 LINE_LIST = 2                           # foxglove.LinePrimitive.Type (LINE_STRIP is 0, the default)
 
 
+@functools.cache
 def schema(name: str) -> tuple[str, bytes]:
     """(name, FileDescriptorSet bytes) of a Foxglove schema, as MCAP's protobuf schema encoding
-    wants them (its .proto file and every file it imports), stored in foxglove_schemas.py."""
+    wants them (its .proto file and every file it imports), stored in foxglove_schemas.py
+    (decoded once a process: a campaign's runs share it)."""
     from bench.record.foxglove_schemas import SCHEMAS_B64
     return name, base64.b64decode("".join(SCHEMAS_B64[name]))
 

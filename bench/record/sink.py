@@ -10,6 +10,7 @@ kept beside the archive is deleted to make room, and the archive is closed with 
 
 from __future__ import annotations
 
+import errno
 import os
 from pathlib import Path
 
@@ -21,6 +22,21 @@ BALLAST_BYTES = 64 * 1024   # room for the closing records after the disk filled
 class ArchiveWriteError(OSError):
     """Writing the archive failed (disk full, file size limit, I/O error); the file on disk holds
     whole records up to the last successful write."""
+
+
+def _reserve(path: Path) -> None:
+    """The ballast: BALLAST_BYTES of the disk taken (allocated, not written where the file
+    system can: no data for the archive's fsync to flush with it)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        try:
+            os.posix_fallocate(fd, 0, BALLAST_BYTES)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                raise
+            os.write(fd, b"\0" * BALLAST_BYTES)    # (a file system without fallocate)
+    finally:
+        os.close(fd)
 
 
 def ballast_path(path: Path) -> Path:
@@ -41,8 +57,7 @@ class Sink:
         self.bytes_written = 0
         self._ballast = ballast_path(self.path)
         try:
-            with open(self._ballast, "wb") as fh:
-                fh.write(b"\0" * BALLAST_BYTES)
+            _reserve(self._ballast)
         except OSError:
             self._ballast.unlink(missing_ok=True)   # no room even for that: the first write will say so
 
