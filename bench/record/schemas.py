@@ -41,8 +41,9 @@ SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"
 BATCH_ENCODING = "protobuf"               # the batches' schema and message encoding
 ROWS, WIRE_FRAMES = "bench.Rows", "bench.WireFrames"
-# bench/record/batches.proto (proto3) as a FileDescriptorSet; tests/test_record_block.py builds
-# it again with google.protobuf's descriptor_pb2 (a run never imports google.protobuf)
+# the two messages above (one proto3 file, "bench/record/batches.proto") as a FileDescriptorSet;
+# tests/test_record.py builds it again with google.protobuf's descriptor_pb2 (a run never
+# imports google.protobuf)
 BATCHES_FDS = (
     b'\n\xe4\x02\n\x1abench/record/batches.proto\x12\x05bench"~\n\x04Rows\x12\x12\n\x04rows\x18\x01 \x01(\rR\x04rows\x12\x17\n\x07t_bench\x18\x02 \x03(\x01R\x06tBench\x12\x18\n\x07signals\x18\x03 \x03(\tR\x07signals\x12\x16\n\x06values\x18\x04 \x03(\x01R\x06values\x12\x17\n\x07wall_ns\x18\x0f \x01(\x03R\x06wallNs"\xb6\x01\n\nWireFrames\x12\x12\n\x04rows\x18\x01 \x01(\rR\x04rows\x12\x17\n\x07t_bench\x18\x02 \x03(\x01R\x06tBench\x12\x1c\n\tdirection\x18\x03 \x01(\x0cR\tdirection\x12\x12\n\x04kind\x18\x04 \x03(\tR\x04kind\x12\x16\n\x06length\x18\x05 \x03(\x07R\x06length\x12\x18\n\x07payload\x18\x06 \x01(\x0cR\x07payload\x12\x17\n\x07wall_ns\x18\x0f \x01(\x03R\x06wallNsb\x06proto3')
 WIRE_TOPIC = "/wire"
