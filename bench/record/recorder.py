@@ -8,8 +8,11 @@
 Topics: /plant /sensors (counts) /sensors_si (the same samples in SI, via bench.sensors scales)
 /actuators /telemetry, /wire (every frame both ways, raw bytes) and /events. Rows and frames are
 kept in memory until the chunk closes, then written as one batch message per topic (by column,
-bench.record.schemas): a frame costs list appends, a chunk a few array conversions. Events are one
-message each, written as they come. For Foxglove (bench.record.foxglove): /robot, the robot as a
+protobuf: bench.record.schemas): a frame costs list appends, a chunk a few array conversions.
+A block of lockstep frames (bench.loop.block.FrameBlock, the native lane's) comes whole to
+block(): its arrays are held as slices, and it is split where the flush policy closes a chunk;
+the archive is the one its per-item calls would give. Events are one message each (JSON),
+written as they come. For Foxglove (bench.record.foxglove): /robot, the robot as a
 foxglove.SceneUpdate per frame drawn, made by column at each chunk, and /log, each event as a
 foxglove.Log. The file is written by bench.record.mcap_writer (the `mcap` package's bytes, for a
 fraction of its cost) through bench.record.sink; a run imports neither the `mcap` package nor
