@@ -40,6 +40,7 @@ SCENE_MAX_HZ = 50.0      # the robot drawn at most 50 times a second of bench ti
 PLANT_COLUMNS = ("gripperA_x", "gripperA_y", "elbow_x", "elbow_y", "ee_x", "ee_y")
 STATE_COLUMNS = ("gripperA_pos", "holding_a", "gripper_pos", "holding_b")    # the fingers' gap, colour
 SCENE_COLUMNS = PLANT_COLUMNS + STATE_COLUMNS
+_CENTRES = [0, 1, 4, 5]      # A's joint (its jaw centre once moved across the line), B's jaw centre
 LINK_WIDTH, JOINT_SIZE, FINGER_WIDTH, LINE_WIDTH = 0.036, 0.06, 0.016, 0.012
 INFO, WARNING, ERROR = 2, 3, 4          # foxglove.Log.Level
 LEVELS = {"run_failed": ERROR, "fault_start": WARNING, "fault_end": WARNING}
@@ -220,10 +221,12 @@ class Scene:
         # dashboards.geometry's constants, each computed as it computes them (the same bits)
         _, t, n = G.line_axes(p)
         self._t, self._jaw_a = t, p["line_y"] * n        # along the line; A's jaw from its joint
-        self._hn = 0.5 * p["jaw_opening"] * n            # half a finger, across the line
+        hn = 0.5 * p["jaw_opening"] * n                  # half a finger, across the line
+        self._side_t = np.stack([-t, t])                 # each finger's side of the jaw centre
+        self._end_hn = np.stack([-hn, hn])               # each end of a finger
         self._closed_at = 1.0 - p["d_line"] / p["jaw_opening"] - 1e-9
-        self._colours = [np.array(c, dtype=np.uint8) / 255.0
-                         for c in (L.OPEN_COLOUR, L.CLOSED_COLOUR, L.HOLDING_COLOUR)]
+        self._palette = np.array([L.OPEN_COLOUR, L.CLOSED_COLOUR, L.HOLDING_COLOUR],
+                                 dtype=np.uint8) / 255.0
 
     def pick(self, t: np.ndarray) -> np.ndarray:
         """Indexes of the rows drawn: every frame, at most SCENE_MAX_HZ of bench time."""
@@ -251,29 +254,20 @@ class Scene:
 
     def _values(self, c: np.ndarray) -> np.ndarray:
         """values() of the (n, SCENE_COLUMNS) matrix c: dashboards.geometry's links, jaw_centres
-        and gripper, bit for bit (tests/test_record_foxglove.py), both grippers and both
-        fingers at once by broadcasting (a chunk's scene in a dozen numpy calls)."""
+        and gripper, bit for bit (tests/test_record_foxglove.py: its sums in its order; a sign
+        flipped is exact), both grippers, both fingers and both ends at once by broadcasting
+        (a chunk's scene in a dozen numpy calls)."""
         n = len(c)
-        out = np.empty((n, N_VALUES))
-        out[:, 0:6] = c[:, 0:6]                                         # links
-        out[:, 6:12] = c[:, 0:6]                                        # joints
-        centre = np.empty((n, 2, 1, 2))                                 # (frame, gripper, 1, xy)
-        np.add(c[:, 0:2], self._jaw_a, out=centre[:, 0, 0])
-        centre[:, 1, 0] = c[:, 4:6]
+        centre = c[:, _CENTRES].reshape(n, 2, 1, 2)                    # (frame, gripper, 1, xy)
+        centre[:, 0] += self._jaw_a
         pos, holding = c[:, 6::2], c[:, 7::2]                           # (n, gripper)
-        half_gap = self.p["jaw_opening"] * (1.0 - np.clip(pos, 0.0, 1.0)) / 2
-        along = np.multiply.outer(half_gap, self._t)[:, :, None]        # (n, 2, 1, xy)
-        base = np.empty((n, 2, 2, 1, 2))                                # (frame, gripper, side, 1, xy)
-        np.subtract(centre, along, out=base[:, :, 0])
-        np.add(centre, along, out=base[:, :, 1])
-        ends = np.empty((n, 2, 2, 2, 2))                                # (..., side, end, xy)
-        np.subtract(base, self._hn, out=ends[:, :, :, 0:1])
-        np.add(base, self._hn, out=ends[:, :, :, 1:2])
-        out[:, 12:28] = ends.reshape(n, 16)
-        op, closed, holds = self._colours
-        col = np.where((pos >= self._closed_at)[..., None], closed, op)
-        out[:, 28:34] = np.where((holding > 0.5)[..., None], holds, col).reshape(n, 6)
-        return out
+        half_gap = self.p["jaw_opening"] * (1.0 - np.minimum(np.maximum(pos, 0.0), 1.0)) / 2
+        base = centre + np.multiply.outer(half_gap, self._side_t)       # (n, 2, side, xy)
+        ends = base[:, :, :, None, :] + self._end_hn                    # (n, 2, side, end, xy)
+        state = (pos >= self._closed_at).astype(np.intp)                # 0 open, 1 closed, 2 holding
+        state[holding > 0.5] = 2
+        return np.concatenate([c[:, 0:6], c[:, 0:6], ends.reshape(n, 16),
+                               self._palette[state].reshape(n, 6)], axis=1)
 
     def messages(self, t: np.ndarray, cols: Mapping[str, np.ndarray]) -> list[tuple[float, bytes]]:
         """[(t_bench, SceneUpdate bytes)] of the rows drawn in this block."""
