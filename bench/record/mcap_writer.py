@@ -15,7 +15,8 @@ benchmarks/bench_recorder.py), and `mcap.writer` imports importlib.metadata for 
 The file is the package's, byte for byte, in the same options the recorder always used: chunked,
 every index (chunk, message, metadata; attachment group empty), schemas and channels repeated in
 the summary, statistics, summary offsets, summary CRC on, data-section CRC off (0), zstd at
-zstandard's default level (one compressor reused: the same bytes as `zstandard.compress`).
+zstandard's default level (one compressor reused: the same bytes as `zstandard.compress`), or at
+the level given (the recorder's: bench.record.recorder.ZSTD_LEVEL).
 tests/test_record_writer.py writes the same calls through both and compares the files.
 One difference in how the bytes reach the output: a chunk and its message indexes go in one
 write, and DataEnd, the summary, the footer and the closing magic in one, so a failed write
@@ -61,11 +62,14 @@ def footer(summary_start: int = 0, summary_offset_start: int = 0, crc: int = 0) 
     return record(OP_FOOTER, struct.pack("<QQI", summary_start, summary_offset_start, crc))
 
 
-def _compressor(compression: str):
-    """(the chunk's compression name, bytes -> compressed bytes)."""
+ZSTD_LEVEL = 3     # zstandard's default, the package's (zstandard.compress)
+
+
+def _compressor(compression: str, level: int | None = None):
+    """(the chunk's compression name, bytes -> compressed bytes); `level` zstd's."""
     if compression == "zstd":
         import zstandard
-        return "zstd", zstandard.ZstdCompressor(level=3).compress
+        return "zstd", zstandard.ZstdCompressor(level=ZSTD_LEVEL if level is None else level).compress
     if compression == "lz4":
         import lz4.frame
         return "lz4", lz4.frame.compress
@@ -77,11 +81,12 @@ def _compressor(compression: str):
 class Writer:
     """MCAP to `out` (anything with write(bytes)); the same records as mcap.writer.Writer."""
 
-    def __init__(self, out, chunk_size: int = 1 << 20, compression: str = "zstd"):
+    def __init__(self, out, chunk_size: int = 1 << 20, compression: str = "zstd",
+                 level: int | None = None):
         self._out = out
         self._pos = 0                      # bytes written so far
         self._chunk_size = chunk_size
-        self._compression, self._compress = _compressor(compression)
+        self._compression, self._compress = _compressor(compression, level)
         self._chunk = bytearray()          # the chunk in progress (uncompressed records)
         self._chunk_n = 0
         self._chunk_t0 = self._chunk_t1 = 0
@@ -142,6 +147,28 @@ class Writer:
         chunk += data
         if len(chunk) > self._chunk_size:
             self._finalize()
+
+    def add_many(self, channel_id: int, log_times: list, data: list, sequence: int) -> None:
+        """add_message(channel_id, log_times[i], data[i], log_times[i], sequence + i) for each i
+        (the same bytes, in one loop: a chunk's /robot)."""
+        if not data:
+            return
+        chunk = self._chunk
+        if len(chunk) + sum(map(len, data)) + _MSG.size * len(data) > self._chunk_size:
+            for i, (log_time, d) in enumerate(zip(log_times, data)):   # a chunk closes between
+                self.add_message(channel_id, log_time, d, log_time, sequence + i)
+            return
+        self._counts[channel_id] = self._counts.get(channel_id, 0) + len(data)
+        lo, hi = min(log_times), max(log_times)
+        self._chunk_t0 = lo if self._chunk_n == 0 else min(self._chunk_t0, lo)
+        self._chunk_t1 = max(self._chunk_t1, hi)
+        index = self._chunk_index.setdefault(channel_id, [])
+        pack, op, fixed = _MSG.pack, OP_MESSAGE, _MSG_FIXED
+        for seq, log_time, d in zip(range(sequence, sequence + len(data)), log_times, data):
+            index += (log_time, len(chunk))
+            chunk += pack(op, fixed + len(d), channel_id, seq, log_time, log_time)
+            chunk += d
+        self._chunk_n += len(data)
 
     def add_metadata(self, name: str, data: dict) -> None:
         rec = record(OP_METADATA, _str(name) + _map(data))
