@@ -53,7 +53,7 @@ def _wrap_faults(transport, faults):
     return FaultyTransport.from_scenario(transport, tf, seed=seed, clock=clock)
 
 
-PTY_RELAY = "process"  # the relay off this process's GIL, as a UART driver would be
+PTY_RELAY = "process"  # qemu's pty pair: the relay off this process's GIL, as a UART driver
 
 
 def _set_args(config: dict) -> list[str]:
@@ -90,16 +90,17 @@ def _reap(proc: subprocess.Popen | None, group: bool = False) -> None:
 
 def _over_pty(rung: str, spawn: Callable, faults, *, group: bool = False) -> FirmwareLink:
     """The link to a program the bench starts on a pty it makes (`process`, `exec`):
-    `spawn(port)` starts it on the pty's firmware end and returns (Popen, its stderr path). The
-    link owns the pty from then on; nothing is left running or open if any step fails."""
-    from bench.transports import open_transport
-    from bench.transports.pty import LinkedPty
+    `spawn(port)` starts it on the pty's far end and returns (Popen, its stderr path). The bench
+    reads and writes the pty's master itself: no relay between (bench.transports.pty.DirectPty).
+    The link owns the pty from then on; nothing is left running or open if any step fails."""
+    from bench.transports.pty import DirectPty
+    from bench.transports.serialport import SerialTransport
 
-    pty = LinkedPty(relay=PTY_RELAY)
+    pty = DirectPty()
     proc = t = None
     try:
-        proc, err = spawn(pty.a_path)
-        t = open_transport("serial", role="bench", port=pty.b_path)
+        proc, err = spawn(pty.path)
+        t = SerialTransport.on_descriptor("bench", pty.fd, pty.path)
         link = TransportLink(rung, _wrap_faults(t, faults), proc, err, group=group)
     except BaseException:
         _reap(proc, group)
@@ -111,12 +112,37 @@ def _over_pty(rung: str, spawn: Callable, faults, *, group: bool = False) -> Fir
     return link
 
 
+READY_WAIT = 10.0   # s a program that said it would may take to say its port is open
+
+
+def _spawn_ready(cmd: list[str], err: Path) -> subprocess.Popen:
+    """`cmd` started with `--ready-fd FD`, returned once it has written there (its port is open:
+    the handshake's first HELLO is not flushed away by its open) or closed it (it exited: the
+    handshake says why), or after READY_WAIT s (then the handshake waits on as it would)."""
+    import os
+    import select
+    r, w = os.pipe()
+    try:
+        from bench import lifeline
+        with open(err, "wb") as fh:
+            proc = lifeline.spawn([*cmd, "--ready-fd", str(w)], stdin=subprocess.DEVNULL,
+                                  stdout=subprocess.DEVNULL, stderr=fh, pass_fds=(w,))
+        os.close(w)
+        w = -1
+        select.select([r], [], [], READY_WAIT)
+        return proc
+    finally:
+        for fd in (r, w):
+            if fd >= 0:
+                os.close(fd)
+
+
 def _open_process(arg, config, workdir, faults) -> FirmwareLink:
     from bench.firmware import firmware_paths
     program = firmware_paths()["brachiator_fw"]
     err = Path(workdir) / "firmware.stderr"
     return _over_pty("process", lambda port: (
-        _spawn([str(program), "--port", port, *_set_args(config)], err), err), faults)
+        _spawn_ready([str(program), "--port", port, *_set_args(config)], err), err), faults)
 
 
 def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:

@@ -1,4 +1,11 @@
-"""A linked pair of pseudo-terminals: what one side writes, the other side reads.
+"""Pseudo-terminals for a program the bench talks to as over a serial cable.
+
+``DirectPty``: one pty; a program opens its slave path, this process reads and writes the master
+(bench.transports.serialport.SerialTransport.on_descriptor): the kernel's tty layer is all there
+is between them, as a UART driver is for a real port. The `process` and `exec` rungs use it.
+
+``LinkedPty``: a linked pair of pseudo-terminals, what one side writes the other side reads, for
+two programs that each open a path (tests, `bench link test`, the `qemu` rung).
 
 Two ``openpty()`` pairs and a relay between their masters. The slave paths (``a_path``,
 ``b_path``) behave like the two ends of a null-modem cable, so two processes can each open one
@@ -113,6 +120,34 @@ class _Relay:
             except OSError:
                 return False
         return True
+
+
+class DirectPty:
+    """One pty: ``path`` (the slave) for a program to open, ``fd`` (the master, non-blocking) for
+    this process. A slave descriptor stays open here too, so the program may close and re-open its
+    end, or die, without the master seeing a hang-up (EIO) — as a UART's driver does not."""
+
+    def __init__(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo, no CR/LF translation before the program configures it
+        os.set_blocking(master, False)
+        self.fd, self._slave = master, slave
+        self.path = os.ttyname(slave)
+
+    def __enter__(self) -> "DirectPty":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        for fd in (self.fd, self._slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self.fd = self._slave = -1
 
 
 class LinkedPty:

@@ -28,6 +28,33 @@ _POLL_S = 0.01  # pyserial read timeout: bounds how long recv() overruns a short
 _CHUNK = 65536  # bytes one read may take
 
 
+class _DescriptorPort:
+    """What SerialTransport asks of a pyserial port, over a non-blocking descriptor it does not
+    own: a write of what the descriptor did not take at once waits until it does, or until
+    close() (so a close frees a writer stuck on a stopped reader, as pyserial's close does)."""
+
+    def __init__(self, fd: int) -> None:
+        self._fd = fd
+        self.is_open = True
+
+    def fileno(self) -> int:
+        return self._fd
+
+    def write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            if not self.is_open:
+                raise serial.SerialException("the port was closed during a write")
+            select.select([], [self._fd], [], _POLL_S)
+            try:
+                view = view[os.write(self._fd, view):]
+            except BlockingIOError:
+                pass
+
+    def close(self) -> None:
+        self.is_open = False   # the descriptor is its owner's to close
+
+
 class SerialTransport(PayloadTransport):
     name = "serial"
 
@@ -41,8 +68,22 @@ class SerialTransport(PayloadTransport):
                                                timeout=_POLL_S, write_timeout=None)
         except (serial.SerialException, ValueError, OSError) as exc:
             raise TransportOpenError(f"serial: cannot open {opts.port!r}: {exc}") from None
-        self.port_name = opts.port
-        self.baud = opts.baud
+        self._attach(opts.port, opts.baud)
+
+    @classmethod
+    def on_descriptor(cls, role: str, fd: int, name: str) -> "SerialTransport":
+        """The transport over a descriptor the caller owns and closes after it (a pty's master:
+        bench.transports.pty.DirectPty), without pyserial; `name` is what errors call it."""
+        self = cls.__new__(cls)
+        PayloadTransport.__init__(self, role)
+        self.options = SerialOptions(port=name)
+        self._port = _DescriptorPort(fd)
+        self._attach(name, None)   # a pty has no line rate
+        return self
+
+    def _attach(self, name: str, baud: Optional[int]) -> None:
+        self.port_name = name
+        self.baud = baud
         self._decoder = PacketDecoder()
         self._pending: collections.deque[Frame] = collections.deque()
         self._write_lock = threading.Lock()

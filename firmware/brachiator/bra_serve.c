@@ -20,19 +20,28 @@ static int write_all(bra_serve_t *s, const uint8_t *p, size_t n)
     return 0;
 }
 
-/* Send each (u16 length, payload) record of out[0..len) as one serial packet. */
+/* Send each (u16 length, payload) record of out[0..len) as one serial packet, the packets of
+ * one answer in one write where they fit (an actuator and a telemetry frame do): the reader
+ * wakes once per answer, not once per packet. */
 static int send_frames(bra_serve_t *s, const uint8_t *out, size_t len)
 {
-    uint8_t pkt[BRP_MAX_PACKET];
-    size_t off = 0;
+    uint8_t pkts[2u * BRP_MAX_PACKET];
+    size_t off = 0, used = 0;
     while (off + 2u <= len) {
         size_t n = brp_get_u16(out + off);
-        int plen = brp_packet_encode(out + off + 2u, n, pkt, sizeof pkt);
-        if (plen < 0 || write_all(s, pkt, (size_t)plen) != 0)
+        int plen;
+        if (used + BRP_MAX_PACKET > sizeof pkts) {
+            if (write_all(s, pkts, used) != 0)
+                return -1;
+            used = 0;
+        }
+        plen = brp_packet_encode(out + off + 2u, n, pkts + used, BRP_MAX_PACKET);
+        if (plen < 0)
             return -1;
+        used += (size_t)plen;
         off += 2u + n;
     }
-    return 0;
+    return used ? write_all(s, pkts, used) : 0;
 }
 
 /* One received payload. -1 on a write error. */

@@ -85,22 +85,27 @@ double posix_now_s(void)
     return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
-int posix_lifeline_open(const char *prog, const char *text)
+int posix_fd_arg(const char *prog, const char *flag, const char *text)
 {
     char *end;
     long fd;
     errno = 0;
     fd = strtol(text, &end, 10);
     if (errno || *end || end == text || fd < 0 || fd > INT_MAX) {
-        fprintf(stderr, "%s: error: --lifeline needs a file descriptor number, got '%s'\n", prog,
+        fprintf(stderr, "%s: error: %s needs a file descriptor number, got '%s'\n", prog, flag,
                 text);
         return -1;
     }
     if (fcntl((int)fd, F_GETFD) < 0) {
-        fprintf(stderr, "%s: error: --lifeline %ld: %s\n", prog, fd, strerror(errno));
+        fprintf(stderr, "%s: error: %s %ld: %s\n", prog, flag, fd, strerror(errno));
         return -1;
     }
     return (int)fd;
+}
+
+int posix_lifeline_open(const char *prog, const char *text)
+{
+    return posix_fd_arg(prog, "--lifeline", text);
 }
 
 struct pollfd posix_lifeline_pollfd(int fd)

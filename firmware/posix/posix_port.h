@@ -13,6 +13,10 @@ int posix_open_port(const char *prog, const char *path, long baud, int rtscts);
 /* CLOCK_MONOTONIC in seconds. */
 double posix_now_s(void);
 
+/* An open descriptor's number given as `flag`'s argument `text`, or -1 after a one-line message
+ * (not a number, or not an open descriptor). */
+int posix_fd_arg(const char *prog, const char *flag, const char *text);
+
 /* The lifeline (docs/firmware.md): `--lifeline FD` is the read end of a pipe whose write end only
  * the bench holds; it reaches end of file when the bench process ends, however it ends (SIGKILL
  * too), and the program must then exit. The descriptor number from `text`, or -1 after a one-line

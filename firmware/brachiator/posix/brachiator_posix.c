@@ -5,7 +5,7 @@
  * configuration and supplies the port's hooks.
  *
  *   brachiator_fw --port DEV [--baud N] [--config FILE] [--set key=value]... [--idle-exit S]
- *                 [--lifeline FD] [--print-config]
+ *                 [--lifeline FD] [--ready-fd FD] [--print-config]
  *
  * Exit status: 0 on SIGINT/SIGTERM, --idle-exit or the lifeline's end, 1 when the port fails while
  * running, 2 on bad arguments, a bad configuration or a port that does not open. */
@@ -37,7 +37,8 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: brachiator_fw --port DEV [--baud N] [--config FILE] [--set key=value]...\n"
-            "                     [--idle-exit S] [--lifeline FD] [--print-config]\n"
+            "                     [--idle-exit S] [--lifeline FD] [--ready-fd FD]\n"
+            "                     [--print-config]\n"
             "\n"
             "Reference brachiator firmware (host build): EKF, PFL + PID control and the\n"
             "brachiation state machine, speaking the bench protocol on DEV. Answers each sensor\n"
@@ -50,6 +51,8 @@ static void usage(FILE *f)
             "  --set key=value  one configuration field (after --config; repeatable)\n"
             "  --idle-exit S    exit 0 after S seconds without receiving a byte\n"
             "  --lifeline FD    exit 0 when FD (a pipe the bench holds open) reaches end of file\n"
+            "  --ready-fd FD    write one byte to FD and close it once DEV is open and flushed\n"
+            "                   (a starter that waits for it loses no byte it sends after)\n"
             "  --print-config   print the effective configuration as key = value and exit\n"
             "  -h, --help       this help\n"
             "\n"
@@ -282,7 +285,7 @@ int main(int argc, char **argv)
     const char *port = NULL;
     long baud = 1000000;
     double idle_exit = 0;
-    int i, fd, rc, print = 0, lifeline = -1;
+    int i, fd, rc, print = 0, lifeline = -1, ready = -1;
     bra_config_default(&cfg);
     /* --config first, then --set in order, whatever their position */
     for (i = 1; i < argc; i++)
@@ -329,6 +332,12 @@ int main(int argc, char **argv)
             lifeline = posix_lifeline_open("brachiator_fw", argv[++i]);
             if (lifeline < 0)
                 return 2;
+        } else if (strcmp(a, "--ready-fd") == 0) {
+            if (i + 1 >= argc)
+                return fail("--ready-fd needs a file descriptor", NULL);
+            ready = posix_fd_arg("brachiator_fw", "--ready-fd", argv[++i]);
+            if (ready < 0)
+                return 2;
         } else if (strcmp(a, "--print-config") == 0) {
             print = 1;
         } else {
@@ -354,6 +363,11 @@ int main(int argc, char **argv)
     signal(SIGPIPE, SIG_IGN);
     fprintf(stderr, "brachiator_fw: ready on %s (protocol %u)\n", port,
             (unsigned)BRP_PROTOCOL_VERSION);
+    if (ready >= 0) { /* what arrives from now on is read: the starter may talk */
+        if (write(ready, "1", 1) != 1)
+            fprintf(stderr, "brachiator_fw: --ready-fd %d: %s\n", ready, strerror(errno));
+        close(ready);
+    }
     rc = run(fd, port, idle_exit, lifeline);
     close(fd);
     return rc;
