@@ -146,17 +146,20 @@ def _open_process(arg, config, workdir, faults) -> FirmwareLink:
 
 
 def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
+    """The host and the bench on zenoh's low-latency transport (both sessions are ours); the
+    link is handed over once the host hears the bench, so the first HELLO is not lost."""
     from bench.lifeline import python_env
-    from bench.transports import open_transport
     from bench.transports.options import free_tcp_port
+    from bench.transports.zenohlink import ZenohTransport
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    t = open_transport("zenoh", role="bench", endpoint=endpoint, mode="listen")
+    t = ZenohTransport("bench", endpoint=endpoint, mode="listen", lowlatency=True)
     proc = None
     try:
         err = Path(workdir) / "firmware.stderr"
         proc = _spawn([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint", endpoint,
                        *_set_args(config)], err, env=python_env())
+        t.wait_heard("control", READY_WAIT, lambda: proc.poll() is None)
         return TransportLink("zenoh", _wrap_faults(t, faults), proc, err)
     except BaseException:
         _reap(proc)

@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     lifeline.watch(args.lifeline, "zenoh_firmware")
     from bench.firmware import FirmwareCore
-    from bench.transports import open_transport
+    from bench.transports.zenohlink import ZenohTransport
     from bench.values import parse_assignments, parse_number
 
     def value(text, where):
@@ -48,8 +48,8 @@ def main(argv=None) -> int:
 
     try:
         core = FirmwareCore(parse_assignments(args.set, "--set", convert=value))
-        t = open_transport("zenoh", role="firmware", endpoint=args.endpoint, mode="connect",
-                           bench_id=args.bench_id)
+        t = ZenohTransport("firmware", endpoint=args.endpoint, mode="connect",
+                           bench_id=args.bench_id, lowlatency=True)   # as the bench's end
     except BenchError as exc:
         print(f"zenoh_firmware: error: {exc}", file=sys.stderr)
         return 2

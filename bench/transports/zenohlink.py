@@ -23,7 +23,7 @@ import atexit
 import json
 import queue
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 import zenoh
 
@@ -38,14 +38,19 @@ def key_for(bench_id: str, kind: str, sender: str) -> str:
     return f"{KEY_ROOT}/{bench_id}/{kind}/{sender}"
 
 
-def open_session(listen: list[str], connect: list[str]) -> "zenoh.Session":
+def open_session(listen: list[str], connect: list[str], lowlatency: bool = False
+                 ) -> "zenoh.Session":
     """A Zenoh session on make_config: explicit loopback endpoints, multicast scouting and
     gossip off. Every session the bench, its tools and benchmarks open goes through here."""
-    return zenoh.open(make_config(listen, connect))
+    return zenoh.open(make_config(listen, connect, lowlatency))
 
 
-def make_config(listen: list[str], connect: list[str]) -> "zenoh.Config":
-    """A peer-mode config with explicit endpoints, scouting off and quick reconnection."""
+def make_config(listen: list[str], connect: list[str], lowlatency: bool = False
+                ) -> "zenoh.Config":
+    """A peer-mode config with explicit endpoints, scouting off and quick reconnection.
+    `lowlatency`: zenoh's low-latency unicast transport, each message written to its link as it
+    is put (no batching queue, no QoS priorities), for a pair of sessions that are both ours
+    (the `zenoh` rung); a peer without it still connects."""
     for ep in listen + connect:
         if msg := _loopback_endpoint(ep):
             raise TransportOpenError(f"zenoh: endpoint {ep!r}: {msg}")
@@ -63,6 +68,9 @@ def make_config(listen: list[str], connect: list[str]) -> "zenoh.Config":
                           "period_increase_factor": 1.5},
         "listen/exit_on_failure": True,
     }
+    if lowlatency:   # (zenoh's low-latency transport needs QoS off)
+        settings["transport/unicast/lowlatency"] = True
+        settings["transport/unicast/qos/enabled"] = False
     for key, value in settings.items():
         conf.insert_json5(key, json.dumps(value))
     return conf
@@ -71,16 +79,21 @@ def make_config(listen: list[str], connect: list[str]) -> "zenoh.Config":
 class ZenohTransport(PayloadTransport):
     name = "zenoh"
 
-    def __init__(self, role: str, options: Optional[ZenohOptions] = None, **keywords) -> None:
+    def __init__(self, role: str, options: Optional[ZenohOptions] = None, *,
+                 lowlatency: bool = False, **keywords) -> None:
+        """`lowlatency` (not a user option: both ends must be ours): make_config's."""
         super().__init__(role)
         self.options = opts = resolve(ZenohOptions, options, keywords)
         endpoint = opts.endpoint or DEFAULT_ENDPOINT
         mode = opts.mode or ("listen" if role == "bench" else "connect")
         bench_id, congestion = opts.bench_id, opts.congestion
+        if lowlatency and congestion != "block":
+            raise TransportOpenError("zenoh: the low-latency transport writes each message to "
+                                     "its link as it is put; congestion 'drop' cannot act there")
         self.endpoint, self.mode, self.bench_id = endpoint, mode, bench_id
         listen, connect = ([endpoint], []) if mode == "listen" else ([], [endpoint])
         try:
-            self._session = open_session(listen, connect)
+            self._session = open_session(listen, connect, lowlatency)
         except zenoh.ZError as exc:
             raise TransportOpenError(f"zenoh: cannot open a session ({mode} {endpoint}): "
                                      f"{exc}") from None
@@ -112,6 +125,17 @@ class ZenohTransport(PayloadTransport):
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
         return self._next_from(self._inbox, timeout)
+
+    def wait_heard(self, kind: str, seconds: float, alive: Callable[[], bool]) -> bool:
+        """Wait until a subscriber of the other end hears this end's `kind` frames (a put
+        before that is lost), at most `seconds` while alive() holds; whether one does."""
+        pub = self._publishers[kind]
+        deadline = time.monotonic() + seconds
+        while not pub.matching_status.matching:
+            if time.monotonic() >= deadline or not alive():
+                return False
+            time.sleep(0.001)
+        return True
 
     def peers(self) -> int:
         """How many zenoh peers this session is connected to now."""
