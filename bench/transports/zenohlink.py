@@ -91,6 +91,7 @@ class ZenohTransport(PayloadTransport):
             raise TransportOpenError("zenoh: the low-latency transport writes each message to "
                                      "its link as it is put; congestion 'drop' cannot act there")
         self.endpoint, self.mode, self.bench_id = endpoint, mode, bench_id
+        self.lowlatency = lowlatency
         listen, connect = ([endpoint], []) if mode == "listen" else ([], [endpoint])
         try:
             self._session = open_session(listen, connect, lowlatency)
@@ -155,4 +156,5 @@ class ZenohTransport(PayloadTransport):
         close_within(close)   # a session whose peer stopped reading waits for its queue
 
     def _extra_stats(self) -> dict:
-        return {"endpoint": self.endpoint, "mode": self.mode, "bench_id": self.bench_id}
+        return {"endpoint": self.endpoint, "mode": self.mode, "bench_id": self.bench_id,
+                "lowlatency": self.lowlatency}
