@@ -72,33 +72,39 @@ def frame_payload() -> bytes:
 
 
 def bare_pty_rate(n: int) -> float:
-    """Ping-pong messages/s over a LinkedPty (its relay as the process rung's, in its own process)
-    to a bare byte echo in its own process; messages the size of an encoded sensor packet."""
-    import serial
+    """Ping-pong messages/s over the process rung's medium (one pty, this process on its master
+    end: bench.transports.pty.DirectPty) to a bare byte echo in its own process on the slave;
+    messages the size of an encoded sensor packet."""
+    import os
+    import select
 
     from bench.transports.linktest import EchoProcess, echo_command
-    from bench.transports.pty import LinkedPty
+    from bench.transports.pty import DirectPty
     size = len(serial_framing.encode_packet(frame_payload()))
     msg = bytes(range(1, size + 1))
-    from bench.loop.rungs import PTY_RELAY
-    with LinkedPty(relay=PTY_RELAY) as link:
-        echo = EchoProcess(echo_command("serial", {"port": link.b_path}, bare=True))
-        port = serial.serial_for_url(link.a_path, baudrate=1_000_000, timeout=0.5)
+
+    def exchange(limit: float) -> bool:
+        os.write(pty.fd, msg)
+        got = 0
+        while got < size:
+            if not select.select([pty.fd], [], [], limit)[0]:
+                return False
+            got += len(os.read(pty.fd, 65536))
+        return True
+
+    with DirectPty() as pty:
+        echo = EchoProcess(echo_command("serial", {"port": pty.path}, bare=True))
         try:
-            for _ in range(100):
-                port.write(msg)
-                if port.read(size) == msg:
+            for _ in range(100):   # until the echo has opened its end (it flushes on open)
+                if exchange(0.05):
                     break
-            port.reset_input_buffer()
+            while select.select([pty.fd], [], [], 0.1)[0]:
+                os.read(pty.fd, 65536)
             t0 = time.perf_counter()
             for _ in range(n):
-                port.write(msg)
-                got = b""
-                while len(got) < size:
-                    got += port.read(size - len(got))
+                exchange(5.0)
             return n / (time.perf_counter() - t0)
         finally:
-            port.close()
             echo.stop()
 
 
