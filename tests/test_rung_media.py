@@ -137,7 +137,8 @@ def test_zenoh_low_latency_config_and_its_one_refusal():
     on = make_config([], ["tcp/127.0.0.1:7447"], lowlatency=True)
     assert on.get_json("transport/unicast/lowlatency") == "true"
     assert on.get_json("transport/unicast/qos/enabled") == "false"   # zenoh requires it off
-    assert make_config([], ["tcp/127.0.0.1:7447"]).get_json("transport/unicast/lowlatency") == "false"
+    off = make_config([], ["tcp/127.0.0.1:7447"])
+    assert off.get_json("transport/unicast/lowlatency") == "false"
     with pytest.raises(TransportOpenError, match="congestion 'drop' cannot act"):
         ZenohTransport("bench", endpoint=f"tcp/127.0.0.1:{free_tcp_port()}", mode="listen",
                        congestion="drop", lowlatency=True)

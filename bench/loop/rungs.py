@@ -53,7 +53,7 @@ def _wrap_faults(transport, faults):
     return FaultyTransport.from_scenario(transport, tf, seed=seed, clock=clock)
 
 
-PTY_RELAY = "process"  # qemu's pty pair: the relay off this process's GIL, as a UART driver
+PTY_RELAY = "process"  # qemu's pty pair: its relay off this process's GIL, as a UART's driver
 
 
 def _set_args(config: dict) -> list[str]:
