@@ -133,6 +133,15 @@ def test_the_zenoh_rung_is_handed_over_once_the_host_hears_the_bench(tmp_path):
         link.close()
 
 
+def test_the_zenoh_host_is_ended_at_once_when_the_link_closes(tmp_path):
+    """The host reports nothing on its way out: close() kills it rather than waiting for its
+    session's close and its interpreter's teardown."""
+    import signal
+    link = open_rung("zenoh", {}, tmp_path)
+    link.close()
+    assert link.process.returncode == -signal.SIGKILL
+
+
 def test_zenoh_low_latency_config_and_its_one_refusal():
     on = make_config([], ["tcp/127.0.0.1:7447"], lowlatency=True)
     assert on.get_json("transport/unicast/lowlatency") == "true"

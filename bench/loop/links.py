@@ -73,14 +73,16 @@ class FirmwareLink:
 
 class TransportLink(FirmwareLink):
     """A firmware behind a transport; `process` is the Popen when the bench started it; `group`:
-    it leads its own process group (bench.lifeline.spawn_watched), which the signals go to."""
+    it leads its own process group (bench.lifeline.spawn_watched), which the signals go to;
+    `end_signal`: what close() sends it (SIGTERM: a program may report on its way out)."""
 
     def __init__(self, rung: str, transport: Transport, process: subprocess.Popen | None = None,
-                 stderr_path=None, group: bool = False):
+                 stderr_path=None, group: bool = False, end_signal: int = signal.SIGTERM):
         self.rung = rung
         self.transport = transport
         self.process = process
         self.group = group
+        self.end_signal = end_signal
         self.owns_process = self.knows_liveness = process is not None
         self.stderr_path = stderr_path
         self._frozen = False
@@ -161,7 +163,7 @@ class TransportLink(FirmwareLink):
             if self.process is not None:
                 self.thaw()
                 if self.process.poll() is None:
-                    self._signal(signal.SIGTERM)
+                    self._signal(self.end_signal)
                     try:
                         self.process.wait(2.0)
                     except subprocess.TimeoutExpired:

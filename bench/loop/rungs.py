@@ -15,6 +15,7 @@ faults act there, and its death is seen within a poll).
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -160,7 +161,11 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
         proc = _spawn([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint", endpoint,
                        *_set_args(config)], err, env=python_env())
         t.wait_heard("control", READY_WAIT, lambda: proc.poll() is None)
-        return TransportLink("zenoh", _wrap_faults(t, faults), proc, err)
+        # ended at once at close: the host reports nothing on its way out, and its session's
+        # peer (ours) is closed first; a graceful exit (its own session's close, the
+        # interpreter's teardown) took 30-140 ms of the run's wall time
+        return TransportLink("zenoh", _wrap_faults(t, faults), proc, err,
+                             end_signal=signal.SIGKILL)
     except BaseException:
         _reap(proc)
         t.close()

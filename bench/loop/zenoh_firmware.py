@@ -8,7 +8,8 @@ separate process, a real Zenoh session, the firmware's own clock from the frames
                                         [--lifeline FD]
 
 It exits when the bench's lifeline closes (bench/lifeline.py), so a killed bench leaves no host
-behind; on SIGTERM it closes its session first.
+behind; on SIGTERM it closes its session first. The `zenoh` rung ends it with SIGKILL when its
+link closes (bench/loop/rungs.py): it has nothing to report, and its peer is gone by then.
 """
 
 from __future__ import annotations
