@@ -15,6 +15,7 @@ faults act there, and its death is seen within a poll).
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -53,7 +54,7 @@ def _wrap_faults(transport, faults):
     return FaultyTransport.from_scenario(transport, tf, seed=seed, clock=clock)
 
 
-PTY_RELAY = "process"  # the relay off this process's GIL, as a UART driver would be
+PTY_RELAY = "process"  # qemu's pty pair: its relay off this process's GIL, as a UART's driver
 
 
 def _set_args(config: dict) -> list[str]:
@@ -90,16 +91,17 @@ def _reap(proc: subprocess.Popen | None, group: bool = False) -> None:
 
 def _over_pty(rung: str, spawn: Callable, faults, *, group: bool = False) -> FirmwareLink:
     """The link to a program the bench starts on a pty it makes (`process`, `exec`):
-    `spawn(port)` starts it on the pty's firmware end and returns (Popen, its stderr path). The
-    link owns the pty from then on; nothing is left running or open if any step fails."""
-    from bench.transports import open_transport
-    from bench.transports.pty import LinkedPty
+    `spawn(port)` starts it on the pty's far end and returns (Popen, its stderr path). The bench
+    reads and writes the pty's master itself: no relay between (bench.transports.pty.DirectPty).
+    The link owns the pty from then on; nothing is left running or open if any step fails."""
+    from bench.transports.pty import DirectPty
+    from bench.transports.serialport import SerialTransport
 
-    pty = LinkedPty(relay=PTY_RELAY)
+    pty = DirectPty()
     proc = t = None
     try:
-        proc, err = spawn(pty.a_path)
-        t = open_transport("serial", role="bench", port=pty.b_path)
+        proc, err = spawn(pty.path)
+        t = SerialTransport.on_descriptor("bench", pty.fd, pty.path)
         link = TransportLink(rung, _wrap_faults(t, faults), proc, err, group=group)
     except BaseException:
         _reap(proc, group)
@@ -111,27 +113,59 @@ def _over_pty(rung: str, spawn: Callable, faults, *, group: bool = False) -> Fir
     return link
 
 
+READY_WAIT = 10.0   # s a program that said it would may take to say its port is open
+
+
+def _spawn_ready(cmd: list[str], err: Path) -> subprocess.Popen:
+    """`cmd` started with `--ready-fd FD`, returned once it has written there (its port is open:
+    the handshake's first HELLO is not flushed away by its open) or closed it (it exited: the
+    handshake says why), or after READY_WAIT s (then the handshake waits on as it would)."""
+    import os
+    import select
+    r, w = os.pipe()
+    try:
+        from bench import lifeline
+        with open(err, "wb") as fh:
+            proc = lifeline.spawn([*cmd, "--ready-fd", str(w)], stdin=subprocess.DEVNULL,
+                                  stdout=subprocess.DEVNULL, stderr=fh, pass_fds=(w,))
+        os.close(w)
+        w = -1
+        select.select([r], [], [], READY_WAIT)
+        return proc
+    finally:
+        for fd in (r, w):
+            if fd >= 0:
+                os.close(fd)
+
+
 def _open_process(arg, config, workdir, faults) -> FirmwareLink:
     from bench.firmware import firmware_paths
     program = firmware_paths()["brachiator_fw"]
     err = Path(workdir) / "firmware.stderr"
     return _over_pty("process", lambda port: (
-        _spawn([str(program), "--port", port, *_set_args(config)], err), err), faults)
+        _spawn_ready([str(program), "--port", port, *_set_args(config)], err), err), faults)
 
 
 def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
+    """The host and the bench on zenoh's low-latency transport (both sessions are ours); the
+    link is handed over once the host hears the bench, so the first HELLO is not lost."""
     from bench.lifeline import python_env
-    from bench.transports import open_transport
     from bench.transports.options import free_tcp_port
+    from bench.transports.zenohlink import ZenohTransport
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    t = open_transport("zenoh", role="bench", endpoint=endpoint, mode="listen")
+    t = ZenohTransport("bench", endpoint=endpoint, mode="listen", lowlatency=True)
     proc = None
     try:
         err = Path(workdir) / "firmware.stderr"
         proc = _spawn([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint", endpoint,
                        *_set_args(config)], err, env=python_env())
-        return TransportLink("zenoh", _wrap_faults(t, faults), proc, err)
+        t.wait_heard("control", READY_WAIT, lambda: proc.poll() is None)
+        # ended at once at close: the host reports nothing on its way out, and its session's
+        # peer (ours) is closed first; a graceful exit (its own session's close, the
+        # interpreter's teardown) took 30-140 ms of the run's wall time
+        return TransportLink("zenoh", _wrap_faults(t, faults), proc, err,
+                             end_signal=signal.SIGKILL)
     except BaseException:
         _reap(proc)
         t.close()
