@@ -327,13 +327,14 @@ class Loop:
         lane = self._open_lane()
         while lane is not None and k < n and self.link.holds_only_telemetry(k - 1):
             self._check_stop()
-            if self.link.pending():   # the frame before's telemetry: handed on as it would be
-                try:
-                    self.conv.receive(0.0)
-                except ConversationFailed as exc:
-                    return k, str(exc), None
+            seen = self.conv.has_telemetry(k - 1)
+            # the frame before's telemetry, still waiting: the block's, handed on in frame k as
+            # the Python path would (a second one is the conversation's to judge)
+            prev = self.link.take_waiting() if self.link.pending() and not seen else None
+            if self.link.pending():
+                break
             p0 = perf_counter()
-            stop, done = lane.run(k, n, self.conv.has_telemetry(k - 1))
+            stop, done = lane.run(k, n, seen, prev)
             self.profile["lane"] += perf_counter() - p0
             if done > k:
                 self._hand_on_block(lane, k, done)

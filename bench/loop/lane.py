@@ -258,6 +258,7 @@ class Lane:
         c.fd, c.wait_ms = fd, int(WAIT_S * 1e3)
         self._error: BaseException | None = None
         self._got: list = []
+        self._prev = None
         if self.mode == "core":   # the in-process core: the lane calls it
             core = getattr(link, "core", None)
             step = getattr(getattr(core, "lib", None), "bra_fw_step_wire", None)
@@ -366,9 +367,10 @@ class Lane:
         self._io_ptr = ctypes.addressof(io)
 
     # -- a block -------------------------------------------------------------------------------
-    def run(self, k0: int, k_end: int, telemetry_seen: bool) -> tuple[int, int]:
+    def run(self, k0: int, k_end: int, telemetry_seen: bool, prev=None) -> tuple[int, int]:
         """Frames k0 .. up to k_end (at most one block); (stop code, frames done: k0 .. k_done-1).
-        telemetry_seen: the telemetry of k0 - 1 was handed on already. The noise block is
+        telemetry_seen: the telemetry of k0 - 1 was handed on already; prev: that telemetry's
+        frame, received and not yet handed on (it goes with frame k0). The noise block is
         refilled and the plant's time kept here; a pty's decoder's held bytes read on from."""
         io, noise, plant = self.io, self._noise, self.side.plant
         carry = self.link.take_carry() if self.mode == "fd" else b""
@@ -376,6 +378,14 @@ class Lane:
         io.k_end = min(k_end, k0 + self.block)
         io.plant_time = plant.time
         io.prev_seen, io.has_tel_prev = telemetry_seen, 0
+        self._prev = prev
+        if prev is not None:
+            values = codec.decode(prev.msgs)[1]
+            payload = getattr(prev, "payload", None) or frames.pack(prev.msgs)
+            io.has_tel_prev = 1
+            io.tel_prev_payload[:len(payload)] = payload
+            io.tel_prev[:len(self.telemetry_names)] = [float(values[n])
+                                                      for n in self.telemetry_names]
         io.carry[:len(carry)] = carry
         io.carry_len = len(carry)
         io.bytes_out = io.bytes_in = io.packets_in = 0
@@ -441,6 +451,11 @@ class Lane:
         pty's unread bytes — and the error of a failed call back. The handed-back frame (stop 3)
         as partial(), else None."""
         link = self.link
+        if done == k0 and self._prev is not None:   # no frame went: it waits again, first
+            link.hold([self._prev])
+        elif done == k0 and self.io.has_tel_prev:   # read on a pty in the frame handed back
+            link.put_back("telemetry", bytes(self.io.tel_prev_payload[:self.c.telemetry.size]))
+        self._prev = None
         if done > k0 and (last := self.last_telemetry(done - k0 - 1)) is not None:
             link.put_back("telemetry", last)
         partial = self.partial(done - k0) if stop == 3 else None

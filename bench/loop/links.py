@@ -137,6 +137,12 @@ class TransportLink(FirmwareLink):
     def hold(self, frames_: list) -> None:
         self._held.extend(frames_)
 
+    def take_waiting(self):
+        """The one frame waiting (holds_only_telemetry said which), taken off."""
+        if self._held:
+            return self._held.popleft()
+        return self.transport._pending.popleft()
+
     def put_back(self, kind: str, payload: bytes) -> None:
         frame = self._frame_of(payload)
         if frame is not None:
@@ -308,6 +314,12 @@ class CoreLink(FirmwareLink):
 
     def lane_mode(self):
         return "core", -1   # the lane calls the core itself
+
+    def take_waiting(self):
+        return self._inbox.popleft()
+
+    def hold(self, frames_: list) -> None:
+        self._inbox.extendleft(reversed(frames_))
 
     def take_carry(self) -> bytes:
         return b""
