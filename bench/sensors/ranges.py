@@ -17,6 +17,8 @@ integers): a noise σ of 1e6 LSB already spans a 16-bit register fifteen times o
 from __future__ import annotations
 
 import math
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass, fields, is_dataclass
 
 import numpy as np
@@ -211,9 +213,33 @@ RULES = {
 }
 
 
+_scope = threading.local()   # ids of params checked by an enclosing checked_within()
+
+
+@contextmanager
+def checked_within(params):
+    """check(params), then check() of it or of any part of it is a no-op until the block ends:
+    a suite's models are built from the parts the suite has just checked whole."""
+    check(params)
+    ids, todo = set(), [params]
+    while todo:
+        obj = todo.pop()
+        ids.add(id(obj))
+        todo += [v for f in fields(obj) if is_dataclass(v := getattr(obj, f.name))]
+    outer = getattr(_scope, "ids", None)
+    _scope.ids = ids | outer if outer else ids
+    try:
+        yield
+    finally:
+        _scope.ids = outer
+
+
 def check(params, path: tuple[str, ...] = ()) -> None:
     """Raise SensorParamError for the first parameter of `params` (a params dataclass, nested
     ones included) outside its range, or breaking a rule between its fields."""
+    ids = getattr(_scope, "ids", None)
+    if ids and id(params) in ids:
+        return
     ranges = RANGES.get(type(params).__name__, {})
     default = type(params)()
     for f in fields(params):

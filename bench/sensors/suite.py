@@ -35,7 +35,7 @@ from bench.sensors.frame_code import INPUT_LIMIT, CompiledFrame
 from bench.sensors.imu import Imu, ImuParams
 from bench.sensors.ir_line import IrLineSensor, IrParams
 from bench.sensors.potentiometer import Potentiometer, PotParams
-from bench.sensors.ranges import SensorParamError, check
+from bench.sensors.ranges import SensorParamError, checked_within
 from bench.sensors.scale import Scale, ScaleSet
 from bench.sensors.signals import CURRENT, ENCODER, IR, POT, SIGNAL_UNITS
 from bench.sensors.vibration import ServoVibrationParams
@@ -157,16 +157,17 @@ class SensorSuite:
     def __init__(self, params: SuiteParams | None = None, seed=0, faults=()):
         self.params = params or SuiteParams()
         p = self.params
-        check(p)  # every parameter in its range (bench.sensors.ranges), named by its path
         ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         model_ss, fault_ss = ss.spawn(2)
         s = model_ss.spawn(6)
-        self.imu1 = Imu("imu1", p.imu1, p.vibration, s[0])
-        self.imu2 = Imu("imu2", p.imu2, p.vibration, s[1])
-        self.encoder = Encoder(p.encoder, s[2])
-        self.pot = Potentiometer(p.pot, s[3])
-        self.ir = IrLineSensor(p.ir, s[4])
-        self.current = CurrentMonitor(p.current, s[5])
+        # every parameter in its range (bench.sensors.ranges), named by its path: once, here
+        with checked_within(p):
+            self.imu1 = Imu("imu1", p.imu1, p.vibration, s[0])
+            self.imu2 = Imu("imu2", p.imu2, p.vibration, s[1])
+            self.encoder = Encoder(p.encoder, s[2])
+            self.pot = Potentiometer(p.pot, s[3])
+            self.ir = IrLineSensor(p.ir, s[4])
+            self.current = CurrentMonitor(p.current, s[5])
         self.models = (self.imu1, self.imu2, self.encoder, self.pot, self.ir, self.current)
         self.scales: dict[str, Scale] = {n: sc for m in self.models for n, sc in m.scales.items()}
         _check_wire(self.scales)  # and every register within the wire's range
