@@ -52,7 +52,7 @@ def test_lane_records_what_the_python_path_records(tmp_path, monkeypatch, name):
     lane, python = _both(tmp_path, scn, monkeypatch)
     _same(lane, python)
     faulty = any(f.layer != "firmware" for f in scn.faults) or scn.faults
-    if not faulty:   # it did run: every frame but the first (the encoder's zero is latched there)
+    if not faulty:   # it did run
         assert lane[1].lane_frames >= 0.9 * lane[1].frames
 
 
@@ -143,8 +143,8 @@ def test_lane_hands_back_replies_it_does_not_expect(tmp_path, monkeypatch):
     _same(lane, python)
     frames = lane[1].frames
     beats = sum(1 for k in range(frames) if k % 13 == 6 and k % 11 != 5 and k % 7 != 3)
-    # the first frame; a heartbeat's, and the next (it waits behind that frame's telemetry)
-    assert lane[1].lane_frames == frames - 1 - 2 * beats
+    # a heartbeat's frame, and the next (it waits behind that frame's telemetry)
+    assert lane[1].lane_frames == frames - 2 * beats
 
 
 def _earlier_seq(raw: bytes) -> bytes:

@@ -130,7 +130,7 @@ def _one_row_block(suite: SensorSuite, row: np.ndarray) -> None:
     per-frame path reads it (white-box: the compiled frame's guard is what is tested)."""
     blocks = suite._noise
     blocks.si, blocks.scaled = row[None, :] * blocks.lsb, row[None, :].copy()
-    blocks.rows = blocks.scaled.tolist()
+    blocks._rows = None   # made from scaled on use
     blocks.tol = blocks.tolerance(blocks.scaled)
     blocks.top = 1.0 - blocks.tol
     blocks.next = 0

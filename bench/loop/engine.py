@@ -273,7 +273,7 @@ class Loop:
         n = self.cfg.n_frames
         k = 0
         while k < n:
-            if k > 0 and self._lane_wanted:
+            if self._lane_wanted:
                 k, why, partial = self._lane_frames(k, n)
                 if why:
                     return k, why, True
@@ -313,7 +313,7 @@ class Loop:
 
     # -- the native lane (bench/loop/lane.py): blocks of frames in C ---------------------------------
     def _open_lane(self):
-        """The lane, made at its first use (after frame 0: the encoder's zero is latched)."""
+        """The lane, made at its first use."""
         if self._lane is None:
             from bench.loop.lane import open_lane
             self._lane = open_lane(self.side, self.link, self.cfg, self.faults.none,

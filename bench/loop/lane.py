@@ -181,7 +181,8 @@ def _layout(kind: str, lay: _Layout) -> list[str]:
 
 
 # -- the sensor models' parameters, from the suite's own objects -------------------------------------
-def _models(suite, index: dict[str, int], lane: _Lane) -> None:
+def _models(suite, index: dict[str, int], lane: _Lane, first) -> None:
+    """The models' parameters into `lane`; first() is the plant's truth the first frame reads."""
     from bench.sensors.current_monitor import CurrentMonitor
     from bench.sensors.encoder import Encoder
     from bench.sensors.imu import Imu
@@ -209,8 +210,8 @@ def _models(suite, index: dict[str, int], lane: _Lane) -> None:
                  ix("theta2") if m.p.link == 2 else -1, ix(wz), ix(fx), ix(fy), -1)
             slot.type, slot.n_inputs = _M_IMU, 7
         elif kind is Encoder:
-            if m._zero is None:
-                raise NotEligible("the encoder's zero is not latched yet")
+            if m._zero is None:   # latched from the first sample, as frame_inputs() does
+                m._zero = float(first()[ix("theta2")])
             p, i = (float(m._zero),), (ix("theta2"),)
             slot.type, slot.n_inputs = _M_ENCODER, 1
         elif kind is Potentiometer:
@@ -332,7 +333,7 @@ class Lane:
         if suite._fstate or suite._windows or suite._holds:
             raise NotEligible("sensor faults")
         index = dict(self.side._sensor_inputs)
-        _models(suite, index, c)
+        _models(suite, index, c, self.side._reader.read)
         a = np.ascontiguousarray(suite._a_counts, dtype=np.float64)
         n_u, n_sig = a.shape
         if n_u != c.n_u or n_sig > _MAX_FIELDS or n_u > _MAX_INPUTS:
@@ -390,10 +391,10 @@ class Lane:
         io.carry_len = len(carry)
         io.bytes_out = io.bytes_in = io.packets_in = 0
         while True:
-            if noise.next >= len(noise.rows):
+            if noise.next >= len(noise.scaled):
                 noise.refill()
             io.noise = noise.scaled.ctypes.data
-            io.noise_rows, io.noise_next = len(noise.rows), noise.next
+            io.noise_rows, io.noise_next = len(noise.scaled), noise.next
             io.tol, io.top = noise.tol, noise.top
             stop = self.lib.lane_run(self._ptr, self._io_ptr)
             noise.next = io.noise_next

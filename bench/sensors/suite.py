@@ -111,7 +111,7 @@ class _NoiseBlocks:
     def __init__(self, models, lsb: np.ndarray, offset: np.ndarray, tolerance):
         self.models, self.lsb, self.offset, self.tolerance = models, lsb, offset, tolerance
         self.si = self.scaled = np.empty((0, len(lsb)))
-        self.rows: list[list[float]] = []  # the rows of `scaled` as lists, made once a block
+        self._rows: list[list[float]] | None = []  # `scaled` as lists, made once a block, on use
         self.tol = self.top = 0.0  # the compiled frame's tolerance for this block (frame_code)
         self.next = 0
 
@@ -122,7 +122,7 @@ class _NoiseBlocks:
     def row(self) -> int:
         """Index (into si / scaled / rows) of the next row."""
         i = self.next
-        if i >= len(self.rows):
+        if i >= len(self.scaled):
             self.refill()
             i = 0
         self.next = i + 1
@@ -132,10 +132,18 @@ class _NoiseBlocks:
         """The next block (when this one is used up: the native lane asks for it too)."""
         self.si = self._draw(self.ROWS)
         self.scaled = self.si / self.lsb + self.offset
-        self.rows = self.scaled.tolist()
+        self._rows = None
         self.tol = self.tolerance(self.scaled)
         self.top = 1.0 - self.tol
         self.next = 0
+
+    @property
+    def rows(self) -> list[list[float]]:
+        """The block's rows of `scaled` as lists (the per-frame path's; the native lane reads
+        `scaled` itself)."""
+        if self._rows is None:
+            self._rows = self.scaled.tolist()
+        return self._rows
 
     def take(self, n: int) -> np.ndarray:
         """The next n rows (SI), a fresh array."""
