@@ -57,11 +57,12 @@ def test_lane_records_what_the_python_path_records(tmp_path, monkeypatch, name):
 
 
 def test_lane_mirrors_every_sensor_term(tmp_path, monkeypatch):
-    """Mains hum on the pot, flicker on the IR beam, no IMU warm-up, the obstacle off: the
-    branches the built-in scenarios leave alone."""
+    """Mains hum on the pot, flicker on the IR beam, no IMU warm-up, the obstacle off, the
+    encoder zeroed at its first sample: the branches the built-in scenarios leave alone."""
     scn = load_scenario("damper", ["sensors.pot.hum_lsb=3.0", "sensors.ir.flicker_v=0.05",
                                    "sensors.imu2.temp.warmup_c=0.0", "plant.obstacle_length=0.0",
-                                   "sensors.vibration.hold_threshold=0.0"])
+                                   "sensors.vibration.hold_threshold=0.0",
+                                   "sensors.encoder.zero_at_first=true"])
     lane, python = _both(tmp_path, scn, monkeypatch)
     _same(lane, python)
     assert lane[1].lane_frames >= 0.9 * lane[1].frames
