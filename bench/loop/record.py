@@ -229,24 +229,17 @@ class RecordListener:
                 groups[name].add_block(b.t, rows)
         if len(b.telemetry):
             self._telemetry.update(zip(b.telemetry_times().tolist(), b.telemetry.tolist()))
-        if self.keeps_frames:
+        if self.keeps_frames:   # in expand()'s order: sensors, telemetry (if any), answer
             ts, dirs, kinds, payloads = self._frames
             t = b.t.tolist()
             before = [b.t_before, *t[:-1]]
-            for i, (sent, tel, answer) in enumerate(zip(b.sent, b.telemetry_in, b.answers)):
-                ts.append(t[i])
-                dirs.append("to_firmware")
-                kinds.append("sensors")
-                payloads.append(sent)
-                if tel is not None:
-                    ts.append(before[i])
-                    dirs.append("from_firmware")
-                    kinds.append("telemetry")
-                    payloads.append(tel)
-                ts.append(t[i])
-                dirs.append("from_firmware")
-                kinds.append("actuators")
-                payloads.append(answer)
+            items = [x for i, tel in enumerate(b.telemetry_in)
+                     for x in ((t[i], "to_firmware", "sensors", b.sent[i]),
+                               *(((before[i], "from_firmware", "telemetry", tel),)
+                                 if tel is not None else ()),
+                               (t[i], "from_firmware", "actuators", b.answers[i]))]
+            for column, values in zip((ts, dirs, kinds, payloads), zip(*items)):
+                column.extend(values)
         for _i, t_ev, kind, info in b.events:
             self.event(t_ev, kind, info)
 
