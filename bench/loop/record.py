@@ -157,7 +157,7 @@ class RunRecord:
         out["frames/dir"] = np.asarray(self.frames_dir, dtype=np.uint8)
         lengths = np.asarray([len(b) for b in self.frames_bytes], dtype=np.uint32)
         out["frames/len"] = lengths
-        out["frames/bytes"] = np.frombuffer(b"".join(self.frames_bytes), dtype=np.uint8).copy()
+        out["frames/bytes"] = np.frombuffer(b"".join(self.frames_bytes), dtype=np.uint8)
         return out
 
     def digest(self) -> str:
@@ -166,7 +166,7 @@ class RunRecord:
         for k, v in sorted(self._arrays().items()):
             h.update(k.encode())
             h.update(str(v.dtype).encode())
-            h.update(np.ascontiguousarray(v).tobytes())
+            h.update(np.ascontiguousarray(v).data)   # the array's bytes, not a copy of them
         h.update(json.dumps(self.events, sort_keys=True, default=str).encode())
         return h.hexdigest()
 
