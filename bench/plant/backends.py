@@ -1,17 +1,34 @@
 """Raw FMI calls for one instance of either FMU version: the same few calls, status checked,
-the FMU's log attached to every failure. Nothing here knows parameter names or the lifecycle."""
+the FMU's log attached to every failure. Nothing here knows parameter names or the lifecycle.
+
+FMI 3.0 is bound here, through ctypes, to the dozen functions the bench calls (fmi3.h's
+prototypes): fmpy's FMU3Slave takes an `inspect.signature` of its ~75 methods per instance, and
+importing fmpy at all costs a run ~40 ms (attrs, its model-description reader) that a run with the
+description cached beside the FMU (bench.plant.variables) does not otherwise need. FMI 2.0 keeps
+fmpy's FMU2Slave (its logger callback is variadic: fmpy's C proxy formats the message).
+"""
 
 from __future__ import annotations
 
 import ctypes
+import os
+import platform
+import sys
 from collections import deque
 from pathlib import Path
 
-from fmpy.fmi1 import FMICallException
-
-from bench.plant.errors import FmuStatusError, status_label
+from bench.plant.errors import FmuStatusError, PlantError, status_label
 
 __all__ = ["FMICallException", "FmuLog", "open_backend"]
+
+
+class FMICallException(Exception):
+    """An FMI call returned a status above warning (as fmpy's exception of the same name)."""
+
+    def __init__(self, function: str, status: int):
+        super().__init__(f"{function} failed with status {status} ({status_label(status)}).")
+        self.function = function
+        self.status = status
 
 
 class FmuLog:
@@ -54,7 +71,7 @@ class FmuLog:
 
 
 class _Backend:
-    """Raw FMI calls for one instance. Subclasses bind fmpy's typed functions."""
+    """Raw FMI calls for one instance: get/set by kind, do_step, the lifecycle calls."""
 
     real_t = ctypes.c_double
     int_t = ctypes.c_int32
@@ -67,41 +84,47 @@ class _Backend:
              kind: type[FmuStatusError] = FmuStatusError) -> FmuStatusError:
         return kind(exc.function, exc.status, self.log.take(), context)
 
-    def _bind(self, name: str):
-        """The C function fmpy loaded for ``name`` (argtypes set; returns the status).
 
-        Calling it directly skips fmpy's per-call bookkeeping on the hot path; the status is
-        checked by the caller. Falls back to fmpy's checked method if fmpy changes inside.
-        """
-        fns = getattr(self.fmu, "_functions", None)
-        raw = fns.get(name) if isinstance(fns, dict) else None
-        if raw is not None:
-            return raw
-        method = getattr(self.fmu, name)
-        return lambda *args: method(*args) or 0
-
-    def _bind_access(self, names: dict[str, tuple[str, str]]):
-        self._get = {k: (self._bind(g), g) for k, (g, _) in names.items()}
-        self._set = {k: (self._bind(s), s) for k, (_, s) in names.items()}
-
-    # the same calls in both FMI versions (fmpy names them alike)
-    def exit_init(self):
-        self.fmu.exitInitializationMode()
-
-    def reset(self):
-        self.fmu.reset()
-
-    def terminate(self):
-        self.fmu.terminate()
-
-    def free(self):
-        self.fmu.freeInstance()
+def _checked(fn, name: str, *args) -> None:
+    status = fn(*args)
+    if status > 1:
+        raise FMICallException(name, status)
 
 
-# fmi3DoStep with its four out-pointers as plain addresses: ctypes then skips the pointer-type
-# checks of fmpy's prototype on every step (≈ 0.5 µs of a loop frame's doStep call)
-_DO_STEP_3 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                              ctypes.c_bool, *(ctypes.c_void_p,) * 4)
+_c = ctypes
+_INST, _VRS, _N, _BOOL, _F64 = _c.c_void_p, _c.POINTER(_c.c_uint32), _c.c_size_t, _c.c_bool, _c.c_double
+_LOG_3 = _c.CFUNCTYPE(None, _c.c_void_p, _c.c_int, _c.c_char_p, _c.c_char_p)
+# fmi3.h's prototypes of the functions the bench calls: name -> (result, arguments). fmi3DoStep's
+# four out-pointers are plain addresses: ctypes then skips a pointer-type check per argument on
+# every step (≈ 0.5 µs of a loop frame's doStep call).
+_FMI3 = {
+    "fmi3InstantiateCoSimulation": (_c.c_void_p, (_c.c_char_p, _c.c_char_p, _c.c_char_p, _BOOL,
+                                                  _BOOL, _BOOL, _BOOL, _VRS, _N, _c.c_void_p,
+                                                  _LOG_3, _c.c_void_p)),
+    "fmi3FreeInstance": (None, (_INST,)),
+    "fmi3EnterInitializationMode": (_c.c_int, (_INST, _BOOL, _F64, _F64, _BOOL, _F64)),
+    "fmi3ExitInitializationMode": (_c.c_int, (_INST,)),
+    "fmi3Reset": (_c.c_int, (_INST,)),
+    "fmi3Terminate": (_c.c_int, (_INST,)),
+    "fmi3DoStep": (_c.c_int, (_INST, _F64, _F64, _BOOL, *(_c.c_void_p,) * 4)),
+    **{f"fmi3{op}{t}": (_c.c_int, (_INST, _VRS, _N, _c.POINTER(ct), _N))
+       for op in ("Get", "Set")
+       for t, ct in (("Float64", _F64), ("Boolean", _BOOL), ("Int32", _c.c_int32))},
+}
+
+
+def _platform_tuple() -> str:
+    """The binaries/ folder of FMI 3.0 for this machine (the standard's platform tuple)."""
+    machine = platform.machine().lower()
+    if machine in ("aarch64", "arm64"):
+        arch = "aarch64"
+    elif machine in ("amd64", "i386", "i686", "x86", "x86_64", "x86pc"):
+        arch = "x86_64" if sys.maxsize > 2 ** 32 else "x86"
+    else:
+        arch = machine
+    system, ext = ({"win32": ("windows", ".dll"), "darwin": ("darwin", ".dylib")}
+                   .get(sys.platform, ("linux", ".so")))
+    return f"{arch}-{system}", ext
 
 
 class _Fmi3Backend(_Backend):
@@ -109,25 +132,37 @@ class _Fmi3Backend(_Backend):
 
     def __init__(self, log, unzipdir, md, instance_name):
         super().__init__(log)
-        from fmpy.fmi3 import FMU3Slave
-
-        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=str(unzipdir),
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
-        self.fmu.instantiate(visible=False, loggingOn=True, logMessage=log.callback3)
-        self._inst = self.fmu.component
-        self._bind_access({"real": ("fmi3GetFloat64", "fmi3SetFloat64"),
-                           "bool": ("fmi3GetBoolean", "fmi3SetBoolean"),
-                           "int": ("fmi3GetInt32", "fmi3SetInt32")})
+        folder, ext = _platform_tuple()
+        library = Path(unzipdir, "binaries", folder, md.coSimulation.modelIdentifier + ext)
+        if not library.is_file():
+            raise PlantError(f"{unzipdir}: the FMU has no binary for this machine "
+                             f"(binaries/{folder}/{library.name})")
+        self._dll = ctypes.CDLL(str(library))
+        fn = {}
+        for name, (restype, argtypes) in _FMI3.items():
+            f = fn[name] = getattr(self._dll, name)
+            f.restype, f.argtypes = restype, argtypes
+        self._fn = fn
+        self._logger = _LOG_3(log.callback3)    # kept: the FMU calls it until freed
+        self._inst = fn["fmi3InstantiateCoSimulation"](
+            instance_name.encode(), md.guid.encode(),
+            (os.path.join(unzipdir, "resources") + os.sep).encode(),
+            False, True, False, False, None, 0, None, self._logger, None)
+        if not self._inst:   # NULL: what the FMU logged says why
+            self._release()
+            raise self.fail(FMICallException("fmi3InstantiateCoSimulation", 3), "instantiating")
+        self._get = {k: (fn[f"fmi3Get{t}"], f"fmi3Get{t}") for k, t in self._KINDS}
+        self._set = {k: (fn[f"fmi3Set{t}"], f"fmi3Set{t}") for k, t in self._KINDS}
         self._event, self._terminate = ctypes.c_bool(), ctypes.c_bool()
         self._early, self._last = ctypes.c_bool(), ctypes.c_double()
-        outs = (self._event, self._terminate, self._early, self._last)
-        raw = self._bind("fmi3DoStep")
-        if isinstance(raw, ctypes._CFuncPtr):  # the same C function (self.fmu keeps it loaded)
-            self._doStep = _DO_STEP_3(ctypes.cast(raw, ctypes.c_void_p).value)
-            self._refs = tuple(ctypes.addressof(o) for o in outs)
-        else:
-            self._doStep, self._refs = raw, tuple(ctypes.byref(o) for o in outs)
+        self._refs = tuple(ctypes.addressof(o)
+                           for o in (self._event, self._terminate, self._early, self._last))
+        self._doStep = fn["fmi3DoStep"]
+
+    _KINDS = (("real", "Float64"), ("bool", "Boolean"), ("int", "Int32"))
+
+    def _call(self, name: str, *args) -> None:
+        _checked(self._fn[name], name, self._inst, *args)
 
     def get(self, kind, vrs, n, buf):
         fn, name = self._get[kind]
@@ -142,7 +177,29 @@ class _Fmi3Backend(_Backend):
             raise FMICallException(name, status)
 
     def enter_init(self, start_time):
-        self.fmu.enterInitializationMode(startTime=start_time)
+        self._call("fmi3EnterInitializationMode", False, 0.0, start_time, False, 0.0)
+
+    def exit_init(self):
+        self._call("fmi3ExitInitializationMode")
+
+    def reset(self):
+        self._call("fmi3Reset")
+
+    def terminate(self):
+        self._call("fmi3Terminate")
+
+    def free(self):
+        inst, self._inst = self._inst, None
+        if inst:
+            self._fn["fmi3FreeInstance"](inst)
+        self._release()
+
+    def _release(self) -> None:
+        """Unload the library (as fmpy does when an instance is freed): the next instance
+        loads it anew."""
+        dll, self._dll = self._dll, None
+        if dll is not None:
+            _dlclose(dll._handle)
 
     def do_step(self, t, h) -> bool:
         """One doStep; True when the FMU asks to terminate."""
@@ -153,7 +210,14 @@ class _Fmi3Backend(_Backend):
         return self._terminate.value
 
 
+def _dlclose(handle) -> None:
+    from _ctypes import dlclose   # POSIX; Windows has FreeLibrary
+    dlclose(handle)
+
+
 class _Fmi2Backend(_Backend):
+    """FMI 2.0 through fmpy's FMU2Slave: loaded and instantiated by fmpy, called raw."""
+
     int_t = ctypes.c_int
     bool_t = ctypes.c_int
 
@@ -176,10 +240,19 @@ class _Fmi2Backend(_Backend):
         addLoggerProxy(ctypes.byref(self._callbacks))  # formats the variadic message in C
         self.fmu.instantiate(visible=False, callbacks=self._callbacks, loggingOn=True)
         self._inst = self.fmu.component
-        self._bind_access({"real": ("fmi2GetReal", "fmi2SetReal"),
-                           "bool": ("fmi2GetBoolean", "fmi2SetBoolean"),
-                           "int": ("fmi2GetInteger", "fmi2SetInteger")})
+        self._get = {k: (self._bind(g), g) for k, g in
+                     (("real", "fmi2GetReal"), ("bool", "fmi2GetBoolean"), ("int", "fmi2GetInteger"))}
+        self._set = {k: (self._bind(s), s) for k, s in
+                     (("real", "fmi2SetReal"), ("bool", "fmi2SetBoolean"), ("int", "fmi2SetInteger"))}
         self._doStep = self._bind("fmi2DoStep")
+
+    def _bind(self, name: str):
+        """The C function fmpy loaded for ``name`` (argtypes set; returns the status), called
+        without fmpy's per-call bookkeeping; the caller checks the status."""
+        return self.fmu._functions[name]
+
+    def _call(self, name: str, *args) -> None:
+        _checked(self._bind(name), name, self._inst, *args)
 
     def get(self, kind, vrs, n, buf):
         fn, name = self._get[kind]
@@ -194,8 +267,20 @@ class _Fmi2Backend(_Backend):
             raise FMICallException(name, status)
 
     def enter_init(self, start_time):
-        self.fmu.setupExperiment(startTime=start_time)
-        self.fmu.enterInitializationMode()
+        self._call("fmi2SetupExperiment", False, 0.0, start_time, False, 0.0)
+        self._call("fmi2EnterInitializationMode")
+
+    def exit_init(self):
+        self._call("fmi2ExitInitializationMode")
+
+    def reset(self):
+        self._call("fmi2Reset")
+
+    def terminate(self):
+        self._call("fmi2Terminate")
+
+    def free(self):
+        self.fmu.freeInstance()   # and fmpy unloads the library
 
     def do_step(self, t, h) -> bool:
         status = self._doStep(self._inst, t, h, 1)

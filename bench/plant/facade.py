@@ -29,12 +29,23 @@ def _extracted(key: tuple[str, int, int]) -> Path:
     (fmpy loads the binary from there; a new folder per instance loads a new copy of it)."""
     folder = _EXTRACTED.get(key)
     if folder is None or not folder.is_dir():
-        from fmpy import extract
         tmp = Path(tempfile.mkdtemp(prefix="brachiator_plant_"))
         if not _EXTRACTED:
             atexit.register(_remove_extractions)
-        folder = _EXTRACTED[key] = Path(extract(key[0], unzipdir=str(tmp)))
+        folder = _EXTRACTED[key] = _unzip(key[0], tmp)
     return folder
+
+
+def _unzip(fmu: str, into: Path) -> Path:
+    """Extract the FMU archive into `into`, refusing the member names fmpy's extract refuses
+    (backslashes, drive letters, absolute paths)."""
+    import zipfile
+    with zipfile.ZipFile(fmu) as zf:
+        for name in zf.namelist():
+            if "\\" in name or ":" in name or name.startswith("/"):
+                raise PlantError(f"{fmu}: the archive holds an illegal path {name!r}")
+        zf.extractall(into)
+    return into
 
 
 def _remove_extractions() -> None:
