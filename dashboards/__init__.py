@@ -6,12 +6,30 @@
     dashboards.log_run("runs/x")                 # run.rrd for a finished run folder
 
 Viewers are started by the bench, bound to 127.0.0.1 only (dashboards.viewer).
+
+The names below are loaded on first use: the archive's Foxglove scene draws with
+dashboards.geometry on every run, which must not import the listener, the replay and the viewer
+(subprocess, sockets) with it.
 """
 
-from dashboards.layout import APP_ID, TIMELINE, blueprint
-from dashboards.listener import RRD_FILE, RerunListener
-from dashboards.replay import log_run
-from dashboards.viewer import ViewerError, ViewerProcess, start_native, start_web
+import importlib
 
-__all__ = ["APP_ID", "TIMELINE", "RRD_FILE", "blueprint", "RerunListener", "log_run", "ViewerError",
-           "ViewerProcess", "start_native", "start_web"]
+_WHERE = {"APP_ID": "layout", "TIMELINE": "layout", "blueprint": "layout",
+          "RRD_FILE": "listener", "RerunListener": "listener", "log_run": "replay",
+          "ViewerError": "viewer", "ViewerProcess": "viewer", "start_native": "viewer",
+          "start_web": "viewer"}
+
+__all__ = list(_WHERE)
+
+
+def __getattr__(name: str):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dashboards' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"dashboards.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *_WHERE})

@@ -9,7 +9,6 @@ Sensor-level faults are applied by bench.sensors.SensorSuite.
 
 from __future__ import annotations
 
-from bench.faults.link import LinkFaults, check_byte_faults, link_faults, transport_faults
 from bench.faults.schema import (BYTE_KINDS, DIRECTIONS, FIRMWARE_KINDS, KINDS, LINK, ROLE_DIRECTIONS,
                                  SENSOR_KINDS, TRANSPORT_KINDS, Fault, FaultSpecError,
                                  load_faults, parse_fault, parse_fault_option, parse_faults,
@@ -21,9 +20,15 @@ __all__ = ["BYTE_KINDS", "DIRECTIONS", "FIRMWARE_KINDS", "Fault", "FaultSpecErro
            "parse_faults", "read_scenario", "sensor_faults", "transport_faults"]
 
 
-def __getattr__(name: str):
-    if name == "FaultyTransport":  # the wrapper pulls in the transports: only when asked for
-        from bench.faults.injector import FaultyTransport
+# loaded when first asked for: the link's parameters and its wrapper (which pulls in the
+# transports) serve transport faults only, which a run at `sil` cannot have
+_LAZY = {"FaultyTransport": "injector", "LinkFaults": "link", "check_byte_faults": "link",
+         "link_faults": "link", "transport_faults": "link"}
 
-        return FaultyTransport
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f"bench.faults.{_LAZY[name]}"), name)
     raise AttributeError(f"module 'bench.faults' has no attribute {name!r}")

@@ -15,7 +15,6 @@ from typing import Any, Callable, Mapping, Optional, Union
 from bench.faults.schema import (BYTE_KINDS, LINK, ROLE_DIRECTIONS, TRANSPORT_KINDS,
                                  TRANSPORT_VALUE_FIELD, TRANSPORTS, Fault, FaultSpecError,
                                  probability_problem, seconds_problem)
-from bench.transports.options import BYTE_TRANSPORTS
 
 
 @dataclass(frozen=True)
@@ -111,6 +110,8 @@ def check_byte_faults(faults: list[Fault], transport: str,
                       label: Optional[Callable[[Fault], str]] = None) -> None:
     """Byte faults need a transport whose frames travel as bytes (FaultSpecError naming the
     fault as ``label(fault)``, by default ``faults[i]``)."""
+    from bench.transports.options import BYTE_TRANSPORTS
+
     if transport in BYTE_TRANSPORTS:
         return
     for f in faults:

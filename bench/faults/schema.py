@@ -17,7 +17,7 @@ from typing import Any
 from bench.errors import UserInputError
 from bench.sensors.signals import SIGNAL_UNITS, TARGET_GROUPS
 from bench.textfiles import InputFileError, read_toml
-from bench.transports.options import BYTE_TRANSPORTS, TRANSPORT_NAMES
+from bench.transports.names import TRANSPORT_NAMES
 
 
 class FaultSpecError(UserInputError):
@@ -186,6 +186,7 @@ def _check_field(index: int, name: str, spec: _Field, value):
 def _check_target(index: int, kind: str, target: str) -> None:
     where = _where(index, "target")
     if kind in TRANSPORT_KINDS:
+        from bench.transports.options import BYTE_TRANSPORTS   # (only for a transport fault)
         allowed = BYTE_TRANSPORTS if kind in BYTE_KINDS else TRANSPORTS
         allowed = (*allowed, LINK)
         if target not in allowed:

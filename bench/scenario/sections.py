@@ -331,9 +331,11 @@ class TransportSection(TableSection):
         return " (name, or an option of the named transport)"
 
     def finish(self, out, ctx):
+        options = {k: v for k, v in out.items() if k != "name"}
+        if not options:   # nothing to check (the name is a choice): the tables stay unbuilt
+            return out
         from bench.transports import parse_options
 
-        options = {k: v for k, v in out.items() if k != "name"}
         try:
             parse_options(out["name"], options, self.name)
         except ValueError as exc:  # TransportOptionError, a UserInputError: names transport.KEY
@@ -346,7 +348,7 @@ class TransportSection(TableSection):
 
 
 def _transport_names() -> tuple[str, ...]:
-    from bench.transports import TRANSPORT_NAMES
+    from bench.transports.names import TRANSPORT_NAMES
 
     return tuple(TRANSPORT_NAMES)
 

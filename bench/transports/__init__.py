@@ -19,8 +19,18 @@ from typing import Any, Callable
 from bench.transports.base import ROLES, Frame, Transport
 from bench.transports.errors import (TransportError, TransportIOError, TransportOpenError,
                                      TransportOptionError, TransportTimeoutError)
-from bench.transports.options import (BYTE_TRANSPORTS, OPTIONS, TRANSPORT_NAMES,
-                                      TransportOptions, parse_options, resolve)
+from bench.transports.names import TRANSPORT_NAMES
+
+# The option tables (bench.transports.options: a dataclass per transport, ~8 ms to build) load
+# when first used: a run at `sil` opens no transport and checks no option.
+_FROM_OPTIONS = ("BYTE_TRANSPORTS", "OPTIONS", "TransportOptions", "parse_options", "resolve")
+
+
+def __getattr__(name: str):
+    if name in _FROM_OPTIONS:
+        from bench.transports import options
+        return getattr(options, name)
+    raise AttributeError(f"module 'bench.transports' has no attribute {name!r}")
 
 __all__ = ["BYTE_TRANSPORTS", "Frame", "ROLES", "TRANSPORT_NAMES", "Transport", "TransportError",
            "TransportIOError", "TransportOpenError", "TransportOptionError",
@@ -33,7 +43,7 @@ _EXTRA: dict[str, str | Callable[..., Transport]] = {}
 
 def register_transport(name: str, factory: str | Callable[..., Transport]) -> None:
     """Add a transport: ``factory(role=..., **options)`` or a "module:Class" path."""
-    if name in OPTIONS:
+    if name in TRANSPORT_NAMES:
         raise TransportOpenError(f"transport {name!r} is built in")
     _EXTRA[name] = factory
 
@@ -59,7 +69,8 @@ def open_transport(name: str, role: str = "bench", options: TransportOptions | N
     """
     if role not in ROLES:
         raise TransportOpenError(f"unknown role {role!r}; roles are: {', '.join(ROLES)}")
-    if name in OPTIONS:
+    if name in TRANSPORT_NAMES:
+        from bench.transports.options import OPTIONS, resolve
         cls = OPTIONS[name]
         opts = resolve(cls, options, keywords)
         return _load(cls.factory)(role=role, options=opts)

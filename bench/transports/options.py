@@ -14,12 +14,12 @@ import argparse
 import dataclasses
 import math
 import os
-import socket
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Mapping, Optional
 
 from bench.transports.errors import TransportOpenError, TransportOptionError
+from bench.transports.names import TRANSPORT_NAMES
 
 DEFAULT_BAUD = 1_000_000  # the protocol's byte budget is sized so 1 kHz frames fit 1 Mbaud
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -199,6 +199,8 @@ class TransportOptions:
 
 @dataclass(frozen=True)
 class SerialOptions(TransportOptions):
+    """A serial line (or a pyserial URL): COBS + CRC-16 packets."""
+
     transport: ClassVar[str] = "serial"
     factory: ClassVar[str] = "bench.transports.serialport:SerialTransport"
     carries_bytes: ClassVar[bool] = True
@@ -220,6 +222,8 @@ class SerialOptions(TransportOptions):
 
 @dataclass(frozen=True)
 class ZenohOptions(TransportOptions):
+    """A Zenoh session on loopback: one frame per sample."""
+
     transport: ClassVar[str] = "zenoh"
     factory: ClassVar[str] = "bench.transports.zenohlink:ZenohTransport"
     carries_bytes: ClassVar[bool] = True
@@ -247,6 +251,8 @@ class ZenohOptions(TransportOptions):
 
 @dataclass(frozen=True)
 class CanOptions(TransportOptions):
+    """A CAN bus through python-can: one protocol message per CAN frame."""
+
     transport: ClassVar[str] = "can"
     factory: ClassVar[str] = "bench.transports.canbus:CanTransport"
     carries_bytes: ClassVar[bool] = False  # a CAN controller's CRC drops a damaged frame itself
@@ -296,6 +302,8 @@ class CanOptions(TransportOptions):
 
 @dataclass(frozen=True)
 class InprocOptions(TransportOptions):
+    """Two queues in one process (tests, link checks)."""
+
     transport: ClassVar[str] = "inproc"
     factory: ClassVar[str] = "bench.transports.inproc:InprocTransport"
     carries_bytes: ClassVar[bool] = True
@@ -310,7 +318,9 @@ class InprocOptions(TransportOptions):
 
 OPTIONS: dict[str, type[TransportOptions]] = {
     o.transport: o for o in (SerialOptions, ZenohOptions, CanOptions, InprocOptions)}
-TRANSPORT_NAMES: tuple[str, ...] = tuple(OPTIONS)
+if tuple(OPTIONS) != TRANSPORT_NAMES:   # pragma: no cover - a declaration out of step
+    raise AssertionError(f"bench.transports.names lists {TRANSPORT_NAMES}, the options declare "
+                         f"{tuple(OPTIONS)}")
 BYTE_TRANSPORTS: tuple[str, ...] = tuple(n for n, o in OPTIONS.items() if o.carries_bytes)
 
 
@@ -344,6 +354,7 @@ def resolve(cls: type[TransportOptions], options: Optional[TransportOptions],
 
 
 def free_tcp_port() -> int:
+    import socket   # (not at import: a run that opens no socket never loads it)
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
