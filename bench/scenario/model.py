@@ -304,10 +304,10 @@ def _check_fault_windows(ctx: Context) -> None:
     sc = ctx.resolved["scenario"]
     rate, duration = sc["frame_rate"], sc["duration"]
     last = (frame_count(duration, rate) - 1) / rate
-    length = "--set scenario.duration" if ctx.overridden(("scenario", "duration")) \
-        else "scenario.duration"
     for f in ctx.resolved["faults"]:
         if f.start > last + _EPS:
+            length = "--set scenario.duration" if ctx.overridden(("scenario", "duration")) \
+                else "scenario.duration"   # (where the duration came from: found only here)
             raise ctx.error(("faults", f.index, "start"),
                             f"{f.start:g} s is after the run's last frame (t = {last:g} s of a "
                             f"{duration:g} s run, {length}): the fault would never act")
