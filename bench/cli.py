@@ -7,6 +7,7 @@ Each module in COMMAND_MODULES exposes ``register(subparsers)``, adding its sub-
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import sys
 
@@ -64,25 +65,43 @@ def _terminate(signum, frame):
     raise KeyboardInterrupt
 
 
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    """The parsed command line, its command's module imported with the cyclic collector paused:
+    start-up allocates the modules' objects (~10^5, none of them garbage), and the collector's
+    passes over them cost a run ~25 ms of CPU. What is loaded then is frozen (gc.freeze: later
+    passes skip it) until main returns (gc.unfreeze: main may run many times in one process)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return build_parser(argv, full=False).parse_args(argv)
+    finally:
+        gc.freeze()
+        if enabled:
+            gc.enable()
+
+
 def main(argv: list[str] | None = None) -> int:
     import signal
     import threading
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, _terminate)
-    args = build_parser(argv, full=False).parse_args(argv)
     try:
-        return int(args.func(args) or 0)
-    except BenchError as exc:
-        print(f"bench: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except BrokenPipeError:  # `bench ... | head`: the reader left; not an error of ours
-        sys.stderr.close()
-        return 0
-    except OSError as exc:   # a disk, a device or a file system that failed under the work
-        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        print(f"bench: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("bench: interrupted", file=sys.stderr)
-        return 130
+        args = _parse(argv)
+        try:
+            return int(args.func(args) or 0)
+        except BenchError as exc:
+            print(f"bench: error: {exc}", file=sys.stderr)
+            return exc.exit_code
+        except BrokenPipeError:  # `bench ... | head`: the reader left; not an error of ours
+            sys.stderr.close()
+            return 0
+        except OSError as exc:   # a disk, a device or a file system that failed under the work
+            where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+            print(f"bench: error: {where}{exc.strerror or exc}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print("bench: interrupted", file=sys.stderr)
+            return 130
+    finally:
+        gc.unfreeze()

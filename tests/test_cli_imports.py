@@ -1,5 +1,7 @@
 """Each command imports only what it uses (issue 15): `bench --help` and `bench run` load neither
-the optimiser (casadi), nor sysid's fits (scipy), nor the dashboard (rerun), unless asked."""
+the optimiser (casadi), nor sysid's fits (scipy), nor the dashboard (rerun), unless asked; a run at
+`sil` loads neither fmpy (the FMI 3.0 plant is bound through ctypes, its description cached), nor
+the transports' option tables, nor the dashboard's listener and viewer."""
 
 from __future__ import annotations
 
@@ -14,6 +16,10 @@ import pytest
 from bench import cli
 
 HEAVY = ("scipy", "casadi", "rerun")
+# what a run at sil does not use: the plant's FMI 2.0 path and description reader, the transports'
+# option tables, transport-fault parameters, the live dashboard and its viewers
+SIL_UNUSED = ("fmpy", "attr", "lxml", "bench.transports.options", "bench.faults.link",
+              "bench.faults.injector", "dashboards.listener", "dashboards.viewer", "socket")
 
 PROBE = """
 import json, sys
@@ -23,7 +29,7 @@ try:
 except SystemExit as exc:
     code = exc.code
 print(json.dumps({"code": code, "loaded": sorted(m for m in %r if m in sys.modules)}))
-""" % (HEAVY,)
+""" % (HEAVY + SIL_UNUSED,)
 
 
 def _loaded(*argv) -> dict:
@@ -33,20 +39,56 @@ def _loaded(*argv) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def _heavy(got: dict) -> list[str]:
+    return [m for m in got["loaded"] if m in HEAVY]
+
+
 def test_help_imports_no_heavy_library():
     got = _loaded("--help")
-    assert got == {"code": 0, "loaded": []}
+    assert got["code"] == 0 and _heavy(got) == []
 
 
 def test_run_help_imports_no_heavy_library():
-    assert _loaded("run", "--help") == {"code": 0, "loaded": []}
+    got = _loaded("run", "--help")
+    assert got["code"] == 0 and _heavy(got) == []
 
 
 def test_a_run_imports_no_heavy_library(tmp_path):
     got = _loaded("run", "damper", "--firmware", "sil", "--set", "scenario.duration=0.3",
                   "--out", tmp_path / "r")
-    assert got["loaded"] == [] and got["code"] in (0, 1)
+    assert _heavy(got) == [] and got["code"] in (0, 1)
     assert (tmp_path / "r" / "verdict.json").is_file()
+
+
+def test_a_sil_run_loads_only_what_sil_uses(tmp_path):
+    """fmpy, the transports' option tables and the dashboard's listener stay unloaded at sil
+    (the plant's description is cached beside the FMU by the run before: the first run of a
+    new build reads it through fmpy)."""
+    argv = ("run", "damper", "--firmware", "sil", "--set", "scenario.duration=0.3")
+    _loaded(*argv, "--out", tmp_path / "first")
+    got = _loaded(*argv, "--out", tmp_path / "r")
+    assert got["code"] in (0, 1) and got["loaded"] == []
+    assert (tmp_path / "r" / "verdict.json").is_file()
+
+
+def test_start_up_is_frozen_for_the_command_and_thawed_after(tmp_path, monkeypatch):
+    """main loads the command's module with the cyclic collector paused and freezes what it
+    loaded (later passes skip it) while the command runs; on return the collector runs as before
+    and nothing stays frozen (main may run many times in one process)."""
+    import gc
+
+    from bench import run_cli
+    seen = []
+    monkeypatch.setattr(run_cli, "cmd_run", lambda args: seen.append(
+        (gc.isenabled(), gc.get_freeze_count())) or 0)
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    assert cli.main(["run", "damper", "--out", str(tmp_path / "r")]) == 0
+    (enabled, frozen), = seen
+    assert enabled and frozen > 0
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    with pytest.raises(SystemExit):   # a command line argparse refuses: thawed all the same
+        cli.main(["run", "--no-such-flag"])
+    assert gc.isenabled() and gc.get_freeze_count() == 0
 
 
 def test_the_command_table_names_what_each_module_registers():
