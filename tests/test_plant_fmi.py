@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,3 +80,37 @@ def test_libcosimpy_runs_the_fmi2_fmu_to_fmpys_results(fmu2_path):
         got[k] = observer.last_real_values(index, refs)
     for j, name in enumerate(COMPARED):
         np.testing.assert_allclose(got[:, j], ref[name][1:], rtol=0, atol=1e-12, err_msg=name)
+
+
+# --- the FMI 3.0 binding's failures (bench.plant.backends binds the C functions itself) ----------
+
+def _extracted_copy(fmu: Path, into: Path) -> Path:
+    import zipfile
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(into)
+    return into
+
+
+def test_an_fmu_that_refuses_to_instantiate_is_a_plant_error_in_its_own_words(fmu3_path, tmp_path):
+    """A binary that refuses its instantiation token returns NULL: the error names the call and
+    carries what the FMU logged (not a bare exception from the binding)."""
+    from bench.plant import FmuStatusError
+    folder = _extracted_copy(fmu3_path, tmp_path / "fmu")
+    md = folder / "modelDescription.xml"
+    md.write_text(re.sub(r'instantiationToken="[^"]*"', 'instantiationToken="{not-this-binary}"',
+                         md.read_text()))
+    with pytest.raises(FmuStatusError) as info:
+        Plant(folder)
+    assert info.value.function == "fmi3InstantiateCoSimulation"
+    assert any("instantiationToken does not match" in line for line in info.value.log)
+
+
+def test_an_fmu_without_a_binary_for_this_machine_is_a_plant_error(fmu3_path, tmp_path):
+    import shutil
+
+    from bench.plant import PlantError
+    folder = _extracted_copy(fmu3_path, tmp_path / "fmu")
+    shutil.rmtree(folder / "binaries")
+    with pytest.raises(PlantError, match=r"no binary for this machine \(binaries/"):
+        Plant(folder)
+
