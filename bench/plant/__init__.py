@@ -1,4 +1,5 @@
-"""The robot plant FMU, driven through fmpy's low-level API.
+"""The robot plant FMU, through its FMI C functions (FMI 3.0 bound here with ctypes, FMI 2.0
+through fmpy's FMU2Slave; fmpy reads a model description the cache beside the FMU lacks).
 
 Loads either plant FMU (FMI 3.0 ``brachiator_plant.fmu`` or FMI 2.0 ``brachiator_plant_fmi2.fmu``),
 extracts it once, instantiates it, and steps it with a fixed communication step. Names, not value
@@ -16,7 +17,7 @@ references, are the interface; the variables are those of docs/CONTRACTS.md, SI 
 Modules
 - ``locate``     where the FMUs are: an explicit path, ``$BENCH_PLANT_FMU_DIR``, or plant_fmu/dist
 - ``variables``  the variable table read from the built FMU (names, defaults, types, units)
-- ``backends``   raw FMI 3.0 / 2.0 calls and the FMU's log; ``batch`` the cached batch reads/writes
+- ``backends``   raw FMI 3.0 / 2.0 calls (3.0 bound through ctypes) and the FMU's log; ``batch`` the cached batch reads/writes
 - ``lifecycle``  ``Phase`` (new, stepping, failed, terminated, closed) and its legal moves
 - ``facade``     ``Plant``; ``simulation`` a run written on ``Plant.step()``; ``swing`` the
                  `bench plant swing` job (run, CSV, plot, summary)

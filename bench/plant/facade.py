@@ -26,7 +26,7 @@ _EXTRACTED: dict[tuple[str, int, int], Path] = {}
 
 def _extracted(key: tuple[str, int, int]) -> Path:
     """One extraction of an FMU file version per process, removed at exit: instances share it
-    (fmpy loads the binary from there; a new folder per instance loads a new copy of it)."""
+    (the binary is loaded from there; a new folder per instance would load a new copy of it)."""
     folder = _EXTRACTED.get(key)
     if folder is None or not folder.is_dir():
         tmp = Path(tempfile.mkdtemp(prefix="brachiator_plant_"))
@@ -235,7 +235,8 @@ class Plant:
     def restart(self, parameters: Mapping[str, object]) -> None:
         """Back to the start as a new instance with exactly these parameter overrides (every
         other parameter at its default, the same initial inputs) would be, its log begun anew:
-        many runs on one instance (a new one costs ~10 ms of fmpy's set-up, a reset ~0.1 ms)."""
+        many runs on one instance (a new one costs ~0.5 ms, the binary loaded again; a reset
+        ~0.01 ms)."""
         overrides: dict[str, object] = {}
         self._store(overrides, parameters, "parameter")   # checked before anything changes
         self._life.require_open()

@@ -125,8 +125,8 @@ def variables_of(model_description) -> dict[str, Variable]:
 
 class Description(NamedTuple):
     """What the bench uses of an FMU's model description. `coSimulation` (None for an FMU
-    without co-simulation) and `guid` are named as fmpy names them, since fmpy's FMU classes
-    take no more than the guid and the model identifier (bench.plant.backends)."""
+    without co-simulation) and `guid` are named as fmpy names them; an instance takes no more
+    than the guid and the model identifier (bench.plant.backends)."""
 
     fmiVersion: str
     guid: str
