@@ -69,7 +69,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     """The parsed command line, its command's module imported with the cyclic collector paused:
     start-up allocates the modules' objects (~10^5, none of them garbage), and the collector's
     passes over them cost a run ~25 ms of CPU. What is loaded then is frozen (gc.freeze: later
-    passes skip it) until main returns (gc.unfreeze: main may run many times in one process)."""
+    passes skip it) while the command runs; see main for when it is thawed."""
     enabled = gc.isenabled()
     gc.disable()
     try:
@@ -104,4 +104,8 @@ def main(argv: list[str] | None = None) -> int:
             print("bench: interrupted", file=sys.stderr)
             return 130
     finally:
-        gc.unfreeze()
+        # A call with its own argv (a program or a test running commands in-process) thaws
+        # what start-up froze; the process's own command line (argv None: `bench ...`, `python
+        # -m bench`) ends the process, whose last collection then skips it (~10 ms a run).
+        if argv is not None:
+            gc.unfreeze()

@@ -91,6 +91,21 @@ def test_start_up_is_frozen_for_the_command_and_thawed_after(tmp_path, monkeypat
     assert gc.isenabled() and gc.get_freeze_count() == 0
 
 
+def test_the_process_command_line_leaves_start_up_frozen_for_the_exit(tmp_path, monkeypatch):
+    """main() on the process's own command line (`bench ...`) returns to end the process: what
+    start-up froze stays frozen, so the interpreter's last collection skips it."""
+    import gc
+
+    from bench import run_cli
+    monkeypatch.setattr(run_cli, "cmd_run", lambda args: 0)
+    monkeypatch.setattr(sys, "argv", ["bench", "run", "damper", "--out", str(tmp_path / "r")])
+    try:
+        assert cli.main() == 0
+        assert gc.isenabled() and gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+
+
 def test_the_command_table_names_what_each_module_registers():
     for module in cli.COMMAND_MODULES:
         parser = argparse.ArgumentParser()
