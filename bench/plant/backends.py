@@ -211,8 +211,11 @@ class _Fmi3Backend(_Backend):
 
 
 def _dlclose(handle) -> None:
-    from _ctypes import dlclose   # POSIX; Windows has FreeLibrary
-    dlclose(handle)
+    if sys.platform == "win32":
+        ctypes.windll.kernel32.FreeLibrary(ctypes.c_void_p(handle))
+    else:
+        from _ctypes import dlclose
+        dlclose(handle)
 
 
 class _Fmi2Backend(_Backend):
