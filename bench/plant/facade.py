@@ -26,15 +26,26 @@ _EXTRACTED: dict[tuple[str, int, int], Path] = {}
 
 def _extracted(key: tuple[str, int, int]) -> Path:
     """One extraction of an FMU file version per process, removed at exit: instances share it
-    (fmpy loads the binary from there; a new folder per instance loads a new copy of it)."""
+    (the binary is loaded from there; a new folder per instance would load a new copy of it)."""
     folder = _EXTRACTED.get(key)
     if folder is None or not folder.is_dir():
-        from fmpy import extract
         tmp = Path(tempfile.mkdtemp(prefix="brachiator_plant_"))
         if not _EXTRACTED:
             atexit.register(_remove_extractions)
-        folder = _EXTRACTED[key] = Path(extract(key[0], unzipdir=str(tmp)))
+        folder = _EXTRACTED[key] = _unzip(key[0], tmp)
     return folder
+
+
+def _unzip(fmu: str, into: Path) -> Path:
+    """Extract the FMU archive into `into`, refusing the member names fmpy's extract refuses
+    (backslashes, drive letters, absolute paths)."""
+    import zipfile
+    with zipfile.ZipFile(fmu) as zf:
+        for name in zf.namelist():
+            if "\\" in name or ":" in name or name.startswith("/"):
+                raise PlantError(f"{fmu}: the archive holds an illegal path {name!r}")
+        zf.extractall(into)
+    return into
 
 
 def _remove_extractions() -> None:
@@ -224,7 +235,8 @@ class Plant:
     def restart(self, parameters: Mapping[str, object]) -> None:
         """Back to the start as a new instance with exactly these parameter overrides (every
         other parameter at its default, the same initial inputs) would be, its log begun anew:
-        many runs on one instance (a new one costs ~10 ms of fmpy's set-up, a reset ~0.1 ms)."""
+        many runs on one instance (a new one costs ~0.5 ms, the binary loaded again; a reset
+        ~0.01 ms)."""
         overrides: dict[str, object] = {}
         self._store(overrides, parameters, "parameter")   # checked before anything changes
         self._life.require_open()
