@@ -17,7 +17,6 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -81,6 +80,7 @@ def stale_sources(build_dir: Path | str = DEFAULT_BUILD_DIR) -> list[str] | None
 
 
 def _run(cmd: list[str], what: str, quiet: bool) -> None:
+    import subprocess   # here: a run imports this module for its stamp check, and builds nothing
     res = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if res.returncode != 0:
         raise BuildError(f"firmware {what} failed ({' '.join(cmd)}):\n{res.stdout.strip()}")

@@ -17,9 +17,11 @@ from bench import cli
 
 HEAVY = ("scipy", "casadi", "rerun")
 # what a run at sil does not use: the plant's FMI 2.0 path and description reader, the transports'
-# option tables, transport-fault parameters, the live dashboard and its viewers
+# option tables, transport-fault parameters, the live dashboard and its viewers, and subprocess
+# (a sil run starts no process)
 SIL_UNUSED = ("fmpy", "attr", "lxml", "bench.transports.options", "bench.faults.link",
-              "bench.faults.injector", "dashboards.listener", "dashboards.viewer", "socket")
+              "bench.faults.injector", "dashboards.listener", "dashboards.viewer", "socket",
+              "subprocess")
 
 PROBE = """
 import json, sys

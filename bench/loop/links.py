@@ -8,7 +8,6 @@ or to a board it did not (`serial:PORT`, `can:IFACE`). The loop never asks which
 from __future__ import annotations
 
 import signal
-import subprocess
 import time
 from collections import deque
 from typing import Optional
@@ -23,6 +22,12 @@ from bench.transports import Frame, Transport
 
 class FirmwareLost(RunFailure):
     """The firmware stopped answering, died, or said something the bench cannot accept."""
+
+
+def _timeout():
+    """subprocess.TimeoutExpired, imported where a process is waited for (a sil run has none)."""
+    import subprocess
+    return subprocess.TimeoutExpired
 
 
 class FirmwareLink:
@@ -233,7 +238,7 @@ class TransportLink(FirmwareLink):
         self._signal(signal.SIGKILL)
         try:   # dead before the next frame leaves: what it answers does not depend on timing
             self.process.wait(10)
-        except subprocess.TimeoutExpired:
+        except _timeout():
             pass
 
     def freeze(self):
@@ -257,7 +262,7 @@ class TransportLink(FirmwareLink):
                     self._signal(self.end_signal)
                     try:
                         self.process.wait(2.0)
-                    except subprocess.TimeoutExpired:
+                    except _timeout():
                         self._signal(signal.SIGKILL)
                         self.process.wait(2.0)
                 if self.group:      # what the program started goes with it

@@ -16,7 +16,6 @@ faults act there, and its death is seen within a poll).
 from __future__ import annotations
 
 import signal
-import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,6 +69,8 @@ def _set_args(config: dict) -> list[str]:
 
 def _spawn(cmd: list[str], err: Path, env=None) -> subprocess.Popen:
     """A firmware process on the bench's lifeline: it exits when the bench does, however."""
+    import subprocess   # here, not at import: a sil run starts no process
+
     from bench import lifeline
 
     with open(err, "wb") as fh:
@@ -122,6 +123,7 @@ def _spawn_ready(cmd: list[str], err: Path) -> subprocess.Popen:
     handshake says why), or after READY_WAIT s (then the handshake waits on as it would)."""
     import os
     import select
+    import subprocess
     r, w = os.pipe()
     try:
         from bench import lifeline
@@ -221,6 +223,7 @@ def _open_exec(arg, config, workdir, faults) -> FirmwareLink:
     out, err = Path(workdir) / "firmware.stdout", Path(workdir) / "firmware.stderr"
 
     def spawn(port):
+        import subprocess
         with open(out, "wb") as fo, open(err, "wb") as fe:
             try:
                 return spawn_watched(exec_command(arg, port, config), stdin=subprocess.DEVNULL,
