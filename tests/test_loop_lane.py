@@ -175,20 +175,24 @@ def test_lane_leaves_abuse_to_the_conversation(tmp_path, monkeypatch, abuse):
 def test_lane_on_a_pty_records_what_the_python_path_records(tmp_path, monkeypatch):
     """At `process` the lane writes and reads the serial packets itself: the same record as the
     Python path's and as at sil (lockstep: every rung records alike)."""
+    from bench.loop import lane as lane_module
+    monkeypatch.setattr(lane_module, "WAIT_S", 30.0)   # a loaded machine's slow answers stay the lane's
     scn = load_scenario("position-step-10")
     lane, python = _both(tmp_path, scn, monkeypatch, rung="process")
     _same(lane, python)
-    assert lane[1].lane_frames > 0.5 * lane[1].frames   # a loaded machine may hand a few back
+    assert lane[1].lane_frames >= 0.9 * lane[1].frames
     sil = run_scenario(scn, "sil", tmp_path / "sil")
     assert sil.extra["record_sha256"] == lane[0].extra["record_sha256"]
 
 
 def test_lane_calling_back_over_zenoh_records_what_the_python_path_records(tmp_path, monkeypatch):
     """At `zenoh` the lane calls back into Python for each frame's exchange: the same record."""
+    from bench.loop import lane as lane_module
+    monkeypatch.setattr(lane_module, "WAIT_S", 30.0)   # a loaded machine's slow answers stay the lane's
     scn = load_scenario("position-step-10", ["scenario.duration=1.5"])
     lane, python = _both(tmp_path, scn, monkeypatch, rung="zenoh")
     _same(lane, python)
-    assert lane[1].lane_frames > 0.5 * lane[1].frames
+    assert lane[1].lane_frames >= 0.9 * lane[1].frames
 
 
 @pytest.mark.parametrize("abuse", ["duplicate", "reset", "unsent_telemetry", "garbage"])
