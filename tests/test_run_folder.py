@@ -20,8 +20,11 @@ from bench.scenario.builtin import load_scenario
 REPO = Path(__file__).resolve().parents[1]
 BENCH = [sys.executable, "-m", "bench"]
 SHORT = ["scenario.duration=3.0"]   # the scenario's own: the shortest that passes
-LONG = ["scenario.duration=120"]    # several seconds of wall time in lockstep, even unloaded and at 60x
-MID = ["scenario.duration=8"]       # a few seconds: long enough to be interrupted
+# Runs that must still be going while a test acts on them are paced by the wall clock (real
+# time): a lockstep run's wall time shrinks as the bench gets faster (120 s of bench time take
+# under a second at the native lane's 150x), a real-time run's does not.
+LONG = ["scenario.duration=6", "scenario.realtime=true"]   # six seconds of wall time, whatever the speed
+MID = ["scenario.duration=3", "scenario.realtime=true"]    # three: long enough to be interrupted
 
 
 def bench(*args, cwd=REPO, timeout=180):
@@ -45,7 +48,7 @@ def wait_for(path: Path, proc, timeout=120.0) -> None:
 
 def test_a_second_run_on_a_folder_being_written_is_refused(tmp_path):
     out = tmp_path / "run"
-    first = start("run", "position-step-10", "--set", LONG[0], "--out", out)
+    first = start("run", "position-step-10", "--set", LONG[0], "--set", LONG[1], "--out", out)
     try:
         wait_for(out / "scenario.toml", first)
         second = bench("run", "position-step-10", "--set", SHORT[0], "--out", out)
@@ -65,7 +68,7 @@ def test_a_second_run_on_a_folder_being_written_is_refused(tmp_path):
     archive = open_archive(out / "run.mcap")        # the first run's record, whole
     assert archive.partial is None
     assert archive.metadata["scenario"] == "position-step-10"
-    assert archive.result["bench_s"] == pytest.approx(120.0)
+    assert archive.result["bench_s"] == pytest.approx(6.0)
 
 
 def test_the_lock_holds_in_one_process_too(tmp_path):
@@ -81,7 +84,7 @@ def test_the_lock_holds_in_one_process_too(tmp_path):
 
 def test_a_sigkilled_run_leaves_its_folder_free(tmp_path):
     out = tmp_path / "run"
-    proc = start("run", "position-step-10", "--set", LONG[0], "--out", out)
+    proc = start("run", "position-step-10", "--set", LONG[0], "--set", LONG[1], "--out", out)
     try:
         wait_for(out / "scenario.toml", proc)
     finally:
@@ -175,7 +178,7 @@ def test_junit_inside_a_run_folder_is_refused(tmp_path):
 def test_an_interrupted_suite_writes_its_junit(tmp_path, sig):
     junit = tmp_path / "junit.xml"
     proc = subprocess.Popen([*BENCH, "run-suite", "position-step-10", "position-step-20",
-                             "--set", MID[0], "--out", str(tmp_path / "suite"),
+                             "--set", MID[0], "--set", MID[1], "--out", str(tmp_path / "suite"),
                              "--junit", str(junit)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
                             # a shell's background job may start with SIGINT ignored
