@@ -11,7 +11,9 @@ row without one.
 
 The loop composes; the other jobs live beside it: the conversation (handshake, answers, abuse),
 fault_timers (fault windows and the kill/freeze faults), plant_events (events from the plant's
-flags), schema (the record's channels and the run's counters).
+flags), schema (the record's channels and the run's counters), lane (lockstep frames run in C,
+a block at a time, handed to listeners as bench.loop.block.FrameBlocks; the Python path below
+is its reference and takes every frame the lane hands back).
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ class Loop:
                  stop: threading.Event | None = None, fault_windows=(),
                  lane: bool | None = None):
         """fault_windows: (start, end, kind, target, layer) of the sensor and transport faults;
-        lane: the native lane at sil (None: where it is exact, unless BENCH_LANE=python)."""
+        lane: the native lane for lockstep frames (bench/loop/lane.py; None: wherever it is
+        exact, unless BENCH_LANE=python is set; False: never)."""
         self.side, self.link, self.cfg = side, link, config
         self.faults = FaultTimers(link, fault_windows, firmware_faults or ())
         self.conv = Conversation(link, config.patience(), on_receive=self._received,
@@ -331,7 +334,9 @@ class Loop:
             # the frame before's telemetry, still waiting: the block's, handed on in frame k as
             # the Python path would (a second one is the conversation's to judge)
             prev = self.link.take_waiting() if self.link.pending() and not seen else None
-            if self.link.pending():
+            if self.link.pending():   # more than that waits: the conversation's to judge
+                if prev is not None:
+                    self.link.hold([prev])
                 break
             p0 = perf_counter()
             stop, done = lane.run(k, n, seen, prev)
