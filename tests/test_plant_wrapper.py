@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -158,36 +159,70 @@ def test_close_is_idempotent(fmu3_path):
         p.get("theta1")
 
 
-def test_instances_share_one_extraction_removed_when_the_process_ends(fmu3_path, tmp_path):
-    """A campaign makes a Plant per sample: one extraction per process and FMU version (fmpy
-    loads the binary from it), two live instances stepping independently in it, and nothing
-    left behind once the process has ended (also after an error inside a `with`)."""
+def test_instances_share_one_extraction_kept_beside_the_fmu(fmu3_path, tmp_path):
+    """A campaign makes a Plant per sample, a CI job a process per run: one extraction per FMU
+    version, kept beside the FMU (as its description is) and found again by the next process;
+    two live instances step independently in it; a new version of the file gets its own, and
+    the old one goes. No temporary folder is left behind, also after an error inside a `with`."""
+    import os
+    import shutil
     import subprocess
     import sys
+    fmu = tmp_path / "dist" / "plant.fmu"
+    fmu.parent.mkdir()
+    shutil.copy2(fmu3_path, fmu)
+    temp = tmp_path / "tmp"
+    temp.mkdir()
     code = f"""
-import os, sys, tempfile
 from bench.plant import Plant
-a = Plant({str(fmu3_path)!r}, parameters={{"theta1_0": 0.3}})
-b = Plant({str(fmu3_path)!r})
-print(sorted(p for p in os.listdir(tempfile.gettempdir()) if p.startswith("brachiator_plant_")))
+a = Plant({str(fmu)!r}, parameters={{"theta1_0": 0.3}})
+b = Plant({str(fmu)!r})
 a.step(n=50); b.step(n=50)
 ta, tb = a.get("theta1")["theta1"], b.get("theta1")["theta1"]
 assert ta != tb and abs(tb) < 1e-12, (ta, tb)
 a.close()
 b.step()                                          # the other instance lives on
 try:
-    with Plant({str(fmu3_path)!r}) as c:
+    with Plant({str(fmu)!r}) as c:
         raise RuntimeError("boom")
 except RuntimeError:
     pass
 """
-    env = {**__import__("os").environ, "TMPDIR": str(tmp_path)}
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip().count("brachiator_plant_") == 1   # one for both live instances
-    assert not list(tmp_path.glob("brachiator_plant_*"))          # and none after it
+    env = {**os.environ, "TMPDIR": str(temp)}
 
+    def run():
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              env=env, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        assert not list(temp.iterdir())                      # nothing in the temporary folder
+        return sorted((tmp_path / "dist" / ".plant.fmu.extracted").iterdir())
+
+    first = run()
+    assert len(first) == 1 and (first[0] / "modelDescription.xml").is_file()
+    inode = first[0].stat().st_ino
+    again = run()                                            # the next process: found, not made
+    assert again == first and again[0].stat().st_ino == inode
+    os.utime(fmu, ns=(fmu.stat().st_atime_ns, fmu.stat().st_mtime_ns + 10**9))   # a new build
+    newer = run()
+    assert len(newer) == 1 and newer != first                # its own, the old one removed
+
+
+def test_an_fmu_beside_no_writable_folder_is_extracted_for_the_process(fmu3_path, tmp_path,
+                                                                       monkeypatch):
+    """Where the extraction cannot be kept beside the FMU, it is made in a temporary folder, one
+    per process: the instances share it."""
+    from bench.plant import Plant, facade
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    monkeypatch.setattr(facade, "kept_extraction_dir", lambda fmu: blocked / "kept")
+    monkeypatch.setattr(facade, "_EXTRACTED", {})
+    monkeypatch.setattr(facade, "_TEMPORARY", [])
+    with Plant(fmu3_path) as p, Plant(fmu3_path) as q:
+        p.step(n=3)
+        q.step(n=3)
+    (folder,) = facade._EXTRACTED.values()
+    assert facade._TEMPORARY == [folder] and not str(folder).startswith(str(blocked))
+    shutil.rmtree(folder)
 
 def test_simulate_with_callable_inputs_and_decimation(make_plant):
     p = make_plant(parameters={"elbow_locked": True, "theta1_0": 0.2})

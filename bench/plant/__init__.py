@@ -25,9 +25,10 @@ Modules
 
 API summary
 - ``Plant(fmu, step=1e-3, parameters=None, start_time=0.0, instance_name="plant", inputs=None)``:
-  ``fmu`` is a ``.fmu`` file (extracted once per process and file version into a temporary
-  directory removed at exit, shared by its instances; its model description read once) or an
-  already extracted directory (left alone; several Plants may share one). The constructor
+  ``fmu`` is a ``.fmu`` file (extracted once per file version into ``.NAME.extracted/`` beside
+  it and kept there for the next process, as its description is; where that folder cannot be
+  written, once per process into a temporary directory removed at exit; shared by the
+  instances) or an already extracted directory (left alone; several Plants may share one). The constructor
   initialises the FMU with ``parameters`` applied; a refused value raises FmuStatusError.
 - ``set_parameters(dict)``: stored overrides (``None`` drops one back to the FMU default), applied
   by the next ``reset()``. Unknown or non-parameter names raise UnknownVariableError.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import atexit
+import os
 import math
 import shutil
 import tempfile
@@ -22,18 +23,63 @@ from bench.plant.variables import Variable, describe, file_version, lookup, read
 
 
 _EXTRACTED: dict[tuple[str, int, int], Path] = {}
+_TEMPORARY: list[Path] = []   # this process's own extractions, removed at exit
 
 
 def _extracted(key: tuple[str, int, int]) -> Path:
-    """One extraction of an FMU file version per process, removed at exit: instances share it
-    (the binary is loaded from there; a new folder per instance would load a new copy of it)."""
+    """The extracted folder of an FMU file version, shared by this process's instances (the
+    binary is loaded from there; a new folder per instance would load a new copy of it): the one
+    kept beside the FMU (_kept_extraction), or where that cannot be written, one per process in
+    a temporary folder removed at exit."""
     folder = _EXTRACTED.get(key)
     if folder is None or not folder.is_dir():
-        tmp = Path(tempfile.mkdtemp(prefix="brachiator_plant_"))
-        if not _EXTRACTED:
-            atexit.register(_remove_extractions)
-        folder = _EXTRACTED[key] = _unzip(key[0], tmp)
+        folder = _kept_extraction(key)
+        if folder is None:
+            tmp = Path(tempfile.mkdtemp(prefix="brachiator_plant_"))
+            if not _TEMPORARY:
+                atexit.register(_remove_extractions)
+            folder = _unzip(key[0], tmp)
+            _TEMPORARY.append(folder)
+        _EXTRACTED[key] = folder
     return folder
+
+
+def kept_extraction_dir(fmu: str | Path) -> Path:
+    """Where the extractions of an FMU's versions are kept: `.NAME.extracted/` beside it."""
+    fmu = Path(fmu)
+    return fmu.parent / f".{fmu.name}.extracted"
+
+
+def _kept_extraction(key: tuple[str, int, int]) -> Path | None:
+    """The version's extraction kept beside the FMU, as its description is (bench.plant.
+    variables): made by the first process that needs it, in a fresh folder renamed into place
+    once whole (a reader never sees half of one, two writers keep one), the other versions'
+    removed. A run then neither imports zipfile nor unpacks the binary. None where the FMU's
+    folder cannot be written (the caller extracts into a temporary folder)."""
+    path, mtime, size = key
+    top = kept_extraction_dir(path)
+    final = top / f"{mtime}-{size}"
+    if final.is_dir():
+        return final
+    try:
+        top.mkdir(exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=top))
+    except OSError:
+        return None
+    try:
+        _unzip(path, tmp)
+        os.chmod(tmp, 0o755)   # mkdtemp's is the owner's alone; the FMU's readers are everyone's
+        os.rename(tmp, final)
+    except OSError:   # another process renamed its copy first (or the disk is full): use theirs
+        shutil.rmtree(tmp, ignore_errors=True)
+        return final if final.is_dir() else None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    for old in top.iterdir():   # earlier versions (a running process keeps what it mapped)
+        if old != final and not old.name.startswith(".partial-"):
+            shutil.rmtree(old, ignore_errors=True)
+    return final
 
 
 def _unzip(fmu: str, into: Path) -> Path:
@@ -49,8 +95,9 @@ def _unzip(fmu: str, into: Path) -> Path:
 
 
 def _remove_extractions() -> None:
-    for folder in _EXTRACTED.values():
+    for folder in _TEMPORARY:
         shutil.rmtree(folder, ignore_errors=True)
+    _TEMPORARY.clear()
     _EXTRACTED.clear()
 
 
