@@ -31,6 +31,7 @@ from protocols import codec, frames
 from bench.loop.block import expand
 from bench.loop.conversation import Conversation, ConversationFailed, Incoming
 from bench.loop.fault_timers import FaultTimers
+from bench.loop.lane import open_lane
 from bench.loop.links import FirmwareLink
 from bench.loop.plant_events import FlagEvents
 from bench.loop.plant_side import PlantSide
@@ -318,7 +319,6 @@ class Loop:
     def _open_lane(self):
         """The lane, made at its first use."""
         if self._lane is None:
-            from bench.loop.lane import open_lane
             self._lane = open_lane(self.side, self.link, self.cfg, self.faults.none,
                                    self._lane_option)
             self._lane_wanted = self._lane is not None
