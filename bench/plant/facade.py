@@ -76,10 +76,19 @@ def _kept_extraction(key: tuple[str, int, int]) -> Path | None:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    for old in top.iterdir():   # earlier versions (a running process keeps what it mapped)
-        if old != final and not old.name.startswith(".partial-"):
+    for old in top.iterdir():   # earlier versions (a running process keeps what it mapped),
+        # and what a process that died while extracting left (another may be extracting now)
+        if old != final and (not old.name.startswith(".partial-") or _stale(old)):
             shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def _stale(folder: Path, age_s: float = 600.0) -> bool:
+    import time
+    try:
+        return time.time() - folder.stat().st_mtime > age_s
+    except OSError:
+        return False
 
 
 def _unzip(fmu: str, into: Path) -> Path:
