@@ -305,8 +305,10 @@ def test_a_killed_campaign_takes_its_workers_with_it(files, tmp_path):
     import signal
     import time
     long = files / "step_long.toml"
-    long.write_text(STEP.replace("duration = 1.0", "duration = 6.0"))
-    args = ["campaign", long, "--samples", 64, "--workers", 2, "--out", tmp_path / "c"]
+    # long in wall time whatever the bench's speed: at the native lane's ~200x a 60 s sample
+    # takes ~0.3 s, so the 256 keep both workers busy for tens of seconds, past the kill
+    long.write_text(STEP.replace("duration = 1.0", "duration = 60.0"))
+    args = ["campaign", long, "--samples", 256, "--workers", 2, "--out", tmp_path / "c"]
     proc = subprocess.Popen([*BENCH, *map(str, args)], cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     workers = set()
