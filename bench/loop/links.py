@@ -24,6 +24,19 @@ class FirmwareLost(RunFailure):
     """The firmware stopped answering, died, or said something the bench cannot accept."""
 
 
+def _only_telemetry(waiting, seq: int) -> bool:
+    """The frames waiting are none, or just the telemetry of frame `seq` (the native lane may
+    then take the next frames: bench/loop/lane.py)."""
+    if not waiting:
+        return True
+    if len(waiting) > 1 or waiting[0].kind != "telemetry":
+        return False
+    try:
+        return codec.decode(waiting[0].msgs)[1].get("seq") == seq
+    except ProtocolError:
+        return False
+
+
 def _timeout():
     """subprocess.TimeoutExpired, imported where a process is waited for (a sil run has none)."""
     import subprocess
@@ -126,15 +139,7 @@ class TransportLink(FirmwareLink):
         dec = getattr(self.transport, "_decoder", None)
         if dec is not None and dec._discarding:
             return False
-        waiting = self._waiting()
-        if not waiting:
-            return True
-        if len(waiting) > 1 or waiting[0].kind != "telemetry":
-            return False
-        try:
-            return codec.decode(waiting[0].msgs)[1].get("seq") == seq
-        except ProtocolError:
-            return False
+        return _only_telemetry(self._waiting(), seq)
 
     def pending(self) -> bool:
         return bool(self._waiting())
@@ -304,15 +309,7 @@ class CoreLink(FirmwareLink):
     # -- the native lane's hand-overs (bench/loop/lane.py) ------------------------------------------
     def holds_only_telemetry(self, seq: int) -> bool:
         """Nothing waits in the inbox but, perhaps, the telemetry of frame `seq`."""
-        inbox = self._inbox
-        if not inbox:
-            return True
-        if len(inbox) > 1 or inbox[0].kind != "telemetry":
-            return False
-        try:
-            return codec.decode(inbox[0].msgs)[1].get("seq") == seq
-        except ProtocolError:
-            return False
+        return _only_telemetry(self._inbox, seq)
 
     def pending(self) -> bool:
         return bool(self._inbox)
