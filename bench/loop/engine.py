@@ -31,7 +31,7 @@ from protocols import codec, frames
 from bench.loop.block import expand
 from bench.loop.conversation import Conversation, ConversationFailed, Incoming
 from bench.loop.fault_timers import FaultTimers
-from bench.loop.lane import open_lane
+from bench.loop.lane import PYTHON, STEP_FAIL, open_lane
 from bench.loop.links import FirmwareLink
 from bench.loop.plant_events import FlagEvents
 from bench.loop.plant_side import PlantSide
@@ -346,10 +346,10 @@ class Loop:
             partial = lane.settle(stop, k, done)   # what the link must hold for the Python path
             if partial is not None:   # replied: the rest of frame `done` is the Python path's
                 return done, None, partial
-            if stop == 4:
+            if stop == STEP_FAIL:
                 lane.raise_step_failure(done)
             k = done
-            if stop == 2:   # the Python path takes frame k whole
+            if stop == PYTHON:   # the Python path takes frame k whole
                 break
         return k, None, None
 

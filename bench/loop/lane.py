@@ -5,8 +5,8 @@ sensor models, the codec, the conversation, the calls into the plant and the cor
 the same frame in a few, in one C call per block: it reads the plant's outputs, computes the
 sensor counts as the compiled frame does (bench.sensors.frame_code, with the noise rows the suite
 drew), packs the sensor payload, calls the core, checks and decodes its two replies, sets the
-plant's inputs and steps it. What it does not cover it hands back (`STOPS`), and the loop runs that
-frame the Python way; the Python path stays the reference the lane must equal, digest for digest
+plant's inputs and steps it. What it does not cover it hands back (PYTHON, REPLIED), and the loop
+runs that frame the Python way; the Python path stays the reference the lane must equal, digest for digest
 (tests/test_loop_lane.py).
 
 The lane runs only where its mirror is exact: lockstep, the in-process core, an FMI 3 plant bound
@@ -34,7 +34,10 @@ from bench.loop.schema import ACTUATOR_FIELDS
 
 ENV = "BENCH_LANE"
 BLOCK_S = 0.5   # bench s per block: listeners (the archive's flush) hear of frames this often
-STOPS = {0: "done", 1: "noise", 2: "python", 3: "replied", 4: "step_fail"}
+# Why lane_run returned (bench_lane.c's LANE_*): the frames asked for are done; the noise block
+# ran out between frames; the Python path takes the next frame whole; the next frame went out
+# and its replies are the Python path's to take; its doStep failed.
+DONE, NOISE, PYTHON, REPLIED, STEP_FAIL = range(5)
 WAIT_S = 0.05    # a frame on a pty waits this long in C for its answer, then in the Python path
 _MAX_FIELDS, _MAX_INPUTS = 64, 64
 _CARRY = 8192    # bench_lane.c's LANE_CARRY_CAP
@@ -93,7 +96,7 @@ class _Io(ctypes.Structure):
                 ("noise", _P), ("noise_rows", ctypes.c_int64), ("noise_next", ctypes.c_int64),
                 ("tol", ctypes.c_double), ("top", ctypes.c_double),
                 *((n, _P) for n in ("truth", "wire", "act", "tel", "has_tel", "sent", "answer",
-                                    "tel_payload", "latency", "core_s")),
+                                    "tel_payload", "latency")),
                 ("k_done", ctypes.c_int64), ("status", ctypes.c_int32), ("core_rc", ctypes.c_int32),
                 ("reply", ctypes.c_uint8 * 1024), ("reply_len", ctypes.c_int64),
                 ("prev_seen", ctypes.c_uint8), ("has_tel_prev", ctypes.c_uint8),
@@ -360,10 +363,9 @@ class Lane:
         self.answer = np.zeros(cap * c.actuators.size, dtype=np.uint8)
         self.tel_payload = np.zeros(cap * c.telemetry.size, dtype=np.uint8)
         self.latency = np.zeros(cap)
-        self.core_s = np.zeros(cap)
         io = self.io = _Io()
         for name in ("truth", "wire", "act", "tel", "has_tel", "sent", "answer", "tel_payload",
-                     "latency", "core_s"):
+                     "latency"):
             setattr(io, name, getattr(self, name).ctypes.data)
         self._io_ptr = ctypes.addressof(io)
 
@@ -398,7 +400,7 @@ class Lane:
             io.tol, io.top = noise.tol, noise.top
             stop = self.lib.lane_run(self._ptr, self._io_ptr)
             noise.next = io.noise_next
-            if stop != 1:
+            if stop != NOISE:
                 break
             io.k_from = io.k_done   # the noise ran out between frames: draw and go on
         plant.time = io.plant_time
@@ -459,7 +461,7 @@ class Lane:
         self._prev = None
         if done > k0 and (last := self.last_telemetry(done - k0 - 1)) is not None:
             link.put_back("telemetry", last)
-        partial = self.partial(done - k0) if stop == 3 else None
+        partial = self.partial(done - k0) if stop == REPLIED else None
         if self.mode == "call":
             got, self._got = self._got, []
             if self._error is not None:
@@ -472,7 +474,7 @@ class Lane:
         if self.mode == "fd":
             io = self.io
             link.give_carry(bytes(io.carry[:io.carry_len]), io.bytes_out, io.bytes_in,
-                            io.packets_in, sent=done - k0 + (stop in (3, 4)))
+                            io.packets_in, sent=done - k0 + (stop in (REPLIED, STEP_FAIL)))
         return partial
 
     def _exchange(self, _state, payload, n, out, cap, out_len) -> int:

@@ -33,7 +33,7 @@
 #define LANE_REPLY_CAP 1024 /* at least the lane_t's reply_cap */
 #define LANE_CARRY_CAP 8192 /* bytes read from the pty and not yet taken */
 
-/* Why lane_run returned (bench/loop/lane.py: STOPS). */
+/* Why lane_run returned (bench/loop/lane.py: DONE .. STEP_FAIL, in this order). */
 enum {
     LANE_DONE = 0,     /* k_end reached */
     LANE_NOISE = 1,    /* the noise block is used up: draw the next, call again (frame not started) */
@@ -128,7 +128,6 @@ typedef struct {
     uint8_t *answer;            /* (.., actuators.size) */
     uint8_t *tel_payload;       /* (.., telemetry.size) */
     double *latency;            /* s from before the encode to after the core's call */
-    double *core_s;             /* s in the core's call */
     /* out: how it ended */
     int64_t k_done;             /* frames completed: k0 .. k_done - 1 */
     int32_t status;             /* LANE_STEP_FAIL: the FMI status (or -1: terminate asked) */
@@ -269,26 +268,28 @@ static int sensor_counts(const lane_t *L, const double *u, const double *noise, 
     return 1;
 }
 
+/* A field of `width` bytes (negative: signed), little-endian, by protocols/c's framing helpers. */
 static int64_t get_field(const uint8_t *p, int width)
 {
     switch (width) {
     case 1: return p[0];
-    case -1: return (int8_t)p[0];
-    case 2: return (uint16_t)(p[0] | p[1] << 8);
-    case -2: return (int16_t)(uint16_t)(p[0] | p[1] << 8);
-    case 4: return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
-    case -4: return (int32_t)((uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 |
-                              (uint32_t)p[3] << 24);
+    case -1: return brp_s8(p[0]);
+    case 2: return brp_get_u16(p);
+    case -2: return brp_s16(brp_get_u16(p));
+    case 4: return brp_get_u32(p);
+    case -4: return brp_s32(brp_get_u32(p));
     default: return 0;
     }
 }
 
 static void put_field(uint8_t *p, int width, int64_t v)
 {
-    int n = width < 0 ? -width : width, i;
-    uint64_t u = (uint64_t)v;
-    for (i = 0; i < n; i++)
-        p[i] = (uint8_t)(u >> (8 * i));
+    switch (width < 0 ? -width : width) {
+    case 1: p[0] = (uint8_t)v; break;
+    case 2: brp_put_u16(p, (uint16_t)v); break;
+    case 4: brp_put_u32(p, (uint32_t)v); break;
+    default: break;
+    }
 }
 
 /* The sensor payload from the wire values; 0 when a value does not fit its field (the Python
@@ -574,7 +575,7 @@ int lane_run(const lane_t *L, lane_io_t *io)
     for (k = io->k_from; k < io->k_end; k++) {
         int64_t i = k - io->k0, counts[LANE_MAX_FIELDS], *wire = io->wire + i * L->sensors.n_fields;
         double t = (double)k * L->frame_dt, u[LANE_MAX_INPUTS], *truth = io->truth + i * L->n_out;
-        double *act = io->act + i * L->actuators.n_fields, t0, t1, t2;
+        double *act = io->act + i * L->actuators.n_fields, t0, t2;
         uint8_t *sent = io->sent + i * L->sensors.size;
         int32_t m, j, rc, got, nu = 0;
         bool event, terminate, early;
@@ -604,14 +605,12 @@ int lane_run(const lane_t *L, lane_io_t *io)
             return LANE_PYTHON;
         io->noise_next++;
         /* -- from here the frame is the firmware's: it is finished here or handed back -- */
-        t1 = now_s();
         got = L->fd < 0 ? exchange_core(L, io, sent, k, act) : exchange_fd(L, io, sent, k, act);
         t2 = now_s();
         io->k_done = k;
         if (got != 1)
             return LANE_REPLIED;
         io->latency[i] = t2 - t0;
-        io->core_s[i] = t2 - t1;
         if (!write_inputs(L, act))
             return LANE_REPLIED;   /* the Python path sets them again and raises the error */
         rc = L->do_step(L->inst, io->plant_time, L->frame_dt, true, &event, &terminate, &early,
