@@ -444,9 +444,8 @@ class Lane:
         plant, h = self.side.plant, self.cfg.frame_dt
         if self.io.status < 0:   # the FMU asked to terminate
             raise plant._ended(plant.time + h)
-        plant._fail()
-        raise plant._backend.fail(FMICallException("fmi3DoStep", self.io.status),
-                                  f"step from t = {plant.time:.9g} s by {h:.9g} s") from None
+        raise plant._step_failed(FMICallException("fmi3DoStep", self.io.status), plant.time,
+                                 h) from None
 
     def settle(self, stop: int, k0: int, done: int) -> dict | None:
         """After run(): the link gets what the Python path must find there, in arrival order —

@@ -321,9 +321,14 @@ class Plant:
                     raise self._ended(t + h)
                 t += h
         except FMICallException as exc:
-            self._fail()
-            raise backend.fail(exc, f"step from t = {t:.9g} s by {h:.9g} s") from None
+            raise self._step_failed(exc, t, h) from None
         self.time = t
+
+    def _step_failed(self, exc: FMICallException, t: float, h: float) -> PlantError:
+        """The error of a doStep from t by h the FMU refused (the plant enters its failed phase);
+        the native lane's steps fail through here too (bench/loop/lane.py)."""
+        self._fail()
+        return self._backend.fail(exc, f"step from t = {t:.9g} s by {h:.9g} s")
 
     def simulate(self, duration: float, inputs=None, outputs: Sequence[str] | None = None,
                  every: int = 1, progress: Callable[[float], None] | None = None) -> dict:
