@@ -37,6 +37,14 @@ def _first_reply(recv, limit: float = WAIT_S):
     return None
 
 
+def _hello_answered(send_payload, recv, stderr) -> None:
+    """One HELLO sent, once: the far end's first frame is its HELLO (`stderr`: its log file)."""
+    send_payload("control", HELLO_PAYLOAD)
+    reply = _first_reply(recv)
+    assert reply is not None, stderr.read_text()
+    assert codec.decode(reply.msgs)[1]["message"] == "HELLO"
+
+
 def test_the_process_rung_has_no_process_between_the_bench_and_its_firmware(tmp_path):
     """The bench's only new child is brachiator_fw, and the bench's end of the pty outlives the
     program: after a SIGKILL it reads nothing (no hang-up error), as a UART's driver would."""
@@ -61,10 +69,7 @@ def test_a_program_started_ready_hears_a_byte_sent_at_once(tmp_path):
                             tmp_path / "fw.stderr")
         t = SerialTransport.on_descriptor("bench", pty.fd, pty.path)
         try:
-            t.send_payload("control", HELLO_PAYLOAD)
-            reply = _first_reply(t.recv)
-            assert reply is not None, (tmp_path / "fw.stderr").read_text()
-            assert codec.decode(reply.msgs)[1]["message"] == "HELLO"
+            _hello_answered(t.send_payload, t.recv, tmp_path / "fw.stderr")
         finally:
             t.close()
             proc.terminate()
@@ -125,10 +130,7 @@ def test_the_zenoh_rung_is_handed_over_once_the_host_hears_the_bench(tmp_path):
     link = open_rung("zenoh", {}, tmp_path)
     try:
         assert link.transport.stats["lowlatency"] is True
-        link.send_payload("control", HELLO_PAYLOAD)
-        reply = _first_reply(link.recv)
-        assert reply is not None, (tmp_path / "firmware.stderr").read_text()
-        assert codec.decode(reply.msgs)[1]["message"] == "HELLO"
+        _hello_answered(link.send_payload, link.recv, tmp_path / "firmware.stderr")
     finally:
         link.close()
 
