@@ -19,7 +19,7 @@ from typing import Callable
 import zenoh
 
 from bench.errors import RunFailure
-from bench.serve import keys as K
+import bench.serve.keys as K
 from bench.transports.options import DEFAULT_ENDPOINT
 from bench.transports.zenohlink import open_session
 

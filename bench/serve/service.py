@@ -24,7 +24,7 @@ import zenoh
 
 from bench.errors import UserInputError
 from bench.files import make_dir
-from bench.serve import keys as K
+import bench.serve.keys as K
 from bench.serve.publisher import Counter, TelemetryPublisher
 from bench.serve.requests import RequestError, parse_payload, parse_set, parse_start
 from bench.transports.options import DEFAULT_ENDPOINT
