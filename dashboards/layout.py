@@ -50,6 +50,8 @@ ACTUAL, LIMIT, OTHER = (31, 119, 180), (214, 39, 40), (148, 103, 189)
 
 @dataclass(frozen=True)
 class Series:
+    """One plotted series: where it is drawn, which record signal it shows, and how."""
+
     path: str
     group: str            # record group (plant | sensors | actuators | telemetry) or "derived"
     signal: str           # signal in the group, or the derived series' name

@@ -29,6 +29,9 @@ from typing import Mapping
 
 import numpy as np
 
+from dashboards import geometry as G
+from dashboards import layout as L
+
 ROBOT_TOPIC = "/robot"
 LOG_TOPIC = "/log"
 TOPICS = (ROBOT_TOPIC, LOG_TOPIC)
@@ -172,7 +175,6 @@ N_VALUES = 2 * N_POINTS + 6
 @functools.cache
 def robot_template() -> tuple[bytes, list]:
     """The robot entity without its timestamp, every position and finger colour a slot."""
-    from dashboards import layout as L
     spheres = [_sub(9, _cat(
         _sub(1, _cat(_sub(1, _point(slot=2 * (3 + j))), _sub(2, _double(4, 1.0)))),
         _sub(2, _cat(*(_double(i, JOINT_SIZE) for i in (1, 2, 3)))),
@@ -193,8 +195,6 @@ def static_entity(p: Mapping[str, float]) -> bytes:
 @functools.lru_cache(maxsize=8)
 def _static_entity(items: tuple) -> bytes:
     p = dict(items)
-    from dashboards import geometry as G
-    from dashboards import layout as L
     scene = G.static_scene(p, screen=False)
     lines = [_sub(11, _line(LINE_WIDTH, [_point(x, z) for x, z in
                                          np.asarray(scene[name], dtype=np.float64).tolist()],
@@ -208,8 +208,6 @@ class Scene:
     """The /robot messages of a block of plant rows (SceneUpdate bytes, one per frame drawn)."""
 
     def __init__(self, parameters: Mapping[str, float]):
-        from dashboards import geometry as G
-        from dashboards import layout as L
         self.p = p = G.plant_parameters(parameters)
         self._static = _field(_ENTITIES, static_entity(self.p))
         data, slots = robot_template()

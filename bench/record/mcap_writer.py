@@ -28,6 +28,8 @@ from __future__ import annotations
 import struct
 import zlib
 
+import zstandard    # the archive's compression (imported with the writer: not inside a run's wall_s)
+
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS = 0x07, 0x08, 0x0B
@@ -68,7 +70,6 @@ ZSTD_LEVEL = 3     # zstandard's default, the package's (zstandard.compress)
 def _compressor(compression: str, level: int | None = None):
     """(the chunk's compression name, bytes -> compressed bytes); `level` zstd's."""
     if compression == "zstd":
-        import zstandard
         return "zstd", zstandard.ZstdCompressor(level=ZSTD_LEVEL if level is None else level).compress
     if compression == "lz4":
         import lz4.frame
