@@ -39,7 +39,7 @@ from bench.record import McapRecorder  # noqa: E402
 from bench.record.recorder import CHUNK_BYTES  # noqa: E402
 from tests.frame_blocks import Capture, blocks_of, feed  # noqa: E402
 
-BLOCK_S = 0.25    # bench s a block (bench.loop.lane's blocks: 25 frames at 100 Hz)
+from bench.loop.lane import BLOCK_S  # noqa: E402  (the lane's blocks: 50 frames at 100 Hz)
 
 
 def capture(tmp: Path):
@@ -147,14 +147,14 @@ def main(argv=None) -> int:
         recorder_run(cap, tmp / "probe.mcap", scales)
         msgs, meta = messages_of(tmp / "probe.mcap")
         rec_t, blk_t, bare_t = [], [], []
-        for _ in range(args.rounds):
+        for r in range(args.rounds):     # each archive a new file, as a run's is
             harness = statistics.median(harness_run(cap.calls) for _ in range(args.repeat))
-            rec_t.append(statistics.median(recorder_run(cap, tmp / f"r{i}.mcap", scales)
+            rec_t.append(statistics.median(recorder_run(cap, tmp / f"r{r}-{i}.mcap", scales)
                                            for i in range(args.repeat)) - harness)
             harness = statistics.median(harness_run(blocks) for _ in range(args.repeat))
-            blk_t.append(statistics.median(recorder_run(cap, tmp / f"k{i}.mcap", scales, blocks)
+            blk_t.append(statistics.median(recorder_run(cap, tmp / f"k{r}-{i}.mcap", scales, blocks)
                                            for i in range(args.repeat)) - harness)
-            bare_t.append(statistics.median(bare_run(msgs, meta, tmp / f"b{i}.mcap")
+            bare_t.append(statistics.median(bare_run(msgs, meta, tmp / f"b{r}-{i}.mcap")
                                             for i in range(args.repeat)))
     imp_new, imp_old = [], []
     for _ in range(args.rounds):

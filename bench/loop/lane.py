@@ -150,6 +150,20 @@ def _offsets(fmt: str) -> list[tuple[int, int]]:
 
 def _layout(kind: str, lay: _Layout) -> list[str]:
     """Fill `lay` with kind's payload (as frames.encode packs it); the field names, in order."""
+    image, names = _layout_image(kind)
+    ctypes.memmove(ctypes.addressof(lay), image, len(image))
+    return list(names)
+
+
+@functools.cache
+def _layout_image(kind: str) -> tuple[bytes, tuple[str, ...]]:
+    """kind's filled _Layout as bytes (the protocol's tables do not change in a process)."""
+    lay = _Layout()
+    names = _fill_layout(kind, lay)
+    return ctypes.string_at(ctypes.addressof(lay), ctypes.sizeof(lay)), tuple(names)
+
+
+def _fill_layout(kind: str, lay: _Layout) -> list[str]:
     names = codec.KIND_MESSAGES[kind]
     tmpl = bytearray(struct.pack("<BB", frames.PROTOCOL_VERSION, len(names)))
     head = [0, 1]

@@ -14,6 +14,7 @@ the digest. `RunRecord` is also the `ChannelSource` the verdict's measurements a
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -165,11 +166,16 @@ class RunRecord:
         h = hashlib.sha256()
         for k, v in sorted(self._arrays().items()):
             h.update(k.encode())
-            h.update(str(v.dtype).encode())
+            h.update(_dtype_name(v.dtype))
             h.update(np.ascontiguousarray(v).data)   # the array's bytes, not a copy of them
         h.update(json.dumps(self.events, sort_keys=True, default=str).encode())
         return h.hexdigest()
 
+
+
+@functools.lru_cache(maxsize=16)
+def _dtype_name(dtype) -> bytes:
+    return str(dtype).encode()     # ("float64": numpy's str() of a dtype is slow Python code)
 
 
 class RecordListener:

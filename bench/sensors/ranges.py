@@ -16,6 +16,7 @@ integers): a noise σ of 1e6 LSB already spans a 16-bit register fifteen times o
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from contextlib import contextmanager
@@ -225,7 +226,7 @@ def checked_within(params):
     while todo:
         obj = todo.pop()
         ids.add(id(obj))
-        todo += [v for f in fields(obj) if is_dataclass(v := getattr(obj, f.name))]
+        todo += [v for name, *_ in _plan(type(obj)) if _is_params(v := getattr(obj, name))]
     outer = getattr(_scope, "ids", None)
     _scope.ids = ids | outer if outer else ids
     try:
@@ -240,30 +241,37 @@ def check(params, path: tuple[str, ...] = ()) -> None:
     ids = getattr(_scope, "ids", None)
     if ids and id(params) in ids:
         return
-    ranges = RANGES.get(type(params).__name__, {})
-    default = type(params)()
-    for f in fields(params):
-        value = getattr(params, f.name)
-        where = (*path, f.name)
-        if is_dataclass(value):
-            check(value, where)
+    for name, like, rng in _plan(type(params)):
+        value = getattr(params, name)
+        if _is_params(value):
+            check(value, (*path, name))
             continue
-        like = getattr(default, f.name)
         if isinstance(like, bool):
             if not isinstance(value, (bool, np.bool_)):
-                raise SensorParamError(where, f"must be true or false, got {value!r}")
+                raise SensorParamError((*path, name), f"must be true or false, got {value!r}")
             continue
-        rng = ranges.get(f.name)
         if rng is None:
-            raise SensorParamError(where, "has no declared range (bench/sensors/ranges.py)")
+            raise SensorParamError((*path, name), "has no declared range (bench/sensors/ranges.py)")
         if isinstance(like, tuple):
-            _check_array(value, like, rng, where)
+            _check_array(value, like, rng, (*path, name))
         elif (reason := rng.problem(value)):
-            raise SensorParamError(where, reason)
+            raise SensorParamError((*path, name), reason)
     for names, ok, reason in RULES.get(type(params).__name__, ()):
         if not ok(params):
             raise SensorParamError((*path, names[0]), reason(params),
                                    tuple((*path, n) for n in names))
+
+
+@functools.cache
+def _plan(cls) -> tuple:
+    """(field name, its default, its Range or None) of a params class, in field order: what
+    check() reads of every instance (the default tells a flag and an array from a number)."""
+    ranges, default = RANGES.get(cls.__name__, {}), cls()
+    return tuple((f.name, getattr(default, f.name), ranges.get(f.name)) for f in fields(cls))
+
+
+def _is_params(value) -> bool:
+    return hasattr(type(value), "__dataclass_fields__")     # (dataclasses.is_dataclass of an instance)
 
 
 def _check_array(value, like: tuple, rng: Range, where: tuple[str, ...]) -> None:
