@@ -110,7 +110,7 @@ target_compile_options(bench_bra_core PRIVATE ${STRICT_FLAGS})
 
 # The bench's native lane (firmware/lane/, bench/loop/lane.py): lockstep frames at `sil` in one
 # call. It mirrors the Python path's floating-point operations one for one, so no contraction.
-add_library(bench_lane SHARED lane/bench_lane.c)
+add_library(bench_lane SHARED lane/bench_lane.c lane/bench_scene.c)
 set_target_properties(bench_lane PROPERTIES C_STANDARD 11)
 target_link_libraries(bench_lane PRIVATE brp_protocol)
 target_compile_options(bench_lane PRIVATE ${STRICT_FLAGS} -ffp-contract=off -fno-fast-math)

@@ -167,6 +167,36 @@ def test_scene_bytes_are_what_the_generated_classes_build():
         assert SceneUpdate.FromString(data) == want
 
 
+@pytest.mark.parametrize("names", [FG.SCENE_COLUMNS, FG.PLANT_COLUMNS + ("gripper_pos", "x")])
+def test_native_records_are_the_numpy_scenes_bytes(names):
+    """firmware/lane/bench_scene.c (the recorder's path) against Scene.draw (numpy), byte for
+    byte, framed as the writer frames a message: gaps out of range and NaN, a state at its
+    threshold, holding at 0.5, bench time 0 and across whole seconds up to two-byte varints, a
+    state column missing; each record's log time never before the one given."""
+    from bench.record.mcap_writer import _MSG, OP_MESSAGE, _MSG_FIXED
+    assert FG._native() is not None, "the bench's native library (make firmware) is not built"
+    n = 400
+    cols = _plant_cols(n, seed=5)
+    cols["gripperA_pos"][:8] = [-0.5, 1.5, np.nan, 0.0, 1.0, -0.0, np.inf, -np.inf]
+    a = FG.Scene({})
+    cols["gripper_pos"][8:10] = [a._closed_at, np.nextafter(a._closed_at, 0)]
+    cols["holding_b"][10:12] = [0.5, 0.5000001]
+    t = np.concatenate([[0.0], np.arange(1, n) * 0.37 + 0.01])
+    t[-3:] = [16383.99, 16384.0, 20000.5]
+    m = np.column_stack([cols.get(k, np.full(n, 0.25)) for k in names])
+    plan = a.columns(list(names))
+    b = FG.Scene({})
+    for lo, hi in ((0, 150), (150, n)):
+        t_drawn, ns, data = a.draw(t[lo:hi], m[lo:hi], plan)
+        records, offsets, logs = b.records(t[lo:hi], m[lo:hi], plan, 7, 100 + lo, ns[3])
+        want_logs = [max(ns[3], x) for x in ns]
+        assert logs == want_logs
+        want = b"".join(_MSG.pack(OP_MESSAGE, _MSG_FIXED + len(d), 7, 100 + lo + i, lg, lg) + d
+                        for i, (d, lg) in enumerate(zip(data, want_logs)))
+        assert records == want
+        assert offsets == [0, *np.cumsum([_MSG.size + len(d) for d in data[:-1]]).tolist()]
+
+
 def test_events_out_of_order_keep_log_time_monotonic(tmp_path):
     """A state change derived at a chunk's end is older than an event written as it came: the
     channel's log_time still never goes back (the event keeps its own time in its payload)."""

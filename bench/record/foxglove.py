@@ -23,7 +23,9 @@ here parses to the one it builds, and the stored schemas are the package's.
 from __future__ import annotations
 
 import base64
+import ctypes
 import functools
+import os
 import struct
 from typing import Mapping
 
@@ -225,6 +227,7 @@ class Scene:
         self._closed_at = 1.0 - p["d_line"] / p["jaw_opening"] - 1e-9
         self._palette = np.array([L.OPEN_COLOUR, L.CLOSED_COLOUR, L.HOLDING_COLOUR],
                                  dtype=np.uint8) / 255.0
+        self._native_params()
 
     def pick(self, t: np.ndarray) -> np.ndarray:
         """Indexes of the rows drawn: every frame, at most SCENE_MAX_HZ of bench time."""
@@ -275,24 +278,33 @@ class Scene:
         t_drawn, _, data = self.draw(t, np.column_stack([cols[k] for k in names]), self.columns(names))
         return list(zip(t_drawn, data))
 
-    def draw(self, t: np.ndarray, m: np.ndarray, plan) -> tuple[list, list, list]:
-        """The rows drawn of a block's rows m (n, signals), read by plan (columns()): their
-        bench times, those as bench_ns, and their SceneUpdate bytes."""
+    def _drawn(self, t: np.ndarray, m: np.ndarray, plan):
+        """(bench times, (n, SCENE_COLUMNS) values) of the rows drawn of a block's rows m (n,
+        signals), read by plan (columns()); None when none is drawn."""
         idx = self.pick(t)
         if not len(idx) or plan is None:
-            return [], [], []
+            return None
         at, there = plan
         c = m[idx[:, None], at]
         if there is not None:                      # a state column missing: it reads 0
             full = np.zeros((len(idx), len(SCENE_COLUMNS)))
             full[:, there] = c
             c = full
+        return t[idx], c
+
+    def draw(self, t: np.ndarray, m: np.ndarray, plan) -> tuple[list, list, list]:
+        """The rows drawn of a block's rows m (n, signals), read by plan (columns()): their
+        bench times, those as bench_ns, and their SceneUpdate bytes (numpy: the reference for
+        records())."""
+        drawn = self._drawn(t, m, plan)
+        if drawn is None:
+            return [], [], []
+        t_drawn, c = drawn
         v = self._values(c)
-        n, size = len(idx), len(self._template)
+        n, size = len(c), len(self._template)
         buf = np.tile(self._template, (n, 1))
         buf[:, self._bytes_at] = v.view(np.uint8).reshape(n, -1)
         rows = buf.tobytes()
-        t_drawn = t[idx]
         ns = np.maximum(np.rint(t_drawn * 1e9), 0).astype(np.int64).tolist()    # bench_ns
         head, out, at, join, varint = self._static + _ENTITIES, [], 0, b"".join, _varint
         for stamp in ns:
@@ -303,6 +315,81 @@ class Scene:
                              _BYTE[len(ts)], ts)))
             at += size
         return t_drawn.tolist(), ns, out
+
+    def records(self, t: np.ndarray, m: np.ndarray, plan, channel: int, sequence: int,
+                log_after: int):
+        """draw()'s messages as MCAP Message records on `channel` from `sequence`, made in C
+        (firmware/lane/bench_scene.c), log_time each one's bench_ns and never before log_after:
+        (records end to end, each one's offset in them, their log times), or None without the
+        native library (then draw())."""
+        native = _native()
+        if native is None:
+            return None
+        drawn = self._drawn(t, m, plan)
+        if drawn is None:
+            return b"", [], []
+        t_drawn, c = drawn
+        stamp = np.maximum(np.rint(t_drawn * 1e9), 0).astype(np.int64)        # bench_ns
+        log = np.maximum.accumulate(np.maximum(stamp, log_after))           # never backwards
+        n = len(stamp)
+        c = np.ascontiguousarray(c, dtype=np.float64)
+        cap = n * (self._record_size + 40)
+        out = np.empty(cap, dtype=np.uint8)
+        off = np.empty(n, dtype=np.int64)
+        size = native(self._c_ptr, c.ctypes.data, stamp.ctypes.data, log.ctypes.data, n, channel,
+                      sequence, out.ctypes.data, cap, off.ctypes.data)
+        if size < 0:
+            raise RuntimeError("bench_scene.c: the records' buffer is too small")
+        return out[:size].tobytes(), off.tolist(), log.tolist()
+
+    def _native_params(self) -> None:
+        """The constants scene_records reads, kept alive with the Scene."""
+        head = np.frombuffer(self._static + _ENTITIES, dtype=np.uint8)
+        slot = np.ascontiguousarray(self._bytes_at[::8], dtype=np.int64)
+        self._keep = (head, self._template, slot)
+        p = self._c = _SceneC()
+        p.head, p.tmpl, p.slot = head.ctypes.data, self._template.ctypes.data, slot.ctypes.data
+        p.head_len, p.tmpl_len = len(head), len(self._template)
+        p.jaw_a[:] = self._jaw_a.tolist()
+        for i in range(2):
+            p.side_t[i][:] = self._side_t[i].tolist()
+            p.end_hn[i][:] = self._end_hn[i].tolist()
+        p.jaw_opening, p.closed_at = float(self.p["jaw_opening"]), float(self._closed_at)
+        for i in range(3):
+            p.palette[i][:] = self._palette[i].tolist()
+        self._c_ptr = ctypes.addressof(p)
+        self._record_size = 31 + len(head) + len(self._template)
+
+
+class _SceneC(ctypes.Structure):
+    """scene_t of firmware/lane/bench_scene.c."""
+    _fields_ = [("head", ctypes.c_void_p), ("tmpl", ctypes.c_void_p), ("slot", ctypes.c_void_p),
+                ("head_len", ctypes.c_int64), ("tmpl_len", ctypes.c_int64),
+                ("jaw_a", ctypes.c_double * 2), ("side_t", (ctypes.c_double * 2) * 2),
+                ("end_hn", (ctypes.c_double * 2) * 2), ("jaw_opening", ctypes.c_double),
+                ("closed_at", ctypes.c_double), ("palette", (ctypes.c_double * 3) * 3)]
+
+
+@functools.cache
+def _native():
+    """scene_records of the bench's native library (built with the firmware), or None: not
+    built, or BENCH_LANE=python (then the numpy path, which gives the same bytes)."""
+    if os.environ.get("BENCH_LANE") == "python":
+        return None
+    try:
+        from bench.firmware import firmware_paths
+        lib = ctypes.CDLL(str(firmware_paths()["libbench_lane.so"]))
+    except Exception:  # noqa: BLE001 - no native library: draw() makes the same bytes
+        return None
+    lib.scene_sizeof.restype = ctypes.c_size_t
+    if lib.scene_sizeof() != ctypes.sizeof(_SceneC):
+        return None
+    fn = lib.scene_records
+    fn.restype = ctypes.c_int64
+    fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                   ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p,
+                   ctypes.c_int64, ctypes.c_void_p)
+    return fn
 
 
 def log_message(t: float, kind: str, source: str, info) -> bytes:

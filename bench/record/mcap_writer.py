@@ -171,6 +171,31 @@ class Writer:
             chunk += d
         self._chunk_n += len(data)
 
+    def add_records(self, channel_id: int, records: bytes, offsets: list, log_times: list) -> None:
+        """Message records on channel_id made elsewhere (bench.record.foxglove.Scene.records:
+        the bytes add_message would write for each), each at its offset in `records`."""
+        n = len(offsets)
+        if not n:
+            return
+        chunk = self._chunk
+        if len(chunk) + len(records) > self._chunk_size:     # a chunk closes between them
+            ends = [*offsets[1:], len(records)]
+            for at, end, log_time in zip(offsets, ends, log_times):
+                head = _MSG.unpack_from(records, at)
+                self.add_message(channel_id, log_time, records[at + _MSG.size:end], head[5],
+                                 head[3])
+            return
+        self._counts[channel_id] = self._counts.get(channel_id, 0) + n
+        lo, hi = min(log_times), max(log_times)
+        self._chunk_t0 = lo if self._chunk_n == 0 else min(self._chunk_t0, lo)
+        self._chunk_t1 = max(self._chunk_t1, hi)
+        base = len(chunk)
+        index = self._chunk_index.setdefault(channel_id, [])
+        for log_time, at in zip(log_times, offsets):
+            index += (log_time, base + at)
+        chunk += records
+        self._chunk_n += n
+
     def add_metadata(self, name: str, data: dict) -> None:
         rec = record(OP_METADATA, _str(name) + _map(data))
         self._metadata_indexes.append(record(OP_METADATA_INDEX, struct.pack("<QQ", self._pos, len(rec))

@@ -205,6 +205,28 @@ class McapRecorder:
         self._last_log[cid] = times[-1]
         self.messages += len(data)
 
+    def _put_scene(self, t: np.ndarray, m: np.ndarray) -> None:
+        """The chunk's /robot messages: made in C with their records when the native library
+        is there and log_time is bench time, else by numpy (the same bytes)."""
+        cid = self._robot
+        made = None if self._log_time is not FG.bench_ns else self._scene.records(
+            t, m, self._scene_plan, cid, self._seq[cid] + 1, self._last_log[cid])
+        if made is None:
+            self._put_all(cid, *self._scene.draw(t, m, self._scene_plan))
+            return
+        records, offsets, times = made
+        if not offsets:
+            return
+        try:
+            self.writer.add_records(cid, records, offsets, times)
+        except ArchiveWriteError:
+            raise
+        except OSError as exc:   # as _guard
+            raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
+        self._seq[cid] += len(offsets)
+        self._last_log[cid] = times[-1]
+        self.messages += len(offsets)
+
     def _due(self, t_bench: float, held: int) -> bool:
         """The flush policy, checked at each row of the pacing group (`held` rows of it held)."""
         return (t_bench - self._last_flush_t >= self.flush_bench_s
@@ -265,7 +287,7 @@ class McapRecorder:
                 self._put(self._channels[g], t0,
                           S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero, wall))
             elif group == "plant":
-                self._put_all(self._robot, *self._scene.draw(t, m, self._scene_plan))
+                self._put_scene(t, m)
             elif group == "telemetry" and self._fsm_index is not None:
                 self._state_events(t, m[:, self._fsm_index])
         if self._wire_buf:
