@@ -278,3 +278,31 @@ def test_record_of_a_block_is_the_record_of_its_items():
     assert a.digest() == c.digest()
     assert len(a.frames()) == 2 * n + sum(p is not None for p in tel_in)
     assert whole.plant_rows == n + 2
+
+
+class _Blocks:
+    """A listener keeping the FrameBlocks it is given."""
+
+    def __init__(self):
+        self.blocks = []
+
+    def block(self, b):
+        self.blocks.append(b)
+
+
+@pytest.mark.parametrize("rung", ["sil", "process"])
+def test_lanes_wire_columns_are_its_frames(tmp_path, rung):
+    """The wire columns the lane makes from its buffers (FrameBlock.wire) are the block's own
+    sensor frames, telemetry and answers in expand()'s order (bench.loop.block.wire)."""
+    from bench.loop.block import wire
+    got = _Blocks()
+    run_scenario(load_scenario("damper"), rung, tmp_path / rung, listeners=[got], record=False)
+    assert len(got.blocks) >= 4
+    for b in got.blocks:
+        lane = b.wire
+        assert lane is not None
+        b.wire = None
+        mine = wire(b)
+        for field in ("first", "t", "direction", "kind", "offset"):
+            assert np.array_equal(getattr(lane, field), getattr(mine, field)), field
+        assert lane.blob == mine.blob

@@ -20,8 +20,44 @@ frames, in the same order. Per frame i of a block (bench time t[i], seq k0 + i):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
+
+WIRE_KINDS = ("sensors", "telemetry", "actuators")   # a frame's wire items, in expand()'s order
+
+
+class Wire(NamedTuple):
+    """A block's wire frames by column, in expand()'s order (k items; frames a .. c - 1 are
+    items first[a] .. first[c] - 1, their payloads blob[offset[first[a]]:offset[first[c]]])."""
+
+    first: np.ndarray       # (n + 1,) each frame's first item, then k
+    t: np.ndarray           # (k,) bench time
+    direction: np.ndarray   # (k,) uint8: 0 to the firmware, 1 from it (bench.loop.schema.DIRECTIONS)
+    kind: np.ndarray        # (k,) uint8: an index into WIRE_KINDS
+    offset: np.ndarray      # (k + 1,) each payload's start in blob, then len(blob)
+    blob: bytes             # the payloads end to end
+
+    def payloads(self, i: int, j: int) -> list[bytes]:
+        """Items i .. j - 1's payloads."""
+        at, blob = self.offset[i:j + 1].tolist(), self.blob
+        return [blob[a:b] for a, b in zip(at, at[1:])]
+
+
+def wire_frames(first: np.ndarray, has: np.ndarray, t: np.ndarray, t_before: float,
+                offset: np.ndarray, blob: bytes) -> Wire:
+    """A block's Wire from its frames' bench times t (n,), which of them carry telemetry
+    (has, n), and each item's first item (first) and payload offsets."""
+    k, at, last = int(first[-1]), first[:-1], first[1:] - 1
+    tel_at = at[has] + 1
+    ti = np.empty(k)
+    ti[at] = ti[last] = t
+    ti[tel_at] = np.concatenate([[t_before], t[:-1]])[has]
+    direction = np.ones(k, dtype=np.uint8)
+    direction[at] = 0
+    kind = np.full(k, 2, dtype=np.uint8)
+    kind[at], kind[tel_at] = 0, 1
+    return Wire(first, ti, direction, kind, offset, blob)
 
 
 @dataclass(slots=True)
@@ -39,6 +75,7 @@ class FrameBlock:
     telemetry: np.ndarray         # (m, names) the rows of those telemetry frames, in order
     t_before: float = 0.0         # bench time of the frame before k0
     events: list = field(default_factory=list)   # (i, t, kind, info) in order
+    wire: Wire | None = None      # sent, telemetry_in and answers by column (wire(): made when None)
 
     @property
     def n(self) -> int:
@@ -49,6 +86,25 @@ class FrameBlock:
         at = [i for i, p in enumerate(self.telemetry_in) if p is not None]
         prev = np.concatenate([[self.t_before], self.t[:-1]])
         return prev[at] if at else np.empty(0)
+
+
+def wire(b: FrameBlock) -> Wire:
+    """Block b's wire frames by column (b.wire, made from its lists when the block has none)."""
+    if b.wire is not None:
+        return b.wire
+    n = b.n
+    has = np.fromiter((p is not None for p in b.telemetry_in), dtype=bool, count=n)
+    first = np.zeros(n + 1, dtype=np.intp)
+    np.cumsum(2 + has, out=first[1:])
+    at, last = first[:-1], first[1:] - 1
+    payloads = np.empty(int(first[-1]), dtype=object)
+    payloads[at], payloads[last] = b.sent, b.answers
+    payloads[at[has] + 1] = [p for p in b.telemetry_in if p is not None]
+    items = payloads.tolist()
+    offset = np.zeros(len(items) + 1, dtype=np.intp)
+    np.cumsum(np.fromiter(map(len, items), dtype=np.intp, count=len(items)), out=offset[1:])
+    b.wire = wire_frames(first, has, b.t, b.t_before, offset, b"".join(items))
+    return b.wire
 
 
 def expand(b: FrameBlock, row, frame, event) -> None:

@@ -29,7 +29,7 @@ import numpy as np
 from protocols import codec, frames
 from protocols import messages_gen as _gen
 
-from bench.loop.block import FrameBlock
+from bench.loop.block import FrameBlock, Wire, wire_frames
 from bench.loop.schema import ACTUATOR_FIELDS
 
 ENV = "BENCH_LANE"
@@ -443,7 +443,33 @@ class Lane:
         return FrameBlock(k0, t, self.truth[:n].copy(), self.wire[:n].copy(), act,
                           [sent_raw[i * s:(i + 1) * s] for i in range(n)],
                           [ans_raw[i * a:(i + 1) * a] for i in range(n)],
-                          tel_in, tel_rows, t_before=(k0 - 1) * dt)
+                          tel_in, tel_rows, t_before=(k0 - 1) * dt,
+                          wire=self._wire_of(n, t, (k0 - 1) * dt, first))
+
+    def _wire_of(self, n: int, t: np.ndarray, t_before: float, first: bytes | None) -> Wire:
+        """The block's wire frames by column, from the buffers (bench.loop.block.Wire): per
+        frame the sensor payload, the telemetry arriving in it (the frame before's), the answer."""
+        c = self.c
+        s, a, m = c.sensors.size, c.actuators.size, c.telemetry.size
+        has = np.empty(n, dtype=bool)
+        has[0] = first is not None
+        has[1:] = self.has_tel[:n - 1] != 0
+        rows = np.empty((n, s + m + a), dtype=np.uint8)
+        rows[:, :s] = self.sent[:n * s].reshape(n, s)
+        rows[1:, s:s + m] = self.tel_payload[:(n - 1) * m].reshape(n - 1, m)
+        if first is not None:
+            rows[0, s:s + m] = np.frombuffer(first, dtype=np.uint8)
+        rows[:, s + m:] = self.answer[:n * a].reshape(n, a)
+        used = np.ones(rows.shape, dtype=bool)
+        used[:, s:s + m] = has[:, None]
+        items = np.zeros(n + 1, dtype=np.intp)
+        np.cumsum(2 + has, out=items[1:])
+        length = np.full(int(items[-1]), a, dtype=np.intp)
+        length[items[:-1]] = s
+        length[items[:-1][has] + 1] = m
+        offset = np.zeros(len(length) + 1, dtype=np.intp)
+        np.cumsum(length, out=offset[1:])
+        return wire_frames(items, has, t, t_before, offset, rows[used].tobytes())
 
     def last_telemetry(self, i: int) -> bytes | None:
         """The telemetry payload of frame i of the buffers (arrives in the frame after it)."""

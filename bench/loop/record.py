@@ -22,7 +22,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bench.errors import UserInputError
-from bench.loop.schema import DIRECTIONS, GROUPS, frame_order, layout
+from bench.loop.block import WIRE_KINDS, Wire, wire
+from bench.loop.schema import DIRECTIONS, GROUPS, kind_ranks, layout, ranked_frame_order
+
+_WIRE_RANK = np.array(kind_ranks(WIRE_KINDS), dtype=np.uint8)   # a block's kinds' ranks
 
 
 class RecordError(UserInputError):
@@ -189,8 +192,10 @@ class RecordListener:
         self.record = RunRecord()
         self.keeps_frames = frames     # False: no wire frames, no digest (a campaign's sample)
         self._telemetry: dict[float, object] = {}
-        # the wire's frames in arrival order, by column (no object per frame for the GC to visit)
+        # the wire's frames in arrival order, by column (no object per frame for the GC to visit):
+        # those that came one by one since the last block's, and the blocks' (bench.loop.block.Wire)
         self._frames: tuple[list, list, list, list] = ([], [], [], [])   # t, direction, kind, payload
+        self._pieces: list = []        # [(t, direction code, kind rank, payloads)] in arrival order
         self._events: list[dict] = []
         self._failed: list[dict] = []
         self._append: dict[str, tuple] = {}   # group -> its (t, rows) lists' appends
@@ -236,16 +241,9 @@ class RecordListener:
         if len(b.telemetry):
             self._telemetry.update(zip(b.telemetry_times().tolist(), b.telemetry.tolist()))
         if self.keeps_frames:   # in expand()'s order: sensors, telemetry (if any), answer
-            ts, dirs, kinds, payloads = self._frames
-            t = b.t.tolist()
-            before = [b.t_before, *t[:-1]]
-            items = [x for i, tel in enumerate(b.telemetry_in)
-                     for x in ((t[i], "to_firmware", "sensors", b.sent[i]),
-                               *(((before[i], "from_firmware", "telemetry", tel),)
-                                 if tel is not None else ()),
-                               (t[i], "from_firmware", "actuators", b.answers[i]))]
-            for column, values in zip((ts, dirs, kinds, payloads), zip(*items)):
-                column.extend(values)
+            self._settle_frames()
+            w = wire(b)
+            self._pieces.append((w.t, w.direction, _WIRE_RANK[w.kind], w))
         for _i, t_ev, kind, info in b.events:
             self.event(t_ev, kind, info)
 
@@ -277,15 +275,30 @@ class RecordListener:
             rec.timing[k] = list(v)
         return rec
 
+    def _settle_frames(self) -> None:
+        """The frames that came one by one become a piece (before a block's: in arrival order)."""
+        ts, dirs, kinds, payloads = self._frames
+        if ts:
+            self._pieces.append((np.array(ts, dtype=np.float64),
+                                 np.array([DIRECTIONS[d] for d in dirs], dtype=np.uint8),
+                                 np.array(kind_ranks(kinds), dtype=np.uint8),
+                                 [bytes(p) for p in payloads]))
+            self._frames = ([], [], [], [])
+
     def _put_frames(self, rec: RunRecord) -> None:
         """The wire's frames into the record in the digest's order (bench.loop.schema.frame_key,
         the arrival index breaking ties)."""
-        ts, dirs, kinds, payloads = self._frames
-        dirs = [DIRECTIONS[d] for d in dirs]
-        order = frame_order(ts, dirs, kinds)
-        rec.frames_t.extend(ts[i] for i in order)
-        rec.frames_dir.extend(dirs[i] for i in order)
-        rec.frames_bytes.extend(bytes(payloads[i]) for i in order)
+        self._settle_frames()
+        if not self._pieces:
+            return
+        t, dirs, rank = (np.concatenate([p[i] for p in self._pieces]) for i in range(3))
+        payloads = [x for p in self._pieces
+                    for x in (p[3].payloads(0, len(p[0])) if isinstance(p[3], Wire) else p[3])]
+        order = ranked_frame_order(t, dirs, rank)
+        rec.frames_t.extend(t[order].tolist())
+        rec.frames_dir.extend(dirs[order].tolist())
+        rec.frames_bytes.extend(payloads[i] for i in order.tolist())
+        self._pieces = []
 
 
 def empty_record(output_names, variables) -> RunRecord:

@@ -41,12 +41,16 @@ def frame_key(t: float, direction: int, kind: str, arrival: int) -> tuple:
     return (t, direction, KIND_RANK.get(kind, 9), arrival)
 
 
-def frame_order(t, direction, kinds) -> list[int]:
-    """The indices of frames (bench times, directions as DIRECTIONS' numbers, kinds) in
-    frame_key's order, arrival breaking ties: one numpy sort, not a key per frame."""
+def kind_ranks(kinds) -> list[int]:
+    """Each kind's place among one seq's frames (KIND_RANK; an unknown kind last)."""
+    return [KIND_RANK.get(k, 9) for k in kinds]
+
+
+def ranked_frame_order(t, direction, rank):
+    """The indices of frames (bench times, directions as DIRECTIONS' numbers, kinds as
+    kind_ranks) in frame_key's order, arrival breaking ties: one numpy sort, not a key per frame."""
     import numpy as np
-    rank = [KIND_RANK.get(k, 9) for k in kinds]
-    return np.lexsort((np.arange(len(rank)), rank, direction, t)).tolist()
+    return np.lexsort((np.arange(len(rank)), rank, direction, t))
 
 
 def fsm_state_names() -> dict:

@@ -42,6 +42,7 @@ import orjson
 from bench import __version__
 import bench.record.foxglove as FG
 import bench.record.schemas as S
+from bench.loop.block import WIRE_KINDS, wire
 from bench.record.mcap_writer import Writer
 from bench.record.sink import ArchiveWriteError, Sink
 
@@ -131,7 +132,9 @@ class McapRecorder:
         self._rows: dict[str, tuple[list, list]] = {}    # group -> (t, rows)
         self._pieces: dict[str, list] = {}               # group -> [(t (n,), m (n, signals))]
         self._held_pieces = 0                            # the pacing group's rows in pieces
-        self._wire_buf: list[tuple] = []     # (t_bench, direction, kind, payload)
+        self._wire_buf: list[tuple] = []     # frames as they came: (t_bench, direction, kind, payload)
+        self._wire_pieces: list[tuple] = []  # then by column: (t, direction, kind code, offsets, blob)
+        self._kind_code = {k: i for i, k in enumerate(WIRE_KINDS)}   # a block's kinds keep theirs
         self._scene_plan = None              # where the scene's columns are in the plant rows
         self._groups: tuple[str, ...] = ()   # the loop's groups (start), in order
         self._last_flush_t = -math.inf
@@ -290,11 +293,32 @@ class McapRecorder:
                 self._put_scene(t, m)
             elif group == "telemetry" and self._fsm_index is not None:
                 self._state_events(t, m[:, self._fsm_index])
+        self._settle_wire()
+        if self._wire_pieces:
+            pieces, self._wire_pieces = self._wire_pieces, []
+            if len(pieces) == 1:
+                t, direction, kind, offset, blob = pieces[0]
+            else:
+                t, direction, kind = (np.concatenate([p[i] for p in pieces]) for i in range(3))
+                offset = np.concatenate([[0], *(np.diff(p[3]) for p in pieces)]).cumsum()
+                blob = b"".join(p[4] for p in pieces)
+            self._put(self._wire, float(t[0]), S.encode_wire_columns(
+                t, direction, kind, tuple(self._kind_code), np.diff(offset), blob, time.time_ns()))
+
+    def _settle_wire(self) -> None:
+        """The wire's frames held as they came become a piece (before a block's: in order)."""
         if self._wire_buf:
             wt, wd, wk, wp = zip(*self._wire_buf)
             self._wire_buf = []
-            self._put(self._wire, wt[0], S.encode_wire(wt, list(map(_DIRECTION.__getitem__, wd)),
-                                                       wk, wp, time.time_ns()))
+            code = self._kind_code
+            for k in set(wk) - code.keys():
+                code[k] = len(code)
+            offset = np.zeros(len(wp) + 1, dtype=np.intp)
+            np.cumsum(np.fromiter(map(len, wp), dtype=np.intp, count=len(wp)), out=offset[1:])
+            self._wire_pieces.append((np.array(wt, dtype=np.float64),
+                                      np.array([_DIRECTION[d] for d in wd], dtype=np.uint8),
+                                      np.array([code[k] for k in wk], dtype=np.uint8), offset,
+                                      b"".join(wp)))
 
     def _state_events(self, t: np.ndarray, codes: np.ndarray) -> None:
         """Live state changes, in arrival order (for viewers; the loop's record derives its own)."""
@@ -370,7 +394,9 @@ class McapRecorder:
         if b.n == 0:
             return
         self._settle()
+        self._settle_wire()
         t = np.asarray(b.t, dtype=np.float64)
+        w = wire(b)
         # the telemetry rows of frames [0, i): tel_upto[i]; their bench time (the frame before's)
         tel_upto = np.zeros(b.n + 1, dtype=np.intp)
         np.cumsum([p is not None for p in b.telemetry_in], out=tel_upto[1:])
@@ -384,12 +410,12 @@ class McapRecorder:
             # the next frame that closes the chunk: bench time, or the pacing rows held
             later = np.flatnonzero(t[a + 1:] - self._last_flush_t >= self.flush_bench_s)
             c = min(a + 1 + int(later[0]) if len(later) else b.n, a + CHUNK_ROWS - self._held_pieces)
-            ev = self._hold(b, t, a, c, tel_upto, tel_t, ev, events)
+            ev = self._hold(b, w, t, a, c, tel_upto, tel_t, ev, events)
             a = c
             if a < b.n:
                 self._new_chunk(float(t[a]))
 
-    def _hold(self, b, t, a: int, c: int, tel_upto, tel_t, ev, events):
+    def _hold(self, b, w, t, a: int, c: int, tel_upto, tel_t, ev, events):
         """Hold frames a .. c - 1 of block b (one chunk's); write their events. Returns the
         block's next event not written."""
         while ev is not None and ev[0] < c:
@@ -404,15 +430,10 @@ class McapRecorder:
         put["actuators"].append((t[a:c], b.actuators[a:c]))
         if self._clock_group == "plant":
             self._held_pieces += c - a
-        ts = t[a:c].tolist()
-        before = [b.t_before if a == 0 else float(t[a - 1]), *ts[:-1]]
-        buf = self._wire_buf
-        for ti, tb, sent, tel, ans in zip(ts, before, b.sent[a:c], b.telemetry_in[a:c],
-                                          b.answers[a:c]):
-            buf.append((ti, "to_firmware", "sensors", sent))
-            if tel is not None:
-                buf.append((tb, "from_firmware", "telemetry", tel))
-            buf.append((ti, "from_firmware", "actuators", ans))
+        i, j = int(w.first[a]), int(w.first[c])      # the frames' wire items (w: wire(b))
+        lo, hi = int(w.offset[i]), int(w.offset[j])
+        self._wire_pieces.append((w.t[i:j], w.direction[i:j], w.kind[i:j], w.offset[i:j + 1] - lo,
+                                  w.blob[lo:hi]))
         return ev
 
     def event(self, t_bench: float, kind: str, info: dict) -> None:

@@ -222,16 +222,28 @@ def encode_rows(names, t: np.ndarray, m: np.ndarray, wall_ns: int | None = None)
 
 def encode_wire(t, direction, kind, payloads, wall_ns: int | None = None) -> bytes:
     """One batch of wire frames (bench.WireFrames; sequences, one item per frame)."""
+    names = tuple(dict.fromkeys(kind))
+    code = {k: i for i, k in enumerate(names)}
+    return encode_wire_columns(t, direction, [code[k] for k in kind], names,
+                               np.fromiter(map(len, payloads), dtype=U32, count=len(payloads)),
+                               b"".join(payloads), wall_ns)
+
+
+def encode_wire_columns(t, direction, kind, kind_names, lengths, blob: bytes,
+                        wall_ns: int | None = None) -> bytes:
+    """encode_wire of frames by column: kind as indexes into kind_names, the payloads end to
+    end (blob) with their lengths."""
     kinds = _KIND_PB
-    for k in set(kind) - kinds.keys():
+    for k in set(kind_names) - kinds.keys():
         kinds[k] = _strings(b"\x22", (k,))
-    blob = b"".join(payloads)
+    table = [kinds[k] for k in kind_names]
     dirs = np.asarray(direction, dtype=np.uint8)
+    kind = kind.tolist() if isinstance(kind, np.ndarray) else kind
     return b"".join((b"\x08" + _varint(len(t)) if len(t) else b"",
                      _packed(b"\x12", np.asarray(t, dtype=F64)),
                      b"\x1a" + _varint(len(dirs)) + dirs.tobytes() if len(dirs) else b"",
-                     b"".join(map(kinds.__getitem__, kind)),
-                     _packed(b"\x2a", np.fromiter(map(len, payloads), dtype=U32, count=len(payloads))),
+                     b"".join(map(table.__getitem__, kind)),
+                     _packed(b"\x2a", np.asarray(lengths, dtype=U32)),
                      b"\x32" + _varint(len(blob)) + blob if blob else b"", _wall_pb(wall_ns)))
 
 
