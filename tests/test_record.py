@@ -2,6 +2,7 @@
 with the mcap package's own reader (every channel's schema decodes), and exports."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -91,15 +92,39 @@ def test_verdict_goes_into_the_archive(make_plant, tmp_path):
 
 
 def test_sensors_si_is_the_suites_scale_of_the_counts(make_plant, tmp_path):
+    """sensors_si is derived on reading, from the counts and the layout's scales (the archive
+    holds no /sensors_si); an archive that has the topic (written before) is read from it."""
     path = tmp_path / "run.mcap"
     recorded_run(make_plant, path, duration=0.3)
     a = open_archive(path)
     scales = SensorSuite().scales
+    assert set(a.group_names("sensors_si")) == set(a.group_names("sensors")) & set(scales)
     for n in a.group_names("sensors_si"):
         _, counts = a.channel(f"sensors.{n}")
-        _, si = a.channel(f"sensors_si.{n}")
+        t, si = a.channel(f"sensors_si.{n}")
         assert np.array_equal(si, scales[n].to_si(counts)), n
+        assert np.array_equal(t, a.channel(f"sensors.{n}")[0])
         assert a.unit(f"sensors_si.{n}") == scales[n].unit
+    assert np.array_equal(a.log_times("sensors_si"), a.log_times("sensors"))
+    # an archive with its own /sensors_si (as written before): its topic's values, not derived
+    from bench.record.mcap_writer import Writer
+    import bench.record.schemas as S
+    old = tmp_path / "old.mcap"
+    with open(old, "wb") as fh:
+        w = Writer(fh)
+        w.start("brachiator-bench", "test")
+        w.add_metadata("bench.layout", {"scales": json.dumps({"pot_adc": {
+            "lsb": 2.0, "zero": 1, "si_zero": 0.0, "unit": "rad"}})})
+        sid = w.register_schema(S.ROWS, S.BATCH_ENCODING, S.BATCHES_FDS)
+        for topic, values in (("/sensors", [[10.0]]), ("/sensors_si", [[-7.5]])):
+            cid = w.register_channel(topic, S.BATCH_ENCODING, sid,
+                                     {"signals": '["pot_adc"]', "units": '{"pot_adc": "rad"}'})
+            w.add_message(cid, 0, S.encode_rows(("pot_adc",), np.array([0.0]),
+                                                np.array(values)), 0, 1)
+        w.finish()
+    b = open_archive(old)
+    assert b.channel("sensors_si.pot_adc")[1].tolist() == [-7.5]
+    assert b.channel("sensors.pot_adc")[1].tolist() == [10.0]
 
 
 def test_every_channel_decodes_with_the_mcap_package(make_plant, tmp_path):
@@ -110,7 +135,7 @@ def test_every_channel_decodes_with_the_mcap_package(make_plant, tmp_path):
         summary = reader.get_summary()
         assert summary is not None and summary.chunk_indexes
         topics = {c.topic for c in summary.channels.values()}
-        assert topics == {"/plant", "/sensors", "/sensors_si", "/actuators", "/telemetry",
+        assert topics == {"/plant", "/sensors", "/actuators", "/telemetry",
                           "/wire", "/events", "/robot", "/log"}
         counts = dict.fromkeys(topics, 0)
         decoded: dict[str, list] = {}
@@ -228,7 +253,7 @@ def test_recorded_damper_run_opens_with_the_mcap_reader(tmp_path, fmu3_path):
                 continue
             file_message(schema, channel, msg.data)
             seen.add(channel.topic)
-    assert {"/plant", "/sensors", "/sensors_si", "/actuators", "/telemetry", "/wire"} <= seen
+    assert {"/plant", "/sensors", "/actuators", "/telemetry", "/wire"} <= seen
     a = open_archive(path)
     assert a.metadata["scenario"] == "damper"
     assert a.to_run_record().digest() == r.record.digest()

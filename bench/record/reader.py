@@ -251,6 +251,30 @@ class Archive:
             for n, unit in units.items():
                 self.units[f"{g}.{n}"] = unit
         self._cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._derived = self._si_group()
+
+    def _si_group(self) -> dict:
+        """sensors_si, when the archive has no /sensors_si topic (this bench's archives since it
+        stopped writing one): the counts through the layout's scales, as the recorder computed
+        it before ((counts - zero) * lsb + si_zero, Scale.to_si). {group: its scales} or {}."""
+        si = "sensors" + S.SI_SUFFIX
+        scales = self.layout.get("scales")
+        if si in self._names or "sensors" not in self._names or not isinstance(scales, dict):
+            return {}
+        counts = self._names["sensors"]
+        try:
+            names = tuple(n for n in counts if n in scales)
+            idx = np.array([counts.index(n) for n in names], dtype=np.intp)
+            lsb, zero, si_zero = (np.array([float(scales[n][k]) for n in names])
+                                  for k in ("lsb", "zero", "si_zero"))
+            units = {n: str(scales[n].get("unit", "")) for n in names}
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ArchiveError(f"{self.path}: its layout's sensor scales are damaged "
+                               f"({type(exc).__name__}: {exc})") from None
+        self._names[si] = names
+        for n, unit in units.items():
+            self.units[f"{si}.{n}"] = unit
+        return {si: (idx, lsb, zero, si_zero)}
 
     # -- channels ---------------------------------------------------------------------------------
     def groups(self) -> list[str]:
@@ -266,6 +290,10 @@ class Archive:
         return [f"{g}.{n}" for g in self.groups() for n in self._names[g]]
 
     def _rows(self, group: str) -> tuple[np.ndarray, np.ndarray]:
+        if group in self._derived and group not in self._cache:
+            idx, lsb, zero, si_zero = self._derived[group]
+            t, m = self._rows("sensors")
+            self._cache[group] = (t, (m[:, idx] - zero) * lsb + si_zero)
         if group not in self._cache:
             names = self.group_names(group)
             data = self._topics[S.group_topic(group)].data
@@ -295,6 +323,8 @@ class Archive:
 
     def log_times(self, group: str) -> np.ndarray:
         """Wall-clock ns, per row of the group, at which its batch was written."""
+        if group in self._derived:
+            group = "sensors"
         tp = self._topics[S.group_topic(group)]
         counts = [len(S.decode_rows(d, self.group_names(group))[0]) for d in tp.data]
         walls = [S.message_wall_ns(d, lt) for lt, d in zip(tp.log_time, tp.data)]

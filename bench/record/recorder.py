@@ -5,8 +5,8 @@
     rec.verdict(verdict.to_json())                    # optional, with close_on_end=False
     rec.close()
 
-Topics: /plant /sensors (counts) /sensors_si (the same samples in SI, via bench.sensors scales)
-/actuators /telemetry, /wire (every frame both ways, raw bytes) and /events. Rows and frames are
+Topics: /plant /sensors (counts; the reader derives sensors_si, the same samples in SI, from them
+and the layout's scales) /actuators /telemetry, /wire (every frame both ways, raw bytes) and /events. Rows and frames are
 kept in memory until the chunk closes, then written as one batch message per topic (by column,
 protobuf: bench.record.schemas): a frame costs list appends, a chunk a few array conversions.
 A block of lockstep frames (bench.loop.block.FrameBlock, the native lane's) comes whole to
@@ -126,7 +126,6 @@ class McapRecorder:
         self._schema_ids: dict[tuple, int] = {}
         self._names: dict[str, tuple[str, ...]] = {}
         self._seq: dict[int, int] = {}
-        self._si = None
         # held since the last chunk: per group, rows as they came (row()) and (t, matrix)
         # pieces (blocks, and rows settled before a block), in order; the wire's frames
         self._rows: dict[str, tuple[list, list]] = {}    # group -> (t, rows)
@@ -284,12 +283,7 @@ class McapRecorder:
             wall = time.time_ns()
             t0 = float(t[0])
             self._put(self._channels[group], t0, S.encode_rows(self._names[group], t, m, wall))
-            if group == "sensors" and self._si is not None:
-                idx, lsb, zero, si_zero = self._si
-                g = "sensors" + S.SI_SUFFIX
-                self._put(self._channels[g], t0,
-                          S.encode_rows(self._names[g], t, (m[:, idx] - zero) * lsb + si_zero, wall))
-            elif group == "plant":
+            if group == "plant":
                 self._put_scene(t, m)
             elif group == "telemetry" and self._fsm_index is not None:
                 self._state_events(t, m[:, self._fsm_index])
@@ -352,15 +346,6 @@ class McapRecorder:
                 for n in names:
                     units.setdefault(f"sensors.{n}", "counts")
             self._add_group(g, names, units)
-        if "sensors" in groups:
-            si_names = tuple(n for n in groups["sensors"] if n in scales)
-            si_group = "sensors" + S.SI_SUFFIX
-            self._add_group(si_group, si_names, {f"{si_group}.{n}": scales[n].unit for n in si_names})
-            idx = np.array([groups["sensors"].index(n) for n in si_names], dtype=np.intp)
-            lsb = np.array([scales[n].lsb for n in si_names])
-            zero = np.array([scales[n].zero for n in si_names], dtype=float)
-            si_zero = np.array([scales[n].si_zero for n in si_names])
-            self._si = (idx, lsb, zero, si_zero)   # si = (counts - zero) * lsb + si_zero (Scale.to_si)
         self._groups = tuple(groups)
         self._scene_plan = self._scene.columns(list(groups.get("plant", ())))
         tel = groups.get("telemetry", ())
