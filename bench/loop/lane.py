@@ -460,8 +460,12 @@ class Lane:
         if first is not None:
             rows[0, s:s + m] = np.frombuffer(first, dtype=np.uint8)
         rows[:, s + m:] = self.answer[:n * a].reshape(n, a)
-        used = np.ones(rows.shape, dtype=bool)
-        used[:, s:s + m] = has[:, None]
+        if has.all():          # (telemetry in every frame, as a lockstep run has it)
+            blob = rows.tobytes()
+        else:
+            used = np.ones(rows.shape, dtype=bool)
+            used[:, s:s + m] = has[:, None]
+            blob = rows[used].tobytes()
         items = np.zeros(n + 1, dtype=np.intp)
         np.cumsum(2 + has, out=items[1:])
         length = np.full(int(items[-1]), a, dtype=np.intp)
@@ -469,7 +473,7 @@ class Lane:
         length[items[:-1][has] + 1] = m
         offset = np.zeros(len(length) + 1, dtype=np.intp)
         np.cumsum(length, out=offset[1:])
-        return wire_frames(items, has, t, t_before, offset, rows[used].tobytes())
+        return wire_frames(items, has, t, t_before, offset, blob)
 
     def last_telemetry(self, i: int) -> bytes | None:
         """The telemetry payload of frame i of the buffers (arrives in the frame after it)."""
