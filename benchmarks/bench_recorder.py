@@ -1,12 +1,13 @@
 """The archive's cost (issue 15), against the bare `mcap` writer in the same run.
 
-    python benchmarks/bench_recorder.py [--rounds 5] [--repeat 10]
+    python benchmarks/bench_recorder.py [--rounds 5] [--repeat 10] [--scenario damper] [--seconds S]
 
-A real run's listener calls (the damper at sil, lockstep: every start / row / frame / event the
-loop hands its listeners) are captured once, then replayed `--repeat` times into an McapRecorder
+A real run's listener calls (the damper at sil by default, lockstep: every start / row / frame /
+event the loop hands its listeners; a longer run, e.g. `--scenario position-step-10 --seconds 10`,
+spreads the archive's open and close over more frames) are captured once, then replayed `--repeat` times into an McapRecorder
 — call by call, and as the native lane hands them (its frames grouped into FrameBlocks of
 BLOCK_S of bench time, tests/frame_blocks.py, given to McapRecorder.block) —
-(batching by column, SI channels, the Foxglove /robot and /log channels, flush policy, the
+(batching by column, the Foxglove /robot and /log channels (the scene in C), flush policy, the
 full-disk-safe sink, its own MCAP writer, close with summary and fsync) and, as the baseline, the
 same messages — the recorder's own bytes, read back from its archive, chunked where it chunked —
 written by the `mcap` package's Writer alone (zstd, same chunk size, plain file, fsync). Times are
@@ -42,11 +43,14 @@ from tests.frame_blocks import Capture, blocks_of, feed  # noqa: E402
 from bench.loop.lane import BLOCK_S  # noqa: E402  (the lane's blocks: 50 frames at 100 Hz)
 
 
-def capture(tmp: Path):
+def capture(tmp: Path, scenario: str = "damper", seconds: float | None = None):
     from bench.loop.runner import run_scenario
     from bench.scenario.builtin import load_scenario
     cap = Capture()
-    run_scenario(load_scenario("damper"), "sil", tmp / "cap", record=False, listeners=[cap])
+    scn = load_scenario(scenario)
+    if seconds is not None:
+        scn = scn.with_overrides([f"scenario.duration={seconds}"])
+    run_scenario(scn, "sil", tmp / "cap", record=False, listeners=[cap])
     return cap
 
 
@@ -136,10 +140,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--repeat", type=int, default=10, help="archives per round and writer")
+    ap.add_argument("--scenario", default="damper", help="the run captured (default %(default)s)")
+    ap.add_argument("--seconds", type=float, default=None,
+                    help="its duration in bench seconds (default: the scenario's)")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-rec-") as tmp:
         tmp = Path(tmp)
-        cap = capture(tmp)
+        cap = capture(tmp, args.scenario, args.seconds)
         frames = cap.result.frames
         from bench.sensors import SensorSuite
         scales = SensorSuite().scales      # the run's suite's, as the runner passes them
@@ -163,12 +170,12 @@ def main(argv=None) -> int:
     rec_s, blk_s, bare_s = (statistics.median(x) for x in (rec_t, blk_t, bare_t))
     n_blocks = sum(what == "block" for what, _ in blocks)
     import os
-    print(f"archive of a damper run at sil ({frames} frames, {len(cap.calls)} listener calls, "
+    print(f"archive of a {args.scenario} run at sil ({frames} frames, {len(cap.calls)} listener calls, "
           f"{len(msgs)} messages), CPU time, median of {args.rounds} rounds x {args.repeat}, "
           f"load average {os.getloadavg()[0]:.1f}:")
     print("| writer | per run | per frame | vs bare | goal |")
     print("|---|---:|---:|---:|---|")
-    print(f"| McapRecorder, per-item calls (batches by column, SI, flush policy, safe sink) "
+    print(f"| McapRecorder, per-item calls (batches by column, flush policy, safe sink) "
           f"| {rec_s * 1e3:.1f} ms | {rec_s / frames * 1e6:.1f} µs | {rec_s / bare_s:.2f}x "
           f"| ≤ 1.5x, ≤ 10 µs/frame |")
     print(f"| McapRecorder, the same frames as {n_blocks} FrameBlocks (block()) | {blk_s * 1e3:.1f} ms "
