@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import weakref
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -101,14 +102,20 @@ def load_library(path: str | Path | None = None) -> ctypes.CDLL:
     return lib
 
 
+_fields: "weakref.WeakKeyDictionary[ctypes.CDLL, dict]" = weakref.WeakKeyDictionary()
+
+
 def config_fields(lib: ctypes.CDLL | None = None) -> dict[str, dict]:
-    """{name: {unit, doc, type ('float'|'int'), count}} from the library's field table."""
+    """{name: {unit, doc, type ('float'|'int'), count}} from the library's field table (read
+    once per loaded library; do not change the dict)."""
     lib = lib or load_library()
-    out = {}
-    for i in range(lib.bra_config_field_count()):
-        fld = lib.bra_config_field(i).contents
-        out[fld.name.decode()] = {"unit": fld.unit.decode(), "doc": fld.doc.decode(),
-                                  "type": "int" if fld.type else "float", "count": fld.count}
+    out = _fields.get(lib)
+    if out is None:
+        out = _fields[lib] = {}
+        for i in range(lib.bra_config_field_count()):
+            fld = lib.bra_config_field(i).contents
+            out[fld.name.decode()] = {"unit": fld.unit.decode(), "doc": fld.doc.decode(),
+                                      "type": "int" if fld.type else "float", "count": fld.count}
     return out
 
 
