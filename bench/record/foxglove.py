@@ -11,7 +11,9 @@ message so a seek finds them) and `robot` (the links as a line strip, the joints
 gripper's two fingers as a line list coloured by its state). The robot entity's bytes are made
 by column for a whole chunk: a template with a slot (a fixed 8-byte double) wherever a position
 or a colour goes is tiled and the chunk's values written into the slots; only the timestamp
-(varints) is framed per message.
+(varints) is framed per message. The recorder has them made in C, MCAP records and all, when the
+bench's native library is built (Scene.records: firmware/lane/bench_scene.c, the same operations
+in the same order); Scene.draw (numpy) is the reference it is tested against, and the fallback.
 
 The bytes are written here, by a few lines of protobuf wire format, not by the generated classes:
 a run then never imports google.protobuf (≈ 25 ms of start-up), and the schemas are the stored

@@ -132,7 +132,7 @@ class McapRecorder:
         self._pieces: dict[str, list] = {}               # group -> [(t (n,), m (n, signals))]
         self._held_pieces = 0                            # the pacing group's rows in pieces
         self._wire_buf: list[tuple] = []     # frames as they came: (t_bench, direction, kind, payload)
-        self._wire_pieces: list[tuple] = []  # then by column: (t, direction, kind code, offsets, blob)
+        self._wire_pieces: list[tuple] = []  # then by column: (t, direction, kind code, length, blob)
         self._kind_code = {k: i for i, k in enumerate(WIRE_KINDS)}   # a block's kinds keep theirs
         self._scene_plan = None              # where the scene's columns are in the plant rows
         self._groups: tuple[str, ...] = ()   # the loop's groups (start), in order
@@ -219,12 +219,7 @@ class McapRecorder:
         records, offsets, times = made
         if not offsets:
             return
-        try:
-            self.writer.add_records(cid, records, offsets, times)
-        except ArchiveWriteError:
-            raise
-        except OSError as exc:   # as _guard
-            raise ArchiveWriteError(f"cannot write {self.path}: {exc}") from None
+        self._guard(self.writer.add_records, cid, records, offsets, times)
         self._seq[cid] += len(offsets)
         self._last_log[cid] = times[-1]
         self.messages += len(offsets)
@@ -290,14 +285,10 @@ class McapRecorder:
         self._settle_wire()
         if self._wire_pieces:
             pieces, self._wire_pieces = self._wire_pieces, []
-            if len(pieces) == 1:
-                t, direction, kind, offset, blob = pieces[0]
-            else:
-                t, direction, kind = (np.concatenate([p[i] for p in pieces]) for i in range(3))
-                offset = np.concatenate([[0], *(np.diff(p[3]) for p in pieces)]).cumsum()
-                blob = b"".join(p[4] for p in pieces)
+            t, direction, kind, lengths = (np.concatenate([p[i] for p in pieces]) for i in range(4))
             self._put(self._wire, float(t[0]), S.encode_wire_columns(
-                t, direction, kind, tuple(self._kind_code), np.diff(offset), blob, time.time_ns()))
+                t, direction, kind, tuple(self._kind_code), lengths,
+                b"".join(p[4] for p in pieces), time.time_ns()))
 
     def _settle_wire(self) -> None:
         """The wire's frames held as they came become a piece (before a block's: in order)."""
@@ -307,11 +298,10 @@ class McapRecorder:
             code = self._kind_code
             for k in set(wk) - code.keys():
                 code[k] = len(code)
-            offset = np.zeros(len(wp) + 1, dtype=np.intp)
-            np.cumsum(np.fromiter(map(len, wp), dtype=np.intp, count=len(wp)), out=offset[1:])
             self._wire_pieces.append((np.array(wt, dtype=np.float64),
                                       np.array([_DIRECTION[d] for d in wd], dtype=np.uint8),
-                                      np.array([code[k] for k in wk], dtype=np.uint8), offset,
+                                      np.array([code[k] for k in wk], dtype=np.uint8),
+                                      np.fromiter(map(len, wp), dtype=np.intp, count=len(wp)),
                                       b"".join(wp)))
 
     def _state_events(self, t: np.ndarray, codes: np.ndarray) -> None:
@@ -416,9 +406,8 @@ class McapRecorder:
         if self._clock_group == "plant":
             self._held_pieces += c - a
         i, j = int(w.first[a]), int(w.first[c])      # the frames' wire items (w: wire(b))
-        lo, hi = int(w.offset[i]), int(w.offset[j])
-        self._wire_pieces.append((w.t[i:j], w.direction[i:j], w.kind[i:j], w.offset[i:j + 1] - lo,
-                                  w.blob[lo:hi]))
+        self._wire_pieces.append((w.t[i:j], w.direction[i:j], w.kind[i:j],
+                                  np.diff(w.offset[i:j + 1]), w.blob[w.offset[i]:w.offset[j]]))
         return ev
 
     def event(self, t_bench: float, kind: str, info: dict) -> None:
