@@ -280,6 +280,40 @@ def test_record_of_a_block_is_the_record_of_its_items():
     assert whole.plant_rows == n + 2
 
 
+@pytest.mark.parametrize("one_by_one", ["none", "before", "between"])
+def test_record_keeps_the_last_of_repeated_telemetry_from_blocks(one_by_one):
+    """Blocks whose telemetry repeats bench times (the second starts inside the first) and rows
+    that came one by one before or between them: the record keeps the last row of each time,
+    as the same frames' items give it."""
+    from protocols import codec
+    telemetry = tuple(codec.signals("telemetry"))
+    groups = {"telemetry": telemetry}
+    rng = np.random.default_rng(9)
+
+    def block(k0, t_before, n=6):
+        tel_in = [bytes([k0, i]) for i in range(n)]
+        return FrameBlock(k0, (k0 + np.arange(n)) * 0.01, np.zeros((n, 0)), np.zeros((n, 0)),
+                          np.zeros((n, 5)), [b"s"] * n, [b"a"] * n, tel_in,
+                          rng.random((n, len(telemetry))), t_before=t_before)
+
+    blocks = [block(10, 0.09), block(14, 0.13)]     # telemetry at 0.09-0.14, then 0.13-0.18
+    whole, items = RecordListener(), RecordListener()
+    for lst in (whole, items):
+        lst.start(groups, {}, {})
+    row = tuple(rng.random(len(telemetry)))
+    for i, b in enumerate(blocks):
+        if (one_by_one, i) in (("before", 0), ("between", 1)):
+            for lst in (whole, items):
+                lst.row("telemetry", 0.14, row)
+        whole.block(b)
+        expand(b, items.row, items.frame, items.event)
+    a, c = whole.finish({}), items.finish({})
+    t, cols = a.group("telemetry")
+    assert np.array_equal(t, np.unique(np.concatenate([b.telemetry_times() for b in blocks])))
+    assert a.digest() == c.digest()
+    assert np.array_equal(cols[telemetry[0]][4:], blocks[1].telemetry[:, 0])   # the later wins
+
+
 class _Blocks:
     """A listener keeping the FrameBlocks it is given."""
 

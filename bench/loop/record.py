@@ -192,6 +192,7 @@ class RecordListener:
         self.record = RunRecord()
         self.keeps_frames = frames     # False: no wire frames, no digest (a campaign's sample)
         self._telemetry: dict[float, object] = {}
+        self._tel_pieces: list = []    # blocks' telemetry (t, rows) while none came one by one
         # the wire's frames in arrival order, by column (no object per frame for the GC to visit):
         # those that came one by one since the last block's, and the blocks' (bench.loop.block.Wire)
         self._frames: tuple[list, list, list, list] = ([], [], [], [])   # t, direction, kind, payload
@@ -222,6 +223,7 @@ class RecordListener:
             append[0](t_bench)
             append[1](row)
         elif group == "telemetry":
+            self._settle_telemetry()
             self._telemetry[t_bench] = row   # t = seq / frame rate: the last of duplicates wins
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
@@ -239,7 +241,10 @@ class RecordListener:
             if name in groups:
                 groups[name].add_block(b.t, rows)
         if len(b.telemetry):
-            self._telemetry.update(zip(b.telemetry_times().tolist(), b.telemetry.tolist()))
+            if self._telemetry:      # rows came one by one before: arrival order in the dict
+                self._telemetry.update(zip(b.telemetry_times().tolist(), b.telemetry.tolist()))
+            else:
+                self._tel_pieces.append((b.telemetry_times(), b.telemetry))
         if self.keeps_frames:   # in expand()'s order: sensors, telemetry (if any), answer
             self._settle_frames()
             w = wire(b)
@@ -257,9 +262,8 @@ class RecordListener:
         names = rec._choices.get("telemetry.fsm_state", {})
         tel = rec._groups.get("telemetry")
         events = list(self._events)
-        if tel is not None and self._telemetry:
-            ts = sorted(self._telemetry)
-            rows = np.asarray([self._telemetry[t] for t in ts], dtype=np.float64)
+        ts, rows = self._telemetry_rows()
+        if tel is not None and len(ts):
             tel.add_block(np.asarray(ts), rows.reshape(len(ts), len(tel.names)))
             if "fsm_state" in tel.names:   # a state event where int(fsm_state) changes
                 state = np.trunc(rows[:, tel.names.index("fsm_state")])
@@ -274,6 +278,24 @@ class RecordListener:
         for k, v in (timing or {}).items():
             rec.timing[k] = list(v)
         return rec
+
+    def _settle_telemetry(self) -> None:
+        """The blocks' telemetry into the dict (a row coming one by one may repeat a time)."""
+        for t, rows in self._tel_pieces:
+            self._telemetry.update(zip(t.tolist(), rows.tolist()))
+        self._tel_pieces = []
+
+    def _telemetry_rows(self) -> tuple[list, np.ndarray]:
+        """(bench times, rows) of the telemetry kept, by time, the last of duplicates: the
+        blocks' pieces as they are when their times only go up, else through the dict."""
+        if self._tel_pieces and not self._telemetry:
+            t = np.concatenate([p[0] for p in self._tel_pieces])
+            if np.all(t[1:] > t[:-1]):
+                rows = np.concatenate([p[1] for p in self._tel_pieces]).astype(np.float64)
+                return t.tolist(), rows
+        self._settle_telemetry()
+        ts = sorted(self._telemetry)
+        return ts, np.asarray([self._telemetry[t] for t in ts], dtype=np.float64)
 
     def _settle_frames(self) -> None:
         """The frames that came one by one become a piece (before a block's: in arrival order)."""
