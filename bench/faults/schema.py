@@ -49,6 +49,8 @@ _NUM = (int, float)
 
 @dataclass(frozen=True)
 class _Field:
+    """One key a fault kind accepts: its types and default."""
+
     types: tuple
     default: Any = None  # None: optional without a default; _REQUIRED: must be given
     check: Any = None  # callable(value) -> error text or None
@@ -130,6 +132,8 @@ _AT_MOST_ONE = {"stuck": ("value", "counts")}
 
 @dataclass(frozen=True)
 class Fault:
+    """One [[faults]] entry, checked: what goes wrong, where, when."""
+
     index: int  # position in the scenario's [[faults]] array, for messages
     kind: str
     target: str

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 @dataclass
 class AnswerCounts:
+    """How the firmware's answers came: counts by kind."""
+
     answered: int = 0        # answers to the frame just sent, in time
     late: int = 0            # answers to an earlier frame, after the bench gave up on it
     missing: int = 0         # frames that got no answer in time

@@ -59,6 +59,8 @@ class Patience:
 
 @dataclass(slots=True)
 class Incoming:
+    """One frame from the firmware, as the conversation judged it."""
+
     what: str                      # see the module's table
     kind: str                      # the protocol kind ("" when it did not decode)
     seq: Optional[int]

@@ -31,6 +31,8 @@ class RungError(UserInputError):
 
 @dataclass(frozen=True)
 class Rung:
+    """One rung of the ladder: its name and what it can do."""
+
     name: str
     takes_argument: bool
     owns_process: bool

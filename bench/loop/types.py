@@ -26,6 +26,8 @@ class BenchClock:
 
 @dataclass
 class LoopConfig:
+    """How a loop runs: frame rate, duration, lockstep or real time, timeouts."""
+
     frame_rate: float = 100.0
     duration: float = 5.0
     realtime: bool = False
@@ -59,6 +61,8 @@ class LoopConfig:
 
 @dataclass
 class LoopResult:
+    """What a loop's run gave: its record, answers, why it ended."""
+
     record: RunRecord
     answers: AnswerCounts
     reason: str = ""            # why the run ended early ("" = ran to the end)
@@ -77,6 +81,8 @@ class LoopResult:
 
 @dataclass
 class FirmwareFault:
+    """A firmware fault the loop applies (kill or freeze) over a window of bench time."""
+
     kind: str        # kill_firmware | freeze_firmware
     start: float
     duration: float = 0.0

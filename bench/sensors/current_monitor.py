@@ -21,6 +21,8 @@ from bench.sensors.signals import CURRENT
 
 @dataclass
 class CurrentMonitorParams:
+    """The motor controller's current monitor output and its ADC."""
+
     amps_full_scale: float = 15.0  # current at +full-scale output voltage
     volts_full_scale: float = 4.0  # ESCON 50/5 analog output range ±4 V
     adc_mid_v: float = 1.65  # level-shifter output at 0 V in

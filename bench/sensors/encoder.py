@@ -19,6 +19,8 @@ from bench.sensors.signals import ENCODER
 
 @dataclass
 class EncoderParams:
+    """The elbow's incremental encoder."""
+
     lines_per_rev: int = 500
     decoding: int = 4  # edges counted per line (4 = both edges of both channels)
     gear_ratio: float = 1.0  # encoder revolutions per joint revolution (0.18° is at the joint)

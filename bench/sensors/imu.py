@@ -54,6 +54,8 @@ def rotation_rpy(roll_deg: float, pitch_deg: float, yaw_deg: float) -> np.ndarra
 
 @dataclass
 class GyroParams:
+    """An IMU's gyroscope (LSM6DSO class)."""
+
     full_scale_dps: int = 2000  # LSM6DSO FS_G setting; the swing reaches a few hundred dps
     noise_density_dps: float = 3.8e-3  # dps/√Hz, LSM6DSO rate noise density (typ.)
     bandwidth_hz: float = 50.0  # noise bandwidth of the output (ODR/2 at 100 Hz logging)
@@ -79,6 +81,8 @@ class GyroParams:
 
 @dataclass
 class AccelParams:
+    """An IMU's accelerometer (LSM6DSO class)."""
+
     full_scale_g: int = 8  # LSM6DSO FS_XL; ±8 g leaves room for the catch impact
     noise_density_ug: float = 80.0  # µg/√Hz (LSM6DSO class, typ. 70-80)
     bandwidth_hz: float = 50.0
@@ -98,6 +102,8 @@ class AccelParams:
 
 @dataclass
 class MagParams:
+    """An IMU's magnetometer (LIS3MDL class)."""
+
     full_scale_gauss: int = 4  # LIS3MDL FS setting
     # Earth field at Cape Town (the thesis's site, inferred; IGRF ~2016): ~25.8 µT, incl. ~ -65°.
     field_ut: float = 25.8
@@ -121,6 +127,8 @@ class MagParams:
 
 @dataclass
 class TempParams:
+    """An IMU's temperature sensor."""
+
     ambient_c: float = 20.0  # the plant's T_ambient default (293.15 K); set from it per run
     warmup_c: float = 5.0  # self-heating after power-up
     warmup_tau_s: float = 600.0
@@ -143,6 +151,8 @@ class TempParams:
 
 @dataclass
 class ImuParams:
+    """One IMU: where it sits and its gyro, accelerometer, magnetometer and thermometer."""
+
     link: int = 1  # which link carries it (1 or 2); the IMU sits at that link's COM
     mount_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)  # sensor axes vs link frame
     # Fraction of the gripper servo's vibration reaching the IMU: 1.0 rigid; the default is for

@@ -25,6 +25,8 @@ from bench.sensors.signals import IR
 
 @dataclass
 class IrParams:
+    """The IR line sensor in gripper A's jaw."""
+
     # m above the jaw centre (towards the line when approaching). §5.2: mounted in the jaw slot the
     # sensor triggered the gripper too late, so it was moved up, above the half-pulleys: between
     # the seat (0) and the jaw mouth (jaw_opening/2 = 54 mm); assumed 45 mm.

@@ -22,6 +22,8 @@ from bench.sensors.signals import POT
 
 @dataclass
 class PotParams:
+    """The shoulder's potentiometer and its ADC."""
+
     bits: int = 12
     deg_per_bit: float = 0.065
     zero_counts: int = 2048  # reading at θ1 = 0

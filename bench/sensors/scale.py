@@ -15,6 +15,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Scale:
+    """A register's counts against SI: lsb, range, zeros, unit."""
+
     lsb: float  # SI units per count; a negative lsb reverses the direction
     lo: int  # lowest register value
     hi: int  # highest register value

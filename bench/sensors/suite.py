@@ -43,6 +43,8 @@ from bench.sensors.vibration import ServoVibrationParams
 
 @dataclass
 class SuiteParams:
+    """Every sensor model's parameters (a scenario's [sensors])."""
+
     imu1: ImuParams = field(default_factory=lambda: ImuParams(link=1))
     imu2: ImuParams = field(default_factory=lambda: ImuParams(link=2))
     vibration: ServoVibrationParams = field(default_factory=ServoVibrationParams)
@@ -484,6 +486,8 @@ _COUNT_STAGES = (("bias", "spike", "ir_false_positive"), ("stuck",), ("dropout",
 
 @dataclass
 class _FramePlan:
+    """The active sensor faults of a frame, as factors and shifts per signal."""
+
     gain: np.ndarray | None  # per signal: noise factor - 1 (None: no noise_scale active)
     shift: np.ndarray | None  # per signal: SI bias in counts (None: none active)
     effects: list  # count-level effects, in _apply_faults' order

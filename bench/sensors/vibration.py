@@ -15,6 +15,8 @@ import numpy as np
 
 @dataclass
 class ServoVibrationParams:
+    """The servo's vibration the IMUs pick up."""
+
     omega_rad_s: float = 56.5
     level: float = 1.6  # m/s², rigid mount
     level_is_rms: bool = True  # False: `level` is the sinusoid's amplitude (thesis eq 8.1-8.2)
