@@ -381,12 +381,12 @@ def _native():
     try:
         from bench.firmware import firmware_paths
         lib = ctypes.CDLL(str(firmware_paths()["libbench_lane.so"]))
-    except Exception:  # noqa: BLE001 - no native library: draw() makes the same bytes
+        lib.scene_sizeof.restype = ctypes.c_size_t
+        fn = lib.scene_records
+    except Exception:  # noqa: BLE001 - no native library (or an older one): draw() makes the same bytes
         return None
-    lib.scene_sizeof.restype = ctypes.c_size_t
     if lib.scene_sizeof() != ctypes.sizeof(_SceneC):
         return None
-    fn = lib.scene_records
     fn.restype = ctypes.c_int64
     fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                    ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p,
