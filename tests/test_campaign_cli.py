@@ -177,6 +177,9 @@ def test_a_row_reruns_alone_with_its_measurements(campaign, tmp_path):
     row = max(rows, key=lambda r: r["overshoot"])           # any row: take an interesting one
     args = shlex.split(row["rerun"])
     assert args[:2] == ["bench", "run"] and args[-2] == "--out"
+    sets = dict(args[i + 1].split("=", 1) for i, a in enumerate(args) if a == "--set")
+    keys = [d["key"] for d in json.loads((out / "campaign.json").read_text())["uncertainty"]["box"]]
+    assert keys and all(float(sets[k]) == row[k] for k in keys), (sets, row)   # that point, exactly
     proc = bench(*args[1:-1], tmp_path / "again")
     assert proc.returncode == (0 if row["passed"] else 1), proc.stderr
     verdict = json.loads((tmp_path / "again" / "verdict.json").read_text())
@@ -305,9 +308,10 @@ def test_a_killed_campaign_takes_its_workers_with_it(files, tmp_path):
     import signal
     import time
     long = files / "step_long.toml"
-    # long in wall time whatever the bench's speed: at the native lane's ~200x a 60 s sample
-    # takes ~0.3 s, so the 256 keep both workers busy for tens of seconds, past the kill
-    long.write_text(STEP.replace("duration = 1.0", "duration = 60.0"))
+    # long in wall time whatever the bench's speed: at the native lane's 200-300x a 600 s sample
+    # takes 2-3 s, so a worker's chunk of samples lasts far longer than the 5 s the test waits
+    # (with 60 s samples a chunk ended within it, and a worker without its lifeline exited then)
+    long.write_text(STEP.replace("duration = 1.0", "duration = 600.0"))
     args = ["campaign", long, "--samples", 256, "--workers", 2, "--out", tmp_path / "c"]
     proc = subprocess.Popen([*BENCH, *map(str, args)], cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
