@@ -10,6 +10,8 @@
 #include <stdint.h>
 #include <string.h>
 
+#include "brp_framing.h"
+
 #define SCENE_VALUES 34  /* bench.record.foxglove.N_VALUES */
 #define SCENE_COLUMNS 10 /* bench.record.foxglove.SCENE_COLUMNS */
 #define MCAP_MESSAGE 0x05
@@ -34,8 +36,9 @@ size_t scene_sizeof(void) { return sizeof(scene_t); }
 static double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }
 static double np_min(double a, double b) { return (a <= b || a != a) ? a : b; }
 
-static void le(uint8_t *at, uint64_t v, int bytes) {
-    for (int i = 0; i < bytes; i++) at[i] = (uint8_t)(v >> (8 * i));
+static void put_u64(uint8_t *at, uint64_t v) {
+    brp_put_u32(at, (uint32_t)v);
+    brp_put_u32(at + 4, (uint32_t)(v >> 32));
 }
 
 static size_t varint(uint8_t *at, uint64_t v) {
@@ -86,11 +89,11 @@ int64_t scene_records(const scene_t *s, const double *c, const int64_t *stamp, c
         uint8_t *r = out + at;
         off[i] = (int64_t)at;
         r[0] = MCAP_MESSAGE;
-        le(r + 1, 2 + 4 + 8 + 8 + data, 8);
-        le(r + 9, (uint64_t)channel, 2);
-        le(r + 11, (uint64_t)(seq0 + i), 4);
-        le(r + 15, (uint64_t)log[i], 8);
-        le(r + 23, (uint64_t)log[i], 8);
+        put_u64(r + 1, 2 + 4 + 8 + 8 + data);
+        brp_put_u16(r + 9, (uint16_t)channel);
+        brp_put_u32(r + 11, (uint32_t)(seq0 + i));
+        put_u64(r + 15, (uint64_t)log[i]);
+        put_u64(r + 23, (uint64_t)log[i]);
         uint8_t *d = r + MCAP_HEADER;
         memcpy(d, s->head, head);
         d += head;
