@@ -44,10 +44,19 @@ class Wire(NamedTuple):
         return [blob[a:b] for a, b in zip(at, at[1:])]
 
 
+def frame_items(has: np.ndarray) -> np.ndarray:
+    """Each frame's first wire item, then the count (n + 1,): a frame's items are its sensor
+    frame, the telemetry arriving in it where has[i], and its answer."""
+    first = np.zeros(len(has) + 1, dtype=np.intp)
+    np.cumsum(2 + has, out=first[1:])
+    return first
+
+
 def wire_frames(first: np.ndarray, has: np.ndarray, t: np.ndarray, t_before: float,
-                offset: np.ndarray, blob: bytes) -> Wire:
+                blob: bytes, lengths: np.ndarray | None = None, sizes=None) -> Wire:
     """A block's Wire from its frames' bench times t (n,), which of them carry telemetry
-    (has, n), and each item's first item (first) and payload offsets."""
+    (has, n), their items (frame_items) and the payloads end to end: each item's length, or
+    (sizes) one length per WIRE_KINDS."""
     k, at, last = int(first[-1]), first[:-1], first[1:] - 1
     tel_at = at[has] + 1
     ti = np.empty(k)
@@ -57,6 +66,9 @@ def wire_frames(first: np.ndarray, has: np.ndarray, t: np.ndarray, t_before: flo
     direction[at] = 0
     kind = np.full(k, 2, dtype=np.uint8)
     kind[at], kind[tel_at] = 0, 1
+    offset = np.zeros(k + 1, dtype=np.intp)
+    np.cumsum(np.asarray(sizes, dtype=np.intp)[kind] if lengths is None else lengths,
+              out=offset[1:])
     return Wire(first, ti, direction, kind, offset, blob)
 
 
@@ -92,18 +104,15 @@ def wire(b: FrameBlock) -> Wire:
     """Block b's wire frames by column (b.wire, made from its lists when the block has none)."""
     if b.wire is not None:
         return b.wire
-    n = b.n
-    has = np.fromiter((p is not None for p in b.telemetry_in), dtype=bool, count=n)
-    first = np.zeros(n + 1, dtype=np.intp)
-    np.cumsum(2 + has, out=first[1:])
+    has = np.fromiter((p is not None for p in b.telemetry_in), dtype=bool, count=b.n)
+    first = frame_items(has)
     at, last = first[:-1], first[1:] - 1
     payloads = np.empty(int(first[-1]), dtype=object)
     payloads[at], payloads[last] = b.sent, b.answers
     payloads[at[has] + 1] = [p for p in b.telemetry_in if p is not None]
     items = payloads.tolist()
-    offset = np.zeros(len(items) + 1, dtype=np.intp)
-    np.cumsum(np.fromiter(map(len, items), dtype=np.intp, count=len(items)), out=offset[1:])
-    b.wire = wire_frames(first, has, b.t, b.t_before, offset, b"".join(items))
+    lengths = np.fromiter(map(len, items), dtype=np.intp, count=len(items))
+    b.wire = wire_frames(first, has, b.t, b.t_before, b"".join(items), lengths=lengths)
     return b.wire
 
 

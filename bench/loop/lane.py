@@ -29,7 +29,7 @@ import numpy as np
 from protocols import codec, frames
 from protocols import messages_gen as _gen
 
-from bench.loop.block import FrameBlock, Wire, wire_frames
+from bench.loop.block import FrameBlock, Wire, frame_items, wire_frames
 from bench.loop.schema import ACTUATOR_FIELDS
 
 ENV = "BENCH_LANE"
@@ -466,14 +466,7 @@ class Lane:
             used = np.ones(rows.shape, dtype=bool)
             used[:, s:s + m] = has[:, None]
             blob = rows[used].tobytes()
-        items = np.zeros(n + 1, dtype=np.intp)
-        np.cumsum(2 + has, out=items[1:])
-        length = np.full(int(items[-1]), a, dtype=np.intp)
-        length[items[:-1]] = s
-        length[items[:-1][has] + 1] = m
-        offset = np.zeros(len(length) + 1, dtype=np.intp)
-        np.cumsum(length, out=offset[1:])
-        return wire_frames(items, has, t, t_before, offset, blob)
+        return wire_frames(frame_items(has), has, t, t_before, blob, sizes=(s, m, a))
 
     def last_telemetry(self, i: int) -> bytes | None:
         """The telemetry payload of frame i of the buffers (arrives in the frame after it)."""
