@@ -67,6 +67,11 @@ def bench_ns(t: float) -> int:
     return max(0, int(round(t * 1e9)))
 
 
+def bench_ns_array(t: np.ndarray) -> np.ndarray:
+    """bench_ns of each t (int64; numpy's rint rounds half to even, as round() does)."""
+    return np.maximum(np.rint(t * 1e9), 0).astype(np.int64)
+
+
 # -- protobuf wire format: the few field kinds these messages use ----------------------------------
 # Field numbers are foxglove-schemas-protobuf's (SceneUpdate.entities 2; SceneEntity timestamp 1,
 # frame_id 2, id 3, spheres 9, lines 11; SpherePrimitive pose 1, size 2, color 3; Pose position
@@ -307,7 +312,7 @@ class Scene:
         buf = np.tile(self._template, (n, 1))
         buf[:, self._bytes_at] = v.view(np.uint8).reshape(n, -1)
         rows = buf.tobytes()
-        ns = np.maximum(np.rint(t_drawn * 1e9), 0).astype(np.int64).tolist()    # bench_ns
+        ns = bench_ns_array(t_drawn).tolist()
         head, out, at, join, varint = self._static + _ENTITIES, [], 0, b"".join, _varint
         for stamp in ns:
             s, n_ = divmod(stamp, 1_000_000_000)
@@ -331,7 +336,7 @@ class Scene:
         if drawn is None:
             return b"", [], []
         t_drawn, c = drawn
-        stamp = np.maximum(np.rint(t_drawn * 1e9), 0).astype(np.int64)        # bench_ns
+        stamp = bench_ns_array(t_drawn)
         log = np.maximum.accumulate(np.maximum(stamp, log_after))           # never backwards
         n = len(stamp)
         c = np.ascontiguousarray(c, dtype=np.float64)
