@@ -272,6 +272,15 @@ def write_text(path, text: str) -> Path:
 
 def to_json_value(o):
     """Plain JSON values: numpy scalars/arrays unwrapped, paths as text, NaN/inf as null."""
+    t = type(o)   # the plain types first (an event's info, a verdict): no ABC checks for them
+    if t is str or t is int or t is bool or o is None:
+        return o
+    if t is float:
+        return o if math.isfinite(o) else None
+    if t is dict:
+        return {k if type(k) is str else str(k): to_json_value(v) for k, v in o.items()}
+    if t is list or t is tuple:
+        return [to_json_value(v) for v in o]
     if isinstance(o, Mapping):
         return {str(k): to_json_value(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):

@@ -69,7 +69,8 @@ def test_blocks_give_the_per_item_archive(damper, tmp_path, size):
     # a chunk never holds more than flush_bench_s of frames (a 4 s block was split)
     t_plant = [(t[0], t[-1]) for t, _ in (S.decode_rows(d, b.group_names("plant"))
                                           for d in b._topics["/plant"].data)]
-    assert len(t_plant) >= 8 and all(t1 - t0 < R.FLUSH_BENCH_S for t0, t1 in t_plant)
+    assert len(t_plant) >= 4.0 / R.FLUSH_BENCH_S
+    assert all(t1 - t0 < R.FLUSH_BENCH_S for t0, t1 in t_plant)
 
 
 def test_blocks_split_at_the_row_bound(damper, tmp_path, monkeypatch):

@@ -83,18 +83,21 @@ def test_sigkill_mid_run_reads_up_to_the_last_chunk(tmp_path):
     assert b._scan["metadata"]["bench.recovered"]["was_complete"] == "false"
 
 
-def test_chunks_reach_the_disk_every_half_second_of_bench_time(tmp_path):
+def test_chunks_reach_the_disk_every_flush_bench_s_of_bench_time(tmp_path):
     path = tmp_path / "live.mcap"
     rec = McapRecorder(path, {}, flush_wall_s=1e9)         # the bench-time rule alone
     rec.start({"plant": ("x",)}, {}, {})
-    for k in range(121):
+    per = round(FLUSH_BENCH_S / DT)                        # frames a chunk spans
+    for k in range(2 * per + 21):
         rec.row("plant", k * DT, [float(k)])
     live = scan(path)                                      # read while the recorder still writes
     t_rows = [t for d in live["topics"]["/plant"].data for t in decode_rows(d, ("x",))[0].tolist()]
-    # flushes at t = 0, 0.5, 1.0 (each before that frame's row): rows up to 0.99 are on disk
-    assert t_rows == [k * DT for k in range(100)]
+    # flushes at t = 0, FLUSH_BENCH_S, 2 FLUSH_BENCH_S (each before that frame's row): the rows
+    # before the last are on disk, in chunks of `per` rows
+    assert t_rows == [k * DT for k in range(2 * per)]
+    assert [len(decode_rows(d, ("x",))[0]) for d in live["topics"]["/plant"].data] == [per, per]
     rec.close()
-    assert len(open_archive(path).channel("plant.x")[0]) == 121
+    assert len(open_archive(path).channel("plant.x")[0]) == 2 * per + 21
 
 
 def _mount_tmpfs(where: Path, size: str):

@@ -95,6 +95,8 @@ class FrameBlock:
 
     def telemetry_times(self) -> np.ndarray:
         """The bench time of each telemetry row (its frame's: the one before it arrived)."""
+        if self.wire is not None:     # (the wire's telemetry items, at those times)
+            return self.wire.t[self.wire.kind == 1]
         at = [i for i, p in enumerate(self.telemetry_in) if p is not None]
         prev = np.concatenate([[self.t_before], self.t[:-1]])
         return prev[at] if at else np.empty(0)

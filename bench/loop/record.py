@@ -191,8 +191,11 @@ class RecordListener:
     def __init__(self, frames: bool = True):
         self.record = RunRecord()
         self.keeps_frames = frames     # False: no wire frames, no digest (a campaign's sample)
-        self._telemetry: dict[float, object] = {}
-        self._tel_pieces: list = []    # blocks' telemetry (t, rows) while none came one by one
+        # telemetry, in arrival order: rows one by one since the last piece, and (t, rows)
+        # pieces (blocks', and rows settled before a block); finish() keeps the last of a time
+        self._tel_t: list[float] = []
+        self._tel_rows: list = []
+        self._tel_pieces: list = []
         # the wire's frames in arrival order, by column (no object per frame for the GC to visit):
         # those that came one by one since the last block's, and the blocks' (bench.loop.block.Wire)
         self._frames: tuple[list, list, list, list] = ([], [], [], [])   # t, direction, kind, payload
@@ -222,9 +225,9 @@ class RecordListener:
         if append is not None:
             append[0](t_bench)
             append[1](row)
-        elif group == "telemetry":
-            self._settle_telemetry()
-            self._telemetry[t_bench] = row   # t = seq / frame rate: the last of duplicates wins
+        elif group == "telemetry":   # t = seq / frame rate: the last of duplicates wins (finish)
+            self._tel_t.append(t_bench)
+            self._tel_rows.append(row)
 
     def frame(self, t_bench: float, direction: str, kind: str, payload: bytes) -> None:
         if self.keeps_frames:
@@ -241,10 +244,8 @@ class RecordListener:
             if name in groups:
                 groups[name].add_block(b.t, rows)
         if len(b.telemetry):
-            if self._telemetry:      # rows came one by one before: arrival order in the dict
-                self._telemetry.update(zip(b.telemetry_times().tolist(), b.telemetry.tolist()))
-            else:
-                self._tel_pieces.append((b.telemetry_times(), b.telemetry))
+            self._settle_telemetry()
+            self._tel_pieces.append((b.telemetry_times(), b.telemetry))
         if self.keeps_frames:   # in expand()'s order: sensors, telemetry (if any), answer
             self._settle_frames()
             w = wire(b)
@@ -280,22 +281,27 @@ class RecordListener:
         return rec
 
     def _settle_telemetry(self) -> None:
-        """The blocks' telemetry into the dict (a row coming one by one may repeat a time)."""
-        for t, rows in self._tel_pieces:
-            self._telemetry.update(zip(t.tolist(), rows.tolist()))
-        self._tel_pieces = []
+        """The rows that came one by one become a piece (before a block's: in arrival order)."""
+        if self._tel_t:
+            self._tel_pieces.append((np.array(self._tel_t, dtype=np.float64),
+                                     np.array(self._tel_rows, dtype=np.float64)))
+            self._tel_t, self._tel_rows = [], []
 
     def _telemetry_rows(self) -> tuple[list, np.ndarray]:
-        """(bench times, rows) of the telemetry kept, by time, the last of duplicates: the
-        blocks' pieces as they are when their times only go up, else through the dict."""
-        if self._tel_pieces and not self._telemetry:
-            t = np.concatenate([p[0] for p in self._tel_pieces])
-            if np.all(t[1:] > t[:-1]):
-                rows = np.concatenate([p[1] for p in self._tel_pieces]).astype(np.float64)
-                return t.tolist(), rows
+        """(bench times, rows) of the telemetry kept, by time: of rows at the same time, the
+        last to arrive (a stable sort keeps arrival order among equal times)."""
         self._settle_telemetry()
-        ts = sorted(self._telemetry)
-        return ts, np.asarray([self._telemetry[t] for t in ts], dtype=np.float64)
+        if not self._tel_pieces:
+            return [], np.empty((0, 0))
+        t = np.concatenate([p[0] for p in self._tel_pieces])
+        rows = np.concatenate([p[1] for p in self._tel_pieces]).astype(np.float64, copy=False)
+        if not np.all(t[1:] > t[:-1]):
+            order = np.argsort(t, kind="stable")
+            t, rows = t[order], rows[order]
+            last = np.ones(len(t), dtype=bool)      # the last of each run of equal times
+            last[:-1] = t[1:] != t[:-1]
+            t, rows = t[last], rows[last]
+        return t.tolist(), rows
 
     def _settle_frames(self) -> None:
         """The frames that came one by one become a piece (before a block's: in arrival order)."""

@@ -46,8 +46,9 @@ from bench.loop.block import WIRE_KINDS, wire
 from bench.record.mcap_writer import Writer
 from bench.record.sink import ArchiveWriteError, Sink
 
-FLUSH_BENCH_S = 0.5
 FLUSH_WALL_S = 1.0
+FLUSH_BENCH_S = FLUSH_WALL_S   # a chunk spans at most a second, of wall or of bench time (a chunk
+                               # costs its indexes and batches: docs/recording.md, flush policy)
 CHUNK_BYTES = 1 << 20       # the mcap writer's own bound on a chunk
 CHUNK_ROWS = 2000           # rows of the pacing group held before a chunk closes (1 kHz: 2 s)
 ZSTD_LEVEL = 1              # zstd's fastest positive level: a quarter less work than its default
@@ -372,10 +373,10 @@ class McapRecorder:
         self._settle_wire()
         t = np.asarray(b.t, dtype=np.float64)
         w = wire(b)
-        # the telemetry rows of frames [0, i): tel_upto[i]; their bench time (the frame before's)
-        tel_upto = np.zeros(b.n + 1, dtype=np.intp)
-        np.cumsum([p is not None for p in b.telemetry_in], out=tel_upto[1:])
-        tel_t = b.telemetry_times()
+        # the telemetry rows of frames [0, i): tel_upto[i] (a frame's items are 2, and its
+        # telemetry); their bench time (the frame before's)
+        tel_upto = w.first - 2 * np.arange(b.n + 1)
+        tel_t = w.t[w.kind == 1]
         events = iter(b.events)
         ev = next(events, None)
         a = 0
