@@ -197,3 +197,22 @@ def test_rules_between_values_hold_at_their_boundaries(path, ok, bad):
     with pytest.raises(SensorParamError) as info:
         SensorSuite(_with(path, bad))
     assert info.value.path == path and path in info.value.involved
+
+
+@pytest.mark.parametrize("rng, bad", [
+    ({"low": 0.0, "low_open": True}, 0.0), ({"low": 0.0}, -1e-12), ({"high": 1.0}, 1.0 + 1e-12),
+    ({"low": -1.0, "high": 1.0}, math.nan), ({"low": -1.0, "high": 1.0}, math.inf)])
+def test_every_element_of_a_vector_is_checked_as_one_number_would_be(rng, bad):
+    """A vector parameter (checked whole when every element is in range) is refused at its first
+    element outside the range, as that element alone would be (Range.problem's reason)."""
+    from bench.sensors.ranges import Range, SensorParamError, _check_array
+
+    r = Range(**rng)
+    inside = 0.5 if r.high is not None or r.low is None else r.low + 0.5
+    _check_array((inside, inside, inside), (0.0, 0.0, 0.0), r, ("v",))    # all in range: quiet
+    for at in range(3):
+        value = [inside] * 3
+        value[at] = bad
+        with pytest.raises(SensorParamError) as info:
+            _check_array(tuple(value), (0.0, 0.0, 0.0), r, ("v",))
+        assert str(info.value) == f"v: each element {r.problem(bad)}"

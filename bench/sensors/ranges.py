@@ -282,9 +282,21 @@ def _check_array(value, like: tuple, rng: Range, where: tuple[str, ...]) -> None
     if arr is None or arr.shape != np.shape(like):
         shape = "×".join(map(str, np.shape(like)))
         raise SensorParamError(where, f"must be {shape} numbers, got {value!r}")
+    if rng.choices is None and not rng.integer and _all_within(arr.ravel(), rng):
+        return      # (every element in range: the loop below only finds the first that is not)
     for v in arr.ravel():
         if (reason := rng.problem(float(v))):
             raise SensorParamError(where, f"each element {reason}")
+
+
+def _all_within(a: np.ndarray, rng: Range) -> bool:
+    """Every element of `a` finite and within rng's bounds (Range.problem of each is None)."""
+    ok = np.isfinite(a)
+    if rng.low is not None:
+        ok &= a > rng.low if rng.low_open else a >= rng.low
+    if rng.high is not None:
+        ok &= a <= rng.high
+    return bool(ok.all())
 
 
 def doc_rows(suite) -> list[tuple[str, str, str, str]]:
