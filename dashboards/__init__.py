@@ -12,7 +12,7 @@ dashboards.geometry on every run, which must not import the listener, the replay
 (subprocess, sockets) with it.
 """
 
-import importlib
+from bench.lazy import lazy_names
 
 _WHERE = {"APP_ID": "layout", "TIMELINE": "layout", "blueprint": "layout",
           "RRD_FILE": "listener", "RerunListener": "listener", "log_run": "replay",
@@ -22,14 +22,4 @@ _WHERE = {"APP_ID": "layout", "TIMELINE": "layout", "blueprint": "layout",
 __all__ = list(_WHERE)
 
 
-def __getattr__(name: str):
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'dashboards' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"dashboards.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted({*globals(), *_WHERE})
+__getattr__, __dir__ = lazy_names(__name__, _WHERE, globals())

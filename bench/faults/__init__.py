@@ -13,6 +13,7 @@ from bench.faults.schema import (BYTE_KINDS, DIRECTIONS, FIRMWARE_KINDS, KINDS, 
                                  SENSOR_KINDS, TRANSPORT_KINDS, Fault, FaultSpecError,
                                  load_faults, parse_fault, parse_fault_option, parse_faults,
                                  read_scenario, sensor_faults)
+from bench.lazy import lazy_names
 
 __all__ = ["BYTE_KINDS", "DIRECTIONS", "FIRMWARE_KINDS", "Fault", "FaultSpecError", "FaultyTransport", "KINDS",
            "LINK", "LinkFaults", "ROLE_DIRECTIONS", "SENSOR_KINDS", "TRANSPORT_KINDS",
@@ -26,9 +27,4 @@ _LAZY = {"FaultyTransport": "injector", "LinkFaults": "link", "check_byte_faults
          "link_faults": "link", "transport_faults": "link"}
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(f"bench.faults.{_LAZY[name]}"), name)
-    raise AttributeError(f"module 'bench.faults' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())

@@ -10,7 +10,7 @@
     import_robot(log.csv, mapping.toml, out.mcap, current=escon.csv)
 """
 
-import importlib
+from bench.lazy import lazy_names
 
 # name -> its module, imported when first used: a run loads the recorder alone (not the reader
 # and the `mcap` package it reads with)
@@ -19,12 +19,7 @@ _HOMES = {"McapRecorder": "recorder", "ArchiveWriteError": "sink",
                                    "load_run", "open_archive", "open_run")}}
 
 
-def __getattr__(name: str):
-    if name not in _HOMES:
-        raise AttributeError(f"module 'bench.record' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"bench.record.{_HOMES[name]}"), name)
-    globals()[name] = value
-    return value
+__getattr__, __dir__ = lazy_names(__name__, _HOMES, globals())
 
 
 def export(archive_path, channel_group: str, out_path, *, allow_partial: bool = False):

@@ -7,7 +7,7 @@ no import cycle.
 
 from __future__ import annotations
 
-import importlib
+from bench.lazy import lazy_names
 
 _WHERE = {
     "AccelCalibration": "calibration", "GyroTempCalibration": "calibration",
@@ -29,14 +29,4 @@ _WHERE = {
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'bench.sensors' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"bench.sensors.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_names(__name__, _WHERE, globals())

@@ -16,6 +16,7 @@ from __future__ import annotations
 import importlib
 from typing import Any, Callable
 
+from bench.lazy import lazy_names
 from bench.transports.base import ROLES, Frame, Transport
 from bench.transports.errors import (TransportError, TransportIOError, TransportOpenError,
                                      TransportOptionError, TransportTimeoutError)
@@ -23,14 +24,9 @@ from bench.transports.names import TRANSPORT_NAMES
 
 # The option tables (bench.transports.options: a dataclass per transport, ~8 ms to build) load
 # when first used: a run at `sil` opens no transport and checks no option.
-_FROM_OPTIONS = ("BYTE_TRANSPORTS", "OPTIONS", "TransportOptions", "parse_options", "resolve")
-
-
-def __getattr__(name: str):
-    if name in _FROM_OPTIONS:
-        from bench.transports import options
-        return getattr(options, name)
-    raise AttributeError(f"module 'bench.transports' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(__name__, dict.fromkeys(
+    ("BYTE_TRANSPORTS", "OPTIONS", "TransportOptions", "parse_options", "resolve"), "options"),
+    globals())
 
 __all__ = ["BYTE_TRANSPORTS", "Frame", "ROLES", "TRANSPORT_NAMES", "Transport", "TransportError",
            "TransportIOError", "TransportOpenError", "TransportOptionError",
