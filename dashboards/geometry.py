@@ -16,7 +16,16 @@ from typing import Mapping
 
 import numpy as np
 
-from dashboards import layout as L
+# -- the robot's colours (RGB; dashboards.layout shows them under the same names) ----------------
+LINK_COLOUR = (200, 90, 10)        # dark orange links: the test looks for this colour in a screenshot
+JOINT_COLOUR = (40, 40, 40)
+LINE_COLOUR = (90, 90, 110)
+DAMPER_COLOUR = (120, 70, 160)
+OPEN_COLOUR = (40, 170, 70)        # a gripper open (green) ...
+CLOSED_COLOUR = (200, 40, 40)      # ... closed, not on the line (red) ...
+HOLDING_COLOUR = (30, 90, 200)     # ... holding the line (blue)
+BEAM_CLEAR = (60, 200, 60)
+BEAM_BLOCKED = (230, 0, 0)
 
 GEOMETRY_PARAMETERS = ("l1", "l2", "line_y", "line_slope", "jaw_opening", "d_line", "obstacle_x",
                        "obstacle_length", "obstacle_height", "F_hold_max", "k_m", "N_gear",
@@ -32,6 +41,16 @@ def plant_parameters(overrides: Mapping | None = None) -> dict[str, float]:
         if k in out and isinstance(v, (int, float)) and not isinstance(v, bool):
             out[k] = float(v)
     return out
+
+
+def robot_bounds(parameters: Mapping[str, float]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """x and y ranges (m) holding every pose the robot can reach and the damper."""
+    reach = float(parameters["l1"]) + float(parameters["l2"])
+    ox, ol = float(parameters["obstacle_x"]), float(parameters["obstacle_length"])
+    line_y = float(parameters["line_y"])
+    x0 = min(-reach, ox - ol / 2) - 0.15
+    x1 = max(reach, ox + ol / 2) + 0.15
+    return (x0, x1), (-reach - 0.15, line_y + 0.35)
 
 
 def _screen(xy: np.ndarray) -> np.ndarray:
@@ -52,7 +71,7 @@ def static_scene(p: Mapping[str, float], screen: bool = True) -> dict[str, np.nd
     coordinates with screen=False: the Foxglove scene, bench.record.foxglove)."""
     out_xy = _screen if screen else np.asarray
     r0, t, n = line_axes(p)
-    (x0, x1), _ = L.robot_bounds(p)
+    (x0, x1), _ = robot_bounds(p)
     line = np.array([r0 + t * x0, r0 + t * x1])
     ox, ol, oh = p["obstacle_x"], p["obstacle_length"], p["obstacle_height"]
     out = {"line": out_xy(line)}
@@ -73,8 +92,8 @@ def links(cols: Mapping[str, np.ndarray], screen: bool = True) -> np.ndarray:
 
 
 def _state_colours(pos: np.ndarray, holding: np.ndarray, p_c: float) -> np.ndarray:
-    col = np.where((pos >= p_c - 1e-9)[:, None], np.array(L.CLOSED_COLOUR), np.array(L.OPEN_COLOUR))
-    col = np.where((holding > 0.5)[:, None], np.array(L.HOLDING_COLOUR), col)
+    col = np.where((pos >= p_c - 1e-9)[:, None], np.array(CLOSED_COLOUR), np.array(OPEN_COLOUR))
+    col = np.where((holding > 0.5)[:, None], np.array(HOLDING_COLOUR), col)
     return col.astype(np.uint8)
 
 
@@ -113,5 +132,5 @@ def ir_beam(centre_b: np.ndarray, transmission: np.ndarray, p: Mapping[str, floa
     half = 0.5 * p["jaw_opening"]
     strips = np.stack([mid - half * t, mid + half * t], axis=1)
     f = np.clip(transmission, 0.0, 1.0)[:, None]
-    colours = (f * np.array(L.BEAM_CLEAR) + (1 - f) * np.array(L.BEAM_BLOCKED)).astype(np.uint8)
+    colours = (f * np.array(BEAM_CLEAR) + (1 - f) * np.array(BEAM_BLOCKED)).astype(np.uint8)
     return _screen(strips), colours

@@ -14,6 +14,10 @@ import math
 from dataclasses import dataclass
 from typing import Mapping
 
+from dashboards.geometry import (BEAM_BLOCKED, BEAM_CLEAR, CLOSED_COLOUR, DAMPER_COLOUR,  # noqa: F401
+                                 HOLDING_COLOUR, JOINT_COLOUR, LINE_COLOUR, LINK_COLOUR,
+                                 OPEN_COLOUR, robot_bounds)
+
 APP_ID = "brachiator-bench"
 TIMELINE = "bench_time"          # seconds of bench time (a duration timeline)
 DEG = 180.0 / math.pi
@@ -34,16 +38,8 @@ HOLD_B = f"{STATE}/gripper_b"
 EVENTS = "events"
 VERDICT = "verdict"
 
-# -- colours (RGB) ------------------------------------------------------------------------------
-LINK_COLOUR = (200, 90, 10)        # dark orange links: the test looks for this colour in a screenshot
-JOINT_COLOUR = (40, 40, 40)
-LINE_COLOUR = (90, 90, 110)
-DAMPER_COLOUR = (120, 70, 160)
-OPEN_COLOUR = (40, 170, 70)        # a gripper open (green) ...
-CLOSED_COLOUR = (200, 40, 40)      # ... closed, not on the line (red) ...
-HOLDING_COLOUR = (30, 90, 200)     # ... holding the line (blue)
-BEAM_CLEAR = (60, 200, 60)
-BEAM_BLOCKED = (230, 0, 0)
+# -- colours (RGB): the robot's are the drawing's (dashboards.geometry, which the archive's scene
+# uses without the dashboard) -------------------------------------------------------------------
 TRUTH, ESTIMATE, REFERENCE = (31, 119, 180), (255, 127, 14), (44, 160, 44)
 ACTUAL, LIMIT, OTHER = (31, 119, 180), (214, 39, 40), (148, 103, 189)
 
@@ -99,16 +95,6 @@ SERIES: tuple[Series, ...] = (
 )
 
 ROBOT_VIEW_NAME = "Robot (side view, m)"
-
-
-def robot_bounds(parameters: Mapping[str, float]) -> tuple[tuple[float, float], tuple[float, float]]:
-    """x and y ranges (m) holding every pose the robot can reach and the damper."""
-    reach = float(parameters["l1"]) + float(parameters["l2"])
-    ox, ol = float(parameters["obstacle_x"]), float(parameters["obstacle_length"])
-    line_y = float(parameters["line_y"])
-    x0 = min(-reach, ox - ol / 2) - 0.15
-    x1 = max(reach, ox + ol / 2) + 0.15
-    return (x0, x1), (-reach - 0.15, line_y + 0.35)
 
 
 def blueprint(parameters: Mapping[str, float] | None = None):

@@ -34,7 +34,6 @@ from typing import Mapping
 import numpy as np
 
 from dashboards import geometry as G
-from dashboards import layout as L
 
 ROBOT_TOPIC = "/robot"
 LOG_TOPIC = "/log"
@@ -187,8 +186,8 @@ def robot_template() -> tuple[bytes, list]:
     spheres = [_sub(9, _cat(
         _sub(1, _cat(_sub(1, _point(slot=2 * (3 + j))), _sub(2, _double(4, 1.0)))),
         _sub(2, _cat(*(_double(i, JOINT_SIZE) for i in (1, 2, 3)))),
-        _sub(3, _colour(L.JOINT_COLOUR)))) for j in range(3)]
-    links = _line(LINK_WIDTH, [_point(slot=2 * j) for j in range(3)], _colour(L.LINK_COLOUR))
+        _sub(3, _colour(G.JOINT_COLOUR)))) for j in range(3)]
+    links = _line(LINK_WIDTH, [_point(slot=2 * j) for j in range(3)], _colour(G.LINK_COLOUR))
     fingers = [_line(FINGER_WIDTH, [_point(slot=2 * (first + j)) for j in range(4)],
                      _colour(slot=2 * N_POINTS + 3 * g), LINE_LIST)
                for g, first in enumerate((6, 10))]
@@ -208,7 +207,7 @@ def _static_entity(items: tuple) -> bytes:
     lines = [_sub(11, _line(LINE_WIDTH, [_point(x, z) for x, z in
                                          np.asarray(scene[name], dtype=np.float64).tolist()],
                             _colour(colour)))
-             for name, colour in (("line", L.LINE_COLOUR), ("damper", L.DAMPER_COLOUR))
+             for name, colour in (("line", G.LINE_COLOUR), ("damper", G.DAMPER_COLOUR))
              if name in scene]
     return _cat(_text(2, FRAME_ID), _text(3, "line"), *lines)[0]
 
@@ -232,7 +231,7 @@ class Scene:
         self._side_t = np.stack([-t, t])                 # each finger's side of the jaw centre
         self._end_hn = np.stack([-hn, hn])               # each end of a finger
         self._closed_at = 1.0 - p["d_line"] / p["jaw_opening"] - 1e-9
-        self._palette = np.array([L.OPEN_COLOUR, L.CLOSED_COLOUR, L.HOLDING_COLOUR],
+        self._palette = np.array([G.OPEN_COLOUR, G.CLOSED_COLOUR, G.HOLDING_COLOUR],
                                  dtype=np.uint8) / 255.0
         self._native_params()
 
