@@ -9,9 +9,16 @@ from __future__ import annotations
 import argparse
 import gc
 import importlib
+import os
 import sys
 
-from bench import __version__
+# numpy's OpenBLAS starts a thread per core when numpy is imported (before any command runs); the
+# bench's matrices are small (a sensor frame's map, a fit's normal equations), so its threads buy
+# nothing and cost every command ≈ 9 ms of start-up, and a campaign's workers a thread per core
+# each. A setting of the user's own wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from bench import __version__  # noqa: E402
 
 # Each command's module, by the command names it registers: `bench CMD` imports only CMD's module
 # (a run never pays for sysid's, the dashboard's or the optimiser's imports); `bench --help`, a

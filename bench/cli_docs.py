@@ -29,6 +29,10 @@ The same on every command (bench.console):
   **`-v` / `--verbose`**: progress more often, and details.
 - **`--json`** (where a command has a JSON result) prints that JSON on stdout, and nothing else
   there. **`--json-out FILE`** writes the same JSON to FILE.
+- **One BLAS thread.** The command sets `OPENBLAS_NUM_THREADS=1` (unless the environment sets it)
+  before numpy is imported: OpenBLAS would otherwise start a thread per core at numpy's import
+  (≈ 9 ms of every command) for matrices too small to share out; the processes it starts (a
+  campaign's workers, a firmware) inherit the setting.
 """
 
 

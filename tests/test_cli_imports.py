@@ -17,11 +17,11 @@ from bench import cli
 
 HEAVY = ("scipy", "casadi", "rerun")
 # what a run at sil does not use: the plant's FMI 2.0 path and description reader, the transports'
-# option tables, transport-fault parameters, the live dashboard and its viewers, and subprocess
-# (a sil run starts no process)
+# option tables, transport-fault parameters, the live dashboard, its layout and its viewers (the
+# archive's scene draws with dashboards.geometry alone), and subprocess (a sil run starts no process)
 SIL_UNUSED = ("fmpy", "attr", "lxml", "bench.transports.options", "bench.faults.link",
-              "bench.faults.injector", "dashboards.listener", "dashboards.viewer", "socket",
-              "subprocess")
+              "bench.faults.injector", "dashboards.listener", "dashboards.viewer",
+              "dashboards.layout", "socket", "subprocess")
 
 PROBE = """
 import json, sys
@@ -123,3 +123,21 @@ def test_a_command_alone_parses_as_in_the_full_parser(command):
     sub = next(a for a in alone._actions if isinstance(a, argparse._SubParsersAction))
     whole = next(a for a in full._actions if isinstance(a, argparse._SubParsersAction))
     assert sub.choices[command].format_help() == whole.choices[command].format_help()
+
+
+@pytest.mark.parametrize("given, threads", [(None, "1"), ("2", "2")])
+def test_the_bench_command_runs_numpy_on_one_blas_thread_unless_told(given, threads):
+    """The CLI asks OpenBLAS for one thread before numpy is imported (its pool would start a thread
+    per core at import, for matrices too small to share); the user's own setting wins."""
+    import os
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    probe = ("import os, bench.cli, numpy; "
+             "print(os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          env=env, timeout=120, check=True)
+    setting, tasks = done.stdout.split()
+    assert setting == threads
+    if given is None:
+        assert int(tasks) == 1     # numpy started no thread pool
