@@ -14,6 +14,8 @@
    its loop, in one worker process (CPU time per sample less the loop's, 40 samples after one to
    warm up), so the set-up's share is measured apart from the loop's speed.
 Both use the environment's Python with bytecode caching allowed (as a user's install has).
+Each round also times the plant's 10 ms swing doStep alone (the host's speed in that round: the
+absolute RTF goals move with it, the ratios do not).
 --before DIR: the same commands, in the same rounds, on another checkout of the bench (e.g. the
 commit before a change: `git archive` it into DIR, copy plant_fmu/dist, build its firmware), run
 with this Python and PYTHONPATH=DIR, for a before/after table measured at the same load.
@@ -103,6 +105,25 @@ def _campaign(tmp: Path, where: Path, samples: int) -> float:
                   "table-7.1", "--seed", "1", "--workers", "2", "--out", str(out), "-q"], where)
 
 
+# The host's speed in the same rounds (a shared machine's swings by 1.5-2x within an hour): the
+# plant's 10 ms swing doStep, timed alone in a child (benchmarks/bench_plant.py's DoStepRun).
+_HOST_CHILD = """
+import statistics, sys
+sys.path.insert(0, "benchmarks")
+from bench_plant import SWING, DoStepRun
+from bench.plant import default_fmu_path
+run = DoStepRun("swing", default_fmu_path(3), dict(SWING), {})
+run.run(50)
+print(statistics.median(run.run(300)))
+"""
+
+
+def _host_us() -> float:
+    done = subprocess.run([sys.executable, "-c", _HOST_CHILD], cwd=ROOT, env=ENV,
+                          capture_output=True, text=True, check=True)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
 def _round(tmp: Path, where: Path, seconds: float, got: dict) -> None:
     d = _run(tmp, "d", "damper", "sil", where=where)
     got.setdefault("verdict_s", []).append(d["process_s"])
@@ -124,6 +145,7 @@ def main(argv=None) -> int:
         subprocess.run([sys.executable, "-m", "compileall", "-q", "bench", "protocols", "firmware",
                         "dashboards", "plant_fmu"], cwd=where, env=ENV, stdout=subprocess.DEVNULL)
     base: list = []
+    host: list = []
     now: dict = {}
     before: dict = {}
     with tempfile.TemporaryDirectory(prefix="bench-user-") as tmp:
@@ -132,6 +154,7 @@ def main(argv=None) -> int:
         _run(tmp, "warm", "damper", "sil")
         for _ in range(args.rounds):
             base.append(_wall([sys.executable, "-c", "import numpy, fmpy"]))
+            host.append(_host_us())
             _round(tmp, ROOT, args.seconds, now)
             if args.before:
                 _round(tmp, args.before, args.seconds, before)
@@ -145,7 +168,10 @@ def main(argv=None) -> int:
                     got.setdefault("campaign", []).append(_campaign(tmp, where, args.campaign))
     med = statistics.median
     b = med(base)
-    print(f"medians of {args.rounds} interleaved rounds, load average {os.getloadavg()[0]:.1f}")
+    print(f"medians of {args.rounds} interleaved rounds, load average {os.getloadavg()[0]:.1f}; "
+          f"the host's speed: the plant's 10 ms swing doStep took {med(host):.1f} µs in these "
+          f"rounds ({min(host):.1f}-{max(host):.1f}; 7-8 µs on this 2-core machine idle, "
+          f"docs/PERFORMANCE.md), so absolute RTFs scale with it")
     print()
     cols = ["before", "now"] if args.before else ["now"]
     print("| figure | " + " | ".join(cols) + " | goal |")
