@@ -31,6 +31,7 @@ def test_archive_gives_back_the_loops_record(make_plant, tmp_path, behaviour, af
         for n in c0:
             assert np.array_equal(c0[n], c1[n]), f"{g}.{n}"
     assert back.frames() == r.record.frames()
+    assert a.frames() == r.record.frames()      # the archive's own frames(), in the record's order
     assert back.events == r.record.events
     assert back.digest() == r.record.digest()
     if behaviour == "mute":

@@ -35,6 +35,7 @@ from bench.errors import RunFailure, UserInputError
 import bench.record.schemas as S
 from bench.record.foxglove import TOPICS as VIEW_TOPICS
 from bench.record.recorder import LAYOUT, RECOVERED, RESULT, RUN, TIMING, VERDICT
+from bench.sensors.scale import counts_to_si
 
 ROW_GROUP_ORDER = ("plant", "sensors", "sensors_si", "actuators", "telemetry")
 # A chunk decompresses into at most this many bytes: far above any writer's chunk (the
@@ -255,8 +256,8 @@ class Archive:
 
     def _si_group(self) -> dict:
         """sensors_si, when the archive has no /sensors_si topic (this bench's archives since it
-        stopped writing one): the counts through the layout's scales, as the recorder computed
-        it before ((counts - zero) * lsb + si_zero, Scale.to_si). {group: its scales} or {}."""
+        stopped writing one): the counts through the layout's scales (bench.sensors.scale's
+        counts_to_si, as Scale.to_si and the recorder before). {group: its scales} or {}."""
         si = "sensors" + S.SI_SUFFIX
         scales = self.layout.get("scales")
         if si in self._names or "sensors" not in self._names or not isinstance(scales, dict):
@@ -293,7 +294,7 @@ class Archive:
         if group in self._derived and group not in self._cache:
             idx, lsb, zero, si_zero = self._derived[group]
             t, m = self._rows("sensors")
-            self._cache[group] = (t, (m[:, idx] - zero) * lsb + si_zero)
+            self._cache[group] = (t, counts_to_si(m[:, idx], lsb, zero, si_zero))
         if group not in self._cache:
             names = self.group_names(group)
             data = self._topics[S.group_topic(group)].data
@@ -388,11 +389,12 @@ class Archive:
 
     def frames(self) -> list[tuple[float, str, bytes]]:
         """(t_bench, direction, payload) in the loop record's order (RunRecord.frames())."""
-        from bench.loop.schema import DIRECTIONS, frame_key
+        from bench.loop.schema import DIRECTIONS, kind_ranks, ranked_frame_order
         w = self.wire()
-        order = sorted(range(len(w)), key=lambda i: frame_key(w[i][0], DIRECTIONS[w[i][2]],
-                                                              w[i][3], i))
-        return [(w[i][0], w[i][2], w[i][4]) for i in order]
+        order = ranked_frame_order(np.array([x[0] for x in w], dtype=np.float64),
+                                   np.array([DIRECTIONS[x[2]] for x in w], dtype=np.uint8),
+                                   np.array(kind_ranks([x[3] for x in w]), dtype=np.uint8))
+        return [(w[i][0], w[i][2], w[i][4]) for i in order.tolist()]
 
     def events(self) -> list[dict]:
         """[{"t", "kind", "source" ("loop" | "recorder"), "wall_ns", "info"}] in arrival order."""

@@ -13,6 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def counts_to_si(counts, lsb, zero, si_zero):
+    """si = (counts - zero) * lsb + si_zero, as floats: one scale's, or one per column (the
+    parameters as arrays broadcast against the counts' last axis)."""
+    return (np.asarray(counts, dtype=float) - zero) * lsb + si_zero
+
+
 @dataclass(frozen=True)
 class Scale:
     """A register's counts against SI: lsb, range, zeros, unit."""
@@ -62,8 +68,7 @@ class Scale:
 
     def to_si(self, counts):
         """Counts -> SI (float, or ndarray for array input)."""
-        c = np.asarray(counts, dtype=float)
-        out = (c - self.zero) * self.lsb + self.si_zero
+        out = counts_to_si(counts, self.lsb, self.zero, self.si_zero)
         return float(out) if out.ndim == 0 else out
 
 
