@@ -43,6 +43,7 @@ from bench import __version__
 import bench.record.foxglove as FG
 import bench.record.schemas as S
 from bench.loop.block import WIRE_KINDS, wire
+from bench.loop.schema import DIRECTIONS
 from bench.record.mcap_writer import Writer
 from bench.record.sink import ArchiveWriteError, Sink
 
@@ -88,9 +89,6 @@ def _matrix(rows: list, width: int) -> np.ndarray:
     else:
         m = np.fromiter(chain.from_iterable(rows), np.float64, n * width)
     return m.astype(np.float64, copy=False).reshape(n, width)
-
-
-_DIRECTION = {name: code for code, name in enumerate(S.DIRECTION_NAMES)}
 
 
 def default_scales():
@@ -300,7 +298,7 @@ class McapRecorder:
             for k in set(wk) - code.keys():
                 code[k] = len(code)
             self._wire_pieces.append((np.array(wt, dtype=np.float64),
-                                      np.array([_DIRECTION[d] for d in wd], dtype=np.uint8),
+                                      np.array([DIRECTIONS[d] for d in wd], dtype=np.uint8),
                                       np.array([code[k] for k in wk], dtype=np.uint8),
                                       np.fromiter(map(len, wp), dtype=np.intp, count=len(wp)),
                                       b"".join(wp)))
@@ -376,7 +374,7 @@ class McapRecorder:
         # the telemetry rows of frames [0, i): tel_upto[i] (a frame's items are 2, and its
         # telemetry); their bench time (the frame before's)
         tel_upto = w.first - 2 * np.arange(b.n + 1)
-        tel_t = w.t[w.kind == 1]
+        tel_t = b.telemetry_times()      # (from w, which wire(b) keeps on the block)
         events = iter(b.events)
         ev = next(events, None)
         a = 0

@@ -37,6 +37,8 @@ import math
 import numpy as np
 import orjson
 
+from bench.loop.schema import DIRECTIONS
+
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"
 BATCH_ENCODING = "protobuf"               # the batches' schema and message encoding
@@ -51,7 +53,7 @@ EVENTS_TOPIC = "/events"
 SI_SUFFIX = "_si"     # the sensors group in SI: topic /sensors_si, channels "sensors_si.<signal>"
 F64 = np.dtype("<f8")
 U32 = np.dtype("<u4")
-DIRECTION_NAMES = ("to_firmware", "from_firmware")   # bench.loop.schema.DIRECTIONS' codes
+DIRECTION_NAMES = tuple(sorted(DIRECTIONS, key=DIRECTIONS.get))   # each code's name
 
 
 def group_topic(group: str) -> str:
