@@ -84,16 +84,16 @@ def robot_entity(pts: np.ndarray, joints: np.ndarray, fingers_a: np.ndarray, fin
                  colour_a, colour_b, t: float | None = None) -> SceneEntity:
     """The robot of one frame: pts/joints (3, 2) plant x, y; fingers (4, 2) (two strips);
     colours 0..1 floats (r, g, b)."""
-    from dashboards import layout as L
+    from dashboards import geometry as G
     e = SceneEntity(id="robot", frame_id=FG.FRAME_ID)
     if t is not None:
         e.timestamp.CopyFrom(_timestamp(t))
     links = e.lines.add(type=LinePrimitive.LINE_STRIP, thickness=FG.LINK_WIDTH,
-                        color=_colour(L.LINK_COLOUR))
+                        color=_colour(G.LINK_COLOUR))
     links.pose.orientation.w = 1.0
     _xz(links, pts)
     for x, y in np.asarray(joints, dtype=np.float64).tolist():
-        s = e.spheres.add(color=_colour(L.JOINT_COLOUR))
+        s = e.spheres.add(color=_colour(G.JOINT_COLOUR))
         s.pose.position.x, s.pose.position.z, s.pose.orientation.w = x, y, 1.0
         s.size.x = s.size.y = s.size.z = FG.JOINT_SIZE
     for fingers, (r, g, b) in ((fingers_a, colour_a), (fingers_b, colour_b)):
@@ -107,10 +107,9 @@ def robot_entity(pts: np.ndarray, joints: np.ndarray, fingers_a: np.ndarray, fin
 def static_entity(p: Mapping[str, float]) -> SceneEntity:
     """The conductor and the damper, from the plant parameters (dashboards.geometry)."""
     from dashboards import geometry as G
-    from dashboards import layout as L
     scene = G.static_scene(p, screen=False)
     e = SceneEntity(id="line", frame_id=FG.FRAME_ID)
-    for name, colour in (("line", L.LINE_COLOUR), ("damper", L.DAMPER_COLOUR)):
+    for name, colour in (("line", G.LINE_COLOUR), ("damper", G.DAMPER_COLOUR)):
         if name in scene:
             ln = e.lines.add(type=LinePrimitive.LINE_STRIP, thickness=FG.LINE_WIDTH,
                              color=_colour(colour))
