@@ -3,22 +3,20 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable, Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 from bench.plant.errors import PlantError
 
-if TYPE_CHECKING:
-    from bench.plant.facade import Plant
-
 Inputs = Mapping[str, object] | Callable[[float, dict], Mapping[str, object] | None] | None
 
 
-def simulate(plant: "Plant", duration: float, inputs: Inputs = None,
+def simulate(plant, duration: float, inputs: Inputs = None,
              outputs: Sequence[str] | None = None, every: int = 1,
              progress: Callable[[float], None] | None = None) -> dict:
-    """Step ``duration`` seconds (whole steps) from the present state.
+    """Step ``duration`` seconds (whole steps) of ``plant`` (a bench.plant.Plant: not imported
+    here, since the facade imports this module) from its present state.
 
     ``inputs``: a dict (set once) or ``callable(t, outputs_dict) -> dict`` called before every
     step with the outputs of the state it starts from. Returns name -> np.ndarray plus ``"t"``,
