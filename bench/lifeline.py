@@ -24,11 +24,14 @@ import argparse
 import os
 import select
 import signal
-import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:   # (subprocess is imported where a child is started: a child that only
+    import subprocess   # watches its lifeline, e.g. the zenoh rung's host, never loads it)
 
 FLAG = "--lifeline"
 GRACE_S = 3.0   # a child's own clean-up gets this long once the bench is gone, then it is ended
@@ -66,6 +69,7 @@ def spawn(cmd: list[str], *, guard: bool = False, **popen) -> subprocess.Popen:
     else:
         cmd = [*cmd, FLAG, str(fd)]
     popen["pass_fds"] = (*popen.get("pass_fds", ()), fd)
+    import subprocess
     return subprocess.Popen(cmd, **popen)
 
 
@@ -74,6 +78,7 @@ def spawn_watched(cmd: list[str], **popen) -> subprocess.Popen:
     the bench's signals (kill and freeze faults) reach the program itself and, through its group,
     whatever it starts. A watcher process on the lifeline ends that group when the bench is
     gone; it exits by itself when the program does."""
+    import subprocess
     child = subprocess.Popen(cmd, start_new_session=True, **popen)
     try:
         spawn([sys.executable, "-m", "bench.lifeline", "--watch", str(child.pid)],
@@ -135,6 +140,7 @@ def watch(fd: int | None, prog: str) -> None:
 
 # -- the guard: `python -m bench.lifeline --lifeline FD -- PROGRAM ARGS...` ----------------------
 def _stop(child: subprocess.Popen) -> None:
+    import subprocess
     child.terminate()
     try:
         child.wait(GRACE_S)
@@ -182,6 +188,7 @@ def _guard(argv: list[str]) -> int:
     cmd = args.program[1:] if args.program[:1] == ["--"] else args.program
     if args.lifeline is None or not cmd:
         ap.error(f"needs {FLAG} FD and a PROGRAM")
+    import subprocess
     try:
         child = subprocess.Popen(cmd)
     except OSError as exc:

@@ -141,3 +141,13 @@ def test_the_bench_command_runs_numpy_on_one_blas_thread_unless_told(given, thre
     assert setting == threads
     if given is None:
         assert int(tasks) == 1     # numpy started no thread pool
+
+
+def test_a_child_that_only_watches_its_lifeline_loads_no_subprocess():
+    """The zenoh rung's host imports bench.lifeline to watch the bench (its start-up is inside
+    the run's wall_s): subprocess, which only starting a child needs, stays unloaded."""
+    done = subprocess.run([sys.executable, "-c", "import sys, bench.lifeline; "
+                           "print('subprocess' in sys.modules)"], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"

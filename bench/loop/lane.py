@@ -382,6 +382,11 @@ class Lane:
                      "latency"):
             setattr(io, name, getattr(self, name).ctypes.data)
         self._io_ptr = ctypes.addressof(io)
+        # a block's sizes as Python ints, and views of io's last telemetry (a ctypes field
+        # read, or an array of one sliced, builds a new object each time)
+        self._sizes = (c.sensors.size, c.actuators.size, c.telemetry.size)
+        self._tel_prev_payload = np.frombuffer(io.tel_prev_payload, np.uint8)[:c.telemetry.size]
+        self._tel_prev = np.frombuffer(io.tel_prev, np.float64)[:c.telemetry.n_fields]
 
     # -- a block -------------------------------------------------------------------------------
     def run(self, k0: int, k_end: int, telemetry_seen: bool, prev=None) -> tuple[int, int]:
@@ -424,22 +429,20 @@ class Lane:
         """Frames k0 .. k_done - 1 of the buffers as a FrameBlock (no telemetry yet handed on:
         each frame's telemetry arrives in the next; the last one's is the caller's)."""
         n = k_done - k0
-        c = self.c
         dt = self.cfg.frame_dt
         t = np.arange(k0, k_done) * dt
         act = np.empty((n, len(self._act_cols) + 1))
         act[:, :-1] = self.act[:n, self._act_cols]
         act[:, -1] = 1.0
-        s, a, m = c.sensors.size, c.actuators.size, c.telemetry.size
+        s, a, m = self._sizes
         sent_raw, ans_raw = self.sent[:n * s].tobytes(), self.answer[:n * a].tobytes()
-        io = self.io
         has = self.has_tel[:n].tolist()
         tel_raw = self.tel_payload[:n * m].tobytes()
-        first = bytes(io.tel_prev_payload[:m]) if io.has_tel_prev else None
+        first = self._tel_prev_payload.tobytes() if self.io.has_tel_prev else None
         tel_in = [first] + [tel_raw[i * m:(i + 1) * m] if has[i] else None for i in range(n - 1)]
-        tel_rows = self.tel[:n - 1][np.asarray(has[:n - 1], dtype=bool)]
+        tel_rows = self.tel[:n - 1][self.has_tel[:n - 1] != 0]
         if first is not None:
-            tel_rows = np.vstack([np.asarray(io.tel_prev[:c.telemetry.n_fields]), tel_rows])
+            tel_rows = np.vstack([self._tel_prev, tel_rows])
         return FrameBlock(k0, t, self.truth[:n].copy(), self.wire[:n].copy(), act,
                           [sent_raw[i * s:(i + 1) * s] for i in range(n)],
                           [ans_raw[i * a:(i + 1) * a] for i in range(n)],
@@ -449,8 +452,7 @@ class Lane:
     def _wire_of(self, n: int, t: np.ndarray, t_before: float, first: bytes | None) -> Wire:
         """The block's wire frames by column, from the buffers (bench.loop.block.Wire): per
         frame the sensor payload, the telemetry arriving in it (the frame before's), the answer."""
-        c = self.c
-        s, a, m = c.sensors.size, c.actuators.size, c.telemetry.size
+        s, a, m = self._sizes
         has = np.empty(n, dtype=bool)
         has[0] = first is not None
         has[1:] = self.has_tel[:n - 1] != 0

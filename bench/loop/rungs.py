@@ -155,15 +155,18 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
     link is handed over once the host hears the bench, so the first HELLO is not lost."""
     from bench.lifeline import python_env
     from bench.transports.options import free_tcp_port
-    from bench.transports.zenohlink import ZenohTransport
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    t = ZenohTransport("bench", endpoint=endpoint, mode="listen", lowlatency=True)
-    proc = None
+    err = Path(workdir) / "firmware.stderr"
+    # the host first: its interpreter, imports and core (≈ 0.1 s) start while this end imports
+    # zenoh and listens, which is done long before the host connects (and if not, the host's
+    # session retries: make_config's connect/retry)
+    proc = _spawn([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint", endpoint,
+                   *_set_args(config)], err, env=python_env())
+    t = None
     try:
-        err = Path(workdir) / "firmware.stderr"
-        proc = _spawn([sys.executable, "-m", "bench.loop.zenoh_firmware", "--endpoint", endpoint,
-                       *_set_args(config)], err, env=python_env())
+        from bench.transports.zenohlink import ZenohTransport
+        t = ZenohTransport("bench", endpoint=endpoint, mode="listen", lowlatency=True)
         t.wait_heard("control", READY_WAIT, lambda: proc.poll() is None)
         # ended at once at close: the host reports nothing on its way out, and its session's
         # peer (ours) is closed first; a graceful exit (its own session's close, the
@@ -172,7 +175,8 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
                              end_signal=signal.SIGKILL)
     except BaseException:
         _reap(proc)
-        t.close()
+        if t is not None:
+            t.close()
         raise
 
 

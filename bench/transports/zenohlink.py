@@ -64,7 +64,8 @@ def make_config(listen: list[str], connect: list[str], lowlatency: bool = False
         # keep retrying a connect endpoint that is (or goes) away, instead of failing at open()
         "connect/timeout_ms": -1,
         "connect/exit_on_failure": False,
-        "connect/retry": {"period_init_ms": 100, "period_max_ms": 500,
+        # (the first retry soon: the zenoh rung's host may start before the bench listens)
+        "connect/retry": {"period_init_ms": 20, "period_max_ms": 500,
                           "period_increase_factor": 1.5},
         "listen/exit_on_failure": True,
     }
