@@ -13,7 +13,9 @@ same messages — the recorder's own bytes, read back from its archive, chunked 
 written by the `mcap` package's Writer alone (zstd, same chunk size, plain file, fsync). Times are
 CPU time of this process (time.process_time: on a shared machine the wall clock measures the
 other jobs too), the replay loop's own cost subtracted. Rounds interleave the two; medians.
-Goals: recorder / bare ≤ 1.5, ≤ 10 µs a frame.
+Goals: recorder / bare ≤ 1.5, ≤ 10 µs a frame. The per-frame cost is printed twice: the
+whole archive's CPU over its frames, and beyond its fixed cost (the same recorder, and the bare
+writer, writing an archive of the run without a frame: open, schemas, metadata, summary, close).
 
 Also the recorder's import (it counts toward the time to verdict): `import bench.record.recorder`
 in a fresh interpreter that has numpy, orjson and the bench's own modules a run loads anyway,
@@ -153,7 +155,10 @@ def main(argv=None) -> int:
         blocks = blocks_of(cap.calls, max(1, round(BLOCK_S * frames / cap.result.bench_s)))
         recorder_run(cap, tmp / "probe.mcap", scales)
         msgs, meta = messages_of(tmp / "probe.mcap")
-        rec_t, blk_t, bare_t = [], [], []
+        rec_t, blk_t, bare_t, fix_t, bare_fix_t = [], [], [], [], []
+        opening = [c for c in cap.calls if c[0] == "start"]   # an archive without a frame
+        recorder_run(cap, tmp / "probe0.mcap", scales, opening)
+        msgs0, meta0 = messages_of(tmp / "probe0.mcap")      # (its messages, for the bare writer)
         for r in range(args.rounds):     # each archive a new file, as a run's is
             harness = statistics.median(harness_run(cap.calls) for _ in range(args.repeat))
             rec_t.append(statistics.median(recorder_run(cap, tmp / f"r{r}-{i}.mcap", scales)
@@ -163,11 +168,16 @@ def main(argv=None) -> int:
                                            for i in range(args.repeat)) - harness)
             bare_t.append(statistics.median(bare_run(msgs, meta, tmp / f"b{r}-{i}.mcap")
                                             for i in range(args.repeat)))
+            fix_t.append(statistics.median(recorder_run(cap, tmp / f"f{r}-{i}.mcap", scales, opening)
+                                           for i in range(args.repeat)))
+            bare_fix_t.append(statistics.median(bare_run(msgs0, meta0, tmp / f"g{r}-{i}.mcap")
+                                                for i in range(args.repeat)))
     imp_new, imp_old = [], []
     for _ in range(args.rounds):
         imp_new.append(import_s("import bench.record.recorder"))
         imp_old.append(import_s(OLD_IMPORTS))
-    rec_s, blk_s, bare_s = (statistics.median(x) for x in (rec_t, blk_t, bare_t))
+    rec_s, blk_s, bare_s, fix_s, bare_fix_s = (statistics.median(x) for x in
+                                               (rec_t, blk_t, bare_t, fix_t, bare_fix_t))
     n_blocks = sum(what == "block" for what, _ in blocks)
     import os
     print(f"archive of a {args.scenario} run at sil ({frames} frames, {len(cap.calls)} listener calls, "
@@ -182,6 +192,12 @@ def main(argv=None) -> int:
           f"| {blk_s / frames * 1e6:.1f} µs | {blk_s / bare_s:.2f}x | ≤ 1.5x, ≤ 10 µs/frame |")
     print(f"| baseline: bare `mcap` Writer, the same messages | {bare_s * 1e3:.1f} ms "
           f"| {bare_s / frames * 1e6:.1f} µs | 1.00x | |")
+    print(f"\nper frame beyond an archive's fixed cost (the same archive with no frame: open, "
+          f"schemas, metadata, run_end and verdict, summary, close and fsync; recorder "
+          f"{fix_s * 1e3:.2f} ms, bare writer {bare_fix_s * 1e3:.2f} ms): recorder, blocks "
+          f"{(blk_s - fix_s) / frames * 1e6:.1f} µs, per-item calls "
+          f"{(rec_s - fix_s) / frames * 1e6:.1f} µs; bare writer "
+          f"{(bare_s - bare_fix_s) / frames * 1e6:.1f} µs (goal ≤ 10 µs)")
     print(f"\nimport bench.record.recorder: {statistics.median(imp_new) * 1e3:.1f} ms; what it "
           f"used to import (mcap writer and reader, google.protobuf, Foxglove's classes): "
           f"{statistics.median(imp_old) * 1e3:.1f} ms (wall, median of {args.rounds})")
