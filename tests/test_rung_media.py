@@ -9,6 +9,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import time
 
 import pytest
@@ -74,6 +75,21 @@ def test_a_program_started_ready_hears_a_byte_sent_at_once(tmp_path):
             t.close()
             proc.terminate()
             proc.wait(10)
+
+
+def test_spawn_ready_returns_only_after_the_program_says_it_is_ready(tmp_path):
+    """Order, not timing: the program marks a file, then (a second later) writes its ready
+    byte; when _spawn_ready returns, the mark is there (a return before the byte finds none)."""
+    mark = tmp_path / "opened"
+    program = ("import os, sys, time; a = sys.argv; fd = int(a[a.index('--ready-fd') + 1]); "
+               f"time.sleep(1.0); open({str(mark)!r}, 'w').close(); os.write(fd, b'x'); "
+               "time.sleep(60)")
+    proc = _spawn_ready([sys.executable, "-c", program], tmp_path / "err")
+    try:
+        assert mark.exists(), (tmp_path / "err").read_text()
+    finally:
+        proc.kill()
+        proc.wait(10)
 
 
 def test_a_bad_ready_descriptor_is_a_bad_argument():
