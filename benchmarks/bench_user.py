@@ -15,7 +15,7 @@
    warm up), so the set-up's share is measured apart from the loop's speed.
 Both use the environment's Python with bytecode caching allowed (as a user's install has).
 Each round also times the plant's 10 ms swing doStep alone (the host's speed in that round: the
-absolute RTF goals move with it, the ratios do not).
+absolute RTF goals move with it, the ratios do not); the figures are printed round by round too.
 --before DIR: the same commands, in the same rounds, on another checkout of the bench (e.g. the
 commit before a change: `git archive` it into DIR, copy plant_fmu/dist, build its firmware), run
 with this Python and PYTHONPATH=DIR, for a before/after table measured at the same load.
@@ -193,6 +193,14 @@ def main(argv=None) -> int:
     for label, key, fmt, goal in rows:
         cells = ([fmt(before[key])] if args.before else []) + [fmt(now[key])]
         print(f"| {label} | " + " | ".join(cells) + f" | {goal} |")
+    print("\nround by round (the host's speed moves the absolute figures together):")
+    for i in range(args.rounds):
+        for name, got in trees:
+            tag = "" if not args.before else (" now" if got is now else " before")
+            print(f"  round {i + 1}{tag}: doStep {host[i]:.1f} µs, time to verdict "
+                  f"{got['verdict_s'][i] / base[i]:.2f}x, damper {got['damper'][i]:.0f}x, "
+                  f"position-step-10 " + " / ".join(f"{got[r][i]:.0f}x" for r in GOALS)
+                  + f" ({' / '.join(GOALS)})")
     return 0
 
 
