@@ -30,8 +30,10 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:   # (subprocess is imported where a child is started: a child that only
-    import subprocess   # watches its lifeline, e.g. the zenoh rung's host, never loads it)
+# subprocess is imported where a child is started: a child that only watches its lifeline (the
+# zenoh rung's host) never loads it
+if TYPE_CHECKING:
+    import subprocess
 
 FLAG = "--lifeline"
 GRACE_S = 3.0   # a child's own clean-up gets this long once the bench is gone, then it is ended
