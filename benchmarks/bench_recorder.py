@@ -12,7 +12,9 @@ full-disk-safe sink, its own MCAP writer, close with summary and fsync) and, as 
 same messages — the recorder's own bytes, read back from its archive, chunked where it chunked —
 written by the `mcap` package's Writer alone (zstd, same chunk size, plain file, fsync). Times are
 CPU time of this process (time.process_time: on a shared machine the wall clock measures the
-other jobs too), the replay loop's own cost subtracted. Rounds interleave the two; medians.
+other jobs too), the replay loop's own cost subtracted. The writers take turns archive by archive;
+"vs bare" is the median of each recorder archive's time over the bare archive's written next to
+it (the host's speed can swing within seconds); the times are medians.
 Goals: recorder / bare ≤ 1.5, ≤ 10 µs a frame. The per-frame cost is printed twice: the
 whole archive's CPU over its frames, and beyond its fixed cost (the same recorder, and the bare
 writer, writing an archive of the run without a frame: open, schemas, metadata, summary, close).
@@ -159,19 +161,27 @@ def main(argv=None) -> int:
         opening = [c for c in cap.calls if c[0] == "start"]   # an archive without a frame
         recorder_run(cap, tmp / "probe0.mcap", scales, opening)
         msgs0, meta0 = messages_of(tmp / "probe0.mcap")      # (its messages, for the bare writer)
+        pairs_rec, pairs_blk = [], []     # each archive's ratio to the bare one beside it
         for r in range(args.rounds):     # each archive a new file, as a run's is
-            harness = statistics.median(harness_run(cap.calls) for _ in range(args.repeat))
-            rec_t.append(statistics.median(recorder_run(cap, tmp / f"r{r}-{i}.mcap", scales)
-                                           for i in range(args.repeat)) - harness)
-            harness = statistics.median(harness_run(blocks) for _ in range(args.repeat))
-            blk_t.append(statistics.median(recorder_run(cap, tmp / f"k{r}-{i}.mcap", scales, blocks)
-                                           for i in range(args.repeat)) - harness)
-            bare_t.append(statistics.median(bare_run(msgs, meta, tmp / f"b{r}-{i}.mcap")
-                                            for i in range(args.repeat)))
-            fix_t.append(statistics.median(recorder_run(cap, tmp / f"f{r}-{i}.mcap", scales, opening)
-                                           for i in range(args.repeat)))
-            bare_fix_t.append(statistics.median(bare_run(msgs0, meta0, tmp / f"g{r}-{i}.mcap")
-                                                for i in range(args.repeat)))
+            # archive by archive, the writers in turn: the host's speed swings within seconds
+            # here, so each recorder archive is compared with the bare one written next to it
+            h_items, h_blocks, rec, blk, bare, fix, bare_fix = ([] for _ in range(7))
+            for i in range(args.repeat):
+                h_items.append(harness_run(cap.calls))
+                rec.append(recorder_run(cap, tmp / f"r{r}-{i}.mcap", scales))
+                h_blocks.append(harness_run(blocks))
+                blk.append(recorder_run(cap, tmp / f"k{r}-{i}.mcap", scales, blocks))
+                bare.append(bare_run(msgs, meta, tmp / f"b{r}-{i}.mcap"))
+                fix.append(recorder_run(cap, tmp / f"f{r}-{i}.mcap", scales, opening))
+                bare_fix.append(bare_run(msgs0, meta0, tmp / f"g{r}-{i}.mcap"))
+            hi, hb = statistics.median(h_items), statistics.median(h_blocks)
+            rec = [x - hi for x in rec]
+            blk = [x - hb for x in blk]
+            pairs_rec += [x / y for x, y in zip(rec, bare)]
+            pairs_blk += [x / y for x, y in zip(blk, bare)]
+            for got, xs in ((rec_t, rec), (blk_t, blk), (bare_t, bare), (fix_t, fix),
+                            (bare_fix_t, bare_fix)):
+                got.append(statistics.median(xs))
     imp_new, imp_old = [], []
     for _ in range(args.rounds):
         imp_new.append(import_s("import bench.record.recorder"))
@@ -186,10 +196,10 @@ def main(argv=None) -> int:
     print("| writer | per run | per frame | vs bare | goal |")
     print("|---|---:|---:|---:|---|")
     print(f"| McapRecorder, per-item calls (batches by column, flush policy, safe sink) "
-          f"| {rec_s * 1e3:.1f} ms | {rec_s / frames * 1e6:.1f} µs | {rec_s / bare_s:.2f}x "
+          f"| {rec_s * 1e3:.1f} ms | {rec_s / frames * 1e6:.1f} µs | {statistics.median(pairs_rec):.2f}x "
           f"| ≤ 1.5x, ≤ 10 µs/frame |")
     print(f"| McapRecorder, the same frames as {n_blocks} FrameBlocks (block()) | {blk_s * 1e3:.1f} ms "
-          f"| {blk_s / frames * 1e6:.1f} µs | {blk_s / bare_s:.2f}x | ≤ 1.5x, ≤ 10 µs/frame |")
+          f"| {blk_s / frames * 1e6:.1f} µs | {statistics.median(pairs_blk):.2f}x | ≤ 1.5x, ≤ 10 µs/frame |")
     print(f"| baseline: bare `mcap` Writer, the same messages | {bare_s * 1e3:.1f} ms "
           f"| {bare_s / frames * 1e6:.1f} µs | 1.00x | |")
     print(f"\nper frame beyond an archive's fixed cost (the same archive with no frame: open, "
