@@ -440,22 +440,25 @@ class Lane:
         tel_raw = self.tel_payload[:n * m].tobytes()
         first = self._tel_prev_payload.tobytes() if self.io.has_tel_prev else None
         tel_in = [first] + [tel_raw[i * m:(i + 1) * m] if has[i] else None for i in range(n - 1)]
-        tel_rows = self.tel[:n - 1][self.has_tel[:n - 1] != 0]
+        arrived = self.has_tel[:n - 1] != 0    # frame i's telemetry, arriving in frame i + 1
+        tel_rows = self.tel[:n - 1][arrived]
         if first is not None:
             tel_rows = np.vstack([self._tel_prev, tel_rows])
         return FrameBlock(k0, t, self.truth[:n].copy(), self.wire[:n].copy(), act,
                           [sent_raw[i * s:(i + 1) * s] for i in range(n)],
                           [ans_raw[i * a:(i + 1) * a] for i in range(n)],
                           tel_in, tel_rows, t_before=(k0 - 1) * dt,
-                          wire=self._wire_of(n, t, (k0 - 1) * dt, first))
+                          wire=self._wire_of(n, t, (k0 - 1) * dt, first, arrived))
 
-    def _wire_of(self, n: int, t: np.ndarray, t_before: float, first: bytes | None) -> Wire:
+    def _wire_of(self, n: int, t: np.ndarray, t_before: float, first: bytes | None,
+                 arrived: np.ndarray) -> Wire:
         """The block's wire frames by column, from the buffers (bench.loop.block.Wire): per
-        frame the sensor payload, the telemetry arriving in it (the frame before's), the answer."""
+        frame the sensor payload, the telemetry arriving in it (the frame before's: `arrived`,
+        block_of's), the answer."""
         s, a, m = self._sizes
         has = np.empty(n, dtype=bool)
         has[0] = first is not None
-        has[1:] = self.has_tel[:n - 1] != 0
+        has[1:] = arrived
         rows = np.empty((n, s + m + a), dtype=np.uint8)
         rows[:, :s] = self.sent[:n * s].reshape(n, s)
         rows[1:, s:s + m] = self.tel_payload[:(n - 1) * m].reshape(n - 1, m)
