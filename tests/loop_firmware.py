@@ -1,6 +1,7 @@
 """A small Python firmware for the loop's own tests: it speaks the protocol over any transport and
 can misbehave on purpose (silent, wrong seq, duplicates, RESETs, telemetry for frames never sent,
-wrong version, dies, babbles, slow)."""
+wrong version, dies, babbles, slow). It answers the
+bench's HEARTBEATs as the reference firmware does, unless `beats` is False."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from protocols import codec
 
 class PyFirmware(threading.Thread):
     def __init__(self, transport, behaviour: str = "good", after: int = 0, duty: float = 0.0,
-                 version: int | None = None, delay: float = 0.0, tel_delay: float = 0.0):
+                 version: int | None = None, delay: float = 0.0, tel_delay: float = 0.0,
+                 beats: bool = True):
         super().__init__(daemon=True)
         self.t, self.behaviour, self.after, self.duty = transport, behaviour, after, duty
         self.version = codec.PROTOCOL_VERSION if version is None else version
@@ -20,6 +22,8 @@ class PyFirmware(threading.Thread):
         self.delay = delay   # s before each answer (a slow firmware)
         self.tel_delay = tel_delay   # s between an answer and its telemetry
         self.frames = 0
+        self.beats = beats
+        self.controls: list[str] = []   # the control messages the bench sent, in order
 
     def _send(self, kind, values):
         self.t.send(kind, codec.encode(kind, values))
@@ -32,6 +36,10 @@ class PyFirmware(threading.Thread):
                     continue
                 kind, v = codec.decode(f.msgs)
                 if kind == "control":
+                    self.controls.append(v["message"])
+                    if v["message"] == "HEARTBEAT" and self.beats:
+                        self._send("control", {"message": "HEARTBEAT", "hb_counter": self.frames,
+                                               "role": 1})
                     if v["message"] == "HELLO" and self.behaviour != "silent":
                         self._send("control", {"message": "HELLO", "protocol_version": self.version,
                                                "role": 1})

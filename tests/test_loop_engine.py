@@ -24,10 +24,15 @@ class WatchedLink(TransportLink):
 
 
 def run_loop(make_plant, behaviour="good", after=0, duration=0.5, seed=0, duty=0.0, version=None,
-             realtime=False, delay=0.0, listeners=(), watched=False, tel_delay=0.0, **cfg):
+             realtime=False, delay=0.0, listeners=(), watched=False, tel_delay=0.0, beats=True,
+             firmware=None, ordered=True, **cfg):
+    """firmware: a list that gets the PyFirmware; ordered: the transport's claim (CAN's is False)."""
     plant = make_plant(parameters={"theta1_0": 0.3})
     bench_end, fw_end = inproc_pair()
-    fw = PyFirmware(fw_end, behaviour, after, duty, version, delay, tel_delay)
+    bench_end.ordered = ordered
+    fw = PyFirmware(fw_end, behaviour, after, duty, version, delay, tel_delay, beats)
+    if firmware is not None:
+        firmware.append(fw)
     fw.start()
     side = PlantSide(plant, SensorSuite(seed=seed), 0.01)
     config = LoopConfig(duration=duration, realtime=realtime, answer_timeout=cfg.pop("answer_timeout", 0.2),
@@ -53,6 +58,22 @@ def test_good_firmware_runs_to_the_end(make_plant):
     assert len(t) == 50
     kinds = [d for _, d, _ in r.record.frames()]
     assert kinds.count("to_firmware") == 50 + 3  # HELLO, START, 50 frames, STOP
+
+
+def test_the_drain_ends_at_the_answer_to_its_heartbeat_which_is_not_recorded(make_plant):
+    """After the last telemetry the bench sends one HEARTBEAT on an ordered link and drains up
+    to its answer; neither is in the record: a firmware that ignores HEARTBEATs, or a link that
+    is not ordered (no HEARTBEAT sent), gives the same record."""
+    seen = []
+    a = run_loop(make_plant, firmware=seen)
+    b = run_loop(make_plant, firmware=seen, beats=False)
+    c = run_loop(make_plant, firmware=seen, ordered=False)
+    assert not (a.lost or b.lost or c.lost), (a.reason, b.reason, c.reason)
+    assert seen[0].controls == seen[1].controls == ["HELLO", "START", "HEARTBEAT", "STOP"]
+    assert seen[2].controls == ["HELLO", "START", "STOP"]
+    assert a.record.digest() == b.record.digest() == c.record.digest()
+    got = [d for _, d, _ in a.record.frames()]
+    assert got.count("from_firmware") == 1 + 2 * 50 and got.count("to_firmware") == 3 + 50
 
 
 def test_same_seed_same_record_different_seed_differs(make_plant):

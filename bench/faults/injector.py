@@ -94,6 +94,8 @@ class _ByteMangler:
 class FaultyTransport(Transport):
     """Wraps a transport; same interface, with faults applied to what it sends and receives."""
 
+    ordered = False   # latency and jitter reorder frames
+
     def __init__(self, inner: Transport, send: Spec = None, recv: Spec = None, seed: int = 0,
                  clock: Optional[Callable[[], float]] = None) -> None:
         super().__init__(inner.role)

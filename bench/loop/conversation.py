@@ -18,6 +18,7 @@ Frames from the firmware are classified once, here (`Incoming.what`):
                 wall-clock watchdog speaking (docs/firmware.md), applied as its newest command
     telemetry   TELEMETRY for a frame that was sent, once
     heartbeat   a HEARTBEAT (kept, never fatal)
+    ignored     the answer to a HELLO the bench repeated, or to its end-of-run HEARTBEAT (drain)
     malformed   a frame that does not decode (counted; transport faults make these on purpose)
     abuse       anything else: a second answer or telemetry for one frame, a seq never sent,
                 control frames mid-run (RESET, START, STOP, HELLOs nobody asked for), SENSORS
@@ -98,8 +99,11 @@ class Conversation:
 
     def __init__(self, link, patience: Patience | None = None, *,
                  on_receive: Callable[[Incoming], None] | None = None,
-                 lossy: Callable[[], bool] | None = None, realtime: bool = False):
+                 lossy: Callable[[], bool] | None = None, realtime: bool = False,
+                 ordered: bool | None = None):
         self.link = link
+        # frames arrive as the firmware sent them: the drain ends at the answer to a HEARTBEAT
+        self.ordered = getattr(link, "ordered", False) if ordered is None else ordered
         self.realtime = realtime
         self.p = patience or Patience()
         self.on_receive = on_receive
@@ -112,6 +116,8 @@ class Conversation:
         self._seen = _Seen()
         self._hellos_sent = 0
         self._hellos_heard = 0
+        self._beats_sent = 0      # the bench's HEARTBEATs at the drain, and their answers heard
+        self._beats_heard = 0
         self._started = False
 
     # -- sending -----------------------------------------------------------------------------
@@ -262,7 +268,11 @@ class Conversation:
         if kind == "control":
             msg = values.get("message")
             if msg == "HEARTBEAT":
-                inc.what = "heartbeat"
+                if self._beats_heard < self._beats_sent:
+                    self._beats_heard += 1   # the answer to the drain's HEARTBEAT: not the run's
+                    inc.what = "ignored"
+                else:
+                    inc.what = "heartbeat"
                 return inc
             if msg == "HELLO" and self._hellos_heard < self._hellos_sent:
                 self._hellos_heard += 1   # the answer to a HELLO the bench repeated: expected
@@ -326,7 +336,12 @@ class Conversation:
         """Take what follows the last answer: the last frame's telemetry when the firmware sends
         telemetry (lockstep waits for it like an answer, so a loaded machine does not cut it
         off), then whatever else arrives within `grace` s. A reason when the firmware abused the
-        protocol."""
+        protocol.
+
+        On an ordered link (lockstep) the bench sends a HEARTBEAT first and stops at its
+        answer: everything the firmware sent before answering has arrived by then, so a stray
+        frame is caught however loaded the machine, and the run does not wait out `grace`. A
+        firmware that does not answer HEARTBEATs is waited for `grace` s, as on other links."""
         try:
             if wait_telemetry and self.telemetry_seen and last_seq >= 0:
                 start = time.monotonic()
@@ -337,12 +352,29 @@ class Conversation:
                     if self.receive(max(0.0, min(left, POLL))) is None:
                         if self.link.dead() or self.link.synchronous or left <= 0:
                             break
+            barrier = wait_telemetry and self.ordered and grace > 0 and self._send_beat()
             end = time.monotonic() + grace
             while self.receive(max(0.0, end - time.monotonic())) is not None:
-                pass
+                if barrier and self._beats_heard == self._beats_sent:
+                    # the HEARTBEAT's answer: what the firmware sent before it is in; take
+                    # what is here already, and wait no more
+                    while self.receive(0.0) is not None:
+                        pass
+                    break
         except ConversationFailed as exc:
             return str(exc)
         return None
+
+    def _send_beat(self) -> bool:
+        """The drain's HEARTBEAT {role bench}; False when the link would not take it."""
+        msgs = codec.encode("control", {"message": "HEARTBEAT", "hb_counter": self._beats_sent,
+                                        "role": 0})
+        try:
+            self.link.send("control", msgs)
+        except Exception:  # noqa: BLE001 - a firmware gone at the end: the grace decides, as before
+            return False
+        self._beats_sent += 1
+        return True
 
     def stop(self, msgs) -> Optional[bytes]:
         """Send STOP; the firmware may be gone already (then None)."""

@@ -49,6 +49,7 @@ class FirmwareLink:
     knows_liveness = False   # dead() tells a dead firmware from a slow one (then no timeouts)
     synchronous = False      # every answer is in by the time send() returns (the in-process core)
     drain_wait = 0.05        # s to wait for stray frames after the last frame's telemetry
+    ordered = False          # frames arrive as the firmware sent them (bench.transports.Transport)
 
     def send(self, kind: str, msgs: list) -> bytes:
         """Send one frame; returns its wire payload (frames.pack form) for the record."""
@@ -103,6 +104,7 @@ class TransportLink(FirmwareLink):
         self.group = group
         self.end_signal = end_signal
         self.owns_process = self.knows_liveness = process is not None
+        self.ordered = transport.ordered
         self.stderr_path = stderr_path
         self._frozen = False
         self._held: deque = deque()   # frames the native lane read and handed back

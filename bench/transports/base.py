@@ -70,6 +70,10 @@ class Transport:
     """
 
     name = "transport"
+    # The far end's frames arrive in the order it sent them (a byte stream; one Zenoh session
+    # and subscriber): then everything it sent before an answer has arrived once the answer has
+    # (the loop's drain: bench/loop/conversation.py). Not on CAN, nor through faults' delays.
+    ordered = True
 
     def __init__(self, role: str) -> None:
         if role not in ROLES:

@@ -24,6 +24,7 @@ SEND_TIMEOUT_S = 5.0  # a bus that takes no frame for this long is broken: an er
 
 class CanTransport(Transport):
     name = "can"
+    ordered = False   # a controller may put its queued frames on the bus by id priority
 
     def __init__(self, role: str, options: Optional[CanOptions] = None, **keywords) -> None:
         super().__init__(role)
