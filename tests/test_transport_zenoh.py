@@ -136,3 +136,41 @@ def test_a_link_to_a_frozen_peer_still_closes_at_once():
         t0 = time.monotonic()
         t.close()   # no "Already borrowed" from the publisher busy in its put, either
         assert time.monotonic() - t0 < CLOSE_WAIT_S + 3.0
+
+
+def test_a_timed_recv_ends_at_its_deadline_and_its_wake_ups_stay_in_the_session():
+    """zenoh's channel has no timed recv: the transport's waker ends a blocking one with an
+    empty sample its own session hears, which no other session (a logger on brachiator/**)
+    ever sees, and which recv never returns as a frame."""
+    import zenoh
+    from bench.transports.zenohlink import open_session
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    bench = open_transport("zenoh", role="bench", endpoint=endpoint)
+    logger = open_session([], [endpoint])
+    heard = []
+    sub = logger.declare_subscriber("brachiator/**", lambda s: heard.append(str(s.key_expr)))
+    try:
+        out = []
+        th = threading.Thread(target=lambda: out.extend(bench.recv(0.05) for _ in range(20)),
+                              daemon=True)
+        th.start()
+        th.join(20)     # (a recv the waker does not end never returns: the join gives up)
+        assert not th.is_alive() and out == [None] * 20
+        for wait in (0.0, 0.01):    # non-blocking too
+            assert bench.recv(wait) is None
+        for _ in range(100):        # the logger has met the bench's session by now
+            if bench.peers():
+                break
+            time.sleep(0.05)
+        assert bench.peers() >= 1
+        th = threading.Thread(target=lambda: bench.recv(0.2), daemon=True)
+        th.start()
+        th.join(20)
+        time.sleep(0.2)
+        assert heard == [], heard
+        assert bench.stats["frames_rejected"] == 0
+    finally:
+        sub.undeclare()
+        logger.close()
+        bench.close()

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import atexit
 import json
-import queue
+import threading
 import time
 from typing import Callable, Optional
 
@@ -32,6 +32,56 @@ from bench.transports.base import (Frame, PayloadTransport, TransportIOError,
 from bench.transports.options import DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT, \
     ZenohOptions, _loopback_endpoint, resolve
 KINDS = ("sensors", "actuators", "telemetry", "control")
+WAKE = "wake"             # the key segment of a session's own wake-up samples (never sent out)
+INBOX_SAMPLES = 1 << 16   # zenoh's FIFO of received samples (full: zenoh waits, nothing lost)
+
+
+class _Waker:
+    """Ends a blocking channel recv() at its deadline: a thread puts an empty sample, local to
+    the session, on a key its subscriber hears. arm() costs a lock and, only when the new
+    deadline comes before the one the thread sleeps towards, a wake-up; a recv that returns
+    first leaves nothing to undo but a stale empty sample, which the reader skips."""
+
+    IDLE_S = 0.05   # how often the thread looks when no recv waits
+
+    def __init__(self, publisher) -> None:
+        self._pub = publisher
+        self._cond = threading.Condition()
+        self._deadline: Optional[float] = None   # the waiting recv's, None when none waits
+        self._target = 0.0                        # when the thread will look next
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="zenoh-waker", daemon=True)
+        self._thread.start()
+
+    def arm(self, deadline: Optional[float]) -> None:
+        with self._cond:
+            self._deadline = deadline
+            if deadline is not None and deadline < self._target:
+                self._cond.notify()
+
+    def disarm(self) -> None:
+        self._deadline = None
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+        self._thread.join(1.0)
+
+    def _run(self) -> None:
+        with self._cond:
+            while not self._closed:
+                now = time.monotonic()
+                d = self._deadline
+                if d is not None and now >= d:
+                    self._deadline = None
+                    try:
+                        self._pub.put(b"")
+                    except zenoh.ZError:   # the session is closing
+                        return
+                    continue
+                self._target = now + self.IDLE_S if d is None else min(d, now + self.IDLE_S)
+                self._cond.wait(self._target - now)
 
 
 def key_for(bench_id: str, kind: str, sender: str) -> str:
@@ -105,12 +155,15 @@ class ZenohTransport(PayloadTransport):
             kind: self._session.declare_publisher(key_for(bench_id, kind, role),
                                                   congestion_control=cc, express=True)
             for kind in KINDS}
-        self._inbox: "queue.SimpleQueue[tuple[float, bytes]]" = queue.SimpleQueue()
-        # a callback, not a bounded channel: the receiver never drops what zenoh delivered;
-        # stamped as zenoh hands the sample over
+        # zenoh's own FIFO, read from the receiving thread: no Python callback on zenoh's
+        # thread per sample (it costs a frame's round trip about 0.1 ms a message, the GIL
+        # taken by a thread Python does not know); big enough never to hold zenoh up
+        sub_key = f"{KEY_ROOT}/{bench_id}/*/{other_role(role)}"
         self._subscriber = self._session.declare_subscriber(
-            f"{KEY_ROOT}/{bench_id}/*/{other_role(role)}",
-            lambda sample: self._inbox.put((time.monotonic(), sample.payload.to_bytes())))
+            sub_key, zenoh.handlers.FifoChannel(INBOX_SAMPLES))
+        self._waker = _Waker(self._session.declare_publisher(
+            f"{KEY_ROOT}/{bench_id}/{WAKE}/{other_role(role)}",
+            allowed_destination=zenoh.Locality.SESSION_LOCAL))
         atexit.register(self.close)  # an unclosed session can hang the interpreter's exit
 
     def _send_packed(self, kind: str, payload: bytes) -> None:
@@ -126,7 +179,29 @@ class ZenohTransport(PayloadTransport):
             raise TransportIOError(f"zenoh: put on {self.endpoint} failed: {exc}") from None
 
     def _recv_frame(self, timeout: Optional[float]) -> Optional[Frame]:
-        return self._next_from(self._inbox, timeout)
+        """The next sample that unpacks within `timeout` s, stamped as it is taken (as serial's
+        are): zenoh's channel has no timed recv, so a blocking recv() is ended at the deadline
+        by the waker's empty sample (local to this session)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        sub, waker = self._subscriber, self._waker
+        while True:
+            sample = sub.try_recv()
+            if sample is None:
+                if deadline is not None and time.monotonic() >= deadline:
+                    return None
+                waker.arm(deadline)
+                try:
+                    sample = sub.recv()   # (the GIL released while it waits)
+                except zenoh.ZError:      # the session closed under it
+                    return None
+                finally:
+                    waker.disarm()
+            data = sample.payload.to_bytes()
+            if not data:   # a waker's (or a stale one's): look at the clock again
+                continue
+            frame = self._unpack(self._wire_in(data), time.monotonic())
+            if frame is not None:
+                return frame
 
     def wait_heard(self, kind: str, seconds: float, alive: Callable[[], bool]) -> bool:
         """Wait until a subscriber of the other end hears this end's `kind` frames (a put
@@ -149,6 +224,7 @@ class ZenohTransport(PayloadTransport):
         def close() -> None:
             # a publisher busy in a put that blocks on a frozen peer cannot be undeclared
             # ("Already borrowed"); closing the session ends it all the same
+            self._waker.close()
             for entity in (self._subscriber, *self._publishers.values(), self._session):
                 try:
                     entity.close() if entity is self._session else entity.undeclare()
