@@ -33,7 +33,8 @@ from bench.loop.block import FrameBlock, Wire, frame_items, wire_frames
 from bench.loop.schema import ACTUATOR_FIELDS
 
 ENV = "BENCH_LANE"
-BLOCK_S = 0.5   # bench s per block: listeners (the archive's flush) hear of frames this often
+BLOCK_S = 1.0   # bench s per block: listeners hear of frames this often; as long as the
+                # archive's chunk (recorder.FLUSH_BENCH_S), so the recorder takes a block whole
 # Why lane_run returned (bench_lane.c's LANE_*): the frames asked for are done; the noise block
 # ran out between frames; the Python path takes the next frame whole; the next frame went out
 # and its replies are the Python path's to take; its doStep failed.
