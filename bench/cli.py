@@ -116,3 +116,33 @@ def main(argv: list[str] | None = None) -> int:
         # -m bench`) ends the process, whose last collection then skips it (~10 ms a run).
         if argv is not None:
             gc.unfreeze()
+
+
+def entry() -> None:
+    """The `bench` command and `python -m bench`: main() on the process's own command line,
+    then the process ends without the interpreter's teardown (freeing every module and object
+    it holds: ≈ 25 ms of a `bench run`, a tenth of its time to verdict). By then every file the
+    command wrote is closed; atexit handlers still run and stdio is flushed. A thread still
+    alive that is not a daemon gets the normal exit, which waits for it."""
+    try:
+        code = main()
+    except SystemExit as exc:   # argparse's --help and usage errors
+        code = exc.code
+    import threading
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate()
+           if t is not threading.main_thread()):
+        sys.exit(code)
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):   # sys.exit("message"), as the interpreter prints it
+        print(code, file=sys.stderr)
+        code = 1
+    import atexit
+    atexit._run_exitfuncs()   # (what the interpreter's exit would run first)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a reader gone (`bench ... | head`), a closed stream
+            pass
+    os._exit(code & 0xFF)
+

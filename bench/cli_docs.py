@@ -33,6 +33,10 @@ The same on every command (bench.console):
   before numpy is imported: OpenBLAS would otherwise start a thread per core at numpy's import
   (≈ 9 ms of every command) for matrices too small to share out; the processes it starts (a
   campaign's workers, a firmware) inherit the setting.
+- **No teardown at exit.** `bench` and `python -m bench` end the process once the command is
+  done without the interpreter freeing every module and object (≈ 25 ms of a `bench run`):
+  files are closed by then, atexit handlers run and stdout/stderr are flushed first, and a
+  thread still at work (not a daemon) gets the normal exit (bench.cli.entry).
 """
 
 
