@@ -69,8 +69,10 @@ def test_the_drain_ends_at_the_answer_to_its_heartbeat_which_is_not_recorded(mak
     b = run_loop(make_plant, firmware=seen, beats=False)
     c = run_loop(make_plant, firmware=seen, ordered=False)
     assert not (a.lost or b.lost or c.lost), (a.reason, b.reason, c.reason)
-    assert seen[0].controls == seen[1].controls == ["HELLO", "START", "HEARTBEAT", "STOP"]
-    assert seen[2].controls == ["HELLO", "START", "STOP"]
+    # (the test stops each firmware thread once the run is over: it may not read the STOP)
+    heard = [[c for c in fw.controls if c != "STOP"] for fw in seen]
+    assert heard[0] == heard[1] == ["HELLO", "START", "HEARTBEAT"]
+    assert heard[2] == ["HELLO", "START"]
     assert a.record.digest() == b.record.digest() == c.record.digest()
     got = [d for _, d, _ in a.record.frames()]
     assert got.count("from_firmware") == 1 + 2 * 50 and got.count("to_firmware") == 3 + 50
