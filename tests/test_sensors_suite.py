@@ -225,3 +225,24 @@ def test_suite_encoder_wraps_past_2_31_like_an_int32_counter(path, direction):
     frame = {n_: 0 for n_ in codec.signals("sensors")}
     for c in (got[0], got[-1], max(got), min(got)):
         assert codec.decode(codec.encode("sensors", {**frame, "enc_counts": c}))[1]["enc_counts"] == c
+
+
+def test_a_scenarios_suite_is_not_range_checked_twice_yet_a_bare_one_is(monkeypatch):
+    """Resolving a scenario checks its [sensors] values (SensorsSection builds a suite from
+    them); the run's suite from the same values skips that walk. A suite from parameters the
+    caller did not say it checked still checks them."""
+    from bench.scenario.builtin import load_scenario
+    from bench.sensors import ranges
+    from bench.sensors.suite import SensorSuite, SuiteParams
+
+    scn = load_scenario("damper")
+    calls = []
+    real = ranges.check
+    monkeypatch.setattr(ranges, "check", lambda *a, **k: (calls.append(a), real(*a, **k))[1])
+    scn.sensor_suite()
+    assert calls == []
+    bad = SuiteParams()
+    bad.pot.noise_lsb = -1.0
+    with pytest.raises(ValueError, match="noise_lsb"):
+        SensorSuite(params=bad)
+    assert calls

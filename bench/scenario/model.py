@@ -189,12 +189,15 @@ class Scenario:
         return list(self.values["measurements"])
 
     def sensor_suite(self, seed: int | None = None):
-        """The SensorSuite this scenario declares (its [sensors], [[faults]], the plant's facts)."""
+        """The SensorSuite this scenario declares (its [sensors], [[faults]], the plant's facts).
+        Its parameters' ranges are not checked again: resolving the scenario did (its [sensors]
+        section builds a suite from the same values and plant facts)."""
         from bench.sensors.suite import SensorSuite
 
         return SensorSuite.from_scenario(
             {"sensors": self.values["sensors"], "faults": self.dump()["faults"]},
-            seed=self.seed if seed is None else seed, plant_parameters=self.plant_parameters)
+            seed=self.seed if seed is None else seed, plant_parameters=self.plant_parameters,
+            checked=True)
 
     # --- changes ------------------------------------------------------------------------
     def with_overrides(self, items: Iterable[str | Override]) -> "Scenario":

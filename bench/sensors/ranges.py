@@ -218,10 +218,12 @@ _scope = threading.local()   # ids of params checked by an enclosing checked_wit
 
 
 @contextmanager
-def checked_within(params):
-    """check(params), then check() of it or of any part of it is a no-op until the block ends:
-    a suite's models are built from the parts the suite has just checked whole."""
-    check(params)
+def checked_within(params, checked: bool = False):
+    """check(params) (unless the caller `checked` these values already), then check() of it or
+    of any part of it is a no-op until the block ends: a suite's models are built from the
+    parts the suite has just checked whole."""
+    if not checked:
+        check(params)
     ids, todo = set(), [params]
     while todo:
         obj = todo.pop()

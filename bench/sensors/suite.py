@@ -164,14 +164,16 @@ class _FaultState:
 
 
 class SensorSuite:
-    def __init__(self, params: SuiteParams | None = None, seed=0, faults=()):
+    def __init__(self, params: SuiteParams | None = None, seed=0, faults=(), *,
+                 checked: bool = False):
+        """checked: `params` passed bench.sensors.ranges.check already (a resolved scenario's)."""
         self.params = params or SuiteParams()
         p = self.params
         ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         model_ss, fault_ss = ss.spawn(2)
         s = model_ss.spawn(6)
         # every parameter in its range (bench.sensors.ranges), named by its path: once, here
-        with checked_within(p):
+        with checked_within(p, checked):
             self.imu1 = Imu("imu1", p.imu1, p.vibration, s[0])
             self.imu2 = Imu("imu2", p.imu2, p.vibration, s[1])
             self.encoder = Encoder(p.encoder, s[2])
@@ -221,7 +223,8 @@ class SensorSuite:
         self._plans: dict[tuple[int, ...], _FramePlan] = {}
 
     @classmethod
-    def from_scenario(cls, scenario: Mapping, seed=0, plant_parameters: Mapping | None = None):
+    def from_scenario(cls, scenario: Mapping, seed=0, plant_parameters: Mapping | None = None,
+                      *, checked: bool = False):
         """A suite from a parsed scenario (tomllib dict): its [sensors] overrides and [[faults]].
 
         `plant_parameters` (the plant's values by name) supply the facts the plant owns: T_ambient
@@ -237,7 +240,8 @@ class SensorSuite:
             if key in plant:
                 setattr(params.ir, key, float(plant[key]))
         override(params, scenario.get("sensors", {}))
-        return cls(params=params, seed=seed, faults=_faults.parse_faults(scenario.get("faults")))
+        return cls(params=params, seed=seed, faults=_faults.parse_faults(scenario.get("faults")),
+                   checked=checked)
 
     @property
     def signals(self) -> tuple[str, ...]:
