@@ -1,13 +1,15 @@
 """Speed as a user sees it (issue 15), each figure beside its baseline measured in the same run.
 
-    python benchmarks/bench_user.py [--rounds 5] [--seconds 20] [--before DIR] [--campaign 1000]
+    python benchmarks/bench_user.py [--rounds 5] [--pairs 3] [--seconds 20] [--before DIR]
+                                    [--campaign 1000]
 
 1. Time to verdict: `bench run damper --firmware sil --out D` (the default archive), process
-   start to exit, against `python -c "import numpy, fmpy"`, alternating over --rounds (medians).
+   start to exit, against `python -c "import numpy, fmpy"` run just before it: --pairs such
+   pairs a round (the host's speed moves within a round), the median of the paired ratios.
    Goal: ≤ 1.5x.
 2. Recorded runs at full speed: lockstep RTF from verdict.json (bench_s / wall_s, archive on, as
    users run it) of position-step-10 for --seconds of bench time at sil, process and zenoh
-   (median over rounds), and of the damper (4 s) at sil. Goals: ≥ 200x sil, ≥ 30x process,
+   (median over rounds), and of the damper (4 s) at sil (its --pairs runs a round). Goals: ≥ 200x sil, ≥ 30x process,
    ≥ 15x zenoh.
 3. Campaigns (--campaign N): `bench campaign damper --samples N --uncertainty table-7.1 --seed 1`
    on 2 workers, wall time (goal: 1000 samples in <= 30 s); and the set-up a sample costs beyond
@@ -124,10 +126,19 @@ def _host_us() -> float:
     return float(done.stdout.strip().splitlines()[-1])
 
 
-def _round(tmp: Path, where: Path, seconds: float, got: dict) -> None:
-    d = _run(tmp, "d", "damper", "sil", where=where)
-    got.setdefault("verdict_s", []).append(d["process_s"])
-    got.setdefault("damper", []).append(d["rtf"])
+def _round(tmp: Path, where: Path, seconds: float, got: dict, pairs: int) -> None:
+    """One round of `where`'s commands: `pairs` damper runs, each right after the baseline
+    (a paired ratio each: the host's speed moves within a round), then position-step-10 once
+    per rung. A round's figures are appended as lists (the round's samples)."""
+    ttv, verdict, damper, base = [], [], [], []
+    for _ in range(pairs):
+        base.append(_wall([sys.executable, "-c", "import numpy, fmpy"]))
+        d = _run(tmp, "d", "damper", "sil", where=where)
+        verdict.append(d["process_s"])
+        ttv.append(d["process_s"] / base[-1])
+        damper.append(d["rtf"])
+    for key, v in (("ttv", ttv), ("verdict_s", verdict), ("damper", damper), ("base", base)):
+        got.setdefault(key, []).append(v)
     for rung in GOALS:
         got.setdefault(rung, []).append(_run(tmp, rung, "position-step-10", rung,
                                              [f"scenario.duration={seconds}"], where)["rtf"])
@@ -138,6 +149,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--before", type=Path, metavar="DIR", help="another checkout to compare")
+    ap.add_argument("--pairs", type=int, default=3, metavar="K",
+                    help="damper runs a round, each paired with a baseline run (default 3)")
     ap.add_argument("--campaign", type=int, default=0, metavar="N",
                     help="also time a campaign of N samples and a sample's set-up")
     args = ap.parse_args(argv)
@@ -153,11 +166,10 @@ def main(argv=None) -> int:
         _wall([sys.executable, "-c", "import numpy, fmpy"])      # warm the page cache
         _run(tmp, "warm", "damper", "sil")
         for _ in range(args.rounds):
-            base.append(_wall([sys.executable, "-c", "import numpy, fmpy"]))
             host.append(_host_us())
-            _round(tmp, ROOT, args.seconds, now)
+            _round(tmp, ROOT, args.seconds, now, args.pairs)
             if args.before:
-                _round(tmp, args.before, args.seconds, before)
+                _round(tmp, args.before, args.seconds, before, args.pairs)
         trees = ((ROOT, now), *([(args.before, before)] if args.before else []))
         for r in range(args.rounds if args.campaign else 0):
             for where, got in trees:
@@ -167,6 +179,13 @@ def main(argv=None) -> int:
                 if r == 0:      # a whole campaign once per checkout: ~45 s for 1000 samples
                     got.setdefault("campaign", []).append(_campaign(tmp, where, args.campaign))
     med = statistics.median
+
+    def every(got, key):   # all the rounds' samples of a paired figure
+        return [x for r in got[key] for x in r]
+    for got in (now, before):
+        if got:
+            got["verdict_all"], got["damper_all"] = every(got, "verdict_s"), every(got, "damper")
+            got["ttv_all"], base = every(got, "ttv"), base + every(got, "base")
     b = med(base)
     print(f"medians of {args.rounds} interleaved rounds, load average {os.getloadavg()[0]:.1f}; "
           f"the host's speed: the plant's 10 ms swing doStep took {med(host):.1f} µs in these "
@@ -176,10 +195,10 @@ def main(argv=None) -> int:
     cols = ["before", "now"] if args.before else ["now"]
     print("| figure | " + " | ".join(cols) + " | goal |")
     print("|---|" + "---:|" * len(cols) + "---|")
-    rows = [(f"time to verdict, `bench run damper --firmware sil`, ÷ `python -c \"import numpy, "
-             f"fmpy\"` ({b:.2f} s, same rounds)", "verdict_s", lambda v: f"{med(v):.2f} s = {med(v) / b:.2f}x",
-             "≤ 1.5x"),
-            ("RTF from verdict.json, damper (4 s) at sil, archive on", "damper",
+    rows = [(f"time to verdict, `bench run damper --firmware sil` (median of its runs), ÷ `python "
+             f"-c \"import numpy, fmpy\"` run just before each ({b:.2f} s): the median ratio",
+             "verdict_all", None, "≤ 1.5x"),
+            ("RTF from verdict.json, damper (4 s) at sil, archive on", "damper_all",
              lambda v: f"{med(v):.0f}x", "≥ 200x")]
     rows += [(f"RTF from verdict.json, position-step-10 ({args.seconds:g} s) at {r}, archive on", r,
               lambda v: f"{med(v):.0f}x", f"≥ {g:g}x") for r, g in GOALS.items()]
@@ -190,15 +209,19 @@ def main(argv=None) -> int:
                   "—"),
                  (f"{args.campaign} Table 7.1 damper samples, local engine, 2 workers", "campaign",
                   lambda v: f"{med(v):.1f} s", f"≤ {30 * args.campaign / 1000:g} s")]
+    def ttv_cell(got):
+        return f"{med(got['verdict_all']):.2f} s, {med(got['ttv_all']):.2f}x"
     for label, key, fmt, goal in rows:
-        cells = ([fmt(before[key])] if args.before else []) + [fmt(now[key])]
+        show = (lambda got: ttv_cell(got)) if fmt is None else (lambda got: fmt(got[key]))
+        cells = ([show(before)] if args.before else []) + [show(now)]
         print(f"| {label} | " + " | ".join(cells) + f" | {goal} |")
     print("\nround by round (the host's speed moves the absolute figures together):")
     for i in range(args.rounds):
         for name, got in trees:
             tag = "" if not args.before else (" now" if got is now else " before")
             print(f"  round {i + 1}{tag}: doStep {host[i]:.1f} µs, time to verdict "
-                  f"{got['verdict_s'][i] / base[i]:.2f}x, damper {got['damper'][i]:.0f}x, "
+                  f"{' '.join(f'{x:.2f}x' for x in got['ttv'][i])}, damper "
+                  f"{' '.join(f'{x:.0f}x' for x in got['damper'][i])}, "
                   f"position-step-10 " + " / ".join(f"{got[r][i]:.0f}x" for r in GOALS)
                   + f" ({' / '.join(GOALS)})")
     return 0
