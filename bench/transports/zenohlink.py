@@ -69,19 +69,23 @@ class _Waker:
         self._thread.join(1.0)
 
     def _run(self) -> None:
-        with self._cond:
-            while not self._closed:
+        while True:
+            with self._cond:
+                if self._closed:
+                    return
                 now = time.monotonic()
                 d = self._deadline
-                if d is not None and now >= d:
+                due = d is not None and now >= d
+                if due:
                     self._deadline = None
-                    try:
-                        self._pub.put(b"")
-                    except zenoh.ZError:   # the session is closing
-                        return
+                else:
+                    self._target = now + self.IDLE_S if d is None else min(d, now + self.IDLE_S)
+                    self._cond.wait(self._target - now)
                     continue
-                self._target = now + self.IDLE_S if d is None else min(d, now + self.IDLE_S)
-                self._cond.wait(self._target - now)
+            try:            # (outside the lock: arm() never waits on a put)
+                self._pub.put(b"")
+            except zenoh.ZError:   # the session is closing
+                return
 
 
 def key_for(bench_id: str, kind: str, sender: str) -> str:
