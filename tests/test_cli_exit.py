@@ -14,11 +14,18 @@ REPO = Path(__file__).resolve().parents[1]
 PROBE = """
 import atexit, os, sys, threading, time
 atexit.register(lambda: os.write(2, b"atexit ran\\n"))   # (straight to the fd: flushes nothing)
-if "thread" in sys.argv[1:2]:
+import bench.cli as cli
+real, returned = cli.main, threading.Event()
+def main(*args):
+    try:
+        return real(*args)
+    finally:
+        returned.set()
+cli.main = main
+if "thread" in sys.argv[1:2]:    # a thread that finishes its work only after main() returned
     sys.argv.pop(1)
-    threading.Thread(target=lambda: (time.sleep(0.3), print("thread done"))).start()
-from bench.cli import entry
-entry()
+    threading.Thread(target=lambda: (returned.wait(), time.sleep(0.2), print("thread done"))).start()
+cli.entry()
 """
 
 
