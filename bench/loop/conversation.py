@@ -99,11 +99,10 @@ class Conversation:
 
     def __init__(self, link, patience: Patience | None = None, *,
                  on_receive: Callable[[Incoming], None] | None = None,
-                 lossy: Callable[[], bool] | None = None, realtime: bool = False,
-                 ordered: bool | None = None):
+                 lossy: Callable[[], bool] | None = None, realtime: bool = False):
         self.link = link
         # frames arrive as the firmware sent them: the drain ends at the answer to a HEARTBEAT
-        self.ordered = getattr(link, "ordered", False) if ordered is None else ordered
+        self.ordered = getattr(link, "ordered", False)
         self.realtime = realtime
         self.p = patience or Patience()
         self.on_receive = on_receive
