@@ -75,13 +75,11 @@ class _Waker:
                     return
                 now = time.monotonic()
                 d = self._deadline
-                due = d is not None and now >= d
-                if due:
-                    self._deadline = None
-                else:
+                if d is None or now < d:
                     self._target = now + self.IDLE_S if d is None else min(d, now + self.IDLE_S)
                     self._cond.wait(self._target - now)
                     continue
+                self._deadline = None
             try:            # (outside the lock: arm() never waits on a put)
                 self._pub.put(b"")
             except zenoh.ZError:   # the session is closing
