@@ -9,8 +9,8 @@
    Goal: ≤ 1.5x.
 2. Recorded runs at full speed: lockstep RTF from verdict.json (bench_s / wall_s, archive on, as
    users run it) of position-step-10 for --seconds of bench time at sil, process and zenoh
-   (median over rounds), and of the damper (4 s) at sil (its --pairs runs a round). Goals: ≥ 200x sil, ≥ 30x process,
-   ≥ 15x zenoh.
+   (median over rounds), and of the damper (4 s) at sil (its --pairs runs a round). Goals:
+   ≥ 200x sil, ≥ 30x process, ≥ 15x zenoh.
 3. Campaigns (--campaign N): `bench campaign damper --samples N --uncertainty table-7.1 --seed 1`
    on 2 workers, wall time (goal: 1000 samples in <= 30 s); and the set-up a sample costs beyond
    its loop, in one worker process (CPU time per sample less the loop's, 40 samples after one to
@@ -157,7 +157,6 @@ def main(argv=None) -> int:
     for where in (ROOT, *([args.before] if args.before else [])):
         subprocess.run([sys.executable, "-m", "compileall", "-q", "bench", "protocols", "firmware",
                         "dashboards", "plant_fmu"], cwd=where, env=ENV, stdout=subprocess.DEVNULL)
-    base: list = []
     host: list = []
     now: dict = {}
     before: dict = {}
@@ -180,13 +179,9 @@ def main(argv=None) -> int:
                     got.setdefault("campaign", []).append(_campaign(tmp, where, args.campaign))
     med = statistics.median
 
-    def every(got, key):   # all the rounds' samples of a paired figure
+    def every(got, key):   # a paired figure's samples, every round's
         return [x for r in got[key] for x in r]
-    for got in (now, before):
-        if got:
-            got["verdict_all"], got["damper_all"] = every(got, "verdict_s"), every(got, "damper")
-            got["ttv_all"], base = every(got, "ttv"), base + every(got, "base")
-    b = med(base)
+    b = med([x for got in (now, before) if got for x in every(got, "base")])
     print(f"medians of {args.rounds} interleaved rounds, load average {os.getloadavg()[0]:.1f}; "
           f"the host's speed: the plant's 10 ms swing doStep took {med(host):.1f} µs in these "
           f"rounds ({min(host):.1f}-{max(host):.1f}; 7-8 µs on this 2-core machine idle, "
@@ -197,23 +192,21 @@ def main(argv=None) -> int:
     print("|---|" + "---:|" * len(cols) + "---|")
     rows = [(f"time to verdict, `bench run damper --firmware sil` (median of its runs), ÷ `python "
              f"-c \"import numpy, fmpy\"` run just before each ({b:.2f} s): the median ratio",
-             "verdict_all", None, "≤ 1.5x"),
-            ("RTF from verdict.json, damper (4 s) at sil, archive on", "damper_all",
-             lambda v: f"{med(v):.0f}x", "≥ 200x")]
-    rows += [(f"RTF from verdict.json, position-step-10 ({args.seconds:g} s) at {r}, archive on", r,
-              lambda v: f"{med(v):.0f}x", f"≥ {g:g}x") for r, g in GOALS.items()]
+             lambda g: f"{med(every(g, 'verdict_s')):.2f} s, {med(every(g, 'ttv')):.2f}x",
+             "≤ 1.5x"),
+            ("RTF from verdict.json, damper (4 s) at sil, archive on",
+             lambda g: f"{med(every(g, 'damper')):.0f}x", "≥ 200x")]
+    rows += [(f"RTF from verdict.json, position-step-10 ({args.seconds:g} s) at {r}, archive on",
+              lambda g, r=r: f"{med(g[r]):.0f}x", f"≥ {goal:g}x") for r, goal in GOALS.items()]
     if args.campaign:
-        rows += [("a campaign sample's CPU time, one worker (damper at sil)", "sample",
-                  lambda v: f"{med(v):.1f} ms", "—"),
-                 ("… of it set-up beyond the sample's loop", "setup", lambda v: f"{med(v):.1f} ms",
-                  "—"),
-                 (f"{args.campaign} Table 7.1 damper samples, local engine, 2 workers", "campaign",
-                  lambda v: f"{med(v):.1f} s", f"≤ {30 * args.campaign / 1000:g} s")]
-    def ttv_cell(got):
-        return f"{med(got['verdict_all']):.2f} s, {med(got['ttv_all']):.2f}x"
-    for label, key, fmt, goal in rows:
-        show = (lambda got: ttv_cell(got)) if fmt is None else (lambda got: fmt(got[key]))
-        cells = ([show(before)] if args.before else []) + [show(now)]
+        rows += [("a campaign sample's CPU time, one worker (damper at sil)",
+                  lambda g: f"{med(g['sample']):.1f} ms", "—"),
+                 ("… of it set-up beyond the sample's loop",
+                  lambda g: f"{med(g['setup']):.1f} ms", "—"),
+                 (f"{args.campaign} Table 7.1 damper samples, local engine, 2 workers",
+                  lambda g: f"{med(g['campaign']):.1f} s", f"≤ {30 * args.campaign / 1000:g} s")]
+    for label, fmt, goal in rows:
+        cells = ([fmt(before)] if args.before else []) + [fmt(now)]
         print(f"| {label} | " + " | ".join(cells) + f" | {goal} |")
     print("\nround by round (the host's speed moves the absolute figures together):")
     for i in range(args.rounds):
