@@ -25,7 +25,7 @@ from bench import __version__  # noqa: E402
 # bad command and the docs get every module. tests/test_cli_docs.py checks this table.
 COMMANDS = {
     "plant": "bench.plant_cli",
-    "sensors": "bench.sensors.cli",
+    "sensors": "bench.sensors_cli",
     "sysid": "bench.sysid.cli",
     "link": "bench.link_cli",
     "run": "bench.run_cli", "run-suite": "bench.run_cli", "export": "bench.run_cli",

@@ -44,7 +44,7 @@ def cmd_replay(args) -> int:
 
     parse_rung(args.firmware)
     if args.json_out:
-        from bench.loop.runner import RUN_FILES   # every file of the run folder is an input
+        from bench.run import RUN_FILES   # every file of the run folder is an input
         check_output_file(args.json_out, flag="--json-out",
                           inputs=[args.run_dir / n for n in RUN_FILES])
     kinds = ("actuators", "telemetry") if args.telemetry else ("actuators",)

@@ -97,7 +97,7 @@ def _print_summary(verdict, out: Path) -> None:
 
 def cmd_run(args) -> int:
     from bench.loop.rungs import parse_rung
-    from bench.loop.runner import check_run_folder, run_scenario, scenario_inputs
+    from bench.run import check_run_folder, run_scenario, scenario_inputs
     name, rung, folder = _scenario_label(args.scenario), args.firmware or "?", None
     t0 = time.monotonic()
     report = _junit_target(args.junit, [args.scenario, *args.faults], [args.out])
@@ -129,7 +129,7 @@ def cmd_run(args) -> int:
 
 
 def _run_one(args, scn, rung):
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     dashboard = None
     if args.viewer or args.serve:
         from dashboards.viewer import announce      # the URL as soon as the viewer listens
@@ -201,7 +201,7 @@ def _write_junit_quietly(path, verdicts, errors) -> None:
 def _check_suite_outputs(args, scns) -> None:
     """Every scenario's run folder and the JUnit file, before the first run: a clash costs no
     suite."""
-    from bench.loop.runner import check_run_folder, scenario_inputs
+    from bench.run import check_run_folder, scenario_inputs
     inputs = [p for scn in scns for p in scenario_inputs(scn)]
     folders = [check_run_folder(args.out / scn.name, inputs, replace=args.replace) for scn in scns]
     if args.junit:
@@ -210,7 +210,7 @@ def _check_suite_outputs(args, scns) -> None:
 
 def cmd_run_suite(args) -> int:
     from bench.loop.rungs import parse_rung
-    from bench.loop.runner import preflight, run_scenario
+    from bench.run import preflight, run_scenario
     from bench.console import frame_progress, progress
     from bench.verdict import write_junit
     from bench.verdict.report import RunError

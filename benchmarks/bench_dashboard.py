@@ -165,7 +165,7 @@ def first_view_cases(tmp: Path) -> list[tuple[str, list[str], object]]:
     """(label, command, seen(png)) for the baseline and each way the bench serves a run."""
     from dashboards import layout as L
     from tests.dashboard_clients import bench_command, colour_pixels, robot_pixels
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     from bench.scenario import load
     recorded, bare = tmp / "recorded", tmp / "bare"
     run_scenario(load(ROOT / "scenarios" / "damper.toml"), "sil", recorded, rrd=True)

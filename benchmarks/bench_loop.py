@@ -163,7 +163,7 @@ def bare_sleep_lateness(n: int) -> np.ndarray:
 _RUN = """
 import sys, tempfile
 from pathlib import Path
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.scenario.builtin import load_scenario
 rung, seconds, record = sys.argv[1], sys.argv[2], sys.argv[3] == "on"
 with tempfile.TemporaryDirectory() as tmp:

@@ -48,7 +48,7 @@ from bench.loop.lane import BLOCK_S  # noqa: E402  (the lane's blocks: 50 frames
 
 
 def capture(tmp: Path, scenario: str = "damper", seconds: float | None = None):
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     from bench.scenario.builtin import load_scenario
     cap = Capture()
     scn = load_scenario(scenario)

@@ -31,7 +31,7 @@ import json, resource, sys, tempfile, time
 from pathlib import Path
 import bench.loop.conversation as conversation
 import bench.loop.engine as engine
-import bench.loop.runner as runner
+import bench.run as runner
 from bench.scenario.builtin import load_scenario
 t = {}
 

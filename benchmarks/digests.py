@@ -15,7 +15,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.scenario.builtin import builtin_scenarios, load_scenario
 
 

@@ -7,9 +7,9 @@
 
 Viewers are started by the bench, bound to 127.0.0.1 only (dashboards.viewer).
 
-The names below are loaded on first use: the archive's Foxglove scene draws with
-dashboards.geometry on every run, which must not import the listener, the replay and the viewer
-(subprocess, sockets) with it.
+The names below are loaded on first use: a command that needs one part (the layout's blueprint,
+the replay) does not import the others (the viewer's subprocess and sockets) with it. A run
+imports no part of this package: the archive's Foxglove scene draws with bench.drawing.
 """
 
 from bench.lazy import lazy_names

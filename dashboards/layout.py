@@ -14,9 +14,9 @@ import math
 from dataclasses import dataclass
 from typing import Mapping
 
-from dashboards.geometry import (BEAM_BLOCKED, BEAM_CLEAR, CLOSED_COLOUR, DAMPER_COLOUR,  # noqa: F401
-                                 HOLDING_COLOUR, JOINT_COLOUR, LINE_COLOUR, LINK_COLOUR,
-                                 OPEN_COLOUR, robot_bounds)
+from bench.drawing import (BEAM_BLOCKED, BEAM_CLEAR, CLOSED_COLOUR, DAMPER_COLOUR,  # noqa: F401
+                           HOLDING_COLOUR, JOINT_COLOUR, LINE_COLOUR, LINK_COLOUR, OPEN_COLOUR,
+                           robot_bounds)
 
 APP_ID = "brachiator-bench"
 TIMELINE = "bench_time"          # seconds of bench time (a duration timeline)
@@ -38,7 +38,7 @@ HOLD_B = f"{STATE}/gripper_b"
 EVENTS = "events"
 VERDICT = "verdict"
 
-# -- colours (RGB): the robot's are the drawing's (dashboards.geometry, which the archive's scene
+# -- colours (RGB): the robot's are the drawing's (bench.drawing, which the archive's scene
 # uses without the dashboard) -------------------------------------------------------------------
 TRUTH, ESTIMATE, REFERENCE = (31, 119, 180), (255, 127, 14), (44, 160, 44)
 ACTUAL, LIMIT, OTHER = (31, 119, 180), (214, 39, 40), (148, 103, 189)
@@ -101,7 +101,7 @@ def blueprint(parameters: Mapping[str, float] | None = None):
     """The dashboard's rerun blueprint. `parameters` (plant name -> value, defaults filled from
     the FMU's variable table) only sets the robot view's bounds."""
     import rerun.blueprint as rrb
-    from dashboards.geometry import plant_parameters
+    from bench.drawing import plant_parameters
     (x0, x1), (y0, y1) = robot_bounds(plant_parameters(parameters))
 
     def plot(origin: str, name: str, **kw):

@@ -20,7 +20,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from dashboards import geometry as G
+from bench import drawing as G
 from dashboards import layout as L
 from dashboards import viewer as V
 from dashboards.verdict_panel import verdict_markdown

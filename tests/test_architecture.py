@@ -1,11 +1,13 @@
 """The module map's rules: no import cycles in bench/ (any import, in functions too, packages
-included), and no library module imports the CLI layer."""
+included), none between its packages (dependencies point one way, docs/ARCHITECTURE.md), and no
+library module imports the CLI layer."""
 
 import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "bench"
+LAYERS = ("bench", "dashboards", "protocols")   # the Python trees whose packages may not cycle
 CLI_MODULES = {"bench.cli", "bench.cli_docs", "bench.__main__"}
 
 
@@ -87,6 +89,41 @@ def find_cycle(graph):
 def test_no_import_cycles_in_bench():
     cycle = find_cycle(edges(modules()))
     assert cycle is None, " -> ".join(cycle)
+
+
+def package_of(module: str) -> str:
+    """The unit of the package map: a sub-package of bench (bench.loop), a module at bench's top
+    (bench.run), or a tree of its own (dashboards, protocols)."""
+    parts = module.split(".")
+    return ".".join(parts[:2]) if parts[0] == "bench" else parts[0]
+
+
+def package_edges(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    out: dict[str, set[str]] = {}
+    for m, deps in graph.items():
+        a = package_of(m)
+        out.setdefault(a, set())
+        for d in deps:
+            if d in graph and package_of(d) != a:
+                out[a].add(package_of(d))
+    return out
+
+
+def test_no_import_cycles_between_packages():
+    """bench.loop does not reach bench.record nor dashboards (bench.run composes them), the
+    archive's drawing is bench.drawing (not the dashboards'), and the faults and the sensors
+    share bench.signals: a package depends on the ones below it only."""
+    mods = {module_name(p): p for d in LAYERS for p in (ROOT / d).rglob("*.py")}
+    cycle = find_cycle(package_edges(edges(mods)))
+    assert cycle is None, " -> ".join(cycle)
+
+
+def test_the_package_map_joins_a_packages_modules():
+    graph = {"bench.loop.engine": {"bench.record.recorder"}, "bench.record.recorder": set(),
+             "bench.record.schemas": {"bench.loop.schema"}, "bench.loop.schema": set()}
+    assert find_cycle(package_edges(graph)) == ["bench.loop", "bench.record", "bench.loop"]
+    graph["bench.loop.engine"] = set()
+    assert find_cycle(package_edges(graph)) is None
 
 
 def test_no_library_module_imports_the_cli():

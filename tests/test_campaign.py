@@ -192,7 +192,7 @@ def test_margin_is_the_signed_distance_to_the_nearest_limit():
 
 def test_verdict_json_carries_each_margin(tmp_path):
     import json
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     scn = load_scenario("position-step-10", ["scenario.duration=2.5",
                                               "measurements.steady_state_error.high=0.001"])
     v = run_scenario(scn, "sil", tmp_path / "run", record=False)
@@ -211,7 +211,7 @@ def test_verdict_json_carries_each_margin(tmp_path):
 def test_a_sample_without_its_wire_frames_measures_the_same(tmp_path):
     """A campaign sample keeps no wire frames (keep_frames=False: no digest either); every
     measurement and margin is the one a recorded run of the same point gives."""
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     scn = load_scenario("damper")
     lean = run_scenario(scn, "sil", tmp_path / "lean", record=False,
                         loop_options={"keep_frames": False})

@@ -17,10 +17,10 @@ from bench import cli
 
 HEAVY = ("scipy", "casadi", "rerun")
 # what a run at sil does not use: the plant's FMI 2.0 path and description reader, the transports'
-# option tables, transport-fault parameters, the live dashboard, its layout and its viewers (the
-# archive's scene draws with dashboards.geometry alone), and subprocess (a sil run starts no process)
+# option tables, transport-fault parameters, the dashboards package (the archive's scene draws
+# with bench.drawing), and subprocess (a sil run starts no process)
 SIL_UNUSED = ("fmpy", "attr", "lxml", "bench.transports.options", "bench.faults.link",
-              "bench.faults.injector", "dashboards.listener", "dashboards.viewer",
+              "bench.faults.injector", "dashboards", "dashboards.listener", "dashboards.viewer",
               "dashboards.layout", "socket", "subprocess")
 
 PROBE = """

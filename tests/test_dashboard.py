@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import dashboards
-from dashboards import geometry as G
+from bench import drawing as G
 from dashboards import layout as L
 from dashboards import viewer as V
 
@@ -24,9 +24,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _run(name: str, out: Path):
-    """A run the way `bench run --viewer` makes it: the runner logs run.rrd live through its
+    """A run the way `bench run --viewer` makes it: bench.run logs run.rrd live through its
     RerunListener (here with no viewer)."""
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     from bench.scenario import load
     return run_scenario(load(REPO / "scenarios" / f"{name}.toml"), "sil", out,
                         dashboard={"spawn": False, "serve": False})
@@ -147,7 +147,7 @@ def test_log_run_refuses_a_folder_that_is_not_a_run(tmp_path):
 def test_a_run_writes_run_rrd_only_when_asked(tmp_path):
     """The archive is the run's record; rerun's .rrd is made from it on request (--rrd), the
     same channels as the live listener draws, and a plain run neither writes it nor loads rerun."""
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     from bench.scenario import load
     scn = load(REPO / "scenarios" / "position-step-10.toml").with_overrides(["scenario.duration=0.5"])
     run_scenario(scn, "sil", tmp_path / "plain")

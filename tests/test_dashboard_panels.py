@@ -18,7 +18,7 @@ from tests.test_dashboard import read_series
 
 @pytest.fixture(scope="module")
 def damper_rrd(tmp_path_factory):
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     from bench.scenario.builtin import load_scenario
     run = tmp_path_factory.mktemp("damper") / "run"
     run_scenario(load_scenario("damper"), "sil", run)
@@ -92,7 +92,7 @@ def test_a_scenarios_limits_are_drawn_on_the_plots_they_judge(tmp_path):
     band = free["estimate_error/limits/theta1_estimate_rms_high"]
     assert band.value == pytest.approx(0.5) and band.t0 == 0.5
     # and in a run's .rrd (bench view's, from the run folder) as two-point series
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     run = tmp_path / "run"
     run_scenario(load_scenario("position-step-10", ["scenario.duration=3.0"]), "sil", run)
     series = read_series(dashboards.log_run(run, tmp_path / "v.rrd"))

@@ -42,7 +42,7 @@ def _chromium() -> str:
 
 @pytest.fixture(scope="module")
 def recorded_run(tmp_path_factory):
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     from bench.scenario import load
     out = tmp_path_factory.mktemp("position_step")
     scn = load(REPO / "scenarios" / "position-step-20.toml")   # hangs from A: the robot stays in view

@@ -212,7 +212,7 @@ def test_byte_faults_go_where_frames_travel_as_bytes():
 
 
 def test_units_of_fault_values_are_the_sensor_scales_units():
-    from bench.sensors.signals import SIGNAL_UNITS
+    from bench.signals import SIGNAL_UNITS
 
     assert {n: sc.unit for n, sc in SensorSuite().scales.items()} == SIGNAL_UNITS
 

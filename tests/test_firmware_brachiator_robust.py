@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from bench.firmware import FirmwareCore, FirmwareError
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.scenario.builtin import load_scenario
 from tests.test_firmware_brachiator_plant import P, mass_h
 

@@ -13,7 +13,7 @@ import pytest
 from bench.loop.block import FrameBlock, expand
 from bench.loop.plant_events import FlagEvents
 from bench.loop.record import RecordListener
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.scenario.builtin import builtin_scenarios, load_scenario
 
 

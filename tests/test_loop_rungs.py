@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from bench.record import load_run
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.scenario.builtin import load_scenario
 from bench.scenario import load
 from bench.transports.pty import LinkedPty

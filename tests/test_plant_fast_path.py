@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.record.reader import load_run
 from bench.scenario.builtin import builtin_scenarios, load_scenario
 

@@ -18,7 +18,7 @@ from tests.record_helpers import file_message
 @pytest.fixture(scope="module")
 def damper(tmp_path_factory):
     """The damper scenario's listener calls at sil, lockstep (400 frames, events mid-run)."""
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     from bench.scenario.builtin import load_scenario
     cap = Capture()
     run_scenario(load_scenario("damper"), "sil", tmp_path_factory.mktemp("cap") / "run",

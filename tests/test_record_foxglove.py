@@ -21,15 +21,15 @@ from bench.record import McapRecorder, open_run
 import bench.record.foxglove as FG
 import bench.record.schemas as S
 import bench.record.foxglove_pb as PB
-from dashboards import geometry as G
+from bench import drawing as G
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def damper(tmp_path_factory):
-    """The damper scenario at sil, lockstep, recorded as the runner records it."""
-    from bench.loop.runner import run_scenario
+    """The damper scenario at sil, lockstep, recorded as bench.run records it."""
+    from bench.run import run_scenario
     from bench.scenario import load
     out = tmp_path_factory.mktemp("damper")
     scn = load(REPO / "scenarios" / "damper.toml")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.record import PartialDataError, open_archive, open_run, recover
 from bench.scenario.builtin import load_scenario
 

@@ -71,7 +71,7 @@ def test_a_recorded_run_is_the_package_writers_bytes(tmp_path, monkeypatch):
     from mcap.stream_reader import StreamReader, breakup_chunk
     from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 
-    from bench.loop.runner import run_scenario
+    from bench.run import run_scenario
     from bench.record.recorder import ZSTD_LEVEL
     from bench.scenario.builtin import load_scenario
     run_scenario(load_scenario("damper"), "sil", tmp_path / "run")

@@ -9,7 +9,7 @@ import pytest
 
 from bench import cli
 from bench.firmware.settings import firmware_config
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.record import open_archive
 from bench.scenario.builtin import load_scenario
 from bench.scenario import load

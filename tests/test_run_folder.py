@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from bench.files import FolderBusyError, FolderLock, OutputPathError
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.record import open_archive
 from bench.scenario.builtin import load_scenario
 

@@ -13,7 +13,7 @@ import textwrap
 import pytest
 
 from bench.firmware import firmware_paths
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.scenario.builtin import load_scenario
 from tests.procs import ROOT, bench, descendants, left_behind, sigkill_and_reap, wait_for_descendant
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bench.record import load_run
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.scenario.builtin import load_scenario
 from protocols import spec
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.loop.runner import run_scenario
+from bench.run import run_scenario
 from bench.scenario.builtin import SCENARIO_DIR, builtin_scenarios, load_scenario
 from tests.test_scenarios_builtin import shipped
 

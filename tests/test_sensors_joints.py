@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bench.sensors import Encoder, EncoderParams, Potentiometer, PotParams
-from bench.sensors.signals import ENCODER, POT
+from bench.signals import ENCODER, POT
 
 DEG = np.pi / 180
 

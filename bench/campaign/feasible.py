@@ -19,7 +19,7 @@ MAX_DRAWS = 1000        # a sample's draws before it is reported as unrunnable
 
 class StartCheck:
     """One plant instance, restarted at each point (a restart costs ~0.1 ms, a new instance
-    ~10 ms); the sample then runs on it (bench.loop.runner.run_sample)."""
+    ~10 ms); the sample then runs on it (bench.run.run_sample)."""
 
     def __init__(self):
         self._plant = None
@@ -37,9 +37,9 @@ class StartCheck:
         return None
 
     def plant_at(self, scn):
-        """The plant at `scn`'s start, as a run's new instance would be (bench.loop.runner.
+        """The plant at `scn`'s start, as a run's new instance would be (bench.run.
         new_plant; Plant.restart): it raises what that would."""
-        from bench.loop.runner import new_plant
+        from bench.run import new_plant
         if self._plant is not None and self._plant.step_size == scn.plant_step:
             self._plant.restart(scn.plant_parameters)    # also from FAILED, after a refusal
             return self._plant

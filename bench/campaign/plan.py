@@ -100,7 +100,7 @@ def prepare(*, scenario: str, uncertainty: str, samples: int, seed: int, out: Pa
             workers: int | None = None, address: str | None = None,
             search: bool = False) -> Plan:
     from bench.loop.rungs import parse_rung
-    from bench.loop.runner import preflight
+    from bench.run import preflight
     if samples < 1:
         raise UserInputError(f"--samples {samples}: must be >= 1")
     workers = default_workers() if workers is None else workers

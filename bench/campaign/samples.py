@@ -124,7 +124,7 @@ class SampleRunner:
             out_dir: Path | None = None, record: bool = False) -> dict:
         """Sample `index` (at `values`, else at its seeded point) as a row. `out_dir` keeps the
         run folder (with `record`, its archive too); otherwise the run's files are removed."""
-        from bench.loop.runner import run_sample, run_scenario
+        from bench.run import run_sample, run_scenario
         draw = 0
         if values is None:
             values, draw = self.point(index)

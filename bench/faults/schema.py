@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.errors import UserInputError
-from bench.sensors.signals import SIGNAL_UNITS, TARGET_GROUPS
+from bench.signals import SIGNAL_UNITS, TARGET_GROUPS
 from bench.textfiles import InputFileError, read_toml
 from bench.transports.names import TRANSPORT_NAMES
 

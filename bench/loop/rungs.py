@@ -311,6 +311,6 @@ def open_rung(spec: str, firmware_config: dict, workdir, transport_faults=None, 
               seed: int = 0) -> FirmwareLink:
     """The link to the firmware at rung `spec`; `transport_faults` (parsed) act on its transport
     on their bench-time windows read from `clock`."""
-    rung, arg = parse_rung(spec)   # (bench.loop.runner.preflight checks faults against it)
+    rung, arg = parse_rung(spec)   # (bench.run.preflight checks faults against it)
     faults = (list(transport_faults or ()), clock, seed)
     return rung.open(arg, dict(firmware_config), workdir, faults)

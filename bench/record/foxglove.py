@@ -3,7 +3,7 @@ foxglove.Log on /log (protobuf; schemas from the pinned foxglove-schemas-protobu
 
 The scene is in the plant's plane, mapped into Foxglove's 3-D frame `plane` as (x, 0, y): the
 plant's y (up) is Foxglove's z (up), so the view from -y shows the robot as the dashboard does.
-Geometry comes from dashboards.geometry (one source: links, jaw centres, gripper fingers, the line
+Geometry comes from bench.drawing (one source: links, jaw centres, gripper fingers, the line
 and the damper from the plant parameters).
 
 Each /robot message holds two entities: `line` (the conductor and the damper, the same in every
@@ -33,7 +33,7 @@ from typing import Mapping
 
 import numpy as np
 
-from dashboards import geometry as G
+from bench import drawing as G
 
 ROBOT_TOPIC = "/robot"
 LOG_TOPIC = "/log"
@@ -196,7 +196,7 @@ def robot_template() -> tuple[bytes, list]:
 
 
 def static_entity(p: Mapping[str, float]) -> bytes:
-    """The conductor and the damper, from the plant parameters (dashboards.geometry)."""
+    """The conductor and the damper, from the plant parameters (bench.drawing)."""
     return _static_entity(tuple(sorted(p.items())))
 
 
@@ -224,7 +224,7 @@ class Scene:
         assert len(at) == N_VALUES
         self._bytes_at = (at[:, None] + np.arange(8)).ravel()    # each value's 8 bytes, in order
         self._next_t = -np.inf
-        # dashboards.geometry's constants, each computed as it computes them (the same bits)
+        # bench.drawing's constants, each computed as it computes them (the same bits)
         _, t, n = G.line_axes(p)
         self._t, self._jaw_a = t, p["line_y"] * n        # along the line; A's jaw from its joint
         hn = 0.5 * p["jaw_opening"] * n                  # half a finger, across the line
@@ -260,7 +260,7 @@ class Scene:
         return self._values(np.column_stack([cols.get(k, zeros) for k in SCENE_COLUMNS]))
 
     def _values(self, c: np.ndarray) -> np.ndarray:
-        """values() of the (n, SCENE_COLUMNS) matrix c: dashboards.geometry's links, jaw_centres
+        """values() of the (n, SCENE_COLUMNS) matrix c: bench.drawing's links, jaw_centres
         and gripper, bit for bit (tests/test_record_foxglove.py: its sums in its order; a sign
         flipped is exact), both grippers, both fingers and both ends at once by broadcasting
         (a chunk's scene in a dozen numpy calls)."""

@@ -84,7 +84,7 @@ def robot_entity(pts: np.ndarray, joints: np.ndarray, fingers_a: np.ndarray, fin
                  colour_a, colour_b, t: float | None = None) -> SceneEntity:
     """The robot of one frame: pts/joints (3, 2) plant x, y; fingers (4, 2) (two strips);
     colours 0..1 floats (r, g, b)."""
-    from dashboards import geometry as G
+    from bench import drawing as G
     e = SceneEntity(id="robot", frame_id=FG.FRAME_ID)
     if t is not None:
         e.timestamp.CopyFrom(_timestamp(t))
@@ -105,8 +105,8 @@ def robot_entity(pts: np.ndarray, joints: np.ndarray, fingers_a: np.ndarray, fin
 
 
 def static_entity(p: Mapping[str, float]) -> SceneEntity:
-    """The conductor and the damper, from the plant parameters (dashboards.geometry)."""
-    from dashboards import geometry as G
+    """The conductor and the damper, from the plant parameters (bench.drawing)."""
+    from bench import drawing as G
     scene = G.static_scene(p, screen=False)
     e = SceneEntity(id="line", frame_id=FG.FRAME_ID)
     for name, colour in (("line", G.LINE_COLOUR), ("damper", G.DAMPER_COLOUR)):

@@ -74,7 +74,7 @@ def replay(run_dir, rung: str, overrides=(), *, kinds=("actuators",),
     with its recorded [firmware] settings changed by `overrides` (firmware.KEY=VALUE). A run
     whose only record is partial is refused (PartialDataError) unless `allow_partial`."""
     from bench.loop.rungs import open_rung, parse_rung
-    from bench.loop.runner import loop_config
+    from bench.run import loop_config
     bad = [k for k in kinds if k not in KINDS]
     if bad or not kinds:
         raise ReplayInputError(f"compare: {', '.join(bad) or 'nothing'}; choose from {', '.join(KINDS)}")

@@ -1,8 +1,8 @@
 """Sensor models: plant outputs (SI) -> raw counts, seeded and vectorised (docs/sensors.md).
 
-The names below are loaded on first use (PEP 562), so importing one module of the package (e.g.
-bench.sensors.signals, which bench.faults reads) does not import the suite, which uses the faults:
-no import cycle.
+The names below are loaded on first use (PEP 562): importing one model does not import the
+suite. The signals' names are bench.signals (a table of its own: bench.faults reads it, and the
+suite uses bench.faults).
 """
 
 from __future__ import annotations
@@ -21,7 +21,6 @@ _WHERE = {
     "IrLineSensor": "ir_line", "IrParams": "ir_line",
     "Potentiometer": "potentiometer", "PotParams": "potentiometer",
     "Scale": "scale",
-    "ALL_SIGNALS": "signals", "TARGET_GROUPS": "signals",
     "SensorSuite": "suite", "SuiteParams": "suite", "override": "suite", "signal_units": "suite",
     "ServoVibrationParams": "vibration",
 }

@@ -14,7 +14,7 @@ import numpy as np
 from bench.sensors.base import Plant, SensorModel, plant_value
 from bench.sensors.ranges import check
 from bench.sensors.scale import Scale
-from bench.sensors.signals import ENCODER
+from bench.signals import ENCODER
 
 
 @dataclass

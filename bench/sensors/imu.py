@@ -27,7 +27,7 @@ from bench.sensors.ranges import check
 from bench.sensors.registers import (ACCEL_MG_PER_LSB, GYRO_MDPS_PER_LSB, MAG_LSB_PER_GAUSS,
                                      TEMP_LSB_PER_C, TEMP_ZERO_C)
 from bench.sensors.scale import Scale
-from bench.sensors.signals import imu_signals
+from bench.signals import imu_signals
 from bench.sensors.vibration import (ServoVibrationParams, servo_holding, servo_vibration,
                                      unit_axis)
 

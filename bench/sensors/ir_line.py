@@ -20,7 +20,7 @@ import numpy as np
 from bench.sensors.base import Plant, SensorModel, plant_value, spawn_generators
 from bench.sensors.ranges import check
 from bench.sensors.scale import Scale
-from bench.sensors.signals import IR
+from bench.signals import IR
 
 
 @dataclass

@@ -37,7 +37,7 @@ from bench.sensors.ir_line import IrLineSensor, IrParams
 from bench.sensors.potentiometer import Potentiometer, PotParams
 from bench.sensors.ranges import SensorParamError, checked_within
 from bench.sensors.scale import Scale, ScaleSet
-from bench.sensors.signals import CURRENT, ENCODER, IR, POT, SIGNAL_UNITS
+from bench.signals import CURRENT, ENCODER, IR, POT, SIGNAL_UNITS
 from bench.sensors.vibration import ServoVibrationParams
 
 
@@ -522,7 +522,7 @@ def _check_wire(scales: Mapping[str, Scale]) -> None:
 
 
 def signal_units() -> dict[str, str]:
-    """SI unit of each signal's converted value (the table is bench.sensors.signals')."""
+    """SI unit of each signal's converted value (the table is bench.signals')."""
     return dict(SIGNAL_UNITS)
 
 

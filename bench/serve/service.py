@@ -5,7 +5,7 @@ and takes control requests through queryables (docs/serve.md).
     svc.wait()            # until close() (bench serve: until SIGINT/SIGTERM)
     svc.close()
 
-One run at a time, in a worker thread (bench.loop.runner.run_scenario with the publisher as a
+One run at a time, in a worker thread (bench.run.run_scenario with the publisher as a
 listener). Every request is answered: a good one with a JSON reply, a bad one (malformed JSON,
 unknown scenario, a second start while running, a bad override) with an error reply naming the
 problem. Nothing a request carries can take the service down.
@@ -172,7 +172,7 @@ class Service:
         return {"run_id": run_id, "out_dir": str(out), "frames": frames, "rung": req.rung}
 
     def _run(self, req, out: Path) -> None:
-        from bench.loop.runner import run_scenario
+        from bench.run import run_scenario
         pub, stop = self._publisher, self._stop
         try:
             verdict = run_scenario(req.scenario, req.rung, out, realtime=req.realtime,

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from bench.sensors import SensorSuite
-from bench.sensors.signals import CURRENT, ENCODER, POT
+from bench.signals import CURRENT, ENCODER, POT
 from bench.sensors.suite import PLANT_OUTPUTS
 
 _SUITE = SensorSuite()

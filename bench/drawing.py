@@ -1,4 +1,5 @@
-"""The robot's 2-D drawing from plant rows, vectorised over a block of frames.
+"""The robot's 2-D drawing from plant rows, vectorised over a block of frames: one source for the
+rerun dashboard (dashboards/) and the archive's Foxglove scene (bench.record.foxglove).
 
 Positions are the plant's (docs/plant_fmu.md: the frame of gripper A's start, y up). Rerun's 2-D
 views put y downwards (image convention), so everything drawn is mirrored once here (`_screen`);
