@@ -11,7 +11,7 @@ from bench.console import QUIET, add_verbosity, verbosity
 
 def register(sub) -> None:
     from bench.files import output_arg
-    from bench.transports.options import DEFAULT_ENDPOINT
+    from bench.transports.endpoints import DEFAULT_ENDPOINT
     p = sub.add_parser(
         "serve", help="a long-running service: runs on request, telemetry on Zenoh",
         description="Host the plant and the loop; publish each run's telemetry, events and status "
@@ -38,11 +38,11 @@ def cmd_serve(args) -> int:
     from bench.errors import UserInputError
     from bench.serve import Service
     from bench.serve import keys as K
-    from bench.transports.options import _key_chunk, _loopback_endpoint
+    from bench.transports.endpoints import key_chunk_error, loopback_endpoint_error
 
-    if msg := _key_chunk(args.bench_id):
+    if msg := key_chunk_error(args.bench_id):
         raise UserInputError(f"--bench-id {args.bench_id!r}: {msg}")
-    if args.zenoh_config is None and (msg := _loopback_endpoint(args.endpoint)):
+    if args.zenoh_config is None and (msg := loopback_endpoint_error(args.endpoint)):
         raise UserInputError(f"--endpoint {args.endpoint!r}: {msg}")
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise UserInputError(f"--zenoh-config {args.zenoh_config}: no such file")

@@ -116,7 +116,7 @@ def bare_zenoh_rate(n: int) -> float:
 
     from bench.transports.echo import BARE_ZENOH_KEYS
     from bench.transports.linktest import EchoProcess, echo_command
-    from bench.transports.options import free_tcp_port
+    from bench.transports.endpoints import free_tcp_port
     from bench.transports.zenohlink import open_session
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     session = open_session([endpoint], [])

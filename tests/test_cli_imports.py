@@ -73,6 +73,25 @@ def test_a_sil_run_loads_only_what_sil_uses(tmp_path):
     assert (tmp_path / "r" / "verdict.json").is_file()
 
 
+HOST_PROBE = """
+import json, sys
+from bench.loop import zenoh_firmware
+code = zenoh_firmware.main(["--endpoint", sys.argv[1], "--idle-exit", "0"])
+print(json.dumps({"code": code, "tables": "bench.transports.options" in sys.modules}))
+"""
+
+
+def test_the_zenoh_host_loads_no_option_table():
+    """The zenoh rung's firmware host opens its end (ZenohTransport.between_ours) without the
+    transports' option tables: their import was a fifth of its start, which a zenoh run waits
+    out before its first frame."""
+    from bench.transports.endpoints import free_tcp_port
+    done = subprocess.run([sys.executable, "-c", HOST_PROBE, f"tcp/127.0.0.1:{free_tcp_port()}"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == {"code": 0, "tables": False}
+
+
 def test_start_up_is_frozen_for_the_command_and_thawed_after(tmp_path, monkeypatch):
     """main loads the command's module with the cyclic collector paused and freezes what it
     loaded (later passes skip it) while the command runs; on return the collector runs as before

@@ -263,6 +263,33 @@ def test_a_freeze_in_lockstep_leaves_the_record_the_same_at_both_owned_rungs(tmp
     assert digests["process"] == digests["zenoh"]
 
 
+class _StallOnce:
+    """A listener that holds the bench for `seconds` at its first block of frames: in lockstep
+    the firmware then waits for a frame that is late by the wall clock."""
+
+    def __init__(self, seconds: float):
+        self.seconds, self.stalled = seconds, False
+
+    def block(self, b):
+        if not self.stalled:
+            self.stalled = True
+            time.sleep(self.seconds)
+
+
+def test_a_bench_that_stalls_in_lockstep_leaves_the_zenoh_hosts_answers_the_same(tmp_path):
+    """The zenoh host's recv times out again and again while the bench stalls between frames
+    (0.3 s, six times what its watchdog allows: wd_periods = 5 frames). In lockstep that is no
+    silence of the bench's (the frames' bench time is the firmware's clock): the record is the
+    unstalled run's."""
+    digests = []
+    for i, listeners in enumerate(([], [_StallOnce(0.3)])):
+        v = run_scenario(load_scenario("position-step-10", ["scenario.duration=2.5"]), "zenoh",
+                         tmp_path / str(i), record=False, listeners=listeners)
+        assert not v.run_failed, v.reason
+        digests.append(v.extra["record_sha256"])
+    assert listeners[0].stalled and digests[0] == digests[1]
+
+
 def test_bad_input_is_found_before_any_run(tmp_path):
     bad = tmp_path / "badch.toml"
     bad.write_text('[scenario]\nduration = 1\n[[measurements]]\nname = "x"\nfrom = "max(plant.F_nope)"\nhigh = 1\n')

@@ -18,7 +18,7 @@ from bench.firmware import firmware_paths
 from bench.loop.engine import HELLO
 from bench.loop.rungs import _spawn_ready, open_rung
 from bench.transports.errors import TransportOpenError
-from bench.transports.options import free_tcp_port
+from bench.transports.endpoints import free_tcp_port
 from bench.transports.pty import DirectPty
 from bench.transports.serialport import SerialTransport
 from bench.transports.zenohlink import ZenohTransport, make_config

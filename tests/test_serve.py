@@ -11,7 +11,7 @@ import pytest
 
 from bench.record import load_run
 from bench.serve import Service, ServiceClient, ServiceError
-from bench.transports.options import free_tcp_port
+from bench.transports.endpoints import free_tcp_port
 
 BENCH_ID = "servetest"
 

@@ -4,19 +4,19 @@ import pytest
 
 from bench.errors import UserInputError
 from bench.serve.service import service_config
-from bench.transports.options import _loopback_endpoint
+from bench.transports.endpoints import loopback_endpoint_error
 
 
 @pytest.mark.parametrize("ep", ["tcp/0.0.0.0:7447", "tcp/0:7447", "tcp/[::]:1", "tcp/[::0]:1",
                                 "tcp/[0:0:0:0:0:0:0:0]:1", "udp/[::0]:1", "tcp/[::ffff:0.0.0.0]:1",
                                 "tcp/:7447", "tcp/0.0:1"])
 def test_every_spelling_of_all_interfaces_is_refused(ep):
-    assert "all interfaces" in (_loopback_endpoint(ep) or "")
+    assert "all interfaces" in (loopback_endpoint_error(ep) or "")
 
 
 @pytest.mark.parametrize("ep", ["tcp/127.0.0.1:7447", "tcp/[::1]:7447", "tcp/localhost:7447"])
 def test_loopback_is_accepted(ep):
-    assert _loopback_endpoint(ep) is None
+    assert loopback_endpoint_error(ep) is None
 
 
 def test_a_zenoh_config_without_listen_listens_nowhere(tmp_path):

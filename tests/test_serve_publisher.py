@@ -70,7 +70,7 @@ def test_a_frame_without_telemetry_is_published_without_it():
 def test_bench_serve_as_a_process(tmp_path):
     """The command answers requests, refuses a bad one, and ends cleanly on SIGTERM."""
     from bench.serve import ServiceClient, ServiceError
-    from bench.transports.options import free_tcp_port
+    from bench.transports.endpoints import free_tcp_port
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     code = ("import sys; from bench import cli\n"
             "if 'bench.serve_cli' not in cli.COMMAND_MODULES: cli.COMMAND_MODULES.append('bench.serve_cli')\n"

@@ -154,7 +154,7 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
     """The host and the bench on zenoh's low-latency transport (both sessions are ours); the
     link is handed over once the host hears the bench, so the first HELLO is not lost."""
     from bench.lifeline import python_env
-    from bench.transports.options import free_tcp_port
+    from bench.transports.endpoints import free_tcp_port
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     err = Path(workdir) / "firmware.stderr"
@@ -166,7 +166,7 @@ def _open_zenoh(arg, config, workdir, faults) -> FirmwareLink:
     t = None
     try:
         from bench.transports.zenohlink import ZenohTransport
-        t = ZenohTransport("bench", endpoint=endpoint, mode="listen", lowlatency=True)
+        t = ZenohTransport.between_ours("bench", endpoint, "listen")
         t.wait_heard("control", READY_WAIT, lambda: proc.poll() is None)
         # ended at once at close: the host reports nothing on its way out, and its session's
         # peer (ours) is closed first; a graceful exit (its own session's close, the

@@ -49,8 +49,8 @@ def main(argv=None) -> int:
 
     try:
         core = FirmwareCore(parse_assignments(args.set, "--set", convert=value))
-        t = ZenohTransport("firmware", endpoint=args.endpoint, mode="connect",
-                           bench_id=args.bench_id, lowlatency=True)   # as the bench's end
+        t = ZenohTransport.between_ours("firmware", args.endpoint, "connect",
+                                        args.bench_id)   # as the bench's end
     except BenchError as exc:
         print(f"zenoh_firmware: error: {exc}", file=sys.stderr)
         return 2

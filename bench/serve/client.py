@@ -20,7 +20,7 @@ import zenoh
 
 from bench.errors import RunFailure
 import bench.serve.keys as K
-from bench.transports.options import DEFAULT_ENDPOINT
+from bench.transports.endpoints import DEFAULT_ENDPOINT
 from bench.transports.zenohlink import open_session
 
 

@@ -13,7 +13,7 @@ the bench <-> firmware frames (`brachiator/<bench_id>/<kind>/<sender>`, docs/tra
 
 from __future__ import annotations
 
-from bench.transports.options import ZENOH_KEY_ROOT
+from bench.transports.endpoints import ZENOH_KEY_ROOT
 
 SERVICE = "service"
 TELEMETRY, EVENTS, STATE = "telemetry", "events", "state"

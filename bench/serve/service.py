@@ -27,8 +27,7 @@ from bench.files import make_dir
 import bench.serve.keys as K
 from bench.serve.publisher import Counter, TelemetryPublisher
 from bench.serve.requests import RequestError, parse_payload, parse_set, parse_start
-from bench.transports.options import DEFAULT_ENDPOINT
-from bench.transports.options import endpoint_host, is_all_interfaces
+from bench.transports.endpoints import DEFAULT_ENDPOINT, endpoint_host, is_all_interfaces
 from bench.transports.zenohlink import make_config
 
 class _StopSwitch:

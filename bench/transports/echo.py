@@ -21,8 +21,8 @@ from bench import lifeline
 from bench.errors import BenchError
 from bench.values import number_arg
 from bench.transports import open_transport
-from bench.transports.options import (DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT,
-                                      add_transport_arguments, options_from_args)
+from bench.transports.endpoints import DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT
+from bench.transports.options import add_transport_arguments, options_from_args
 from protocols.errors import FrameError
 
 BARE_ZENOH_KEYS = (f"{KEY_ROOT}/bare/ping", f"{KEY_ROOT}/bare/pong")

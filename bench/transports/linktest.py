@@ -22,7 +22,8 @@ import numpy as np
 from bench import lifeline
 from bench.transports import (Transport, TransportIOError, TransportOptions,
                               TransportTimeoutError, open_transport, parse_options)
-from bench.transports.options import free_tcp_port, option_argv
+from bench.transports.endpoints import free_tcp_port
+from bench.transports.options import option_argv
 from protocols import codec, frames
 from protocols.errors import FrameError
 

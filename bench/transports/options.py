@@ -18,12 +18,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Mapping, Optional
 
+from bench.transports.endpoints import DEFAULT_ENDPOINT
+from bench.transports.endpoints import free_tcp_port, key_chunk_error as _key_chunk
+from bench.transports.endpoints import loopback_endpoint_error as _loopback_endpoint
 from bench.transports.errors import TransportOpenError, TransportOptionError
 from bench.transports.names import TRANSPORT_NAMES
 
 DEFAULT_BAUD = 1_000_000  # the protocol's byte budget is sized so 1 kHz frames fit 1 Mbaud
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-ZENOH_KEY_ROOT = "brachiator"  # first chunk of every zenoh key (docs/transports.md)
 ZENOH_MODES = ("listen", "connect")
 ZENOH_CONGESTION = ("block", "drop")
 MAX_RATE = 100_000_000  # bit/s or baud: above any real UART or CAN bus
@@ -45,52 +46,6 @@ class Spec:
 
 def option(default: Any, kind: str, help: str, **spec: Any) -> Any:
     return field(default=default, metadata={"spec": Spec(kind, help, **spec)})
-
-
-def _key_chunk(v: str) -> Optional[str]:
-    if not v or any(c in v for c in "/*$#? "):
-        return "must be one key chunk (no / * $ # ? or spaces)"
-    return None
-
-
-def endpoint_host(v: str) -> Optional[str]:
-    """The host of a Zenoh endpoint `proto/host:port[#...]` (brackets stripped), or None."""
-    _, sep, rest = v.partition("/")
-    if not sep:
-        return None
-    rest = rest.split("#", 1)[0].split("?", 1)[0]
-    if rest.startswith("["):
-        host, _, _ = rest[1:].partition("]")
-        return host
-    host, _, _ = rest.rpartition(":")
-    return host if host or ":" in rest else rest
-
-
-def is_all_interfaces(host: str) -> bool:
-    """True for every spelling of "any address": 0.0.0.0, 0, ::, ::0, ::ffff:0.0.0.0, ..."""
-    import ipaddress
-    import socket
-    if host == "":
-        return True
-    try:
-        ip = ipaddress.ip_address(host.split("%", 1)[0])
-    except ValueError:
-        try:   # the legacy IPv4 forms the resolver also takes ("0", "0.0", "127.1")
-            ip = ipaddress.IPv4Address(socket.inet_aton(host))
-        except OSError:
-            return False   # a host name: resolved by Zenoh, never "any"
-    mapped = getattr(ip, "ipv4_mapped", None)
-    return ip.is_unspecified or bool(mapped and mapped.is_unspecified)
-
-
-def _loopback_endpoint(v: str) -> Optional[str]:
-    host = endpoint_host(v)
-    if host is None:
-        return f"expected PROTOCOL/HOST:PORT such as {DEFAULT_ENDPOINT}"
-    if is_all_interfaces(host):
-        return "refusing an endpoint on all interfaces; give an explicit address such as " \
-               f"{DEFAULT_ENDPOINT}"
-    return None
 
 
 def _can_interface(v: str) -> Optional[str]:
@@ -351,13 +306,6 @@ def resolve(cls: type[TransportOptions], options: Optional[TransportOptions],
         raise TransportOptionError(f"{cls.transport}: give options or keywords "
                                    f"({', '.join(keywords)}), not both")
     return options
-
-
-def free_tcp_port() -> int:
-    import socket   # (not at import: a run that opens no socket never loads it)
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # -- command line --------------------------------------------------------------------------------

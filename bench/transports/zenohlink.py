@@ -23,14 +23,17 @@ import atexit
 import json
 import threading
 import time
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import zenoh
 
 from bench.transports.base import (Frame, PayloadTransport, TransportIOError,
                                    TransportOpenError, close_within, other_role)
-from bench.transports.options import DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT, \
-    ZenohOptions, _loopback_endpoint, resolve
+from bench.transports.endpoints import DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_ROOT, \
+    key_chunk_error, loopback_endpoint_error
+
+if TYPE_CHECKING:
+    from bench.transports.options import ZenohOptions
 KINDS = ("sensors", "actuators", "telemetry", "control")
 WAKE = "wake"             # the key segment of a session's own wake-up samples (never sent out)
 INBOX_SAMPLES = 1 << 16   # zenoh's FIFO of received samples (full: zenoh waits, nothing lost)
@@ -104,7 +107,7 @@ def make_config(listen: list[str], connect: list[str], lowlatency: bool = False
     is put (no batching queue, no QoS priorities), for a pair of sessions that are both ours
     (the `zenoh` rung); a peer without it still connects."""
     for ep in listen + connect:
-        if msg := _loopback_endpoint(ep):
+        if msg := loopback_endpoint_error(ep):
             raise TransportOpenError(f"zenoh: endpoint {ep!r}: {msg}")
     conf = zenoh.Config()
     settings = {
@@ -132,17 +135,37 @@ def make_config(listen: list[str], connect: list[str], lowlatency: bool = False
 class ZenohTransport(PayloadTransport):
     name = "zenoh"
 
-    def __init__(self, role: str, options: Optional[ZenohOptions] = None, *,
+    def __init__(self, role: str, options: Optional["ZenohOptions"] = None, *,
                  lowlatency: bool = False, **keywords) -> None:
         """`lowlatency` (not a user option: both ends must be ours): make_config's."""
+        from bench.transports.options import ZenohOptions, resolve
         super().__init__(role)
         self.options = opts = resolve(ZenohOptions, options, keywords)
-        endpoint = opts.endpoint or DEFAULT_ENDPOINT
-        mode = opts.mode or ("listen" if role == "bench" else "connect")
-        bench_id, congestion = opts.bench_id, opts.congestion
-        if lowlatency and congestion != "block":
+        if lowlatency and opts.congestion != "block":
             raise TransportOpenError("zenoh: the low-latency transport writes each message to "
                                      "its link as it is put; congestion 'drop' cannot act there")
+        self._open(opts.endpoint or DEFAULT_ENDPOINT,
+                   opts.mode or ("listen" if role == "bench" else "connect"), opts.bench_id,
+                   opts.congestion, lowlatency)
+
+    @classmethod
+    def between_ours(cls, role: str, endpoint: str, mode: str,
+                     bench_id: str = "default") -> "ZenohTransport":
+        """The `zenoh` rung's ends (the bench and its firmware host): zenoh's low-latency
+        transport on a loopback endpoint the bench chose, congestion "block". No option table
+        is read (its import is a fifth of the host's start); make_config still refuses an
+        endpoint that is not loopback."""
+        if msg := key_chunk_error(bench_id):
+            raise TransportOpenError(f"zenoh: bench id {bench_id!r}: {msg}")
+        self = cls.__new__(cls)
+        PayloadTransport.__init__(self, role)
+        self.options = None
+        self._open(endpoint, mode, bench_id, "block", True)
+        return self
+
+    def _open(self, endpoint: str, mode: str, bench_id: str, congestion: str,
+              lowlatency: bool) -> None:
+        role = self.role
         self.endpoint, self.mode, self.bench_id = endpoint, mode, bench_id
         self.lowlatency = lowlatency
         listen, connect = ([endpoint], []) if mode == "listen" else ([], [endpoint])
