@@ -23,7 +23,7 @@ from bench.loop.types import BenchClock, FirmwareFault, LoopConfig
 from bench.loop.plant_side import PlantSide
 from bench.loop.schema import ARCHIVE_FILE, RUN_FILES, SCENARIO_FILE  # noqa: F401 (API)
 from bench.loop.rungs import open_rung, parse_rung
-from bench.record.recorder import McapRecorder   # (imported with this module: a run's wall_s is its work)
+from bench.record.recorder import McapRecorder   # (imported here: a run's wall_s is its work)
 from bench.verdict import Verdict, evaluate
 from bench.firmware.settings import firmware_config
 

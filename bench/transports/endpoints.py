@@ -1,6 +1,7 @@
 """Zenoh's endpoints and keys: the loopback rule (no endpoint on all interfaces), what a key
-chunk may hold, and the defaults, known without the option tables (bench.transports.options builds a dataclass per
-transport, ~20 ms of a process's start: the `zenoh` rung's host needs none of them)."""
+chunk may hold, the defaults and a free loopback port, known without the option tables
+(bench.transports.options builds a dataclass per transport: a fifth of the `zenoh` rung's host
+start, which needs none of them)."""
 
 from __future__ import annotations
 

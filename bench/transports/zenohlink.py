@@ -34,6 +34,7 @@ from bench.transports.endpoints import DEFAULT_ENDPOINT, ZENOH_KEY_ROOT as KEY_R
 
 if TYPE_CHECKING:
     from bench.transports.options import ZenohOptions
+
 KINDS = ("sensors", "actuators", "telemetry", "control")
 WAKE = "wake"             # the key segment of a session's own wake-up samples (never sent out)
 INBOX_SAMPLES = 1 << 16   # zenoh's FIFO of received samples (full: zenoh waits, nothing lost)
