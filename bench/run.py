@@ -11,6 +11,7 @@ the measurements are still computed on the record up to that moment.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import fields
 from pathlib import Path
@@ -35,14 +36,26 @@ INITIAL_INPUTS = {"gripper_cmd": True}
 
 
 
-def _plant_events(plant) -> list[str]:
-    """The FMU's event log (catches, collisions, let-gos), as 't = ... s: what'."""
+def _plant_events(plant, until: float) -> list[str]:
+    """The FMU's event log (catches, collisions, let-gos), as 't=... s: what', up to bench time
+    `until` (a run a listener ended has stepped the plant a block further: bench.loop.engine)."""
     out = []
     for line in plant.log:
         text = str(line)
         if "logEvents" in text:
-            out.append(text.split("logEvents:", 1)[1].strip())
+            event = text.split("logEvents:", 1)[1].strip()
+            if _event_time(event) <= until + 1e-9:
+                out.append(event)
     return out
+
+
+def _event_time(event: str) -> float:
+    """The bench time an event of the plant's log names ('t=1.100250 s: ...'; -inf if none)."""
+    head = event.split(" s:", 1)[0]
+    try:
+        return float(head[2:]) if head.startswith("t=") else -math.inf
+    except ValueError:
+        return -math.inf
 
 
 def _split_faults(faults):
@@ -137,7 +150,7 @@ def _run_in(scn, rung: str, out_dir: Path, *, realtime: bool | None = None,
                           ).run()
         finally:
             link.close()
-        plant_events = _plant_events(plant)
+        plant_events = _plant_events(plant, result.bench_s)
     except BaseException:
         for sink in sinks:   # the archive and the .rrd stay readable up to the failure
             _close_quietly(sink)

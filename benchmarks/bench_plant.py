@@ -11,8 +11,15 @@ driven swing and on the caught robot.
 from __future__ import annotations
 
 import argparse
+import atexit
+import ctypes
+import functools
 import math
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from statistics import median
 from pathlib import Path
@@ -100,10 +107,13 @@ CAUGHT = {"start_held": True, "theta1_0": -1.0457502206550155,  # the damper's s
 
 
 class DoStepRun:
-    """One plant, its 10 ms doStep timed alone (inputs set before, outside the timing)."""
+    """One plant, its 10 ms doStep timed alone (inputs set before, outside the timing), called
+    through ctypes from Python as Plant.step calls it."""
+
+    caller = "through ctypes"
 
     def __init__(self, label: str, fmu, parameters: dict, inputs: dict):
-        self.label, self.k = label, 0
+        self.label, self.k = f"{label}, {self.caller}", 0
         self.plant = Plant(fmu, step=LOOP_STEP, parameters=parameters,
                            inputs=dict(inputs, motor_enable=True))
         self.writer, self.step = self.plant.input_writer(("motor_duty",)), self.plant.step
@@ -113,7 +123,7 @@ class DoStepRun:
         """µs of each of n doSteps of the driven swing (the same duty sequence every variant)."""
         writer, step, clock, out = self.writer, self.step, time.perf_counter, []
         for k in range(self.k, self.k + n):
-            writer.write((0.15 * math.sin(2 * math.pi * 0.5 * k * LOOP_STEP),))
+            writer.write((swing_duty(k),))
             t0 = clock()
             step()
             out.append((clock() - t0) * 1e6)
@@ -126,17 +136,67 @@ class DoStepRun:
         return bool(out["caught"]) if self.caught else bool(out["holding_a"]) and not out["detached"]
 
 
+class CDoStepRun(DoStepRun):
+    """The same doSteps called from C (benchmarks/dostep_timer.c), as the loop's native lane
+    calls the plant: without the Python call around each."""
+
+    caller = "from C"
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        backend = self.plant._backend
+        self._timer = _timer()
+        self._args = (backend._inst, ctypes.cast(backend._doStep, ctypes.c_void_p),
+                      ctypes.cast(backend._set["real"][0], ctypes.c_void_p),
+                      self.plant.variables["motor_duty"].vr)
+
+    def run(self, n: int) -> list[float]:
+        duties = np.array([swing_duty(k) for k in range(self.k, self.k + n)])
+        us = np.empty(n)
+        t = ctypes.c_double(self.plant.time)
+        done = self._timer(*self._args, duties.ctypes.data, n, ctypes.byref(t), LOOP_STEP,
+                           us.ctypes.data)
+        if done != n:
+            raise SystemExit(f"bench_plant: {self.label}: doStep {self.k + done} failed")
+        self.plant.time = t.value
+        self.k += n
+        return us.tolist()
+
+
+@functools.lru_cache(maxsize=1)
+def _timer():
+    """dostep_timer.c's timed_steps, built into a temporary folder (removed at exit)."""
+    folder = Path(tempfile.mkdtemp(prefix="bench-plant-timer-"))
+    atexit.register(shutil.rmtree, folder, True)
+    lib = folder / "dostep_timer.so"
+    cc = os.environ.get("CC", "gcc")
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(lib),
+                    str(Path(__file__).with_name("dostep_timer.c"))], check=True)
+    fn = ctypes.CDLL(str(lib)).timed_steps
+    fn.restype = ctypes.c_int
+    fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32,
+                   ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(ctypes.c_double),
+                   ctypes.c_double, ctypes.c_void_p)
+    return fn
+
+
+def swing_duty(k: int) -> float:
+    """The motor's duty at 10 ms doStep k of a variant's drive."""
+    return 0.15 * math.sin(2 * math.pi * 0.5 * k * LOOP_STEP)
+
+
 def dostep_variants(baseline_fmu: str | None) -> list[DoStepRun]:
     fmu = default_fmu_path(3)
     runs = []
     for phase, inputs in (("swing", {}), ("caught", {"gripper_cmd": True})):
         params = dict(SWING if phase == "swing" else CAUGHT)
-        runs.append(DoStepRun(f"{phase}: fast path", fmu, params, inputs))
-        runs.append(DoStepRun(f"{phase}: reference solver", fmu,
-                              dict(params, reference_solver=True), inputs))
-        if baseline_fmu:
-            runs.append(DoStepRun(f"{phase}: {Path(baseline_fmu).name}", baseline_fmu, params,
-                                  inputs))
+        for kind in (CDoStepRun, DoStepRun):
+            runs.append(kind(f"{phase}: fast path", fmu, params, inputs))
+            runs.append(kind(f"{phase}: reference solver", fmu,
+                             dict(params, reference_solver=True), inputs))
+            if baseline_fmu:
+                runs.append(kind(f"{phase}: {Path(baseline_fmu).name}", baseline_fmu, params,
+                                 inputs))
     return runs
 
 
@@ -151,22 +211,26 @@ def dostep_report(rounds: int, steps: int, baseline_fmu: str | None) -> None:
         r.plant.close()
     if bad:
         raise SystemExit(f"bench_plant: left the phase it measures: {', '.join(bad)}")
-    print(f"\n10 ms doStep (40 RK4 sub-steps), FMI 3.0, one ctypes call each; {rounds} "
-          f"interleaved rounds of {steps} steps, each step timed: median (10th percentile, mean) "
-          f"µs; the machine is shared, so the median and the ratios are the figures")
+    print(f"\n10 ms doStep (40 RK4 sub-steps), FMI 3.0, each step timed, called from C (as the "
+          f"loop's lane calls it) and through ctypes (as Plant.step does); {rounds} interleaved "
+          f"rounds of {steps} steps: median (10th percentile, mean) µs; the machine is shared, so "
+          f"the median and the ratios are the figures")
     medians = {label: float(np.median(t)) for label, t in times.items()}
     for r in runs:
         t = np.asarray(times[r.label])
         phase = r.label.split(":")[0]
         med = medians[r.label]
-        line = (f"{r.label:<40} {med:7.2f} µs/doStep  ({np.percentile(t, 10):6.2f}, "
-                f"{t.mean():6.2f})  reference / this = {medians[f'{phase}: reference solver'] / med:5.2f}x")
+        ref = medians[f"{phase}: reference solver, {r.caller}"]
+        line = (f"{r.label:<44} {med:7.2f} µs/doStep  ({np.percentile(t, 10):6.2f}, "
+                f"{t.mean():6.2f})  reference / this = {ref / med:5.2f}x")
         if baseline_fmu:
-            line += f", {Path(baseline_fmu).name} / this = {medians[f'{phase}: {Path(baseline_fmu).name}'] / med:5.2f}x"
+            base = medians[f"{phase}: {Path(baseline_fmu).name}, {r.caller}"]
+            line += f", {Path(baseline_fmu).name} / this = {base / med:5.2f}x"
         print(line)
-    swing = medians["swing: fast path"]
-    print(f"goal (issue 15): one 10 ms swing doStep <= {GOAL_US:g} µs: {swing:.2f} µs, "
-          f"{'met' if swing <= GOAL_US else 'NOT met'} at this load")
+    swing, python = medians["swing: fast path, from C"], medians["swing: fast path, through ctypes"]
+    print(f"goal (issue 15): one 10 ms swing doStep <= {GOAL_US:g} µs, called as the loop calls "
+          f"it (from C): {swing:.2f} µs, {'met' if swing <= GOAL_US else 'NOT met'} at this load "
+          f"(through ctypes from Python: {python:.2f} µs, {python - swing:.2f} µs of it the call)")
 
 
 def main() -> int:

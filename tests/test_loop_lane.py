@@ -340,3 +340,83 @@ def test_lanes_wire_columns_are_its_frames(tmp_path, rung):
         for field in ("first", "t", "direction", "kind", "offset"):
             assert np.array_equal(getattr(lane, field), getattr(mine, field)), field
         assert lane.blob == mine.blob
+
+
+def test_lane_on_its_thread_records_what_it_records_one_block_after_another(tmp_path,
+                                                                          monkeypatch):
+    """A block run on the lane's thread while the listeners hear the one before, or each run
+    after the one before is heard (BENCH_LANE=serial): the same record, answers and verdict, on
+    the in-process core and on a firmware process."""
+    for name, rung in (("damper", "sil"), ("position-step-10", "sil"),
+                       ("position-step-10", "process")):
+        scn = load_scenario(name)
+        got = []
+        for mode in ("thread", "serial"):
+            if mode == "serial":
+                monkeypatch.setenv("BENCH_LANE", "serial")
+            res = _Result()
+            v = run_scenario(scn, rung, tmp_path / f"{name}-{rung}-{mode}", listeners=[res])
+            monkeypatch.delenv("BENCH_LANE", raising=False)
+            got.append((v, res.result))
+            assert res.result.lane_frames == res.result.frames
+        (vt, rt), (vs, rs) = got
+        assert vt.extra["record_sha256"] == vs.extra["record_sha256"]
+        assert (vt.answers, vt.passed, vt.reason, rt.frames) == \
+            (vs.answers, vs.passed, vs.reason, rs.frames)
+        assert vt.extra["plant_events"] == vs.extra["plant_events"]
+
+
+def test_each_block_but_the_first_is_heard_while_the_lane_runs_the_next(tmp_path, monkeypatch):
+    """The order of a threaded run: block i + 1 started on the lane's thread, block i heard,
+    then waited for; the first run in line, the last heard after the lane's last block."""
+    from bench.loop.lane import Lane
+    order = []
+    start, wait = Lane.start, Lane.wait
+
+    def started(self, k0, *args):
+        start(self, k0, *args)
+        order.append(("start", k0, self._started))
+
+    def waited(self):
+        stop, done = wait(self)
+        order.append(("wait", done))
+        return stop, done
+    monkeypatch.setattr(Lane, "start", started)
+    monkeypatch.setattr(Lane, "wait", waited)
+
+    class Hears:
+        def block(self, b):
+            order.append(("hear", b.k0))
+    run_scenario(load_scenario("damper"), "sil", tmp_path / "r", listeners=[Hears()])
+    assert order == [("start", 100, True), ("hear", 0), ("wait", 200),
+                     ("start", 200, True), ("hear", 100), ("wait", 300),
+                     ("start", 300, True), ("hear", 200), ("wait", 400),
+                     ("hear", 300)]
+
+
+def test_a_listener_failing_ends_the_run_where_the_block_it_failed_on_ends(tmp_path,
+                                                                           monkeypatch):
+    """A listener that fails on block [100, 200): the record ends at frame 200, whatever the
+    lane ran meanwhile; the plant's events after it (the damper's catch at 2.34 s) are not the
+    run's. Serially the same."""
+    class Fails:
+        name = "fails"
+
+        def block(self, b):
+            if b.k0 >= 100:
+                raise RuntimeError("the disk is full")
+    scn = load_scenario("damper")
+    got = []
+    for mode in ("thread", "serial"):
+        if mode == "serial":
+            monkeypatch.setenv("BENCH_LANE", "serial")
+        res = _Result()
+        v = run_scenario(scn, "sil", tmp_path / mode, listeners=[Fails(), res])
+        monkeypatch.delenv("BENCH_LANE", raising=False)
+        assert v.run_failed and "fails failed: the disk is full" in v.reason
+        assert res.result.frames == 200 and v.bench_s == 2.0
+        events = v.extra["plant_events"]
+        assert any("lets go" in e for e in events) and not any("catch" in e for e in events)
+        got.append(v)
+    assert got[0].extra["record_sha256"] == got[1].extra["record_sha256"]
+    assert got[0].answers == got[1].answers

@@ -223,3 +223,25 @@ def test_planar_mapping_matches_the_3d_model_for_any_mounting():
             np.testing.assert_allclose([got[f"imu2_{c}"][i] for c in names], want,
                                        rtol=1e-9, atol=1e-12)
         assert got["imu2_temp"][i] == pytest.approx(temp)
+
+
+def test_an_imu_built_again_from_kept_constants_is_the_one_built_afresh(monkeypatch):
+    """The constants an IMU keeps by its parameters (a suite is built twice per run) give the
+    same planar map as computing them; parameters changed in place after a build are new ones."""
+    import bench.sensors.imu as imu_mod
+    monkeypatch.setattr(imu_mod, "_CONSTANTS", {})
+    p = ImuParams(link=2)
+    fresh = Imu("imu2", p, seed=1)
+    kept = Imu("imu2", p, seed=1)
+    assert len(imu_mod._CONSTANTS) == 1
+    for a, b in zip(fresh.frame_map(), kept.frame_map()):
+        assert np.array_equal(a, b)
+    p.mount_rpy_deg = (0.0, 0.0, 30.0)
+    turned = Imu("imu2", p, seed=1)
+    monkeypatch.setattr(imu_mod, "_CONSTANTS", {})
+    again = Imu("imu2", p, seed=1)
+    assert not np.array_equal(turned.frame_map()[0], fresh.frame_map()[0])
+    for a, b in zip(turned.frame_map(), again.frame_map()):
+        assert np.array_equal(a, b)
+    with pytest.raises(ValueError):   # a value out of range is refused, kept or not
+        Imu("imu2", ImuParams(link=3))

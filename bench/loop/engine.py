@@ -28,7 +28,7 @@ import numpy as np
 
 from protocols import codec, frames
 
-from bench.loop.block import expand
+from bench.loop.block import FrameBlock, expand
 from bench.loop.conversation import Conversation, ConversationFailed, Incoming
 from bench.loop.fault_timers import FaultTimers
 from bench.loop.lane import PYTHON, STEP_FAIL, open_lane
@@ -326,45 +326,73 @@ class Loop:
 
     def _lane_frames(self, k: int, n: int):
         """Blocks of frames from k while the lane can take them: (next k, failure, partial) —
-        partial: frame k half done (its sensor frame sent, the core's replies in hand)."""
-        lane = self._open_lane()
-        while lane is not None and k < n and self.link.holds_only_telemetry(k - 1):
-            self._check_stop()
-            seen = self.conv.has_telemetry(k - 1)
-            # the frame before's telemetry, still waiting: the block's, handed on in frame k as
-            # the Python path would (a second one is the conversation's to judge)
-            prev = self.link.take_waiting() if self.link.pending() and not seen else None
-            if self.link.pending():   # more than that waits: the conversation's to judge
-                if prev is not None:
-                    self.link.hold([prev])
-                break
-            p0 = perf_counter()
-            stop, done = lane.run(k, n, seen, prev)
-            self.profile["lane"] += perf_counter() - p0
-            if done > k:
-                self._hand_on_block(lane, k, done)
-            partial = lane.settle(stop, k, done)   # what the link must hold for the Python path
-            if partial is not None:   # replied: the rest of frame `done` is the Python path's
-                return done, None, partial
-            if stop == STEP_FAIL:
-                lane.raise_step_failure(done)
-            k = done
-            if stop == PYTHON:   # the Python path takes frame k whole
-                break
-        return k, None, None
+        partial: frame k half done (its sensor frame sent, the core's replies in hand).
 
-    def _hand_on_block(self, lane, k0: int, k1: int) -> None:
+        Each block's listeners hear it while the lane runs the next (Lane.start: a thread that
+        holds no Python lock), so the C frames and the listeners' Python share the machine's
+        cores. What they hear is the same, in the same order: a block is booked (the
+        conversation, the flags) before the next is run, heard before anything after it, and a
+        listener's failure or a stop asked for while it hears ends the run where that block
+        ends — the block run meanwhile is beyond the record and is dropped."""
+        lane = self._open_lane()
+        heard = None   # the block booked last, its listeners not yet called
+        try:
+            while lane is not None and k < n and self.link.holds_only_telemetry(k - 1):
+                self._check_stop()
+                seen = self.conv.has_telemetry(k - 1)
+                # the frame before's telemetry, still waiting: the block's, handed on in frame k
+                # as the Python path would (a second one is the conversation's to judge)
+                prev = self.link.take_waiting() if self.link.pending() and not seen else None
+                if self.link.pending():   # more than that waits: the conversation's to judge
+                    if prev is not None:
+                        self.link.hold([prev])
+                    break
+                p0 = perf_counter()
+                if heard is None:
+                    stop, done = lane.run(k, n, seen, prev)
+                else:
+                    lane.start(k, n, seen, prev)
+                    try:
+                        h0 = perf_counter()
+                        block, heard = heard, None
+                        self._hear_block(block)
+                        p0 += perf_counter() - h0
+                    finally:
+                        stop, done = lane.wait()
+                    # a listener failed on the block before, or asked to stop: the run ends there
+                    self._check_stop()
+                self.profile["lane"] += perf_counter() - p0
+                if done > k:
+                    heard = self._book_block(lane, k, done)
+                partial = lane.settle(stop, k, done)   # what the link must hold for the Python path
+                if partial is not None:   # replied: the rest of frame `done` is the Python path's
+                    return done, None, partial
+                if stop == STEP_FAIL:
+                    lane.raise_step_failure(done)
+                k = done
+                if stop == PYTHON:   # the Python path takes frame k whole
+                    break
+            return k, None, None
+        finally:
+            if heard is not None:   # before any frame after it, and before a failure's end
+                self._hear_block(heard)
+
+    def _book_block(self, lane, k0: int, k1: int) -> FrameBlock:
+        """Frames k0 .. k1 - 1 of the lane as a block, with the loop's own account of them (the
+        conversation, the flags' events, the answer latencies, the last actuators)."""
         b = lane.block_of(k0, k1)
         self.lane_frames += k1 - k0
         b.events = [(i, float(b.t[i]), kind, {}) for i, kind in self._flags.block_changes(b.plant)]
-        dt = self.cfg.frame_dt
-        n = k1 - k0
         self.conv.accept_block(k0, k1 - 1, [k0 - 1 + i for i, p in enumerate(b.telemetry_in)
                                             if p is not None])
-        self._time_many("answer_latency_s", lane.latency[:n].tolist())
+        self._time_many("answer_latency_s", lane.latency[:k1 - k0].tolist())
         self._act = dict(zip(ACTUATOR_FIELDS, b.actuators[-1, :-1].tolist()))
         self._k = k1 - 1
-        self.clock.t = (k1 - 1) * dt
+        self.clock.t = (k1 - 1) * self.cfg.frame_dt
+        return b
+
+    def _hear_block(self, b: FrameBlock) -> None:
+        """The listeners hear a booked block."""
         for lst, fn in self._on_block:
             try:
                 if fn is not None:
@@ -374,6 +402,7 @@ class Loop:
             except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
                 self._listener_failed(lst, exc)
         if self.progress:
+            k0, k1 = b.k0, b.k0 + b.n
             for k in range(k0 + (-k0) % 100, k1, 100):
                 self.progress(k, self.cfg.n_frames)
 

@@ -12,6 +12,10 @@ runs that frame the Python way; the Python path stays the reference the lane mus
 The lane runs only where its mirror is exact: lockstep, the in-process core, an FMI 3 plant bound
 by plain C function pointers, the suite's own six models without faults. `BENCH_LANE=python` in
 the environment (or `Loop(..., lane=False)`) turns it off.
+
+A block runs on a thread of the library's own (`start`, `wait`: a pthread, holding no Python
+lock) while the loop's listeners hear the block before (bench/loop/engine.py); `BENCH_LANE=serial`
+runs each block after the one before is heard (the same record).
 """
 
 from __future__ import annotations
@@ -117,7 +121,11 @@ def _library():
     lib = ctypes.CDLL(str(firmware_paths()["libbench_lane.so"]))
     lib.lane_run.argtypes = (ctypes.c_void_p, ctypes.c_void_p)
     lib.lane_run.restype = ctypes.c_int
+    lib.lane_start.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+    lib.lane_join.argtypes = (ctypes.c_void_p,)
+    lib.lane_start.restype = lib.lane_join.restype = ctypes.c_int
     lib.lane_sizeof.restype = lib.lane_io_sizeof.restype = ctypes.c_size_t
+    lib.lane_async_sizeof.restype = ctypes.c_size_t
     if lib.lane_sizeof() != ctypes.sizeof(_Lane) or lib.lane_io_sizeof() != ctypes.sizeof(_Io):
         raise NotEligible("libbench_lane.so does not match bench/loop/lane.py (rebuild the firmware)")
     return lib
@@ -311,6 +319,11 @@ class Lane:
         self.block = max(1, int(round(BLOCK_S * cfg.frame_rate)))
         self._buffers(self.block)
         self._ptr = ctypes.addressof(c)
+        # start(): a block on the library's own thread; not for a link called back in Python,
+        # nor with BENCH_LANE=serial (each block heard before the next runs)
+        self.threaded = self.mode != "call" and os.environ.get(ENV, "") != "serial"
+        self._async = ctypes.create_string_buffer(self.lib.lane_async_sizeof())
+        self._started = False
 
     # -- set-up ------------------------------------------------------------------------------
     def _plant(self, side, c: _Lane) -> None:
@@ -395,7 +408,26 @@ class Lane:
         telemetry_seen: the telemetry of k0 - 1 was handed on already; prev: that telemetry's
         frame, received and not yet handed on (it goes with frame k0). The noise block is
         refilled and the plant's time kept here; a pty's decoder's held bytes read on from."""
-        io, noise, plant = self.io, self._noise, self.side.plant
+        self._begin(k0, k_end, telemetry_seen, prev)
+        return self._end(self.lib.lane_run(self._ptr, self._io_ptr))
+
+    def start(self, k0: int, k_end: int, telemetry_seen: bool, prev=None) -> None:
+        """run()'s block begun on a thread of the lane library's, which holds no Python lock;
+        wait() ends it. Until then the caller calls neither the plant, the link nor the lane
+        (the loop's listeners hear the block before meanwhile). On a link the lane calls back
+        (mode "call") the block runs in wait() instead."""
+        self._begin(k0, k_end, telemetry_seen, prev)
+        self._started = self.threaded and self.lib.lane_start(self._async, self._ptr,
+                                                               self._io_ptr) == 0
+
+    def wait(self) -> tuple[int, int]:
+        """The block start() began, to its end: run()'s (stop code, frames done)."""
+        started, self._started = self._started, False
+        return self._end(self.lib.lane_join(self._async) if started
+                         else self.lib.lane_run(self._ptr, self._io_ptr))
+
+    def _begin(self, k0: int, k_end: int, telemetry_seen: bool, prev) -> None:
+        io, plant = self.io, self.side.plant
         carry = self.link.take_carry() if self.mode == "fd" else b""
         io.k0 = io.k_from = k0
         io.k_end = min(k_end, k0 + self.block)
@@ -412,18 +444,29 @@ class Lane:
         io.carry[:len(carry)] = carry
         io.carry_len = len(carry)
         io.bytes_out = io.bytes_in = io.packets_in = 0
+        self._noise_in()
+
+    def _noise_in(self) -> None:
+        """The noise rows for lane_run: every row the block can take, so that it runs through
+        (the rows the next blocks hold drawn now, in their order: _NoiseBlocks.ensure)."""
+        io, noise = self.io, self._noise
+        noise.ensure(max(1, io.k_end - io.k_from))
+        io.noise = noise.scaled.ctypes.data
+        io.noise_rows, io.noise_next = len(noise.scaled), noise.next
+        io.tol, io.top = noise.tol, noise.top
+
+    def _end(self, stop: int) -> tuple[int, int]:
+        """After lane_run returned `stop`: the noise ran out between frames, so draw and go on,
+        until it returns for another reason; the plant's time kept."""
+        io = self.io
         while True:
-            if noise.next >= len(noise.scaled):
-                noise.refill()
-            io.noise = noise.scaled.ctypes.data
-            io.noise_rows, io.noise_next = len(noise.scaled), noise.next
-            io.tol, io.top = noise.tol, noise.top
-            stop = self.lib.lane_run(self._ptr, self._io_ptr)
-            noise.next = io.noise_next
+            self._noise.next = io.noise_next
             if stop != NOISE:
                 break
-            io.k_from = io.k_done   # the noise ran out between frames: draw and go on
-        plant.time = io.plant_time
+            io.k_from = io.k_done
+            self._noise_in()
+            stop = self.lib.lane_run(self._ptr, self._io_ptr)
+        self.side.plant.time = io.plant_time
         return stop, io.k_done
 
     def block_of(self, k0: int, k_done: int) -> FrameBlock:

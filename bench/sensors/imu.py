@@ -165,17 +165,24 @@ class ImuParams:
     temp: TempParams = field(default_factory=TempParams)
 
 
+# An IMU's constants by its name and parameters (their repr: the dataclasses are mutable). A
+# scenario's suite is built twice, when it is resolved (its ranges checked) and for its run, and
+# a campaign's samples share their sensors: the second is built from the first's constants.
+_CONSTANTS: dict[str, tuple] = {}
+_CONSTANTS_KEPT = 256
+
+
 class Imu(SensorModel):
     def __init__(self, name: str, params: ImuParams | None = None,
                  vibration: ServoVibrationParams | None = None, seed=0):
         self.name = name
         self.p = params or ImuParams()
         self.vib = vibration or ServoVibrationParams()
-        check(self.p, (name,))
-        check(self.vib, ("vibration",))
-        self.R = rotation_rpy(*self.p.mount_rpy_deg)
-        self.M = np.asarray(self.p.accel.matrix, dtype=float).reshape(3, 3)
-        self.S = np.asarray(self.p.mag.soft_iron, dtype=float).reshape(3, 3)
+        key = f"{name}|{self.p!r}|{self.vib!r}"
+        known = _CONSTANTS.get(key)
+        if known is None:
+            check(self.p, (name,))
+            check(self.vib, ("vibration",))
         g, a, m, tp = (imu_signals(name, part) for part in ("gyro", "accel", "mag", "temp"))
         self.names = {"gyro": g, "accel": a, "mag": m, "temp": tp}
         self.scales = {
@@ -185,6 +192,24 @@ class Imu(SensorModel):
             tp[0]: self.p.temp.scale(),
         }
         (self._rng,) = spawn_generators(seed, 1)
+        if known is None:
+            if len(_CONSTANTS) >= _CONSTANTS_KEPT:
+                _CONSTANTS.clear()
+            known = _CONSTANTS[key] = self._constants()
+        (self.R, self.M, self.S, self._sigma, self._field_world, self._vib_axis, self._C,
+         self._W) = known
+        self._temp_key = f"{name}_temperature"
+        self._rate_keys = tuple(f"imu{self.p.link}_{q}" for q in ("wz", "fx", "fy"))
+        # frame_inputs()' constants as plain floats (the vibration's amplitude with the mount's
+        # share folded in, the same product servo_vibration() forms first)
+        self._shake = float(self.p.mount_damping * self.vib.amplitude)
+        self._temperature_at = self.p.temp.temperature_at
+
+    def _constants(self) -> tuple:
+        """(R, M, S, sigma, field_world, vib_axis, C, W) of the parameters, read-only."""
+        self.R = rotation_rpy(*self.p.mount_rpy_deg)
+        self.M = np.asarray(self.p.accel.matrix, dtype=float).reshape(3, 3)
+        self.S = np.asarray(self.p.mag.soft_iron, dtype=float).reshape(3, 3)
         # One draw of 10 normals per sample (a row), scaled per channel: batch-independent.
         self._sigma = np.array([self.p.gyro.sigma] * 3 + [self.p.accel.sigma] * 3
                                + [self.p.mag.noise_ut * 1e-6] * 3 + [self.p.temp.noise_c])
@@ -192,14 +217,13 @@ class Imu(SensorModel):
         self._vib_axis = unit_axis(self.vib)
         # The planar map is affine in Z = [wz, T, fx, fy, vib, sin phi, cos phi]: take its matrix
         # from the reference 3-D path itself (so the two cannot disagree), X = Z @ W + C.
-        self._C = self._reference(np.zeros((1, 7)))[0]
-        self._W = self._reference(np.eye(7)) - self._C
-        self._temp_key = f"{name}_temperature"
-        self._rate_keys = tuple(f"imu{self.p.link}_{q}" for q in ("wz", "fx", "fy"))
-        # frame_inputs()' constants as plain floats (the vibration's amplitude with the mount's
-        # share folded in, the same product servo_vibration() forms first)
-        self._shake = float(self.p.mount_damping * self.vib.amplitude)
-        self._temperature_at = self.p.temp.temperature_at
+        c = self._reference(np.zeros((1, 7)))[0]
+        w = self._reference(np.eye(7)) - c
+        out = (self.R, self.M, self.S, self._sigma, np.asarray(self._field_world), self._vib_axis,
+               c, w)
+        for a in out:
+            a.setflags(write=False)
+        return out
 
     def _reference(self, z: np.ndarray) -> np.ndarray:
         wz, temp, fx, fy, vib, s, c = z.T

@@ -132,7 +132,24 @@ class _NoiseBlocks:
 
     def refill(self) -> None:
         """The next block (when this one is used up: the native lane asks for it too)."""
-        self.si = self._draw(self.ROWS)
+        self._hold(self._draw(self.ROWS))
+
+    def ensure(self, n: int) -> None:
+        """At least n rows from `next` on (a block the native lane runs on its thread): when fewer
+        are left, the blocks that refill() would draw next are drawn now, one by one, and held
+        after them — the same rows in the same order; the tolerance is the one of the rows held
+        (a bound for each of them, as a block's is)."""
+        left = len(self.si) - self.next
+        if left >= n:
+            return
+        pieces = [self.si[self.next:]]
+        while left < n:
+            pieces.append(self._draw(self.ROWS))
+            left += self.ROWS
+        self._hold(np.concatenate(pieces))
+
+    def _hold(self, si: np.ndarray) -> None:
+        self.si = si
         self.scaled = self.si / self.lsb + self.offset
         self._rows = None
         self.tol = self.tolerance(self.scaled)

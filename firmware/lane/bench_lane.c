@@ -12,12 +12,16 @@
  * The firmware is the in-process core (`sil`: a function pointer) or a program on a pty (`process`:
  * the pty's master descriptor, serial packets as protocols/c/brp_framing.c frames them).
  *
+ * lane_start / lane_join run lane_run on a thread of its own, which holds no Python lock: the
+ * loop's listeners hear the block before while the next one runs (bench/loop/engine.py).
+ *
  * Built with the firmware (firmware/CMakeLists.txt), linking its protocol framing; the plant and
  * the core come in as function pointers. */
-#define _POSIX_C_SOURCE 199309L /* clock_gettime */
+#define _POSIX_C_SOURCE 200809L /* clock_gettime, pthreads */
 #include <errno.h>
 #include <math.h>
 #include <poll.h>
+#include <pthread.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -624,4 +628,37 @@ int lane_run(const lane_t *L, lane_io_t *io)
         io->k_done = k + 1;
     }
     return LANE_DONE;
+}
+
+/* lane_run on a thread of its own: lane_start begins it (0, or pthread_create's error: then
+ * nothing runs), lane_join waits for it and returns lane_run's code. Between the two the caller
+ * touches neither L's plant and core nor io. */
+typedef struct {
+    pthread_t thread;
+    const lane_t *L;
+    lane_io_t *io;
+    int rc;
+} lane_async_t;
+
+size_t lane_async_sizeof(void) { return sizeof(lane_async_t); }
+
+static void *lane_thread(void *arg)
+{
+    lane_async_t *a = arg;
+    a->rc = lane_run(a->L, a->io);
+    return NULL;
+}
+
+int lane_start(lane_async_t *a, const lane_t *L, lane_io_t *io)
+{
+    a->L = L;
+    a->io = io;
+    a->rc = -1;
+    return pthread_create(&a->thread, NULL, lane_thread, a);
+}
+
+int lane_join(lane_async_t *a)
+{
+    pthread_join(a->thread, NULL);
+    return a->rc;
 }
