@@ -34,6 +34,7 @@ from typing import Mapping
 import numpy as np
 
 from bench import drawing as G
+from bench.record.foxglove_schemas import SCHEMAS_B64
 
 ROBOT_TOPIC = "/robot"
 LOG_TOPIC = "/log"
@@ -54,11 +55,12 @@ LINE_LIST = 2                           # foxglove.LinePrimitive.Type (LINE_STRI
 
 
 @functools.cache
+@functools.lru_cache(maxsize=None)
 def schema(name: str) -> tuple[str, bytes]:
     """(name, FileDescriptorSet bytes) of a Foxglove schema, as MCAP's protobuf schema encoding
     wants them (its .proto file and every file it imports), stored in foxglove_schemas.py
-    (decoded once a process: a campaign's runs share it)."""
-    from bench.record.foxglove_schemas import SCHEMAS_B64
+    (imported with this module, not in a run; decoded once a process: a campaign's runs share
+    it)."""
     return name, base64.b64decode("".join(SCHEMAS_B64[name]))
 
 
