@@ -22,6 +22,7 @@
 #include <math.h>
 #include <poll.h>
 #include <pthread.h>
+#include <signal.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -651,10 +652,18 @@ static void *lane_thread(void *arg)
 
 int lane_start(lane_async_t *a, const lane_t *L, lane_io_t *io)
 {
+    sigset_t all, old;
+    int rc;
     a->L = L;
     a->io = io;
     a->rc = -1;
-    return pthread_create(&a->thread, NULL, lane_thread, a);
+    /* the thread blocks every signal (it inherits the mask): they stay the main thread's, where
+     * Python handles them, and the lane's poll on a pty is not cut short by one */
+    sigfillset(&all);
+    pthread_sigmask(SIG_SETMASK, &all, &old);
+    rc = pthread_create(&a->thread, NULL, lane_thread, a);
+    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    return rc;
 }
 
 int lane_join(lane_async_t *a)
