@@ -70,7 +70,9 @@ class LoopResult:
     bench_s: float = 0.0
     wall_s: float = 0.0
     frames: int = 0
-    profile: dict = field(default_factory=dict)   # wall s per phase (plant, sensors, codec, ...)
+    profile: dict = field(default_factory=dict)   # wall s per phase (plant, sensors, codec, ...;
+                                                  # lane: the main thread's, its blocks'
+                                                  # C beyond the listeners' hearing)
     loop_s: float = 0.0                            # wall s of the frames alone
     lane_frames: int = 0                           # of `frames`, those the native lane ran
 
