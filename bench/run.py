@@ -11,7 +11,6 @@ the measurements are still computed on the record up to that moment.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import fields
 from pathlib import Path
@@ -21,6 +20,7 @@ from bench.errors import RunFailure, UserInputError
 from bench.files import check_owned_dir, owned_dir, write_text
 from bench.loop.engine import Loop
 from bench.loop.types import BenchClock, FirmwareFault, LoopConfig
+from bench.loop.plant_events import event_line
 from bench.loop.plant_side import PlantSide
 from bench.loop.schema import ARCHIVE_FILE, RUN_FILES, SCENARIO_FILE  # noqa: F401 (API)
 from bench.loop.rungs import open_rung, parse_rung
@@ -44,18 +44,10 @@ def _plant_events(plant, until: float) -> list[str]:
         text = str(line)
         if "logEvents" in text:
             event = text.split("logEvents:", 1)[1].strip()
-            if _event_time(event) <= until + 1e-9:
+            timed = event_line(event)
+            if timed is None or timed[0] <= until + 1e-9:
                 out.append(event)
     return out
-
-
-def _event_time(event: str) -> float:
-    """The bench time an event of the plant's log names ('t=1.100250 s: ...'; -inf if none)."""
-    head = event.split(" s:", 1)[0]
-    try:
-        return float(head[2:]) if head.startswith("t=") else -math.inf
-    except ValueError:
-        return -math.inf
 
 
 def _split_faults(faults):

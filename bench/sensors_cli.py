@@ -26,9 +26,7 @@ def register(subparsers) -> None:
         description="List each sensor-frame signal: SI unit, SI per count, the count at the SI "
                     "zero, the register range and the SI range it covers (after the scenario's "
                     "[sensors] overrides, if given).")
-    scales.add_argument("--scenario", type=Path, metavar="TOML",
-                        help="apply this scenario's [sensors] table first (the whole scenario "
-                             "is checked)")
+    _add_scenario_option(scales)
     scales.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_verbosity(scales)
     scales.set_defaults(func=cmd_scales)
@@ -41,9 +39,7 @@ def register(subparsers) -> None:
                     "(SI: accel M, bias, correction M^-1; gyro bias at 0 °C and slope per °C) "
                     "and, for checking, the models' true values.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    cal.add_argument("--scenario", type=Path, metavar="TOML",
-                     help="apply this scenario's [sensors] table first (the whole scenario "
-                          "is checked)")
+    _add_scenario_option(cal)
     cal.add_argument("--seed", type=int, default=0, help="noise seed")
     cal.add_argument("--accel-seconds", type=float, default=60.0, metavar="S",
                      help="logging time per static pose")
@@ -64,6 +60,13 @@ def register(subparsers) -> None:
     check.add_argument("--json", action="store_true", help="print the parsed faults as JSON")
     add_verbosity(check)
     check.set_defaults(func=cmd_check)
+
+
+def _add_scenario_option(parser) -> None:
+    """The --scenario option of the actions that apply a scenario's [sensors] table."""
+    parser.add_argument("--scenario", type=Path, metavar="TOML",
+                        help="apply this scenario's [sensors] table first (the whole scenario "
+                             "is checked)")
 
 
 def _scenario(path: Path | None, args=None):

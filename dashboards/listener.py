@@ -25,6 +25,7 @@ from dashboards import layout as L
 from dashboards import viewer as V
 from dashboards.verdict_panel import verdict_markdown
 
+from bench.loop.plant_events import event_line
 from bench.loop.schema import RRD_FILE  # noqa: E402,F401 (re-exported: dashboards.RRD_FILE)
 BATCH_S = 1.0          # bench seconds per batch of columns (a flush costs ~7 ms, whatever its size)
 BATCH_WALL_S = 0.2     # wall seconds: a slow (real-time) run still shows within this
@@ -43,17 +44,9 @@ def _rrd_path(target) -> Path:
 
 
 def plant_events(lines) -> list[tuple[float, str]]:
-    """The plant's own event lines ("t=2.343250 s: catch: the jaw closes ...", verdict.json's
-    plant_events) as (bench time, text); lines without a time are left out."""
-    out = []
-    for line in lines:
-        head, sep, text = str(line).partition(" s: ")
-        if sep and head.startswith("t="):
-            try:
-                out.append((float(head[2:]), text))
-            except ValueError:
-                continue
-    return out
+    """The plant's own event lines (verdict.json's plant_events) as (bench time, text)
+    (bench.loop.plant_events.event_line); lines without a time are left out."""
+    return [e for e in map(event_line, map(str, lines)) if e is not None]
 
 
 class RerunListener:

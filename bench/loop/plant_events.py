@@ -1,10 +1,23 @@
-"""Events from the plant's flags: a catch, a let-go, a collision, the hand-over, as they change."""
+"""Events from the plant's flags: a catch, a let-go, a collision, the hand-over, as they change;
+and the time of the plant's own event lines (its log's logEvents)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 FLAGS = ("caught", "detached", "collided", "holding_b")
+
+
+def event_line(line: str) -> tuple[float, str] | None:
+    """(bench time, text) of one of the plant's event lines ("t=2.343250 s: catch: the jaw closes
+    ...", as the FMU logs them and verdict.json's plant_events keeps them); None without a time."""
+    head, sep, text = line.partition(" s: ")
+    if sep and head.startswith("t="):
+        try:
+            return float(head[2:]), text
+        except ValueError:
+            return None
+    return None
 
 
 class FlagEvents:
