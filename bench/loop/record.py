@@ -68,9 +68,9 @@ class RunRecord:
     def __init__(self, units: dict[str, str] | None = None, choices: dict[str, dict] | None = None):
         self._groups: dict[str, _Group] = {}
         self._frozen: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
-        self.frames_t: list[float] = []
-        self.frames_dir: list[int] = []
-        self.frames_bytes: list[bytes] = []
+        # the wire's frames in the digest's order, by column: bench times, directions
+        # (DIRECTIONS' codes), payload lengths, the payloads end to end (RecordListener.finish)
+        self._wire: tuple = (np.empty(0), np.empty(0, np.uint8), np.empty(0, np.uint32), b"")
         self.events: list[dict] = []
         self.timing: dict[str, list] = {}
         self.scalars: dict[str, float] = {}
@@ -82,10 +82,12 @@ class RunRecord:
         self._groups[group] = _Group(tuple(names))
 
     def put_group(self, group: str, t: np.ndarray, rows: np.ndarray, names) -> None:
-        """A whole group at once (a reader's arrays, rows (n, len(names)))."""
+        """A whole group at once (a reader's arrays, rows (n, len(names))). The columns are
+        kept contiguous (one transposed copy): the digest and the measurements read them whole."""
         self._groups.pop(group, None)
+        cols = np.ascontiguousarray(np.asarray(rows).T)
         self._frozen[group] = (np.asarray(t, dtype=np.float64),
-                               {n: rows[:, i] for i, n in enumerate(names)})
+                               {n: cols[i] for i, n in enumerate(names)})
 
     def freeze(self) -> None:
         """Every group's rows as arrays, converted once (a verdict's measurements and the digest
@@ -99,10 +101,14 @@ class RunRecord:
         g.t.append(t)
         g.rows.append(row)
 
-    def frame(self, t: float, direction: str, payload: bytes) -> None:
-        self.frames_t.append(t)
-        self.frames_dir.append(DIRECTIONS[direction])
-        self.frames_bytes.append(bytes(payload))
+    def put_frames(self, t: np.ndarray, direction: np.ndarray, lengths: np.ndarray,
+                   blob: bytes) -> None:
+        """The wire's frames, in order, by column (see _wire)."""
+        if int(np.sum(lengths)) != len(blob) or not len(t) == len(direction) == len(lengths):
+            raise ValueError(f"{len(t)} frames, {len(direction)} directions, {len(lengths)} "
+                             f"lengths summing to {int(np.sum(lengths))} for {len(blob)} bytes")
+        self._wire = (np.asarray(t, dtype=np.float64), np.asarray(direction, dtype=np.uint8),
+                      np.asarray(lengths, dtype=np.uint32), bytes(blob))
 
     def event(self, t: float, kind: str, **info) -> None:
         self.events.append({"t": t, "kind": kind, **info})
@@ -147,7 +153,10 @@ class RunRecord:
 
     def frames(self) -> list[tuple[float, str, bytes]]:
         names = {v: k for k, v in DIRECTIONS.items()}
-        return [(t, names[d], b) for t, d, b in zip(self.frames_t, self.frames_dir, self.frames_bytes)]
+        t, direction, lengths, blob = self._wire
+        ends = np.cumsum(lengths, dtype=np.int64).tolist()
+        return [(ti, names[d], blob[a:b]) for ti, d, a, b
+                in zip(t.tolist(), direction.tolist(), [0, *ends[:-1]], ends)]
 
     # -- the deterministic part ---------------------------------------------------------------------
     def _arrays(self) -> dict[str, np.ndarray]:
@@ -157,11 +166,9 @@ class RunRecord:
             out[f"{g}/t"] = t
             for n, v in cols.items():
                 out[f"{g}/{n}"] = v
-        out["frames/t"] = np.asarray(self.frames_t, dtype=np.float64)
-        out["frames/dir"] = np.asarray(self.frames_dir, dtype=np.uint8)
-        lengths = np.asarray([len(b) for b in self.frames_bytes], dtype=np.uint32)
-        out["frames/len"] = lengths
-        out["frames/bytes"] = np.frombuffer(b"".join(self.frames_bytes), dtype=np.uint8)
+        t, direction, lengths, blob = self._wire
+        out["frames/t"], out["frames/dir"], out["frames/len"] = t, direction, lengths
+        out["frames/bytes"] = np.frombuffer(blob, dtype=np.uint8)
         return out
 
     def digest(self) -> str:
@@ -320,13 +327,25 @@ class RecordListener:
         if not self._pieces:
             return
         t, dirs, rank = (np.concatenate([p[i] for p in self._pieces]) for i in range(3))
-        payloads = [x for p in self._pieces
-                    for x in (p[3].payloads(0, len(p[0])) if isinstance(p[3], Wire) else p[3])]
+        lengths = np.concatenate([np.diff(p[3].offset) if isinstance(p[3], Wire)
+                                  else np.fromiter(map(len, p[3]), np.intp, len(p[3]))
+                                  for p in self._pieces])
+        blob = b"".join(p[3].blob if isinstance(p[3], Wire) else b"".join(p[3])
+                        for p in self._pieces)
         order = ranked_frame_order(t, dirs, rank)
-        rec.frames_t.extend(t[order].tolist())
-        rec.frames_dir.extend(dirs[order].tolist())
-        rec.frames_bytes.extend(payloads[i] for i in order.tolist())
+        rec.put_frames(t[order], dirs[order], lengths[order], _reordered(blob, lengths, order))
         self._pieces = []
+
+
+def _reordered(blob: bytes, lengths: np.ndarray, order: np.ndarray) -> bytes:
+    """The payloads end to end in `blob` (each of lengths[i] bytes), taken in `order`."""
+    if not len(order) or np.array_equal(order, np.arange(len(order))):
+        return blob
+    start = np.cumsum(lengths) - lengths
+    lens = lengths[order]
+    before = np.cumsum(lens) - lens     # each payload's start in the result
+    at = np.arange(int(lens.sum())) + np.repeat(start[order] - before, lens)
+    return np.frombuffer(blob, dtype=np.uint8)[at].tobytes()
 
 
 def empty_record(output_names, variables) -> RunRecord:
