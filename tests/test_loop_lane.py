@@ -324,22 +324,43 @@ class _Blocks:
         self.blocks.append(b)
 
 
+class _Frames:
+    """A listener keeping the wire frames it is given one by one (the Python path's)."""
+
+    def __init__(self):
+        self.frames = []
+
+    def frame(self, t, direction, kind, payload):
+        self.frames.append((t, direction, kind, bytes(payload)))
+
+
 @pytest.mark.parametrize("rung", ["sil", "process"])
-def test_lanes_wire_columns_are_its_frames(tmp_path, rung):
-    """The wire columns the lane makes from its buffers (FrameBlock.wire) are the block's own
-    sensor frames, telemetry and answers in expand()'s order (bench.loop.block.wire)."""
-    from bench.loop.block import wire
+def test_lanes_wire_columns_are_its_frames(tmp_path, rung, monkeypatch):
+    """The wire columns the lane makes from its buffers (FrameBlock.wire), and the payload
+    lists made from them, are the frames the Python path sends and receives for the same run,
+    in its order (bench.loop.block.expand's)."""
+    from bench.loop.block import WIRE_KINDS, expand
+    from bench.loop.schema import DIRECTIONS
     got = _Blocks()
     run_scenario(load_scenario("damper"), rung, tmp_path / rung, listeners=[got], record=False)
     assert len(got.blocks) >= 4
+    names = {v: k for k, v in DIRECTIONS.items()}
+    columns, expanded = [], _Frames()
     for b in got.blocks:
-        lane = b.wire
-        assert lane is not None
-        b.wire = None
-        mine = wire(b)
-        for field in ("first", "t", "direction", "kind", "offset"):
-            assert np.array_equal(getattr(lane, field), getattr(mine, field)), field
-        assert lane.blob == mine.blob
+        w = b.wire
+        columns += [(t, names[d], WIRE_KINDS[k], p) for t, d, k, p in
+                    zip(w.t.tolist(), w.direction.tolist(), w.kind.tolist(),
+                        w.payloads(0, len(w.t)))]
+        expand(b, lambda *_: None, expanded.frame, lambda *_: None)
+    monkeypatch.setenv("BENCH_LANE", "python")
+    python = _Frames()
+    run_scenario(load_scenario("damper"), rung, tmp_path / f"{rung}-python", listeners=[python],
+                 record=False)
+    lockstep = [f for f in python.frames if f[2] in WIRE_KINDS]   # (not the handshake's)
+    # (the last frame's telemetry comes after the last block, at the drain)
+    assert len(columns) > 1000 and [f[2] for f in lockstep[len(columns):]] == ["telemetry"]
+    assert columns == lockstep[:len(columns)]
+    assert expanded.frames == columns
 
 
 def test_lane_on_its_thread_records_what_it_records_one_block_after_another(tmp_path,

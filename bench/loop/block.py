@@ -81,9 +81,11 @@ class FrameBlock:
     plant: np.ndarray             # (n, outputs) the plant's truth at t
     sensors: np.ndarray           # (n, signals) the counts sent, as int64
     actuators: np.ndarray         # (n, len(ACTUATOR_FIELDS) + 1) what was applied, and answered
-    sent: list[bytes]             # (n) each sensor frame's payload
-    answers: list[bytes]          # (n) each answer's payload
-    telemetry_in: list            # (n) the telemetry payload arriving in frame i (of frame i-1), or None
+    # the payloads as lists, or None when the block carries them only in `wire` (the lane's
+    # blocks: few listeners want a list per frame; payload_lists() makes them when asked)
+    sent: list[bytes] | None      # (n) each sensor frame's payload
+    answers: list[bytes] | None   # (n) each answer's payload
+    telemetry_in: list | None     # (n) the telemetry payload arriving in frame i (of frame i-1), or None
     telemetry: np.ndarray         # (m, names) the rows of those telemetry frames, in order
     t_before: float = 0.0         # bench time of the frame before k0
     events: list = field(default_factory=list)   # (i, t, kind, info) in order
@@ -92,6 +94,24 @@ class FrameBlock:
     @property
     def n(self) -> int:
         return len(self.t)
+
+    def payload_lists(self) -> tuple[list, list, list]:
+        """(sent, answers, telemetry_in) as lists: the block's own, or made from its wire."""
+        if self.sent is None:
+            w = self.wire
+            has = self.telemetry_arrived().tolist()
+            items = w.payloads(0, int(w.first[-1]))
+            at = w.first[:-1].tolist()
+            self.telemetry_in = [items[i + 1] if h else None for i, h in zip(at, has)]
+            self.answers = [items[i - 1] for i in w.first[1:].tolist()]
+            self.sent = [items[i] for i in at]
+        return self.sent, self.answers, self.telemetry_in
+
+    def telemetry_arrived(self) -> np.ndarray:
+        """(n,) bool: a telemetry payload arrived in frame i (the frame before's)."""
+        if self.sent is None:         # (a frame's wire items: 2, and the telemetry)
+            return np.diff(self.wire.first) == 3
+        return np.fromiter((p is not None for p in self.telemetry_in), dtype=bool, count=self.n)
 
     def telemetry_times(self) -> np.ndarray:
         """The bench time of each telemetry row (its frame's: the one before it arrived)."""
@@ -106,7 +126,7 @@ def wire(b: FrameBlock) -> Wire:
     """Block b's wire frames by column (b.wire, made from its lists when the block has none)."""
     if b.wire is not None:
         return b.wire
-    has = np.fromiter((p is not None for p in b.telemetry_in), dtype=bool, count=b.n)
+    has = b.telemetry_arrived()
     first = frame_items(has)
     at, last = first[:-1], first[1:] - 1
     payloads = np.empty(int(first[-1]), dtype=object)
@@ -127,6 +147,7 @@ def expand(b: FrameBlock, row, frame, event) -> None:
     telemetry = iter(b.telemetry.tolist())
     events = iter(b.events)
     ev = next(events, None)
+    sent, answers, telemetry_in = b.payload_lists()
     for i in range(b.n):
         ti = t[i]
         row("plant", ti, b.plant[i].copy())
@@ -134,10 +155,10 @@ def expand(b: FrameBlock, row, frame, event) -> None:
             event(ev[1], ev[2], dict(ev[3]))
             ev = next(events, None)
         row("sensors", ti, tuple(sensors[i]))
-        frame(ti, "to_firmware", "sensors", b.sent[i])
-        tel = b.telemetry_in[i]
+        frame(ti, "to_firmware", "sensors", sent[i])
+        tel = telemetry_in[i]
         if tel is not None:
             frame(before[i], "from_firmware", "telemetry", tel)
             row("telemetry", before[i], tuple(next(telemetry)))
-        frame(ti, "from_firmware", "actuators", b.answers[i])
+        frame(ti, "from_firmware", "actuators", answers[i])
         row("actuators", ti, tuple(actuators[i]))

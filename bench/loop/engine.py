@@ -383,8 +383,7 @@ class Loop:
         b = lane.block_of(k0, k1)
         self.lane_frames += k1 - k0
         b.events = [(i, float(b.t[i]), kind, {}) for i, kind in self._flags.block_changes(b.plant)]
-        self.conv.accept_block(k0, k1 - 1, [k0 - 1 + i for i, p in enumerate(b.telemetry_in)
-                                            if p is not None])
+        self.conv.accept_block(k0, k1 - 1, (k0 - 1 + np.flatnonzero(b.telemetry_arrived())).tolist())
         self._time_many("answer_latency_s", lane.latency[:k1 - k0].tolist())
         self._act = dict(zip(ACTUATOR_FIELDS, b.actuators[-1, :-1].tolist()))
         self._k = k1 - 1

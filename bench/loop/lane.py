@@ -478,20 +478,14 @@ class Lane:
         act = np.empty((n, len(self._act_cols) + 1))
         act[:, :-1] = self.act[:n, self._act_cols]
         act[:, -1] = 1.0
-        s, a, m = self._sizes
-        sent_raw, ans_raw = self.sent[:n * s].tobytes(), self.answer[:n * a].tobytes()
-        has = self.has_tel[:n].tolist()
-        tel_raw = self.tel_payload[:n * m].tobytes()
         first = self._tel_prev_payload.tobytes() if self.io.has_tel_prev else None
-        tel_in = [first] + [tel_raw[i * m:(i + 1) * m] if has[i] else None for i in range(n - 1)]
         arrived = self.has_tel[:n - 1] != 0    # frame i's telemetry, arriving in frame i + 1
         tel_rows = self.tel[:n - 1][arrived]
         if first is not None:
             tel_rows = np.vstack([self._tel_prev, tel_rows])
-        return FrameBlock(k0, t, self.truth[:n].copy(), self.wire[:n].copy(), act,
-                          [sent_raw[i * s:(i + 1) * s] for i in range(n)],
-                          [ans_raw[i * a:(i + 1) * a] for i in range(n)],
-                          tel_in, tel_rows, t_before=(k0 - 1) * dt,
+        # the payloads only by column (the block's wire): its lists are made if a listener asks
+        return FrameBlock(k0, t, self.truth[:n].copy(), self.wire[:n].copy(), act, None, None,
+                          None, tel_rows, t_before=(k0 - 1) * dt,
                           wire=self._wire_of(n, t, (k0 - 1) * dt, first, arrived))
 
     def _wire_of(self, n: int, t: np.ndarray, t_before: float, first: bytes | None,
