@@ -141,10 +141,13 @@ def _fn(f) -> int:
 _WIDTH = {"b": -1, "B": 1, "h": -2, "H": 2, "i": -4, "I": 4}
 
 
+_FORMAT_ITEM = re.compile(r"(\d*)([a-zA-Z])")
+
+
 def _offsets(fmt: str) -> list[tuple[int, int]]:
     """(byte offset, width code) of each field of a little-endian struct format."""
     out, at = [], 0
-    for count, ch in re.findall(r"(\d*)([a-zA-Z])", fmt.lstrip("<")):
+    for count, ch in _FORMAT_ITEM.findall(fmt.lstrip("<")):
         n = int(count or 1)
         if ch == "x":
             at += n
@@ -606,3 +609,9 @@ def open_lane(side, link, cfg, no_faults: bool, enabled: bool | None = None):
     except NotEligible:
         return None
 
+
+for _kind in ("sensors", "actuators", "telemetry"):   # the protocol's layouts, made at import:
+    try:                                               # constants of the module, not a run's work
+        _layout_image(_kind)
+    except NotEligible:   # (a protocol the lane cannot mirror: open_lane says so, per run)
+        pass

@@ -341,11 +341,9 @@ def _reordered(blob: bytes, lengths: np.ndarray, order: np.ndarray) -> bytes:
     """The payloads end to end in `blob` (each of lengths[i] bytes), taken in `order`."""
     if not len(order) or np.array_equal(order, np.arange(len(order))):
         return blob
-    start = np.cumsum(lengths) - lengths
-    lens = lengths[order]
-    before = np.cumsum(lens) - lens     # each payload's start in the result
-    at = np.arange(int(lens.sum())) + np.repeat(start[order] - before, lens)
-    return np.frombuffer(blob, dtype=np.uint8)[at].tobytes()
+    end = np.cumsum(lengths)
+    start = end - lengths
+    return b"".join([blob[a:b] for a, b in zip(start[order].tolist(), end[order].tolist())])
 
 
 def empty_record(output_names, variables) -> RunRecord:
