@@ -15,6 +15,7 @@ from bench.loop.plant_events import FlagEvents
 from bench.loop.record import RecordListener
 from bench.run import run_scenario
 from bench.scenario.builtin import builtin_scenarios, load_scenario
+from protocols import codec, frames
 
 
 class _Result:
@@ -387,9 +388,10 @@ def test_lane_on_its_thread_records_what_it_records_one_block_after_another(tmp_
         assert vt.extra["plant_events"] == vs.extra["plant_events"]
 
 
-def test_each_block_but_the_first_is_heard_while_the_lane_runs_the_next(tmp_path, monkeypatch):
+def test_each_block_is_heard_while_the_lane_runs_the_next(tmp_path, monkeypatch):
     """The order of a threaded run: block i + 1 started on the lane's thread, block i heard,
-    then waited for; the first run in line, the last heard after the lane's last block."""
+    then waited for; the listeners start while the first runs (and hear the handshake's frames
+    then, before any block), the last is heard after the lane's last block."""
     from bench.loop.lane import Lane
     order = []
     start, wait = Lane.start, Lane.wait
@@ -406,13 +408,52 @@ def test_each_block_but_the_first_is_heard_while_the_lane_runs_the_next(tmp_path
     monkeypatch.setattr(Lane, "wait", waited)
 
     class Hears:
+        def start(self, *_):
+            order.append(("listeners start",))
+
+        def frame(self, t, direction, kind, payload):
+            if kind == "control":
+                order.append((direction, codec.decode(frames.unpack(payload))[1]["message"]))
+
         def block(self, b):
             order.append(("hear", b.k0))
     run_scenario(load_scenario("damper"), "sil", tmp_path / "r", listeners=[Hears()])
-    assert order == [("start", 100, True), ("hear", 0), ("wait", 200),
+    assert order == [("start", 0, True), ("listeners start",), ("to_firmware", "HELLO"),
+                     ("from_firmware", "HELLO"), ("to_firmware", "START"), ("wait", 100),
+                     ("start", 100, True), ("hear", 0), ("wait", 200),
                      ("start", 200, True), ("hear", 100), ("wait", 300),
                      ("start", 300, True), ("hear", 200), ("wait", 400),
-                     ("hear", 300)]
+                     ("hear", 300), ("to_firmware", "STOP")]
+
+
+def test_a_listener_that_fails_to_start_ends_the_run_before_any_frame(tmp_path, monkeypatch):
+    """A listener whose start fails (it starts while the lane's first block runs): the run ends
+    at frame 0, that block is no part of the record, and the archive is whole and says so;
+    the same serially and on the Python path."""
+    from bench.record import open_archive
+
+    class Fails:
+        name = "fails"
+
+        def start(self, *_):
+            raise RuntimeError("no room for the drawing")
+
+        def block(self, b):
+            raise AssertionError("a listener that did not start hears no block")
+    for mode in ("thread", "serial", "python"):
+        monkeypatch.setenv("BENCH_LANE", mode) if mode != "thread" else None
+        res = _Result()
+        v = run_scenario(load_scenario("damper"), "sil", tmp_path / mode,
+                         listeners=[Fails(), res])
+        monkeypatch.delenv("BENCH_LANE", raising=False)
+        assert v.run_failed and "fails failed: no room for the drawing" in v.reason
+        assert res.result.frames == 0 and v.bench_s == 0.0
+        assert len(res.result.record.group("plant")[0]) == 0
+        said = [codec.decode(frames.unpack(p))[1]["message"]
+                for _, _, p in res.result.record.frames()]
+        assert sorted(said) == ["HELLO", "HELLO", "START", "STOP"]   # no sensor frame, no answer
+        a = open_archive(tmp_path / mode / "run.mcap")
+        assert a.complete and a.partial is None and len(a.channel("plant.theta1")[0]) == 0
 
 
 def test_a_listener_failing_ends_the_run_where_the_block_it_failed_on_ends(tmp_path,

@@ -274,6 +274,19 @@ def test_a_row_of_another_width_is_refused_not_misaligned(tmp_path):
         rec.close()
 
 
+def test_a_recorder_closed_before_it_started_leaves_a_whole_empty_archive(tmp_path):
+    """The header, the run's metadata and the fixed channels are written at start (which a
+    lane run makes while its first block runs): a recorder closed before any start still
+    leaves a whole archive, with its metadata, that every MCAP reader opens."""
+    from bench.record import McapRecorder
+    McapRecorder(tmp_path / "run.mcap", {"scenario": "damper"}).close()
+    a = open_archive(tmp_path / "run.mcap")
+    assert a.complete and a.metadata == {"scenario": "damper"}
+    with open(tmp_path / "run.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert {c.topic for c in summary.channels.values()} >= {"/wire", "/events", "/robot", "/log"}
+
+
 def test_the_batch_schema_is_its_proto():
     """BATCHES_FDS (stored bytes: a run never imports google.protobuf) is the FileDescriptorSet
     google.protobuf builds for the proto docs/recording.md and bench.record.schemas describe."""

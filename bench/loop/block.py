@@ -85,7 +85,7 @@ class FrameBlock:
     # blocks: few listeners want a list per frame; payload_lists() makes them when asked)
     sent: list[bytes] | None      # (n) each sensor frame's payload
     answers: list[bytes] | None   # (n) each answer's payload
-    telemetry_in: list | None     # (n) the telemetry payload arriving in frame i (of frame i-1), or None
+    telemetry_in: list | None     # (n) the telemetry arriving in frame i (frame i-1's), or None
     telemetry: np.ndarray         # (m, names) the rows of those telemetry frames, in order
     t_before: float = 0.0         # bench time of the frame before k0
     events: list = field(default_factory=list)   # (i, t, kind, info) in order

@@ -49,6 +49,23 @@ def _getter(names) -> Callable[[dict], tuple]:
     return get if len(names) > 1 else (lambda values: (get(values),))
 
 
+class _Held:
+    """The listeners' calls made before they start (the handshake's frames), in order: they
+    start while the first lane block runs (Loop._start_listeners), then hear these."""
+
+    def __init__(self):
+        self.calls: list[tuple[str, tuple]] = []
+
+    def row(self, *args):
+        self.calls.append(("row", args))
+
+    def frame(self, *args):
+        self.calls.append(("frame", args))
+
+    def event(self, *args):
+        self.calls.append(("event", args))
+
+
 class _Aborted(Exception):
     """A listener failed (e.g. the disk filled up) or a stop was asked for: the run ends here."""
 
@@ -75,6 +92,7 @@ class Loop:
         self._record = RecordListener(frames=config.keep_frames)
         self.listeners = [self._record, *(listeners or [])]
         self._abort: Optional[str] = None
+        self._held: _Held | None = None   # the listeners' calls while they wait to start
         self._bind_listeners()
         self.loop_s = 0.0   # wall time of the frames alone (no handshake, no set-up)
         self.progress = progress
@@ -197,16 +215,46 @@ class Loop:
             raise _Aborted("stopped by request")
 
     # -- the run ------------------------------------------------------------------------------------
-    def run(self) -> LoopResult:
-        wall0 = time.monotonic()
+    def _hold_listeners(self) -> None:
+        """Until _start_listeners, what the listeners would hear is held (in order)."""
+        self._held = held = _Held()
+        self._on_row, self._on_frame, self._on_event = (
+            ((held, held.row),), ((held, held.frame),), ((held, held.event),))
+
+    def _start_listeners(self) -> None:
+        """The listeners' start, then the calls held for them; once. A lockstep run on the lane
+        makes it while its first block runs (their set-up, an archive's header and drawing, and
+        the block's C frames then share the machine's cores); any other run before its frames."""
+        held, self._held = self._held, None
+        if held is None:
+            return
+        self._bind_listeners()
         groups, units, choices = self._layout
         self._emit("start", dict(groups), dict(units), {k: dict(v) for k, v in choices.items()})
+        on = {"row": "_on_row", "frame": "_on_frame", "event": "_on_event"}
+        for what, args in held.calls:
+            for lst, fn in getattr(self, on[what]):
+                try:
+                    fn(*args)
+                except Exception as exc:  # noqa: BLE001 - any listener failure ends the run cleanly
+                    self._listener_failed(lst, exc)
+
+    def run(self) -> LoopResult:
+        wall0 = time.monotonic()
+        self._hold_listeners()
         start = {"message": "START", "start_mode": 1 if self.cfg.realtime else 0}
-        reason = self.conv.handshake(codec.encode("control", HELLO), codec.encode("control", start),
-                                     on_send=lambda kind, p: self._keep_frame(0, 0, kind, 0.0, p))
+        try:
+            reason = self.conv.handshake(
+                codec.encode("control", HELLO), codec.encode("control", start),
+                on_send=lambda kind, p: self._keep_frame(0, 0, kind, 0.0, p))
+        finally:
+            if self.cfg.realtime or not self._lane_wanted:
+                self._start_listeners()
         k = 0
         lost = reason is not None
-        if not lost:
+        if lost:
+            self._start_listeners()
+        else:
             runner = self._realtime if self.cfg.realtime else self._lockstep
             loop0 = time.monotonic()
             try:
@@ -214,6 +262,8 @@ class Loop:
             except _Aborted as exc:
                 k, reason, lost = self._record.plant_rows, f"run stopped: {exc}", True
                 self._event(k * self.cfg.frame_dt, "stopped", reason=str(exc))
+            finally:
+                self._start_listeners()   # (a runner that failed before its frames)
             self.loop_s = time.monotonic() - loop0
         stop = codec.encode("control", {"message": "STOP",
                                         "stop_reason": STOP_REASONS["FAULT" if lost else "NORMAL"]})
@@ -333,7 +383,8 @@ class Loop:
         cores. What they hear is the same, in the same order: a block is booked (the
         conversation, the flags) before the next is run, heard before anything after it, and a
         listener's failure or a stop asked for while it hears ends the run where that block
-        ends — the block run meanwhile is beyond the record and is dropped."""
+        ends — the block run meanwhile is beyond the record and is dropped. The listeners start
+        while the first block runs (_start_listeners); one that fails to ends the run at k."""
         lane = self._open_lane()
         heard = None   # the block booked last, its listeners not yet called
         try:
@@ -348,7 +399,16 @@ class Loop:
                         self.link.hold([prev])
                     break
                 p0 = perf_counter()
-                if heard is None:
+                if self._held is not None:   # the first block: the listeners start meanwhile
+                    lane.start(k, n, seen, prev)
+                    try:
+                        h0 = perf_counter()
+                        self._start_listeners()
+                        p0 += perf_counter() - h0
+                    finally:
+                        stop, done = lane.wait()
+                    self._check_stop()   # a listener that failed to start ends the run here
+                elif heard is None:
                     stop, done = lane.run(k, n, seen, prev)
                 else:
                     lane.start(k, n, seen, prev)
@@ -374,6 +434,7 @@ class Loop:
                     break
             return k, None, None
         finally:
+            self._start_listeners()   # (no block ran: the Python path's frames come next)
             if heard is not None:   # before any frame after it, and before a failure's end
                 self._hear_block(heard)
 
@@ -383,7 +444,8 @@ class Loop:
         b = lane.block_of(k0, k1)
         self.lane_frames += k1 - k0
         b.events = [(i, float(b.t[i]), kind, {}) for i, kind in self._flags.block_changes(b.plant)]
-        self.conv.accept_block(k0, k1 - 1, (k0 - 1 + np.flatnonzero(b.telemetry_arrived())).tolist())
+        arrived = k0 - 1 + np.flatnonzero(b.telemetry_arrived())   # the seqs of their telemetry
+        self.conv.accept_block(k0, k1 - 1, arrived.tolist())
         self._time_many("answer_latency_s", lane.latency[:k1 - k0].tolist())
         self._act = dict(zip(ACTUATOR_FIELDS, b.actuators[-1, :-1].tolist()))
         self._k = k1 - 1

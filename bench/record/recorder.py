@@ -110,7 +110,8 @@ class McapRecorder:
         # log_time(t_bench) -> ns; default: bench time, ns since the run's start
         self._log_time = FG.bench_ns if log_time is None else log_time
         self._last_log: dict[int, int] = {}      # channel -> its last log_time (never backwards)
-        self._scene = FG.Scene(parameters)       # the /robot drawing (plant parameters: the line)
+        self._parameters = parameters            # the /robot drawing's (the line): _begin's
+        self._scene = None
         self.metadata = {str(k): _text(v) for k, v in (metadata or {}).items()}
         self._scales = scales
         self.close_on_end = close_on_end
@@ -144,6 +145,15 @@ class McapRecorder:
         self.messages = 0
         self.t_last = 0.0
         self._t_end = 0.0      # run_end's bench time: the verdict comes after it
+        self._begun = False
+
+    def _begin(self) -> None:
+        """The archive's header, run metadata and fixed channels, and the robot's drawing: at
+        start() (which the loop makes while its first lane block runs), or at close()."""
+        if self._begun:
+            return
+        self._begun = True
+        self._scene = FG.Scene(self._parameters)
         self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / bench.record.mcap_writer")
         self._guard(self.writer.add_metadata, RUN, self.metadata)
         self._wire = self._channel(S.WIRE_TOPIC, S.WIRE_FRAMES, S.BATCHES_FDS, S.BATCH_ENCODING,
@@ -326,6 +336,7 @@ class McapRecorder:
 
     # -- listener interface -----------------------------------------------------------------------
     def start(self, groups: dict, units: dict, choices: dict) -> None:
+        self._begin()
         scales = self._scales if self._scales is not None else default_scales()
         units = dict(units)
         groups = {g: tuple(n) for g, n in groups.items()}
@@ -452,6 +463,7 @@ class McapRecorder:
         self._closed = True
         try:
             if self.sink.failed is None:
+                self._begin()   # (closed before the run started: an empty archive, whole)
                 self._write_batches()   # what a failed or interrupted run still holds
                 self._guard(self.writer.finish)
         finally:
