@@ -20,7 +20,9 @@ Each round also times the plant's 10 ms swing doStep alone (the host's speed in 
 absolute RTF goals move with it, the ratios do not); the figures are printed round by round too.
 --before DIR: the same commands, in the same rounds, on another checkout of the bench (e.g. the
 commit before a change: `git archive` it into DIR, copy plant_fmu/dist, build its firmware), run
-with this Python and PYTHONPATH=DIR, for a before/after table measured at the same load.
+with this Python and PYTHONPATH=DIR, for a before/after table measured at the same load; the two
+checkouts' damper runs take turns run by run, and each pair's ratio of wall_s is printed too
+(a host whose speed moves by half within a minute hides a tenth in the medians of separate runs).
 """
 
 from __future__ import annotations
@@ -126,22 +128,27 @@ def _host_us() -> float:
     return float(done.stdout.strip().splitlines()[-1])
 
 
-def _round(tmp: Path, where: Path, seconds: float, got: dict, pairs: int) -> None:
-    """One round of `where`'s commands: `pairs` damper runs, each right after the baseline
-    (a paired ratio each: the host's speed moves within a round), then position-step-10 once
-    per rung. A round's figures are appended as lists (the round's samples)."""
-    ttv, verdict, damper, base = [], [], [], []
-    for _ in range(pairs):
-        base.append(_wall([sys.executable, "-c", "import numpy, fmpy"]))
-        d = _run(tmp, "d", "damper", "sil", where=where)
-        verdict.append(d["process_s"])
-        ttv.append(d["process_s"] / base[-1])
-        damper.append(d["rtf"])
-    for key, v in (("ttv", ttv), ("verdict_s", verdict), ("damper", damper), ("base", base)):
-        got.setdefault(key, []).append(v)
+def _round(tmp: Path, trees, seconds: float, pairs: int) -> None:
+    """One round: `pairs` times, each tree's damper run right after a baseline run (a paired
+    ratio each: the host's speed moves within a round), the trees taking turns run by run (so
+    a before/after ratio is paired too); then position-step-10 once per rung and tree. A
+    round's figures are appended to each tree's `got` as lists (the round's samples)."""
+    rounds = {id(got): ([], [], [], []) for _, got in trees}
+    for i in range(pairs):
+        for where, got in (trees if i % 2 == 0 else trees[::-1]):   # (each first by turns)
+            ttv, verdict, damper, base = rounds[id(got)]
+            base.append(_wall([sys.executable, "-c", "import numpy, fmpy"]))
+            d = _run(tmp, "d", "damper", "sil", where=where)
+            verdict.append(d["process_s"])
+            ttv.append(d["process_s"] / base[-1])
+            damper.append(d["rtf"])
+    for where, got in trees:
+        for key, v in zip(("ttv", "verdict_s", "damper", "base"), rounds[id(got)]):
+            got.setdefault(key, []).append(v)
     for rung in GOALS:
-        got.setdefault(rung, []).append(_run(tmp, rung, "position-step-10", rung,
-                                             [f"scenario.duration={seconds}"], where)["rtf"])
+        for where, got in trees:
+            got.setdefault(rung, []).append(_run(tmp, rung, "position-step-10", rung,
+                                                 [f"scenario.duration={seconds}"], where)["rtf"])
 
 
 def main(argv=None) -> int:
@@ -164,12 +171,10 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         _wall([sys.executable, "-c", "import numpy, fmpy"])      # warm the page cache
         _run(tmp, "warm", "damper", "sil")
+        trees = ((ROOT, now), *([(args.before, before)] if args.before else []))
         for _ in range(args.rounds):
             host.append(_host_us())
-            _round(tmp, ROOT, args.seconds, now, args.pairs)
-            if args.before:
-                _round(tmp, args.before, args.seconds, before, args.pairs)
-        trees = ((ROOT, now), *([(args.before, before)] if args.before else []))
+            _round(tmp, trees, args.seconds, args.pairs)
         for r in range(args.rounds if args.campaign else 0):
             for where, got in trees:
                 total, loop = _sample_setup(where)
@@ -208,6 +213,12 @@ def main(argv=None) -> int:
     for label, fmt, goal in rows:
         cells = ([fmt(before)] if args.before else []) + [fmt(now)]
         print(f"| {label} | " + " | ".join(cells) + f" | {goal} |")
+    if args.before:   # each damper run of this tree against the other's run just before it
+        pairs = [b / a for a, b in zip(every(now, "damper"), every(before, "damper"))]
+        q = statistics.quantiles(pairs, n=4) if len(pairs) > 1 else pairs * 3
+        print(f"\ndamper at sil, each run's wall_s ÷ that of the other tree's run beside it "
+              f"(now ÷ before, {len(pairs)} pairs, each tree first by turns): median "
+              f"{med(pairs):.3f}, quartiles {q[0]:.3f}–{q[2]:.3f}")
     print("\nround by round (the host's speed moves the absolute figures together):")
     for i in range(args.rounds):
         for name, got in trees:
