@@ -42,9 +42,14 @@ def firmware_paths(build_dir: str | Path | None = None, sanitize: bool = False) 
     from firmware.build import INSTALLED_DIR, LIBRARIES, PROGRAMS, stale_sources
 
     build_dir = Path(build_dir) if build_dir is not None else default_build_dir(sanitize)
+    given = (str(build_dir), sanitize) if build_dir.is_absolute() else None
+    if given in _cache:   # (an absolute path found before: no resolve, a few calls a run)
+        return _cache[given]
     key = (str(build_dir.resolve()), sanitize)
     with _lock:
         if key in _cache:
+            if given:
+                _cache[given] = _cache[key]
             return _cache[key]
         flags = (f" --build-dir {build_dir}" if build_dir != default_build_dir(sanitize) else "") \
             + (" --sanitize" if sanitize else "")
@@ -61,6 +66,8 @@ def firmware_paths(build_dir: str | Path | None = None, sanitize: bool = False) 
             raise FirmwareBuildError(f"the firmware build in {build_dir} is older than its "
                                      f"sources ({stale[0]}{more}): rebuild it with {how}")
         _cache[key] = out
+        if given:
+            _cache[given] = out
         return out
 
 

@@ -19,7 +19,8 @@ from bench.plant.errors import (FmuNotFoundError, FmuStatusError, Initialization
                                 PlantError)
 from bench.plant.lifecycle import Lifecycle, Phase
 from bench.plant.locate import BUILD_HINT
-from bench.plant.variables import Variable, describe, file_version, lookup, read_description
+from bench.plant.variables import (Variable, described, file_version, lookup,
+                                   read_description)
 
 
 _EXTRACTED: dict[tuple[str, int, int], Path] = {}
@@ -129,7 +130,7 @@ class Plant:
         key = file_version(fmu) if fmu.is_file() else None
         # read once per file version (and kept on disk: bench.plant.variables), shared read-only
         # by the instances; an extracted folder is read each time
-        self.model_description = describe(fmu) if key else read_description(fmu)
+        self.model_description = described(*key) if key else read_description(fmu)
         if self.model_description.coSimulation is None:
             raise PlantError(f"{fmu} is not a co-simulation FMU")
         self.fmi_version = int(self.model_description.fmiVersion.split(".")[0])

@@ -139,6 +139,11 @@ def describe(fmu: str | Path) -> Description:
     return _described(*file_version(fmu))
 
 
+def described(path: str, mtime: int, size: int) -> Description:
+    """describe() of an FMU version whose file_version() the caller has (no second stat)."""
+    return _described(path, mtime, size)
+
+
 def read_description(fmu: str | Path) -> Description:
     """The description read from the FMU itself (its modelDescription.xml, through fmpy)."""
     from fmpy import read_model_description
