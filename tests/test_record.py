@@ -275,9 +275,9 @@ def test_a_row_of_another_width_is_refused_not_misaligned(tmp_path):
 
 
 def test_a_recorder_closed_before_it_started_leaves_a_whole_empty_archive(tmp_path):
-    """The header, the run's metadata and the fixed channels are written at start (which a
-    lane run makes while its first block runs): a recorder closed before any start still
-    leaves a whole archive, with its metadata, that every MCAP reader opens."""
+    """The fixed channels are made at start (which a lane run makes while its first block
+    runs): a recorder closed before any start still leaves a whole archive, with its metadata
+    and channels, that every MCAP reader opens."""
     from bench.record import McapRecorder
     McapRecorder(tmp_path / "run.mcap", {"scenario": "damper"}).close()
     a = open_archive(tmp_path / "run.mcap")
@@ -285,6 +285,17 @@ def test_a_recorder_closed_before_it_started_leaves_a_whole_empty_archive(tmp_pa
     with open(tmp_path / "run.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
     assert {c.topic for c in summary.channels.values()} >= {"/wire", "/events", "/robot", "/log"}
+
+
+def test_a_recorder_not_yet_started_has_its_header_and_metadata_on_disk(tmp_path):
+    """Made before the run (its start waits for the lane's first block, after the handshake,
+    which can take a slow firmware seconds): the header and the run's metadata are on disk at
+    once, so an archive cut there still says whose run it was."""
+    from bench.record import McapRecorder
+    rec = McapRecorder(tmp_path / "run.mcap", {"scenario": "damper", "rung": "process"})
+    a = open_archive(tmp_path / "run.mcap")      # (as a SIGKILL would leave it)
+    assert not a.complete and a.metadata == {"scenario": "damper", "rung": "process"}
+    rec.close()
 
 
 def test_the_batch_schema_is_its_proto():

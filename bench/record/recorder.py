@@ -146,16 +146,18 @@ class McapRecorder:
         self.t_last = 0.0
         self._t_end = 0.0      # run_end's bench time: the verdict comes after it
         self._begun = False
+        # the header and the run's metadata on disk at once (a run killed in its handshake
+        # leaves an archive that says whose it was)
+        self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / bench.record.mcap_writer")
+        self._guard(self.writer.add_metadata, RUN, self.metadata)
 
     def _begin(self) -> None:
-        """The archive's header, run metadata and fixed channels, and the robot's drawing: at
-        start() (which the loop makes while its first lane block runs), or at close()."""
+        """The fixed channels and the robot's drawing: at start() (which the loop makes while
+        its first lane block runs), or at close()."""
         if self._begun:
             return
         self._begun = True
         self._scene = FG.Scene(self._parameters)
-        self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / bench.record.mcap_writer")
-        self._guard(self.writer.add_metadata, RUN, self.metadata)
         self._wire = self._channel(S.WIRE_TOPIC, S.WIRE_FRAMES, S.BATCHES_FDS, S.BATCH_ENCODING,
                                    S.BATCH_ENCODING)
         self._events = self._channel(S.EVENTS_TOPIC, "bench.event", S.EVENT_SCHEMA)
