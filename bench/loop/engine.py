@@ -399,27 +399,22 @@ class Loop:
                         self.link.hold([prev])
                     break
                 p0 = perf_counter()
-                if self._held is not None:   # the first block: the listeners start meanwhile
-                    lane.start(k, n, seen, prev)
-                    try:
-                        h0 = perf_counter()
-                        self._start_listeners()
-                        p0 += perf_counter() - h0
-                    finally:
-                        stop, done = lane.wait()
-                    self._check_stop()   # a listener that failed to start ends the run here
-                elif heard is None:
+                if heard is None and self._held is None:   # nothing to do meanwhile
                     stop, done = lane.run(k, n, seen, prev)
-                else:
+                else:   # the listeners start (the first block), or hear the block before
                     lane.start(k, n, seen, prev)
                     try:
                         h0 = perf_counter()
-                        block, heard = heard, None
-                        self._hear_block(block)
+                        if heard is None:
+                            self._start_listeners()
+                        else:
+                            block, heard = heard, None
+                            self._hear_block(block)
                         p0 += perf_counter() - h0
                     finally:
                         stop, done = lane.wait()
-                    # a listener failed on the block before, or asked to stop: the run ends there
+                    # a listener failed to start, or on the block before, or a stop was asked
+                    # for: the run ends there
                     self._check_stop()
                 self.profile["lane"] += perf_counter() - p0
                 if done > k:

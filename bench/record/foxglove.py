@@ -55,7 +55,6 @@ LINE_LIST = 2                           # foxglove.LinePrimitive.Type (LINE_STRI
 
 
 @functools.cache
-@functools.lru_cache(maxsize=None)
 def schema(name: str) -> tuple[str, bytes]:
     """(name, FileDescriptorSet bytes) of a Foxglove schema, as MCAP's protobuf schema encoding
     wants them (its .proto file and every file it imports), stored in foxglove_schemas.py

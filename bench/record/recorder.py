@@ -111,7 +111,7 @@ class McapRecorder:
         self._log_time = FG.bench_ns if log_time is None else log_time
         self._last_log: dict[int, int] = {}      # channel -> its last log_time (never backwards)
         self._parameters = parameters            # the /robot drawing's (the line): _begin's
-        self._scene = None
+        self._scene = None                       # made by _begin, with the fixed channels
         self.metadata = {str(k): _text(v) for k, v in (metadata or {}).items()}
         self._scales = scales
         self.close_on_end = close_on_end
@@ -145,7 +145,6 @@ class McapRecorder:
         self.messages = 0
         self.t_last = 0.0
         self._t_end = 0.0      # run_end's bench time: the verdict comes after it
-        self._begun = False
         # the header and the run's metadata on disk at once (a run killed in its handshake
         # leaves an archive that says whose it was)
         self.writer.start(profile=PROFILE, library=f"brachiator-bench {__version__} / bench.record.mcap_writer")
@@ -154,9 +153,8 @@ class McapRecorder:
     def _begin(self) -> None:
         """The fixed channels and the robot's drawing: at start() (which the loop makes while
         its first lane block runs), or at close()."""
-        if self._begun:
+        if self._scene is not None:
             return
-        self._begun = True
         self._scene = FG.Scene(self._parameters)
         self._wire = self._channel(S.WIRE_TOPIC, S.WIRE_FRAMES, S.BATCHES_FDS, S.BATCH_ENCODING,
                                    S.BATCH_ENCODING)
