@@ -131,6 +131,9 @@ def blocks_of(calls: list, size: int) -> list:
         frames.append(frame)
         t_prev, k = frame["t"], k + 1
     close()
+    blocks = [b for what, b in out if what == "block"]
+    for b, after in zip(blocks, blocks[1:]):   # the loop's promise: the run goes on to `after`
+        b.t_next = float(after.t[0])
     return out
 
 

@@ -416,14 +416,49 @@ def test_each_block_is_heard_while_the_lane_runs_the_next(tmp_path, monkeypatch)
                 order.append((direction, codec.decode(frames.unpack(payload))[1]["message"]))
 
         def block(self, b):
-            order.append(("hear", b.k0))
+            order.append(("hear", b.k0, b.t_next))
     run_scenario(load_scenario("damper"), "sil", tmp_path / "r", listeners=[Hears()])
+    # each block but the last says the frame the run goes on to (t_next: the recorder closes
+    # a chunk with the block's last frame when that one would)
     assert order == [("start", 0, True), ("listeners start",), ("to_firmware", "HELLO"),
                      ("from_firmware", "HELLO"), ("to_firmware", "START"), ("wait", 100),
-                     ("start", 100, True), ("hear", 0), ("wait", 200),
-                     ("start", 200, True), ("hear", 100), ("wait", 300),
-                     ("start", 300, True), ("hear", 200), ("wait", 400),
-                     ("hear", 300), ("to_firmware", "STOP")]
+                     ("start", 100, True), ("hear", 0, 1.0), ("wait", 200),
+                     ("start", 200, True), ("hear", 100, 2.0), ("wait", 300),
+                     ("start", 300, True), ("hear", 200, 3.0), ("wait", 400),
+                     ("hear", 300, None), ("to_firmware", "STOP")]
+
+
+def test_each_blocks_noise_is_drawn_while_the_block_before_runs(tmp_path, monkeypatch):
+    """The noise rows a block needs are drawn while the lane runs the block before it (in
+    wait(), before joining its thread), not when the block starts with the lane idle: only the
+    first block's are drawn at its start. (The rows are the same: the record's digest, test
+    above and bench/sensors' tests.)"""
+    from bench.loop.lane import Lane
+    from bench.sensors.suite import _NoiseBlocks
+    where, draws = [None], []
+    draw, begin, wait = _NoiseBlocks._draw, Lane._begin, Lane.wait
+
+    def drawn(self, n):
+        draws.append(where[0])
+        return draw(self, n)
+
+    def within(name, fn):
+        def call(self, *args):
+            where[0] = (name, self.io.k0)
+            try:
+                return fn(self, *args)
+            finally:
+                where[0] = None
+        return call
+    monkeypatch.setattr(_NoiseBlocks, "_draw", drawn)
+    monkeypatch.setattr(Lane, "_begin", within("start", begin))
+    monkeypatch.setattr(Lane, "wait", within("wait", wait))
+    v = run_scenario(load_scenario("position-step-10", ["scenario.duration=10"]), "sil",
+                     tmp_path / "r", record=False)
+    assert v.passed and v.extra["frames"] == 1000
+    # 1000 rows: 4 blocks of _NoiseBlocks.ROWS; the lane's blocks of 100 frames need the second
+    # from frame 200 on, drawn while frames 100-199 run, the third for 500 while 400-499 run ...
+    assert draws == [("start", 0), ("wait", 100), ("wait", 400), ("wait", 600)]
 
 
 def test_a_listener_that_fails_to_start_ends_the_run_before_any_frame(tmp_path, monkeypatch):

@@ -84,3 +84,27 @@ def test_blocks_split_at_the_row_bound(damper, tmp_path, monkeypatch):
     rows = [len(S.decode_rows(d, open_archive(blk).group_names("plant"))[0])
             for d in open_archive(blk)._topics["/plant"].data]
     assert rows == [30] * (400 // 30) + [400 % 30]
+
+
+def test_a_chunk_the_next_frame_would_close_is_written_with_the_blocks_last_frame(damper,
+                                                                                   tmp_path):
+    """A block whose frame after it (t_next, the loop's) starts a chunk: the chunk is on disk
+    when the block has been heard (while the lane runs the next one), not when that frame
+    comes; without t_next (the run's last block) it waits, as a row would."""
+    path = tmp_path / "r.mcap"
+    rec = McapRecorder(path, {"scenario": "damper"}, close_on_end=False, flush_wall_s=1e9)
+    heard = []
+    for what, a in blocks_of(damper.calls, 100):
+        if what == "block":
+            rec.block(a)
+            size = path.stat().st_size
+            heard.append((a.k0, a.t_next, len(rec.writer._chunk_indexes), size))
+        else:
+            getattr(rec, what)(*a)
+    rec.end(damper.result)
+    rec.close()
+    # blocks 0-99 .. 300-399: the handshake's chunk closed before frame 0, then one before
+    # frames 100, 200 and 300 (a second each), each written by the block before that frame
+    assert [h[:3] for h in heard] == [(0, 1.0, 2), (100, 2.0, 3), (200, 3.0, 4), (300, None, 4)]
+    assert heard[0][3] < heard[1][3] < heard[2][3] == heard[3][3]     # on disk at once
+    assert open_archive(path).to_run_record().digest() == damper.result.record.digest()

@@ -203,3 +203,25 @@ def test_a_suite_pickles_and_copies_with_its_state():
     for twin in twins:
         assert twin._compiled is not suite._compiled
         assert [twin.sample(rows[i], t[i]) for i in range(100, 300)] == expected
+
+
+def test_noise_drawn_ahead_is_handed_out_as_the_rows_drawn_on_use():
+    """Blocks drawn ahead while the lane reads the rows held (draw_ahead) come out of ensure,
+    refill (row) and take in their order: the same rows as a suite that draws each on use; the
+    rows held, and where the next one is, are left as they were while the lane reads them."""
+    def rows(suite, ahead):
+        noise, out = suite._noise, []
+        for want, then in [(100, 600), (100, 100), (300, 0), (50, 300)]:
+            noise.ensure(want)
+            held, scaled, at = noise.si, noise.scaled, noise.next
+            if ahead and then:
+                noise.draw_ahead(then, want)
+                assert noise.si is held and noise.scaled is scaled and noise.next == at
+            out.append(noise.si[noise.next:noise.next + want].copy())
+            noise.next += want        # what the lane read
+        out += [noise.si[noise.row()].copy() for _ in range(300)]   # the per-frame path
+        out.append(noise.take(700))                                  # the batch path
+        return np.concatenate([np.atleast_2d(r) for r in out])
+    drawn_on_use, drawn_ahead = rows(SensorSuite(seed=5), False), rows(SensorSuite(seed=5), True)
+    assert drawn_on_use.shape == drawn_ahead.shape == (1550, len(SensorSuite().signals))
+    assert np.array_equal(drawn_on_use, drawn_ahead)

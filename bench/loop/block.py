@@ -90,6 +90,9 @@ class FrameBlock:
     t_before: float = 0.0         # bench time of the frame before k0
     events: list = field(default_factory=list)   # (i, t, kind, info) in order
     wire: Wire | None = None      # sent, telemetry_in and answers by column (wire(): made when None)
+    # the bench time of the frame after the block when the run goes on to it, else None: a
+    # listener may finish its work on this block's frames now (the recorder closes its chunk)
+    t_next: float | None = None
 
     @property
     def n(self) -> int:

@@ -445,6 +445,8 @@ class Loop:
         self._act = dict(zip(ACTUATOR_FIELDS, b.actuators[-1, :-1].tolist()))
         self._k = k1 - 1
         self.clock.t = (k1 - 1) * self.cfg.frame_dt
+        if k1 < self.cfg.n_frames:
+            b.t_next = k1 * self.cfg.frame_dt
         return b
 
     def _hear_block(self, b: FrameBlock) -> None:

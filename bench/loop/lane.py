@@ -327,6 +327,7 @@ class Lane:
         self.threaded = self.mode != "call" and os.environ.get(ENV, "") != "serial"
         self._async = ctypes.create_string_buffer(self.lib.lane_async_sizeof())
         self._started = False
+        self._k_end = 0   # the run's end (start()): how many rows the block after the running one needs
 
     # -- set-up ------------------------------------------------------------------------------
     def _plant(self, side, c: _Lane) -> None:
@@ -424,16 +425,25 @@ class Lane:
                                                                self._io_ptr) == 0
 
     def wait(self) -> tuple[int, int]:
-        """The block start() began, to its end: run()'s (stop code, frames done)."""
+        """The block start() began, to its end: run()'s (stop code, frames done). While it
+        runs on its thread, the noise rows of the block after it are drawn (they would be at
+        its start, with the lane idle)."""
         started, self._started = self._started, False
-        return self._end(self.lib.lane_join(self._async) if started
-                         else self.lib.lane_run(self._ptr, self._io_ptr))
+        if not started:
+            return self._end(self.lib.lane_run(self._ptr, self._io_ptr))
+        try:
+            io = self.io
+            self._noise.draw_ahead(min(self.block, self._k_end - io.k_end), io.k_end - io.k_from)
+        finally:
+            stop = self.lib.lane_join(self._async)
+        return self._end(stop)
 
     def _begin(self, k0: int, k_end: int, telemetry_seen: bool, prev) -> None:
         io, plant = self.io, self.side.plant
         carry = self.link.take_carry() if self.mode == "fd" else b""
         io.k0 = io.k_from = k0
         io.k_end = min(k_end, k0 + self.block)
+        self._k_end = k_end
         io.plant_time = plant.time
         io.prev_seen, io.has_tel_prev = telemetry_seen, 0
         self._prev = prev

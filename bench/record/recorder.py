@@ -374,8 +374,10 @@ class McapRecorder:
     def block(self, b) -> None:
         """A block of lockstep frames (bench.loop.block.FrameBlock), held as the per-item calls
         of expand(b) would hold them: the same rows, frames and events, and a chunk closed
-        before each frame where the flush policy says so (a block split there). The wall-time
-        rule is checked at the block's start (its frames arrive at once)."""
+        before each frame where the flush policy says so (a block split there), and after the
+        block's last frame when the policy would close it before the next (b.t_next, the frame
+        the loop runs after the block). The wall-time rule is checked at the block's start and
+        end (its frames arrive at once)."""
         if b.n == 0:
             return
         self._settle()
@@ -399,6 +401,10 @@ class McapRecorder:
             a = c
             if a < b.n:
                 self._new_chunk(float(t[a]))
+        if b.t_next is not None and self._due(b.t_next, self._held_pieces):
+            # the next frame would close the chunk: closed now, the same chunk, written while
+            # the lane runs the next block rather than after it
+            self._new_chunk(b.t_next)
 
     def _hold(self, b, w, t, a: int, c: int, tel_upto, tel_t, ev, events):
         """Hold frames a .. c - 1 of block b (one chunk's); write their events. Returns the

@@ -116,10 +116,25 @@ class _NoiseBlocks:
         self._rows: list[list[float]] | None = []  # `scaled` as lists, made once a block, on use
         self.tol = self.top = 0.0  # the compiled frame's tolerance for this block (frame_code)
         self.next = 0
+        self._ahead: list[np.ndarray] = []   # blocks drawn ahead (draw_ahead), in order
 
     def _draw(self, n: int) -> np.ndarray:
         t = np.zeros(n)  # white noise: independent of the sample times
         return np.concatenate([m.noise_matrix(t) for m in self.models], axis=1)
+
+    def _fresh(self) -> np.ndarray:
+        """The block after those held: the first drawn ahead, else drawn now."""
+        return self._ahead.pop(0) if self._ahead else self._draw(self.ROWS)
+
+    def draw_ahead(self, n: int, in_use: int) -> None:
+        """While a block of frames runs on the native lane's thread, reading up to `in_use` rows
+        of `scaled` from `next` on: the blocks that hold n rows after those, drawn now and kept
+        aside (ensure, refill and take hand them out first: the same rows in the same order).
+        `si`, `scaled` and `next` are left alone: the lane is reading them."""
+        left = len(self.si) - self.next - in_use + self.ROWS * len(self._ahead)
+        while left < n:
+            self._ahead.append(self._draw(self.ROWS))
+            left += self.ROWS
 
     def row(self) -> int:
         """Index (into si / scaled / rows) of the next row."""
@@ -132,19 +147,19 @@ class _NoiseBlocks:
 
     def refill(self) -> None:
         """The next block (when this one is used up: the native lane asks for it too)."""
-        self._hold(self._draw(self.ROWS))
+        self._hold(self._fresh())
 
     def ensure(self, n: int) -> None:
         """At least n rows from `next` on (a block the native lane runs on its thread): when fewer
-        are left, the blocks that refill() would draw next are drawn now, one by one, and held
-        after them — the same rows in the same order; the tolerance is the one of the rows held
+        are left, the blocks that refill() would draw next (drawn ahead, or now) are held
+        after them, one by one — the same rows in the same order; the tolerance is the one of the rows held
         (a bound for each of them, as a block's is)."""
         left = len(self.si) - self.next
         if left >= n:
             return
         pieces = [self.si[self.next:]]
         while left < n:
-            pieces.append(self._draw(self.ROWS))
+            pieces.append(self._fresh())
             left += self.ROWS
         self._hold(np.concatenate(pieces))
 
@@ -170,6 +185,9 @@ class _NoiseBlocks:
         self.next += len(rest)
         if len(rest) == n:
             return rest.copy()
+        if self._ahead:   # rows drawn ahead come first: held as the block, then taken
+            self.ensure(n - len(rest))
+            return np.concatenate([rest, self.take(n - len(rest))])
         return np.concatenate([rest, self._draw(n - len(rest))])
 
 
