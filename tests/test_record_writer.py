@@ -62,24 +62,30 @@ def test_the_same_bytes_as_the_mcap_package(compression, chunk_size):
     assert [m.log_time for _, _, m in r.iter_messages(log_time_order=False)][:3] == [0, 10_000_000, 20_000_000]
 
 
-def test_a_recorded_run_is_the_package_writers_bytes(tmp_path, monkeypatch):
+@pytest.mark.parametrize("compression", ["lz4", "zstd"])
+def test_a_recorded_run_is_the_package_writers_bytes(tmp_path, monkeypatch, compression):
     """A real run's archive, written again message for message by the package's Writer (the
-    chunks closed where the recorder closed them, zstd at the recorder's level), gives the
-    same file."""
+    chunks closed where the recorder closed them, in the recorder's compression: lz4 by default,
+    zstd at the recorder's level when asked), gives the same file."""
     import mcap.writer
     import zstandard
     from mcap.stream_reader import StreamReader, breakup_chunk
     from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 
+    import bench.record.recorder as R
     from bench.run import run_scenario
-    from bench.record.recorder import ZSTD_LEVEL
     from bench.scenario.builtin import load_scenario
+    monkeypatch.setattr(R, "COMPRESSION", compression)
     run_scenario(load_scenario("damper"), "sil", tmp_path / "run")
     monkeypatch.setattr(mcap.writer.zstandard, "compress",
-                        zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress)
+                        zstandard.ZstdCompressor(level=R.ZSTD_LEVEL).compress)
     data = (tmp_path / "run" / "run.mcap").read_bytes()
+    with io.BytesIO(data) as fh:
+        used = {rec.compression for rec in StreamReader(fh, emit_chunks=True).records
+                if isinstance(rec, Chunk)}
+    assert used == {compression}
     out = io.BytesIO()
-    w = PackageWriter(out, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+    w = PackageWriter(out, chunk_size=1 << 20, compression=COMPRESSION[compression])
     with io.BytesIO(data) as fh:
         for rec in StreamReader(fh, emit_chunks=True).records:
             if isinstance(rec, Header):

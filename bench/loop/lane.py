@@ -327,7 +327,7 @@ class Lane:
         self.threaded = self.mode != "call" and os.environ.get(ENV, "") != "serial"
         self._async = ctypes.create_string_buffer(self.lib.lane_async_sizeof())
         self._started = False
-        self._k_end = 0   # the run's end (start()): how many rows the block after the running one needs
+        self._k_end = 0   # the run's end (start()): what the block after the running one needs
 
     # -- set-up ------------------------------------------------------------------------------
     def _plant(self, side, c: _Lane) -> None:

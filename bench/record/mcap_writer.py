@@ -14,9 +14,9 @@ benchmarks/bench_recorder.py), and `mcap.writer` imports importlib.metadata for 
 
 The file is the package's, byte for byte, in the same options the recorder always used: chunked,
 every index (chunk, message, metadata; attachment group empty), schemas and channels repeated in
-the summary, statistics, summary offsets, summary CRC on, data-section CRC off (0), zstd at
-zstandard's default level (one compressor reused: the same bytes as `zstandard.compress`), or at
-the level given (the recorder's: bench.record.recorder.ZSTD_LEVEL).
+the summary, statistics, summary offsets, summary CRC on, data-section CRC off (0); lz4 frames
+(`lz4.frame.compress`, the recorder's: bench.record.recorder.COMPRESSION), or zstd at zstandard's
+default level (one compressor reused: the same bytes as `zstandard.compress`) or at the level given.
 tests/test_record_writer.py writes the same calls through both and compares the files.
 One difference in how the bytes reach the output: a chunk and its message indexes go in one
 write, and DataEnd, the summary, the footer and the closing magic in one, so a failed write
@@ -28,7 +28,7 @@ from __future__ import annotations
 import struct
 import zlib
 
-import zstandard    # the archive's compression (imported with the writer: not inside a run's wall_s)
+import lz4.frame    # the recorder's compression (imported with the writer: not inside a run's wall_s)
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
@@ -70,9 +70,9 @@ ZSTD_LEVEL = 3     # zstandard's default, the package's (zstandard.compress)
 def _compressor(compression: str, level: int | None = None):
     """(the chunk's compression name, bytes -> compressed bytes); `level` zstd's."""
     if compression == "zstd":
+        import zstandard
         return "zstd", zstandard.ZstdCompressor(level=ZSTD_LEVEL if level is None else level).compress
     if compression == "lz4":
-        import lz4.frame
         return "lz4", lz4.frame.compress
     if compression in ("none", ""):
         return "", bytes

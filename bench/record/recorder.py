@@ -52,6 +52,9 @@ FLUSH_BENCH_S = FLUSH_WALL_S   # a chunk spans at most a second, of wall or of b
                                # costs its indexes and batches: docs/recording.md, flush policy)
 CHUNK_BYTES = 1 << 20       # the mcap writer's own bound on a chunk
 CHUNK_ROWS = 2000           # rows of the pacing group held before a chunk closes (1 kHz: 2 s)
+COMPRESSION = "lz4"         # a chunk's compression: a quarter of zstd level 1's time on a run's
+                            # chunks (the main thread's largest single call), a third more bytes
+                            # (docs/recording.md); compression="zstd" where size counts more
 ZSTD_LEVEL = 1              # zstd's fastest positive level: a quarter less work than its default
                             # 3, a file ≈ 4 % larger (docs/recording.md)
 PROFILE = "brachiator-bench"
@@ -103,7 +106,7 @@ class McapRecorder:
     name = "recorder"
 
     def __init__(self, path, metadata: dict | None = None, *, scales=None,
-                 close_on_end: bool = True, compression: str = "zstd",
+                 close_on_end: bool = True, compression: str | None = None,
                  flush_bench_s: float = FLUSH_BENCH_S, flush_wall_s: float = FLUSH_WALL_S,
                  chunk_bytes: int = CHUNK_BYTES, log_time=None, parameters=None):
         self.path = Path(path)
@@ -116,6 +119,7 @@ class McapRecorder:
         self._scales = scales
         self.close_on_end = close_on_end
         self.flush_bench_s, self.flush_wall_s = flush_bench_s, flush_wall_s
+        compression = COMPRESSION if compression is None else compression
         if compression not in ("zstd", "lz4", "none"):
             raise ValueError(f"compression {compression!r}: zstd, lz4 or none")
         self.sink = Sink(self.path)

@@ -151,9 +151,9 @@ class _NoiseBlocks:
 
     def ensure(self, n: int) -> None:
         """At least n rows from `next` on (a block the native lane runs on its thread): when fewer
-        are left, the blocks that refill() would draw next (drawn ahead, or now) are held
-        after them, one by one — the same rows in the same order; the tolerance is the one of the rows held
-        (a bound for each of them, as a block's is)."""
+        are left, the blocks that refill() would draw next (drawn ahead, or now) are held after
+        them, one by one — the same rows in the same order; the tolerance is the one of the rows
+        held (a bound for each of them, as a block's is)."""
         left = len(self.si) - self.next
         if left >= n:
             return
