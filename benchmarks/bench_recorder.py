@@ -10,7 +10,8 @@ BLOCK_S of bench time, tests/frame_blocks.py, given to McapRecorder.block) —
 (batching by column, the Foxglove /robot and /log channels (the scene in C), flush policy, the
 full-disk-safe sink, its own MCAP writer, close with summary and fsync) and, as the baseline, the
 same messages — the recorder's own bytes, read back from its archive, chunked where it chunked —
-written by the `mcap` package's Writer alone (zstd, same chunk size, plain file, fsync). Times are
+written by the `mcap` package's Writer alone (in the recorder's compression, lz4: the same
+codec and frames; same chunk size, plain file, fsync). Times are
 CPU time of this process (time.process_time: on a shared machine the wall clock measures the
 other jobs too), the replay loop's own cost subtracted. The writers take turns archive by archive;
 "vs bare" is the median of each recorder archive's time over the bare archive's written next to
@@ -99,10 +100,20 @@ def messages_of(path: Path):
     return out, meta
 
 
+def _bare_compression():
+    """The recorder's compression in the package's terms (zstd there is its default level, 3)."""
+    from bench.record.recorder import COMPRESSION
+    return {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD,
+            "none": CompressionType.NONE}[COMPRESSION]
+
+
+BARE_COMPRESSION = _bare_compression()
+
+
 def bare_run(msgs, meta, path: Path) -> float:
     t0 = time.process_time()
     with open(path, "wb") as fh:
-        w = Writer(fh, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        w = Writer(fh, chunk_size=CHUNK_BYTES, compression=BARE_COMPRESSION)
         w.start(profile="bare", library="mcap")
         ids: dict = {}
         for sname, senc, sdata, topic, menc, log, data, pub in msgs:
